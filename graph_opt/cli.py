@@ -1,0 +1,203 @@
+"""Command line: ``python -m graph_opt <command>``, thin over library functions.
+
+Known errors (:class:`~graph_opt.core.errors.GraphOptError`) print as one line on stderr and
+exit with code 2; anything else keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+
+from graph_opt.core.analysis import analyse_graph
+from graph_opt.core.criteria import ALL_CRITERIA, Spectrum
+from graph_opt.core.errors import GraphOptError
+from graph_opt.core.fim import Frame
+from graph_opt.core.gauged import Method
+from graph_opt.core.growth import ExperimentResult, run_experiment
+from graph_opt.core.io import read_g2o
+from graph_opt.core.pose_graph import PoseGraph
+from graph_opt.threads import single_threaded_blas
+
+EXIT_INPUT_ERROR = 2
+
+
+def _json_safe(value: object) -> object:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def _print_json(payload: dict[str, object]) -> None:
+    json.dump(_json_safe(payload), sys.stdout, indent=2, allow_nan=False)
+    sys.stdout.write('\n')
+
+
+def _graph_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('file', type=Path, help='pose graph in g2o format')
+    parser.add_argument(
+        '--frame',
+        choices=[f.value for f in Frame],
+        default=Frame.LOCAL.value,
+        help='frame of edge information: as recorded (local, default), rotated into the world '
+        "(rotated), or the paper's Ad(T_wi^-1)^T Phi Ad(T_wi^-1) (adjoint)",
+    )
+    parser.add_argument(
+        '--spectrum',
+        choices=[s.value for s in Spectrum],
+        default=Spectrum.ANCHORED.value,
+        help='eigenvalues a criterion averages: all of the anchored matrix (default) or the '
+        "non-zero ones of the unanchored matrix (the paper's Table)",
+    )
+    parser.add_argument('--json', action='store_true', help='print JSON')
+
+
+def _load(path: Path) -> PoseGraph:
+    return read_g2o(path)
+
+
+def _format_value(value: float) -> str:
+    return f'{value:.6g}'
+
+
+def run_criteria(args: argparse.Namespace) -> int:
+    """The ``criteria`` command."""
+    graph = _load(args.file)
+    report = analyse_graph(graph, Frame(args.frame), Spectrum(args.spectrum), Method(args.method))
+    if args.json:
+        _print_json(report.as_json())
+        return 0
+    print(
+        f'{args.file.name}: n={graph.node_count} m={graph.edge_count} {graph.group.value} '
+        f'anchor={graph.anchor_id} frame={args.frame} spectrum={args.spectrum}'
+    )
+    heads = ('FIM Y', 'L_gamma', 'lower bound', 'upper bound')
+    print(f'{"criterion":>9}  ' + '  '.join(f'{h:>14}' for h in heads))
+    for c in ALL_CRITERIA:
+        lo, hi = report.bounds[c]
+        print(
+            f'{c.value:>9}  {_format_value(report.fim[c]):>14}  '
+            f'{_format_value(report.laplacian[c]):>14}  {_format_value(lo):>14}  '
+            f'{_format_value(hi):>14}'
+        )
+    print(f'seconds: FIM {report.seconds["fim"]:.3f}, Laplacian {report.seconds["laplacian"]:.3f}')
+    return 0
+
+
+def _progress(total: int, label: str) -> Callable[[Iterator[int]], Iterator[int]]:
+    from tqdm import tqdm
+
+    def wrap(steps: Iterator[int]) -> Iterator[int]:
+        return iter(tqdm(steps, total=total, desc=label, unit='step', delay=1.0, file=sys.stderr))
+
+    return wrap
+
+
+def format_table_row(name: str, result: ExperimentResult) -> str:
+    """The paper's Table I row: n, m, d, median % errors, accumulated seconds, time reduction."""
+    errors = result.median_error_pct()
+    cells = [f'{errors[c]:.2f}%' if math.isfinite(errors[c]) else '-' for c in ALL_CRITERIA]
+    fim = result.seconds.get('fim')
+    lap = result.seconds['laplacian']
+    reduction = result.time_reduction_pct()
+    return ' | '.join(
+        [
+            name,
+            str(result.nodes),
+            str(result.edges),
+            f'{result.avg_degree:.1f}',
+            *cells,
+            f'{fim:.2f} s' if fim is not None else '-',
+            f'{lap:.2f} s',
+            f'{reduction:.1f}%' if math.isfinite(reduction) else '-',
+        ]
+    )
+
+
+TABLE_HEADER = 'dataset | n | m | d | ΔẼ | ΔT | ΔD | ΔA | ΔE | t(Y) | t(L_γ) | Δt'
+
+
+def run_experiment_command(args: argparse.Namespace) -> int:
+    """The ``experiment`` command."""
+    if args.every < 1:
+        raise GraphOptError(f'--every must be at least 1, got {args.every}')
+    graph = _load(args.file)
+    result = run_experiment(
+        graph,
+        every=args.every,
+        frame=Frame(args.frame),
+        spectrum=Spectrum(args.spectrum),
+        laplacian_only=args.laplacian_only,
+        progress=_progress(graph.node_count - 1, args.file.stem),
+    )
+    if args.plot is not None:
+        from graph_opt.plots import plot_experiment
+
+        for path in plot_experiment(result, args.plot, args.file.stem):
+            print(f'wrote {path}', file=sys.stderr)
+    if args.json:
+        _print_json(result.as_json())
+        return 0
+    print(TABLE_HEADER)
+    print(format_table_row(args.file.stem, result))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m graph_opt``."""
+    parser = argparse.ArgumentParser(
+        prog='graph_opt', description='Optimality criteria of pose graphs and their Laplacians.'
+    )
+    sub = parser.add_subparsers(dest='command', required=True)
+    criteria = sub.add_parser('criteria', help='criteria of Y and L_gamma for a whole graph')
+    _graph_options(criteria)
+    criteria.add_argument(
+        '--method',
+        choices=[m.value for m in Method],
+        default=Method.SPARSE.value,
+        help='how criteria of Y are computed: sparse (default), dense (accurate reference) or '
+        "eigh (dense eigvalsh, the paper's way)",
+    )
+    criteria.set_defaults(run=run_criteria)
+    experiment = sub.add_parser('experiment', help="the paper's growth experiment (Table I)")
+    _graph_options(experiment)
+    experiment.add_argument('--every', type=int, default=1, help='evaluate every K-th step')
+    experiment.add_argument(
+        '--laplacian-only', action='store_true', help='skip the FIM (only L_gamma criteria)'
+    )
+    experiment.add_argument('--plot', type=Path, default=None, metavar='DIR', help='write PNGs')
+    experiment.set_defaults(run=run_experiment_command)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``python -m graph_opt``."""
+    args = build_parser().parse_args(argv)
+    try:
+        with single_threaded_blas():
+            return int(args.run(args))
+    except GraphOptError as exc:
+        print(f'graph_opt {args.command}: error: {exc}', file=sys.stderr)
+        return EXIT_INPUT_ERROR
+
+
+def _main_with(command: str) -> int:
+    return main([command, *sys.argv[1:]])
+
+
+def criteria_main() -> int:
+    """Entry point of the ``criteria`` executable (``ros2 run graph_opt criteria``)."""
+    return _main_with('criteria')
+
+
+def experiment_main() -> int:
+    """Entry point of the ``experiment`` executable (``ros2 run graph_opt experiment``)."""
+    return _main_with('experiment')

@@ -1,0 +1,148 @@
+"""Kiefer's optimality criteria of information matrices, exact, dense and sparse.
+
+A criterion is the Kiefer p-mean of eigenvalues (paper eq. 2-7)::
+
+    ||M||_p = (1/N sum_k lambda_k^p)^(1/p)
+
+with ``p = inf`` (E~-opt, the largest), ``1`` (T-opt), ``0`` (D-opt, the geometric mean),
+``-1`` (A-opt, the harmonic mean) and ``-inf`` (E-opt, the smallest). Larger is better for an
+information matrix.
+
+The matrices here are *gauged*: symmetric PSD of ``n`` blocks of size ``b`` whose kernel holds
+``1 (x) I_b`` (a FIM ``Y`` with ``b = l``, a Laplacian with ``b = 1``). Which eigenvalues enter
+is a :class:`Spectrum`:
+
+* ``ANCHORED`` (default): all ``N = b (n - 1)`` eigenvalues of the matrix with the first block
+  (the vertex with the lowest id) removed, ``M_r``.
+* ``NONZERO``: the ``N = b (n - 1)`` eigenvalues of the unreduced ``M`` left when its ``b``
+  gauge zeros are dropped: the paper's own convention (its Table), where E-opt of a Laplacian
+  is the algebraic connectivity ``mu_2``.
+
+For a connected graph both have ``N`` positive eigenvalues; for a disconnected one (or a
+singular ``M_r``) D, A and E are 0 and the log-determinant is ``-inf``.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+#: Columns solved at once when forming the trace of an inverse.
+_TRACE_BLOCK = 256
+
+
+class Criterion(enum.Enum):
+    """A modern optimality criterion, by its Kiefer exponent ``p``."""
+
+    ETILDE = 'Etilde'
+    T = 'T'
+    D = 'D'
+    A = 'A'
+    E = 'E'
+
+    @property
+    def p(self) -> float:
+        """The Kiefer exponent: inf, 1, 0, -1 or -inf."""
+        return _EXPONENTS[self]
+
+    @classmethod
+    def parse(cls, name: str) -> Criterion:
+        """A criterion from its name, case-insensitive (``'d'``, ``'Etilde'``, ``'E~'``)."""
+        key = name.strip().lower().replace('~', 'tilde')
+        for criterion in cls:
+            if criterion.value.lower() == key:
+                return criterion
+        valid = ', '.join(c.value for c in cls)
+        raise ValueError(f'unknown criterion {name!r} (choose from {valid})')
+
+
+_EXPONENTS = {
+    Criterion.ETILDE: math.inf,
+    Criterion.T: 1.0,
+    Criterion.D: 0.0,
+    Criterion.A: -1.0,
+    Criterion.E: -math.inf,
+}
+
+#: Every criterion, in the order of the paper's Table (E~, T, D, then A and E).
+ALL_CRITERIA: tuple[Criterion, ...] = tuple(Criterion)
+
+
+class Spectrum(enum.Enum):
+    """Which eigenvalues of a gauged matrix a criterion averages (see the module notes)."""
+
+    ANCHORED = 'anchored'
+    NONZERO = 'nonzero'
+
+
+def kiefer_mean(eigenvalues: FloatArray, criterion: Criterion) -> float:
+    """Kiefer p-mean of eigenvalues (paper eq. 2).
+
+    Parameters
+    ----------
+    eigenvalues
+        Non-negative eigenvalues (tiny negative round-off counts as zero).
+    criterion
+        Which mean.
+
+    Returns
+    -------
+    float
+        ``(1/N sum lambda^p)^(1/p)``; for D ``exp(mean log lambda)``; for E / E~ the min / max.
+        Any zero eigenvalue makes D, A and E zero. NaN for an empty array.
+
+    Examples
+    --------
+    >>> lam = np.array([1.0, 4.0])
+    >>> [round(kiefer_mean(lam, c), 6) for c in ALL_CRITERIA]
+    [4.0, 2.5, 2.0, 1.6, 1.0]
+    """
+    lam = np.asarray(eigenvalues, dtype=float)
+    if lam.size == 0:
+        return math.nan
+    lam = np.maximum(lam, 0.0)
+    if criterion is Criterion.ETILDE:
+        return float(lam.max())
+    if criterion is Criterion.E:
+        return float(lam.min())
+    if criterion is Criterion.T:
+        return float(lam.mean())
+    if lam.min() <= 0.0:
+        return 0.0
+    if criterion is Criterion.D:
+        return float(np.exp(np.log(lam).mean()))
+    return float(1.0 / np.mean(1.0 / lam))
+
+
+def kiefer_matrix_norms(matrices: FloatArray, criterion: Criterion) -> FloatArray:
+    """``||Phi_j||_p`` of a stack of small symmetric PSD matrices, shape ``(m,)``.
+
+    The weights ``gamma_j`` of the paper's weighted Laplacian (eq. 41); ``E~`` and ``E`` give
+    the Loewner bounds ``lambda_min(Phi) I <= Phi <= lambda_max(Phi) I`` (eq. 31).
+
+    Examples
+    --------
+    >>> phi = np.array([[[4.0, 0.0], [0.0, 1.0]]])
+    >>> float(kiefer_matrix_norms(phi, Criterion.D)[0])
+    2.0
+    """
+    matrices = np.asarray(matrices, dtype=float)
+    if criterion is Criterion.T:
+        return np.trace(matrices, axis1=1, axis2=2) / matrices.shape[-1]
+    lam = np.maximum(np.linalg.eigvalsh(matrices), 0.0)
+    if criterion is Criterion.ETILDE:
+        return lam[:, -1]
+    if criterion is Criterion.E:
+        return lam[:, 0]
+    positive = lam[:, 0] > 0.0
+    safe = np.where(positive[:, None], lam, 1.0)
+    if criterion is Criterion.D:
+        value = np.exp(np.log(safe).mean(axis=1))
+    else:
+        value = 1.0 / np.mean(1.0 / safe, axis=1)
+    return np.where(positive, value, 0.0)

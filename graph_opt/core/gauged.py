@@ -1,0 +1,345 @@
+"""Block Laplacians ``M = sum_j E_j (x) B_j`` and their criteria, sparse and dense.
+
+Both matrices of the paper are block Laplacians: the FIM ``Y`` (blocks ``Phi_j``, eq. 29) and
+the weighted Laplacian ``L_gamma`` (blocks ``gamma_j``, eq. 11). Their kernel holds
+``1 (x) I_b``; fixing the gauge removes the first block (the anchor, the vertex with the lowest
+id), giving the reduced matrix ``M_r``.
+
+Numerics: ``M`` is kept in square-root form ``M = B^T W B`` (``B`` the incidence matrix (x)
+``I_b``, ``W`` block-diagonal), so products ``M v`` are formed from edge differences
+``v_i - v_k`` and never cancel large entries. Solves use a sparse factorization of the
+assembled ``M_r`` refined against that product: with INTEL's edge FIMs of condition 2.4e11
+(``lambda_max(Y) ~ 5e12``, ``lambda_min(Y_r) ~ 5e-4``) this recovers the small eigenvalues
+that a plain factorization or a dense ``eigvalsh`` get wrong in the fourth digit.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
+from graph_opt.core.pose_graph import FloatArray, IntArray
+
+#: Columns solved at once when forming the trace of an inverse.
+_TRACE_BLOCK = 256
+#: Most refinement steps per solve; each costs one solve and one product.
+_MAX_REFINEMENTS = 4
+
+
+class Method(enum.Enum):
+    """How criteria of a matrix are computed.
+
+    ``SPARSE``: factorization, solves and Lanczos (the default). ``DENSE``: all eigenvalues
+    as squared singular values of the dense square root ``B_r^T W^(1/2)``, the accurate
+    reference. ``EIGH``: ``numpy.linalg.eigvalsh`` of the dense matrix, the paper's way.
+    """
+
+    SPARSE = 'sparse'
+    DENSE = 'dense'
+    EIGH = 'eigh'
+
+
+def _symmetric_sqrt_factors(blocks: FloatArray) -> FloatArray:
+    """``S_j`` with ``S_j^T S_j = B_j`` for PSD blocks, by eigendecomposition."""
+    lam, vec = np.linalg.eigh(blocks)
+    return np.sqrt(np.maximum(lam, 0.0))[:, :, None] * np.swapaxes(vec, 1, 2)
+
+
+@dataclass
+class Factor:
+    """A sparse factorization of a symmetric positive definite matrix, or its failure.
+
+    SuperLU in symmetric mode without pivoting: ``U``'s diagonal holds the pivots of
+    ``L D L^T``; a non-positive pivot or an exactly singular matrix marks it singular.
+    """
+
+    matrix: sp.csc_matrix
+    lu: spla.SuperLU | None = field(init=False, default=None)
+    log_det: float = field(init=False, default=-math.inf)
+
+    def __post_init__(self) -> None:
+        if self.matrix.shape[0] == 0:
+            self.log_det = 0.0
+            return
+        try:
+            lu = spla.splu(
+                self.matrix,
+                permc_spec='MMD_AT_PLUS_A',
+                diag_pivot_thresh=0.0,
+                options={'SymmetricMode': True},
+            )
+        except RuntimeError:
+            return
+        pivots = lu.U.diagonal()
+        if not np.all(pivots > 0.0):
+            return
+        self.lu = lu
+        self.log_det = float(np.log(pivots).sum())
+
+    @property
+    def singular(self) -> bool:
+        """True when the matrix is not (numerically) positive definite."""
+        return self.lu is None and self.matrix.shape[0] > 0
+
+
+@dataclass
+class BlockLaplacian:
+    """``M = sum_j E_j (x) B_j`` over ``node_count`` vertices with ``b x b`` PSD blocks.
+
+    Parameters
+    ----------
+    node_count
+        Number of vertices ``n``.
+    edges
+        ``(m, 2)`` vertex indices.
+    blocks
+        ``(m, b, b)`` symmetric PSD blocks.
+    connected
+        Whether the edges that carry information connect every vertex; ``False`` makes D, A
+        and E zero and the log-determinant ``-inf``.
+
+    Notes
+    -----
+    For the ``NONZERO`` spectrum the unreduced quantities follow from ``M_r``: with
+    ``K = 1 (x) I_b / sqrt(n)`` an orthonormal basis of the kernel, the pseudo-determinant is
+    ``n^b det(M_r)`` and the pseudo-inverse is ``P X P`` with ``X`` the zero-padded ``M_r^-1``
+    and ``P = I - K K^T``.
+    """
+
+    node_count: int
+    edges: IntArray
+    blocks: FloatArray
+    connected: bool = True
+
+    @property
+    def block(self) -> int:
+        """Block size ``b``."""
+        return int(self.blocks.shape[-1])
+
+    @property
+    def size(self) -> int:
+        """Number of eigenvalues a criterion averages, ``N = b (n - 1)``."""
+        return self.block * max(self.node_count - 1, 0)
+
+    @cached_property
+    def matrix(self) -> sp.csr_matrix:
+        """The assembled unreduced matrix, sparse."""
+        b = self.block
+        size = self.node_count * b
+        if self.edges.shape[0] == 0:
+            return sp.csr_matrix((size, size))
+        i, k = self.edges[:, 0], self.edges[:, 1]
+        local_r, local_c = np.meshgrid(np.arange(b), np.arange(b), indexing='ij')
+        rows, cols, vals = [], [], []
+        for a, c, sign in ((i, i, 1.0), (k, k, 1.0), (i, k, -1.0), (k, i, -1.0)):
+            rows.append((a[:, None, None] * b + local_r).reshape(-1))
+            cols.append((c[:, None, None] * b + local_c).reshape(-1))
+            vals.append((sign * self.blocks).reshape(-1))
+        coo = sp.coo_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+            shape=(size, size),
+        )
+        return coo.tocsr()
+
+    @cached_property
+    def reduced(self) -> sp.csc_matrix:
+        """``M_r``: the assembled matrix without the anchor's block."""
+        b = self.block
+        return sp.csc_matrix(self.matrix[b:, b:])
+
+    @cached_property
+    def square_root_parts(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        """``B`` (incidence (x) I_b, ``m b x n b``) and block-diagonal ``W``."""
+        b = self.block
+        m = self.edges.shape[0]
+        rows = np.repeat(np.arange(m * b), 2)
+        idx = np.arange(b)
+        cols = np.stack(
+            [self.edges[:, 0, None] * b + idx, self.edges[:, 1, None] * b + idx], -1
+        ).reshape(-1)
+        vals = np.tile([1.0, -1.0], m * b)
+        incidence = sp.csr_matrix((vals, (rows, cols)), shape=(m * b, self.node_count * b))
+        weight = sp.block_diag(list(self.blocks), format='csr') if m else sp.csr_matrix((0, 0))
+        return incidence, weight
+
+    def apply_reduced(self, v: FloatArray) -> FloatArray:
+        """``M_r v`` from edge differences (no cancellation of large entries)."""
+        incidence, weight = self.reduced_square_root
+        return np.asarray(incidence.T @ (weight @ (incidence @ v)))
+
+    @cached_property
+    def reduced_square_root(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+        """``B_r`` (incidence without the anchor's columns) and ``W``: ``M_r = B_r^T W B_r``."""
+        incidence, weight = self.square_root_parts
+        return sp.csr_matrix(incidence[:, self.block :]), weight
+
+    @cached_property
+    def factor(self) -> Factor:
+        """The factorization of ``M_r``, computed once."""
+        return Factor(self.reduced)
+
+    @property
+    def degenerate(self) -> bool:
+        """True when ``M_r`` is singular: a disconnected graph or rank-deficient information."""
+        return not self.connected or self.factor.singular
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        """``M_r^-1 rhs`` (vector or columns), refined against :meth:`apply_reduced`."""
+        lu = self.factor.lu
+        assert lu is not None
+        x = np.asarray(lu.solve(rhs))
+        scale = np.abs(x).max()
+        for _ in range(_MAX_REFINEMENTS):
+            dx = np.asarray(lu.solve(rhs - self.apply_reduced(x)))
+            x = x + dx
+            if np.abs(dx).max() <= 1e-15 * scale:
+                break
+        return x
+
+    def log_det(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """Log of the product of the ``N`` eigenvalues (``-inf`` when degenerate)."""
+        if self.degenerate:
+            return -math.inf
+        if spectrum is Spectrum.ANCHORED:
+            return self.factor.log_det
+        return self.factor.log_det + self.block * math.log(self.node_count)
+
+    def trace_of_inverse(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """``tr(M_r^-1)`` or ``tr(M^+)`` (``inf`` when degenerate), by blocks of solves."""
+        if self.degenerate:
+            return math.inf
+        size = self.size
+        total = 0.0
+        for start in range(0, size, _TRACE_BLOCK):
+            stop = min(size, start + _TRACE_BLOCK)
+            cols = np.arange(stop - start)
+            rhs = np.zeros((size, stop - start))
+            rhs[start + cols, cols] = 1.0
+            total += float(self.solve(rhs)[start + cols, cols].sum())
+        if spectrum is Spectrum.ANCHORED:
+            return total
+        u = self._kernel_columns()
+        return total - float(np.trace(u.T @ self.solve(u))) / self.node_count
+
+    def _kernel_columns(self) -> FloatArray:
+        u = np.zeros((self.size, self.block))
+        for c in range(self.block):
+            u[c :: self.block, c] = 1.0
+        return u
+
+    def smallest_eigenvalue(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """``lambda_min(M_r)``, or the smallest non-gauge eigenvalue of ``M`` (0 if degenerate)."""
+        if self.degenerate:
+            return 0.0
+        if spectrum is Spectrum.ANCHORED:
+            return 1.0 / largest_eigenvalue(self.solve, self.size)
+        b, n = self.block, self.node_count
+        kernel = np.vstack([np.eye(b), self._kernel_columns()]) / math.sqrt(n)
+
+        def pseudo_inverse(v: FloatArray) -> FloatArray:
+            v = v - kernel @ (kernel.T @ v)
+            x = np.zeros_like(v)
+            x[b:] = self.solve(v[b:])
+            return x - kernel @ (kernel.T @ x)
+
+        return 1.0 / largest_eigenvalue(pseudo_inverse, n * b)
+
+    def largest_eigenvalue(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """``lambda_max(M_r)`` or ``lambda_max(M)``."""
+        if spectrum is Spectrum.ANCHORED:
+            return largest_eigenvalue(self.apply_reduced, self.size)
+        full = self.matrix
+        return largest_eigenvalue(lambda v: full @ v, full.shape[0])
+
+    def trace(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """``tr(M_r)`` or ``tr(M)``."""
+        diagonal = self.matrix.diagonal()
+        if spectrum is Spectrum.ANCHORED:
+            return float(diagonal[self.block :].sum())
+        return float(diagonal.sum())
+
+    def criterion(self, criterion: Criterion, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """One criterion, by sparse linear algebra (NaN for a single vertex).
+
+        Notes
+        -----
+        T = tr / N; D = exp(log det / N) from the factorization; A = N / tr(inverse);
+        E = 1 / lambda_max(inverse) and E~ = lambda_max, by Lanczos (paper eq. 3-7).
+        """
+        n = self.size
+        if n <= 0:
+            return math.nan
+        if criterion is Criterion.T:
+            return self.trace(spectrum) / n
+        if criterion is Criterion.ETILDE:
+            return self.largest_eigenvalue(spectrum)
+        if criterion is Criterion.D:
+            return math.exp(self.log_det(spectrum) / n)
+        if criterion is Criterion.A:
+            return n / self.trace_of_inverse(spectrum)
+        return self.smallest_eigenvalue(spectrum)
+
+    def criteria(
+        self, which: Iterable[Criterion] = ALL_CRITERIA, spectrum: Spectrum = Spectrum.ANCHORED
+    ) -> dict[Criterion, float]:
+        """Several criteria, sharing one factorization."""
+        return {c: self.criterion(c, spectrum) for c in which}
+
+    def eigenvalues(
+        self, spectrum: Spectrum = Spectrum.ANCHORED, method: Method = Method.DENSE
+    ) -> FloatArray:
+        """All ``N`` eigenvalues, ascending, by a dense ``O(N^3)`` method (the references).
+
+        ``DENSE`` takes squared singular values of the square root ``W^(1/2) B_r``, accurate
+        to ``eps sqrt(lambda_max / lambda)`` relative; ``EIGH`` takes ``eigvalsh`` of the
+        assembled dense matrix (the paper's way), accurate to ``eps lambda_max`` absolute.
+        """
+        b = self.block
+        first = b if spectrum is Spectrum.ANCHORED else 0
+        if method is Method.EIGH:
+            lam = np.linalg.eigvalsh(self.matrix[first:, first:].toarray())
+        else:
+            incidence, _ = self.square_root_parts
+            roots = sp.block_diag(list(_symmetric_sqrt_factors(self.blocks)), format='csr')
+            root = (roots @ incidence[:, first:]).toarray()
+            if root.shape[0] < root.shape[1]:
+                root = np.vstack([root, np.zeros((root.shape[1] - root.shape[0], root.shape[1]))])
+            lam = np.sort(sla.svdvals(root, check_finite=False) ** 2)
+        lam = lam[b:] if spectrum is Spectrum.NONZERO else lam
+        if not self.connected:
+            lam = np.concatenate([[0.0], lam[1:]])
+        return lam
+
+    def dense_criteria(
+        self,
+        which: Iterable[Criterion] = ALL_CRITERIA,
+        spectrum: Spectrum = Spectrum.ANCHORED,
+        method: Method = Method.DENSE,
+    ) -> dict[Criterion, float]:
+        """Criteria from all eigenvalues by :meth:`eigenvalues`."""
+        lam = self.eigenvalues(spectrum, method)
+        return {c: kiefer_mean(lam, c) for c in which}
+
+
+def largest_eigenvalue(apply: Callable[[FloatArray], FloatArray], size: int) -> float:
+    """Largest eigenvalue of a symmetric operator of ``size`` (dense below 64, else Lanczos).
+
+    Lanczos starts from a fixed pseudo-random vector: reproducible, and never orthogonal to
+    the top eigenvector in practice (a warm start from a previous eigenvector can be, when the
+    top mode moves to another part of the graph).
+    """
+    if size <= 64:
+        dense = np.column_stack([apply(col) for col in np.eye(size)])
+        return float(np.linalg.eigvalsh(0.5 * (dense + dense.T))[-1])
+    op = spla.LinearOperator((size, size), matvec=apply, dtype=float)
+    v0 = np.random.default_rng(0).standard_normal(size)
+    return float(spla.eigsh(op, k=1, which='LA', v0=v0, tol=1e-12, return_eigenvectors=False)[0])

@@ -1,0 +1,524 @@
+"""The paper's growth experiment: criteria of ``Y`` and ``L_gamma`` as a pose graph is built.
+
+Step ``k`` adds vertex ``k`` (in id order) and its edges to vertices ``< k``; at every ``K``-th
+step all five criteria are computed on the FIM and on the weighted Laplacians (paper Sec. V).
+
+Instead of refactoring at each step, :class:`GrowingInverse` keeps ``Z = M_r^-1`` of a block
+Laplacian exact under growth: a vertex hanging off one edge extends ``Z`` by one block row in
+``O(N b^2)``, and every further edge is a rank-``b`` Woodbury update in ``O(N^2 b)``. With
+``Z`` at hand D (log-determinant by the matrix determinant lemma) and A (trace of ``Z``) cost
+nothing per step, E is the largest eigenvalue of ``Z`` by warm-started power iteration, T is
+a running sum, and E~ is Lanczos on the sparse matrix.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
+from graph_opt.core.fim import Frame, edge_information
+from graph_opt.core.gauged import largest_eigenvalue
+from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
+
+Values = dict[Criterion, float]
+
+#: Power iterations for E before falling back to Lanczos.
+_POWER_ITERATIONS = 60
+#: Relative residual at which power iteration stops.
+_POWER_TOLERANCE = 1e-7
+
+
+def _dominant_eigenpair(
+    apply: Callable[[FloatArray], FloatArray], start: FloatArray
+) -> tuple[float, FloatArray]:
+    """Largest eigenvalue of a symmetric PSD operator, warm-started from ``start``."""
+    size = start.shape[0]
+    v = start / np.linalg.norm(start)
+    for _ in range(_POWER_ITERATIONS):
+        w = apply(v)
+        theta = float(v @ w)
+        residual = float(np.linalg.norm(w - theta * v))
+        norm = float(np.linalg.norm(w))
+        if norm == 0.0:
+            return 0.0, v
+        if residual <= _POWER_TOLERANCE * abs(theta):
+            return theta, w / norm
+        v = w / norm
+    if size <= 2:
+        dense = np.column_stack([apply(c) for c in np.eye(size)])
+        lam, vec = np.linalg.eigh(0.5 * (dense + dense.T))
+        return float(lam[-1]), vec[:, -1]
+    op = spla.LinearOperator((size, size), matvec=apply, dtype=float)
+    lam, vec = spla.eigsh(op, k=1, which='LA', v0=v, tol=1e-12)
+    return float(lam[0]), vec[:, 0]
+
+
+@dataclass
+class GrowingInverse:
+    """``Z = M_r^-1`` of a block Laplacian kept exact while vertices and edges are added.
+
+    Parameters
+    ----------
+    block
+        Block size ``b`` (1 for ``L_gamma``, ``l`` for ``Y``).
+    capacity
+        Most vertices the graph will have (``Z`` is preallocated).
+
+    Notes
+    -----
+    A new vertex ``p`` joined to ``j`` by a positive definite block ``B`` gives
+    ``Z_pp = Z_jj + B^-1`` and ``Z_pa = Z_ja`` (0 when ``j`` is the anchor), and multiplies the
+    determinant by ``det B``. An edge ``(a, c)`` with block ``B`` between present vertices,
+    ``M_r' = M_r + Q B Q^T``, with ``U = Z Q`` and ``S = Q^T Z Q``, gives
+    ``Z' = Z - U (I + B S)^-1 B U^T`` (Woodbury) and ``det M_r' = det M_r det(I + B S)``
+    (matrix determinant lemma). ``R = Z K`` (``K`` the stacked identities) is kept too, for the
+    pseudo-inverse of the unreduced matrix: ``tr(M^+) = tr Z - tr(K^T Z K) / n``.
+    """
+
+    block: int
+    capacity: int
+    nodes: int = 1
+    log_det: float = 0.0
+    trace_of_inverse: float = 0.0
+    kernel_trace: float = 0.0
+    degenerate: bool = False
+    z: FloatArray = field(init=False, repr=False)
+    r: FloatArray = field(init=False, repr=False)
+    _eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
+    _pseudo_eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        size = max(self.capacity - 1, 0) * self.block
+        self.z = np.zeros((size, size))
+        self.r = np.zeros((size, self.block))
+
+    @property
+    def size(self) -> int:
+        """``N = b (n - 1)``: the current size of ``Z``."""
+        return (self.nodes - 1) * self.block
+
+    def _rows(self, vertex: int) -> slice:
+        return slice((vertex - 1) * self.block, vertex * self.block)
+
+    def add_vertex(self, neighbours: IntArray, blocks: FloatArray) -> None:
+        """Add the next vertex and its edges to present vertices ``neighbours``."""
+        b = self.block
+        if self.degenerate:
+            self.nodes += 1
+            return
+        order = (
+            [
+                int(i)
+                for i in np.argsort(-np.linalg.eigvalsh(blocks)[:, 0], kind='stable')
+                if np.linalg.eigvalsh(blocks[i])[0] > 0.0
+            ]
+            if len(neighbours)
+            else []
+        )
+        if not order:
+            self.nodes += 1
+            self.degenerate = True
+            return
+        first = order[0]
+        j = int(neighbours[first])
+        n_old = self.size
+        p = self._rows(self.nodes)
+        z = self.z
+        cov = np.linalg.inv(blocks[first])
+        cov = 0.5 * (cov + cov.T)
+        if j == 0:
+            z[p, :n_old] = 0.0
+            z[:n_old, p] = 0.0
+            z[p, p] = cov
+            self.r[p] = cov
+        else:
+            rj = self._rows(j)
+            z[p, :n_old] = z[rj, :n_old]
+            z[:n_old, p] = z[:n_old, rj]
+            z[p, p] = z[rj, rj] + cov
+            self.r[p] = self.r[rj] + z[rj, rj] + cov
+            self.r[:n_old] += z[:n_old, rj]
+        self.nodes += 1
+        self.log_det += float(np.linalg.slogdet(blocks[first])[1])
+        self.trace_of_inverse += float(np.trace(z[p, p]))
+        self.kernel_trace = float(np.trace(self.r[: self.size].reshape(-1, b, b).sum(axis=0)))
+        for index in range(len(neighbours)):
+            if index != first:
+                self.add_edge(int(neighbours[index]), self.nodes - 1, blocks[index])
+
+    def _edge_columns(self, a: int, c: int) -> FloatArray:
+        n = self.size
+        u = np.zeros((n, self.block))
+        if a:
+            u += self.z[:n, self._rows(a)]
+        if c:
+            u -= self.z[:n, self._rows(c)]
+        return u
+
+    def add_edge(self, a: int, c: int, block: FloatArray) -> None:
+        """Add an edge with PSD ``block`` between present vertices ``a`` and ``c``."""
+        if self.degenerate:
+            return
+        b = self.block
+        n = self.size
+        u = self._edge_columns(a, c)
+        s = np.zeros((b, b))
+        if a:
+            s += u[self._rows(a)]
+        if c:
+            s -= u[self._rows(c)]
+        core = np.eye(b) + block @ s
+        sign, logdet = np.linalg.slogdet(core)
+        if sign <= 0:
+            self.degenerate = True
+            return
+        gain = np.linalg.solve(core, block)
+        self.log_det += float(logdet)
+        self.trace_of_inverse -= float(np.trace(gain @ (u.T @ u)))
+        ug = u @ gain
+        self.z[:n, :n] -= ug @ u.T
+        self.r[:n] -= ug @ u.reshape(-1, b, b).sum(axis=0).T
+        self.kernel_trace = float(np.trace(self.r[:n].reshape(-1, b, b).sum(axis=0)))
+
+    def smallest_eigenvalue(self, spectrum: Spectrum) -> float:
+        """``lambda_min(M_r)`` or the smallest non-gauge eigenvalue of ``M``."""
+        n = self.size
+        if self.degenerate or n == 0:
+            return 0.0 if self.degenerate else math.nan
+        z = self.z[:n, :n]
+        if spectrum is Spectrum.ANCHORED:
+            start = self._extend(self._eigenvector, n)
+            lam, self._eigenvector = _dominant_eigenpair(lambda v: z @ v, start)
+            return 1.0 / lam
+        b, nodes = self.block, self.nodes
+        full = nodes * b
+
+        def project(v: FloatArray) -> FloatArray:
+            mean = v.reshape(nodes, b).mean(axis=0)
+            return v - np.tile(mean, nodes)
+
+        def pseudo_inverse(v: FloatArray) -> FloatArray:
+            v = project(v)
+            x = np.zeros(full)
+            x[b:] = z @ v[b:]
+            return project(x)
+
+        start = project(self._extend(self._pseudo_eigenvector, full))
+        if np.linalg.norm(start) == 0.0:
+            start = project(np.linspace(1.0, 2.0, full))
+        lam, self._pseudo_eigenvector = _dominant_eigenpair(pseudo_inverse, start)
+        return 1.0 / lam
+
+    @staticmethod
+    def _extend(vector: FloatArray | None, size: int) -> FloatArray:
+        out = np.linspace(1.0, 2.0, size)
+        if vector is not None:
+            count = min(size, vector.shape[0])
+            out[:count] = vector[:count]
+            out[count:] = vector[count - 1] if count else 1.0
+        return out
+
+    def criterion(self, criterion: Criterion, spectrum: Spectrum) -> float:
+        """D, A or E of the current matrix (T and E~ come from :class:`GrowthState`)."""
+        n = self.size
+        if n == 0:
+            return math.nan
+        if criterion is Criterion.E:
+            return self.smallest_eigenvalue(spectrum)
+        if self.degenerate:
+            return 0.0
+        if criterion is Criterion.D:
+            extra = self.block * math.log(self.nodes) if spectrum is Spectrum.NONZERO else 0.0
+            return math.exp((self.log_det + extra) / n)
+        if criterion is Criterion.A:
+            trace = self.trace_of_inverse
+            if spectrum is Spectrum.NONZERO:
+                trace -= self.kernel_trace / self.nodes
+            return n / trace
+        raise ValueError(f'{criterion.value} is not kept by GrowingInverse')
+
+
+@dataclass
+class GrowthState:
+    """One block Laplacian under growth: all five criteria at any step.
+
+    Holds a :class:`GrowingInverse` per criterion that needs one (the FIM shares one; each
+    Laplacian weighting has its own) and running traces; E~ is Lanczos on products formed
+    from the edges added so far.
+    """
+
+    node_count: int
+    edges: IntArray
+    blocks: dict[Criterion, FloatArray]
+    spectrum: Spectrum
+    inverses: dict[Criterion, GrowingInverse] = field(init=False)
+    nodes: int = field(init=False, default=1)
+    _edge_end: IntArray = field(init=False, repr=False)
+    _incidence: sp.csr_matrix = field(init=False, repr=False)
+    _trace: dict[Criterion, float] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._edge_end = np.searchsorted(
+            self.edges.max(axis=1), np.arange(self.node_count), 'right'
+        )
+        shared: dict[int, GrowingInverse] = {}
+        self.inverses = {}
+        for c in (Criterion.D, Criterion.A, Criterion.E):
+            key = id(self.blocks[c])
+            if key not in shared:
+                shared[key] = GrowingInverse(self.blocks[c].shape[-1], self.node_count)
+            self.inverses[c] = shared[key]
+        self._trace = dict.fromkeys((Criterion.T, Criterion.ETILDE), 0.0)
+        b = self.block
+        m = self.edges.shape[0]
+        idx = np.arange(b)
+        cols = np.stack([self.edges[:, 0, None] * b + idx, self.edges[:, 1, None] * b + idx], -1)
+        self._incidence = sp.csr_matrix(
+            (np.tile([1.0, -1.0], m * b), (np.repeat(np.arange(m * b), 2), cols.reshape(-1))),
+            shape=(m * b, self.node_count * b),
+        )
+
+    @property
+    def block(self) -> int:
+        """Block size ``b``."""
+        return int(self.blocks[Criterion.T].shape[-1])
+
+    @property
+    def edge_count(self) -> int:
+        """Edges among the vertices grown so far."""
+        return int(self._edge_end[self.nodes - 1])
+
+    def grow(self) -> None:
+        """Add the next vertex and its edges to earlier vertices."""
+        k = self.nodes
+        lo, hi = self._edge_end[k - 1], self._edge_end[k]
+        pair = self.edges[lo:hi]
+        neighbours = np.where(pair[:, 0] == k, pair[:, 1], pair[:, 0])
+        done: set[int] = set()
+        for c, inverse in self.inverses.items():
+            if id(inverse) not in done:
+                done.add(id(inverse))
+                inverse.add_vertex(neighbours, self.blocks[c][lo:hi])
+        touches_anchor = (pair == 0).any(axis=1)
+        ends = np.where(touches_anchor, 1.0, 2.0)
+        if self.spectrum is Spectrum.NONZERO:
+            ends = np.full_like(ends, 2.0)
+        self._trace[Criterion.T] += float(
+            (ends * np.trace(self.blocks[Criterion.T][lo:hi], axis1=1, axis2=2)).sum()
+        )
+        self.nodes += 1
+
+    def _product(self, criterion: Criterion) -> Callable[[FloatArray], FloatArray]:
+        """``v -> M v`` for the graph so far (reduced: the anchor's block dropped)."""
+        b = self.block
+        m = self._edge_end[self.nodes - 1]
+        incidence = self._incidence[: m * b, : self.nodes * b]
+        if self.spectrum is Spectrum.ANCHORED:
+            incidence = incidence[:, b:]
+        blocks = self.blocks[criterion][:m]
+
+        def apply(v: FloatArray) -> FloatArray:
+            d = (incidence @ v).reshape(m, b, 1)
+            return np.asarray(incidence.T @ (blocks @ d).reshape(-1))
+
+        return apply
+
+    def criteria(self, which: tuple[Criterion, ...] = ALL_CRITERIA) -> Values:
+        """The criteria of the graph grown so far."""
+        b = self.block
+        size = b * (self.nodes - 1)
+        out: Values = {}
+        for c in which:
+            if c in self.inverses:
+                out[c] = self.inverses[c].criterion(c, self.spectrum)
+            elif size == 0:
+                out[c] = math.nan
+            elif c is Criterion.T:
+                out[c] = self._trace[Criterion.T] / size
+            else:
+                full = size if self.spectrum is Spectrum.ANCHORED else size + b
+                out[c] = largest_eigenvalue(self._product(c), full)
+        return out
+
+
+def fim_growth(graph: PoseGraph, frame: Frame, spectrum: Spectrum) -> GrowthState:
+    """Growth of the FIM ``Y``: one inverse shared by D, A and E."""
+    phi = edge_information(graph, frame)
+    return GrowthState(graph.node_count, graph.edges, dict.fromkeys(ALL_CRITERIA, phi), spectrum)
+
+
+def laplacian_growth(graph: PoseGraph, frame: Frame, spectrum: Spectrum) -> GrowthState:
+    """Growth of ``L_gamma`` with ``gamma_j = ||Phi_j||_p`` for each criterion."""
+    phi = edge_information(graph, frame)
+    weights = {c: kiefer_matrix_norms(phi, c).reshape(-1, 1, 1) for c in ALL_CRITERIA}
+    return GrowthState(graph.node_count, graph.edges, weights, spectrum)
+
+
+def growth_order(graph: PoseGraph) -> PoseGraph:
+    """The graph with edges sorted by their later endpoint (the order growth adds them)."""
+    order = np.argsort(graph.edges.max(axis=1), kind='stable')
+    return PoseGraph(
+        graph.group, graph.ids, graph.poses, graph.edges[order], graph.information[order]
+    )
+
+
+@dataclass
+class ExperimentStep:
+    """Criteria at one step of the growth."""
+
+    nodes: int
+    edges: int
+    fim: Values | None
+    laplacian: Values
+    fim_seconds: float = math.nan
+    laplacian_seconds: float = math.nan
+
+
+@dataclass
+class ExperimentResult:
+    """The paper's table row for one dataset (Table I), and the per-step values."""
+
+    nodes: int
+    edges: int
+    steps: list[ExperimentStep]
+    seconds: dict[str, float]
+
+    @property
+    def avg_degree(self) -> float:
+        """``d = 2 m / n``."""
+        return 2.0 * self.edges / self.nodes
+
+    def median_error_pct(self) -> dict[Criterion, float]:
+        """Median over steps of ``100 |X(L_gamma) - X(Y)| / |X(Y)|`` per criterion."""
+        out: dict[Criterion, float] = {}
+        for c in ALL_CRITERIA:
+            errors = [
+                100.0 * abs(s.laplacian[c] - s.fim[c]) / abs(s.fim[c])
+                for s in self.steps
+                if s.fim is not None and s.fim[c] != 0.0 and math.isfinite(s.fim[c])
+            ]
+            out[c] = float(np.median(errors)) if errors else math.nan
+        return out
+
+    def time_reduction_pct(self) -> float:
+        """``100 (1 - t(L_gamma) / t(Y))``."""
+        fim = self.seconds.get('fim', 0.0)
+        return 100.0 * (1.0 - self.seconds['laplacian'] / fim) if fim > 0 else math.nan
+
+    def as_json(self) -> dict[str, object]:
+        """The ``experiment`` command's JSON contract."""
+
+        def values(v: Values | None) -> dict[str, float] | None:
+            return None if v is None else {c.value: x for c, x in v.items()}
+
+        return {
+            'nodes': self.nodes,
+            'edges': self.edges,
+            'avg_degree': self.avg_degree,
+            'steps': [
+                {
+                    'nodes': s.nodes,
+                    'edges': s.edges,
+                    'fim': values(s.fim),
+                    'laplacian': values(s.laplacian),
+                    'seconds': {
+                        'fim': s.fim_seconds if math.isfinite(s.fim_seconds) else None,
+                        'laplacian': s.laplacian_seconds,
+                    },
+                }
+                for s in self.steps
+            ],
+            'median_error_pct': {
+                c.value: (v if math.isfinite(v) else None)
+                for c, v in self.median_error_pct().items()
+            },
+            'seconds': self.seconds,
+            'time_reduction_pct': (
+                self.time_reduction_pct() if math.isfinite(self.time_reduction_pct()) else None
+            ),
+        }
+
+
+def experiment_steps(node_count: int, every: int) -> list[int]:
+    """Vertex counts at which criteria are evaluated: every ``every``-th, and the last."""
+    steps = list(range(2, node_count + 1, every))
+    if steps and steps[-1] != node_count:
+        steps.append(node_count)
+    return steps
+
+
+def run_experiment(
+    graph: PoseGraph,
+    every: int = 1,
+    frame: Frame = Frame.LOCAL,
+    spectrum: Spectrum = Spectrum.ANCHORED,
+    laplacian_only: bool = False,
+    progress: Callable[[Iterator[int]], Iterator[int]] | None = None,
+) -> ExperimentResult:
+    """Replay the graph's growth and compute criteria of ``Y`` and ``L_gamma`` (Sec. V).
+
+    Parameters
+    ----------
+    graph
+        The whole pose graph; growth follows vertex id order.
+    every
+        Evaluate at every ``every``-th step (the state is still updated at every step).
+    frame, spectrum
+        As for :func:`graph_opt.core.analysis.fim_criteria`.
+    laplacian_only
+        Skip the FIM (its values are then ``None``).
+    progress
+        Wraps the step iterator (e.g. a progress bar).
+
+    Returns
+    -------
+    ExperimentResult
+        Per-step criteria and accumulated seconds for each side.
+    """
+    ordered = growth_order(graph)
+    seconds = {'fim': 0.0, 'laplacian': 0.0}
+    start = time.perf_counter()
+    lap = laplacian_growth(ordered, frame, spectrum)
+    seconds['laplacian'] += time.perf_counter() - start
+    fim = None
+    if not laplacian_only:
+        start = time.perf_counter()
+        fim = fim_growth(ordered, frame, spectrum)
+        seconds['fim'] += time.perf_counter() - start
+    evaluate = set(experiment_steps(graph.node_count, every))
+    steps: list[ExperimentStep] = []
+    counts: Iterator[int] = iter(range(2, graph.node_count + 1))
+    if progress is not None:
+        counts = progress(counts)
+    since = {'fim': 0.0, 'laplacian': 0.0}
+    for count in counts:
+        evaluated = count in evaluate
+        start = time.perf_counter()
+        lap.grow()
+        lap_values = lap.criteria() if evaluated else None
+        since['laplacian'] += time.perf_counter() - start
+        fim_values = None
+        if fim is not None:
+            start = time.perf_counter()
+            fim.grow()
+            fim_values = fim.criteria() if evaluated else None
+            since['fim'] += time.perf_counter() - start
+        if lap_values is not None:
+            m = int(lap.edge_count)
+            fim_seconds = since['fim'] if fim is not None else math.nan
+            steps.append(
+                ExperimentStep(count, m, fim_values, lap_values, fim_seconds, since['laplacian'])
+            )
+            for key in since:
+                seconds[key] += since[key]
+                since[key] = 0.0
+    if laplacian_only:
+        seconds.pop('fim')
+    return ExperimentResult(graph.node_count, graph.edge_count, steps, seconds)

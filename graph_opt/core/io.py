@@ -1,0 +1,248 @@
+"""Reading pose graphs from g2o text files.
+
+Supported lines: ``VERTEX_SE2 id x y theta``, ``EDGE_SE2 i j dx dy dtheta`` + 6 upper-triangular
+information entries, ``VERTEX_SE3:QUAT id x y z qx qy qz qw`` and ``EDGE_SE3:QUAT i j`` + 7
+measurement values + 21 upper-triangular information entries. Blank lines and lines starting
+with ``#`` are skipped; anything else is an error naming the file and line, so nothing is
+silently dropped.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from graph_opt.core import lie
+from graph_opt.core.errors import ParseError
+from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph, information_problems
+
+
+@dataclass(frozen=True)
+class _Tag:
+    group: Group
+    is_edge: bool
+    tokens: int
+
+
+_TAGS = {
+    'VERTEX_SE2': _Tag(Group.SE2, False, 5),
+    'EDGE_SE2': _Tag(Group.SE2, True, 12),
+    'VERTEX_SE3:QUAT': _Tag(Group.SE3, False, 9),
+    'EDGE_SE3:QUAT': _Tag(Group.SE3, True, 31),
+}
+
+
+@dataclass
+class _Collected:
+    group: Group | None = None
+    vertex_ids: list[int] = field(default_factory=list)
+    vertex_lines: list[int] = field(default_factory=list)
+    poses: list[list[float]] = field(default_factory=list)
+    edge_ids: list[tuple[int, int]] = field(default_factory=list)
+    edge_lines: list[int] = field(default_factory=list)
+    measurements: list[list[float]] = field(default_factory=list)
+    upper: list[list[float]] = field(default_factory=list)
+
+
+def _parse_int(token: str, source: str, line: int, what: str) -> int:
+    try:
+        return int(token)
+    except ValueError:
+        raise ParseError(source, line, f'{what} {token!r} is not an integer') from None
+
+
+def _parse_floats(tokens: list[str], source: str, line: int) -> list[float]:
+    values = []
+    for token in tokens:
+        try:
+            value = float(token)
+        except ValueError:
+            raise ParseError(source, line, f'{token!r} is not a number') from None
+        if not math.isfinite(value):
+            raise ParseError(source, line, f'{token!r} is not finite')
+        values.append(value)
+    return values
+
+
+def _collect(text: str, source: str) -> _Collected:
+    out = _Collected()
+    for number, raw in enumerate(text.splitlines(), start=1):
+        tokens = raw.split()
+        if not tokens or tokens[0].startswith('#'):
+            continue
+        tag = _TAGS.get(tokens[0])
+        if tag is None:
+            raise ParseError(source, number, f'unknown tag {tokens[0]!r}')
+        if len(tokens) != tag.tokens:
+            raise ParseError(
+                source, number, f'{tokens[0]} needs {tag.tokens - 1} fields, got {len(tokens) - 1}'
+            )
+        if out.group is None:
+            out.group = tag.group
+        elif out.group is not tag.group:
+            raise ParseError(source, number, f'{tokens[0]} in a {out.group.value} file')
+        if tag.is_edge:
+            i = _parse_int(tokens[1], source, number, 'vertex id')
+            k = _parse_int(tokens[2], source, number, 'vertex id')
+            width = tag.group.pose_width
+            values = _parse_floats(tokens[3:], source, number)
+            out.edge_ids.append((i, k))
+            out.edge_lines.append(number)
+            out.measurements.append(values[:width])
+            out.upper.append(values[width:])
+        else:
+            out.vertex_ids.append(_parse_int(tokens[1], source, number, 'vertex id'))
+            out.vertex_lines.append(number)
+            out.poses.append(_parse_floats(tokens[2:], source, number))
+    return out
+
+
+def _information_from_upper(upper: FloatArray, dof: int) -> FloatArray:
+    rows, cols = np.triu_indices(dof)
+    info = np.zeros((upper.shape[0], dof, dof))
+    info[:, rows, cols] = upper
+    info[:, cols, rows] = upper
+    return info
+
+
+def _to_matrix(group: Group, poses: FloatArray) -> FloatArray:
+    return lie.se2_to_matrix(poses) if group is Group.SE2 else lie.se3_to_matrix(poses)
+
+
+def _from_matrix(group: Group, t: FloatArray) -> FloatArray:
+    return lie.se2_from_matrix(t) if group is Group.SE2 else lie.se3_from_matrix(t)
+
+
+def chain_poses(
+    group: Group, ids: list[int], edge_ids: list[tuple[int, int]], measurements: FloatArray
+) -> FloatArray | None:
+    """Vertex poses composed from relative measurements, from the lowest id outwards.
+
+    Poses follow a breadth-first spanning tree rooted at the lowest id, which sits at the
+    origin: ``T_k = T_i Z_ik`` along an edge ``i -> k`` and ``T_i = T_k Z_ik^-1`` against it.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        Poses in the order of sorted ``ids``, or ``None`` when some vertex cannot be reached.
+    """
+    order = sorted(ids)
+    position = {vid: p for p, vid in enumerate(order)}
+    z = _to_matrix(group, measurements)
+    neighbours: list[list[tuple[int, int, bool]]] = [[] for _ in order]
+    for j, (i, k) in enumerate(edge_ids):
+        neighbours[position[i]].append((position[k], j, True))
+        neighbours[position[k]].append((position[i], j, False))
+    size = 3 if group is Group.SE2 else 4
+    t = np.zeros((len(order), size, size))
+    seen = np.zeros(len(order), dtype=bool)
+    t[0] = np.eye(size)
+    seen[0] = True
+    queue = deque([0])
+    while queue:
+        a = queue.popleft()
+        for b, j, forward in neighbours[a]:
+            if not seen[b]:
+                step = z[j] if forward else lie.homogeneous_inverse(z[j])
+                t[b] = t[a] @ step
+                seen[b] = True
+                queue.append(b)
+    if not seen.all():
+        return None
+    return _from_matrix(group, t)
+
+
+def parse_g2o(text: str, source: str = '<string>') -> PoseGraph:
+    """Parse g2o text into a :class:`PoseGraph`.
+
+    Parameters
+    ----------
+    text
+        The file's contents.
+    source
+        Name used in error messages.
+
+    Returns
+    -------
+    PoseGraph
+        With vertex poses from the VERTEX lines; for a file of edges only, vertices are the
+        edges' endpoints and poses are chained from the measurements (:func:`chain_poses`),
+        or ``None`` when the edges do not connect every vertex to the lowest id.
+
+    Raises
+    ------
+    ParseError
+        Unknown tag, wrong field count, non-numeric or non-finite value, information that is
+        not positive semi-definite, an edge to an unknown vertex or to itself, a duplicate
+        vertex id, mixed SE2/SE3 lines, or a file with no vertices and no edges; the message
+        names ``source`` and the line.
+
+    Examples
+    --------
+    >>> g = parse_g2o('VERTEX_SE2 0 0 0 0\\nVERTEX_SE2 1 1 0 0\\n'
+    ...               'EDGE_SE2 0 1 1 0 0 10 0 0 10 0 100\\n')
+    >>> g.node_count, g.edge_count, g.group.value
+    (2, 1, 'SE2')
+    """
+    got = _collect(text, source)
+    if got.group is None:
+        raise ParseError(source, None, 'no vertices and no edges')
+    group = got.group
+    dof = group.dof
+    upper = np.asarray(got.upper, dtype=np.float64).reshape(-1, dof * (dof + 1) // 2)
+    info = _information_from_upper(upper, dof)
+    problems = information_problems(info)
+    if problems:
+        j, reason = problems[0]
+        raise ParseError(source, got.edge_lines[j], reason)
+    line_of_vertex: dict[int, int] = {}
+    for vid, number in zip(got.vertex_ids, got.vertex_lines, strict=True):
+        if vid in line_of_vertex:
+            raise ParseError(
+                source, number, f'vertex {vid} already defined on line {line_of_vertex[vid]}'
+            )
+        line_of_vertex[vid] = number
+    for (i, k), number in zip(got.edge_ids, got.edge_lines, strict=True):
+        if i == k:
+            raise ParseError(source, number, f'edge joins vertex {i} to itself')
+        if got.vertex_ids:
+            for vid in (i, k):
+                if vid not in line_of_vertex:
+                    raise ParseError(source, number, f'edge refers to unknown vertex {vid}')
+    measurements = np.asarray(got.measurements, dtype=np.float64).reshape(-1, group.pose_width)
+    if group is Group.SE3 and measurements.size:
+        bad = np.flatnonzero(np.linalg.norm(measurements[:, 3:7], axis=1) < 1e-12)
+        if bad.size:
+            raise ParseError(source, got.edge_lines[int(bad[0])], 'measurement quaternion is zero')
+    if got.vertex_ids:
+        ids: list[int] = got.vertex_ids
+        poses: FloatArray | None = np.asarray(got.poses, dtype=np.float64)
+        if group is Group.SE3:
+            assert poses is not None
+            bad = np.flatnonzero(np.linalg.norm(poses[:, 3:7], axis=1) < 1e-12)
+            if bad.size:
+                raise ParseError(source, got.vertex_lines[int(bad[0])], 'quaternion is zero')
+    else:
+        ids = sorted({v for pair in got.edge_ids for v in pair})
+        poses = chain_poses(group, ids, got.edge_ids, measurements)
+    return PoseGraph.from_arrays(group, ids, poses, got.edge_ids, info)
+
+
+def read_g2o(path: str | Path) -> PoseGraph:
+    """Read a g2o file; see :func:`parse_g2o`.
+
+    Raises
+    ------
+    ParseError
+        As :func:`parse_g2o`, and when the file cannot be read or is not UTF-8 text.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding='utf-8')
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParseError(str(path), None, f'cannot read: {exc}') from None
+    return parse_g2o(text, str(path))

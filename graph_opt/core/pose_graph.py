@@ -1,0 +1,272 @@
+"""The pose graph: vertices with ids and poses, edges with information matrices.
+
+A :class:`PoseGraph` is immutable and validated on construction: every edge joins two known,
+distinct vertices, every information matrix is finite, symmetric and positive semi-definite,
+and parallel edges between one pair of vertices are merged by adding their information (the
+FIM is a sum over edges, paper eq. 29, so merging changes neither ``Y`` nor its criteria).
+Vertices are kept sorted by id; index 0 is the vertex with the lowest id, the gauge anchor.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from graph_opt.core.errors import GraphError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Relative tolerance of the symmetry and positive semi-definiteness checks.
+PSD_TOLERANCE = 1e-9
+
+
+class Group(enum.Enum):
+    """The Lie group of the poses, and with it the tangent dimension ``l`` (ell)."""
+
+    SE2 = 'SE2'
+    SE3 = 'SE3'
+
+    @property
+    def dof(self) -> int:
+        """Tangent dimension: 3 for SE(2), 6 for SE(3)."""
+        return 3 if self is Group.SE2 else 6
+
+    @property
+    def pose_width(self) -> int:
+        """Columns of a pose row: ``x, y, theta`` or ``x, y, z, qx, qy, qz, qw``."""
+        return 3 if self is Group.SE2 else 7
+
+    @classmethod
+    def from_dof(cls, dof: int) -> Group:
+        """The group whose tangent dimension is ``dof`` (3 or 6)."""
+        for group in cls:
+            if group.dof == dof:
+                return group
+        raise GraphError(f'information matrices must be 3x3 (SE2) or 6x6 (SE3), not {dof}x{dof}')
+
+
+def information_problems(information: FloatArray) -> list[tuple[int, str]]:
+    """Which of a stack of information matrices are not finite, symmetric and PSD.
+
+    Parameters
+    ----------
+    information
+        Array of shape ``(m, l, l)``.
+
+    Returns
+    -------
+    list of (index, reason)
+        One entry per bad matrix, in index order; empty when all are valid.
+
+    Notes
+    -----
+    A matrix ``A`` passes when ``|A - A^T| <= tol * max|A|`` entry-wise and its smallest
+    eigenvalue is ``>= -tol * max(1, lambda_max)``, with ``tol =`` :data:`PSD_TOLERANCE`.
+    """
+    problems: list[tuple[int, str]] = []
+    if information.shape[0] == 0:
+        return problems
+    finite: NDArray[np.bool_] = np.asarray(np.isfinite(information).all(axis=(1, 2)))
+    for index in np.flatnonzero(~finite):
+        problems.append((int(index), 'information is not finite'))
+    safe = np.where(finite[:, None, None], information, 0.0)
+    scale = np.abs(safe).max(axis=(1, 2))
+    asym = np.abs(safe - np.swapaxes(safe, 1, 2)).max(axis=(1, 2))
+    nonsym = finite & (asym > PSD_TOLERANCE * np.maximum(scale, 1e-300))
+    for index in np.flatnonzero(nonsym):
+        problems.append((int(index), 'information is not symmetric'))
+    sym = 0.5 * (safe + np.swapaxes(safe, 1, 2))
+    eig = np.linalg.eigvalsh(sym)
+    nonpsd = finite & ~nonsym & (eig[:, 0] < -PSD_TOLERANCE * np.maximum(1.0, eig[:, -1]))
+    for index in np.flatnonzero(nonpsd):
+        smallest = float(eig[index, 0])
+        problems.append(
+            (int(index), f'information is not positive semi-definite (eigenvalue {smallest:.3g})')
+        )
+    problems.sort()
+    return problems
+
+
+@dataclass(frozen=True, eq=False)
+class PoseGraph:
+    """A validated pose graph over SE(2) or SE(3).
+
+    Attributes
+    ----------
+    group
+        :class:`Group` of the poses.
+    ids
+        Vertex ids, shape ``(n,)``, strictly increasing.
+    poses
+        Vertex poses, shape ``(n, 3)`` or ``(n, 7)`` (see :mod:`graph_opt.core.lie`), or
+        ``None`` when the source gave none and they could not be chained from odometry.
+    edges
+        Vertex indices (not ids) of each edge, shape ``(m, 2)``: ``from, to``.
+    information
+        Edge information matrices in the frame of ``from`` as recorded, ``(m, l, l)``.
+    """
+
+    group: Group
+    ids: IntArray
+    poses: FloatArray | None
+    edges: IntArray
+    information: FloatArray
+
+    @property
+    def dof(self) -> int:
+        """Tangent dimension ``l`` (3 or 6)."""
+        return self.group.dof
+
+    @property
+    def node_count(self) -> int:
+        """Number of vertices ``n``."""
+        return int(self.ids.shape[0])
+
+    @property
+    def edge_count(self) -> int:
+        """Number of (merged) edges ``m``."""
+        return int(self.edges.shape[0])
+
+    @property
+    def anchor_id(self) -> int:
+        """Id of the gauge anchor: the vertex with the lowest id."""
+        if self.node_count == 0:
+            raise GraphError('an empty graph has no anchor')
+        return int(self.ids[0])
+
+    @classmethod
+    def from_arrays(
+        cls,
+        group: Group,
+        ids: ArrayLike,
+        poses: ArrayLike | None,
+        edge_ids: ArrayLike,
+        information: ArrayLike,
+    ) -> PoseGraph:
+        """Validate arrays that refer to vertices by id and build a graph.
+
+        Parameters
+        ----------
+        group
+            The pose group.
+        ids
+            Vertex ids, ``(n,)``, unique, any order.
+        poses
+            ``(n, pose_width)`` in the order of ``ids``, or ``None``.
+        edge_ids
+            ``(m, 2)`` vertex ids ``from, to`` of each edge.
+        information
+            ``(m, l, l)`` information matrices.
+
+        Returns
+        -------
+        PoseGraph
+            Vertices sorted by id, parallel edges merged.
+
+        Raises
+        ------
+        GraphError
+            Duplicate vertex ids, unknown or identical endpoints, bad shapes, non-finite poses,
+            or information that is not finite, symmetric and PSD; the message names the
+            offending vertex or edge (by position in the input and by ids).
+        """
+        ids_arr = np.asarray(ids, dtype=np.int64).reshape(-1)
+        dof = group.dof
+        edge_arr = np.asarray(edge_ids, dtype=np.int64).reshape(-1, 2)
+        info = np.asarray(information, dtype=np.float64)
+        if info.size == 0:
+            info = info.reshape(0, dof, dof)
+        if info.shape != (edge_arr.shape[0], dof, dof):
+            raise GraphError(
+                f'expected {edge_arr.shape[0]} information matrices of {dof}x{dof} '
+                f'for {group.value}, got shape {info.shape}'
+            )
+        order = np.argsort(ids_arr, kind='stable')
+        sorted_ids = ids_arr[order]
+        dup = np.flatnonzero(np.diff(sorted_ids) == 0)
+        if dup.size:
+            raise GraphError(f'vertex id {int(sorted_ids[dup[0]])} appears more than once')
+        pose_arr: FloatArray | None = None
+        if poses is not None:
+            pose_arr = np.asarray(poses, dtype=np.float64)
+            if pose_arr.shape != (ids_arr.shape[0], group.pose_width):
+                raise GraphError(
+                    f'expected poses of shape ({ids_arr.shape[0]}, {group.pose_width}), '
+                    f'got {pose_arr.shape}'
+                )
+            bad = np.flatnonzero(~np.isfinite(pose_arr).all(axis=1))
+            if bad.size:
+                raise GraphError(f'vertex {int(ids_arr[bad[0]])}: pose is not finite')
+            if group is Group.SE3:
+                norms = np.linalg.norm(pose_arr[:, 3:7], axis=1)
+                bad = np.flatnonzero(norms < 1e-12)
+                if bad.size:
+                    raise GraphError(f'vertex {int(ids_arr[bad[0]])}: quaternion is zero')
+            pose_arr = pose_arr[order]
+        if edge_arr.shape[0] and not sorted_ids.size:
+            raise GraphError(f'edge 0 refers to unknown vertex {int(edge_arr[0, 0])}')
+        index = np.searchsorted(sorted_ids, edge_arr)
+        known = np.asarray(
+            sorted_ids[np.minimum(index, max(sorted_ids.size - 1, 0))] == edge_arr, dtype=bool
+        )
+        unknown = np.flatnonzero(~known.all(axis=1))
+        if unknown.size:
+            j = int(unknown[0])
+            missing = [int(v) for v, ok in zip(edge_arr[j], known[j], strict=True) if not ok]
+            raise GraphError(
+                f'edge {j} ({int(edge_arr[j, 0])} -> {int(edge_arr[j, 1])}) '
+                f'refers to unknown vertex {missing[0]}'
+            )
+        loops = np.flatnonzero(edge_arr[:, 0] == edge_arr[:, 1])
+        if loops.size:
+            j = int(loops[0])
+            raise GraphError(f'edge {j} joins vertex {int(edge_arr[j, 0])} to itself')
+        problems = information_problems(info)
+        if problems:
+            j, reason = problems[0]
+            pair = f'{int(edge_arr[j, 0])} -> {int(edge_arr[j, 1])}'
+            raise GraphError(f'edge {j} ({pair}): {reason}')
+        info = 0.5 * (info + np.swapaxes(info, 1, 2))
+        edges, info = merge_parallel_edges(index.astype(np.int64), info)
+        return cls(group, sorted_ids, pose_arr, edges, info)
+
+    def induced_by_first(self, count: int) -> PoseGraph:
+        """The subgraph of the ``count`` lowest-id vertices and the edges among them."""
+        keep = (self.edges < count).all(axis=1)
+        return PoseGraph(
+            self.group,
+            self.ids[:count],
+            None if self.poses is None else self.poses[:count],
+            self.edges[keep],
+            self.information[keep],
+        )
+
+
+def merge_parallel_edges(edges: IntArray, information: FloatArray) -> tuple[IntArray, FloatArray]:
+    """Merge edges that join the same pair of vertices by adding their information.
+
+    The merged edge keeps the direction and position of the pair's first edge. Information of
+    a later edge is added as recorded (in the local frame the direction of an edge does not
+    change ``E_j``, paper eq. 29).
+
+    Returns
+    -------
+    edges, information
+        Arrays with one row per distinct unordered pair, in first-appearance order.
+    """
+    if edges.shape[0] == 0:
+        return edges.reshape(0, 2), information
+    lo = np.minimum(edges[:, 0], edges[:, 1])
+    hi = np.maximum(edges[:, 0], edges[:, 1])
+    key = lo * (int(hi.max()) + 1) + hi
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    if first.size == edges.shape[0]:
+        return edges, information
+    merged = np.zeros((first.size,) + information.shape[1:])
+    np.add.at(merged, inverse.reshape(-1), information)
+    order = np.argsort(first)
+    return edges[first[order]], merged[order]

@@ -1,0 +1,22 @@
+<?xml version="1.0"?>
+<package format="3">
+  <name>graph_opt</name>
+  <version>0.1.0</version>
+  <description>Scores candidate paths for active graph-SLAM with weighted-Laplacian optimality criteria (Placed &amp; Castellanos)</description>
+  <maintainer email="graph_opt@example.com">graph_opt maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
