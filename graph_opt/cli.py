@@ -92,7 +92,7 @@ def run_criteria(args: argparse.Namespace) -> int:
     return 0
 
 
-def _progress(total: int, label: str) -> Callable[[Iterator[int]], Iterator[int]]:
+def _progress(total: int | None, label: str) -> Callable[[Iterator[int]], Iterator[int]]:
     from tqdm import tqdm
 
     def wrap(steps: Iterator[int]) -> Iterator[int]:
@@ -151,6 +151,38 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_paper_table(args: argparse.Namespace) -> int:
+    """The ``paper-table`` command: Table I of the paper beside its reproduction."""
+    from graph_opt.paper import MARKDOWN_HEADER, PAPER_TABLE, markdown_rows, reproduce
+
+    frame, spectrum = Frame(args.frame), Spectrum(args.spectrum)
+    label = f'graph_opt, {frame.value}, {spectrum.value}'
+    lines = list(MARKDOWN_HEADER)
+    payload: dict[str, object] = {}
+    for dataset in args.datasets:
+        if dataset not in PAPER_TABLE:
+            raise GraphOptError(f'no published row for {dataset!r} (have {sorted(PAPER_TABLE)})')
+        every = args.every.get(dataset, 1) if isinstance(args.every, dict) else args.every
+        result = reproduce(dataset, every, frame, spectrum, _progress(None, dataset))
+        lines += markdown_rows(dataset, result, label + (f', every {every}' if every > 1 else ''))
+        payload[dataset] = {**result.as_json(), 'every': every}
+        if args.json_dir is not None:
+            args.json_dir.mkdir(parents=True, exist_ok=True)
+            with open(args.json_dir / f'{dataset}.json', 'w', encoding='utf-8') as out:
+                json.dump(_json_safe(payload[dataset]), out, indent=1, allow_nan=False)
+        print(lines[-2], lines[-1], sep='\n', file=sys.stderr)
+    print('\n'.join(lines))
+    return 0
+
+
+def _every_option(text: str) -> int | dict[str, int]:
+    """``K`` for all datasets, or ``name=K,name=K`` per dataset."""
+    if '=' not in text:
+        return int(text)
+    pairs = (item.split('=', 1) for item in text.split(','))
+    return {name.strip(): int(k) for name, k in pairs}
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m graph_opt``."""
     parser = argparse.ArgumentParser(
@@ -175,6 +207,33 @@ def build_parser() -> argparse.ArgumentParser:
     )
     experiment.add_argument('--plot', type=Path, default=None, metavar='DIR', help='write PNGs')
     experiment.set_defaults(run=run_experiment_command)
+    table = sub.add_parser(
+        'paper-table', help="reproduce the paper's Table I on the bundled datasets"
+    )
+    table.add_argument(
+        'datasets', nargs='*', default=['MITb', 'CSAIL', 'INTEL', 'garage'], help='bundled names'
+    )
+    table.add_argument(
+        '--frame',
+        choices=[f.value for f in Frame],
+        default=Frame.ADJOINT.value,
+        help="frame of edge information (default: adjoint, the paper's eq. 28)",
+    )
+    table.add_argument(
+        '--spectrum',
+        choices=[s.value for s in Spectrum],
+        default=Spectrum.NONZERO.value,
+        help="eigenvalue convention (default: nonzero, the paper's)",
+    )
+    table.add_argument(
+        '--every',
+        type=_every_option,
+        default={'garage': 10},
+        metavar='K|NAME=K,...',
+        help='evaluate every K-th step (default: every step, garage every 10th)',
+    )
+    table.add_argument('--json-dir', type=Path, default=None, help='also write JSON per dataset')
+    table.set_defaults(run=run_paper_table)
     return parser
 
 

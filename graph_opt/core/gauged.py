@@ -28,9 +28,13 @@ import scipy.sparse.linalg as spla
 
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
 from graph_opt.core.pose_graph import FloatArray, IntArray
+from graph_opt.core.selected_inverse import filled_pattern, selected_inverse_diagonal
 
 #: Columns solved at once when forming the trace of an inverse.
 _TRACE_BLOCK = 256
+#: Largest ``N`` whose trace of inverse is formed by refined solves; above it, by selected
+#: inversion of the factor (exact for the factor, without refinement).
+_TRACE_BY_SOLVES = 4096
 #: Most refinement steps per solve; each costs one solve and one product.
 _MAX_REFINEMENTS = 4
 
@@ -89,6 +93,26 @@ class Factor:
     def singular(self) -> bool:
         """True when the matrix is not (numerically) positive definite."""
         return self.lu is None and self.matrix.shape[0] > 0
+
+    def inverse_diagonal(self) -> FloatArray:
+        """Diagonal of the inverse by selected inversion (:mod:`selected_inverse`)."""
+        lu = self.lu
+        assert lu is not None
+        order = np.argsort(lu.perm_c)
+        permuted = self.matrix[order][:, order]
+        indptr, indices = filled_pattern(permuted)
+        lower = sp.csc_matrix(lu.L)
+        lower.sort_indices()
+        n = lower.shape[0]
+        stored = np.repeat(np.arange(n, dtype=np.int64), np.diff(lower.indptr)) * n
+        stored += lower.indices
+        filled = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
+        position = np.searchsorted(filled, stored)
+        values = np.zeros(indices.size)
+        values[position] = lower.data
+        diagonal = np.empty(n)
+        diagonal[order] = selected_inverse_diagonal(indptr, indices, values, lu.U.diagonal())
+        return diagonal
 
 
 @dataclass
@@ -214,12 +238,20 @@ class BlockLaplacian:
         return self.factor.log_det + self.block * math.log(self.node_count)
 
     def trace_of_inverse(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
-        """``tr(M_r^-1)`` or ``tr(M^+)`` (``inf`` when degenerate), by blocks of solves."""
+        """``tr(M_r^-1)`` or ``tr(M^+)`` (``inf`` when degenerate).
+
+        Up to ``N = 4096`` by refined solves of unit columns, exact to working precision even
+        for INTEL's ill-conditioned FIMs; above, by selected inversion of the factorization
+        (``O(sum |S_j|^2)``; as accurate as the factor, which suffices for Laplacians and
+        well-conditioned FIMs).
+        """
         if self.degenerate:
             return math.inf
         size = self.size
         total = 0.0
-        for start in range(0, size, _TRACE_BLOCK):
+        if size > _TRACE_BY_SOLVES:
+            total = float(self.factor.inverse_diagonal().sum())
+        for start in range(0, size if size <= _TRACE_BY_SOLVES else 0, _TRACE_BLOCK):
             stop = min(size, start + _TRACE_BLOCK)
             cols = np.arange(stop - start)
             rhs = np.zeros((size, stop - start))

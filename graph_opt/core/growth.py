@@ -24,13 +24,18 @@ import scipy.sparse.linalg as spla
 
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
 from graph_opt.core.fim import Frame, edge_information
-from graph_opt.core.gauged import largest_eigenvalue
+from graph_opt.core.gauged import BlockLaplacian, largest_eigenvalue
+from graph_opt.core.graph_structure import is_connected
 from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
 
 Values = dict[Criterion, float]
 
 #: Power iterations for E before falling back to Lanczos.
 _POWER_ITERATIONS = 60
+#: ``det(I + B S) >= 1`` in exact arithmetic; below ``exp(-this)`` ``Z`` has lost accuracy.
+_LOST_TOLERANCE = 1e-9
+#: Rows of ``Z`` updated at once by a Woodbury step (bounds the temporary to rows x N).
+_UPDATE_ROWS = 1024
 #: Relative residual at which power iteration stops.
 _POWER_TOLERANCE = 1e-7
 
@@ -75,11 +80,16 @@ class GrowingInverse:
     -----
     A new vertex ``p`` joined to ``j`` by a positive definite block ``B`` gives
     ``Z_pp = Z_jj + B^-1`` and ``Z_pa = Z_ja`` (0 when ``j`` is the anchor), and multiplies the
-    determinant by ``det B``. An edge ``(a, c)`` with block ``B`` between present vertices,
+    determinant by ``det B``; a vertex with no positive definite edge makes ``M_r`` singular.
+    An edge ``(a, c)`` with block ``B`` between present vertices,
     ``M_r' = M_r + Q B Q^T``, with ``U = Z Q`` and ``S = Q^T Z Q``, gives
     ``Z' = Z - U (I + B S)^-1 B U^T`` (Woodbury) and ``det M_r' = det M_r det(I + B S)``
     (matrix determinant lemma). ``R = Z K`` (``K`` the stacked identities) is kept too, for the
     pseudo-inverse of the unreduced matrix: ``tr(M^+) = tr Z - tr(K^T Z K) / n``.
+
+    ``lost`` turns true when an update cannot be made (singular ``M_r``) or shows lost accuracy
+    (``det(I + B S) < 1``, impossible in exact arithmetic: covariances of distant vertices grow
+    large in the adjoint frame and their differences cancel); callers then rebuild.
     """
 
     block: int
@@ -88,7 +98,7 @@ class GrowingInverse:
     log_det: float = 0.0
     trace_of_inverse: float = 0.0
     kernel_trace: float = 0.0
-    degenerate: bool = False
+    lost: bool = False
     z: FloatArray = field(init=False, repr=False)
     r: FloatArray = field(init=False, repr=False)
     _eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
@@ -110,7 +120,7 @@ class GrowingInverse:
     def add_vertex(self, neighbours: IntArray, blocks: FloatArray) -> None:
         """Add the next vertex and its edges to present vertices ``neighbours``."""
         b = self.block
-        if self.degenerate:
+        if self.lost:
             self.nodes += 1
             return
         order = (
@@ -124,7 +134,7 @@ class GrowingInverse:
         )
         if not order:
             self.nodes += 1
-            self.degenerate = True
+            self.lost = True
             return
         first = order[0]
         j = int(neighbours[first])
@@ -164,7 +174,7 @@ class GrowingInverse:
 
     def add_edge(self, a: int, c: int, block: FloatArray) -> None:
         """Add an edge with PSD ``block`` between present vertices ``a`` and ``c``."""
-        if self.degenerate:
+        if self.lost:
             return
         b = self.block
         n = self.size
@@ -176,22 +186,22 @@ class GrowingInverse:
             s -= u[self._rows(c)]
         core = np.eye(b) + block @ s
         sign, logdet = np.linalg.slogdet(core)
-        if sign <= 0:
-            self.degenerate = True
+        if sign <= 0 or logdet < -_LOST_TOLERANCE:
+            self.lost = True
             return
         gain = np.linalg.solve(core, block)
         self.log_det += float(logdet)
         self.trace_of_inverse -= float(np.trace(gain @ (u.T @ u)))
         ug = u @ gain
-        self.z[:n, :n] -= ug @ u.T
+        for lo in range(0, n, _UPDATE_ROWS):
+            hi = min(n, lo + _UPDATE_ROWS)
+            self.z[lo:hi, :n] -= ug[lo:hi] @ u.T
         self.r[:n] -= ug @ u.reshape(-1, b, b).sum(axis=0).T
         self.kernel_trace = float(np.trace(self.r[:n].reshape(-1, b, b).sum(axis=0)))
 
     def smallest_eigenvalue(self, spectrum: Spectrum) -> float:
         """``lambda_min(M_r)`` or the smallest non-gauge eigenvalue of ``M``."""
         n = self.size
-        if self.degenerate or n == 0:
-            return 0.0 if self.degenerate else math.nan
         z = self.z[:n, :n]
         if spectrum is Spectrum.ANCHORED:
             start = self._extend(self._eigenvector, n)
@@ -232,8 +242,6 @@ class GrowingInverse:
             return math.nan
         if criterion is Criterion.E:
             return self.smallest_eigenvalue(spectrum)
-        if self.degenerate:
-            return 0.0
         if criterion is Criterion.D:
             extra = self.block * math.log(self.nodes) if spectrum is Spectrum.NONZERO else 0.0
             return math.exp((self.log_det + extra) / n)
@@ -330,16 +338,32 @@ class GrowthState:
 
         return apply
 
+    def _rebuilt(self, criterion: Criterion) -> BlockLaplacian:
+        """The matrix so far built from scratch: the reference path, used once ``Z`` is lost."""
+        m = self.edge_count
+        blocks = self.blocks[criterion][:m]
+        informative = np.linalg.eigvalsh(blocks)[:, -1] > 0.0
+        edges = self.edges[:m]
+        return BlockLaplacian(
+            self.nodes, edges, blocks, is_connected(self.nodes, edges[informative])
+        )
+
     def criteria(self, which: tuple[Criterion, ...] = ALL_CRITERIA) -> Values:
         """The criteria of the graph grown so far."""
         b = self.block
         size = b * (self.nodes - 1)
         out: Values = {}
+        rebuilt: dict[int, BlockLaplacian] = {}
         for c in which:
-            if c in self.inverses:
-                out[c] = self.inverses[c].criterion(c, self.spectrum)
-            elif size == 0:
+            inverse = self.inverses.get(c)
+            if size == 0:
                 out[c] = math.nan
+            elif inverse is not None and inverse.lost:
+                if id(inverse) not in rebuilt:
+                    rebuilt[id(inverse)] = self._rebuilt(c)
+                out[c] = rebuilt[id(inverse)].criterion(c, self.spectrum)
+            elif inverse is not None:
+                out[c] = inverse.criterion(c, self.spectrum)
             elif c is Criterion.T:
                 out[c] = self._trace[Criterion.T] / size
             else:

@@ -1,0 +1,148 @@
+"""The command line: JSON contracts, exit codes, plots (in-process and as executables)."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import graph_opt
+from graph_opt.cli import main
+
+DATA = Path(graph_opt.__file__).parent / 'data'
+KEYS = {'T', 'D', 'A', 'E', 'Etilde'}
+
+
+def run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict[str, object]:
+    assert main([*argv, '--json']) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_criteria_json_contract(capsys: pytest.CaptureFixture[str]) -> None:
+    out = run_json(capsys, 'criteria', str(DATA / 'tinyGrid3D.g2o'))
+    assert {
+        'nodes',
+        'edges',
+        'dim',
+        'anchor',
+        'frame',
+        'fim',
+        'laplacian',
+        'bounds',
+        'seconds',
+    } <= set(out)
+    assert (out['nodes'], out['edges'], out['dim'], out['anchor']) == (9, 11, 6, 0)
+    assert out['frame'] == 'local'
+    fim, lap, bounds = out['fim'], out['laplacian'], out['bounds']
+    assert isinstance(fim, dict) and isinstance(lap, dict) and isinstance(bounds, dict)
+    assert set(fim) == set(lap) == set(bounds) == KEYS
+    assert math.isclose(fim['T'], lap['T'], rel_tol=1e-12)
+    for key in KEYS:
+        lo, hi = bounds[key]
+        assert lo * (1 - 1e-9) <= fim[key] <= hi * (1 + 1e-9)
+    assert set(out['seconds']) == {'fim', 'laplacian'}
+
+
+def test_criteria_methods_agree(capsys: pytest.CaptureFixture[str]) -> None:
+    path = str(DATA / 'smallGrid3D.g2o')
+    sparse = run_json(capsys, 'criteria', path, '--frame', 'adjoint')['fim']
+    dense = run_json(capsys, 'criteria', path, '--frame', 'adjoint', '--method', 'dense')['fim']
+    assert isinstance(sparse, dict) and isinstance(dense, dict)
+    for key in KEYS:
+        assert math.isclose(sparse[key], dense[key], rel_tol=1e-8)
+
+
+def test_experiment_json_contract(capsys: pytest.CaptureFixture[str]) -> None:
+    out = run_json(capsys, 'experiment', str(DATA / 'tinyGrid3D.g2o'), '--every', '3')
+    assert {
+        'nodes',
+        'edges',
+        'avg_degree',
+        'steps',
+        'median_error_pct',
+        'seconds',
+        'time_reduction_pct',
+    } <= set(out)
+    steps = out['steps']
+    assert isinstance(steps, list)
+    assert [s['nodes'] for s in steps] == [2, 5, 8, 9]
+    errors = out['median_error_pct']
+    assert isinstance(errors, dict) and set(errors) == KEYS
+    assert errors['T'] < 1e-9
+
+
+def test_experiment_laplacian_only_and_plots(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    out = run_json(
+        capsys,
+        'experiment',
+        str(DATA / 'tinyGrid3D.g2o'),
+        '--laplacian-only',
+        '--plot',
+        str(tmp_path),
+    )
+    steps = out['steps']
+    assert isinstance(steps, list) and all(s['fim'] is None for s in steps)
+    assert out['time_reduction_pct'] is None
+    pngs = sorted(p.name for p in tmp_path.glob('*.png'))
+    assert pngs == ['tinyGrid3D_criteria.png', 'tinyGrid3D_time.png']
+    assert all((tmp_path / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for name in pngs)
+
+
+def test_table_row_text(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(['experiment', str(DATA / 'tinyGrid3D.g2o')]) == 0
+    header, row = capsys.readouterr().out.strip().splitlines()
+    assert header.startswith('dataset | n | m | d')
+    assert row.startswith('tinyGrid3D | 9 | 11 |')
+
+
+@pytest.mark.parametrize(
+    ('text', 'needle'),
+    [
+        ('EDGE_SE2 0 1 a\n', 'bad.g2o:1: EDGE_SE2 needs 11 fields, got 3'),
+        ('VERTEX_SE2 0 0 0 0\nFOO 1\n', "bad.g2o:2: unknown tag 'FOO'"),
+        ('', 'bad.g2o: no vertices and no edges'),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str, needle: str
+) -> None:
+    bad = tmp_path / 'bad.g2o'
+    bad.write_text(text)
+    assert main(['criteria', str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert needle in err
+    assert err.count('\n') == 1 and 'Traceback' not in err
+
+
+def test_missing_file_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(['experiment', str(tmp_path / 'nope.g2o')]) == 2
+    assert 'nope.g2o: cannot read' in capsys.readouterr().err
+
+
+def test_module_and_executables_run(tmp_path: Path) -> None:
+    bad = tmp_path / 'bad.g2o'
+    bad.write_text('VERTEX_SE2 0 0 0 nan\n')
+    module = subprocess.run(
+        [sys.executable, '-m', 'graph_opt', 'criteria', str(bad)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert module.returncode == 2
+    assert "bad.g2o:1: 'nan' is not finite" in module.stderr
+    exe = Path(sys.executable).parent / 'criteria'
+    assert exe.exists(), 'scripts/setup.sh puts the console scripts next to the venv python'
+    good = subprocess.run(
+        [str(exe), str(DATA / 'tinyGrid3D.g2o'), '--json'],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert good.returncode == 0, good.stderr
+    assert json.loads(good.stdout)['nodes'] == 9
