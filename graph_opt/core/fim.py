@@ -39,41 +39,60 @@ def _adjoint(group: Group, t: FloatArray) -> FloatArray:
     return lie.se2_adjoint(t) if group is Group.SE2 else lie.se3_adjoint(t)
 
 
-def pose_matrices(graph: PoseGraph) -> FloatArray:
-    """Homogeneous matrices of the graph's vertex poses.
+def information_in_frame(
+    group: Group, from_poses: FloatArray | None, information: FloatArray, frame: Frame
+) -> FloatArray:
+    """Edge information ``Phi'_j`` (as recorded) expressed in ``frame``, ``(m, l, l)``.
 
-    Raises
-    ------
-    FrameError
-        When the graph has no poses.
-    """
-    if graph.poses is None:
-        raise FrameError(
-            'this frame needs vertex poses and the graph has none '
-            '(edges only, and not every vertex is reachable from the lowest id)'
-        )
-    if graph.group is Group.SE2:
-        return lie.se2_to_matrix(graph.poses)
-    return lie.se3_to_matrix(graph.poses)
-
-
-def edge_information(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> FloatArray:
-    """Edge information matrices ``Phi_j`` in ``frame``, shape ``(m, l, l)``.
+    Parameters
+    ----------
+    group
+        The pose group.
+    from_poses
+        Pose rows of each edge's ``from`` vertex, ``(m, 3)`` or ``(m, 7)``; unused (may be
+        ``None``) for ``LOCAL``.
+    information
+        ``(m, l, l)`` recorded information.
+    frame
+        The target frame.
 
     Notes
     -----
     ``Phi_j = Ad(X_i^-1)^T Phi'_j Ad(X_i^-1)`` with ``X_i = T_wi`` (``ADJOINT``, paper eq. 28)
     or its rotation (``ROTATED``); ``Phi'_j`` as recorded (``LOCAL``).
+
+    Raises
+    ------
+    FrameError
+        When ``frame`` needs poses and ``from_poses`` is ``None``.
     """
-    if frame is Frame.LOCAL or graph.edge_count == 0:
-        return graph.information
-    t = pose_matrices(graph)[graph.edges[:, 0]]
+    if frame is Frame.LOCAL or information.shape[0] == 0:
+        return information
+    if from_poses is None:
+        raise FrameError(
+            f'frame {frame.value!r} needs vertex poses and the graph has none '
+            '(edges only, and not every vertex is reachable from the lowest id)'
+        )
+    if group is Group.SE2:
+        t = lie.se2_to_matrix(from_poses)
+    else:
+        t = lie.se3_to_matrix(from_poses)
     if frame is Frame.ROTATED:
-        t = t.copy()
         d = t.shape[-1] - 1
         t[..., :d, d] = 0.0
-    ad = _adjoint(graph.group, lie.homogeneous_inverse(t))
-    return np.swapaxes(ad, 1, 2) @ graph.information @ ad
+    ad = _adjoint(group, lie.homogeneous_inverse(t))
+    return np.swapaxes(ad, 1, 2) @ information @ ad
+
+
+def edge_information(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> FloatArray:
+    """The graph's edge information matrices ``Phi_j`` in ``frame``, ``(m, l, l)``.
+
+    See :func:`information_in_frame`.
+    """
+    if frame is Frame.LOCAL:
+        return graph.information
+    poses = None if graph.poses is None else graph.poses[graph.edges[:, 0]]
+    return information_in_frame(graph.group, poses, graph.information, frame)
 
 
 def fim_matrix(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> BlockLaplacian:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import enum
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -115,8 +116,154 @@ class Factor:
         return diagonal
 
 
+class GaugedOperator(ABC):
+    """A symmetric PSD matrix of ``n`` blocks of size ``b`` whose kernel holds ``1 (x) I_b``.
+
+    Subclasses supply the reduced primitives (solves, products, log-determinant, trace of the
+    inverse); the criteria of both spectra (:class:`~graph_opt.core.criteria.Spectrum`) are
+    derived here once. With ``K = 1 (x) I_b / sqrt(n)`` an orthonormal basis of the kernel,
+    the unreduced pseudo-determinant is ``n^b det(M_r)`` and the pseudo-inverse is ``P X P``
+    with ``X`` the zero-padded ``M_r^-1`` and ``P = I - K K^T``.
+    """
+
+    node_count: int
+    #: Eigenvectors found by :meth:`smallest_eigenvalue` / :meth:`largest_eigenvalue`, kept to
+    #: warm-start the eigensolvers of matrices derived from this one.
+    eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray]
+
+    @property
+    @abstractmethod
+    def block(self) -> int:
+        """Block size ``b``."""
+
+    @property
+    @abstractmethod
+    def degenerate(self) -> bool:
+        """True when ``M_r`` is singular (disconnected graph, rank-deficient information)."""
+
+    @abstractmethod
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        """``M_r^-1 rhs`` for a vector or a block of columns."""
+
+    @abstractmethod
+    def apply_reduced(self, v: FloatArray) -> FloatArray:
+        """``M_r v``."""
+
+    @abstractmethod
+    def apply_full(self, v: FloatArray) -> FloatArray:
+        """``M v`` for the unreduced matrix."""
+
+    @abstractmethod
+    def reduced_log_det(self) -> float:
+        """``log det M_r`` (only called when not degenerate)."""
+
+    @abstractmethod
+    def reduced_trace_of_inverse(self) -> float:
+        """``tr(M_r^-1)`` (only called when not degenerate)."""
+
+    @abstractmethod
+    def trace(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """``tr(M_r)`` or ``tr(M)``."""
+
+    def eigenvector_guess(self, which: Criterion, spectrum: Spectrum) -> FloatArray | None:
+        """A start vector for the eigensolver of E or E~ (``None``: none known)."""
+        return None
+
+    @property
+    def size(self) -> int:
+        """Number of eigenvalues a criterion averages, ``N = b (n - 1)``."""
+        return self.block * max(self.node_count - 1, 0)
+
+    def log_det(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """Log of the product of the ``N`` eigenvalues (``-inf`` when degenerate)."""
+        if self.degenerate:
+            return -math.inf
+        if spectrum is Spectrum.ANCHORED:
+            return self.reduced_log_det()
+        return self.reduced_log_det() + self.block * math.log(self.node_count)
+
+    def trace_of_inverse(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """``tr(M_r^-1)``, or ``tr(M^+) = tr(M_r^-1) - tr(U^T M_r^-1 U) / n``; inf if degenerate.
+
+        ``U`` stacks ``b`` indicator columns (one per tangent coordinate) of the non-anchor
+        vertices.
+        """
+        if self.degenerate:
+            return math.inf
+        total = self.reduced_trace_of_inverse()
+        if spectrum is Spectrum.ANCHORED:
+            return total
+        u = self._kernel_columns()
+        return total - float(np.trace(u.T @ self.solve(u))) / self.node_count
+
+    def _kernel_columns(self) -> FloatArray:
+        u = np.zeros((self.size, self.block))
+        for c in range(self.block):
+            u[c :: self.block, c] = 1.0
+        return u
+
+    def smallest_eigenvalue(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """``lambda_min(M_r)``, or the smallest non-gauge eigenvalue of ``M`` (0 if degenerate)."""
+        if self.degenerate:
+            return 0.0
+        start = self.eigenvector_guess(Criterion.E, spectrum)
+        if spectrum is Spectrum.ANCHORED:
+            value, vector = extreme_eigenpair(self.solve, self.size, start)
+            self.eigenvectors[Criterion.E, spectrum] = vector
+            return 1.0 / value
+        b, n = self.block, self.node_count
+        kernel = np.vstack([np.eye(b), self._kernel_columns()]) / math.sqrt(n)
+
+        def pseudo_inverse(v: FloatArray) -> FloatArray:
+            v = v - kernel @ (kernel.T @ v)
+            x = np.zeros_like(v)
+            x[b:] = self.solve(v[b:])
+            return x - kernel @ (kernel.T @ x)
+
+        value, vector = extreme_eigenpair(pseudo_inverse, n * b, start)
+        self.eigenvectors[Criterion.E, spectrum] = vector
+        return 1.0 / value
+
+    def largest_eigenvalue(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """``lambda_max(M_r)`` or ``lambda_max(M)``."""
+        start = self.eigenvector_guess(Criterion.ETILDE, spectrum)
+        if spectrum is Spectrum.ANCHORED:
+            value, vector = extreme_eigenpair(self.apply_reduced, self.size, start)
+        else:
+            value, vector = extreme_eigenpair(self.apply_full, self.node_count * self.block, start)
+        self.eigenvectors[Criterion.ETILDE, spectrum] = vector
+        return value
+
+    def criterion(self, criterion: Criterion, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """One criterion (NaN for a single vertex).
+
+        Notes
+        -----
+        T = tr / N; D = exp(log det / N); A = N / tr(inverse); E = 1 / lambda_max(inverse)
+        and E~ = lambda_max, by Lanczos (paper eq. 3-7).
+        """
+        n = self.size
+        if n <= 0:
+            return math.nan
+        if criterion is Criterion.T:
+            return self.trace(spectrum) / n
+        if criterion is Criterion.ETILDE:
+            return self.largest_eigenvalue(spectrum)
+        if criterion is Criterion.D:
+            return math.exp(self.log_det(spectrum) / n)
+        if criterion is Criterion.A:
+            return n / self.trace_of_inverse(spectrum)
+        return self.smallest_eigenvalue(spectrum)
+
+    def criteria(
+        self, which: Iterable[Criterion] = ALL_CRITERIA, spectrum: Spectrum = Spectrum.ANCHORED
+    ) -> dict[Criterion, float]:
+        """Several criteria, sharing one factorization."""
+        return {c: self.criterion(c, spectrum) for c in which}
+
+
 @dataclass
-class BlockLaplacian:
+class BlockLaplacian(GaugedOperator):
     """``M = sum_j E_j (x) B_j`` over ``node_count`` vertices with ``b x b`` PSD blocks.
 
     Parameters
@@ -143,16 +290,14 @@ class BlockLaplacian:
     edges: IntArray
     blocks: FloatArray
     connected: bool = True
+    eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray] = field(
+        default_factory=dict, init=False, repr=False
+    )
 
     @property
     def block(self) -> int:
         """Block size ``b``."""
         return int(self.blocks.shape[-1])
-
-    @property
-    def size(self) -> int:
-        """Number of eigenvalues a criterion averages, ``N = b (n - 1)``."""
-        return self.block * max(self.node_count - 1, 0)
 
     @cached_property
     def matrix(self) -> sp.csr_matrix:
@@ -229,68 +374,37 @@ class BlockLaplacian:
                 break
         return x
 
-    def log_det(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
-        """Log of the product of the ``N`` eigenvalues (``-inf`` when degenerate)."""
-        if self.degenerate:
-            return -math.inf
-        if spectrum is Spectrum.ANCHORED:
-            return self.factor.log_det
-        return self.factor.log_det + self.block * math.log(self.node_count)
+    def apply_full(self, v: FloatArray) -> FloatArray:
+        """``M v`` with the assembled matrix."""
+        return np.asarray(self.matrix @ v)
 
-    def trace_of_inverse(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
-        """``tr(M_r^-1)`` or ``tr(M^+)`` (``inf`` when degenerate).
+    def reduced_log_det(self) -> float:
+        """``log det M_r`` from the factorization's pivots."""
+        return self.factor.log_det
+
+    def reduced_trace_of_inverse(self) -> float:
+        """``tr(M_r^-1)``, computed once.
 
         Up to ``N = 4096`` by refined solves of unit columns, exact to working precision even
         for INTEL's ill-conditioned FIMs; above, by selected inversion of the factorization
         (``O(sum |S_j|^2)``; as accurate as the factor, which suffices for Laplacians and
         well-conditioned FIMs).
         """
-        if self.degenerate:
-            return math.inf
+        return self._reduced_trace_of_inverse
+
+    @cached_property
+    def _reduced_trace_of_inverse(self) -> float:
         size = self.size
-        total = 0.0
         if size > _TRACE_BY_SOLVES:
-            total = float(self.factor.inverse_diagonal().sum())
-        for start in range(0, size if size <= _TRACE_BY_SOLVES else 0, _TRACE_BLOCK):
+            return float(self.factor.inverse_diagonal().sum())
+        total = 0.0
+        for start in range(0, size, _TRACE_BLOCK):
             stop = min(size, start + _TRACE_BLOCK)
             cols = np.arange(stop - start)
             rhs = np.zeros((size, stop - start))
             rhs[start + cols, cols] = 1.0
             total += float(self.solve(rhs)[start + cols, cols].sum())
-        if spectrum is Spectrum.ANCHORED:
-            return total
-        u = self._kernel_columns()
-        return total - float(np.trace(u.T @ self.solve(u))) / self.node_count
-
-    def _kernel_columns(self) -> FloatArray:
-        u = np.zeros((self.size, self.block))
-        for c in range(self.block):
-            u[c :: self.block, c] = 1.0
-        return u
-
-    def smallest_eigenvalue(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
-        """``lambda_min(M_r)``, or the smallest non-gauge eigenvalue of ``M`` (0 if degenerate)."""
-        if self.degenerate:
-            return 0.0
-        if spectrum is Spectrum.ANCHORED:
-            return 1.0 / largest_eigenvalue(self.solve, self.size)
-        b, n = self.block, self.node_count
-        kernel = np.vstack([np.eye(b), self._kernel_columns()]) / math.sqrt(n)
-
-        def pseudo_inverse(v: FloatArray) -> FloatArray:
-            v = v - kernel @ (kernel.T @ v)
-            x = np.zeros_like(v)
-            x[b:] = self.solve(v[b:])
-            return x - kernel @ (kernel.T @ x)
-
-        return 1.0 / largest_eigenvalue(pseudo_inverse, n * b)
-
-    def largest_eigenvalue(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
-        """``lambda_max(M_r)`` or ``lambda_max(M)``."""
-        if spectrum is Spectrum.ANCHORED:
-            return largest_eigenvalue(self.apply_reduced, self.size)
-        full = self.matrix
-        return largest_eigenvalue(lambda v: full @ v, full.shape[0])
+        return total
 
     def trace(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
         """``tr(M_r)`` or ``tr(M)``."""
@@ -298,33 +412,6 @@ class BlockLaplacian:
         if spectrum is Spectrum.ANCHORED:
             return float(diagonal[self.block :].sum())
         return float(diagonal.sum())
-
-    def criterion(self, criterion: Criterion, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
-        """One criterion, by sparse linear algebra (NaN for a single vertex).
-
-        Notes
-        -----
-        T = tr / N; D = exp(log det / N) from the factorization; A = N / tr(inverse);
-        E = 1 / lambda_max(inverse) and E~ = lambda_max, by Lanczos (paper eq. 3-7).
-        """
-        n = self.size
-        if n <= 0:
-            return math.nan
-        if criterion is Criterion.T:
-            return self.trace(spectrum) / n
-        if criterion is Criterion.ETILDE:
-            return self.largest_eigenvalue(spectrum)
-        if criterion is Criterion.D:
-            return math.exp(self.log_det(spectrum) / n)
-        if criterion is Criterion.A:
-            return n / self.trace_of_inverse(spectrum)
-        return self.smallest_eigenvalue(spectrum)
-
-    def criteria(
-        self, which: Iterable[Criterion] = ALL_CRITERIA, spectrum: Spectrum = Spectrum.ANCHORED
-    ) -> dict[Criterion, float]:
-        """Several criteria, sharing one factorization."""
-        return {c: self.criterion(c, spectrum) for c in which}
 
     def eigenvalues(
         self, spectrum: Spectrum = Spectrum.ANCHORED, method: Method = Method.DENSE
@@ -362,16 +449,29 @@ class BlockLaplacian:
         return {c: kiefer_mean(lam, c) for c in which}
 
 
-def largest_eigenvalue(apply: Callable[[FloatArray], FloatArray], size: int) -> float:
-    """Largest eigenvalue of a symmetric operator of ``size`` (dense below 64, else Lanczos).
+def extreme_eigenpair(
+    apply: Callable[[FloatArray], FloatArray], size: int, start: FloatArray | None = None
+) -> tuple[float, FloatArray]:
+    """Largest eigenvalue and its eigenvector of a symmetric operator of ``size``.
 
-    Lanczos starts from a fixed pseudo-random vector: reproducible, and never orthogonal to
-    the top eigenvector in practice (a warm start from a previous eigenvector can be, when the
-    top mode moves to another part of the graph).
+    Dense below 64, else Lanczos (ARPACK) from ``start`` (a guess of the eigenvector) mixed
+    with a fixed pseudo-random vector: reproducible, and never orthogonal to the top
+    eigenvector (a guess alone can be, when the top mode moves to another part of the graph).
     """
     if size <= 64:
         dense = np.column_stack([apply(col) for col in np.eye(size)])
-        return float(np.linalg.eigvalsh(0.5 * (dense + dense.T))[-1])
+        lam, vec = np.linalg.eigh(0.5 * (dense + dense.T))
+        return float(lam[-1]), vec[:, -1]
     op = spla.LinearOperator((size, size), matvec=apply, dtype=float)
     v0 = np.random.default_rng(0).standard_normal(size)
-    return float(spla.eigsh(op, k=1, which='LA', v0=v0, tol=1e-12, return_eigenvectors=False)[0])
+    if start is not None and start.shape == (size,) and np.linalg.norm(start) > 0:
+        v0 = start / np.linalg.norm(start) + 0.1 * v0 / np.linalg.norm(v0)
+    lam, vec = spla.eigsh(op, k=1, which='LA', v0=v0, tol=1e-12)
+    return float(lam[0]), vec[:, 0]
+
+
+def largest_eigenvalue(
+    apply: Callable[[FloatArray], FloatArray], size: int, start: FloatArray | None = None
+) -> float:
+    """Largest eigenvalue of a symmetric operator (see :func:`extreme_eigenpair`)."""
+    return extreme_eigenpair(apply, size, start)[0]
