@@ -1,0 +1,283 @@
+"""Benchmark: graph update -> candidate utilities received, through a live utility_server.
+
+Starts the installed ``utility_server`` (with ``config/utility_server.yaml``) as a subprocess
+on a private ROS domain over loopback, publishes a batch of candidates from the latest vertex,
+then republishes the pose graph (``pose_graph/vertices`` + ``pose_graph/edges``) repeatedly and
+times each update from the moment it is published to the moment its ``candidate_utilities``
+message arrives. For comparison it also times the core's scoring alone, in this process. Run
+from the repository root:
+
+    .venv/bin/python benchmarks/latency.py [GRAPH ...] [--candidates 20] [--repeat 20]
+        [--length 10] [--json out/latency.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import re
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from graph_opt.core.candidates import score_candidates
+from graph_opt.core.io import read_g2o
+from graph_opt.core.pose_graph import PoseGraph
+from graph_opt.ros import conversions
+from graph_opt.ros.settings import settings_from_parameters
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = REPO / 'graph_opt' / 'data'
+PARAMS_FILE = REPO / 'config' / 'utility_server.yaml'
+SERVER = Path(sys.executable).parent / 'utility_server'
+
+
+def star_candidates(graph: PoseGraph, count: int, length: float) -> list[np.ndarray]:
+    """``count`` straight candidates of ``length`` metres from the latest vertex, all around."""
+    assert graph.poses is not None
+    here = graph.poses[-1, :2]
+    angles = np.linspace(0.0, 2 * np.pi, count, endpoint=False)
+    return [np.array([here, here + length * np.array([np.cos(a), np.sin(a)])]) for a in angles]
+
+
+def percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(np.array(values), q))
+
+
+class Bench:
+    """The server subprocess and an rclpy peer on a private domain."""
+
+    def __init__(self, domain: int, log_path: Path) -> None:
+        env = os.environ.copy()
+        env.update(
+            ROS_DOMAIN_ID=str(domain),
+            ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+            RCUTILS_LOGGING_BUFFERED_STREAM='0',
+        )
+        self.log_path = log_path
+        self._log = log_path.open('w')
+        self.server = subprocess.Popen(
+            [
+                str(SERVER),
+                '--ros-args',
+                '--params-file',
+                str(PARAMS_FILE),
+                '--log-level',
+                'utility_server:=debug',
+            ],
+            env=env,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+        )
+        deadline = time.monotonic() + 30
+        while not re.search(r'utility_server\]: ready', log_path.read_text()):
+            if time.monotonic() > deadline or self.server.poll() is not None:
+                raise RuntimeError('utility_server did not start:\n' + log_path.read_text())
+            time.sleep(0.05)
+
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from rclpy.signals import SignalHandlerOptions
+        from std_msgs.msg import Float64MultiArray
+        from visualization_msgs.msg import MarkerArray
+
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(
+            context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO
+        )
+        self.node = rclpy.create_node('latency_benchmark', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        latched = QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        self.vertices = self.node.create_publisher(
+            Float64MultiArray, 'pose_graph/vertices', latched
+        )
+        self.edges = self.node.create_publisher(Float64MultiArray, 'pose_graph/edges', latched)
+        self.candidates = self.node.create_publisher(MarkerArray, 'candidate_paths', 1)
+        self.arrivals: list[tuple[float, int]] = []
+        self.published: list[float] = []
+        self.has_graph = False
+        utilities = self.node.create_subscription(
+            Float64MultiArray, 'candidate_utilities', self._on_utilities, 10
+        )
+        self.types = conversions.ros_output_types()
+        publishers = (self.vertices, self.edges, self.candidates)
+        if not self.spin_until(
+            lambda: (
+                all(p.get_subscription_count() > 0 for p in publishers)
+                and utilities.get_publisher_count() > 0
+            ),
+            10.0,
+        ):
+            raise RuntimeError("the benchmark never matched the server's topics")
+
+    def _on_utilities(self, msg: Any) -> None:
+        self.arrivals.append((time.perf_counter(), int(msg.layout.dim[0].size)))
+
+    def spin_until(self, condition: Any, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.01)
+        return True
+
+    def server_events(self) -> list[tuple[float, float]]:
+        """One entry per scoring, from the server's debug log: when the graph that caused it
+        arrived (wall clock [s], NaN if new candidates caused it) and how long scoring took."""
+        events = []
+        graph_arrived = math.nan
+        for line in self.log_path.read_text().splitlines():
+            stamp = re.search(r'\[DEBUG\] \[([0-9.]+)\]', line)
+            if stamp and ': graph from ' in line:
+                graph_arrived = float(stamp.group(1))
+            took = re.search(r'candidates scored on .* in ([0-9.]+) ms', line)
+            if took:
+                by_graph = '(after /pose_graph/' in line
+                events.append(
+                    (graph_arrived if by_graph else math.nan, float(took.group(1)) / 1e3)
+                )
+        return events
+
+    def latency(self, vertices: Any, edges: Any, timeout: float = 60.0) -> float:
+        """Publish one graph update and wait for the utilities it causes."""
+        before = len(self.arrivals)
+        self.published.append(time.time())
+        start = time.perf_counter()
+        self.vertices.publish(vertices)
+        self.edges.publish(edges)
+        if not self.spin_until(lambda: len(self.arrivals) > before, timeout):
+            raise RuntimeError('no utilities after a graph update:\n' + self.log_path.read_text())
+        return self.arrivals[before][0] - start
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+        self.server.send_signal(signal.SIGTERM)
+        try:
+            self.server.wait(10)
+        except subprocess.TimeoutExpired:
+            self.server.kill()
+            self.server.wait()
+        self._log.close()
+
+
+def measure(bench: Bench, name: str, count: int, length: float, repeat: int) -> dict[str, Any]:
+    graph = read_g2o(DATA / f'{name}.g2o')
+    paths = star_candidates(graph, count, length)
+    vertices, edges = conversions.graph_messages(bench.types, graph)
+    before = len(bench.arrivals)
+    bench.candidates.publish(conversions.candidates_message(bench.types, paths, range(count)))
+    if bench.has_graph:
+        # The new candidates are first scored on the previous graph: wait for that answer.
+        bench.spin_until(lambda: len(bench.arrivals) > before, 60.0)
+    bench.latency(vertices, edges)  # warm-up, and from here one answer per update
+    bench.has_graph = True
+    logged = len(bench.arrivals)  # the server logs one event per answer, after publishing it
+    bench.spin_until(lambda: len(bench.server_events()) >= logged, 5.0)
+    latencies = [bench.latency(vertices, edges) for _ in range(repeat)]
+    bench.spin_until(lambda: len(bench.server_events()) >= logged + repeat, 5.0)
+    events = bench.server_events()[logged : logged + repeat]
+    received = [e[0] - p for e, p in zip(events, bench.published[-repeat:], strict=True)]
+    server_scoring = [e[1] for e in events]
+
+    import yaml
+
+    settings = settings_from_parameters(
+        yaml.safe_load(PARAMS_FILE.read_text())['/**']['ros__parameters']
+    )
+    scoring = []
+    for _ in range(min(repeat, 5)):
+        start = time.perf_counter()
+        score_candidates(
+            graph,
+            paths,
+            settings.criteria,
+            settings.utility,
+            settings.models[graph.group],
+            settings.frame,
+            settings.spectrum,
+        )
+        scoring.append(time.perf_counter() - start)
+    return {
+        'graph': name,
+        'nodes': graph.node_count,
+        'edges': graph.edge_count,
+        'candidates': count,
+        'candidate_length_m': length,
+        'criteria': [c.value for c in settings.criteria],
+        'repetitions': repeat,
+        'latency_s': latencies,
+        'latency_median_s': statistics.median(latencies),
+        'latency_p90_s': percentile(latencies, 90),
+        'graph_received_after_s': received,
+        'graph_received_after_median_s': statistics.median(received),
+        'server_scoring_s': server_scoring,
+        'server_scoring_median_s': statistics.median(server_scoring),
+        'scoring_in_process_median_s': statistics.median(scoring),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('graphs', nargs='*', default=['MITb', 'city10000'])
+    parser.add_argument('--candidates', type=int, default=20)
+    parser.add_argument('--length', type=float, default=10.0, help='candidate length [m]')
+    parser.add_argument('--repeat', type=int, default=20)
+    parser.add_argument('--domain-id', type=int, default=10 + os.getpid() % 90)
+    parser.add_argument('--json', type=Path, default=REPO / 'out' / 'latency.json')
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        bench = Bench(args.domain_id, Path(tmp) / 'utility_server.log')
+        try:
+            results = [
+                measure(bench, name, args.candidates, args.length, args.repeat)
+                for name in args.graphs
+            ]
+        finally:
+            bench.close()
+    report = {
+        'benchmark': 'graph update -> candidate_utilities received (loopback DDS)',
+        'machine': {
+            'platform': platform.platform(),
+            'python': platform.python_version(),
+            'cpus': os.cpu_count(),
+        },
+        'results': results,
+    }
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(report, indent=2) + '\n')
+    print(
+        f'{"graph":<12}{"nodes":>7}{"edges":>7}{"cand.":>6}{"median":>10}{"p90":>10}'
+        f'{"scoring":>10}'
+    )
+    for r in results:
+        print(
+            f'{r["graph"]:<12}{r["nodes"]:>7}{r["edges"]:>7}{r["candidates"]:>6}'
+            f'{1e3 * r["latency_median_s"]:>8.1f}ms{1e3 * r["latency_p90_s"]:>8.1f}ms'
+            f'{1e3 * r["graph_received_after_median_s"]:>8.1f}ms'
+            f'{1e3 * r["server_scoring_median_s"]:>8.1f}ms'
+        )
+    print(f'wrote {args.json}')
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,385 @@
+"""The utility server's parameters: one table of specifications, and their validation.
+
+Pure Python (no rclpy), so the table, the defaults of ``config/utility_server.yaml`` and the
+validation are tested without ROS; :mod:`graph_opt.ros.utility_server` turns each
+:class:`ParameterSpec` into a declared parameter with a descriptor.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TypeVar
+
+import numpy as np
+
+from graph_opt.core.candidates import PAPER_CONSTANT_INFORMATION, ExpectedGraphModel, Utility
+from graph_opt.core.criteria import Criterion, Spectrum
+from graph_opt.core.errors import GraphError
+from graph_opt.core.fim import Frame
+from graph_opt.core.pose_graph import FloatArray, Group, information_problems
+from graph_opt.ros.conversions import Limits, RtabmapProjection
+
+E = TypeVar('E', bound=enum.Enum)
+
+ParameterValue = bool | int | float | str | list[float] | list[str]
+
+_PAPER_ROW_MAJOR = [float(v) for row in PAPER_CONSTANT_INFORMATION for v in row]
+_SE3_DIAGONAL = [11.11, 6.25, 6.25, 250.0, 250.0, 250.0]
+
+
+class GraphDurability(enum.Enum):
+    """Durability QoS of the ``pose_graph/*`` subscriptions.
+
+    ``TRANSIENT_LOCAL`` receives a latched graph but matches only transient-local publishers;
+    ``VOLATILE`` matches every publisher but misses what was published before it started;
+    ``BEST_AVAILABLE`` picks transient-local if every publisher discovered when the server
+    starts offers it (racy: a publisher discovered later is not taken into account).
+    """
+
+    TRANSIENT_LOCAL = 'transient_local'
+    VOLATILE = 'volatile'
+    BEST_AVAILABLE = 'best_available'
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter: name, default (which fixes its type), description and constraints.
+
+    ``limits`` is an inclusive ``(from, to)`` range for an integer or a double; ``read_only``
+    parameters are only settable at start-up (command line or YAML file).
+    """
+
+    name: str
+    default: ParameterValue
+    description: str
+    limits: tuple[float, float] | None = None
+    read_only: bool = False
+    constraints: str = ''
+
+
+def _choices(enum_type: type[enum.Enum]) -> str:
+    return 'one of: ' + ', '.join(str(member.value) for member in enum_type)
+
+
+PARAMETERS: tuple[ParameterSpec, ...] = (
+    ParameterSpec(
+        'criteria',
+        ['D'],
+        'Criteria scored, one utility column each, in this order; the first ranks candidates',
+        constraints='non-empty; each ' + _choices(Criterion) + ' (case-insensitive)',
+    ),
+    ParameterSpec(
+        'utility',
+        Utility.GAIN.value,
+        'How criterion values become utilities',
+        constraints=_choices(Utility),
+    ),
+    ParameterSpec(
+        'frame',
+        Frame.LOCAL.value,
+        'Frame of the edge information matrices',
+        constraints=_choices(Frame),
+    ),
+    ParameterSpec(
+        'spectrum',
+        Spectrum.ANCHORED.value,
+        'Eigenvalues a criterion averages',
+        constraints=_choices(Spectrum),
+    ),
+    ParameterSpec(
+        'node_spacing', 1.0, 'Distance between expected new vertices [m]', limits=(0.01, 100.0)
+    ),
+    ParameterSpec(
+        'odometry_scale_with_distance',
+        False,
+        'Scale odometry information by node_spacing / step length (random-walk noise)',
+    ),
+    ParameterSpec(
+        'odometry_information_se2',
+        _PAPER_ROW_MAJOR,
+        'FIM of an expected odometry edge of length node_spacing, SE(2) (x, y, theta)',
+        constraints='3 values (diagonal) or 9 (row-major); symmetric PSD',
+    ),
+    ParameterSpec(
+        'odometry_information_se3',
+        _SE3_DIAGONAL,
+        'FIM of an expected odometry edge, SE(3) (x, y, z, rx, ry, rz)',
+        constraints='6 values (diagonal) or 36 (row-major); symmetric PSD',
+    ),
+    ParameterSpec(
+        'loop_closure_radius',
+        2.0,
+        'Expected loop closures join vertices at most this far apart [m]; 0: none',
+        limits=(0.0, 1000.0),
+    ),
+    ParameterSpec(
+        'loop_closure_min_id_gap',
+        10,
+        'Expected loop closures join vertices whose ids differ by at least this',
+        limits=(1, 1_000_000_000),
+    ),
+    ParameterSpec(
+        'loop_closure_max_per_node',
+        1,
+        'Most expected loop closures per new vertex, nearest first; 0: all in radius',
+        limits=(0, 100_000),
+    ),
+    ParameterSpec(
+        'loop_closure_information_se2',
+        _PAPER_ROW_MAJOR,
+        'FIM of an expected loop-closure edge, SE(2)',
+        constraints='3 values (diagonal) or 9 (row-major); symmetric PSD',
+    ),
+    ParameterSpec(
+        'loop_closure_information_se3',
+        _SE3_DIAGONAL,
+        'FIM of an expected loop-closure edge, SE(3)',
+        constraints='6 values (diagonal) or 36 (row-major); symmetric PSD',
+    ),
+    ParameterSpec(
+        'marker_odometry_information',
+        _PAPER_ROW_MAJOR,
+        'FIM given to slam_toolbox marker edges between consecutive vertex ids, SE(2)',
+        constraints='3 values (diagonal) or 9 (row-major); symmetric PSD',
+    ),
+    ParameterSpec(
+        'marker_loop_closure_information',
+        _PAPER_ROW_MAJOR,
+        'FIM given to the other slam_toolbox marker edges (loop closures), SE(2)',
+        constraints='3 values (diagonal) or 9 (row-major); symmetric PSD',
+    ),
+    ParameterSpec(
+        'marker_match_tolerance',
+        1e-3,
+        'An edge end point names the nearest vertex within this distance [m]',
+        limits=(0.0, 10.0),
+        constraints='> 0',
+    ),
+    ParameterSpec(
+        'rtabmap_group',
+        RtabmapProjection.SE2.value,
+        'Read rtabmap_msgs/MapGraph as SE2 (x, y, yaw) or SE3',
+        constraints=_choices(RtabmapProjection),
+    ),
+    ParameterSpec(
+        'max_nodes', 200_000, 'Graphs with more vertices are refused', limits=(1, 100_000_000)
+    ),
+    ParameterSpec(
+        'max_edges', 1_000_000, 'Graphs with more edges are refused', limits=(0, 1_000_000_000)
+    ),
+    ParameterSpec(
+        'max_candidates', 100, 'Candidate batches with more paths are refused', limits=(1, 100_000)
+    ),
+    ParameterSpec(
+        'max_points_per_candidate',
+        10_000,
+        'Candidates with more points are refused',
+        limits=(2, 100_000_000),
+    ),
+    ParameterSpec(
+        'frame_id', 'map', "Frame of the outputs when the candidates' header has an empty frame_id"
+    ),
+    ParameterSpec(
+        'graph_durability',
+        GraphDurability.TRANSIENT_LOCAL.value,
+        'Durability of the pose_graph/* subscriptions',
+        read_only=True,
+        constraints=_choices(GraphDurability),
+    ),
+    ParameterSpec(
+        'warning_throttle_sec',
+        5.0,
+        'Warnings about bad messages repeat at most this often, per topic [s]',
+        limits=(0.0, 3600.0),
+        read_only=True,
+    ),
+)
+
+PARAMETER_NAMES: tuple[str, ...] = tuple(spec.name for spec in PARAMETERS)
+
+
+@dataclass(frozen=True, eq=False)
+class ServerSettings:
+    """Validated settings of the utility server (see :data:`PARAMETERS`)."""
+
+    criteria: tuple[Criterion, ...]
+    utility: Utility
+    frame: Frame
+    spectrum: Spectrum
+    models: Mapping[Group, ExpectedGraphModel]
+    marker_odometry_information: FloatArray
+    marker_loop_closure_information: FloatArray
+    marker_match_tolerance: float
+    rtabmap_projection: RtabmapProjection
+    limits: Limits
+    frame_id: str
+    graph_durability: GraphDurability
+    warning_throttle_sec: float
+
+
+def information_from_values(values: Sequence[float], group: Group, name: str) -> FloatArray:
+    """An ``l x l`` FIM from ``l`` diagonal or ``l * l`` row-major parameter values.
+
+    Raises
+    ------
+    ValueError
+        Another number of values, naming the parameter.
+
+    Examples
+    --------
+    >>> information_from_values([1.0, 2.0, 3.0], Group.SE2, 'x').diagonal().tolist()
+    [1.0, 2.0, 3.0]
+    """
+    array = np.asarray(list(values), dtype=np.float64)
+    dof = group.dof
+    if array.shape == (dof,):
+        return np.diag(array)
+    if array.shape == (dof * dof,):
+        return array.reshape(dof, dof)
+    raise ValueError(
+        f'{name}: expected {dof} (diagonal) or {dof * dof} (row-major) values, got {array.size}'
+    )
+
+
+class _Values:
+    """Typed reads of raw parameter values; a wrong type is a ValueError naming the parameter."""
+
+    def __init__(self, values: Mapping[str, object]) -> None:
+        missing = [name for name in PARAMETER_NAMES if name not in values]
+        if missing:
+            raise ValueError(f'missing parameters: {", ".join(missing)}')
+        self.values = values
+
+    def number(self, name: str) -> float:
+        value = self.values[name]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f'{name}: expected a number, got {value!r}')
+        return float(value)
+
+    def integer(self, name: str) -> int:
+        value = self.values[name]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f'{name}: expected an integer, got {value!r}')
+        return value
+
+    def flag(self, name: str) -> bool:
+        value = self.values[name]
+        if not isinstance(value, bool):
+            raise ValueError(f'{name}: expected true or false, got {value!r}')
+        return value
+
+    def text(self, name: str) -> str:
+        value = self.values[name]
+        if not isinstance(value, str):
+            raise ValueError(f'{name}: expected a string, got {value!r}')
+        return value
+
+    def texts(self, name: str) -> list[str]:
+        value = self.values[name]
+        if isinstance(value, str) or not isinstance(value, Sequence):
+            raise ValueError(f'{name}: expected a list of strings, got {value!r}')
+        return [str(v) for v in value]
+
+    def numbers(self, name: str) -> list[float]:
+        value = self.values[name]
+        if isinstance(value, str) or not isinstance(value, Sequence | np.ndarray):
+            raise ValueError(f'{name}: expected a list of numbers, got {value!r}')
+        return [float(v) for v in value]
+
+    def choice(self, name: str, parse: Callable[[str], E]) -> E:
+        try:
+            return parse(self.text(name))
+        except ValueError as exc:
+            raise ValueError(f'{name}: {exc}') from None
+
+    def information(self, name: str, group: Group) -> FloatArray:
+        matrix = information_from_values(self.numbers(name), group, name)
+        for _, reason in information_problems(matrix[None]):
+            raise ValueError(f'{name}: {reason}')
+        return matrix
+
+
+def _enum_parser(enum_type: type[E]) -> Callable[[str], E]:
+    def parse(text: str) -> E:
+        key = text.strip().lower()
+        for member in enum_type:
+            if str(member.value).lower() == key:
+                return member
+        raise ValueError(f'{text!r} is not {_choices(enum_type)}')
+
+    return parse
+
+
+def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
+    """Validate parameter values (every name of :data:`PARAMETERS`) into settings.
+
+    Raises
+    ------
+    ValueError
+        The first invalid value, with the parameter's name and the reason.
+
+    Examples
+    --------
+    >>> settings_from_parameters(default_parameters()).criteria
+    (<Criterion.D: 'D'>,)
+    """
+    read = _Values(values)
+    names = read.texts('criteria')
+    if not names:
+        raise ValueError('criteria: at least one criterion is needed')
+    try:
+        criteria = tuple(Criterion.parse(name) for name in names)
+    except ValueError as exc:
+        raise ValueError(f'criteria: {exc}') from None
+    if len(set(criteria)) != len(criteria):
+        raise ValueError('criteria: a criterion is listed twice')
+    models = {}
+    for group in Group:
+        suffix = group.value.lower()
+        try:
+            models[group] = ExpectedGraphModel(
+                node_spacing=read.number('node_spacing'),
+                odometry_information=read.information(f'odometry_information_{suffix}', group),
+                odometry_scale_with_distance=read.flag('odometry_scale_with_distance'),
+                loop_closure_radius=read.number('loop_closure_radius'),
+                loop_closure_min_id_gap=read.integer('loop_closure_min_id_gap'),
+                loop_closure_information=read.information(
+                    f'loop_closure_information_{suffix}', group
+                ),
+                loop_closure_max_per_node=read.integer('loop_closure_max_per_node'),
+            )
+        except GraphError as exc:
+            raise ValueError(f'expected-graph model: {exc}') from None
+    tolerance = read.number('marker_match_tolerance')
+    if not tolerance > 0.0:
+        raise ValueError(f'marker_match_tolerance: must be > 0, not {tolerance}')
+    limits = Limits(
+        max_nodes=read.integer('max_nodes'),
+        max_edges=read.integer('max_edges'),
+        max_candidates=read.integer('max_candidates'),
+        max_points_per_candidate=read.integer('max_points_per_candidate'),
+    )
+    return ServerSettings(
+        criteria=criteria,
+        utility=read.choice('utility', Utility.parse),
+        frame=read.choice('frame', _enum_parser(Frame)),
+        spectrum=read.choice('spectrum', _enum_parser(Spectrum)),
+        models=models,
+        marker_odometry_information=read.information('marker_odometry_information', Group.SE2),
+        marker_loop_closure_information=read.information(
+            'marker_loop_closure_information', Group.SE2
+        ),
+        marker_match_tolerance=tolerance,
+        rtabmap_projection=read.choice('rtabmap_group', RtabmapProjection.parse),
+        limits=limits,
+        frame_id=read.text('frame_id'),
+        graph_durability=read.choice('graph_durability', _enum_parser(GraphDurability)),
+        warning_throttle_sec=read.number('warning_throttle_sec'),
+    )
+
+
+def default_parameters() -> dict[str, ParameterValue]:
+    """Every parameter's default value, by name."""
+    return {spec.name: spec.default for spec in PARAMETERS}

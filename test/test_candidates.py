@@ -1,0 +1,247 @@
+"""graph_opt.core.candidates: the expected-graph model and the utilities of candidate paths."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from graph_opt.core.analysis import laplacian_criteria
+from graph_opt.core.candidates import (
+    ExpectedGraphModel,
+    Utility,
+    best_candidate,
+    candidate_extension,
+    expected_graph,
+    score_candidates,
+    segment_headings,
+)
+from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.errors import GraphError
+from graph_opt.core.fim import Frame
+from graph_opt.core.lie import quaternion_to_matrix
+from graph_opt.core.pose_graph import Group, PoseGraph
+
+UNIT = np.eye(3)
+
+
+def row_graph(ids: list[int], spacing: float = 1.0) -> PoseGraph:
+    """Vertices on the x axis in id order, chained by unit-information edges."""
+    n = len(ids)
+    poses = np.column_stack([spacing * np.arange(n), np.zeros(n), np.zeros(n)])
+    edges = [[ids[k], ids[k + 1]] for k in range(n - 1)]
+    return PoseGraph.from_arrays(Group.SE2, ids, poses, edges, [UNIT] * (n - 1))
+
+
+def unit_model(**changes: object) -> ExpectedGraphModel:
+    settings: dict[str, object] = {
+        'odometry_information': UNIT,
+        'loop_closure_information': UNIT,
+        'loop_closure_radius': 0.5,
+        'loop_closure_min_id_gap': 2,
+    }
+    settings.update(changes)
+    return ExpectedGraphModel(**settings)  # type: ignore[arg-type]
+
+
+def test_new_vertices_split_the_path_into_equal_steps_near_the_spacing() -> None:
+    graph = row_graph([0, 1])
+    ext = candidate_extension(graph, [[1, 0], [1, 2.4], [3.6, 2.4]], unit_model())
+    assert ext.ids.tolist() == [2, 3, 4, 5, 6]
+    assert ext.path_length == pytest.approx(5.0)
+    np.testing.assert_allclose(
+        ext.poses[:, :2], [[1, 1], [1, 2], [1.6, 2.4], [2.6, 2.4], [3.6, 2.4]], atol=1e-12
+    )
+    np.testing.assert_allclose(ext.poses[:, 2], [np.pi / 2] * 2 + [0.0] * 3)
+    assert ext.edges[:5].tolist() == [[1, 2], [2, 3], [3, 4], [4, 5], [5, 6]]
+
+
+def test_a_path_shorter_than_the_spacing_gets_one_vertex_at_its_end() -> None:
+    ext = candidate_extension(row_graph([0, 1]), [[1, 0], [1.3, 0]], unit_model())
+    np.testing.assert_allclose(ext.poses, [[1.3, 0, 0]])
+
+
+def test_extension_chains_from_the_highest_id_and_continues_the_ids() -> None:
+    graph = PoseGraph.from_arrays(
+        Group.SE2, [42, 3, 10], [[5, 5, 0], [0, 0, 0], [1, 0, 0]], [[3, 10], [10, 42]], [UNIT] * 2
+    )
+    ext = candidate_extension(graph, [[5, 5], [5, 7]], unit_model())
+    assert ext.ids.tolist() == [43, 44]
+    assert graph.ids[ext.edges[0, 0]] == 42
+
+
+def test_loop_closures_respect_radius_id_gap_and_count() -> None:
+    graph = row_graph(list(range(6)))
+    back = [[5, 0], [5, 1], [0, 1], [0, 0.1]]
+    one = candidate_extension(graph, back, unit_model(loop_closure_radius=1.05))
+    nearest = one.edges[one.ids.size :]
+    # The last new vertex (0, 0.1) closes with vertex 0 only: the nearest, and old enough.
+    assert graph.ids[nearest[:, 1]].tolist()[-1] == 0
+    assert len({tuple(e) for e in nearest.tolist()}) == nearest.shape[0]
+    every = candidate_extension(
+        graph, back, unit_model(loop_closure_radius=1.05, loop_closure_max_per_node=0)
+    )
+    assert every.loop_closure_count > one.loop_closure_count
+    for new, old in every.edges[every.ids.size :]:
+        new_id = every.ids[new - graph.node_count]
+        assert new_id - graph.ids[old] >= 2
+        position = every.poses[new - graph.node_count, :2]
+        assert np.linalg.norm(position - graph.poses[old, :2]) <= 1.05  # type: ignore[index]
+    gapped = candidate_extension(graph, back, unit_model(loop_closure_min_id_gap=100))
+    assert gapped.loop_closure_count == 0
+    none = candidate_extension(graph, back, unit_model(loop_closure_radius=0.0))
+    assert none.loop_closure_count == 0
+
+
+def test_odometry_information_can_scale_with_distance() -> None:
+    graph = row_graph([0, 1])
+    path = [[2, 0], [3.5, 0]]
+    plain = candidate_extension(graph, path, unit_model(node_spacing=1.0))
+    scaled = candidate_extension(
+        graph, path, unit_model(node_spacing=1.0, odometry_scale_with_distance=True)
+    )
+    np.testing.assert_allclose(plain.information[:2], [UNIT, UNIT])
+    # Two steps of 0.75 m; the first also covers the 1 m from the robot to the path's start.
+    np.testing.assert_allclose(scaled.information[0], UNIT / 1.75)
+    np.testing.assert_allclose(scaled.information[1], UNIT / 0.75)
+
+
+def test_se3_graphs_take_z_from_the_path_or_the_latest_pose() -> None:
+    six = np.eye(6)
+    graph = PoseGraph.from_arrays(
+        Group.SE3, [0, 1], [[0, 0, 2, 0, 0, 0, 1], [1, 0, 2, 0, 0, 0, 1]], [[0, 1]], [six]
+    )
+    model = ExpectedGraphModel(odometry_information=six, loop_closure_information=six)
+    flat = candidate_extension(graph, [[1, 0], [1, 2]], model)
+    np.testing.assert_allclose(flat.poses[:, :3], [[1, 1, 2], [1, 2, 2]])
+    rotation = quaternion_to_matrix(flat.poses[-1, 3:])
+    np.testing.assert_allclose(rotation @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+    climbing = candidate_extension(graph, [[1, 0, 2], [1, 0, 4]], model)
+    np.testing.assert_allclose(climbing.poses[:, :3], [[1, 0, 3], [1, 0, 4]])
+    assert expected_graph(graph, [[1, 0], [1, 2]], model).group is Group.SE3
+
+
+@pytest.mark.parametrize(
+    ('path', 'reason'),
+    [
+        ([[0, 0]], 'at least two points'),
+        ([], 'must be rows'),
+        ([[1, 1], [1, 1]], 'zero length'),
+        ([[0, 0], [np.nan, 0]], 'not finite'),
+        ([[0, 0, 0, 0], [1, 1, 1, 1]], 'must be rows'),
+    ],
+)
+def test_bad_paths_raise_graph_errors(path: list[list[float]], reason: str) -> None:
+    with pytest.raises(GraphError, match=reason):
+        candidate_extension(row_graph([0, 1]), path, unit_model())
+
+
+def test_graphs_that_cannot_be_extended() -> None:
+    empty = PoseGraph.from_arrays(Group.SE2, [], None, np.zeros((0, 2)), np.zeros((0, 3, 3)))
+    with pytest.raises(GraphError, match='empty graph'):
+        candidate_extension(empty, [[0, 0], [1, 0]], unit_model())
+    no_poses = PoseGraph.from_arrays(Group.SE2, [0, 1], None, [[0, 1]], [UNIT])
+    with pytest.raises(GraphError, match='need vertex poses'):
+        candidate_extension(no_poses, [[0, 0], [1, 0]], unit_model())
+    se3_model = ExpectedGraphModel(
+        odometry_information=np.eye(6), loop_closure_information=np.eye(6)
+    )
+    with pytest.raises(GraphError, match='model is for SE3'):
+        candidate_extension(row_graph([0, 1]), [[0, 0], [1, 0]], se3_model)
+
+
+@pytest.mark.parametrize(
+    ('changes', 'reason'),
+    [
+        ({'node_spacing': 0.0}, 'node_spacing'),
+        ({'loop_closure_radius': -1.0}, 'loop_closure_radius'),
+        ({'loop_closure_min_id_gap': 0}, 'loop_closure_min_id_gap'),
+        ({'loop_closure_max_per_node': -1}, 'loop_closure_max_per_node'),
+        ({'odometry_information': np.eye(2)}, '3x3 .SE2. or 6x6'),
+        ({'odometry_information': -UNIT}, 'positive semi-definite'),
+        ({'loop_closure_information': np.eye(6)}, 'loop_closure_information is 6x6'),
+    ],
+)
+def test_bad_models_are_refused(changes: dict[str, object], reason: str) -> None:
+    with pytest.raises(GraphError, match=reason):
+        unit_model(**changes)
+
+
+def test_the_model_is_frozen_and_its_matrices_read_only() -> None:
+    model = unit_model()
+    with pytest.raises(AttributeError):
+        model.node_spacing = 2.0  # type: ignore[misc]
+    with pytest.raises(ValueError):
+        model.odometry_information[0, 0] = 5.0
+
+
+@pytest.mark.parametrize('utility', list(Utility))
+def test_utilities_are_criteria_of_the_rebuilt_expected_graphs(utility: Utility) -> None:
+    graph = row_graph(list(range(8)))
+    model = unit_model(loop_closure_radius=1.1, loop_closure_information=2 * UNIT)
+    paths = [np.array([[7, 0], [7, 2], [3, 2], [3, 0.2]]), np.array([[7, 0], [12, 0]])]
+    criteria = [Criterion.D, Criterion.T, Criterion.E]
+    got = score_candidates(graph, paths, criteria, utility, model, Frame.LOCAL, Spectrum.ANCHORED)
+    base = laplacian_criteria(graph, which=criteria)
+    for row, path in enumerate(paths):
+        expected = laplacian_criteria(expected_graph(graph, path, model), which=criteria)
+        length = candidate_extension(graph, path, model).path_length
+        for col, criterion in enumerate(criteria):
+            want = expected[criterion]
+            if utility is not Utility.ABSOLUTE:
+                want -= base[criterion]
+            if utility is Utility.GAIN_PER_METRE:
+                want /= length
+            assert got[row, col] == pytest.approx(want, rel=1e-12, abs=1e-12)
+
+
+def test_d_of_a_cycle_is_the_spanning_tree_count_root() -> None:
+    # A cycle of n vertices with unit weights has n spanning trees: D = n^(1/(n-1)) (eq. 44).
+    graph = row_graph([0, 1, 2])
+    model = unit_model(loop_closure_radius=0.01)
+    closing = [[2, 0], [2, 1], [0, 1], [0, 0]]
+    [[d]] = score_candidates(graph, [closing], [Criterion.D], Utility.ABSOLUTE, model)
+    assert d == pytest.approx(7 ** (1 / 6), rel=1e-12)
+
+
+def test_a_returning_candidate_beats_exploration_of_the_same_length_under_d() -> None:
+    graph = row_graph(list(range(20)))
+    model = unit_model(loop_closure_radius=1.5, loop_closure_min_id_gap=5)
+    back = np.array([[19, 0], [19, 2], [9, 2], [9, 1.0]])
+    away = np.array([[19, 0], [19 + 13.0, 0]])
+    assert candidate_extension(graph, away, model).loop_closure_count == 0
+    gains = score_candidates(graph, [back, away], ALL_CRITERIA, Utility.GAIN, model)
+    d = ALL_CRITERIA.index(Criterion.D)
+    assert gains[0, d] > gains[1, d]
+    assert gains[1, d] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_scoring_edge_cases() -> None:
+    graph = row_graph([0, 1])
+    model = unit_model()
+    assert score_candidates(graph, [], [Criterion.D, Criterion.T], Utility.GAIN, model).shape == (
+        0,
+        2,
+    )
+    single = PoseGraph.from_arrays(
+        Group.SE2, [0], [[0, 0, 0]], np.zeros((0, 2)), np.zeros((0, 3, 3))
+    )
+    [[gain]] = score_candidates(single, [[[0, 0], [2, 0]]], [Criterion.D], Utility.GAIN, model)
+    assert gain == pytest.approx(1.0)
+    with pytest.raises(GraphError, match='at least two points'):
+        score_candidates(graph, [[[0, 0], [1, 0]], [[0, 0]]], [Criterion.D], Utility.GAIN, model)
+
+
+def test_best_candidate_and_headings() -> None:
+    assert best_candidate(np.zeros((0, 1))) is None
+    assert best_candidate(np.array([[math.nan]])) is None
+    assert best_candidate(np.array([[1.0, 9.0], [2.0, 0.0]]), column=1) == 0
+    np.testing.assert_allclose(segment_headings([[0, 0, 0], [0, 0, 1], [-1, 0, 1]]), [0, np.pi])
+
+
+def test_the_core_imports_no_ros() -> None:
+    code = 'import sys, graph_opt.core.candidates; sys.exit("rclpy" in sys.modules)'
+    assert subprocess.run([sys.executable, '-c', code], check=False).returncode == 0
