@@ -483,54 +483,98 @@ def score_candidates(
     >>> gains[0, 0].round(12).item(), bool(gains[1, 0] > 0.1)
     (0.0, True)
     """
-    index = _VertexIndex.of(graph)
-    extensions = [_extension(graph, path, model, index) for path in paths]
-    if scoring is Scoring.REBUILD:
-        values = [
-            _criteria_row(extend_graph(graph, e), criteria, frame, spectrum) for e in extensions
-        ]
-        base = np.zeros(len(criteria))
-        if utility is not Utility.ABSOLUTE and graph.node_count > 1:
-            base = _criteria_row(graph, criteria, frame, spectrum)
-    else:
-        values, base = _incremental_rows(graph, extensions, criteria, frame, spectrum)
-    rows = []
-    for extension, row in zip(extensions, values, strict=True):
-        if utility is Utility.ABSOLUTE:
-            rows.append(row)
-        elif utility is Utility.GAIN:
-            rows.append(row - base)
-        else:
-            rows.append((row - base) / extension.path_length)
-    return np.array(rows, dtype=np.float64).reshape(len(paths), len(criteria))
+    scorer = CandidateScorer(graph, criteria, model, frame, spectrum, scoring)
+    return scorer.score(paths, utility)
 
 
-def _incremental_rows(
-    graph: PoseGraph,
-    extensions: Sequence[GraphExtension],
-    criteria: Sequence[Criterion],
-    frame: Frame,
-    spectrum: Spectrum,
-) -> tuple[list[FloatArray], FloatArray]:
-    """Criteria of every extension and of the current graph, by one :class:`ExtensionScorer`."""
-    phi = edge_information(graph, frame)
-    scorer = ExtensionScorer(
-        graph.node_count,
-        graph.edges,
-        {c: kiefer_matrix_norms(phi, c) for c in criteria},
-        spectrum,
-    )
-    current = scorer.current() if graph.node_count > 1 else dict.fromkeys(criteria, 0.0)
-    base = np.array([current[c] for c in criteria])
-    assert graph.poses is not None
-    rows = []
-    for extension in extensions:
-        poses = np.vstack([graph.poses, extension.poses])[extension.edges[:, 0]]
-        info = information_in_frame(graph.group, poses, extension.information, frame)
-        weights = {c: kiefer_matrix_norms(info, c) for c in criteria}
-        values = scorer.extended(extension.ids.shape[0], extension.edges, weights)
-        rows.append(np.array([values[c] for c in criteria]))
-    return rows, base
+class CandidateScorer:
+    """Scores batches of candidate paths against one graph: build once per graph update.
+
+    Everything that depends on the graph alone (the vertex index for loop-closure search,
+    the Laplacians' factorizations, the current criteria, cached inverse columns) is kept,
+    so each batch pays only for its candidates. :func:`score_candidates` is the one-shot
+    form; parameters are as there.
+    """
+
+    def __init__(
+        self,
+        graph: PoseGraph,
+        criteria: Sequence[Criterion],
+        model: ExpectedGraphModel,
+        frame: Frame = Frame.LOCAL,
+        spectrum: Spectrum = Spectrum.ANCHORED,
+        scoring: Scoring = Scoring.INCREMENTAL,
+    ) -> None:
+        self.graph = graph
+        self.criteria = tuple(criteria)
+        self.model = model
+        self.frame = frame
+        self.spectrum = spectrum
+        self.scoring = scoring
+        self._index = _VertexIndex.of(graph)
+        self._current: FloatArray | None = None
+        self._extensions: ExtensionScorer | None = None
+        if scoring is Scoring.INCREMENTAL:
+            phi = edge_information(graph, frame)
+            self._extensions = ExtensionScorer(
+                graph.node_count,
+                graph.edges,
+                {c: kiefer_matrix_norms(phi, c) for c in self.criteria},
+                spectrum,
+            )
+
+    def current(self) -> FloatArray:
+        """Criteria of the current graph (0 for a single vertex), computed once."""
+        if self._current is None:
+            if self.graph.node_count <= 1:
+                self._current = np.zeros(len(self.criteria))
+            elif self._extensions is not None:
+                values = self._extensions.current()
+                self._current = np.array([values[c] for c in self.criteria])
+            else:
+                self._current = _criteria_row(self.graph, self.criteria, self.frame, self.spectrum)
+        return self._current
+
+    def score(self, paths: Sequence[ArrayLike], utility: Utility) -> FloatArray:
+        """``(len(paths), len(criteria))`` utilities, rows in the order of ``paths``.
+
+        Raises
+        ------
+        GraphError
+            As :func:`candidate_extension`, for any path.
+        """
+        extensions = [_extension(self.graph, p, self.model, self._index) for p in paths]
+        rows = self._expected_criteria(extensions) if extensions else []
+        base = None if utility is Utility.ABSOLUTE else self.current()
+        out = []
+        for extension, row in zip(extensions, rows, strict=True):
+            if base is None:
+                out.append(row)
+            elif utility is Utility.GAIN:
+                out.append(row - base)
+            else:
+                out.append((row - base) / extension.path_length)
+        return np.array(out, dtype=np.float64).reshape(len(paths), len(self.criteria))
+
+    def _expected_criteria(self, extensions: Sequence[GraphExtension]) -> list[FloatArray]:
+        graph = self.graph
+        if self._extensions is None:
+            return [
+                _criteria_row(extend_graph(graph, e), self.criteria, self.frame, self.spectrum)
+                for e in extensions
+            ]
+        if graph.node_count > 1:
+            self.current()  # also finds the eigenvectors that warm-start E and E~
+        assert graph.poses is not None
+        self._extensions.prefetch(np.vstack([e.edges for e in extensions]))
+        rows = []
+        for extension in extensions:
+            poses = np.vstack([graph.poses, extension.poses])[extension.edges[:, 0]]
+            info = information_in_frame(graph.group, poses, extension.information, self.frame)
+            weights = {c: kiefer_matrix_norms(info, c) for c in self.criteria}
+            values = self._extensions.extended(extension.ids.shape[0], extension.edges, weights)
+            rows.append(np.array([values[c] for c in self.criteria]))
+        return rows
 
 
 def best_candidate(utilities: FloatArray, column: int = 0) -> int | None:

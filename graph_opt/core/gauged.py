@@ -33,9 +33,8 @@ from graph_opt.core.selected_inverse import filled_pattern, selected_inverse_dia
 
 #: Columns solved at once when forming the trace of an inverse.
 _TRACE_BLOCK = 256
-#: Largest ``N`` whose trace of inverse is formed by refined solves; above it, by selected
-#: inversion of the factor (exact for the factor, without refinement).
-_TRACE_BY_SOLVES = 4096
+#: Relative change of a refined probe solve below which the factorization counts as accurate.
+_ACCURATE_FACTOR = 1e-10
 #: Most refinement steps per solve; each costs one solve and one product.
 _MAX_REFINEMENTS = 4
 
@@ -51,6 +50,14 @@ class Method(enum.Enum):
     SPARSE = 'sparse'
     DENSE = 'dense'
     EIGH = 'eigh'
+
+
+def _block_diagonal(blocks: FloatArray) -> sp.csr_matrix:
+    """The block-diagonal sparse matrix of ``(m, b, b)`` blocks."""
+    m, b = blocks.shape[0], blocks.shape[-1]
+    rows = np.repeat(np.arange(m * b), b)
+    cols = (np.arange(m)[:, None, None] * b + np.arange(b)[None, None, :]).repeat(b, axis=1)
+    return sp.csr_matrix((blocks.reshape(-1), (rows, cols.reshape(-1))), shape=(m * b, m * b))
 
 
 def _symmetric_sqrt_factors(blocks: FloatArray) -> FloatArray:
@@ -337,7 +344,7 @@ class BlockLaplacian(GaugedOperator):
         ).reshape(-1)
         vals = np.tile([1.0, -1.0], m * b)
         incidence = sp.csr_matrix((vals, (rows, cols)), shape=(m * b, self.node_count * b))
-        weight = sp.block_diag(list(self.blocks), format='csr') if m else sp.csr_matrix((0, 0))
+        weight = _block_diagonal(self.blocks)
         return incidence, weight
 
     def apply_reduced(self, v: FloatArray) -> FloatArray:
@@ -362,10 +369,15 @@ class BlockLaplacian(GaugedOperator):
         return not self.connected or self.factor.singular
 
     def solve(self, rhs: FloatArray) -> FloatArray:
-        """``M_r^-1 rhs`` (vector or columns), refined against :meth:`apply_reduced`."""
+        """``M_r^-1 rhs`` (vector or columns), refined against :meth:`apply_reduced`.
+
+        Refinement is skipped when the factor is accurate (:attr:`factor_is_accurate`).
+        """
         lu = self.factor.lu
         assert lu is not None
         x = np.asarray(lu.solve(rhs))
+        if self.factor_is_accurate:
+            return x
         scale = np.abs(x).max()
         for _ in range(_MAX_REFINEMENTS):
             dx = np.asarray(lu.solve(rhs - self.apply_reduced(x)))
@@ -385,17 +397,49 @@ class BlockLaplacian(GaugedOperator):
     def reduced_trace_of_inverse(self) -> float:
         """``tr(M_r^-1)``, computed once.
 
-        Up to ``N = 4096`` by refined solves of unit columns, exact to working precision even
-        for INTEL's ill-conditioned FIMs; above, by selected inversion of the factorization
-        (``O(sum |S_j|^2)``; as accurate as the factor, which suffices for Laplacians and
-        well-conditioned FIMs).
+        By selected inversion of the factorization (``O(sum |S_j|^2)``) when the factor is
+        accurate: one refinement step of a random probe solve changes it by less than
+        ``1e-10`` relative. Otherwise (INTEL's FIMs of condition 2.4e11) by refined solves of
+        unit columns, exact to working precision but ``O(N nnz)``.
         """
         return self._reduced_trace_of_inverse
+
+    def inverse_columns(self, rows: IntArray) -> FloatArray:
+        """Columns ``rows`` of ``M_r^-1`` (reduced indices), ``(N, len(rows))``.
+
+        Columns are cached: a batch of candidates touching the same old vertices solves for
+        each of them once, and all missing ones in a single multi-column solve.
+        """
+        cache = self._inverse_columns
+        missing = [int(r) for r in dict.fromkeys(rows.tolist()) if int(r) not in cache]
+        if missing:
+            unit = np.zeros((self.size, len(missing)))
+            unit[missing, np.arange(len(missing))] = 1.0
+            solved = self.solve(unit)
+            for k, r in enumerate(missing):
+                cache[r] = solved[:, k]
+        if rows.size == 0:
+            return np.zeros((self.size, 0))
+        return np.column_stack([cache[int(r)] for r in rows])
+
+    @cached_property
+    def _inverse_columns(self) -> dict[int, FloatArray]:
+        return {}
+
+    @cached_property
+    def factor_is_accurate(self) -> bool:
+        """Whether solves with the factor need no refinement (see above)."""
+        lu = self.factor.lu
+        assert lu is not None
+        probe = np.random.default_rng(0).standard_normal(self.size)
+        x = np.asarray(lu.solve(probe))
+        dx = np.asarray(lu.solve(probe - self.apply_reduced(x)))
+        return bool(np.linalg.norm(dx) <= _ACCURATE_FACTOR * np.linalg.norm(x))
 
     @cached_property
     def _reduced_trace_of_inverse(self) -> float:
         size = self.size
-        if size > _TRACE_BY_SOLVES:
+        if self.factor_is_accurate:
             return float(self.factor.inverse_diagonal().sum())
         total = 0.0
         for start in range(0, size, _TRACE_BLOCK):
@@ -428,7 +472,7 @@ class BlockLaplacian(GaugedOperator):
             lam = np.linalg.eigvalsh(self.matrix[first:, first:].toarray())
         else:
             incidence, _ = self.square_root_parts
-            roots = sp.block_diag(list(_symmetric_sqrt_factors(self.blocks)), format='csr')
+            roots = _block_diagonal(_symmetric_sqrt_factors(self.blocks))
             root = (roots @ incidence[:, first:]).toarray()
             if root.shape[0] < root.shape[1]:
                 root = np.vstack([root, np.zeros((root.shape[1] - root.shape[0], root.shape[1]))])

@@ -144,7 +144,9 @@ class BorderedLaplacian(GaugedOperator):
         assert p is not None
         old = self.base.reduced_trace_of_inverse() - float(np.sum(p.w * (p.x.T @ p.x)))
         m_tt = p.z_tt - p.z_tt @ p.w @ p.z_tt
-        new = p.trace_c_inverse + float(np.einsum('ij,jk,ik->', p.h, m_tt, p.h))
+        assert p.c_factor is not None
+        trace_c_inverse = float(np.trace(sla.cho_solve(p.c_factor, np.eye(self.new_count))))
+        new = trace_c_inverse + float(np.einsum('ij,jk,ik->', p.h, m_tt, p.h))
         return old + new
 
     def trace(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
@@ -180,7 +182,6 @@ class _Pieces:
     w: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     log_det_c: float = 0.0
     log_det_core: float = 0.0
-    trace_c_inverse: float = 0.0
 
     @classmethod
     def structure(
@@ -191,11 +192,11 @@ class _Pieces:
         new_end = edges >= n
         both_new = new_end.all(axis=1)
         c = np.zeros((new_count, new_count))
-        for (i, k), w in zip(edges[both_new] - n, weights[both_new], strict=True):
-            c[i, i] += w
-            c[k, k] += w
-            c[i, k] -= w
-            c[k, i] -= w
+        inner, inner_w = edges[both_new] - n, weights[both_new]
+        np.add.at(c, (inner[:, 0], inner[:, 0]), inner_w)
+        np.add.at(c, (inner[:, 1], inner[:, 1]), inner_w)
+        np.add.at(c, (inner[:, 0], inner[:, 1]), -inner_w)
+        np.add.at(c, (inner[:, 1], inner[:, 0]), -inner_w)
         mixed = ~both_new
         new_side = np.where(new_end[mixed, 0], edges[mixed, 0], edges[mixed, 1]) - n
         old_side = np.where(new_end[mixed, 0], edges[mixed, 1], edges[mixed, 0])
@@ -225,16 +226,13 @@ class _Pieces:
         h = sla.cho_solve(c_factor, s.b.T)
         g = np.diag(s.delta) - s.b @ h
         t = s.touched.size
-        unit = np.zeros((base.size, t))
-        unit[s.touched, np.arange(t)] = 1.0
-        x = base.solve(unit) if t else np.zeros((base.size, 0))
+        x = base.inverse_columns(s.touched)
         z_tt = x[s.touched]
         core = np.eye(t) + g @ z_tt
         sign, log_det_core = np.linalg.slogdet(core) if t else (1.0, 0.0)
         if sign <= 0 or not math.isfinite(log_det_core):
             return None
         w = np.linalg.solve(core, g) if t else np.zeros((0, 0))
-        c_inverse = sla.cho_solve(c_factor, np.eye(new_count))
         return cls(
             s.touched,
             s.delta,
@@ -247,7 +245,6 @@ class _Pieces:
             0.5 * (w + w.T),
             log_det_c,
             float(log_det_core),
-            float(np.trace(c_inverse)),
         )
 
 
@@ -281,6 +278,14 @@ class ExtensionScorer:
     def current(self) -> dict[Criterion, float]:
         """The criteria of the current graph (and the eigenvectors that warm-start E, E~)."""
         return {c: base.criterion(c, self.spectrum) for c, base in self.bases.items()}
+
+    def prefetch(self, edges: IntArray) -> None:
+        """Solve at once for the inverse columns of every old vertex that ``edges`` touch."""
+        old = edges[edges < self.node_count]
+        rows = np.unique(old[old != 0]) - 1
+        for base in self.bases.values():
+            if not base.degenerate:
+                base.inverse_columns(rows)
 
     def extended(
         self, new_count: int, edges: IntArray, weights: dict[Criterion, FloatArray]

@@ -1,0 +1,64 @@
+"""Synthetic pose graphs for scale tests and benchmarks: lawnmower grid worlds.
+
+A robot sweeps a ``rows x cols`` grid row by row (boustrophedon), one vertex per cell, with
+odometry edges between consecutive vertices and loop closures between vertically adjacent
+cells of consecutive rows, each kept with a given probability. The graph is planar, sparse and
+well connected, like a building-scale SLAM graph, and scales to any size.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from graph_opt.core.pose_graph import Group, PoseGraph
+
+#: Edge information of the grid world, over ``(x, y, theta)``: the paper's eq. 47.
+GRID_INFORMATION = np.array([[11.11, -3.0, 0.0], [-3.0, 6.25, 0.0], [0.0, 0.0, 250.0]])
+
+
+def grid_world(
+    rows: int, cols: int, loop_closure_probability: float = 0.5, seed: int = 0
+) -> PoseGraph:
+    """A lawnmower sweep of a ``rows x cols`` grid as an SE(2) pose graph.
+
+    Parameters
+    ----------
+    rows, cols
+        Grid size; the graph has ``rows * cols`` vertices, 1 m apart.
+    loop_closure_probability
+        Chance that a cell closes a loop with the cell below it (previous row).
+    seed
+        Seed of the loop-closure draw.
+
+    Returns
+    -------
+    PoseGraph
+        Ids ``0 .. rows*cols - 1`` in driving order; odometry and loop-closure edges all
+        carry :data:`GRID_INFORMATION` in their ``from`` frame.
+
+    Examples
+    --------
+    >>> g = grid_world(3, 4, loop_closure_probability=1.0)
+    >>> g.node_count, g.edge_count
+    (12, 17)
+    """
+    rng = np.random.default_rng(seed)
+    r = np.repeat(np.arange(rows), cols)
+    c = np.tile(np.arange(cols), rows)
+    c = np.where(r % 2 == 0, c, cols - 1 - c)
+    ids = np.arange(rows * cols)
+    heading = np.where(r % 2 == 0, 0.0, np.pi)
+    poses = np.column_stack([c.astype(float), r.astype(float), heading])
+    odometry = np.column_stack([ids[:-1], ids[1:]])
+    cell = r * cols + c
+    by_cell = np.empty(rows * cols, dtype=np.int64)
+    by_cell[cell] = ids
+    above = ids[r > 0]
+    below = by_cell[(r[above] - 1) * cols + c[above]]
+    keep = rng.random(above.size) < loop_closure_probability
+    # Consecutive vertices at a row's turn are already joined by odometry.
+    keep &= np.abs(above - below) > 1
+    loops = np.column_stack([above[keep], below[keep]])
+    edges = np.vstack([odometry, loops])
+    information = np.broadcast_to(GRID_INFORMATION, (edges.shape[0], 3, 3))
+    return PoseGraph.from_arrays(Group.SE2, ids, poses, edges, information)
