@@ -175,6 +175,33 @@ def run_paper_table(args: argparse.Namespace) -> int:
     return 0
 
 
+def run_agreement(args: argparse.Namespace) -> int:
+    """The ``agreement`` command: do Y and L_gamma rank candidate batches alike?"""
+    from graph_opt.core.agreement import ranking_agreement
+
+    graph = _load(args.file)
+    if graph.poses is None:
+        raise GraphOptError(f'{args.file}: agreement needs vertex poses')
+    result = ranking_agreement(
+        graph,
+        batches=args.batches,
+        candidates=args.candidates,
+        frame=Frame(args.frame),
+        spectrum=Spectrum(args.spectrum),
+        seed=args.seed,
+        progress=_progress(args.batches, args.file.stem),
+    )
+    payload = {'dataset': args.file.stem, **result.as_json()}
+    if args.json:
+        _print_json(payload)
+        return 0
+    print(f'{args.file.stem}: {result.batches} batches of {result.candidates} candidates')
+    print(f'{"criterion":>9}  {"top-1 agreement":>15}  {"Kendall tau":>11}')
+    for c in ALL_CRITERIA:
+        print(f'{c.value:>9}  {result.top1[c]:>15.2f}  {result.kendall_tau[c]:>11.3f}')
+    return 0
+
+
 def _every_option(text: str) -> int | dict[str, int]:
     """``K`` for all datasets, or ``name=K,name=K`` per dataset."""
     if '=' not in text:
@@ -234,6 +261,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     table.add_argument('--json-dir', type=Path, default=None, help='also write JSON per dataset')
     table.set_defaults(run=run_paper_table)
+    agreement = sub.add_parser(
+        'agreement', help='rank candidate batches by Y and by L_gamma: top-1 agreement, tau'
+    )
+    _graph_options(agreement)
+    agreement.add_argument('--batches', type=int, default=8, help='growth steps sampled')
+    agreement.add_argument('--candidates', type=int, default=20, help='paths per batch')
+    agreement.add_argument('--seed', type=int, default=0, help='seed of the path generator')
+    agreement.set_defaults(run=run_agreement)
+    from graph_opt.replay.command import add_replay_parser
+
+    add_replay_parser(sub)
     return parser
 
 
@@ -260,3 +298,8 @@ def criteria_main() -> int:
 def experiment_main() -> int:
     """Entry point of the ``experiment`` executable (``ros2 run graph_opt experiment``)."""
     return _main_with('experiment')
+
+
+def replay_main() -> int:
+    """Entry point of the ``replay`` executable (``ros2 run graph_opt replay``)."""
+    return _main_with('replay')
