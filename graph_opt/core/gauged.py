@@ -33,6 +33,11 @@ from graph_opt.core.selected_inverse import filled_pattern, selected_inverse_dia
 
 #: Columns solved at once when forming the trace of an inverse.
 _TRACE_BLOCK = 256
+#: Lanczos steps between restarts, restarts, and the relative residual that ends them: an
+#: eigenvalue error of about residual^2 / gap.
+_LANCZOS_STEPS = 12
+_LANCZOS_RESTARTS = 6
+_LANCZOS_TOLERANCE = 1e-9
 #: Relative change of a refined probe solve below which the factorization counts as accurate.
 _ACCURATE_FACTOR = 1e-7
 #: Most refinement steps per solve; each costs one solve and one product.
@@ -499,20 +504,57 @@ def extreme_eigenpair(
 ) -> tuple[float, FloatArray]:
     """Largest eigenvalue and its eigenvector of a symmetric operator of ``size``.
 
-    Dense below 64, else Lanczos (ARPACK) from ``start`` (a guess of the eigenvector) mixed
-    with a fixed pseudo-random vector: reproducible, and never orthogonal to the top
-    eigenvector (a guess alone can be, when the top mode moves to another part of the graph).
+    Dense below 64. Otherwise Lanczos from ``start`` (a guess of the eigenvector) mixed with
+    a fixed pseudo-random vector: reproducible, and never orthogonal to the top eigenvector
+    (a guess alone can be, when the top mode moves to another part of the graph). With a
+    guess, a short Lanczos run restarted from its Ritz vector usually converges in one or two
+    rounds; otherwise, or if it does not, ARPACK.
     """
     if size <= 64:
         dense = np.column_stack([apply(col) for col in np.eye(size)])
         lam, vec = np.linalg.eigh(0.5 * (dense + dense.T))
         return float(lam[-1]), vec[:, -1]
-    op = spla.LinearOperator((size, size), matvec=apply, dtype=float)
     v0 = np.random.default_rng(0).standard_normal(size)
     if start is not None and start.shape == (size,) and np.linalg.norm(start) > 0:
         v0 = start / np.linalg.norm(start) + 0.1 * v0 / np.linalg.norm(v0)
+        found = _short_lanczos(apply, v0)
+        if found is not None:
+            return found
+    op = spla.LinearOperator((size, size), matvec=apply, dtype=float)
     lam, vec = spla.eigsh(op, k=1, which='LA', v0=v0, tol=1e-12)
     return float(lam[0]), vec[:, 0]
+
+
+def _short_lanczos(
+    apply: Callable[[FloatArray], FloatArray], start: FloatArray
+) -> tuple[float, FloatArray] | None:
+    """Lanczos with full reorthogonalization, ``_LANCZOS_STEPS`` at a time, restarted from the
+    top Ritz vector until its residual is below ``_LANCZOS_TOLERANCE`` (``None`` if not)."""
+    v = start / np.linalg.norm(start)
+    steps = min(_LANCZOS_STEPS, v.shape[0] - 1)
+    for _ in range(_LANCZOS_RESTARTS):
+        basis = np.zeros((steps + 1, v.shape[0]))
+        basis[0] = v
+        alpha = np.zeros(steps)
+        beta = np.zeros(steps)
+        used = steps
+        for j in range(steps):
+            w = apply(basis[j])
+            alpha[j] = basis[j] @ w
+            w = w - basis[: j + 1].T @ (basis[: j + 1] @ w)
+            w = w - basis[: j + 1].T @ (basis[: j + 1] @ w)
+            beta[j] = float(np.linalg.norm(w))
+            if beta[j] <= 1e-14 * max(abs(alpha[j]), 1e-300):
+                used = j + 1
+                break
+            basis[j + 1] = w / beta[j]
+        lam, vec = sla.eigh_tridiagonal(alpha[:used], beta[: used - 1])
+        theta, s = float(lam[-1]), vec[:, -1]
+        v = s @ basis[:used]
+        residual = abs(beta[used - 1] * s[-1])
+        if used < steps or residual <= _LANCZOS_TOLERANCE * abs(theta):
+            return theta, v / np.linalg.norm(v)
+    return None
 
 
 def largest_eigenvalue(

@@ -24,7 +24,7 @@ import scipy.sparse.linalg as spla
 
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
 from graph_opt.core.fim import Frame, edge_information
-from graph_opt.core.gauged import BlockLaplacian, largest_eigenvalue
+from graph_opt.core.gauged import BlockLaplacian, extreme_eigenpair
 from graph_opt.core.graph_structure import is_connected
 from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
 
@@ -271,6 +271,7 @@ class GrowthState:
     _edge_end: IntArray = field(init=False, repr=False)
     _incidence: sp.csr_matrix = field(init=False, repr=False)
     _trace: dict[Criterion, float] = field(init=False, repr=False)
+    _top: dict[Criterion, FloatArray] = field(default_factory=dict, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._edge_end = np.searchsorted(
@@ -331,10 +332,12 @@ class GrowthState:
         if self.spectrum is Spectrum.ANCHORED:
             incidence = incidence[:, b:]
         blocks = self.blocks[criterion][:m]
+        incidence = sp.csr_matrix(incidence)
+        transposed = sp.csr_matrix(incidence.T)
 
         def apply(v: FloatArray) -> FloatArray:
             d = (incidence @ v).reshape(m, b, 1)
-            return np.asarray(incidence.T @ (blocks @ d).reshape(-1))
+            return np.asarray(transposed @ (blocks @ d).reshape(-1))
 
         return apply
 
@@ -368,7 +371,8 @@ class GrowthState:
                 out[c] = self._trace[Criterion.T] / size
             else:
                 full = size if self.spectrum is Spectrum.ANCHORED else size + b
-                out[c] = largest_eigenvalue(self._product(c), full)
+                start = GrowingInverse._extend(self._top.get(c), full)
+                out[c], self._top[c] = extreme_eigenpair(self._product(c), full, start)
         return out
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from graph_opt.core import lie
-from graph_opt.core.errors import ParseError
+from graph_opt.core.errors import GraphError, ParseError
 from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph, information_problems
 
 
@@ -48,11 +48,18 @@ class _Collected:
     upper: list[list[float]] = field(default_factory=list)
 
 
+#: Vertex ids are stored as int64.
+_ID_RANGE = (-(2**63), 2**63 - 1)
+
+
 def _parse_int(token: str, source: str, line: int, what: str) -> int:
     try:
-        return int(token)
+        value = int(token)
     except ValueError:
         raise ParseError(source, line, f'{what} {token!r} is not an integer') from None
+    if not _ID_RANGE[0] <= value <= _ID_RANGE[1]:
+        raise ParseError(source, line, f'{what} {token!r} is out of the int64 range')
+    return value
 
 
 def _parse_floats(tokens: list[str], source: str, line: int) -> list[float]:
@@ -176,10 +183,12 @@ def parse_g2o(text: str, source: str = '<string>') -> PoseGraph:
     Raises
     ------
     ParseError
-        Unknown tag, wrong field count, non-numeric or non-finite value, information that is
-        not positive semi-definite, an edge to an unknown vertex or to itself, a duplicate
-        vertex id, mixed SE2/SE3 lines, or a file with no vertices and no edges; the message
-        names ``source`` and the line.
+        Unknown tag, wrong field count, non-numeric or non-finite value, a vertex id outside
+        int64, information that is not positive semi-definite, an edge to an unknown vertex
+        or to itself, a duplicate vertex id, mixed SE2/SE3 lines, or a file with no vertices
+        and no edges; the message names ``source`` and the line. Problems of the whole file
+        (poses chained from the edges that overflow, parallel edges whose summed information
+        overflows) name ``source`` only.
 
     Examples
     --------
@@ -228,8 +237,17 @@ def parse_g2o(text: str, source: str = '<string>') -> PoseGraph:
                 raise ParseError(source, got.vertex_lines[int(bad[0])], 'quaternion is zero')
     else:
         ids = sorted({v for pair in got.edge_ids for v in pair})
-        poses = chain_poses(group, ids, got.edge_ids, measurements)
-    return PoseGraph.from_arrays(group, ids, poses, got.edge_ids, info)
+        with np.errstate(over='ignore', invalid='ignore'):
+            poses = chain_poses(group, ids, got.edge_ids, measurements)
+        if poses is not None and not np.isfinite(poses).all():
+            vid = ids[int(np.flatnonzero(~np.isfinite(poses).all(axis=1))[0])]
+            raise ParseError(
+                source, None, f'pose of vertex {vid} chained from the edges overflows'
+            )
+    try:
+        return PoseGraph.from_arrays(group, ids, poses, got.edge_ids, info)
+    except GraphError as exc:
+        raise ParseError(source, None, str(exc)) from None
 
 
 def read_g2o(path: str | Path) -> PoseGraph:

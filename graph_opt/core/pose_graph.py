@@ -66,6 +66,8 @@ def information_problems(information: FloatArray) -> list[tuple[int, str]]:
     -----
     A matrix ``A`` passes when ``|A - A^T| <= tol * max|A|`` entry-wise and its smallest
     eigenvalue is ``>= -tol * max(1, lambda_max)``, with ``tol =`` :data:`PSD_TOLERANCE`.
+    Both are checked on ``A / max|A|``, so entries near the float64 limit (``1e308``) do not
+    overflow.
     """
     problems: list[tuple[int, str]] = []
     if information.shape[0] == 0:
@@ -75,15 +77,18 @@ def information_problems(information: FloatArray) -> list[tuple[int, str]]:
         problems.append((int(index), 'information is not finite'))
     safe = np.where(finite[:, None, None], information, 0.0)
     scale = np.abs(safe).max(axis=(1, 2))
-    asym = np.abs(safe - np.swapaxes(safe, 1, 2)).max(axis=(1, 2))
-    nonsym = finite & (asym > PSD_TOLERANCE * np.maximum(scale, 1e-300))
+    scale = np.where(scale > 0.0, scale, 1.0)
+    unit = safe / scale[:, None, None]
+    asym = np.abs(unit - np.swapaxes(unit, 1, 2)).max(axis=(1, 2))
+    nonsym = finite & (asym > PSD_TOLERANCE)
     for index in np.flatnonzero(nonsym):
         problems.append((int(index), 'information is not symmetric'))
-    sym = 0.5 * (safe + np.swapaxes(safe, 1, 2))
-    eig = np.linalg.eigvalsh(sym)
-    nonpsd = finite & ~nonsym & (eig[:, 0] < -PSD_TOLERANCE * np.maximum(1.0, eig[:, -1]))
+    eig = np.linalg.eigvalsh(0.5 * (unit + np.swapaxes(unit, 1, 2)))
+    with np.errstate(over='ignore'):
+        floor = np.maximum(1.0 / scale, eig[:, -1])
+    nonpsd = finite & ~nonsym & (eig[:, 0] < -PSD_TOLERANCE * floor)
     for index in np.flatnonzero(nonpsd):
-        smallest = float(eig[index, 0])
+        smallest = float(eig[index, 0]) * float(scale[index])
         problems.append(
             (int(index), f'information is not positive semi-definite (eigenvalue {smallest:.3g})')
         )
@@ -171,8 +176,9 @@ class PoseGraph:
         ------
         GraphError
             Duplicate vertex ids, unknown or identical endpoints, bad shapes, non-finite poses,
-            or information that is not finite, symmetric and PSD; the message names the
-            offending vertex or edge (by position in the input and by ids).
+            information that is not finite, symmetric and PSD, or parallel edges whose summed
+            information overflows float64; the message names the offending vertex or edge (by
+            position in the input and by ids).
         """
         ids_arr = np.asarray(ids, dtype=np.int64).reshape(-1)
         dof = group.dof
@@ -230,8 +236,12 @@ class PoseGraph:
             j, reason = problems[0]
             pair = f'{int(edge_arr[j, 0])} -> {int(edge_arr[j, 1])}'
             raise GraphError(f'edge {j} ({pair}): {reason}')
-        info = 0.5 * (info + np.swapaxes(info, 1, 2))
+        info = 0.5 * info + 0.5 * np.swapaxes(info, 1, 2)
         edges, info = merge_parallel_edges(index.astype(np.int64), info)
+        overflow = np.flatnonzero(~np.isfinite(info).all(axis=(1, 2)))
+        if overflow.size:
+            i, k = (int(v) for v in sorted_ids[edges[overflow[0]]])
+            raise GraphError(f'merged information of the edges between {i} and {k} overflows')
         return cls(group, sorted_ids, pose_arr, edges, info)
 
     def induced_by_first(self, count: int) -> PoseGraph:
