@@ -33,6 +33,8 @@ from graph_opt.core.selected_inverse import filled_pattern, selected_inverse_dia
 
 #: Columns solved at once when forming the trace of an inverse.
 _TRACE_BLOCK = 256
+#: A pivot of ``L D L^T`` below this fraction of its diagonal entry counts as zero.
+_SINGULAR_PIVOT = 1e-13
 #: Lanczos steps between restarts, restarts, and the relative residual that ends them: an
 #: eigenvalue error of about residual^2 / gap.
 _LANCZOS_STEPS = 12
@@ -76,7 +78,9 @@ class Factor:
     """A sparse factorization of a symmetric positive definite matrix, or its failure.
 
     SuperLU in symmetric mode without pivoting: ``U``'s diagonal holds the pivots of
-    ``L D L^T``; a non-positive pivot or an exactly singular matrix marks it singular.
+    ``L D L^T``. A pivot below ``1e-13`` of its own diagonal entry marks the matrix singular
+    (rank-deficient information leaves round-off pivots of 2e-14 relative and less; the
+    worst well-posed bundled FIM, INTEL's, has 3e-11), as does an exactly singular matrix.
     """
 
     matrix: sp.csc_matrix
@@ -97,7 +101,9 @@ class Factor:
         except RuntimeError:
             return
         pivots = lu.U.diagonal()
-        if not np.all(pivots > 0.0):
+        order = np.argsort(lu.perm_c)
+        diagonal = self.matrix.diagonal()[order]
+        if not np.all(pivots > _SINGULAR_PIVOT * np.maximum(diagonal, 1e-300)):
             return
         self.lu = lu
         self.log_det = float(np.log(pivots).sum())

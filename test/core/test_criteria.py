@@ -1,0 +1,160 @@
+"""Kiefer means (paper eq. 2-7) and the per-edge norms ``||Phi_j||_p`` (eq. 41)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from graphs import PROPERTY, random_psd, random_spd
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from graph_opt.core.criteria import (
+    ALL_CRITERIA,
+    Criterion,
+    Spectrum,
+    kiefer_matrix_norms,
+    kiefer_mean,
+)
+
+ORDER = (Criterion.ETILDE, Criterion.T, Criterion.D, Criterion.A, Criterion.E)
+
+positive_spectra = arrays(
+    np.float64,
+    st.integers(1, 12),
+    elements=st.floats(1e-3, 1e3, allow_nan=False, allow_infinity=False),
+)
+
+
+def _kiefer(lam: np.ndarray, p: float) -> float:
+    """The textbook p-mean, written out for the oracle."""
+    if p == math.inf:
+        return float(lam.max())
+    if p == -math.inf:
+        return float(lam.min())
+    if p == 0.0:
+        return float(np.prod(lam) ** (1.0 / lam.size))
+    return float(np.mean(lam**p) ** (1.0 / p))
+
+
+@pytest.mark.parametrize(
+    ('eigenvalues', 'expected'),
+    [
+        ([1.0, 4.0], [4.0, 2.5, 2.0, 1.6, 1.0]),
+        ([2.0, 2.0, 2.0], [2.0, 2.0, 2.0, 2.0, 2.0]),
+        ([1.0, 2.0, 4.0], [4.0, 7.0 / 3.0, 2.0, 12.0 / 7.0, 1.0]),
+        ([1.0, 1.0, 1.0, 81.0], [81.0, 21.0, 3.0, 4.0 / (3.0 + 1.0 / 81.0), 1.0]),
+        ([5.0], [5.0] * 5),
+    ],
+)
+def test_kiefer_mean_known_values(eigenvalues: list[float], expected: list[float]) -> None:
+    lam = np.array(eigenvalues)
+    got = [kiefer_mean(lam, c) for c in ORDER]
+    assert got == pytest.approx(expected, rel=1e-14)
+
+
+def test_kiefer_mean_order_of_all_criteria_is_the_papers() -> None:
+    assert ALL_CRITERIA == ORDER
+    assert [c.p for c in ORDER] == [math.inf, 1.0, 0.0, -1.0, -math.inf]
+
+
+def test_zero_eigenvalue_makes_d_a_e_zero() -> None:
+    lam = np.array([0.0, 3.0, 6.0])
+    got = {c: kiefer_mean(lam, c) for c in ORDER}
+    assert got == {
+        Criterion.ETILDE: 6.0,
+        Criterion.T: 3.0,
+        Criterion.D: 0.0,
+        Criterion.A: 0.0,
+        Criterion.E: 0.0,
+    }
+
+
+def test_tiny_negative_round_off_counts_as_zero() -> None:
+    lam = np.array([-1e-17, 2.0])
+    assert kiefer_mean(lam, Criterion.E) == 0.0
+    assert kiefer_mean(lam, Criterion.D) == 0.0
+    assert kiefer_mean(lam, Criterion.A) == 0.0
+    assert kiefer_mean(lam, Criterion.T) == 1.0
+
+
+@pytest.mark.parametrize('criterion', ORDER)
+def test_empty_spectrum_is_nan(criterion: Criterion) -> None:
+    assert math.isnan(kiefer_mean(np.array([]), criterion))
+
+
+@PROPERTY
+@given(positive_spectra)
+def test_kiefer_mean_is_monotone_in_p(lam: np.ndarray) -> None:
+    values = [kiefer_mean(lam, c) for c in ORDER]
+    for bigger, smaller, (a, b) in zip(
+        values, values[1:], zip(ORDER, ORDER[1:], strict=False), strict=False
+    ):
+        assert smaller <= bigger * (1 + 1e-12), f'{b.value} {smaller} > {a.value} {bigger}'
+    assert values[0] == lam.max() and values[-1] == lam.min()
+
+
+@PROPERTY
+@given(positive_spectra, st.floats(1e-3, 1e3))
+def test_kiefer_mean_matches_textbook_and_is_homogeneous(lam: np.ndarray, scale: float) -> None:
+    rng = np.random.default_rng(lam.size)
+    for c in ORDER:
+        value = kiefer_mean(lam, c)
+        assert value == pytest.approx(_kiefer(lam, c.p), rel=1e-10)
+        assert kiefer_mean(scale * lam, c) == pytest.approx(scale * value, rel=1e-10)
+        assert kiefer_mean(rng.permutation(lam), c) == pytest.approx(value, rel=1e-12)
+
+
+@PROPERTY
+@given(st.integers(0, 2**32 - 1), st.sampled_from([2, 3, 6]), st.integers(1, 8))
+def test_kiefer_matrix_norms_are_kiefer_means_of_eigenvalues(seed: int, dof: int, m: int) -> None:
+    rng = np.random.default_rng(seed)
+    stack = np.array(
+        [
+            random_spd(rng, dof, 1e4) if rng.random() < 0.7 else random_psd(rng, dof, dof - 1)
+            for _ in range(m)
+        ]
+    )
+    for c in ORDER:
+        got = kiefer_matrix_norms(stack, c)
+        assert got.shape == (m,)
+        for j in range(m):
+            expected = kiefer_mean(np.linalg.eigvalsh(stack[j]), c)
+            scale = np.linalg.eigvalsh(stack[j])[-1]
+            # rank-deficient blocks: D/A/E are 0 exactly in one and round-off in the other
+            assert abs(got[j] - expected) <= 1e-10 * max(abs(expected), 1e-3 * scale), (c, j)
+
+
+def test_kiefer_matrix_norms_known_values() -> None:
+    phi = np.array([[[4.0, 0.0], [0.0, 1.0]], [[2.0, 0.0], [0.0, 0.0]]])
+    assert kiefer_matrix_norms(phi, Criterion.ETILDE).tolist() == [4.0, 2.0]
+    assert kiefer_matrix_norms(phi, Criterion.T).tolist() == [2.5, 1.0]
+    assert kiefer_matrix_norms(phi, Criterion.D).tolist() == [2.0, 0.0]
+    assert kiefer_matrix_norms(phi, Criterion.A).tolist() == pytest.approx([1.6, 0.0])
+    assert kiefer_matrix_norms(phi, Criterion.E).tolist() == [1.0, 0.0]
+
+
+@pytest.mark.parametrize(
+    ('name', 'expected'),
+    [
+        ('d', Criterion.D),
+        ('Etilde', Criterion.ETILDE),
+        ('E~', Criterion.ETILDE),
+        (' a ', Criterion.A),
+        ('T', Criterion.T),
+        ('e', Criterion.E),
+    ],
+)
+def test_criterion_parse(name: str, expected: Criterion) -> None:
+    assert Criterion.parse(name) is expected
+
+
+def test_criterion_parse_rejects_unknown_names() -> None:
+    with pytest.raises(ValueError, match='unknown criterion'):
+        Criterion.parse('F')
+
+
+def test_spectrum_values() -> None:
+    assert {s.value for s in Spectrum} == {'anchored', 'nonzero'}

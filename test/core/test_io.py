@@ -1,0 +1,358 @@
+"""Reading g2o files: good input, every kind of bad input, merging, chaining, datasets."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from graphs import DATA, dataset, matrix_pose, pose_matrix, random_transform
+
+from graph_opt.core.criteria import Criterion
+from graph_opt.core.errors import (
+    BagError,
+    FrameError,
+    GraphError,
+    GraphOptError,
+    LimitError,
+    MessageError,
+    ParseError,
+)
+from graph_opt.core.fim import Frame, edge_information, fim_matrix
+from graph_opt.core.io import parse_g2o, read_g2o
+from graph_opt.core.pose_graph import Group, PoseGraph
+
+SE2_INFO = '10 0 0 10 0 100'
+SE3_INFO = ' '.join('100' if r == c else '0' for r in range(6) for c in range(r, 6))
+
+GOOD_SE2 = """# a comment, then a blank line
+
+VERTEX_SE2 7 1.0 2.0 0.5
+VERTEX_SE2 3 0.0 0.0 0.0
+VERTEX_SE2 5 1.0 0.0 -0.25
+EDGE_SE2 3 5 1.0 0.0 -0.25 10 1 2 20 3 300
+EDGE_SE2 5 7 0.0 2.0 0.75 10 0 0 10 0 100
+"""
+
+
+def _write(tmp_path: Path, text: str | bytes, name: str = 'graph.g2o') -> Path:
+    path = tmp_path / name
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text, encoding='utf-8')
+    return path
+
+
+# --- the exception tree ------------------------------------------------------------------
+
+
+def test_exception_tree() -> None:
+    assert issubclass(ParseError, GraphOptError)
+    assert issubclass(GraphError, GraphOptError)
+    assert issubclass(FrameError, GraphError)
+    assert issubclass(MessageError, GraphOptError)
+    assert issubclass(LimitError, MessageError)
+    assert issubclass(BagError, GraphOptError)
+    err = ParseError('a.g2o', 12, 'bad')
+    assert (str(err), err.source, err.line, err.reason) == ('a.g2o:12: bad', 'a.g2o', 12, 'bad')
+    assert str(ParseError('a.g2o', None, 'empty')) == 'a.g2o: empty'
+    assert str(MessageError('/graph', 'layout.dim[1].label', 'missing')) == (
+        '/graph: layout.dim[1].label: missing'
+    )
+
+
+# --- good files --------------------------------------------------------------------------
+
+
+def test_parse_se2_sorts_vertices_and_keeps_information(tmp_path: Path) -> None:
+    graph = read_g2o(_write(tmp_path, GOOD_SE2))
+    assert graph.group is Group.SE2 and graph.dof == 3
+    assert graph.ids.tolist() == [3, 5, 7]
+    assert graph.anchor_id == 3
+    assert graph.poses is not None
+    np.testing.assert_array_equal(graph.poses, [[0, 0, 0], [1, 0, -0.25], [1, 2, 0.5]])
+    assert graph.edges.tolist() == [[0, 1], [1, 2]]
+    np.testing.assert_array_equal(graph.information[0], [[10, 1, 2], [1, 20, 3], [2, 3, 300]])
+    np.testing.assert_array_equal(graph.information[1], np.diag([10.0, 10.0, 100.0]))
+
+
+def test_parse_se3_reads_the_21_upper_triangular_entries() -> None:
+    rng = np.random.default_rng(3)
+    g = rng.standard_normal((6, 6))
+    info = g @ g.T + 6 * np.eye(6)
+    upper = ' '.join(repr(float(info[r, c])) for r in range(6) for c in range(r, 6))
+    text = (
+        'VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\n'
+        'VERTEX_SE3:QUAT 1 1 2 3 0 0 0.7071067811865476 0.7071067811865476\n'
+        f'EDGE_SE3:QUAT 0 1 1 2 3 0 0 0.7071067811865476 0.7071067811865476 {upper}\n'
+    )
+    graph = parse_g2o(text, 'se3')
+    assert graph.group is Group.SE3 and graph.dof == 6
+    assert (graph.node_count, graph.edge_count) == (2, 1)
+    np.testing.assert_allclose(graph.information[0], info, rtol=1e-15)
+    assert graph.poses is not None
+    np.testing.assert_allclose(graph.poses[1, :3], [1, 2, 3])
+
+
+def test_parse_g2o_default_source_name() -> None:
+    with pytest.raises(ParseError, match=r'^<string>:1: unknown tag'):
+        parse_g2o('NOPE 1 2 3\n')
+
+
+# --- bad files: every error names the file and the line ----------------------------------
+
+V = 'VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n'
+BAD_LINES = {
+    'unknown tag': (V + 'FIX 0\n', 3, 'unknown tag'),
+    'edge with too few fields': (V + 'EDGE_SE2 0 1 1 0 0 10 0 0 10 0\n', 3, 'needs 11 fields'),
+    'vertex with too many fields': (V + 'VERTEX_SE2 2 0 0 0 0\n', 3, 'needs 4 fields'),
+    'non-numeric value': (V + 'VERTEX_SE2 2 zero 0 0\n', 3, 'not a number'),
+    'non-integer id': (V + 'VERTEX_SE2 2.5 0 0 0\n', 3, 'not an integer'),
+    'non-integer edge id': (V + f'EDGE_SE2 0 b 1 0 0 {SE2_INFO}\n', 3, 'not an integer'),
+    'nan information': (V + 'EDGE_SE2 0 1 1 0 0 10 0 0 nan 0 100\n', 3, 'not finite'),
+    'inf pose': (V + 'VERTEX_SE2 2 inf 0 0\n', 3, 'not finite'),
+    'negative inf measurement': (V + f'EDGE_SE2 0 1 -inf 0 0 {SE2_INFO}\n', 3, 'not finite'),
+    'non-PSD information': (
+        V + f'EDGE_SE2 0 1 1 0 0 {SE2_INFO}\nEDGE_SE2 1 0 1 0 0 10 0 0 10 0 -1\n',
+        4,
+        'positive semi-definite',
+    ),
+    'indefinite information': (
+        V + 'EDGE_SE2 0 1 1 0 0 1 5 0 1 0 1\n',
+        3,
+        'positive semi-definite',
+    ),
+    'edge to unknown vertex': (V + f'EDGE_SE2 0 9 1 0 0 {SE2_INFO}\n', 3, 'unknown vertex 9'),
+    'self-loop': (V + f'EDGE_SE2 1 1 0 0 0 {SE2_INFO}\n', 3, 'to itself'),
+    'duplicate vertex': (V + 'VERTEX_SE2 1 5 5 0\n', 3, 'already defined on line 2'),
+    'mixed SE2 and SE3': (V + 'VERTEX_SE3:QUAT 2 0 0 0 0 0 0 1\n', 3, 'in a SE2 file'),
+    'zero quaternion': (
+        'VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nVERTEX_SE3:QUAT 1 0 0 0 0 0 0 0\n',
+        2,
+        'quaternion is zero',
+    ),
+    'zero measurement quaternion': (
+        'VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nVERTEX_SE3:QUAT 1 0 0 0 0 0 0 1\n'
+        f'EDGE_SE3:QUAT 0 1 0 0 0 0 0 0 0 {SE3_INFO}\n',
+        3,
+        'quaternion is zero',
+    ),
+}
+
+
+@pytest.mark.parametrize('case', sorted(BAD_LINES))
+def test_bad_line_raises_parse_error_naming_file_and_line(tmp_path: Path, case: str) -> None:
+    text, line, reason = BAD_LINES[case]
+    path = _write(tmp_path, text)
+    with pytest.raises(ParseError) as info:
+        read_g2o(path)
+    assert f'{path}:{line}: ' in str(info.value)
+    assert reason in str(info.value)
+    assert (info.value.source, info.value.line) == (str(path), line)
+    with pytest.raises(ParseError, match=f'^src:{line}: '):
+        parse_g2o(text, 'src')
+
+
+BAD_FILES: dict[str, tuple[Callable[[Path], Path], str]] = {
+    'empty file': (lambda d: _write(d, ''), 'no vertices and no edges'),
+    'comment-only file': (lambda d: _write(d, '# nothing\n\n   \n# here\n'), 'no vertices'),
+    'non-UTF-8 file': (lambda d: _write(d, b'VERTEX_SE2 0 0 0 0\n\xff\xfe\x80\n'), 'cannot read'),
+    'missing file': (lambda d: d / 'absent.g2o', 'cannot read'),
+    'directory': (lambda d: d, 'cannot read'),
+}
+
+
+@pytest.mark.parametrize('case', sorted(BAD_FILES))
+def test_bad_file_raises_parse_error_naming_the_file(tmp_path: Path, case: str) -> None:
+    make, reason = BAD_FILES[case]
+    path = make(tmp_path)
+    with pytest.raises(ParseError) as info:
+        read_g2o(path)
+    # a problem with the whole file has no line: the message starts with the file name
+    assert str(info.value).startswith(f'{path}: ')
+    assert reason in str(info.value)
+    assert info.value.line is None
+
+
+# --- merging parallel edges --------------------------------------------------------------
+
+
+def test_parallel_edges_are_merged_by_adding_information() -> None:
+    text = (
+        V
+        + 'VERTEX_SE2 2 2 0 0\n'
+        + 'EDGE_SE2 0 1 1 0 0 10 1 0 10 0 100\n'
+        + 'EDGE_SE2 1 2 1 0 0 10 0 0 10 0 100\n'
+        + 'EDGE_SE2 0 1 1 0 0 5 0 2 6 0 7\n'
+        + 'EDGE_SE2 1 0 -1 0 0 1 0 0 1 0 1\n'
+    )
+    graph = parse_g2o(text)
+    assert graph.edge_count == 2
+    assert graph.edges.tolist() == [[0, 1], [1, 2]]
+    np.testing.assert_array_equal(graph.information[0], [[16, 1, 2], [1, 17, 0], [2, 0, 108]])
+    # merging leaves Y (a sum over edges) unchanged
+    once = parse_g2o(
+        V
+        + 'VERTEX_SE2 2 2 0 0\n'
+        + 'EDGE_SE2 0 1 1 0 0 16 1 2 17 0 108\n'
+        + 'EDGE_SE2 1 2 1 0 0 10 0 0 10 0 100\n'
+    )
+    assert (fim_matrix(graph).matrix != fim_matrix(once).matrix).nnz == 0
+
+
+def _edge_records(path: Path) -> list[tuple[tuple[int, int], np.ndarray]]:
+    """``(pair, information)`` of every EDGE_SE2 line, read by the test itself."""
+    records = []
+    for raw in path.read_text(encoding='utf-8').splitlines():
+        tokens = raw.split()
+        if tokens and tokens[0] == 'EDGE_SE2':
+            u = [float(t) for t in tokens[6:12]]
+            info = np.array([[u[0], u[1], u[2]], [u[1], u[3], u[4]], [u[2], u[4], u[5]]])
+            records.append(((int(tokens[1]), int(tokens[2])), info))
+    return records
+
+
+def test_csail_repeated_pair_is_merged() -> None:
+    records = _edge_records(DATA / 'CSAIL.g2o')
+    assert len(records) == 1172
+    pairs = [frozenset(p) for p, _ in records]
+    repeated = [p for p in set(pairs) if pairs.count(p) > 1]
+    assert len(repeated) == 1
+    graph = dataset('CSAIL')
+    assert graph.edge_count == 1171
+    expected = sum(info for p, info in records if frozenset(p) == repeated[0])
+    i, k = sorted(repeated[0])
+    index = {int(v): p for p, v in enumerate(graph.ids)}
+    row = [j for j, (a, b) in enumerate(graph.edges.tolist()) if {a, b} == {index[i], index[k]}]
+    assert len(row) == 1
+    np.testing.assert_allclose(graph.information[row[0]], expected, rtol=1e-15)
+
+
+# --- files of edges only -----------------------------------------------------------------
+
+
+def _se2(x: float, y: float, theta: float) -> np.ndarray:
+    return pose_matrix(Group.SE2, np.array([x, y, theta]))
+
+
+def test_edges_only_file_gets_chained_poses() -> None:
+    # a tree over ids 10..13, lines out of order, the edge to 13 recorded from 13 to 12
+    z = {
+        (11, 12): (2.0, 0.5, -0.3),
+        (13, 12): (0.5, -1.0, 1.0),
+        (10, 11): (1.0, 0.0, math.pi / 2),
+    }
+    text = ''.join(f'EDGE_SE2 {i} {k} {x} {y} {t} {SE2_INFO}\n' for (i, k), (x, y, t) in z.items())
+    graph = parse_g2o(text)
+    assert graph.ids.tolist() == [10, 11, 12, 13]
+    t10 = np.eye(3)
+    t11 = t10 @ _se2(*z[(10, 11)])
+    t12 = t11 @ _se2(*z[(11, 12)])
+    t13 = t12 @ np.linalg.inv(_se2(*z[(13, 12)]))
+    assert graph.poses is not None
+    for pose, expected in zip(graph.poses, (t10, t11, t12, t13), strict=True):
+        np.testing.assert_allclose(pose_matrix(Group.SE2, pose), expected, atol=1e-12)
+    # and the chained poses make the measurements exact: Z_ik = T_i^-1 T_k
+    for (i, k), meas in z.items():
+        ti = pose_matrix(Group.SE2, graph.poses[i - 10])
+        tk = pose_matrix(Group.SE2, graph.poses[k - 10])
+        np.testing.assert_allclose(np.linalg.inv(ti) @ tk, _se2(*meas), atol=1e-12)
+
+
+def test_edges_only_chaining_against_the_edge_direction() -> None:
+    # 1 -> 0 only: vertex 1 sits at Z^-1 of the lowest id
+    graph = parse_g2o(f'EDGE_SE2 1 0 2.0 1.0 0.5 {SE2_INFO}\n')
+    assert graph.poses is not None
+    np.testing.assert_allclose(graph.poses[0], [0, 0, 0], atol=1e-15)
+    expected = np.linalg.inv(_se2(2.0, 1.0, 0.5))
+    np.testing.assert_allclose(pose_matrix(Group.SE2, graph.poses[1]), expected, atol=1e-12)
+
+
+def test_edges_only_se3_chaining_composes_transforms() -> None:
+    rng = np.random.default_rng(11)
+    z01 = random_transform(rng, Group.SE3, 2.0)
+    z21 = random_transform(rng, Group.SE3, 2.0)
+    upper = ' '.join('9' if r == c else '0' for r in range(6) for c in range(r, 6))
+
+    def line(i: int, k: int, z: np.ndarray) -> str:
+        m = ' '.join(repr(float(v)) for v in matrix_pose(Group.SE3, z))
+        return f'EDGE_SE3:QUAT {i} {k} {m} {upper}'
+
+    graph = parse_g2o(line(0, 1, z01) + '\n' + line(2, 1, z21) + '\n')
+    assert graph.poses is not None
+    expected = [np.eye(4), z01, z01 @ np.linalg.inv(z21)]
+    for pose, t in zip(graph.poses, expected, strict=True):
+        np.testing.assert_allclose(pose_matrix(Group.SE3, pose), t, atol=1e-12)
+
+
+def test_edges_only_disconnected_file_has_no_poses(tmp_path: Path) -> None:
+    text = f'EDGE_SE2 0 1 1 0 0 {SE2_INFO}\nEDGE_SE2 2 3 1 0 0 {SE2_INFO}\n'
+    graph = read_g2o(_write(tmp_path, text))
+    assert graph.poses is None
+    assert graph.node_count == 4
+    with pytest.raises(FrameError):
+        fim_matrix(graph, Frame.ADJOINT)
+    with pytest.raises(FrameError):
+        edge_information(graph, Frame.ROTATED)
+    y = fim_matrix(graph, Frame.LOCAL)
+    assert y.degenerate
+    criteria = y.criteria()
+    assert criteria[Criterion.D] == 0.0 and criteria[Criterion.E] == 0.0
+    # T of Y_r: vertices 1, 2, 3 each touch one edge of trace 120; N = 3 * 3
+    assert criteria[Criterion.T] == pytest.approx(3 * 120 / 9)
+
+
+def test_kitti_edges_only_dataset_is_chained() -> None:
+    records = _edge_records(DATA / 'kitti_00.g2o')
+    assert len(records) == 4677
+    graph = dataset('kitti_00')
+    assert graph.group is Group.SE2
+    assert graph.node_count == 4541
+    assert graph.edge_count == len({frozenset(p) for p, _ in records})
+    assert graph.poses is not None
+    np.testing.assert_array_equal(graph.poses[0], [0.0, 0.0, 0.0])
+    # the odometry edge 0 -> 1 places vertex 1 at its measurement
+    (pair, _), line = records[0], (DATA / 'kitti_00.g2o').read_text().splitlines()[0].split()
+    assert pair == (0, 1)
+    np.testing.assert_allclose(graph.poses[1], [float(v) for v in line[3:6]], atol=1e-12)
+
+
+# --- bundled datasets --------------------------------------------------------------------
+
+COUNTS = {
+    'MITb': (808, 827),
+    'CSAIL': (1045, 1171),
+    'INTEL': (1228, 1483),
+    'garage': (1661, 6275),
+    'M3500': (3500, 5453),
+    'city10000': (10000, 20687),
+}
+
+
+@pytest.mark.parametrize('name', sorted(COUNTS))
+def test_bundled_dataset_counts(name: str) -> None:
+    graph = dataset(name)
+    assert (graph.node_count, graph.edge_count) == COUNTS[name]
+    assert graph.poses is not None
+    assert graph.anchor_id == int(graph.ids.min())
+
+
+@pytest.mark.parametrize('name', sorted(p.stem for p in DATA.glob('*.g2o')))
+def test_every_bundled_dataset_matches_its_own_lines(name: str) -> None:
+    """Vertices = VERTEX lines (or edge endpoints), edges = distinct pairs: counted here."""
+    vertices, pairs = set(), set()
+    for raw in (DATA / f'{name}.g2o').read_text(encoding='utf-8').splitlines():
+        tokens = raw.split()
+        if tokens and tokens[0].startswith('VERTEX'):
+            vertices.add(int(tokens[1]))
+        elif tokens and tokens[0].startswith('EDGE'):
+            pairs.add(frozenset((int(tokens[1]), int(tokens[2]))))
+    if not vertices:
+        vertices = set().union(*pairs)
+    graph: PoseGraph = dataset(name)
+    assert graph.ids.tolist() == sorted(vertices)
+    assert graph.edge_count == len(pairs)
+    assert np.all(graph.edges[:, 0] != graph.edges[:, 1])
