@@ -31,6 +31,7 @@ setup(
             'graph_opt = graph_opt.cli:main',
             'criteria = graph_opt.cli:criteria_main',
             'experiment = graph_opt.cli:experiment_main',
+            'replay = graph_opt.cli:replay_main',
             'utility_server = graph_opt.ros.utility_server:main',
         ],
     },

@@ -243,8 +243,9 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument(
         '--frame',
         choices=[f.value for f in Frame],
-        default=Frame.ADJOINT.value,
-        help="frame of edge information (default: adjoint, the paper's eq. 28)",
+        default=Frame.LOCAL.value,
+        help='frame of edge information (default: local, as recorded: the convention that '
+        "reproduces the paper's numbers)",
     )
     table.add_argument(
         '--spectrum',

@@ -3,7 +3,9 @@
 ``PAPER_TABLE`` holds the published rows (median % error of each Laplacian criterion against
 the FIM's over the growth, accumulated minutes) for the datasets graph_opt ships; the
 reproduction runs :func:`graph_opt.core.growth.run_experiment` with the paper's conventions
-(``--frame adjoint --spectrum nonzero``) or any other, so the two can be read side by side.
+(``--frame local --spectrum nonzero``: edge information as recorded, non-zero eigenvalues of
+the unanchored matrices; measured to reproduce INTEL's row to 0.1 points and MIT's E-opt
+exactly) or any other, so the two can be read side by side.
 """
 
 from __future__ import annotations

@@ -786,6 +786,93 @@ def ros_output_types() -> OutputTypes:
     )
 
 
+#: The message type of each :class:`OutputTypes` field, as rosbags and rosbag2 name them.
+OUTPUT_MSGTYPES: dict[str, str] = {
+    'float64_multi_array': 'std_msgs/msg/Float64MultiArray',
+    'multi_array_dimension': 'std_msgs/msg/MultiArrayDimension',
+    'marker': 'visualization_msgs/msg/Marker',
+    'marker_array': 'visualization_msgs/msg/MarkerArray',
+    'path': 'nav_msgs/msg/Path',
+    'pose_stamped': 'geometry_msgs/msg/PoseStamped',
+    'point': 'geometry_msgs/msg/Point',
+}
+
+_NUMPY_DTYPES = {
+    'bool': np.bool_,
+    'byte': np.uint8,
+    'char': np.uint8,
+    'octet': np.uint8,
+    'int8': np.int8,
+    'uint8': np.uint8,
+    'int16': np.int16,
+    'uint16': np.uint16,
+    'int32': np.int32,
+    'uint32': np.uint32,
+    'int64': np.int64,
+    'uint64': np.uint64,
+    'float32': np.float32,
+    'float64': np.float64,
+}
+
+
+def _default_value(typestore: Any, node: tuple[Any, Any]) -> Any:
+    """The zero value of one rosbags field type (``(Nodetype, spec)`` of ``fielddefs``)."""
+    kind, spec = node
+    if kind.name == 'BASE':
+        name = spec[0]
+        if name in ('string', 'wstring'):
+            return ''
+        if name == 'bool':
+            return False
+        return 0.0 if name.startswith('float') else 0
+    if kind.name == 'NAME':
+        return default_message(typestore, spec)
+    element, size = spec
+    if element[0].name == 'BASE' and element[1][0] in _NUMPY_DTYPES:
+        return np.zeros(size if kind.name == 'ARRAY' else 0, dtype=_NUMPY_DTYPES[element[1][0]])
+    if kind.name == 'ARRAY':
+        return [_default_value(typestore, element) for _ in range(size)]
+    return []
+
+
+def default_message(typestore: Any, msgtype: str) -> Any:
+    """A rosbags message of ``msgtype`` with every field zero, empty or nested default.
+
+    rosbags' message classes are dataclasses without defaults; this gives them the no-argument
+    construction of rclpy's classes, so that the builders below fill them field by field.
+
+    Examples
+    --------
+    >>> from rosbags.typesys import Stores, get_typestore
+    >>> default_message(get_typestore(Stores.ROS2_JAZZY), 'geometry_msgs/msg/Point')
+    geometry_msgs__msg__Point(x=0.0, y=0.0, z=0.0, __msgtype__='geometry_msgs/msg/Point')
+    """
+    _, fields = typestore.fielddefs[msgtype]
+    values = {name: _default_value(typestore, node) for name, node in fields}
+    return typestore.types[msgtype](**values)
+
+
+def rosbags_output_types(typestore: Any = None) -> OutputTypes:
+    """:class:`OutputTypes` of rosbags' message classes (default: the ROS 2 Jazzy typestore).
+
+    The messages built are rosbags dataclasses: ``typestore.serialize_cdr(msg, msg.__msgtype__)``
+    gives the bytes a ROS 2 publisher would send, so no ROS installation is needed to write the
+    node's outputs into a bag.
+    """
+    if typestore is None:
+        from rosbags.typesys import Stores, get_typestore
+
+        typestore = get_typestore(Stores.ROS2_JAZZY)
+
+    def factory(msgtype: str) -> Callable[[], Any]:
+        def build() -> Any:
+            return default_message(typestore, msgtype)
+
+        return build
+
+    return OutputTypes(**{field: factory(t) for field, t in OUTPUT_MSGTYPES.items()})
+
+
 def _dimension(types: OutputTypes, label: str, size: int, stride: int) -> Any:
     dim = types.multi_array_dimension()
     dim.label = label

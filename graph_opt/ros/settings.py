@@ -10,6 +10,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
@@ -383,3 +384,68 @@ def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
 def default_parameters() -> dict[str, ParameterValue]:
     """Every parameter's default value, by name."""
     return {spec.name: spec.default for spec in PARAMETERS}
+
+
+def parameters_from_yaml(path: str | Path) -> dict[str, ParameterValue]:
+    """Every parameter's value from a ROS 2 parameters file, defaults for those it omits.
+
+    Reads the ``ros__parameters`` of the entry for ``/**``, ``utility_server`` or
+    ``/utility_server`` (the forms ``--params-file`` matches for this node), or a plain mapping
+    of parameter names.
+
+    Raises
+    ------
+    ParseError
+        The file cannot be read or is not YAML, has no entry for this node, or names a parameter
+        the server does not have.
+    """
+    import yaml
+
+    from graph_opt.core.errors import ParseError
+
+    source = str(path)
+    try:
+        document = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+    except OSError as exc:
+        raise ParseError(source, None, f'cannot read: {exc.strerror}') from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        line = None if mark is None else int(mark.line) + 1
+        raise ParseError(source, line, f'not YAML: {getattr(exc, "problem", exc)}') from None
+    if not isinstance(document, dict):
+        raise ParseError(source, None, 'expected a mapping of node names to ros__parameters')
+    values: object = None
+    for key in ('/**', '**', 'utility_server', '/utility_server'):
+        entry = document.get(key)
+        if isinstance(entry, dict) and isinstance(entry.get('ros__parameters'), dict):
+            values = entry['ros__parameters']
+            break
+    if values is None:
+        if all(isinstance(k, str) and k in PARAMETER_NAMES for k in document):
+            values = document
+        else:
+            raise ParseError(
+                source, None, "no '/**' or 'utility_server' entry with ros__parameters"
+            )
+    assert isinstance(values, dict)
+    unknown = sorted(str(k) for k in values if k not in PARAMETER_NAMES)
+    if unknown:
+        raise ParseError(source, None, f'unknown parameters: {", ".join(unknown)}')
+    return {**default_parameters(), **values}
+
+
+def settings_from_yaml(path: str | Path | None) -> ServerSettings:
+    """Validated settings from a parameters file (``None``: the defaults).
+
+    Raises
+    ------
+    ParseError
+        As :func:`parameters_from_yaml`, or an invalid value (naming the parameter).
+    """
+    from graph_opt.core.errors import ParseError
+
+    values = default_parameters() if path is None else parameters_from_yaml(path)
+    try:
+        return settings_from_parameters(values)
+    except ValueError as exc:
+        raise ParseError(str(path), None, str(exc)) from None

@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from graph_opt.core.candidates import PAPER_CONSTANT_INFORMATION
 from graph_opt.core.criteria import Criterion
@@ -21,47 +20,12 @@ from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import Group, PoseGraph
 from graph_opt.ros import conversions as cv
 from graph_opt.ros.conversions import Limits, RtabmapProjection
+from graph_opt.ros.message_definitions import jazzy_typestore
 
 DATA = cv.__file__.rsplit('/ros/', 1)[0] + '/data/'
 
-# Message definitions of the two optional packages, as their public .msg files define them
-# (rtabmap_msgs of introlab/rtabmap_ros for ROS 2; slam_toolbox's msg/ since its Pose2D -> Pose
-# change). Registered so that rosbags can build and (de)serialize them.
-EXTRA_MSGS = {
-    'rtabmap_msgs/msg/Link': """
-int32 from_id
-int32 to_id
-int32 type
-geometry_msgs/Transform transform
-float64[36] information
-""",
-    'rtabmap_msgs/msg/MapGraph': """
-std_msgs/Header header
-geometry_msgs/Transform map_to_odom
-int32[] poses_id
-geometry_msgs/Pose[] poses
-Link[] links
-""",
-    'slam_toolbox/msg/GraphNode': """
-int32 node_id
-geometry_msgs/Pose pose
-""",
-    'slam_toolbox/msg/GraphEdge': """
-int32 source_id
-int32 target_id
-geometry_msgs/Pose relative_pose
-float64[9] covariance
-""",
-    'slam_toolbox/msg/PoseGraph': """
-std_msgs/Header header
-GraphNode[] nodes
-GraphEdge[] edges
-""",
-}
-
-TS = get_typestore(Stores.ROS2_JAZZY)
-for _name, _text in EXTRA_MSGS.items():
-    TS.register(get_types_from_msg(_text, _name))
+# The optional packages' types (rtabmap_msgs, slam_toolbox), registered from graph_opt's copy.
+TS = jazzy_typestore()
 T = TS.types
 PAPER = np.array(PAPER_CONSTANT_INFORMATION)
 
@@ -597,7 +561,7 @@ def test_conversions_import_no_rclpy() -> None:
 def test_docstring_examples_of_the_ros_modules() -> None:
     import doctest
 
-    from graph_opt.ros import settings
+    from graph_opt.ros import engine, message_definitions, playback, settings
 
-    for module in (cv, settings):
+    for module in (cv, settings, engine, message_definitions, playback):
         assert doctest.testmod(module).failed == 0, module.__name__

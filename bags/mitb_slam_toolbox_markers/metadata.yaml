@@ -1,0 +1,68 @@
+rosbag2_bagfile_information:
+  compression_format: ''
+  compression_mode: ''
+  custom_data: null
+  duration:
+    nanoseconds: 8500000000
+  files:
+  - duration:
+      nanoseconds: 8500000000
+    message_count: 14
+    path: mitb_slam_toolbox_markers.mcap
+    starting_time:
+      nanoseconds_since_epoch: 1767225600000000000
+  message_count: 14
+  relative_file_paths:
+  - mitb_slam_toolbox_markers.mcap
+  ros_distro: rosbags
+  starting_time:
+    nanoseconds_since_epoch: 1767225600000000000
+  storage_identifier: mcap
+  topics_with_message_count:
+  - message_count: 9
+    topic_metadata:
+      name: /slam_toolbox/graph_visualization
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: visualization_msgs/msg/MarkerArray
+      type_description_hash: 
+        RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
+  - message_count: 5
+    topic_metadata:
+      name: /candidate_paths
+      offered_qos_profiles:
+      - avoid_ros_namespace_conventions: false
+        deadline:
+          nsec: 0
+          sec: 0
+        depth: 1
+        durability: volatile
+        history: keep_last
+        lifespan:
+          nsec: 0
+          sec: 0
+        liveliness: automatic
+        liveliness_lease_duration:
+          nsec: 0
+          sec: 0
+        reliability: reliable
+      serialization_format: cdr
+      type: visualization_msgs/msg/MarkerArray
+      type_description_hash: 
+        RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
+  version: 9

@@ -1,0 +1,504 @@
+"""Reading and writing rosbag2 recordings (MCAP or sqlite3) with rosbags, no ROS needed.
+
+Reading yields the messages of the utility server's input topics in timestamp order, decoded
+with the types embedded in the bag. Every failure is a :class:`~graph_opt.core.errors.BagError`
+naming the bag and the problem; a bag that breaks part-way (corrupt chunk, truncated file) is
+read up to the fault, and the error says how far (see :class:`BagFault`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import sqlite3
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from graph_opt.core.errors import BagError
+from graph_opt.replay.mcap_salvage import Salvage
+from graph_opt.ros.engine import INPUTS, InputKind
+
+
+def normalized_topic(name: str) -> str:
+    """A topic name without its leading slash (``/pose_graph/edges`` -> ``pose_graph/edges``)."""
+    return name.lstrip('/')
+
+
+def parse_remap(rules: list[str] | tuple[str, ...] | None) -> dict[str, str]:
+    """``old:=new`` rules (as ``ros2 bag play --remap``) as ``{old: new}``, names normalized.
+
+    Raises
+    ------
+    BagError
+        A rule without ``:=`` or with an empty side.
+
+    Examples
+    --------
+    >>> parse_remap(['/robot1/graph_vertices:=pose_graph/vertices'])
+    {'robot1/graph_vertices': 'pose_graph/vertices'}
+    """
+    result: dict[str, str] = {}
+    for rule in rules or ():
+        old, sep, new = rule.partition(':=')
+        if not sep or not normalized_topic(old) or not normalized_topic(new):
+            raise BagError(f'topic remap {rule!r}: expected OLD:=NEW')
+        result[normalized_topic(old)] = normalized_topic(new)
+    return result
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One message of an input topic, decoded."""
+
+    kind: InputKind
+    #: The topic as recorded in the bag.
+    bag_topic: str
+    #: The server's topic it is fed to (after remapping, without a leading slash).
+    topic: str
+    msgtype: str
+    timestamp_ns: int
+    rawdata: bytes
+    msg: Any
+
+
+@dataclass
+class BagContents:
+    """What a bag holds: its input topics, and the other topics (ignored), with counts."""
+
+    path: Path
+    storage: str
+    start_ns: int
+    end_ns: int
+    #: ``server topic -> (bag topic, msgtype, count)`` of the input topics found.
+    inputs: dict[str, tuple[str, str, int]] = field(default_factory=dict)
+    #: ``bag topic -> (msgtype, count)`` of every other topic.
+    others: dict[str, tuple[str, int]] = field(default_factory=dict)
+
+    @property
+    def input_message_count(self) -> int:
+        """Messages on the input topics."""
+        return sum(count for _, _, count in self.inputs.values())
+
+
+class BagFault(BagError):
+    """A bag broke part-way; :attr:`read` messages before the fault were yielded.
+
+    Parameters
+    ----------
+    path
+        The bag.
+    read
+        Input messages read before the fault.
+    last_timestamp_ns
+        Timestamp of the last message read, or ``None``.
+    reason
+        What went wrong.
+    """
+
+    def __init__(self, path: Path, read: int, last_timestamp_ns: int | None, reason: str) -> None:
+        self.path = path
+        self.read = read
+        self.last_timestamp_ns = last_timestamp_ns
+        self.reason = reason
+        where = (
+            'before the first message'
+            if last_timestamp_ns is None
+            else (f'after {read} input messages (last at {last_timestamp_ns} ns)')
+        )
+        super().__init__(f'{path}: corrupt or truncated, {where}: {reason}')
+
+
+def _reader_errors() -> tuple[type[BaseException], ...]:
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag2 import ReaderError
+    from rosbags.serde import SerdeError
+    from rosbags.typesys import TypesysError
+
+    return (AnyReaderError, ReaderError, SerdeError, TypesysError)
+
+
+def _storage_of(path: Path) -> str:
+    if path.is_dir():
+        files = sorted(p.suffix for p in path.iterdir() if p.suffix in ('.mcap', '.db3'))
+        return {'.mcap': 'mcap', '.db3': 'sqlite3'}.get(files[0], '?') if files else '?'
+    return {'.mcap': 'mcap', '.db3': 'sqlite3'}.get(path.suffix, '?')
+
+
+class BagReader:
+    """The input messages of a rosbag2 bag (directory, ``.mcap`` or ``.db3``).
+
+    Parameters
+    ----------
+    path
+        The bag.
+    remap
+        ``{bag topic: server topic}`` (normalized, see :func:`parse_remap`); other topics are
+        matched to the server's inputs by name, ignoring a leading slash.
+    inputs_only
+        Read only the server's input topics, and require a graph and a candidate topic (the
+        default, for replay). ``False`` reads every topic (for playback) and checks nothing.
+
+    Raises
+    ------
+    BagError
+        On :meth:`open`: the bag does not exist or cannot be opened, a remapped topic is not in
+        it, an input topic has another message type than the server's, the bag has no graph
+        topic or no candidate topic.
+    """
+
+    def __init__(
+        self, path: Path | str, remap: Mapping[str, str] | None = None, inputs_only: bool = True
+    ) -> None:
+        self.path = Path(path)
+        self.remap = dict(remap or {})
+        self.inputs_only = inputs_only
+        #: Connection id -> whether the recorder offered transient local (if it recorded QoS).
+        self.latched: dict[int, bool] = {}
+        self._reader: Any = None
+        self._connections: dict[int, tuple[InputKind | None, str]] = {}
+        self._salvage: Salvage | None = None
+        self._salvage_typestore: Any = None
+        self.contents: BagContents | None = None
+
+    def __enter__(self) -> BagReader:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def open(self) -> BagContents:
+        """Open the bag and check its topics against the server's inputs.
+
+        An MCAP bag that rosbags cannot open (a truncated file has no footer) is read from its
+        start instead (:func:`~graph_opt.replay.mcap_salvage.salvage_mcap`); :meth:`messages`
+        then yields what it holds and raises :class:`BagFault` at the cut.
+        """
+        from rosbags.highlevel import AnyReader
+
+        from graph_opt.ros.message_definitions import jazzy_typestore
+
+        if not self.path.exists():
+            raise BagError(f'{self.path}: no such bag')
+        errors: tuple[type[BaseException], ...] = (*_reader_errors(), OSError, sqlite3.Error)
+        try:
+            reader = AnyReader([self.path], default_typestore=jazzy_typestore())
+            reader.open()
+        except errors as exc:
+            self._salvage_or_raise(f'cannot open the bag: {exc}')
+        else:
+            self._reader = reader
+            topics = {
+                name: (str(info.msgtype), info.msgcount, [c.id for c in info.connections])
+                for name, info in reader.topics.items()
+            }
+            for connection in reader.connections:
+                profiles = getattr(connection.ext, 'offered_qos_profiles', None) or []
+                if profiles:
+                    self.latched[connection.id] = any(
+                        p.durability.name == 'TRANSIENT_LOCAL' for p in profiles
+                    )
+            start, end = (reader.start_time, reader.end_time) if reader.message_count else (0, 0)
+        if self._salvage is not None:
+            topics = self._salvaged_topics()
+            stamps = [t for _, t, _ in self._salvage.messages] or [0]
+            start, end = min(stamps), max(stamps) + 1
+        try:
+            self.contents = self._match(topics, start, end)
+        except BagError:
+            self.close()
+            raise
+        return self.contents
+
+    def _mcap_file(self) -> Path | None:
+        if self.path.is_file():
+            return self.path if self.path.suffix == '.mcap' else None
+        files = sorted(self.path.glob('*.mcap'))
+        return files[0] if len(files) == 1 else None
+
+    def _salvage_or_raise(self, reason: str) -> None:
+        from graph_opt.replay.mcap_salvage import salvage_mcap
+
+        mcap = self._mcap_file()
+        if mcap is None:
+            raise BagError(f'{self.path}: {reason}')
+        try:
+            salvage = salvage_mcap(mcap)
+        except (OSError, ValueError):
+            raise BagError(f'{self.path}: {reason}') from None
+        if salvage.stop_reason is None:
+            raise BagError(f'{self.path}: {reason}')
+        self._salvage = salvage
+        self._salvage_typestore = None
+
+    def _salvaged_topics(self) -> dict[str, tuple[str, int, list[int]]]:
+        assert self._salvage is not None
+        counts: dict[int, int] = {}
+        for channel_id, _, _ in self._salvage.messages:
+            counts[channel_id] = counts.get(channel_id, 0) + 1
+        topics: dict[str, tuple[str, int, list[int]]] = {}
+        for channel in self._salvage.channels.values():
+            msgtype, count, ids = topics.get(channel.topic, (channel.msgtype, 0, []))
+            topics[channel.topic] = (
+                msgtype,
+                count + counts.get(channel.id, 0),
+                [*ids, channel.id],
+            )
+        return topics
+
+    def close(self) -> None:
+        """Close the bag (idempotent)."""
+        if self._reader is not None:
+            with contextlib.suppress(Exception):
+                self._reader.close()
+            self._reader = None
+
+    def _match(
+        self, topics_by_name: dict[str, tuple[str, int, list[int]]], start: int, end: int
+    ) -> BagContents:
+        kinds = {spec.name: kind for kind, spec in INPUTS.items()}
+        topics = {normalized_topic(name): (name, *info) for name, info in topics_by_name.items()}
+        have = ', '.join(sorted(topics_by_name)) or 'no topics'
+        for old in self.remap:
+            if old not in topics:
+                raise BagError(
+                    f'{self.path}: remapped topic {old!r} is not in the bag (it has: {have})'
+                )
+        contents = BagContents(self.path, _storage_of(self.path), start, end)
+        for name, (bag_topic, msgtype, count, connection_ids) in sorted(topics.items()):
+            server_topic = self.remap.get(name, name)
+            kind = kinds.get(server_topic)
+            if kind is None or not self.inputs_only:
+                if not self.inputs_only:
+                    for connection_id in connection_ids:
+                        self._connections[connection_id] = (kind, server_topic)
+                if kind is None:
+                    contents.others[bag_topic] = (msgtype, count)
+                    continue
+            want = INPUTS[kind].msgtype
+            if msgtype != want and self.inputs_only:
+                raise BagError(
+                    f'{self.path}: topic {bag_topic}: unknown message type {msgtype!r} '
+                    f'for {server_topic} (expected {want})'
+                )
+            if server_topic in contents.inputs:
+                raise BagError(f'{self.path}: two bag topics feed {server_topic}')
+            contents.inputs[server_topic] = (bag_topic, msgtype, count)
+            for connection_id in connection_ids:
+                self._connections[connection_id] = (kind, server_topic)
+        found = {kinds[topic] for topic in contents.inputs}
+        if not self.inputs_only:
+            return contents
+        for what, wanted in (
+            ('graph', [k for k in InputKind if k.is_graph]),
+            ('candidate', [k for k in InputKind if not k.is_graph]),
+        ):
+            if not found.intersection(wanted):
+                names = ', '.join(INPUTS[k].name for k in wanted)
+                raise BagError(
+                    f'{self.path}: missing topic: no {what} topic ({names}) in the bag '
+                    f'(it has: {have}; use --topic-remap OLD:=NEW)'
+                )
+        return contents
+
+    def connection_types(self) -> list[tuple[int, str]]:
+        """``(connection id, msgtype)`` of every connection read, by id."""
+        if self._salvage is not None:
+            channels = self._salvage.channels
+            return [(i, channels[i].msgtype) for i in sorted(self._connections)]
+        types = {c.id: c.msgtype for c in self._reader.connections}
+        return [(i, types[i]) for i in sorted(self._connections)]
+
+    def topic_of(self, connection_id: int) -> str:
+        """The server topic (after remapping, no leading slash) a connection is read as."""
+        return self._connections[connection_id][1]
+
+    def raw_messages(self) -> Iterator[tuple[int, str, str, int, bytes]]:
+        """``(connection id, bag topic, msgtype, timestamp ns, bytes)`` of the topics read.
+
+        Raises
+        ------
+        BagFault
+            As :meth:`messages`.
+        """
+        if self._salvage is not None:
+            yield from self._salvaged_raw()
+            return
+        reader = self._reader
+        if reader is None:
+            raise BagError(f'{self.path}: the bag is not open')
+        connections = [c for c in reader.connections if c.id in self._connections]
+        read = 0
+        last: int | None = None
+        iterator = reader.messages(connections=connections)
+        while True:
+            try:
+                connection, timestamp, rawdata = next(iterator)
+            except StopIteration:
+                return
+            except Exception as exc:  # whatever a damaged file makes the reader raise
+                raise BagFault(self.path, read, last, str(exc) or type(exc).__name__) from None
+            yield connection.id, connection.topic, connection.msgtype, timestamp, rawdata
+            read += 1
+            last = timestamp
+
+    def _salvaged_raw(self) -> Iterator[tuple[int, str, str, int, bytes]]:
+        assert self._salvage is not None
+        channels = self._salvage.channels
+        read = 0
+        last: int | None = None
+        ordered = sorted(
+            (m for m in self._salvage.messages if m[0] in self._connections), key=lambda m: m[1]
+        )
+        for channel_id, timestamp, rawdata in ordered:
+            channel = channels[channel_id]
+            yield channel_id, channel.topic, channel.msgtype, timestamp, rawdata
+            read += 1
+            last = timestamp
+        raise BagFault(self.path, read, last, str(self._salvage.stop_reason))
+
+    def _deserialize(self, rawdata: bytes, msgtype: str) -> Any:
+        if self._salvage is None:
+            return self._reader.deserialize(rawdata, msgtype)
+        if self._salvage_typestore is None:
+            from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+            typestore = get_typestore(Stores.EMPTY)
+            for channel in self._salvage.channels.values():
+                if channel.msgdef:
+                    typestore.register(get_types_from_msg(channel.msgdef, channel.msgtype))
+            self._salvage_typestore = typestore
+        return self._salvage_typestore.deserialize_cdr(rawdata, msgtype)
+
+    def messages(self) -> Iterator[BagMessage]:
+        """The input messages, decoded, in timestamp order.
+
+        Raises
+        ------
+        BagFault
+            When reading or decoding fails part-way; the messages before were yielded.
+        """
+        read = 0
+        last: int | None = None
+        for connection_id, bag_topic, msgtype, timestamp, rawdata in self.raw_messages():
+            kind, topic = self._connections[connection_id]
+            if kind is None:
+                continue
+            try:
+                msg = self._deserialize(rawdata, msgtype)
+            except Exception as exc:  # a damaged message: the bytes do not decode
+                raise BagFault(
+                    self.path, read, last, f'{bag_topic}: message does not decode: {exc}'
+                ) from None
+            yield BagMessage(kind, bag_topic, topic, msgtype, timestamp, bytes(rawdata), msg)
+            read += 1
+            last = timestamp
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+class Storage(enum.Enum):
+    """rosbag2 storage formats."""
+
+    MCAP = 'mcap'
+    SQLITE3 = 'sqlite3'
+
+
+def qos_profile(latched: bool) -> Any:
+    """A rosbags QoS: reliable, keep last 1, transient local when ``latched`` else volatile."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    durability = QosDurability.TRANSIENT_LOCAL if latched else QosDurability.VOLATILE
+    zero = QosTime(0, 0)
+    return Qos(
+        QosHistory.KEEP_LAST,
+        1,
+        QosReliability.RELIABLE,
+        durability,
+        zero,
+        zero,
+        QosLiveliness.AUTOMATIC,
+        zero,
+        False,
+    )
+
+
+class BagRecorder:
+    """Write messages into a new rosbag2 bag (version 9) with their schemas embedded.
+
+    Parameters
+    ----------
+    path
+        The bag directory to create (must not exist).
+    typestore
+        rosbags typestore knowing every type written (default:
+        :func:`~graph_opt.ros.message_definitions.jazzy_typestore`).
+    storage
+        :class:`Storage`, MCAP by default (the Jazzy default).
+    compress
+        zstd-compress the storage (MCAP chunks, which every MCAP reader supports).
+
+    Raises
+    ------
+    BagError
+        The path exists, or the bag cannot be written.
+    """
+
+    def __init__(
+        self,
+        path: Path | str,
+        typestore: Any = None,
+        storage: Storage = Storage.MCAP,
+        compress: bool = False,
+    ) -> None:
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+
+        from graph_opt.ros.message_definitions import jazzy_typestore
+
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f'{self.path}: exists already, not overwriting')
+        self.typestore = typestore if typestore is not None else jazzy_typestore()
+        plugin = StoragePlugin.MCAP if storage is Storage.MCAP else StoragePlugin.SQLITE3
+        self._writer = Writer(self.path, version=9, storage_plugin=plugin)
+        if compress:
+            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._connections: dict[str, Any] = {}
+
+    def __enter__(self) -> BagRecorder:
+        self._writer.open()
+        return self
+
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        self._writer.close()
+
+    def add_topic(self, topic: str, msgtype: str, latched: bool = False) -> None:
+        """Declare a topic (once) with its type and offered QoS."""
+        if topic not in self._connections:
+            self._connections[topic] = self._writer.add_connection(
+                topic,
+                msgtype,
+                typestore=self.typestore,
+                offered_qos_profiles=[qos_profile(latched)],
+            )
+
+    def write(self, topic: str, timestamp_ns: int, msg: Any) -> None:
+        """Serialize a rosbags message (CDR) and write it on a declared topic."""
+        connection = self._connections[topic]
+        self._writer.write(
+            connection, timestamp_ns, self.typestore.serialize_cdr(msg, connection.msgtype)
+        )
+
+    def write_raw(self, topic: str, timestamp_ns: int, rawdata: bytes) -> None:
+        """Write already serialized bytes on a declared topic."""
+        self._writer.write(self._connections[topic], timestamp_ns, rawdata)

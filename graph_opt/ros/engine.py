@@ -1,0 +1,295 @@
+"""What the utility server does with a message, without ROS: convert, pair, hold, score, build.
+
+:class:`UtilityEngine` is the whole behaviour of ``utility_server`` apart from the middleware:
+it converts an incoming message (:mod:`graph_opt.ros.conversions`), applies the pairing rule of
+``pose_graph/vertices`` and ``pose_graph/edges``, keeps the latest graph and candidate batch,
+scores them with :func:`graph_opt.core.candidates.score_candidates` and builds the three output
+messages. The live node (:mod:`graph_opt.ros.utility_server`) calls it from its subscriptions and
+publishes what it returns; offline replay (:mod:`graph_opt.replay`) calls it on messages decoded
+from a bag, with rosbags' message classes. So an offline result is what the node would have
+published for the same messages in the same order.
+
+This module imports no rclpy and no message package: the output classes come from an
+:class:`~graph_opt.ros.conversions.OutputTypes` (``ros_output_types()`` live,
+``rosbags_output_types()`` offline).
+"""
+
+from __future__ import annotations
+
+import enum
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from graph_opt.core.candidates import best_candidate, score_candidates
+from graph_opt.core.criteria import Criterion
+from graph_opt.core.errors import GraphOptError
+from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
+from graph_opt.ros import conversions
+from graph_opt.ros.settings import ServerSettings
+
+
+class InputKind(enum.Enum):
+    """What an incoming message is; each kind has its topic and message type (:data:`INPUTS`)."""
+
+    VERTICES = 'vertices'
+    EDGES = 'edges'
+    MARKER_GRAPH = 'marker_graph'
+    MAP_GRAPH = 'map_graph'
+    SLAM_TOOLBOX_GRAPH = 'slam_toolbox_graph'
+    CANDIDATE_MARKERS = 'candidate_markers'
+    CANDIDATE_PATH = 'candidate_path'
+
+    @property
+    def is_graph(self) -> bool:
+        """Whether messages of this kind carry (part of) the pose graph."""
+        return self not in (InputKind.CANDIDATE_MARKERS, InputKind.CANDIDATE_PATH)
+
+
+class OutputKind(enum.Enum):
+    """The three outputs of the server."""
+
+    UTILITIES = 'utilities'
+    MARKERS = 'markers'
+    BEST_PATH = 'best_path'
+
+
+@dataclass(frozen=True)
+class TopicSpec:
+    """A topic of the server: its name relative to the node's namespace and message type."""
+
+    name: str
+    msgtype: str
+    #: Whether the server's endpoint is transient local (latched).
+    latched: bool
+
+
+#: The server's inputs. ``pose_graph/*`` are latched by default (``graph_durability``).
+INPUTS: dict[InputKind, TopicSpec] = {
+    InputKind.VERTICES: TopicSpec('pose_graph/vertices', 'std_msgs/msg/Float64MultiArray', True),
+    InputKind.EDGES: TopicSpec('pose_graph/edges', 'std_msgs/msg/Float64MultiArray', True),
+    InputKind.MARKER_GRAPH: TopicSpec(
+        'slam_toolbox/graph_visualization', 'visualization_msgs/msg/MarkerArray', False
+    ),
+    InputKind.MAP_GRAPH: TopicSpec('rtabmap/mapGraph', 'rtabmap_msgs/msg/MapGraph', False),
+    InputKind.SLAM_TOOLBOX_GRAPH: TopicSpec(
+        'slam_toolbox/pose_graph', 'slam_toolbox/msg/PoseGraph', False
+    ),
+    InputKind.CANDIDATE_MARKERS: TopicSpec(
+        'candidate_paths', 'visualization_msgs/msg/MarkerArray', False
+    ),
+    InputKind.CANDIDATE_PATH: TopicSpec('candidate_path', 'nav_msgs/msg/Path', False),
+}
+
+#: The server's outputs, all latched (reliable, transient local, depth 1).
+OUTPUTS: dict[OutputKind, TopicSpec] = {
+    OutputKind.UTILITIES: TopicSpec('candidate_utilities', 'std_msgs/msg/Float64MultiArray', True),
+    OutputKind.MARKERS: TopicSpec(
+        'candidate_utilities/markers', 'visualization_msgs/msg/MarkerArray', True
+    ),
+    OutputKind.BEST_PATH: TopicSpec('best_path', 'nav_msgs/msg/Path', True),
+}
+
+
+class Status(enum.Enum):
+    """What became of one incoming message."""
+
+    #: The candidates were scored: :attr:`EngineResult.scored` holds the outputs.
+    SCORED = 'scored'
+    #: Kept, but there is nothing to score yet (no graph, or no candidates).
+    STORED = 'stored'
+    #: A vertices or edges message waiting for its partner (see the pairing rule).
+    HELD = 'held'
+    #: Refused (bad content or over a limit); the previous state stays in use.
+    REJECTED = 'rejected'
+
+
+@dataclass(frozen=True, eq=False)
+class ScoredBatch:
+    """One scoring: the utilities, the batch they belong to and the three output messages."""
+
+    batch: conversions.CandidateBatch
+    criteria: tuple[Criterion, ...]
+    utilities: FloatArray
+    best: int | None
+    node_count: int
+    edge_count: int
+    scoring_seconds: float
+    utilities_message: Any
+    markers_message: Any
+    #: ``None`` when no candidate has a finite utility.
+    best_path_message: Any
+
+    @property
+    def ids(self) -> IntArray:
+        """Candidate ids, in the order of :attr:`utilities`' rows."""
+        return self.batch.ids
+
+    def messages(self) -> dict[OutputKind, Any]:
+        """The output messages to publish, by output (``best_path`` only when there is one)."""
+        out = {
+            OutputKind.UTILITIES: self.utilities_message,
+            OutputKind.MARKERS: self.markers_message,
+        }
+        if self.best_path_message is not None:
+            out[OutputKind.BEST_PATH] = self.best_path_message
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class EngineResult:
+    """The outcome of :meth:`UtilityEngine.handle` for one message."""
+
+    status: Status
+    kind: InputKind
+    topic: str
+    #: A warning to log (rejection or held pair), or ``None``.
+    warning: str | None = None
+    #: The graph this message made current, if it did.
+    graph: PoseGraph | None = None
+    #: The outputs, when :attr:`status` is :attr:`Status.SCORED`.
+    scored: ScoredBatch | None = None
+
+
+class UtilityEngine:
+    """The utility server's message handling and state, independent of the middleware.
+
+    Parameters
+    ----------
+    settings
+        Validated settings (:func:`~graph_opt.ros.settings.settings_from_parameters`); may be
+        replaced later through :attr:`settings` (a parameter change).
+    types
+        Message classes of the outputs.
+
+    Notes
+    -----
+    State: the latest vertices and edges tables with how many of each arrived, the latest
+    current graph and the latest candidate batch. A new graph re-scores the latest batch, a new
+    batch is scored on the latest graph. The vertices and edges of an update are used when both
+    topics have a new message since the last update and the pair is consistent
+    (:func:`~graph_opt.ros.conversions.pairing_problem`); otherwise they are held. A message
+    that raises :class:`~graph_opt.core.errors.GraphOptError` is rejected and changes nothing.
+    """
+
+    def __init__(self, settings: ServerSettings, types: conversions.OutputTypes) -> None:
+        self.settings = settings
+        self.types = types
+        self.graph: PoseGraph | None = None
+        self.batch: conversions.CandidateBatch | None = None
+        self._vertices: conversions.VertexTable | None = None
+        self._edges: conversions.EdgeTable | None = None
+        self._vertices_count = 0
+        self._edges_count = 0
+        self._paired = (0, 0)
+
+    def handle(self, kind: InputKind, topic: str, msg: Any) -> EngineResult:
+        """Process one message of ``kind`` received on ``topic`` (named in warnings).
+
+        Returns
+        -------
+        EngineResult
+            Status, warning and, when scored, the outputs. Errors that bad input causes are
+            returned as :attr:`Status.REJECTED` with the reason; any other exception propagates.
+        """
+        try:
+            if kind is InputKind.VERTICES:
+                self._vertices = conversions.vertices_from_multiarray(
+                    msg, topic, self.settings.limits
+                )
+                self._vertices_count += 1
+                return self._pair(kind, topic)
+            if kind is InputKind.EDGES:
+                self._edges = conversions.edges_from_multiarray(msg, topic, self.settings.limits)
+                self._edges_count += 1
+                return self._pair(kind, topic)
+            if kind.is_graph:
+                return self._set_graph(kind, topic, self._convert_graph(kind, topic, msg))
+            if kind is InputKind.CANDIDATE_MARKERS:
+                self.batch = conversions.candidates_from_markers(msg, topic, self.settings.limits)
+            else:
+                self.batch = conversions.candidate_from_path(msg, topic, self.settings.limits)
+            return self._score(kind, topic, None)
+        except GraphOptError as exc:
+            return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}')
+
+    def _convert_graph(self, kind: InputKind, topic: str, msg: Any) -> PoseGraph:
+        settings = self.settings
+        if kind is InputKind.MARKER_GRAPH:
+            return conversions.graph_from_markers(
+                msg,
+                settings.marker_odometry_information,
+                settings.marker_loop_closure_information,
+                topic,
+                settings.marker_match_tolerance,
+                settings.limits,
+            )
+        if kind is InputKind.MAP_GRAPH:
+            return conversions.graph_from_map_graph(
+                msg, settings.rtabmap_projection, topic, settings.limits
+            )
+        return conversions.graph_from_slam_toolbox_pose_graph(msg, topic, settings.limits)
+
+    def _pair(self, kind: InputKind, topic: str) -> EngineResult:
+        if self._vertices is None or self._edges is None:
+            return EngineResult(Status.HELD, kind, topic)
+        vertices_new = self._vertices_count != self._paired[0]
+        edges_new = self._edges_count != self._paired[1]
+        if not (vertices_new and edges_new):
+            return EngineResult(Status.HELD, kind, topic)
+        problem = conversions.pairing_problem(self._vertices, self._edges)
+        if problem is not None:
+            return EngineResult(
+                Status.HELD,
+                kind,
+                topic,
+                f'holding the graph until the other topic catches up: {problem}',
+            )
+        self._paired = (self._vertices_count, self._edges_count)
+        graph = conversions.graph_from_tables(self._vertices, self._edges, topic)
+        return self._set_graph(kind, topic, graph)
+
+    def _set_graph(self, kind: InputKind, topic: str, graph: PoseGraph) -> EngineResult:
+        self.graph = conversions.require_connected(graph, topic)
+        return self._score(kind, topic, graph)
+
+    def _score(self, kind: InputKind, topic: str, new_graph: PoseGraph | None) -> EngineResult:
+        graph, batch, settings = self.graph, self.batch, self.settings
+        if graph is None or batch is None:
+            return EngineResult(Status.STORED, kind, topic, graph=new_graph)
+        start = time.perf_counter()
+        utilities = score_candidates(
+            graph,
+            batch.paths,
+            settings.criteria,
+            settings.utility,
+            settings.models[graph.group],
+            settings.frame,
+            settings.spectrum,
+        )
+        seconds = time.perf_counter() - start
+        if not batch.frame_id:
+            batch = conversions.CandidateBatch(
+                settings.frame_id, batch.stamp_sec, batch.stamp_nanosec, batch.candidates
+            )
+        best = best_candidate(utilities)
+        types = self.types
+        scored = ScoredBatch(
+            batch=batch,
+            criteria=settings.criteria,
+            utilities=utilities,
+            best=best,
+            node_count=graph.node_count,
+            edge_count=graph.edge_count,
+            scoring_seconds=seconds,
+            utilities_message=conversions.utilities_message(
+                types, batch.ids, settings.criteria, utilities
+            ),
+            markers_message=conversions.utility_markers(
+                types, batch, utilities, settings.criteria[0], best
+            ),
+            best_path_message=(
+                None if best is None else conversions.best_path_message(types, batch, best)
+            ),
+        )
+        return EngineResult(Status.SCORED, kind, topic, graph=new_graph, scored=scored)
