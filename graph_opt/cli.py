@@ -41,22 +41,30 @@ def _print_json(payload: dict[str, object]) -> None:
     sys.stdout.write('\n')
 
 
-def _graph_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument('file', type=Path, help='pose graph in g2o format')
+def _convention_options(
+    parser: argparse.ArgumentParser, frame: Frame, spectrum: Spectrum, note: str
+) -> None:
+    """``--frame`` and ``--spectrum`` with their defaults."""
     parser.add_argument(
         '--frame',
         choices=[f.value for f in Frame],
-        default=Frame.LOCAL.value,
-        help='frame of edge information: as recorded (local, default), rotated into the world '
-        "(rotated), or the paper's Ad(T_wi^-1)^T Phi Ad(T_wi^-1) (adjoint)",
+        default=frame.value,
+        help=f'frame of edge information: as recorded (local), rotated into the world '
+        f"(rotated), or the paper's eq. 28 Ad(T_wi^-1)^T Phi Ad(T_wi^-1) (adjoint); "
+        f'default {frame.value}{note}',
     )
     parser.add_argument(
         '--spectrum',
         choices=[s.value for s in Spectrum],
-        default=Spectrum.ANCHORED.value,
-        help='eigenvalues a criterion averages: all of the anchored matrix (default) or the '
-        "non-zero ones of the unanchored matrix (the paper's Table)",
+        default=spectrum.value,
+        help='eigenvalues a criterion averages: all of the anchored matrix, or the non-zero '
+        f"ones of the unanchored matrix (the paper's Table); default {spectrum.value}{note}",
     )
+
+
+def _graph_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('file', type=Path, help='pose graph in g2o format')
+    _convention_options(parser, Frame.LOCAL, Spectrum.ANCHORED, '')
     parser.add_argument('--json', action='store_true', help='print JSON')
 
 
@@ -240,18 +248,11 @@ def build_parser() -> argparse.ArgumentParser:
     table.add_argument(
         'datasets', nargs='*', default=['MITb', 'CSAIL', 'INTEL', 'garage'], help='bundled names'
     )
-    table.add_argument(
-        '--frame',
-        choices=[f.value for f in Frame],
-        default=Frame.LOCAL.value,
-        help='frame of edge information (default: local, as recorded: the convention that '
-        "reproduces the paper's numbers)",
-    )
-    table.add_argument(
-        '--spectrum',
-        choices=[s.value for s in Spectrum],
-        default=Spectrum.NONZERO.value,
-        help="eigenvalue convention (default: nonzero, the paper's)",
+    _convention_options(
+        table,
+        Frame.LOCAL,
+        Spectrum.NONZERO,
+        " (the convention that reproduces the paper's numbers)",
     )
     table.add_argument(
         '--every',
