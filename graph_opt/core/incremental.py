@@ -98,7 +98,7 @@ class BorderedLaplacian(GaugedOperator):
         r = r_old.copy()
         r[p.touched] -= p.b @ y_new
         y = self.base.solve(r)
-        x_old = y - p.x @ (p.w @ y[p.touched])
+        x_old = y - self._columns @ (p.w @ y[p.touched])
         x_new = y_new - p.h @ x_old[p.touched]
         return np.concatenate([x_old, x_new])
 
@@ -129,6 +129,13 @@ class BorderedLaplacian(GaugedOperator):
         return sp.csr_matrix((vals, (rows, cols)), shape=(size, size))
 
     @cached_property
+    def _columns(self) -> FloatArray:
+        """``X = L_r^-1 E_T``: needed by solves and A, not by D."""
+        p = self._pieces
+        assert p is not None
+        return self.base.inverse_columns(p.touched)
+
+    @cached_property
     def _structure(self) -> _Pieces:
         return _Pieces.structure(self.base, self.new_count, self.edges, self.weights)
 
@@ -142,7 +149,8 @@ class BorderedLaplacian(GaugedOperator):
         """``tr L_r^-1 - tr(W X^T X) + tr C^-1 + tr(H M^-1_TT H^T)``."""
         p = self._pieces
         assert p is not None
-        old = self.base.reduced_trace_of_inverse() - float(np.sum(p.w * (p.x.T @ p.x)))
+        x = self._columns
+        old = self.base.reduced_trace_of_inverse() - float(np.sum(p.w * (x.T @ x)))
         m_tt = p.z_tt - p.z_tt @ p.w @ p.z_tt
         assert p.c_factor is not None
         trace_c_inverse = float(np.trace(sla.cho_solve(p.c_factor, np.eye(self.new_count))))
@@ -177,7 +185,6 @@ class _Pieces:
     c: FloatArray
     c_factor: tuple[FloatArray, bool] | None = None
     h: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
-    x: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     z_tt: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     w: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     log_det_c: float = 0.0
@@ -226,8 +233,7 @@ class _Pieces:
         h = sla.cho_solve(c_factor, s.b.T)
         g = np.diag(s.delta) - s.b @ h
         t = s.touched.size
-        x = base.inverse_columns(s.touched)
-        z_tt = x[s.touched]
+        z_tt = base.inverse_entries(s.touched)
         core = np.eye(t) + g @ z_tt
         sign, log_det_core = np.linalg.slogdet(core) if t else (1.0, 0.0)
         if sign <= 0 or not math.isfinite(log_det_core):
@@ -240,7 +246,6 @@ class _Pieces:
             s.c,
             c_factor,
             h,
-            x,
             z_tt,
             0.5 * (w + w.T),
             log_det_c,
