@@ -265,12 +265,18 @@ def _group_of_edge_columns(names: tuple[str, ...]) -> Group:
 
 
 def _graph(
-    topic: str, group: Group, ids: Any, poses: Any, edge_ids: Any, information: Any
+    topic: str,
+    group: Group,
+    ids: Any,
+    poses: Any,
+    edge_ids: Any,
+    information: Any,
+    field_name: str = 'data',
 ) -> PoseGraph:
     try:
         return PoseGraph.from_arrays(group, ids, poses, edge_ids, information)
     except GraphError as exc:
-        raise MessageError(topic, 'data', str(exc)) from None
+        raise MessageError(topic, field_name, str(exc)) from None
 
 
 def _yaw(quaternions: FloatArray, topic: str, field_name: str) -> FloatArray:
@@ -304,7 +310,7 @@ def _poses_array(poses: Sequence[Any]) -> FloatArray:
 
 
 def _check_finite(values: FloatArray, topic: str, field_name: str) -> None:
-    bad = np.flatnonzero(~np.isfinite(values.reshape(values.shape[0], -1)).all(axis=1))
+    bad = np.flatnonzero(~np.isfinite(values).all(axis=tuple(range(1, values.ndim))))
     if bad.size:
         raise MessageError(topic, f'{field_name}[{int(bad[0])}]', 'value is not finite')
 
@@ -537,7 +543,7 @@ def graph_from_markers(
         np.asarray(odometry_information),
         np.asarray(loop_closure_information),
     )
-    return _graph(topic, Group.SE2, ids, poses, edge_ids, information)
+    return _graph(topic, Group.SE2, ids, poses, edge_ids, information, 'markers')
 
 
 def graph_from_map_graph(
@@ -559,7 +565,8 @@ def graph_from_map_graph(
     ------
     MessageError
         ``poses_id`` and ``poses`` of different lengths, duplicate ids, values that are not
-        finite, a link to an id not in ``poses_id``, information that is not PSD.
+        finite, a zero orientation quaternion, a link to an id not in ``poses_id``,
+        information that is not PSD.
     LimitError
         Too many poses or links.
     """
@@ -574,6 +581,9 @@ def graph_from_map_graph(
         )
     pose7 = _poses_array(poses_msg)
     _check_finite(pose7, topic, 'poses')
+    duplicate = _first_duplicate(ids)
+    if duplicate is not None:
+        raise MessageError(topic, 'poses_id', f'id {duplicate} appears more than once')
     from_to = np.array([(link.from_id, link.to_id) for link in links], dtype=np.int64)
     from_to = from_to.reshape(-1, 2)
     information = np.array(
@@ -592,6 +602,9 @@ def graph_from_map_graph(
         group = Group.SE3
         info = info6
         poses = pose7
+        bad = np.flatnonzero(np.linalg.norm(pose7[:, 3:7], axis=1) < 1e-12)
+        if bad.size:
+            raise MessageError(topic, f'poses[{int(bad[0])}]', 'orientation quaternion is zero')
     for j, reason in information_problems(info):
         raise MessageError(topic, f'links[{int(kept[j])}].information', reason)
     known = np.isin(from_to[kept], ids)
@@ -600,7 +613,7 @@ def graph_from_map_graph(
         raise MessageError(
             topic, f'links[{int(kept[row])}]', f'id {int(from_to[kept][row, col])} not in poses_id'
         )
-    return _graph(topic, group, ids, poses, from_to[kept], info)
+    return _graph(topic, group, ids, poses, from_to[kept], info, 'links')
 
 
 def graph_from_slam_toolbox_pose_graph(
@@ -625,6 +638,9 @@ def graph_from_slam_toolbox_pose_graph(
     _check_limit(len(nodes), limits.max_nodes, topic, 'nodes', 'nodes')
     _check_limit(len(edges), limits.max_edges, topic, 'edges', 'edges')
     ids = np.array([node.node_id for node in nodes], dtype=np.int64)
+    duplicate = _first_duplicate(ids)
+    if duplicate is not None:
+        raise MessageError(topic, 'nodes', f'node id {duplicate} appears more than once')
     pose7 = _poses_array([node.pose for node in nodes])
     _check_finite(pose7, topic, 'nodes')
     poses = np.column_stack([pose7[:, :2], _yaw(pose7[:, 3:7], topic, 'nodes.pose')])
@@ -637,13 +653,15 @@ def graph_from_slam_toolbox_pose_graph(
     _check_finite(covariance, topic, 'edges.covariance')
     for j, reason in information_problems(covariance):
         raise MessageError(topic, f'edges[{j}].covariance', reason)
-    lam = np.linalg.eigvalsh(0.5 * (covariance + np.swapaxes(covariance, 1, 2)))
+    scale = np.abs(covariance).max(axis=(1, 2), initial=0.0)
+    unit = covariance / np.where(scale > 0.0, scale, 1.0)[:, None, None]  # no overflow at 1e308
+    lam = np.linalg.eigvalsh(0.5 * (unit + np.swapaxes(unit, 1, 2)))
     singular = np.flatnonzero(lam[:, 0] <= 1e-12 * np.maximum(lam[:, -1], 1e-300))
     if singular.size:
         raise MessageError(
             topic, f'edges[{int(singular[0])}].covariance', 'not positive definite (singular)'
         )
-    return _graph(topic, Group.SE2, ids, poses, edge_ids, np.linalg.inv(covariance))
+    return _graph(topic, Group.SE2, ids, poses, edge_ids, np.linalg.inv(covariance), 'edges')
 
 
 # ----------------------------------------------------------------------------- candidates
