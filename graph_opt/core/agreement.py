@@ -24,6 +24,9 @@ from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
 from graph_opt.core.fim import Frame
 from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph
 
+#: Relative tolerance within which two candidates' values count as a tie.
+_TIE = 1e-9
+
 
 class PathKind(enum.Enum):
     """The kinds of candidate path in a batch."""
@@ -158,9 +161,11 @@ def ranking_agreement(
     Returns
     -------
     AgreementResult
-        Top-1 agreement (fraction of batches where both pick the same path) and the median
-        Kendall tau over batches, per criterion. Batches where a criterion does not tell the
-        candidates apart on ``Y`` are left out for that criterion.
+        Top-1 agreement (fraction of batches where the path ``L_gamma`` picks is also best for
+        ``Y``, ties within 1e-9 relative counting as best: equal-length paths often tie on T)
+        and the median Kendall tau over batches, per criterion. Batches where a criterion does
+        not tell the candidates apart on ``Y`` are left out for that criterion (E~ of ``Y`` is
+        often set by one stiff old edge, the same for every candidate).
     """
     if graph.poses is None:
         raise ValueError('agreement needs vertex poses')
@@ -189,7 +194,9 @@ def ranking_agreement(
         for j, c in enumerate(ALL_CRITERIA):
             if not _spread(y[:, j]):
                 continue
-            top1[c].append(float(np.argmax(y[:, j]) == np.argmax(lap[:, j])))
+            best = float(y[:, j].max())
+            chosen = float(y[int(np.argmax(lap[:, j])), j])
+            top1[c].append(float(chosen >= best - _TIE * abs(best)))
             tau = kendalltau(y[:, j], lap[:, j]).statistic
             if math.isfinite(tau):
                 taus[c].append(float(tau))
