@@ -43,3 +43,5 @@
     frame_id: 'map'                 # outputs' frame when the candidates' frame_id is empty
     graph_durability: 'transient_local'   # read-only: transient_local | volatile | best_available
     warning_throttle_sec: 5.0       # read-only: [s] between repeated warnings, per topic
+    diagnostics_period_sec: 1.0     # read-only: [s] between DiagnosticArrays on diagnostics
+    counters_log_period_sec: 10.0   # read-only: [s] between INFO logs of the counters; 0: never

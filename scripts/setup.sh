@@ -114,6 +114,6 @@ ln -sfn "$ROOT/package.xml" "$VENV/share/$PKG/package.xml"
 ln -sfn "$ROOT/config" "$VENV/share/$PKG/config"
 
 log 'checking that the ROS 2 / numeric stack imports'
-"$PY" -c 'import rclpy, std_msgs.msg, geometry_msgs.msg, nav_msgs.msg, visualization_msgs.msg, numpy, scipy, rosbags'
+"$PY" -c 'import rclpy, std_msgs.msg, geometry_msgs.msg, nav_msgs.msg, visualization_msgs.msg, diagnostic_msgs.msg, numpy, scipy, rosbags'
 
 log "done: $("$PY" --version 2>&1) in $VENV"

@@ -3,9 +3,14 @@
 :class:`UtilityEngine` is the whole behaviour of ``utility_server`` apart from the middleware:
 it converts an incoming message (:mod:`graph_opt.ros.conversions`), applies the pairing rule of
 ``pose_graph/vertices`` and ``pose_graph/edges``, keeps the latest graph and candidate batch,
-scores them with :func:`graph_opt.core.candidates.score_candidates` and builds the three output
-messages. The live node (:mod:`graph_opt.ros.utility_server`) calls it from its subscriptions and
-publishes what it returns; offline replay (:mod:`graph_opt.replay`) calls it on messages decoded
+scores them with a :class:`graph_opt.core.candidates.CandidateScorer` kept per graph (a graph
+update pays the factorization once, each batch only its candidates) and builds the three output
+messages. :meth:`UtilityEngine.handle` does all of it at once (offline replay);
+:meth:`UtilityEngine.accept` only converts and keeps, returning a :class:`ScoringJob` when a
+scoring is due, which :meth:`UtilityEngine.score` runs later (the live node does that in its
+scoring worker, so heavy scoring never blocks receiving). The live node
+(:mod:`graph_opt.ros.utility_server`) calls it from its subscriptions and publishes what it
+returns; offline replay (:mod:`graph_opt.replay`) calls it on messages decoded
 from a bag, with rosbags' message classes. So an offline result is what the node would have
 published for the same messages in the same order.
 
@@ -21,10 +26,10 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-from graph_opt.core.candidates import best_candidate, score_candidates
+from graph_opt.core.candidates import CandidateScorer, best_candidate
 from graph_opt.core.criteria import Criterion
-from graph_opt.core.errors import GraphOptError
-from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
+from graph_opt.core.errors import GraphOptError, MessageError
+from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph, information_problems
 from graph_opt.ros import conversions
 from graph_opt.ros.settings import ServerSettings
 
@@ -102,6 +107,29 @@ class Status(enum.Enum):
     HELD = 'held'
     #: Refused (bad content or over a limit); the previous state stays in use.
     REJECTED = 'rejected'
+    #: Kept, and a scoring of the latest graph and batch is due (:attr:`EngineResult.job`);
+    #: only :meth:`UtilityEngine.accept` returns it, :meth:`UtilityEngine.handle` scores it.
+    PENDING = 'pending'
+
+
+@dataclass(frozen=True, eq=False)
+class ScoringJob:
+    """A scoring that is due: the graph, batch and settings it uses, immutable.
+
+    Taken when the message that made it due was accepted, so later messages do not change it.
+    """
+
+    graph: PoseGraph
+    batch: conversions.CandidateBatch
+    settings: ServerSettings
+    #: 1-based numbers of the graph update and of the batch, in the order accepted.
+    graph_update: int
+    batch_update: int
+    #: The message that made the scoring due.
+    kind: InputKind
+    topic: str
+    #: Wall-clock time (``time.time()``) when that message was accepted.
+    accepted_at: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,6 +177,10 @@ class EngineResult:
     graph: PoseGraph | None = None
     #: The outputs, when :attr:`status` is :attr:`Status.SCORED`.
     scored: ScoredBatch | None = None
+    #: The error that rejected the message, when :attr:`status` is :attr:`Status.REJECTED`.
+    error: GraphOptError | None = None
+    #: The scoring that is due, when :attr:`status` is :attr:`Status.PENDING`.
+    job: ScoringJob | None = None
 
 
 class UtilityEngine:
@@ -170,6 +202,10 @@ class UtilityEngine:
     topics have a new message since the last update and the pair is consistent
     (:func:`~graph_opt.ros.conversions.pairing_problem`); otherwise they are held. A message
     that raises :class:`~graph_opt.core.errors.GraphOptError` is rejected and changes nothing.
+
+    The :class:`~graph_opt.core.candidates.CandidateScorer` of the latest scored graph (and
+    settings) is kept, so a new batch on the same graph costs only its candidates. Thread use:
+    :meth:`accept` from one thread, :meth:`score` from one (possibly other) thread.
     """
 
     def __init__(self, settings: ServerSettings, types: conversions.OutputTypes) -> None:
@@ -182,15 +218,40 @@ class UtilityEngine:
         self._vertices_count = 0
         self._edges_count = 0
         self._paired = (0, 0)
+        self.graph_updates = 0
+        self.batch_updates = 0
+        self._scorer: CandidateScorer | None = None
+        self._scorer_settings: ServerSettings | None = None
 
     def handle(self, kind: InputKind, topic: str, msg: Any) -> EngineResult:
-        """Process one message of ``kind`` received on ``topic`` (named in warnings).
+        """Process one message of ``kind`` received on ``topic`` (named in warnings): accept it
+        and, when a scoring is due, score at once.
 
         Returns
         -------
         EngineResult
             Status, warning and, when scored, the outputs. Errors that bad input causes are
             returned as :attr:`Status.REJECTED` with the reason; any other exception propagates.
+        """
+        result = self.accept(kind, topic, msg)
+        if result.job is None:
+            return result
+        try:
+            scored = self.score(result.job)
+        except GraphOptError as exc:
+            return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
+        return EngineResult(Status.SCORED, kind, topic, graph=result.graph, scored=scored)
+
+    def accept(self, kind: InputKind, topic: str, msg: Any) -> EngineResult:
+        """Convert and keep one message of ``kind`` from ``topic``, without scoring.
+
+        Returns
+        -------
+        EngineResult
+            :attr:`Status.PENDING` with the :class:`ScoringJob` when the latest graph and batch
+            are to be scored, else stored, held or rejected. Errors that bad input causes are
+            returned as :attr:`Status.REJECTED` with the reason and the error; any other
+            exception propagates.
         """
         try:
             if kind is InputKind.VERTICES:
@@ -200,7 +261,12 @@ class UtilityEngine:
                 self._vertices_count += 1
                 return self._pair(kind, topic)
             if kind is InputKind.EDGES:
-                self._edges = conversions.edges_from_multiarray(msg, topic, self.settings.limits)
+                edges = conversions.edges_from_multiarray(msg, topic, self.settings.limits)
+                # Refuse bad information now, not when the pair is built: a held edges message
+                # is then known good, and the rejection is counted on the edges topic.
+                for row, reason in information_problems(edges.information)[:1]:
+                    raise MessageError(topic, 'data', f'row {row}: {reason}')
+                self._edges = edges
                 self._edges_count += 1
                 return self._pair(kind, topic)
             if kind.is_graph:
@@ -209,9 +275,10 @@ class UtilityEngine:
                 self.batch = conversions.candidates_from_markers(msg, topic, self.settings.limits)
             else:
                 self.batch = conversions.candidate_from_path(msg, topic, self.settings.limits)
-            return self._score(kind, topic, None)
+            self.batch_updates += 1
+            return self._due(kind, topic, None)
         except GraphOptError as exc:
-            return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}')
+            return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
 
     def _convert_graph(self, kind: InputKind, topic: str, msg: Any) -> PoseGraph:
         settings = self.settings
@@ -251,22 +318,52 @@ class UtilityEngine:
 
     def _set_graph(self, kind: InputKind, topic: str, graph: PoseGraph) -> EngineResult:
         self.graph = conversions.require_connected(graph, topic)
-        return self._score(kind, topic, graph)
+        self.graph_updates += 1
+        return self._due(kind, topic, graph)
 
-    def _score(self, kind: InputKind, topic: str, new_graph: PoseGraph | None) -> EngineResult:
-        graph, batch, settings = self.graph, self.batch, self.settings
+    def _due(self, kind: InputKind, topic: str, new_graph: PoseGraph | None) -> EngineResult:
+        graph, batch = self.graph, self.batch
         if graph is None or batch is None:
             return EngineResult(Status.STORED, kind, topic, graph=new_graph)
-        start = time.perf_counter()
-        utilities = score_candidates(
+        job = ScoringJob(
             graph,
-            batch.paths,
-            settings.criteria,
-            settings.utility,
-            settings.models[graph.group],
-            settings.frame,
-            settings.spectrum,
+            batch,
+            self.settings,
+            self.graph_updates,
+            self.batch_updates,
+            kind,
+            topic,
+            time.time(),
         )
+        return EngineResult(Status.PENDING, kind, topic, graph=new_graph, job=job)
+
+    def _scorer_for(self, graph: PoseGraph, settings: ServerSettings) -> CandidateScorer:
+        scorer = self._scorer
+        if scorer is None or scorer.graph is not graph or self._scorer_settings is not settings:
+            scorer = CandidateScorer(
+                graph,
+                settings.criteria,
+                settings.models[graph.group],
+                settings.frame,
+                settings.spectrum,
+            )
+            self._scorer, self._scorer_settings = scorer, settings
+        return scorer
+
+    def score(self, job: ScoringJob) -> ScoredBatch:
+        """Score ``job`` and build its output messages.
+
+        The graph's :class:`~graph_opt.core.candidates.CandidateScorer` is reused when the
+        previous job had the same graph and settings.
+
+        Raises
+        ------
+        GraphOptError
+            From the core, when a candidate cannot be scored on the graph.
+        """
+        graph, batch, settings = job.graph, job.batch, job.settings
+        start = time.perf_counter()
+        utilities = self._scorer_for(graph, settings).score(batch.paths, settings.utility)
         seconds = time.perf_counter() - start
         if not batch.frame_id:
             batch = conversions.CandidateBatch(
@@ -292,4 +389,4 @@ class UtilityEngine:
                 None if best is None else conversions.best_path_message(types, batch, best)
             ),
         )
-        return EngineResult(Status.SCORED, kind, topic, graph=new_graph, scored=scored)
+        return scored

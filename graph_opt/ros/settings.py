@@ -196,6 +196,20 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         limits=(0.0, 3600.0),
         read_only=True,
     ),
+    ParameterSpec(
+        'diagnostics_period_sec',
+        1.0,
+        'Counters are published on diagnostics this often, and soon after rejections [s]',
+        limits=(0.01, 3600.0),
+        read_only=True,
+    ),
+    ParameterSpec(
+        'counters_log_period_sec',
+        10.0,
+        'Counters are logged at INFO at most this often, when they changed [s]; 0: never',
+        limits=(0.0, 86400.0),
+        read_only=True,
+    ),
 )
 
 PARAMETER_NAMES: tuple[str, ...] = tuple(spec.name for spec in PARAMETERS)
@@ -218,6 +232,8 @@ class ServerSettings:
     frame_id: str
     graph_durability: GraphDurability
     warning_throttle_sec: float
+    diagnostics_period_sec: float
+    counters_log_period_sec: float
 
 
 def information_from_values(values: Sequence[float], group: Group, name: str) -> FloatArray:
@@ -378,6 +394,8 @@ def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
         frame_id=read.text('frame_id'),
         graph_durability=read.choice('graph_durability', _enum_parser(GraphDurability)),
         warning_throttle_sec=read.number('warning_throttle_sec'),
+        diagnostics_period_sec=read.number('diagnostics_period_sec'),
+        counters_log_period_sec=read.number('counters_log_period_sec'),
     )
 
 

@@ -2,19 +2,25 @@
 
 A thin shell around :class:`graph_opt.ros.engine.UtilityEngine`, which converts messages, pairs
 the two ``pose_graph/*`` topics, keeps the latest graph and candidates, scores them and builds
-the outputs: each subscription hands its message to the engine, publishes what it returns and
-logs its warnings. Parameters are declared from :mod:`graph_opt.ros.settings`. Topics, QoS,
-parameters and the pairing rule are documented in ``docs/utility_server.md``.
+the outputs. Each subscription hands its message to :meth:`~UtilityEngine.accept` (conversion
+and validation, in the executor), counts what became of it and logs its warnings; a scoring
+that is due goes to one worker thread through a latest-wins slot
+(:class:`~graph_opt.ros.reliability.LatestSlot`), which scores and publishes, so heavy scoring
+never blocks receiving. Counters go out on ``diagnostics``. Parameters are declared from
+:mod:`graph_opt.ros.settings`. Topics, QoS, parameters, the pairing rule and the counters are
+documented in ``docs/utility_server.md``.
 """
 
 from __future__ import annotations
 
 import sys
+import threading
 import time
 import traceback
 from typing import Any
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -30,6 +36,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
+from graph_opt.core.errors import GraphOptError
 from graph_opt.ros import conversions
 from graph_opt.ros.engine import (
     INPUTS,
@@ -37,7 +44,14 @@ from graph_opt.ros.engine import (
     EngineResult,
     InputKind,
     OutputKind,
+    ScoringJob,
     UtilityEngine,
+)
+from graph_opt.ros.reliability import (
+    Counters,
+    LatestSlot,
+    counters_summary,
+    diagnostic_reports,
 )
 from graph_opt.ros.settings import (
     PARAMETER_NAMES,
@@ -60,6 +74,11 @@ CANDIDATE_PATH_TOPIC = INPUTS[InputKind.CANDIDATE_PATH].name
 UTILITIES_TOPIC = OUTPUTS[OutputKind.UTILITIES].name
 MARKERS_TOPIC = OUTPUTS[OutputKind.MARKERS].name
 BEST_PATH_TOPIC = OUTPUTS[OutputKind.BEST_PATH].name
+DIAGNOSTICS_TOPIC = 'diagnostics'
+#: After a rejection, the counters are published this much later (a burst is coalesced) [s].
+BURST_DELAY = 0.1
+#: How long shutdown waits for a scoring in progress [s].
+WORKER_JOIN_TIMEOUT = 5.0
 
 _DURABILITY = {
     GraphDurability.TRANSIENT_LOCAL: DurabilityPolicy.TRANSIENT_LOCAL,
@@ -121,6 +140,10 @@ class UtilityServer(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._engine = UtilityEngine(self._settings, conversions.ros_output_types())
         self._topic_loggers: dict[str, Any] = {}
+        self._counters = Counters([])
+        self._slot: LatestSlot[ScoringJob] = LatestSlot()
+        self._publish_lock = threading.Lock()
+        self._closing = False
 
         graph_qos = _qos(_DURABILITY[self._settings.graph_durability])
         latest_qos = _qos(DurabilityPolicy.VOLATILE)
@@ -150,6 +173,16 @@ class UtilityServer(Node):
             OutputKind.MARKERS: self.create_publisher(MarkerArray, MARKERS_TOPIC, output_qos),
             OutputKind.BEST_PATH: self.create_publisher(Path, BEST_PATH_TOPIC, output_qos),
         }
+        self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
+        self._reported: Any = None
+        self._logged_version = 0
+        self._logged_at = time.monotonic()
+        period = self._settings.diagnostics_period_sec
+        self._diagnostics_timer = self.create_timer(period, self._publish_diagnostics)
+        self._burst_timer = self.create_timer(min(BURST_DELAY, period), self._on_burst)
+        self._burst_timer.cancel()
+        self._worker = threading.Thread(target=self._work, name='scoring', daemon=True)
+        self._worker.start()
         utilities_topic = self._publishers_by_output[OutputKind.UTILITIES].topic_name
         self.get_logger().info(
             f'ready: scoring {",".join(c.value for c in self._settings.criteria)} '
@@ -183,14 +216,19 @@ class UtilityServer(Node):
         def guarded(msg: Any) -> None:
             resolved = holder['topic']
             try:
-                self._publish(self._engine.handle(kind, resolved, msg))
-            except Exception:  # the node keeps serving, whatever a message holds
+                result = self._engine.accept(kind, resolved, msg)
+            except Exception as exc:  # the node keeps serving, whatever a message holds
+                self._counters.message(resolved, None, exc)
                 self._warn(resolved, f'unexpected error, dropped:\n{traceback.format_exc()}')
+                self._rejected()
+                return
+            self._accepted(result)
 
         topic = INPUTS[kind].name
         subscription = self.create_subscription(msg_type, topic, guarded, qos)
         holder['topic'] = subscription.topic_name
         self._subscriptions_by_topic[topic] = subscription
+        self._counters.add_topic(subscription.topic_name)
 
     def _warn(self, topic: str, text: str) -> None:
         logger = self._topic_loggers.get(topic)
@@ -200,26 +238,108 @@ class UtilityServer(Node):
             self._topic_loggers[topic] = logger
         logger.warning(text, throttle_duration_sec=self._settings.warning_throttle_sec)
 
-    def _publish(self, result: EngineResult) -> None:
-        """Log what the engine says about a message and publish its outputs."""
+    def _accepted(self, result: EngineResult) -> None:
+        """Count and log what the engine made of a message; hand a due scoring to the worker."""
+        reason = self._counters.message(result.topic, result)
         if result.warning is not None:
             self._warn(result.topic, result.warning)
+        if reason is not None:
+            self._rejected()
         graph = result.graph
         if graph is not None:
             self.get_logger().debug(
                 f'graph from {result.topic}: {graph.node_count} vertices, {graph.edge_count} edges'
             )
-        scored = result.scored
-        if scored is None:
-            return
-        start = time.perf_counter()
-        for output, msg in scored.messages().items():
-            self._publishers_by_output[output].publish(msg)
-        self.get_logger().debug(
-            f'{len(scored.batch.candidates)} candidates scored on {scored.node_count} vertices '
-            f'in {1e3 * scored.scoring_seconds:.1f} ms, outputs published '
-            f'{1e3 * (time.perf_counter() - start):.1f} ms later (after {result.topic})'
-        )
+        if result.job is not None:
+            self._counters.requested(self._slot.put(result.job))
+
+    def _rejected(self) -> None:
+        if self._burst_timer.is_canceled():
+            self._burst_timer.reset()
+
+    # ------------------------------------------------------------------ scoring worker
+
+    def _work(self) -> None:
+        """The scoring thread: take the latest job, score it, publish; until shutdown."""
+        while True:
+            job = self._slot.take()
+            if job is None:
+                return
+            self._counters.started()
+            start = time.perf_counter()
+            try:
+                scored = self._engine.score(job)
+            except Exception as exc:
+                expected = isinstance(exc, GraphOptError)
+                text = str(exc) if expected else traceback.format_exc()
+                self._counters.finished(time.perf_counter() - start, None, text)
+                self._warn(job.topic, f'scoring failed: {text}')
+                continue
+            published = time.perf_counter()
+            with self._publish_lock:
+                if self._closing:
+                    return
+                for output, msg in scored.messages().items():
+                    self._publishers_by_output[output].publish(msg)
+            latency = time.time() - job.accepted_at
+            self._counters.finished(scored.scoring_seconds, latency)
+            self.get_logger().debug(
+                f'{len(scored.batch.candidates)} candidates scored on {scored.node_count} '
+                f'vertices (ids from {int(job.graph.ids[0])}) '
+                f'in {1e3 * scored.scoring_seconds:.1f} ms, outputs published '
+                f'{1e3 * (time.perf_counter() - published):.1f} ms later (after {job.topic}; '
+                f'graph update {job.graph_update}, batch {job.batch_update}, '
+                f'{1e3 * latency:.1f} ms after it was accepted)'
+            )
+
+    # ------------------------------------------------------------------ diagnostics
+
+    def _on_burst(self) -> None:
+        self._burst_timer.cancel()
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        """Publish the counters on ``diagnostics``; log them at INFO when due and changed."""
+        version = self._counters.version
+        topics, scoring = self._counters.snapshot()
+        scoring.pending = self._slot.pending
+        reports = diagnostic_reports(self.get_name(), topics, scoring, self._reported)
+        self._reported = (topics, scoring)
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        hardware_id = self.get_fully_qualified_name()
+        array.status = [
+            DiagnosticStatus(
+                level=bytes([int(report.level)]),
+                name=report.name,
+                message=report.message,
+                hardware_id=hardware_id,
+                values=[KeyValue(key=k, value=v) for k, v in report.values],
+            )
+            for report in reports
+        ]
+        self._diagnostics.publish(array)
+        log_period = self._settings.counters_log_period_sec
+        now = time.monotonic()
+        due = log_period > 0 and now - self._logged_at >= log_period
+        if due and version != self._logged_version:
+            self._logged_version, self._logged_at = version, now
+            self.get_logger().info(counters_summary(topics, scoring))
+
+    @property
+    def counters(self) -> Counters:
+        """The node's counters (per input topic, and scoring)."""
+        return self._counters
+
+    def destroy_node(self) -> None:
+        """Stop the scoring worker (waiting for a scoring in progress), then the node."""
+        with self._publish_lock:
+            self._closing = True
+        self._slot.close()
+        self._worker.join(WORKER_JOIN_TIMEOUT)
+        topics, scoring = self._counters.snapshot()
+        self.get_logger().info('final ' + counters_summary(topics, scoring))
+        super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
