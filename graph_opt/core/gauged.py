@@ -422,19 +422,20 @@ class BlockLaplacian(GaugedOperator):
         Columns are cached: a batch of candidates touching the same old vertices solves for
         each of them once, and all missing ones in a single multi-column solve.
         """
-        self._solve_columns(rows)
+        self.cache_inverse_columns(rows)
         if rows.size == 0:
             return np.zeros((self.size, 0))
         return np.column_stack([self._inverse_columns[int(r)] for r in rows])
 
     def inverse_entries(self, rows: IntArray) -> FloatArray:
         """The block ``(M_r^-1)[rows, rows]`` (reduced indices), from cached columns."""
-        self._solve_columns(rows)
+        self.cache_inverse_columns(rows)
         return np.array([self._inverse_columns[int(r)][rows] for r in rows]).reshape(
             rows.size, rows.size
         )
 
-    def _solve_columns(self, rows: IntArray) -> None:
+    def cache_inverse_columns(self, rows: IntArray) -> None:
+        """Solve, in one multi-column solve, for the columns ``rows`` not cached yet."""
         cache = self._inverse_columns
         missing = [int(r) for r in dict.fromkeys(rows.tolist()) if int(r) not in cache]
         if missing:

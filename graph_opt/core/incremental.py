@@ -290,7 +290,7 @@ class ExtensionScorer:
         rows = np.unique(old[old != 0]) - 1
         for base in self.bases.values():
             if not base.degenerate:
-                base.inverse_columns(rows)
+                base.cache_inverse_columns(rows)
 
     def extended(
         self, new_count: int, edges: IntArray, weights: dict[Criterion, FloatArray]
