@@ -19,9 +19,7 @@ import math
 import os
 import platform
 import re
-import signal
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -30,16 +28,15 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.candidates import score_candidates
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import PoseGraph
 from graph_opt.ros import conversions
 from graph_opt.ros.settings import settings_from_parameters
 
-REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from live_server import PARAMS_FILE, REPO, LiveServer
+
 DATA = REPO / 'graph_opt' / 'data'
-PARAMS_FILE = REPO / 'config' / 'utility_server.yaml'
-SERVER = Path(sys.executable).parent / 'utility_server'
 
 
 def star_candidates(graph: PoseGraph, count: int, length: float) -> list[np.ndarray]:
@@ -54,90 +51,18 @@ def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.array(values), q))
 
 
-class Bench:
+class Bench(LiveServer):
     """The server subprocess and an rclpy peer on a private domain."""
 
     def __init__(self, domain: int, log_path: Path) -> None:
-        env = os.environ.copy()
-        env.update(
-            ROS_DOMAIN_ID=str(domain),
-            ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-            RCUTILS_LOGGING_BUFFERED_STREAM='0',
-        )
-        self.log_path = log_path
-        self._log = log_path.open('w')
-        self.server = subprocess.Popen(
-            [
-                str(SERVER),
-                '--ros-args',
-                '--params-file',
-                str(PARAMS_FILE),
-                '--log-level',
-                'utility_server:=debug',
-            ],
-            env=env,
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-        )
-        deadline = time.monotonic() + 30
-        while not re.search(r'utility_server\]: ready', log_path.read_text()):
-            if time.monotonic() > deadline or self.server.poll() is not None:
-                raise RuntimeError('utility_server did not start:\n' + log_path.read_text())
-            time.sleep(0.05)
-
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
-        from std_msgs.msg import Float64MultiArray
-        from visualization_msgs.msg import MarkerArray
-
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(
-            context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO
-        )
-        self.node = rclpy.create_node('latency_benchmark', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        latched = QoSProfile(
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
-        self.vertices = self.node.create_publisher(
-            Float64MultiArray, 'pose_graph/vertices', latched
-        )
-        self.edges = self.node.create_publisher(Float64MultiArray, 'pose_graph/edges', latched)
-        self.candidates = self.node.create_publisher(MarkerArray, 'candidate_paths', 1)
         self.arrivals: list[tuple[float, int]] = []
         self.published: list[float] = []
         self.has_graph = False
-        utilities = self.node.create_subscription(
-            Float64MultiArray, 'candidate_utilities', self._on_utilities, 10
-        )
+        super().__init__(domain, log_path, 'latency_benchmark', self._on_utilities)
         self.types = conversions.ros_output_types()
-        publishers = (self.vertices, self.edges, self.candidates)
-        if not self.spin_until(
-            lambda: (
-                all(p.get_subscription_count() > 0 for p in publishers)
-                and utilities.get_publisher_count() > 0
-            ),
-            10.0,
-        ):
-            raise RuntimeError("the benchmark never matched the server's topics")
 
     def _on_utilities(self, msg: Any) -> None:
         self.arrivals.append((time.perf_counter(), int(msg.layout.dim[0].size)))
-
-    def spin_until(self, condition: Any, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.01)
-        return True
 
     def server_events(self) -> list[tuple[float, float]]:
         """One entry per scoring, from the server's debug log: when the graph that caused it
@@ -167,18 +92,6 @@ class Bench:
             raise RuntimeError('no utilities after a graph update:\n' + self.log_path.read_text())
         return self.arrivals[before][0] - start
 
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
-        self.server.send_signal(signal.SIGTERM)
-        try:
-            self.server.wait(10)
-        except subprocess.TimeoutExpired:
-            self.server.kill()
-            self.server.wait()
-        self._log.close()
-
 
 def measure(bench: Bench, name: str, count: int, length: float, repeat: int) -> dict[str, Any]:
     graph = read_g2o(DATA / f'{name}.g2o')
@@ -207,15 +120,7 @@ def measure(bench: Bench, name: str, count: int, length: float, repeat: int) -> 
     scoring = []
     for _ in range(min(repeat, 5)):
         start = time.perf_counter()
-        score_candidates(
-            graph,
-            paths,
-            settings.criteria,
-            settings.utility,
-            settings.models[graph.group],
-            settings.frame,
-            settings.spectrum,
-        )
+        settings.score(graph, paths)
         scoring.append(time.perf_counter() - start)
     return {
         'graph': name,

@@ -23,8 +23,6 @@ import json
 import os
 import platform
 import re
-import signal
-import subprocess
 import sys
 import tempfile
 import time
@@ -36,10 +34,10 @@ import numpy as np
 from graph_opt.core.io import read_g2o
 from graph_opt.ros import conversions
 
-REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from live_server import REPO, LiveServer
+
 DATA = REPO / 'graph_opt' / 'data'
-PARAMS_FILE = REPO / 'config' / 'utility_server.yaml'
-SERVER = Path(sys.executable).parent / 'utility_server'
 SCORED = re.compile(
     r'\[DEBUG\] \[([0-9.]+)\] .*candidates scored on .*\(ids from (\d+)\) in ([0-9.]+) ms.*'
     r', ([0-9.]+) ms after it was accepted'
@@ -63,71 +61,24 @@ def distribution(values: list[float]) -> dict[str, float]:
     }
 
 
-class Load:
+class Load(LiveServer):
     """The server subprocess and an rclpy peer on a private domain."""
 
     def __init__(self, domain: int, log_path: Path) -> None:
-        env = os.environ.copy()
-        env.update(
-            ROS_DOMAIN_ID=str(domain),
-            ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
-            RCUTILS_LOGGING_BUFFERED_STREAM='0',
-        )
-        self.log_path = log_path
-        self._log = log_path.open('w')
-        self.server = subprocess.Popen(
-            [str(SERVER), '--ros-args', '--params-file', str(PARAMS_FILE),
-             '-p', 'diagnostics_period_sec:=0.2', '--log-level', 'utility_server:=debug'],
-            env=env, stdout=self._log, stderr=subprocess.STDOUT,
-        )  # fmt: skip
-        deadline = time.monotonic() + 30
-        while not re.search(r'utility_server\]: ready', log_path.read_text()):
-            if time.monotonic() > deadline or self.server.poll() is not None:
-                raise RuntimeError('utility_server did not start:\n' + log_path.read_text())
-            time.sleep(0.05)
-
-        import rclpy
-        from diagnostic_msgs.msg import DiagnosticArray
-        from rclpy.executors import SingleThreadedExecutor
-        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-        from rclpy.signals import SignalHandlerOptions
-        from std_msgs.msg import Float64MultiArray
-        from visualization_msgs.msg import MarkerArray
-
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.rclpy = rclpy
-        self.context = rclpy.Context()
-        rclpy.init(
-            context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO
-        )
-        self.node = rclpy.create_node('load_benchmark', context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        latched = QoSProfile(
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
-        self.vertices = self.node.create_publisher(
-            Float64MultiArray, 'pose_graph/vertices', latched
-        )
-        self.edges = self.node.create_publisher(Float64MultiArray, 'pose_graph/edges', latched)
-        self.candidates = self.node.create_publisher(MarkerArray, 'candidate_paths', 1)
         self.received: list[float] = []
         self.diagnostics: dict[str, dict[str, str]] = {}
-        utilities = self.node.create_subscription(
-            Float64MultiArray, 'candidate_utilities', self._on_utilities, 10
+        super().__init__(
+            domain,
+            log_path,
+            'load_benchmark',
+            self._on_utilities,
+            parameters=['diagnostics_period_sec:=0.2'],
+            spin_period=0.005,
+            stop_timeout=15.0,
         )
+        from diagnostic_msgs.msg import DiagnosticArray
+
         self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 10)
-        publishers = (self.vertices, self.edges, self.candidates)
-        if not self.spin_until(
-            lambda: (
-                all(p.get_subscription_count() > 0 for p in publishers)
-                and utilities.get_publisher_count() > 0
-            ),
-            10.0,
-        ):
-            raise RuntimeError("the benchmark never matched the server's topics")
 
     def _on_utilities(self, msg: Any) -> None:
         self.received.append(time.time())
@@ -141,27 +92,6 @@ class Load:
 
     def scoring(self) -> dict[str, str]:
         return self.diagnostics.get('utility_server: scoring', {})
-
-    def spin_until(self, condition: Any, timeout: float) -> bool:
-        deadline = time.monotonic() + timeout
-        while not condition():
-            if time.monotonic() > deadline:
-                return False
-            self.executor.spin_once(timeout_sec=0.005)
-        return True
-
-    def close(self) -> int:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
-        self.server.send_signal(signal.SIGTERM)
-        try:
-            self.server.wait(15)
-        except subprocess.TimeoutExpired:
-            self.server.kill()
-            self.server.wait()
-        self._log.close()
-        return int(self.server.returncode)
 
 
 def run(load: Load, name: str, count: int, rate: float, seconds: float) -> dict[str, Any]:

@@ -14,12 +14,18 @@ from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from graph_opt.core.candidates import PAPER_CONSTANT_INFORMATION, ExpectedGraphModel, Utility
+from graph_opt.core.candidates import (
+    PAPER_CONSTANT_INFORMATION,
+    ExpectedGraphModel,
+    Utility,
+    score_candidates,
+)
 from graph_opt.core.criteria import Criterion, Spectrum
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame
-from graph_opt.core.pose_graph import FloatArray, Group, information_problems
+from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph, information_problems
 from graph_opt.ros.conversions import Limits, RtabmapProjection
 
 E = TypeVar('E', bound=enum.Enum)
@@ -234,6 +240,20 @@ class ServerSettings:
     warning_throttle_sec: float
     diagnostics_period_sec: float
     counters_log_period_sec: float
+
+    def score(self, graph: PoseGraph, paths: Sequence[ArrayLike]) -> FloatArray:
+        """Utilities of ``paths`` on ``graph`` as the server scores them: these settings'
+        criteria, utility, frame and spectrum, and the expected-graph model of the graph's group
+        (see :func:`~graph_opt.core.candidates.score_candidates`)."""
+        return score_candidates(
+            graph,
+            paths,
+            self.criteria,
+            self.utility,
+            self.models[graph.group],
+            self.frame,
+            self.spectrum,
+        )
 
 
 def information_from_values(values: Sequence[float], group: Group, name: str) -> FloatArray:

@@ -3,7 +3,8 @@
 :func:`expected_scorings` recomputes what the utility server must output for a bag without
 its engine or converters: graphs come from the g2o dataset the bag was made from (a prefix of
 it, as the SLAM run grew), candidates from the recorded markers' points, and scoring from
-:func:`graph_opt.core.candidates.score_candidates` directly.
+:meth:`graph_opt.ros.settings.ServerSettings.score` (the core's
+:func:`~graph_opt.core.candidates.score_candidates` with the server's settings) directly.
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ from typing import Any
 import numpy as np
 from rosbags.highlevel import AnyReader
 
-from graph_opt.core.candidates import score_candidates
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import Group, PoseGraph
 from graph_opt.replay.bag_io import BagRecorder, Storage
@@ -124,15 +124,7 @@ def expected_scorings(bag: Path, settings: ServerSettings) -> list[ExpectedScori
                     graph = _marker_graph(graph, settings)
             if graph is None or paths is None:
                 continue
-            utilities = score_candidates(
-                graph,
-                paths,
-                settings.criteria,
-                settings.utility,
-                settings.models[graph.group],
-                settings.frame,
-                settings.spectrum,
-            )
+            utilities = settings.score(graph, paths)
             out.append(ExpectedScoring(timestamp, ids, utilities))
     return out
 

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graph_opt.core.candidates import score_candidates
 from graph_opt.core.io import read_g2o
 from graph_opt.replay.bag_io import BagRecorder, Storage
 from graph_opt.replay.replay import replay
@@ -44,15 +43,7 @@ def test_rclpy_serialized_messages_replay_to_the_core(tmp_path: Path, storage: S
             writer.write_raw('/pose_graph/vertices', t, serialize_message(vertices))
             writer.write_raw('/pose_graph/edges', t + 1000, serialize_message(edges))
             writer.write_raw('/candidate_paths', t + 2000, serialize_message(markers))
-            utilities = score_candidates(
-                graph,
-                paths,
-                settings.criteria,
-                settings.utility,
-                settings.models[graph.group],
-                settings.frame,
-                settings.spectrum,
-            )
+            utilities = settings.score(graph, paths)
             expected.append(utilities)
     result = replay(bag)
     # After the first update: the graph arrives before its candidates (one scoring); later

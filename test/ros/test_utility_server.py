@@ -13,7 +13,7 @@ import yaml
 from ros_harness import REPO, SERVER_EXECUTABLE, Peer, ServerProcess, ros_environment
 from scipy.spatial import cKDTree
 
-from graph_opt.core.candidates import candidate_extension, score_candidates
+from graph_opt.core.candidates import candidate_extension
 from graph_opt.core.criteria import Criterion
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import Group, PoseGraph
@@ -140,15 +140,7 @@ def channels(peer: Peer, server: ServerProcess) -> Channels:
 def expected_utilities(
     graph: PoseGraph, paths: list[np.ndarray], settings: ServerSettings
 ) -> np.ndarray:
-    return score_candidates(
-        graph,
-        paths,
-        settings.criteria,
-        settings.utility,
-        settings.models[graph.group],
-        settings.frame,
-        settings.spectrum,
-    )
+    return settings.score(graph, paths)
 
 
 @dataclass
