@@ -572,10 +572,3 @@ def _short_lanczos(
         if used < steps or residual <= _LANCZOS_TOLERANCE * abs(theta):
             return theta, v / np.linalg.norm(v)
     return None
-
-
-def largest_eigenvalue(
-    apply: Callable[[FloatArray], FloatArray], size: int, start: FloatArray | None = None
-) -> float:
-    """Largest eigenvalue of a symmetric operator (see :func:`extreme_eigenpair`)."""
-    return extreme_eigenpair(apply, size, start)[0]
