@@ -36,8 +36,9 @@ _POWER_ITERATIONS = 60
 _LOST_TOLERANCE = 1e-9
 #: Rows of ``Z`` updated at once by a Woodbury step (bounds the temporary to rows x N).
 _UPDATE_ROWS = 1024
-#: Relative residual at which power iteration stops.
-_POWER_TOLERANCE = 1e-7
+#: Relative residual at which power iteration stops; the eigenvalue's error is about
+#: residual^2 / relative gap (measured: 1e-13 against the rebuild on MITb).
+_POWER_TOLERANCE = 1e-6
 
 
 def _dominant_eigenpair(
@@ -123,15 +124,12 @@ class GrowingInverse:
         if self.lost:
             self.nodes += 1
             return
-        order = (
-            [
-                int(i)
-                for i in np.argsort(-np.linalg.eigvalsh(blocks)[:, 0], kind='stable')
-                if np.linalg.eigvalsh(blocks[i])[0] > 0.0
-            ]
+        smallest = (
+            (blocks[:, 0, 0] if self.block == 1 else np.linalg.eigvalsh(blocks)[:, 0])
             if len(neighbours)
-            else []
+            else np.zeros(0)
         )
+        order = [int(i) for i in np.argsort(-smallest, kind='stable') if smallest[i] > 0.0]
         if not order:
             self.nodes += 1
             self.lost = True
@@ -270,6 +268,7 @@ class GrowthState:
     nodes: int = field(init=False, default=1)
     _edge_end: IntArray = field(init=False, repr=False)
     _incidence: sp.csr_matrix = field(init=False, repr=False)
+    _incidence_t: sp.csr_matrix = field(init=False, repr=False)
     _trace: dict[Criterion, float] = field(init=False, repr=False)
     _top: dict[Criterion, FloatArray] = field(default_factory=dict, init=False, repr=False)
 
@@ -293,6 +292,7 @@ class GrowthState:
             (np.tile([1.0, -1.0], m * b), (np.repeat(np.arange(m * b), 2), cols.reshape(-1))),
             shape=(m * b, self.node_count * b),
         )
+        self._incidence_t = sp.csr_matrix(self._incidence.T)
 
     @property
     def block(self) -> int:
@@ -327,17 +327,24 @@ class GrowthState:
     def _product(self, criterion: Criterion) -> Callable[[FloatArray], FloatArray]:
         """``v -> M v`` for the graph so far (reduced: the anchor's block dropped)."""
         b = self.block
-        m = self._edge_end[self.nodes - 1]
-        incidence = self._incidence[: m * b, : self.nodes * b]
-        if self.spectrum is Spectrum.ANCHORED:
-            incidence = incidence[:, b:]
-        blocks = self.blocks[criterion][:m]
-        incidence = sp.csr_matrix(incidence)
-        transposed = sp.csr_matrix(incidence.T)
+        rows = self._edge_end[self.nodes - 1] * b
+        first = b if self.spectrum is Spectrum.ANCHORED else 0
+        stop = self.nodes * b
+        blocks = self.blocks[criterion]
+        incidence, transposed = self._incidence, self._incidence_t
 
         def apply(v: FloatArray) -> FloatArray:
-            d = (incidence @ v).reshape(m, b, 1)
-            return np.asarray(transposed @ (blocks @ d).reshape(-1))
+            # Products with the whole graph's incidence, the later edges and vertices masked:
+            # cheaper at this size than slicing sparse matrices at every step.
+            full = np.zeros(incidence.shape[1])
+            full[first:stop] = v
+            d = incidence @ full
+            d[rows:] = 0.0
+            if b == 1:
+                w = blocks[:, 0, 0] * d
+            else:
+                w = (blocks @ d.reshape(-1, b, 1)).reshape(-1)
+            return np.asarray(transposed @ w)[first:stop]
 
         return apply
 
