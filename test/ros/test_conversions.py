@@ -60,28 +60,14 @@ def pose(x: float = 0.0, y: float = 0.0, z: float = 0.0, yaw: float = 0.0) -> An
 def marker(
     ns: str, marker_id: int, marker_type: int, points: Any = (), action: int = 0, at: Any = None
 ) -> Any:
-    empty = np.zeros(0, dtype=np.uint8)
-    return T['visualization_msgs/msg/Marker'](
-        header=header(),
-        ns=ns,
-        id=marker_id,
-        type=marker_type,
-        action=action,
-        pose=at if at is not None else pose(),
-        scale=T['geometry_msgs/msg/Vector3'](x=0.1, y=0.0, z=0.0),
-        color=T['std_msgs/msg/ColorRGBA'](r=0.0, g=0.0, b=1.0, a=1.0),
-        lifetime=T['builtin_interfaces/msg/Duration'](sec=0, nanosec=0),
-        frame_locked=False,
-        points=[point(*p) for p in points],
-        colors=[],
-        texture_resource='',
-        texture=T['sensor_msgs/msg/CompressedImage'](header=header(), format='', data=empty),
-        uv_coordinates=[],
-        text='',
-        mesh_resource='',
-        mesh_file=T['visualization_msgs/msg/MeshFile'](filename='', data=empty),
-        mesh_use_embedded_materials=False,
-    )
+    built = cv.default_message(TS, 'visualization_msgs/msg/Marker')
+    built.header = header()
+    built.ns, built.id, built.type, built.action = ns, marker_id, marker_type, action
+    built.pose = at if at is not None else pose()
+    built.scale = T['geometry_msgs/msg/Vector3'](x=0.1, y=0.0, z=0.0)
+    built.color = T['std_msgs/msg/ColorRGBA'](r=0.0, g=0.0, b=1.0, a=1.0)
+    built.points = [point(*p) for p in points]
+    return built
 
 
 def marker_array(markers: list[Any]) -> Any:
