@@ -407,6 +407,7 @@ def test_short_soak(
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)  # 600 s of traffic, then the final check
 def test_long_soak(
     soak_diagnostics: Diagnostics, soak_server: ServerProcess, soak_settings: ServerSettings
 ) -> None:
