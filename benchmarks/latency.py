@@ -17,7 +17,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import re
 import statistics
 import sys
@@ -34,7 +33,7 @@ from graph_opt.ros import conversions
 from graph_opt.ros.settings import settings_from_parameters
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from live_server import PARAMS_FILE, REPO, LiveServer
+from live_server import PARAMS_FILE, REPO, LiveServer, machine
 
 DATA = REPO / 'graph_opt' / 'data'
 
@@ -161,11 +160,7 @@ def main() -> None:
             bench.close()
     report = {
         'benchmark': 'graph update -> candidate_utilities received (loopback DDS)',
-        'machine': {
-            'platform': platform.platform(),
-            'python': platform.python_version(),
-            'cpus': os.cpu_count(),
-        },
+        'machine': machine(),
         'results': results,
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)

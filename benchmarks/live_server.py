@@ -12,6 +12,7 @@ subscription, and waits until they match the server's. Used by ``latency.py`` an
 from __future__ import annotations
 
 import os
+import platform
 import re
 import signal
 import subprocess
@@ -141,3 +142,13 @@ class LiveServer:
             self.server.wait()
         self._log.close()
         return int(self.server.returncode)
+
+
+def machine() -> dict[str, Any]:
+    """What the benchmark ran on, for its JSON report."""
+    return {
+        'platform': platform.platform(),
+        'python': platform.python_version(),
+        'cpus': os.cpu_count(),
+        'load_average': os.getloadavg(),
+    }

@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import re
 import sys
 import tempfile
@@ -35,7 +34,7 @@ from graph_opt.core.io import read_g2o
 from graph_opt.ros import conversions
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from live_server import REPO, LiveServer
+from live_server import REPO, LiveServer, machine
 
 DATA = REPO / 'graph_opt' / 'data'
 SCORED = re.compile(
@@ -211,12 +210,7 @@ def main() -> None:
     result['server_exit_code'] = exit_code
     report = {
         'benchmark': 'graph updates at a fixed rate -> candidate_utilities (loopback DDS)',
-        'machine': {
-            'platform': platform.platform(),
-            'python': platform.python_version(),
-            'cpus': os.cpu_count(),
-            'load_average': os.getloadavg(),
-        },
+        'machine': machine(),
         'result': result,
     }
     args.json.parent.mkdir(parents=True, exist_ok=True)
