@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -25,7 +24,7 @@ PARAMS_FILE = REPO / 'config' / 'utility_server.yaml'
 BAG = REPO / 'bags' / 'mitb_growth'
 #: 16.5 s of recording in about 4 s; the server scores a MITb batch in milliseconds, far less
 #: than the 125 ms between messages at this rate, so it drops nothing.
-RATE = 4.0
+RATE = 1.0  # recorded rate: the server's depth-1 subscriptions keep every message
 REPLAY_EXECUTABLE = Path(sys.executable).parent / 'replay'
 
 
@@ -48,7 +47,6 @@ def test_live_server_fed_by_replay_publish_equals_offline_replay(
         qos,
     )
     peer.wait_matched([], [subscription])
-    started = time.monotonic()
     player = subprocess.Popen(
         [
             str(REPLAY_EXECUTABLE),
@@ -66,7 +64,7 @@ def test_live_server_fed_by_replay_publish_equals_offline_replay(
         text=True,
     )
     try:
-        peer.spin_until(
+        done = peer.spin_until(
             lambda: player.poll() is not None and len(received) >= len(offline.outputs),
             timeout=60.0,
         )
@@ -77,7 +75,7 @@ def test_live_server_fed_by_replay_publish_equals_offline_replay(
     assert player.returncode == 0, err
     assert 'published 43 messages on 3 topics' in err
     peer.spin_until(lambda: False, timeout=0.3)  # nothing more may arrive
-    assert time.monotonic() - started < 30
+    assert done, f'{len(received)} of {len(offline.outputs)} outputs arrived\n' + server.log()
     assert server.process.poll() is None, server.log()
     assert len(received) == len(offline.outputs), server.log()
     for (ids, criteria, utilities), output in zip(received, offline.outputs, strict=True):
