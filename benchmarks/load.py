@@ -77,7 +77,7 @@ class Load(LiveServer):
         )
         from diagnostic_msgs.msg import DiagnosticArray
 
-        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, 10)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
 
     def _on_utilities(self, msg: Any) -> None:
         self.received.append(time.time())
@@ -87,10 +87,10 @@ class Load(LiveServer):
             self.diagnostics[status.name] = {kv.key: kv.value for kv in status.values}
 
     def topic(self, name: str) -> dict[str, str]:
-        return self.diagnostics.get(f'utility_server: /{name}', {})
+        return self.diagnostics.get(f'/utility_server: /{name}', {})
 
     def scoring(self) -> dict[str, str]:
-        return self.diagnostics.get('utility_server: scoring', {})
+        return self.diagnostics.get('/utility_server: scoring', {})
 
 
 def run(load: Load, name: str, count: int, rate: float, seconds: float) -> dict[str, Any]:

@@ -1,8 +1,7 @@
 # Parameters of graph_opt's utility_server, all of them, at their defaults.
 #   utility_server --ros-args --params-file config/utility_server.yaml
 # Meaning, units and ranges: docs/utility_server.md. '/**' matches the node in any namespace.
-# Write every number of a double or double-array parameter with a decimal point (1.0, not 1):
-# ROS types parameters from the YAML, and an integer where a double is declared is refused.
+# An integer where a double is declared (node_spacing: 2) is accepted.
 /**:
   ros__parameters:
     # --- scoring
@@ -40,8 +39,13 @@
     max_points_per_candidate: 10000
 
     # --- outputs and plumbing
-    frame_id: 'map'                 # outputs' frame when the candidates' frame_id is empty
-    graph_durability: 'transient_local'   # read-only: transient_local | volatile | best_available
+    map_frame: 'map'                # the graph's frame: candidates in another frame are refused
+    frame_id: 'map'                 # deprecated alias of map_frame
+    graph_layout: 'labelled'        # labelled | explorb_slam (the paper authors' vertex/edge lists)
+    # read-only: automatic (hears latched and default-QoS publishers) | transient_local |
+    # volatile | best_available
+    graph_durability: 'automatic'
+    max_pending_batches: 10         # read-only: batches waiting to be answered; more drop the oldest
     warning_throttle_sec: 5.0       # read-only: [s] between repeated warnings, per topic
     diagnostics_period_sec: 1.0     # read-only: [s] between DiagnosticArrays on diagnostics
     counters_log_period_sec: 10.0   # read-only: [s] between INFO logs of the counters; 0: never

@@ -67,3 +67,7 @@ class LimitError(MessageError):
 
 class BagError(GraphOptError):
     """A rosbag2 recording could not be read (missing topic, corrupt data, unknown type)."""
+
+
+class FrameMismatchError(MessageError):
+    """A message is stamped in a coordinate frame other than the one the server works in."""

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import enum
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from graph_opt.core.candidates import CandidateScorer, best_candidate
@@ -31,7 +31,7 @@ from graph_opt.core.criteria import Criterion
 from graph_opt.core.errors import GraphOptError, MessageError
 from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph, information_problems
 from graph_opt.ros import conversions
-from graph_opt.ros.settings import ServerSettings
+from graph_opt.ros.settings import GraphLayout, ServerSettings
 
 
 class InputKind(enum.Enum):
@@ -69,16 +69,17 @@ class TopicSpec:
     latched: bool
 
 
-#: The server's inputs. ``pose_graph/*`` are latched by default (``graph_durability``).
+#: The server's inputs. ``latched``: the graph topics, whose durability is ``graph_durability``
+#: (by default both transient-local and volatile publishers are heard).
 INPUTS: dict[InputKind, TopicSpec] = {
     InputKind.VERTICES: TopicSpec('pose_graph/vertices', 'std_msgs/msg/Float64MultiArray', True),
     InputKind.EDGES: TopicSpec('pose_graph/edges', 'std_msgs/msg/Float64MultiArray', True),
     InputKind.MARKER_GRAPH: TopicSpec(
-        'slam_toolbox/graph_visualization', 'visualization_msgs/msg/MarkerArray', False
+        'slam_toolbox/graph_visualization', 'visualization_msgs/msg/MarkerArray', True
     ),
-    InputKind.MAP_GRAPH: TopicSpec('rtabmap/mapGraph', 'rtabmap_msgs/msg/MapGraph', False),
+    InputKind.MAP_GRAPH: TopicSpec('rtabmap/mapGraph', 'rtabmap_msgs/msg/MapGraph', True),
     InputKind.SLAM_TOOLBOX_GRAPH: TopicSpec(
-        'slam_toolbox/pose_graph', 'slam_toolbox/msg/PoseGraph', False
+        'slam_toolbox/pose_graph', 'slam_toolbox/msg/PoseGraph', True
     ),
     InputKind.CANDIDATE_MARKERS: TopicSpec(
         'candidate_paths', 'visualization_msgs/msg/MarkerArray', False
@@ -125,11 +126,17 @@ class ScoringJob:
     #: 1-based numbers of the graph update and of the batch, in the order accepted.
     graph_update: int
     batch_update: int
-    #: The message that made the scoring due.
-    kind: InputKind
+    #: The message that made the scoring due (``None``: a parameter change).
+    kind: InputKind | None
     topic: str
     #: Wall-clock time (``time.time()``) when that message was accepted.
     accepted_at: float
+
+    @property
+    def answers_new_batch(self) -> bool:
+        """Whether a new candidate batch made it due (its answer must not be dropped); else
+        it re-scores the latest batch after a new graph or a parameter change."""
+        return self.kind is not None and not self.kind.is_graph
 
 
 @dataclass(frozen=True, eq=False)
@@ -169,7 +176,8 @@ class EngineResult:
     """The outcome of :meth:`UtilityEngine.handle` for one message."""
 
     status: Status
-    kind: InputKind
+    #: ``None`` for the result of a parameter change (:meth:`UtilityEngine.rescore`).
+    kind: InputKind | None
     topic: str
     #: A warning to log (rejection or held pair), or ``None``.
     warning: str | None = None
@@ -181,6 +189,8 @@ class EngineResult:
     error: GraphOptError | None = None
     #: The scoring that is due, when :attr:`status` is :attr:`Status.PENDING`.
     job: ScoringJob | None = None
+    #: Edges whose information had to be made PSD in this message (ExplORB-SLAM layout).
+    repaired_edges: int | None = None
 
 
 class UtilityEngine:
@@ -253,32 +263,52 @@ class UtilityEngine:
             returned as :attr:`Status.REJECTED` with the reason and the error; any other
             exception propagates.
         """
+        settings = self.settings
+        labelled = settings.graph_layout is GraphLayout.LABELLED
         try:
             if kind is InputKind.VERTICES:
-                self._vertices = conversions.vertices_from_multiarray(
-                    msg, topic, self.settings.limits
+                read_vertices = (
+                    conversions.vertices_from_multiarray
+                    if labelled
+                    else conversions.vertices_from_explorb
                 )
+                self._vertices = read_vertices(msg, topic, settings.limits)
                 self._vertices_count += 1
                 return self._pair(kind, topic)
             if kind is InputKind.EDGES:
-                edges = conversions.edges_from_multiarray(msg, topic, self.settings.limits)
+                read_edges = (
+                    conversions.edges_from_multiarray
+                    if labelled
+                    else conversions.edges_from_explorb
+                )
+                edges = read_edges(msg, topic, settings.limits)
                 # Refuse bad information now, not when the pair is built: a held edges message
                 # is then known good, and the rejection is counted on the edges topic.
                 for row, reason in information_problems(edges.information)[:1]:
                     raise MessageError(topic, 'data', f'row {row}: {reason}')
                 self._edges = edges
                 self._edges_count += 1
-                return self._pair(kind, topic)
+                result = self._pair(kind, topic)
+                return result if labelled else replace(result, repaired_edges=edges.repaired)
             if kind.is_graph:
                 return self._set_graph(kind, topic, self._convert_graph(kind, topic, msg))
             if kind is InputKind.CANDIDATE_MARKERS:
-                self.batch = conversions.candidates_from_markers(msg, topic, self.settings.limits)
+                self.batch = conversions.candidates_from_markers(
+                    msg, topic, settings.limits, settings.map_frame
+                )
             else:
-                self.batch = conversions.candidate_from_path(msg, topic, self.settings.limits)
+                self.batch = conversions.candidate_from_path(
+                    msg, topic, settings.limits, map_frame=settings.map_frame
+                )
             self.batch_updates += 1
             return self._due(kind, topic, None)
         except GraphOptError as exc:
             return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
+
+    def rescore(self, topic: str = 'parameters') -> ScoringJob | None:
+        """The scoring of the latest graph and batch with the current :attr:`settings` (after a
+        parameter change), or ``None`` when there is nothing to score yet."""
+        return self._due(None, topic, None).job
 
     def _convert_graph(self, kind: InputKind, topic: str, msg: Any) -> PoseGraph:
         settings = self.settings
@@ -290,10 +320,11 @@ class UtilityEngine:
                 topic,
                 settings.marker_match_tolerance,
                 settings.limits,
+                settings.map_frame,
             )
         if kind is InputKind.MAP_GRAPH:
             return conversions.graph_from_map_graph(
-                msg, settings.rtabmap_projection, topic, settings.limits
+                msg, settings.rtabmap_projection, topic, settings.limits, settings.map_frame
             )
         return conversions.graph_from_slam_toolbox_pose_graph(msg, topic, settings.limits)
 
@@ -321,7 +352,9 @@ class UtilityEngine:
         self.graph_updates += 1
         return self._due(kind, topic, graph)
 
-    def _due(self, kind: InputKind, topic: str, new_graph: PoseGraph | None) -> EngineResult:
+    def _due(
+        self, kind: InputKind | None, topic: str, new_graph: PoseGraph | None
+    ) -> EngineResult:
         graph, batch = self.graph, self.batch
         if graph is None or batch is None:
             return EngineResult(Status.STORED, kind, topic, graph=new_graph)
@@ -366,9 +399,7 @@ class UtilityEngine:
         utilities = self._scorer_for(graph, settings).score(batch.paths, settings.utility)
         seconds = time.perf_counter() - start
         if not batch.frame_id:
-            batch = conversions.CandidateBatch(
-                settings.frame_id, batch.stamp_sec, batch.stamp_nanosec, batch.candidates
-            )
+            batch = replace(batch, frame_id=settings.map_frame)
         best = best_candidate(utilities)
         types = self.types
         scored = ScoredBatch(
@@ -380,7 +411,7 @@ class UtilityEngine:
             edge_count=graph.edge_count,
             scoring_seconds=seconds,
             utilities_message=conversions.utilities_message(
-                types, batch.ids, settings.criteria, utilities
+                types, batch.ids, settings.criteria, utilities, batch.stamp
             ),
             markers_message=conversions.utility_markers(
                 types, batch, utilities, settings.criteria[0], best

@@ -1,5 +1,6 @@
-"""The utility server's bookkeeping: counters of what became of each message, and the hand-off
-of scoring work to one worker thread (latest wins).
+"""The utility server's bookkeeping: counters of what became of each message, the hand-off of
+scoring work to one worker thread (:class:`ScoringQueue`: every new batch answered, re-scorings
+latest-wins) and the filter that uses a message delivered to two subscriptions once.
 
 Pure Python (no rclpy), so both are tested without ROS; :mod:`graph_opt.ros.utility_server`
 turns :func:`diagnostic_reports` into a ``diagnostic_msgs/DiagnosticArray``.
@@ -10,14 +11,12 @@ from __future__ import annotations
 import copy
 import enum
 import threading
-from collections.abc import Iterable
-from dataclasses import dataclass, field
-from typing import Generic, TypeVar
+from collections import OrderedDict, deque
+from collections.abc import Hashable, Iterable
+from dataclasses import dataclass, field, replace
 
-from graph_opt.core.errors import GraphOptError, LimitError, MessageError
-from graph_opt.ros.engine import EngineResult, Status
-
-T = TypeVar('T')
+from graph_opt.core.errors import FrameMismatchError, GraphOptError, LimitError, MessageError
+from graph_opt.ros.engine import EngineResult, ScoringJob, Status
 
 
 class RejectReason(enum.Enum):
@@ -26,6 +25,9 @@ class RejectReason(enum.Enum):
     #: :class:`~graph_opt.core.errors.LimitError`: over a ``max_*`` parameter, refused before
     #: its data was read.
     OVER_LIMIT = 'over_limit'
+    #: :class:`~graph_opt.core.errors.FrameMismatchError`: stamped in a frame other than
+    #: ``map_frame``.
+    WRONG_FRAME = 'wrong_frame'
     #: :class:`~graph_opt.core.errors.MessageError`: a field is malformed or holds bad values
     #: (layout, labels, strides, NaN, ids, information, disconnected graph, short candidate).
     MALFORMED = 'malformed'
@@ -47,6 +49,8 @@ class RejectReason(enum.Enum):
         """
         if isinstance(error, LimitError):
             return cls.OVER_LIMIT
+        if isinstance(error, FrameMismatchError):
+            return cls.WRONG_FRAME
         if isinstance(error, MessageError):
             return cls.MALFORMED
         if isinstance(error, GraphOptError):
@@ -74,6 +78,11 @@ class TopicCounters:
     )
     #: Accepted ``pose_graph/*`` messages held because the pair was not consistent.
     unpaired: int = 0
+    #: Messages delivered twice (to the transient-local and the volatile subscription) and
+    #: used once; not counted in ``received``.
+    duplicates: int = 0
+    #: Edges of the latest edges message whose information was made PSD (ExplORB-SLAM).
+    repaired_edges: int = 0
     last_rejection: str = ''
 
     @property
@@ -89,12 +98,13 @@ class ScoringCounters:
     batch_updates: int = 0
     requested: int = 0
     scored: int = 0
-    #: Replaced by newer work before it started (latest wins).
+    #: Dropped before it started: a re-scoring superseded by newer work, or the oldest batch
+    #: when more than ``max_pending_batches`` waited.
     dropped_stale: int = 0
     failed: int = 0
     busy: bool = False
-    #: Whether work waits in the slot (filled in by the node when it reports).
-    pending: bool = False
+    #: Scorings waiting in the queue (filled in by the node when it reports).
+    pending: int = 0
     last_scoring_seconds: float = float('nan')
     #: From accepting the message that made the scoring due to publishing its outputs.
     last_latency_seconds: float = float('nan')
@@ -140,19 +150,25 @@ class Counters:
             counters.accepted += 1
             if result.status is Status.HELD and result.warning is not None:
                 counters.unpaired += 1
+            if result.repaired_edges is not None:
+                counters.repaired_edges = result.repaired_edges
             if result.graph is not None:
                 self.scoring.graph_updates += 1
-            if result.kind.is_graph is False:
+            if result.kind is not None and not result.kind.is_graph:
                 self.scoring.batch_updates += 1
             return None
 
-    def requested(self, replaced_pending: bool) -> None:
-        """A scoring became due; ``replaced_pending``: it replaced one not yet started."""
+    def duplicate(self, topic: str) -> None:
+        """A message of ``topic`` arrived a second time (on the other subscription)."""
+        with self._lock:
+            self.topics.setdefault(topic, TopicCounters()).duplicates += 1
+
+    def requested(self, dropped: int) -> None:
+        """A scoring became due; ``dropped`` waiting ones were dropped for it."""
         with self._lock:
             self.version += 1
             self.scoring.requested += 1
-            if replaced_pending:
-                self.scoring.dropped_stale += 1
+            self.scoring.dropped_stale += dropped
 
     def started(self) -> None:
         with self._lock:
@@ -221,6 +237,8 @@ def diagnostic_reports(
             ('rejected', str(c.rejected_total)),
             *((f'rejected.{reason.value}', str(n)) for reason, n in c.rejected.items()),
             ('unpaired', str(c.unpaired)),
+            ('duplicates', str(c.duplicates)),
+            ('repaired_edges', str(c.repaired_edges)),
             ('last_rejection', c.last_rejection),
         ]
         level = Level.OK
@@ -239,7 +257,8 @@ def diagnostic_reports(
         ('dropped_stale', str(s.dropped_stale)),
         ('failed', str(s.failed)),
         ('busy', str(s.busy).lower()),
-        ('pending', str(s.pending).lower()),
+        ('pending', str(s.pending > 0).lower()),
+        ('pending_count', str(s.pending)),
         ('last_scoring_ms', _seconds_ms(s.last_scoring_seconds)),
         ('last_latency_ms', _seconds_ms(s.last_latency_seconds)),
         ('last_failure', s.last_failure),
@@ -268,49 +287,119 @@ def counters_summary(topics: dict[str, TopicCounters], scoring: ScoringCounters)
     )
 
 
-class LatestSlot(Generic[T]):
-    """A one-item hand-off between threads: a newer item replaces one not yet taken.
+class ScoringQueue:
+    """The hand-off of scoring work to one worker thread.
+
+    A job that answers a new candidate batch is kept until it is scored (each batch gets its
+    own answer, in order); at most ``max_batches`` wait, more drop the oldest. A re-scoring
+    (new graph, parameter change) is latest-wins: it replaces a waiting re-scoring, and it is
+    not queued at all when the latest batch waits anyway. Every waiting job is moved onto the
+    newest graph and settings, so answers use the newest graph there is.
 
     Examples
     --------
-    >>> slot = LatestSlot()
-    >>> slot.put('a'), slot.put('b'), slot.take(0.0)
-    (False, True, 'b')
-    >>> slot.close(); slot.take() is None
+    >>> from graph_opt.ros.engine import InputKind
+    >>> def job(kind, batch, graph):
+    ...     return ScoringJob(graph, None, 's', 1, batch, kind, 't', 0.0)
+    >>> queue = ScoringQueue(max_batches=2)
+    >>> new = InputKind.CANDIDATE_MARKERS
+    >>> queue.put(job(new, 1, 'g1')), queue.put(job(new, 2, 'g1')), queue.put(job(new, 3, 'g1'))
+    (0, 0, 1)
+    >>> queue.put(job(InputKind.EDGES, 3, 'g2')), [(j.batch_update, j.graph) for j in queue.jobs()]
+    (1, [(2, 'g2'), (3, 'g2')])
+    >>> queue.take(0.0).batch_update; queue.close(); queue.take() is None
+    2
     True
     """
 
-    def __init__(self) -> None:
+    def __init__(self, max_batches: int = 10) -> None:
+        self.max_batches = max_batches
         self._condition = threading.Condition()
-        self._item: T | None = None
+        self._jobs: deque[ScoringJob] = deque()
         self._closed = False
 
-    def put(self, item: T) -> bool:
-        """Offer ``item``; whether it replaced an item that had not been taken (stale)."""
+    def put(self, job: ScoringJob) -> int:
+        """Offer ``job``; the number of jobs dropped (waiting ones, or ``job`` itself when the
+        batch it would re-score waits anyway), so that every job offered is either taken or
+        counted as dropped."""
         with self._condition:
-            replaced = self._item is not None
-            self._item = item
+            dropped = 0
+            if job.answers_new_batch:
+                stale = [j for j in self._jobs if not j.answers_new_batch]
+                dropped += len(stale)
+                self._jobs = deque(j for j in self._jobs if j.answers_new_batch)
+                self._jobs.append(job)
+                while len(self._jobs) > self.max_batches:
+                    self._jobs.popleft()
+                    dropped += 1
+            else:
+                dropped = sum(1 for j in self._jobs if not j.answers_new_batch)
+                self._jobs = deque(
+                    replace(
+                        j, graph=job.graph, settings=job.settings, graph_update=job.graph_update
+                    )
+                    for j in self._jobs
+                    if j.answers_new_batch
+                )
+                if any(j.batch_update == job.batch_update for j in self._jobs):
+                    dropped += 1  # the latest batch waits: its answer will use this graph
+                else:
+                    self._jobs.append(job)
             self._condition.notify()
-            return replaced
+            return dropped
+
+    def jobs(self) -> list[ScoringJob]:
+        """The waiting jobs, oldest first (a copy)."""
+        with self._condition:
+            return list(self._jobs)
 
     @property
-    def pending(self) -> bool:
-        """Whether an item waits to be taken."""
+    def pending(self) -> int:
+        """How many jobs wait."""
         with self._condition:
-            return self._item is not None
+            return len(self._jobs)
 
-    def take(self, timeout: float | None = None) -> T | None:
-        """Wait for an item and take it; ``None`` when closed (or after ``timeout``)."""
+    def take(self, timeout: float | None = None) -> ScoringJob | None:
+        """Wait for the oldest job and take it; ``None`` when closed (or after ``timeout``)."""
         with self._condition:
-            self._condition.wait_for(lambda: self._item is not None or self._closed, timeout)
-            if self._closed:
+            self._condition.wait_for(lambda: bool(self._jobs) or self._closed, timeout)
+            if self._closed or not self._jobs:
                 return None
-            item, self._item = self._item, None
-            return item
+            return self._jobs.popleft()
 
     def close(self) -> None:
-        """Wake the taker with ``None``; later items are ignored."""
+        """Wake the taker with ``None``; later jobs are ignored."""
         with self._condition:
             self._closed = True
-            self._item = None
+            self._jobs.clear()
             self._condition.notify_all()
+
+
+class DeliveryFilter:
+    """Passes each message once when it may arrive on two subscriptions of one topic.
+
+    A message is known by a key its delivery carries (the publisher's source timestamp and
+    sequence number); the last ``memory`` keys per topic are remembered.
+
+    Examples
+    --------
+    >>> seen = DeliveryFilter()
+    >>> seen.first('/t', (10, 1)), seen.first('/t', (10, 1)), seen.first('/t', (11, 2))
+    (True, False, True)
+    """
+
+    def __init__(self, memory: int = 64) -> None:
+        self.memory = memory
+        self._keys: dict[str, OrderedDict[Hashable, None]] = {}
+        self._lock = threading.Lock()
+
+    def first(self, topic: str, key: Hashable) -> bool:
+        """Whether this is the first delivery of the message ``key`` on ``topic``."""
+        with self._lock:
+            keys = self._keys.setdefault(topic, OrderedDict())
+            if key in keys:
+                return False
+            keys[key] = None
+            while len(keys) > self.memory:
+                keys.popitem(last=False)
+            return True

@@ -37,17 +37,34 @@ _SE3_DIAGONAL = [11.11, 6.25, 6.25, 250.0, 250.0, 250.0]
 
 
 class GraphDurability(enum.Enum):
-    """Durability QoS of the ``pose_graph/*`` subscriptions.
+    """Durability QoS of the pose-graph subscriptions (``pose_graph/*`` and the other graphs).
 
+    ``AUTOMATIC`` (default): two subscriptions per graph topic, one transient local (receives a
+    latched graph published before the server started) and one volatile (matches publishers
+    that offer only volatile, e.g. ROS's default QoS); a message delivered to both is used
+    once. So latched and default-QoS publishers are both heard, whichever starts first.
     ``TRANSIENT_LOCAL`` receives a latched graph but matches only transient-local publishers;
     ``VOLATILE`` matches every publisher but misses what was published before it started;
     ``BEST_AVAILABLE`` picks transient-local if every publisher discovered when the server
     starts offers it (racy: a publisher discovered later is not taken into account).
     """
 
+    AUTOMATIC = 'automatic'
     TRANSIENT_LOCAL = 'transient_local'
     VOLATILE = 'volatile'
     BEST_AVAILABLE = 'best_available'
+
+
+class GraphLayout(enum.Enum):
+    """How ``pose_graph/vertices`` and ``pose_graph/edges`` are laid out.
+
+    ``LABELLED`` (default): self-describing 2-D tables (see
+    :mod:`graph_opt.ros.conversions.labelled`). ``EXPLORB_SLAM``: the paper authors'
+    ExplORB-SLAM ``vertex_list`` / ``edge_list`` (:mod:`graph_opt.ros.conversions.explorb_slam`).
+    """
+
+    LABELLED = 'labelled'
+    EXPLORB_SLAM = 'explorb_slam'
 
 
 @dataclass(frozen=True)
@@ -64,6 +81,13 @@ class ParameterSpec:
     limits: tuple[float, float] | None = None
     read_only: bool = False
     constraints: str = ''
+
+    @property
+    def is_floating(self) -> bool:
+        """Whether the value is a double or an array of doubles (an integer is accepted)."""
+        if isinstance(self.default, list):
+            return bool(self.default) and isinstance(self.default[0], float)
+        return isinstance(self.default, float)
 
 
 def _choices(enum_type: type[enum.Enum]) -> str:
@@ -186,14 +210,37 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         limits=(2, 100_000_000),
     ),
     ParameterSpec(
-        'frame_id', 'map', "Frame of the outputs when the candidates' header has an empty frame_id"
+        'map_frame',
+        'map',
+        'Frame of the pose graph: candidates and graph markers stamped in another (non-empty) '
+        'frame are refused; outputs are in it',
+        constraints='non-empty',
+    ),
+    ParameterSpec(
+        'frame_id',
+        'map',
+        'Deprecated alias of map_frame (a value other than map is used as map_frame)',
+        constraints='non-empty',
+    ),
+    ParameterSpec(
+        'graph_layout',
+        GraphLayout.LABELLED.value,
+        'Layout of pose_graph/vertices and pose_graph/edges',
+        constraints=_choices(GraphLayout),
     ),
     ParameterSpec(
         'graph_durability',
-        GraphDurability.TRANSIENT_LOCAL.value,
-        'Durability of the pose_graph/* subscriptions',
+        GraphDurability.AUTOMATIC.value,
+        'Durability of the pose-graph subscriptions',
         read_only=True,
         constraints=_choices(GraphDurability),
+    ),
+    ParameterSpec(
+        'max_pending_batches',
+        10,
+        'Candidate batches waiting to be scored, each answered in order; more drop the oldest',
+        limits=(1, 10_000),
+        read_only=True,
     ),
     ParameterSpec(
         'warning_throttle_sec',
@@ -235,8 +282,10 @@ class ServerSettings:
     marker_match_tolerance: float
     rtabmap_projection: RtabmapProjection
     limits: Limits
-    frame_id: str
+    map_frame: str
+    graph_layout: GraphLayout
     graph_durability: GraphDurability
+    max_pending_batches: int
     warning_throttle_sec: float
     diagnostics_period_sec: float
     counters_log_period_sec: float
@@ -349,6 +398,32 @@ def _enum_parser(enum_type: type[E]) -> Callable[[str], E]:
     return parse
 
 
+def _check_limits(read: _Values) -> None:
+    """Every ranged parameter within its range (ROS checks them too, but not for an integer
+    given to a double parameter, nor for values read from a YAML file offline)."""
+    for spec in PARAMETERS:
+        if spec.limits is None:
+            continue
+        value = read.number(spec.name)
+        low, high = spec.limits
+        if not low <= value <= high:
+            raise ValueError(f'{spec.name}: {value!r} is outside [{low:g}, {high:g}]')
+
+
+def _map_frame(read: _Values) -> str:
+    map_frame, alias = read.text('map_frame'), read.text('frame_id')
+    for name, value in (('map_frame', map_frame), ('frame_id', alias)):
+        if not value.strip():
+            raise ValueError(f'{name}: must not be empty')
+    default = 'map'
+    if alias != default and map_frame != default and alias != map_frame:
+        raise ValueError(
+            f'frame_id (deprecated alias of map_frame) is {alias!r} but map_frame is '
+            f'{map_frame!r}: set map_frame only'
+        )
+    return map_frame if map_frame != default else alias
+
+
 def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
     """Validate parameter values (every name of :data:`PARAMETERS`) into settings.
 
@@ -363,6 +438,7 @@ def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
     (<Criterion.D: 'D'>,)
     """
     read = _Values(values)
+    _check_limits(read)
     names = read.texts('criteria')
     if not names:
         raise ValueError('criteria: at least one criterion is needed')
@@ -411,8 +487,10 @@ def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
         marker_match_tolerance=tolerance,
         rtabmap_projection=read.choice('rtabmap_group', RtabmapProjection.parse),
         limits=limits,
-        frame_id=read.text('frame_id'),
+        map_frame=_map_frame(read),
+        graph_layout=read.choice('graph_layout', _enum_parser(GraphLayout)),
         graph_durability=read.choice('graph_durability', _enum_parser(GraphDurability)),
+        max_pending_batches=read.integer('max_pending_batches'),
         warning_throttle_sec=read.number('warning_throttle_sec'),
         diagnostics_period_sec=read.number('diagnostics_period_sec'),
         counters_log_period_sec=read.number('counters_log_period_sec'),

@@ -4,9 +4,9 @@ A thin shell around :class:`graph_opt.ros.engine.UtilityEngine`, which converts 
 the two ``pose_graph/*`` topics, keeps the latest graph and candidates, scores them and builds
 the outputs. Each subscription hands its message to :meth:`~UtilityEngine.accept` (conversion
 and validation, in the executor), counts what became of it and logs its warnings; a scoring
-that is due goes to one worker thread through a latest-wins slot
-(:class:`~graph_opt.ros.reliability.LatestSlot`), which scores and publishes, so heavy scoring
-never blocks receiving. Counters go out on ``diagnostics``. Parameters are declared from
+that is due goes to one worker thread through a :class:`~graph_opt.ros.reliability.ScoringQueue`
+(every new batch answered, re-scorings latest-wins), which scores and publishes, so heavy
+scoring never blocks receiving. Counters go out on ``/diagnostics``. Parameters are declared from
 :mod:`graph_opt.ros.settings`. Topics, QoS, parameters, the pairing rule and the counters are
 documented in ``docs/utility_server.md``.
 """
@@ -17,9 +17,12 @@ import sys
 import threading
 import time
 import traceback
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import rclpy
+import rclpy.logging
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import (
@@ -44,12 +47,12 @@ from graph_opt.ros.engine import (
     EngineResult,
     InputKind,
     OutputKind,
-    ScoringJob,
     UtilityEngine,
 )
 from graph_opt.ros.reliability import (
     Counters,
-    LatestSlot,
+    DeliveryFilter,
+    ScoringQueue,
     counters_summary,
     diagnostic_reports,
 )
@@ -74,11 +77,20 @@ CANDIDATE_PATH_TOPIC = INPUTS[InputKind.CANDIDATE_PATH].name
 UTILITIES_TOPIC = OUTPUTS[OutputKind.UTILITIES].name
 MARKERS_TOPIC = OUTPUTS[OutputKind.MARKERS].name
 BEST_PATH_TOPIC = OUTPUTS[OutputKind.BEST_PATH].name
-DIAGNOSTICS_TOPIC = 'diagnostics'
+#: Absolute, as diagnostic_updater publishes (status names carry the node's namespace).
+DIAGNOSTICS_TOPIC = '/diagnostics'
 #: After a rejection, the counters are published this much later (a burst is coalesced) [s].
 BURST_DELAY = 0.1
 #: How long shutdown waits for a scoring in progress [s].
 WORKER_JOIN_TIMEOUT = 5.0
+
+#: Queue depth of the candidate subscriptions (batches sent back to back are all received) and
+#: of ``candidate_utilities`` (answers published back to back all reach a planner).
+REQUEST_DEPTH = 10
+
+#: How often the graph subscriptions are matched again to the publishers discovered [s]
+#: (``graph_durability: automatic``).
+ADAPT_PERIOD = 0.2
 
 _DURABILITY = {
     GraphDurability.TRANSIENT_LOCAL: DurabilityPolicy.TRANSIENT_LOCAL,
@@ -87,13 +99,47 @@ _DURABILITY = {
 }
 
 
-def _qos(durability: DurabilityPolicy) -> QoSProfile:
+def _qos(
+    durability: DurabilityPolicy,
+    depth: int = 1,
+    reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE,
+) -> QoSProfile:
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
-        depth=1,
-        reliability=ReliabilityPolicy.RELIABLE,
+        depth=depth,
+        reliability=reliability,
         durability=durability,
     )
+
+
+def qos_matching(publishers: list[Any]) -> QoSProfile | None:
+    """The subscription QoS that hears every publisher and gets a latched message if it can.
+
+    Transient local when every publisher offers it (their last message is then delivered on
+    matching, even if it was published before), else volatile, which matches every
+    publisher; best effort if any publisher is best effort, else reliable; depth 1. ``None``
+    when there are no publishers. This is how rosbag2's recorder adapts to what it discovers.
+    """
+    if not publishers:
+        return None
+    offered = [info.qos_profile for info in publishers]
+    latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    best_effort = any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
+    return _qos(
+        DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+    )
+
+
+@dataclass
+class _AdaptiveInput:
+    """A graph input whose one subscription follows the publishers' QoS."""
+
+    kind: InputKind
+    msg_type: Any
+    callback: Callable[[Any, dict[str, Any]], None]
+    qos: QoSProfile | None = None
+    subscription: Any = None
 
 
 def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -103,6 +149,9 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
         description=spec.description,
         additional_constraints=spec.constraints,
         read_only=spec.read_only,
+        # A double (or double array) given as an integer (node_spacing:=2) is accepted: the
+        # type is checked, and ints converted, by settings_from_parameters.
+        dynamic_typing=spec.is_floating,
     )
     if spec.limits is not None:
         low, high = spec.limits
@@ -141,37 +190,45 @@ class UtilityServer(Node):
         self._engine = UtilityEngine(self._settings, conversions.ros_output_types())
         self._topic_loggers: dict[str, Any] = {}
         self._counters = Counters([])
-        self._slot: LatestSlot[ScoringJob] = LatestSlot()
+        self._queue = ScoringQueue(self._settings.max_pending_batches)
+        self._deliveries = DeliveryFilter()
         self._publish_lock = threading.Lock()
         self._closing = False
+        self._log_deprecations(self._parameter_values())
 
-        graph_qos = _qos(_DURABILITY[self._settings.graph_durability])
-        latest_qos = _qos(DurabilityPolicy.VOLATILE)
-        output_qos = _qos(DurabilityPolicy.TRANSIENT_LOCAL)
+        durability = self._settings.graph_durability
+        graph_qos = (
+            None if durability is GraphDurability.AUTOMATIC else _qos(_DURABILITY[durability])
+        )
+        request_qos = _qos(DurabilityPolicy.VOLATILE, REQUEST_DEPTH)
         self._subscriptions_by_topic: dict[str, Any] = {}
+        self._adaptive: dict[str, _AdaptiveInput] = {}
         self._subscribe(Float64MultiArray, InputKind.VERTICES, graph_qos)
         self._subscribe(Float64MultiArray, InputKind.EDGES, graph_qos)
-        self._subscribe(MarkerArray, InputKind.MARKER_GRAPH, latest_qos)
-        self._subscribe(MarkerArray, InputKind.CANDIDATE_MARKERS, latest_qos)
-        self._subscribe(Path, InputKind.CANDIDATE_PATH, latest_qos)
+        self._subscribe(MarkerArray, InputKind.MARKER_GRAPH, graph_qos)
+        self._subscribe(MarkerArray, InputKind.CANDIDATE_MARKERS, request_qos)
+        self._subscribe(Path, InputKind.CANDIDATE_PATH, request_qos)
         map_graph = _optional_message_type('rtabmap_msgs.msg', 'MapGraph')
         if map_graph is not None:
-            self._subscribe(map_graph, InputKind.MAP_GRAPH, latest_qos)
+            self._subscribe(map_graph, InputKind.MAP_GRAPH, graph_qos)
         else:
             self.get_logger().info(f'rtabmap_msgs not importable: {RTABMAP_GRAPH_TOPIC} unused')
         pose_graph = _optional_message_type('slam_toolbox.msg', 'PoseGraph')
         if pose_graph is not None:
-            self._subscribe(pose_graph, InputKind.SLAM_TOOLBOX_GRAPH, latest_qos)
+            self._subscribe(pose_graph, InputKind.SLAM_TOOLBOX_GRAPH, graph_qos)
         else:
             self.get_logger().info(
                 f'slam_toolbox messages not importable: {SLAM_TOOLBOX_GRAPH_TOPIC} unused'
             )
+        latched = _qos(DurabilityPolicy.TRANSIENT_LOCAL)
         self._publishers_by_output = {
             OutputKind.UTILITIES: self.create_publisher(
-                Float64MultiArray, UTILITIES_TOPIC, output_qos
+                Float64MultiArray,
+                UTILITIES_TOPIC,
+                _qos(DurabilityPolicy.TRANSIENT_LOCAL, REQUEST_DEPTH),
             ),
-            OutputKind.MARKERS: self.create_publisher(MarkerArray, MARKERS_TOPIC, output_qos),
-            OutputKind.BEST_PATH: self.create_publisher(Path, BEST_PATH_TOPIC, output_qos),
+            OutputKind.MARKERS: self.create_publisher(MarkerArray, MARKERS_TOPIC, latched),
+            OutputKind.BEST_PATH: self.create_publisher(Path, BEST_PATH_TOPIC, latched),
         }
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._reported: Any = None
@@ -181,12 +238,16 @@ class UtilityServer(Node):
         self._diagnostics_timer = self.create_timer(period, self._publish_diagnostics)
         self._burst_timer = self.create_timer(min(BURST_DELAY, period), self._on_burst)
         self._burst_timer.cancel()
+        self._adapt_timer = self.create_timer(ADAPT_PERIOD, self._adapt_subscriptions)
+        self._adapt_subscriptions()
         self._worker = threading.Thread(target=self._work, name='scoring', daemon=True)
         self._worker.start()
         utilities_topic = self._publishers_by_output[OutputKind.UTILITIES].topic_name
         self.get_logger().info(
             f'ready: scoring {",".join(c.value for c in self._settings.criteria)} '
-            f'({self._settings.utility.value}); utilities on {utilities_topic}'
+            f'({self._settings.utility.value}); utilities on {utilities_topic}; graph layout '
+            f'{self._settings.graph_layout.value}, map frame {self._settings.map_frame!r}, '
+            f'graph durability {self._settings.graph_durability.value}'
         )
 
     # ------------------------------------------------------------------ parameters
@@ -194,7 +255,15 @@ class UtilityServer(Node):
     def _parameter_values(self) -> dict[str, object]:
         return {name: self.get_parameter(name).value for name in PARAMETER_NAMES}
 
+    def _log_deprecations(self, values: dict[str, object]) -> None:
+        if values.get('frame_id') != 'map':
+            self.get_logger().warning(
+                f'frame_id is deprecated, use map_frame (the map frame is '
+                f'{self._settings.map_frame!r})'
+            )
+
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        """Validate the new values; re-score the latest graph and batch with them."""
         values = self._parameter_values()
         values.update({p.name: p.value for p in parameters})
         try:
@@ -206,29 +275,64 @@ class UtilityServer(Node):
         self.get_logger().info(
             'parameters changed: ' + ', '.join(f'{p.name}={p.value!r}' for p in parameters)
         )
+        if any(p.name == 'frame_id' for p in parameters):
+            self._log_deprecations(values)
+        job = self._engine.rescore()
+        if job is not None:
+            self._counters.requested(self._queue.put(job))
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ plumbing
 
-    def _subscribe(self, msg_type: Any, kind: InputKind, qos: QoSProfile) -> None:
-        holder: dict[str, str] = {}
+    def _subscribe(self, msg_type: Any, kind: InputKind, qos: QoSProfile | None) -> None:
+        """Subscribe ``kind``'s topic with ``qos``, or (``None``) with a subscription that
+        follows the QoS of the publishers discovered (:func:`qos_matching`)."""
+        topic = self.resolve_topic_name(INPUTS[kind].name)
 
-        def guarded(msg: Any) -> None:
-            resolved = holder['topic']
+        def guarded(msg: Any, info: dict[str, Any]) -> None:
+            # A resubscription delivers a latched message again: use each message once.
+            key = (info.get('source_timestamp'), info.get('publication_sequence_number'))
+            if not self._deliveries.first(topic, key):
+                self._counters.duplicate(topic)
+                return
             try:
-                result = self._engine.accept(kind, resolved, msg)
+                result = self._engine.accept(kind, topic, msg)
             except Exception as exc:  # the node keeps serving, whatever a message holds
-                self._counters.message(resolved, None, exc)
-                self._warn(resolved, f'unexpected error, dropped:\n{traceback.format_exc()}')
+                self._counters.message(topic, None, exc)
+                self._warn(topic, f'unexpected error, dropped:\n{traceback.format_exc()}')
                 self._rejected()
                 return
             self._accepted(result)
 
-        topic = INPUTS[kind].name
-        subscription = self.create_subscription(msg_type, topic, guarded, qos)
-        holder['topic'] = subscription.topic_name
-        self._subscriptions_by_topic[topic] = subscription
-        self._counters.add_topic(subscription.topic_name)
+        self._counters.add_topic(topic)
+        if qos is None:
+            self._adaptive[topic] = _AdaptiveInput(kind, msg_type, guarded)
+        else:
+            self._subscriptions_by_topic[topic] = self.create_subscription(
+                msg_type, topic, guarded, qos
+            )
+
+    def _adapt_subscriptions(self) -> None:
+        """Match each adaptive graph subscription again to the publishers discovered."""
+        for topic, entry in self._adaptive.items():
+            wanted = qos_matching(self.get_publishers_info_by_topic(topic))
+            if wanted == entry.qos:
+                continue
+            if entry.subscription is not None:
+                self.destroy_subscription(entry.subscription)
+                entry.subscription = None
+            entry.qos = wanted
+            if wanted is None:
+                self.get_logger().info(f'{topic}: no publishers, unsubscribed')
+                continue
+            entry.subscription = self.create_subscription(
+                entry.msg_type, topic, entry.callback, wanted
+            )
+            self._subscriptions_by_topic[topic] = entry.subscription
+            self.get_logger().info(
+                f'{topic}: subscribed {wanted.reliability.name.lower()}, '
+                f'{wanted.durability.name.lower()} to match its publishers'
+            )
 
     def _warn(self, topic: str, text: str) -> None:
         logger = self._topic_loggers.get(topic)
@@ -251,7 +355,7 @@ class UtilityServer(Node):
                 f'graph from {result.topic}: {graph.node_count} vertices, {graph.edge_count} edges'
             )
         if result.job is not None:
-            self._counters.requested(self._slot.put(result.job))
+            self._counters.requested(self._queue.put(result.job))
 
     def _rejected(self) -> None:
         if self._burst_timer.is_canceled():
@@ -262,7 +366,7 @@ class UtilityServer(Node):
     def _work(self) -> None:
         """The scoring thread: take the latest job, score it, publish; until shutdown."""
         while True:
-            job = self._slot.take()
+            job = self._queue.take()
             if job is None:
                 return
             self._counters.started()
@@ -302,8 +406,10 @@ class UtilityServer(Node):
         """Publish the counters on ``diagnostics``; log them at INFO when due and changed."""
         version = self._counters.version
         topics, scoring = self._counters.snapshot()
-        scoring.pending = self._slot.pending
-        reports = diagnostic_reports(self.get_name(), topics, scoring, self._reported)
+        scoring.pending = self._queue.pending
+        reports = diagnostic_reports(
+            self.get_fully_qualified_name(), topics, scoring, self._reported
+        )
         self._reported = (topics, scoring)
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
@@ -335,10 +441,16 @@ class UtilityServer(Node):
         """Stop the scoring worker (waiting for a scoring in progress), then the node."""
         with self._publish_lock:
             self._closing = True
-        self._slot.close()
+        self._queue.close()
         self._worker.join(WORKER_JOIN_TIMEOUT)
         topics, scoring = self._counters.snapshot()
-        self.get_logger().info('final ' + counters_summary(topics, scoring))
+        summary = 'final ' + counters_summary(topics, scoring)
+        if self.context.ok():
+            self.get_logger().info(summary)
+        else:
+            # After Ctrl-C the context is shut down and the node's logger could not publish
+            # to /rosout; a logger of another name writes to the console and the log file only.
+            rclpy.logging.get_logger(f'{NODE_NAME}_shutdown').info(summary)
         super().destroy_node()
 
 

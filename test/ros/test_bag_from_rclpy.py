@@ -16,7 +16,7 @@ from graph_opt.ros.settings import settings_from_yaml
 pytest.importorskip('rclpy')
 
 pytestmark = pytest.mark.ros
-DATA = Path(conversions.__file__).parents[1] / 'data'
+DATA = Path(conversions.__file__).parents[2] / 'data'
 
 
 @pytest.mark.parametrize('storage', list(Storage), ids=[s.value for s in Storage])

@@ -494,12 +494,32 @@ def types() -> cv.OutputTypes:
 
 def test_utilities_message_reads_back(types: cv.OutputTypes) -> None:
     values = np.array([[1.5, math.nan], [-2.0, 3.0]])
-    msg = cv.utilities_message(types, np.array([4, 9]), (Criterion.D, Criterion.T), values)
-    assert [d.label for d in msg.layout.dim] == ['candidates', 'id,D,T']
-    assert [(d.size, d.stride) for d in msg.layout.dim] == [(2, 6), (3, 3)]
-    ids, criteria, got = cv.utilities_from_multiarray(msg)
-    assert ids.tolist() == [4, 9] and criteria == (Criterion.D, Criterion.T)
-    np.testing.assert_array_equal(got, values)
+    msg = cv.utilities_message(
+        types, np.array([4, 9]), (Criterion.D, Criterion.T), values, stamp=12.000000034
+    )
+    assert [d.label for d in msg.layout.dim] == ['candidates', 'id,stamp,D,T']
+    assert [(d.size, d.stride) for d in msg.layout.dim] == [(2, 8), (4, 4)]
+    table = cv.utilities_from_multiarray(msg)
+    assert table.ids.tolist() == [4, 9] and table.criteria == (Criterion.D, Criterion.T)
+    assert table.stamps.tolist() == [12.000000034, 12.000000034] and table.stamp == 12.000000034
+    np.testing.assert_array_equal(table.utilities, values)
+
+
+def test_utilities_columns_are_found_by_label_in_any_order_and_case(
+    types: cv.OutputTypes,
+) -> None:
+    msg = types.float64_multi_array()
+    msg.layout.dim = [types.multi_array_dimension(), types.multi_array_dimension()]
+    msg.layout.dim[0].label, msg.layout.dim[0].size, msg.layout.dim[0].stride = 'CANDIDATES', 1, 3
+    msg.layout.dim[1].label, msg.layout.dim[1].size, msg.layout.dim[1].stride = (
+        'D, Stamp, ID',
+        3,
+        3,
+    )
+    msg.data = [0.5, 7.25, 3.0]
+    table = cv.utilities_from_multiarray(msg)
+    assert table.ids.tolist() == [3] and table.stamp == 7.25 and table.criteria == (Criterion.D,)
+    assert table.utilities.tolist() == [[0.5]]
 
 
 def test_graph_messages_read_back(types: cv.OutputTypes) -> None:

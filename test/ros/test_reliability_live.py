@@ -85,12 +85,13 @@ class Diagnostics:
 
         self.channels = channels
         self.peer = channels.peer
-        self.node_name = 'utility_server'
         self.prefix = namespace.rstrip('/')
+        #: diagnostic_updater's naming: '<fully qualified node name>: <task>'.
+        self.node_name = f'{self.prefix}/utility_server'
         self.latest: dict[str, dict[str, str]] = {}
         self.arrays = 0
         self.subscription = self.peer.node.create_subscription(
-            DiagnosticArray, namespace.rstrip('/') + '/diagnostics', self._on_array, 10
+            DiagnosticArray, '/diagnostics', self._on_array, 10
         )
         self.expected = Expected()
         assert self.peer.spin_until(lambda: self.arrays > 0), 'no diagnostics from the server'
@@ -448,7 +449,7 @@ def test_slow_scoring_does_not_block_new_graphs(
     slow_expected = expected_utilities(city, paths, default)
     new_expected = expected_utilities(newest, paths, default)
     assert peer.spin_until(lambda: len(channels.received.utilities) >= first + 2, 30.0)
-    outputs = [u for _, _, u in channels.received.utilities[first:]]
+    outputs = [t.utilities for t in channels.received.utilities[first:]]
     np.testing.assert_allclose(outputs[0], slow_expected, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(outputs[1], new_expected, rtol=1e-9, atol=1e-12)
     diagnostics.check_counters()

@@ -78,8 +78,9 @@ def test_live_server_fed_by_replay_publish_equals_offline_replay(
     assert done, f'{len(received)} of {len(offline.outputs)} outputs arrived\n' + server.log()
     assert server.process.poll() is None, server.log()
     assert len(received) == len(offline.outputs), server.log()
-    for (ids, criteria, utilities), output in zip(received, offline.outputs, strict=True):
-        assert ids.tolist() == output.scored.ids.tolist()
-        assert criteria == output.scored.criteria
-        np.testing.assert_allclose(utilities, output.scored.utilities, rtol=1e-12, atol=0)
+    for table, output in zip(received, offline.outputs, strict=True):
+        assert table.ids.tolist() == output.scored.ids.tolist()
+        assert table.criteria == output.scored.criteria
+        assert table.stamp == output.scored.batch.stamp
+        np.testing.assert_allclose(table.utilities, output.scored.utilities, rtol=1e-12, atol=0)
     peer.node.destroy_subscription(subscription)

@@ -55,7 +55,7 @@ def test_defaults_make_the_documented_settings() -> None:
     settings = settings_from_parameters(default_parameters())
     assert settings.criteria == (Criterion.D,)
     assert settings.utility is Utility.GAIN
-    assert settings.graph_durability is GraphDurability.TRANSIENT_LOCAL
+    assert settings.graph_durability is GraphDurability.AUTOMATIC
     se2 = settings.models[Group.SE2]
     np.testing.assert_array_equal(se2.odometry_information, PAPER_CONSTANT_INFORMATION)
     assert settings.models[Group.SE3].odometry_information.shape == (6, 6)
@@ -74,7 +74,11 @@ def test_defaults_make_the_documented_settings() -> None:
         ('odometry_information_se2', [1.0, -2.0, 3.0], 'not positive semi-definite'),
         ('loop_closure_information_se3', [1.0, 0.5] + [0.0] * 34, 'not symmetric'),
         ('node_spacing', 'far', 'node_spacing: expected a number'),
-        ('node_spacing', 0.0, 'node_spacing must be positive'),
+        ('node_spacing', 0.0, 'node_spacing: 0.0 is outside [0.01, 100]'),
+        ('node_spacing', 0, 'node_spacing: 0 is outside [0.01, 100]'),
+        ('map_frame', '', 'map_frame: must not be empty'),
+        ('frame_id', ' ', 'frame_id: must not be empty'),
+        ('graph_layout', 'orb', 'graph_layout'),
         ('marker_match_tolerance', 0.0, 'must be > 0'),
         ('max_nodes', 2.5, 'max_nodes: expected an integer'),
         ('graph_durability', 'durable', 'graph_durability'),
@@ -85,6 +89,23 @@ def test_invalid_values_are_refused_with_a_reason(name: str, value: object, reas
     with pytest.raises(ValueError) as caught:
         settings_from_parameters(values)
     assert reason in str(caught.value)
+
+
+def test_an_integer_is_accepted_for_a_double() -> None:
+    values = {**default_parameters(), 'node_spacing': 2, 'odometry_information_se2': [1, 2, 3]}
+    settings = settings_from_parameters(values)
+    assert settings.models[Group.SE2].node_spacing == 2.0
+    np.testing.assert_array_equal(
+        settings.models[Group.SE2].odometry_information, np.diag([1, 2, 3])
+    )
+
+
+def test_frame_id_is_a_deprecated_alias_of_map_frame() -> None:
+    alias = settings_from_parameters({**default_parameters(), 'frame_id': 'world'})
+    assert alias.map_frame == 'world'
+    both = {**default_parameters(), 'frame_id': 'world', 'map_frame': 'odom'}
+    with pytest.raises(ValueError, match='set map_frame only'):
+        settings_from_parameters(both)
 
 
 def test_a_missing_parameter_is_refused() -> None:

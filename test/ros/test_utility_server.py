@@ -33,9 +33,7 @@ TYPES = conversions.ros_output_types()
 class Received:
     """Every ``candidate_utilities`` message, converted, plus the latest markers and path."""
 
-    utilities: list[tuple[np.ndarray, tuple[Criterion, ...], np.ndarray]] = field(
-        default_factory=list
-    )
+    utilities: list[conversions.UtilityTable] = field(default_factory=list)
     markers: Any = None
     best_path: Any = None
 
@@ -108,10 +106,10 @@ class Channels:
 
         def arrived() -> bool:
             nonlocal seen
-            for got_ids, _, values in self.received.utilities[seen:]:
+            for table in self.received.utilities[seen:]:
                 seen += 1
-                if got_ids.tolist() == ids and matches(values):
-                    self.match = values
+                if table.ids.tolist() == ids and matches(table.utilities):
+                    self.match = table.utilities
                     return True
             return False
 
@@ -148,50 +146,67 @@ class MitbBatch:
     graph: PoseGraph
     ids: list[int]
     paths: list[np.ndarray]
+    #: Rows: back along the recent trail, and exploration of the same length; a real return
+    #: to places visited long ago, and exploration of that length.
+    trail: int
+    trail_exploration: int
     loop: int
     exploration: int
     utilities: np.ndarray
 
 
+def open_direction(graph: PoseGraph, length: float, clearance: float) -> np.ndarray:
+    """A straight path of ``length`` from the latest vertex that passes no vertex closer than
+    ``clearance`` (after its first 30 %)."""
+    assert graph.poses is not None
+    xy = graph.poses[:, :2]
+    here, tree = xy[-1], cKDTree(xy)
+    for angle in np.linspace(0, 2 * np.pi, 72, endpoint=False):
+        end = here + length * np.array([np.cos(angle), np.sin(angle)])
+        samples = here + np.linspace(0.3, 1, 30)[:, None] * (end - here)
+        if np.all(tree.query(samples)[0] > clearance):
+            return np.array([here, end])
+    raise AssertionError(f'no open direction of {length:.1f} m from the latest vertex')
+
+
+def path_length(path: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+
+
 @pytest.fixture(scope='module')
 def mitb(channels: Channels, settings: ServerSettings) -> MitbBatch:
-    """MITb's graph and five candidates from its latest vertex, scored by the server.
+    """MITb's graph and seven candidates from its latest vertex, scored by the server.
 
-    Candidate 14 drives back along the trajectory (loop closures), 15 as far into the open.
+    Candidate 14 drives back along the last 8 vertices (only 2-8 ids older than the robot's:
+    its own trail, no loop closure), 15 as far into the open; 16 drives back 15 vertices, to
+    places visited 10 and more ids before the robot's vertex (loop closures), 17 as far into
+    the open.
     """
     graph = read_g2o(REPO / 'graph_opt' / 'data' / 'MITb.g2o')
     assert graph.poses is not None
     xy = graph.poses[:, :2]
     here = xy[-1]
-    model = settings.models[Group.SE2]
-    # Back along its own trajectory: the new vertices meet vertices 10+ ids older.
-    loop_path = xy[-1:-9:-1]
-    length = float(np.linalg.norm(np.diff(loop_path, axis=0), axis=1).sum())
-    tree = cKDTree(xy)
-    exploration_path = None
-    for angle in np.linspace(0, 2 * np.pi, 72, endpoint=False):
-        end = here + length * np.array([np.cos(angle), np.sin(angle)])
-        samples = here + np.linspace(0.3, 1, 30)[:, None] * (end - here)
-        if np.all(tree.query(samples)[0] > 2 * model.loop_closure_radius):
-            exploration_path = np.array([here, end])
-            break
-    assert exploration_path is not None, 'MITb has an open direction from its latest vertex'
+    clearance = 2 * settings.models[Group.SE2].loop_closure_radius
+    trail_path, loop_path = xy[-1:-9:-1], xy[-1:-16:-1]
+    trail_exploration = open_direction(graph, path_length(trail_path), clearance)
+    loop_exploration = open_direction(graph, path_length(loop_path), clearance)
     rng = np.random.default_rng(3)
     others = [here + np.cumsum(rng.normal(0, 3, (6, 2)), axis=0) for _ in range(3)]
-    paths = [np.vstack([here, p]) for p in others] + [loop_path, exploration_path]
-    ids = [11, 12, 13, 14, 15]
+    paths = [np.vstack([here, p]) for p in others]
+    paths += [trail_path, trail_exploration, loop_path, loop_exploration]
+    ids = [11, 12, 13, 14, 15, 16, 17]
     expected = expected_utilities(graph, paths, settings)
     channels.publish_graph(graph)
     channels.publish_candidates(ids, paths)
     utilities = channels.wait_for_utilities(
         ids, lambda got: np.allclose(got, expected, rtol=1e-12, atol=0)
     )
-    return MitbBatch(graph, ids, paths, 3, 4, utilities)
+    return MitbBatch(graph, ids, paths, 3, 4, 5, 6, utilities)
 
 
 def test_mitb_utilities_match_the_core(mitb: MitbBatch, settings: ServerSettings) -> None:
     expected = expected_utilities(mitb.graph, mitb.paths, settings)
-    assert mitb.utilities.shape == (5, len(settings.criteria))
+    assert mitb.utilities.shape == (7, len(settings.criteria))
     np.testing.assert_allclose(mitb.utilities, expected, rtol=1e-12)
 
 
@@ -206,6 +221,20 @@ def test_loop_closure_outscores_exploration_of_the_same_length(
     assert exploration.loop_closure_count == 0
     d = settings.criteria.index(Criterion.D)
     assert mitb.utilities[mitb.loop, d] > mitb.utilities[mitb.exploration, d]
+
+
+def test_driving_back_along_the_recent_trail_scores_exactly_as_exploration(
+    mitb: MitbBatch, settings: ServerSettings
+) -> None:
+    """The robot's own recent vertices are not loop closures: the gap is counted from the
+    robot's vertex, so a path back over the last few metres closes nothing (issue 9, item 6)."""
+    model = settings.models[Group.SE2]
+    trail = candidate_extension(mitb.graph, mitb.paths[mitb.trail], model)
+    exploration = candidate_extension(mitb.graph, mitb.paths[mitb.trail_exploration], model)
+    assert trail.path_length == pytest.approx(exploration.path_length)
+    assert trail.loop_closure_count == exploration.loop_closure_count == 0
+    assert mitb.utilities[mitb.trail].tolist() == mitb.utilities[mitb.trail_exploration].tolist()
+    assert mitb.utilities[mitb.loop, 0] > mitb.utilities[mitb.trail, 0]
 
 
 def test_best_path_and_markers_follow_the_utilities(mitb: MitbBatch, channels: Channels) -> None:
@@ -343,7 +372,7 @@ def test_parameters_are_validated_at_run_time(
         got = channels.wait_for_utilities(
             [41], lambda values: values.shape == (1, 2) and np.allclose(values, expected)
         )
-        assert channels.received.utilities[-1][1] == (Criterion.D, Criterion.T)
+        assert channels.received.utilities[-1].criteria == (Criterion.D, Criterion.T)
         np.testing.assert_allclose(got, expected, rtol=1e-12)
     finally:
         assert set_parameter('criteria', ['D']).successful
