@@ -8,7 +8,11 @@ message arrives. For comparison it also times the core's scoring alone, in this 
 from the repository root:
 
     .venv/bin/python benchmarks/latency.py [GRAPH ...] [--candidates 20] [--repeat 20]
-        [--length 10] [--json out/latency.json]
+        [--length 10] [--json out/latency.json] [--fastdds-profile none|FILE|compare]
+
+``--fastdds-profile FILE`` runs both sides with ``FASTRTPS_DEFAULT_PROFILES_FILE=FILE``;
+``compare`` runs the whole benchmark twice, in fresh processes, without a profile and with
+``config/fastdds_large_graphs.xml``, and reports both side by side.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import math
 import os
 import re
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -36,6 +41,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from live_server import PARAMS_FILE, REPO, LiveServer, machine
 
 DATA = REPO / 'graph_opt' / 'data'
+PROFILE = REPO / 'config' / 'fastdds_large_graphs.xml'
+PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
 
 
 def star_candidates(graph: PoseGraph, count: int, length: float) -> list[np.ndarray]:
@@ -132,12 +139,42 @@ def measure(bench: Bench, name: str, count: int, length: float, repeat: int) -> 
         'latency_s': latencies,
         'latency_median_s': statistics.median(latencies),
         'latency_p90_s': percentile(latencies, 90),
+        'latency_max_s': max(latencies),
         'graph_received_after_s': received,
         'graph_received_after_median_s': statistics.median(received),
         'server_scoring_s': server_scoring,
         'server_scoring_median_s': statistics.median(server_scoring),
         'scoring_in_process_median_s': statistics.median(scoring),
     }
+
+
+def compare_profiles(args: argparse.Namespace) -> None:
+    """The benchmark without a Fast DDS profile and with PROFILE, each in a fresh process."""
+    runs = {}
+    for label, profile in (('none', None), ('fastdds_large_graphs.xml', PROFILE)):
+        out = args.json.with_name(f'{args.json.stem}_{Path(label).stem}.json')
+        command = [
+            sys.executable, __file__, *args.graphs, '--candidates', str(args.candidates),
+            '--length', str(args.length), '--repeat', str(args.repeat),
+            '--domain-id', str(args.domain_id), '--json', str(out),
+            '--fastdds-profile', 'none' if profile is None else str(profile),
+        ]  # fmt: skip
+        subprocess.run(command, check=True)
+        runs[label] = json.loads(out.read_text())
+    report = {
+        'benchmark': 'graph update -> candidate_utilities received, without and with a profile',
+        'machine': machine(),
+        'runs': runs,
+    }
+    args.json.write_text(json.dumps(report, indent=2) + '\n')
+    print(f'{"graph":<12}{"profile":<26}{"median":>10}{"p90":>10}{"max":>10}')
+    for label, run in runs.items():
+        for r in run['results']:
+            print(
+                f'{r["graph"]:<12}{label:<26}{1e3 * r["latency_median_s"]:>8.1f}ms'
+                f'{1e3 * r["latency_p90_s"]:>8.1f}ms{1e3 * r["latency_max_s"]:>8.1f}ms'
+            )
+    print(f'wrote {args.json}')
 
 
 def main() -> None:
@@ -148,7 +185,21 @@ def main() -> None:
     parser.add_argument('--repeat', type=int, default=20)
     parser.add_argument('--domain-id', type=int, default=10 + os.getpid() % 90)
     parser.add_argument('--json', type=Path, default=REPO / 'out' / 'latency.json')
+    parser.add_argument(
+        '--fastdds-profile',
+        default=None,
+        help="'none' (no profile), a Fast DDS XML file for both sides, or 'compare' (both, "
+        'side by side); default: the environment as it is',
+    )
     args = parser.parse_args()
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    if args.fastdds_profile == 'compare':
+        compare_profiles(args)
+        return
+    if args.fastdds_profile == 'none':
+        os.environ.pop(PROFILE_VARIABLE, None)
+    elif args.fastdds_profile is not None:
+        os.environ[PROFILE_VARIABLE] = str(Path(args.fastdds_profile).resolve())
     with tempfile.TemporaryDirectory() as tmp:
         bench = Bench(args.domain_id, Path(tmp) / 'utility_server.log')
         try:
@@ -161,18 +212,19 @@ def main() -> None:
     report = {
         'benchmark': 'graph update -> candidate_utilities received (loopback DDS)',
         'machine': machine(),
+        'fastdds_profile': os.environ.get(PROFILE_VARIABLE),
         'results': results,
     }
-    args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(report, indent=2) + '\n')
     print(
         f'{"graph":<12}{"nodes":>7}{"edges":>7}{"cand.":>6}{"median":>10}{"p90":>10}'
-        f'{"scoring":>10}'
+        f'{"max":>10}{"received":>10}{"scoring":>10}'
     )
     for r in results:
         print(
             f'{r["graph"]:<12}{r["nodes"]:>7}{r["edges"]:>7}{r["candidates"]:>6}'
             f'{1e3 * r["latency_median_s"]:>8.1f}ms{1e3 * r["latency_p90_s"]:>8.1f}ms'
+            f'{1e3 * r["latency_max_s"]:>8.1f}ms'
             f'{1e3 * r["graph_received_after_median_s"]:>8.1f}ms'
             f'{1e3 * r["server_scoring_median_s"]:>8.1f}ms'
         )

@@ -19,7 +19,7 @@
     odometry_information_se2: [11.11, -3.0, 0.0, -3.0, 6.25, 0.0, 0.0, 0.0, 250.0]
     odometry_information_se3: [11.11, 6.25, 6.25, 250.0, 250.0, 250.0]
     loop_closure_radius: 2.0        # [m]; 0 predicts no loop closures
-    loop_closure_min_id_gap: 10     # only vertices at least this many ids older close loops
+    loop_closure_min_id_gap: 10     # only vertices this many ids older than the robot's close loops
     loop_closure_max_per_node: 1    # nearest first; 0: every vertex within the radius
     loop_closure_information_se2: [11.11, -3.0, 0.0, -3.0, 6.25, 0.0, 0.0, 0.0, 250.0]
     loop_closure_information_se3: [11.11, 6.25, 6.25, 250.0, 250.0, 250.0]
@@ -42,6 +42,7 @@
     map_frame: 'map'                # the graph's frame: candidates in another frame are refused
     frame_id: 'map'                 # deprecated alias of map_frame
     graph_layout: 'labelled'        # labelled | explorb_slam (the paper authors' vertex/edge lists)
+    repair_information: false       # true: indefinite edge information made PSD and counted
     # read-only: automatic (hears latched and default-QoS publishers) | transient_local |
     # volatile | best_available
     graph_durability: 'automatic'

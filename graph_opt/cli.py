@@ -19,7 +19,7 @@ from graph_opt.core.errors import GraphOptError
 from graph_opt.core.fim import Frame
 from graph_opt.core.gauged import Method
 from graph_opt.core.growth import ExperimentResult, run_experiment
-from graph_opt.core.io import read_g2o
+from graph_opt.core.io import read_g2o_file
 from graph_opt.core.pose_graph import PoseGraph
 from graph_opt.threads import single_threaded_blas
 
@@ -36,7 +36,10 @@ def _json_safe(value: object) -> object:
     return value
 
 
-def _print_json(payload: dict[str, object]) -> None:
+def _print_json(payload: dict[str, object], args: argparse.Namespace | None = None) -> None:
+    """``payload`` as JSON on stdout, with ``repaired_edges`` when :func:`_load` read a file."""
+    if args is not None and hasattr(args, 'repaired_edges'):
+        payload = {**payload, 'repaired_edges': args.repaired_edges}
     json.dump(_json_safe(payload), sys.stdout, indent=2, allow_nan=False)
     sys.stdout.write('\n')
 
@@ -66,10 +69,37 @@ def _graph_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('file', type=Path, help='pose graph in g2o format')
     _convention_options(parser, Frame.LOCAL, Spectrum.ANCHORED, '')
     parser.add_argument('--json', action='store_true', help='print JSON')
+    add_repair_information_option(parser)
 
 
-def _load(path: Path) -> PoseGraph:
-    return read_g2o(path)
+def add_repair_information_option(parser: argparse.ArgumentParser) -> None:
+    """``--repair-information``, for every command that reads g2o through :func:`_load`."""
+    parser.add_argument(
+        '--repair-information',
+        action='store_true',
+        help='project edge information that is not positive semi-definite onto the PSD cone '
+        '(negative eigenvalues to 0) instead of refusing the file; counted in repaired_edges',
+    )
+
+
+def _load(path: Path, args: argparse.Namespace | None = None) -> PoseGraph:
+    """Read a g2o file, repairing its information if ``args.repair_information``.
+
+    Repairs are warned about once on stderr and counted in ``args.repaired_edges`` (which
+    :func:`_print_json` adds to the JSON).
+    """
+    repair = bool(getattr(args, 'repair_information', False))
+    read = read_g2o_file(path, repair_information=repair)
+    if args is not None:
+        args.repaired_edges = read.repaired_edges
+    if read.repaired_edges:
+        print(
+            f'graph_opt: warning: {path}: the information of {read.repaired_edges} edges is '
+            f'not positive semi-definite (smallest eigenvalue {read.smallest_eigenvalue:.3g}, '
+            f'first on line {read.repaired_lines[0]}): projected onto the PSD cone',
+            file=sys.stderr,
+        )
+    return read.graph
 
 
 def _format_value(value: float) -> str:
@@ -78,10 +108,10 @@ def _format_value(value: float) -> str:
 
 def run_criteria(args: argparse.Namespace) -> int:
     """The ``criteria`` command."""
-    graph = _load(args.file)
+    graph = _load(args.file, args)
     report = analyse_graph(graph, Frame(args.frame), Spectrum(args.spectrum), Method(args.method))
     if args.json:
-        _print_json(report.as_json())
+        _print_json(report.as_json(), args)
         return 0
     print(
         f'{args.file.name}: n={graph.node_count} m={graph.edge_count} {graph.group.value} '
@@ -97,13 +127,22 @@ def run_criteria(args: argparse.Namespace) -> int:
             f'{_format_value(hi):>14}'
         )
     print(f'seconds: FIM {report.seconds["fim"]:.3f}, Laplacian {report.seconds["laplacian"]:.3f}')
+    if report.accuracy_notes:
+        print('accuracy NOT certified: ' + '; '.join(report.accuracy_notes))
+    else:
+        print('accuracy: certified (converged solves, eigenpair residuals below 1e-6)')
     return 0
 
 
 def _progress(total: int | None, label: str) -> Callable[[Iterator[int]], Iterator[int]]:
+    """A progress bar on stderr, only when stderr is a terminal (never in pipes, logs, CI)."""
     from tqdm import tqdm
 
+    show = sys.stderr.isatty()
+
     def wrap(steps: Iterator[int]) -> Iterator[int]:
+        if not show:
+            return steps
         return iter(tqdm(steps, total=total, desc=label, unit='step', delay=1.0, file=sys.stderr))
 
     return wrap
@@ -113,6 +152,8 @@ def format_table_row(name: str, result: ExperimentResult) -> str:
     """The paper's Table I row: n, m, d, median % errors, accumulated seconds, time reduction."""
     errors = result.median_error_pct()
     cells = [f'{errors[c]:.2f}%' if math.isfinite(errors[c]) else '-' for c in ALL_CRITERIA]
+    trends = result.trend_agreement()
+    trend = '/'.join(f'{trends[c]:.2f}' if math.isfinite(trends[c]) else '-' for c in ALL_CRITERIA)
     fim = result.seconds.get('fim')
     lap = result.seconds['laplacian']
     reduction = result.time_reduction_pct()
@@ -126,18 +167,51 @@ def format_table_row(name: str, result: ExperimentResult) -> str:
             f'{fim:.2f} s' if fim is not None else '-',
             f'{lap:.2f} s',
             f'{reduction:.1f}%' if math.isfinite(reduction) else '-',
+            trend,
         ]
     )
 
 
-TABLE_HEADER = 'dataset | n | m | d | ΔẼ | ΔT | ΔD | ΔA | ΔE | t(Y) | t(L_γ) | Δt'
+TABLE_HEADER = (
+    'dataset | n | m | d | ΔẼ | ΔT | ΔD | ΔA | ΔE | t(Y) | t(L_γ) | Δt | trend Ẽ/T/D/A/E'
+)
+
+
+def _print_constants(graph: PoseGraph, result: ExperimentResult) -> None:
+    """Eq. 34's constants ``||Phi_bar||_p`` and the measured ratios ``X(Y) / X(L)``."""
+    from graph_opt.core.criteria import kiefer_matrix_norms
+    from graph_opt.core.fim import constant_information
+
+    phi = constant_information(graph.group)[None]
+    last = result.steps[-1] if result.steps else None
+    print(f'constant information Phi_bar ({graph.group.value}): {phi[0].tolist()}')
+    print('eq. 34: X(Y) = X(L) ||Phi_bar||_p, L the unweighted Laplacian')
+    errors = result.max_relative_error()
+    print(
+        f'{"criterion":>9}  {"||Phi_bar||_p":>14}  {"X(Y)/X(L), last step":>20}  '
+        f'{"max |X(L_g)-X(Y)|/X(Y)":>22}'
+    )
+    for c in ALL_CRITERIA:
+        constant = float(kiefer_matrix_norms(phi, c)[0])
+        ratio = math.nan
+        if last is not None and last.fim is not None and last.laplacian[c] != 0.0:
+            ratio = last.fim[c] / (last.laplacian[c] / constant)
+        print(f'{c.value:>9}  {constant:>14.10g}  {ratio:>20.10g}  {errors[c]:>22.2e}')
 
 
 def run_experiment_command(args: argparse.Namespace) -> int:
     """The ``experiment`` command."""
     if args.every < 1:
         raise GraphOptError(f'--every must be at least 1, got {args.every}')
-    graph = _load(args.file)
+    from graph_opt.core.fim import Information, with_information
+    from graph_opt.core.growth import Weighting, until_first_loop
+
+    information = Information(args.information)
+    if information is Information.CONSTANT and Frame(args.frame) is not Frame.LOCAL:
+        raise GraphOptError('--information constant sets every Phi_j itself: use --frame local')
+    graph = with_information(_load(args.file, args), information)
+    if args.until_first_loop:
+        graph = until_first_loop(graph)
     result = run_experiment(
         graph,
         every=args.every,
@@ -145,6 +219,7 @@ def run_experiment_command(args: argparse.Namespace) -> int:
         spectrum=Spectrum(args.spectrum),
         laplacian_only=args.laplacian_only,
         progress=_progress(graph.node_count - 1, args.file.stem),
+        weighting=Weighting(args.weights),
     )
     if args.plot is not None:
         from graph_opt.plots import plot_experiment
@@ -152,10 +227,23 @@ def run_experiment_command(args: argparse.Namespace) -> int:
         for path in plot_experiment(result, args.plot, args.file.stem):
             print(f'wrote {path}', file=sys.stderr)
     if args.json:
-        _print_json(result.as_json())
+        payload = result.as_json()
+        payload['information'] = information.value
+        if information is Information.CONSTANT:
+            from graph_opt.core.criteria import kiefer_matrix_norms
+            from graph_opt.core.fim import constant_information
+
+            phi = constant_information(graph.group)
+            payload['constant_information'] = phi.tolist()
+            payload['proportionality'] = {
+                c.value: float(kiefer_matrix_norms(phi[None], c)[0]) for c in ALL_CRITERIA
+            }
+        _print_json(payload, args)
         return 0
     print(TABLE_HEADER)
     print(format_table_row(args.file.stem, result))
+    if information is Information.CONSTANT:
+        _print_constants(graph, result)
     return 0
 
 
@@ -187,7 +275,7 @@ def run_agreement(args: argparse.Namespace) -> int:
     """The ``agreement`` command: do Y and L_gamma rank candidate batches alike?"""
     from graph_opt.core.agreement import ranking_agreement
 
-    graph = _load(args.file)
+    graph = _load(args.file, args)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: agreement needs vertex poses')
     result = ranking_agreement(
@@ -201,7 +289,7 @@ def run_agreement(args: argparse.Namespace) -> int:
     )
     payload = {'dataset': args.file.stem, **result.as_json()}
     if args.json:
-        _print_json(payload)
+        _print_json(payload, args)
         return 0
     print(f'{args.file.stem}: {result.batches} batches of {result.candidates} candidates')
     print(f'{"criterion":>9}  {"top-1 agreement":>15}  {"Kendall tau":>11}')
@@ -241,6 +329,27 @@ def build_parser() -> argparse.ArgumentParser:
         '--laplacian-only', action='store_true', help='skip the FIM (only L_gamma criteria)'
     )
     experiment.add_argument('--plot', type=Path, default=None, metavar='DIR', help='write PNGs')
+    experiment.add_argument(
+        '--information',
+        choices=['recorded', 'constant'],
+        default='recorded',
+        help="edge information: as recorded, or the paper's constant FIM of eq. 47 for every "
+        'edge (Sec. V-A; prints the proportionality constants of eq. 34)',
+    )
+    experiment.add_argument(
+        '--until-first-loop',
+        action='store_true',
+        help='keep only the path before the first loop closure (an edge between vertices more '
+        'than 10 apart in growth order) and its odometry edges (i, i+1): the purely '
+        'exploratory chain of the paper\'s "reduced FRH" (Sec. V-A)',
+    )
+    experiment.add_argument(
+        '--weights',
+        choices=['p', 'inf'],
+        default='p',
+        help='gamma_j = ||Phi_j||_p per criterion (default, eq. 41) or ||Phi_j||_inf, the upper '
+        'bound X(Y) <= X(L_gamma) for every p (eq. 40)',
+    )
     experiment.set_defaults(run=run_experiment_command)
     table = sub.add_parser(
         'paper-table', help="reproduce the paper's Table I on the bundled datasets"
@@ -274,6 +383,18 @@ def build_parser() -> argparse.ArgumentParser:
     from graph_opt.replay.command import add_replay_parser
 
     add_replay_parser(sub)
+    from graph_opt.figures import add_paper_figures_parser
+
+    add_paper_figures_parser(sub)
+    from graph_opt.score import add_score_parser
+
+    add_score_parser(sub)
+    from graph_opt.simulate import add_simulate_parser
+
+    add_simulate_parser(sub)
+    from graph_opt.demo import add_demo_parser
+
+    add_demo_parser(sub)
     return parser
 
 

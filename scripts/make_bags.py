@@ -31,6 +31,7 @@ from graph_opt.replay.bag_io import BagRecorder
 from graph_opt.ros import conversions
 from graph_opt.ros.engine import INPUTS, InputKind
 from graph_opt.ros.message_definitions import jazzy_typestore
+from graph_opt.ros.settings import GraphLayout
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / 'graph_opt' / 'data'
@@ -55,6 +56,9 @@ class Recording:
     candidates_every: int = 2
     seed: int = 0
     description: str = ''
+    #: For ``pose_graph/*``: the labelled tables, or ExplORB-SLAM's arrays (published with
+    #: ROS's default QoS, volatile, as that node does).
+    layout: GraphLayout = GraphLayout.LABELLED
 
 
 RECORDINGS = (
@@ -103,6 +107,17 @@ RECORDINGS = (
         kind=InputKind.SLAM_TOOLBOX_GRAPH,
         seed=5,
         description='M3500 (first 1000 vertices) as slam_toolbox/PoseGraph',
+    ),
+    Recording(
+        name='smallgrid3d_explorb_slam',
+        dataset='smallGrid3D',
+        vertices=None,
+        every=25,
+        kind=InputKind.VERTICES,
+        candidates_every=1,
+        seed=6,
+        description="smallGrid3D (SE3) in ExplORB-SLAM's vertex_list/edge_list layout",
+        layout=GraphLayout.EXPLORB_SLAM,
     ),
 )
 
@@ -296,9 +311,10 @@ def write_recording(recording: Recording, path: Path) -> int:
     }
     count = 0
     with BagRecorder(path, typestore, compress=True) as bag:
+        labelled = recording.layout is GraphLayout.LABELLED
         if recording.kind is InputKind.VERTICES:
             for kind in (InputKind.VERTICES, InputKind.EDGES):
-                bag.add_topic('/' + INPUTS[kind].name, INPUTS[kind].msgtype, latched=True)
+                bag.add_topic('/' + INPUTS[kind].name, INPUTS[kind].msgtype, latched=labelled)
         else:
             spec = INPUTS[recording.kind]
             bag.add_topic('/' + spec.name, spec.msgtype)
@@ -307,7 +323,10 @@ def write_recording(recording: Recording, path: Path) -> int:
         for index, graph in graph_updates(recording):
             ns = START_NS + int(round(index * UPDATE_PERIOD_S * 1e9))
             if recording.kind is InputKind.VERTICES:
-                vertices, edges = conversions.graph_messages(types, graph)
+                to_messages = (
+                    conversions.graph_messages if labelled else conversions.explorb_graph_messages
+                )
+                vertices, edges = to_messages(types, graph)
                 bag.write('/' + INPUTS[InputKind.VERTICES].name, ns, vertices)
                 bag.write('/' + INPUTS[InputKind.EDGES].name, ns + int(EDGES_DELAY_S * 1e9), edges)
                 count += 2

@@ -112,6 +112,8 @@ mkdir -p "$VENV/share/ament_index/resource_index/packages" "$VENV/share/$PKG"
 : > "$VENV/share/ament_index/resource_index/packages/$PKG"
 ln -sfn "$ROOT/package.xml" "$VENV/share/$PKG/package.xml"
 ln -sfn "$ROOT/config" "$VENV/share/$PKG/config"
+ln -sfn "$ROOT/launch" "$VENV/share/$PKG/launch"
+ln -sfn "$ROOT/rviz" "$VENV/share/$PKG/rviz"
 
 log 'checking that the ROS 2 / numeric stack imports'
 "$PY" -c 'import rclpy, std_msgs.msg, geometry_msgs.msg, nav_msgs.msg, visualization_msgs.msg, diagnostic_msgs.msg, numpy, scipy, rosbags'

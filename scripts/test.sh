@@ -24,8 +24,8 @@ mkdir -p "$ROS_LOG_DIR"
 
 failed=()
 
-echo '[test] ruff check graph_opt test scripts'
-"$VENV/bin/ruff" check graph_opt test scripts || failed+=(ruff)
+echo '[test] ruff check graph_opt test scripts benchmarks launch'
+"$VENV/bin/ruff" check graph_opt test scripts benchmarks launch || failed+=(ruff)
 
 echo '[test] mypy graph_opt/core'
 "$PY" -m mypy graph_opt/core || failed+=(mypy)

@@ -11,7 +11,9 @@ import pytest
 
 from graph_opt.core.analysis import laplacian_criteria
 from graph_opt.core.candidates import (
+    CandidateScorer,
     ExpectedGraphModel,
+    Scoring,
     Utility,
     best_candidate,
     candidate_extension,
@@ -245,3 +247,57 @@ def test_best_candidate_and_headings() -> None:
 def test_the_core_imports_no_ros() -> None:
     code = 'import sys, graph_opt.core.candidates; sys.exit("rclpy" in sys.modules)'
     assert subprocess.run([sys.executable, '-c', code], check=False).returncode == 0
+
+
+def test_the_id_gap_is_measured_from_the_robots_vertex() -> None:
+    # Robot at id 29 (x = 29); gap 10: ids <= 19 may close loops, id 20 may not.
+    graph = row_graph(list(range(30)))
+    model = unit_model(loop_closure_radius=0.25, loop_closure_min_id_gap=10)
+    to_19 = candidate_extension(graph, [[29, 0], [29, 1], [19, 1], [19, 0.1]], model)
+    to_20 = candidate_extension(graph, [[29, 0], [29, 1], [20, 1], [20, 0.1]], model)
+    assert graph.ids[to_19.edges[to_19.ids.size :, 1]].tolist() == [19]
+    assert to_20.loop_closure_count == 0
+
+
+def test_a_path_back_along_the_recent_trail_scores_as_exploration() -> None:
+    # The robot drove along x; 6 m back along its own trail pass only vertices 23-29, all
+    # closer than the id gap to the robot's vertex 29, so nothing old is near the path.
+    graph = row_graph(list(range(30)))
+    model = unit_model(loop_closure_radius=2.0, loop_closure_min_id_gap=10)
+    back = np.array([[29.0, 0.0], [23.0, 0.0]])
+    away = np.array([[29.0, 0.0], [35.0, 0.0]])
+    assert candidate_extension(graph, back, model).loop_closure_count == 0
+    for scoring in Scoring:
+        utilities = score_candidates(
+            graph, [back, away], ALL_CRITERIA, Utility.GAIN, model, scoring=scoring
+        )
+        np.testing.assert_array_equal(utilities[0], utilities[1])
+    # Driving on, back to vertex 19 and beyond, does close loops and scores higher under D.
+    further = np.array([[29.0, 0.0], [17.0, 0.0]])
+    longer = np.array([[29.0, 0.0], [41.0, 0.0]])
+    assert candidate_extension(graph, further, model).loop_closure_count > 0
+    gains = score_candidates(graph, [further, longer], [Criterion.D], Utility.GAIN, model)
+    assert gains[0, 0] > gains[1, 0]
+
+
+def test_the_batched_geometry_equals_one_path_at_a_time() -> None:
+    graph = row_graph(list(range(25)))
+    model = unit_model(
+        loop_closure_radius=1.5, loop_closure_min_id_gap=3, loop_closure_max_per_node=0
+    )
+    paths = [
+        np.array([[24, 0], [24, 2], [10, 2], [10, 0.5]]),
+        np.array([[24, 0], [24, 0], [30, 0], [30, 0], [30, 4]]),
+        np.array([[23.5, 1], [12.2, 0.3]]),
+    ]
+    scorer = CandidateScorer(graph, [Criterion.D], model)
+    for path, batched in zip(paths, scorer.extensions(paths), strict=True):
+        alone = candidate_extension(graph, path, model)
+        np.testing.assert_array_equal(batched.ids, alone.ids)
+        np.testing.assert_allclose(batched.poses, alone.poses, atol=1e-12)
+        np.testing.assert_array_equal(batched.edges, alone.edges)
+        np.testing.assert_allclose(batched.information, alone.information)
+    scores = scorer.evaluate(paths, Utility.GAIN)
+    counts = [candidate_extension(graph, p, model).loop_closure_count for p in paths]
+    assert scores.loop_closures.tolist() == counts
+    assert counts[0] > 0 and counts[1] == 0

@@ -5,7 +5,10 @@ from the robot's current pose: exploratory (straight away from the robot), revis
 an old vertex) and mixed (away, then back). Each candidate's expected graph
 (:func:`~graph_opt.core.candidates.expected_graph`) is scored by every criterion on the full
 FIM ``Y`` (exact, sparse) and on the weighted Laplacians ``L_gamma`` (paper eq. 41); the
-rankings are compared by top-1 agreement and Kendall's tau.
+rankings are compared by top-1 agreement and Kendall's tau. Both sides are incremental: the
+current graph's matrices are factored once per batch and each candidate enters by exact
+low-rank updates (:mod:`graph_opt.core.incremental`), equal to scoring the rebuilt expected
+graphs.
 """
 
 from __future__ import annotations
@@ -18,10 +21,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import kendalltau
 
-from graph_opt.core.analysis import fim_criteria, laplacian_criteria
-from graph_opt.core.candidates import ExpectedGraphModel, expected_graph
+from graph_opt.core.analysis import fim_criteria
+from graph_opt.core.candidates import (
+    CandidateScorer,
+    ExpectedGraphModel,
+    GraphExtension,
+    Utility,
+    extend_graph,
+)
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
-from graph_opt.core.fim import Frame
+from graph_opt.core.fim import Frame, fim_matrix, information_in_frame
+from graph_opt.core.incremental import BorderedLaplacian
 from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph
 
 #: Relative tolerance within which two candidates' values count as a tie.
@@ -94,6 +104,14 @@ def candidate_batch(
     return CandidateBatch(paths, kinds)
 
 
+def typical_spacing(graph: PoseGraph) -> float:
+    """The median distance between consecutive vertices (1 when there is none) [m]."""
+    assert graph.poses is not None
+    width = 2 if graph.group is Group.SE2 else 3
+    steps = np.linalg.norm(np.diff(graph.poses[:, :width], axis=0), axis=1)
+    return float(np.median(steps[steps > 0])) if np.any(steps > 0) else 1.0
+
+
 def dataset_model(graph: PoseGraph, node_spacing: float, radius: float) -> ExpectedGraphModel:
     """An expected-graph model with the dataset's own typical (median) edge information."""
     info = np.median(graph.information, axis=0)
@@ -106,6 +124,44 @@ def dataset_model(graph: PoseGraph, node_spacing: float, radius: float) -> Expec
         loop_closure_information=info,
         loop_closure_max_per_node=1,
     )
+
+
+def expected_fim_criteria(
+    graph: PoseGraph,
+    extensions: list[GraphExtension],
+    frame: Frame = Frame.LOCAL,
+    spectrum: Spectrum = Spectrum.ANCHORED,
+) -> FloatArray:
+    """Every criterion of the expected FIM ``Y`` of each extension, ``(P, 5)`` (exact).
+
+    ``Y`` is a block Laplacian (paper eq. 29), so the current graph's ``Y_r`` is factored
+    once and each extension enters by the exact low-rank updates of
+    :class:`~graph_opt.core.incremental.BorderedLaplacian`, with ``l x l`` blocks; a
+    degenerate current ``Y`` (which an extension may repair) is rebuilt per extension.
+    Columns in the order of :data:`~graph_opt.core.criteria.ALL_CRITERIA`.
+    """
+    assert graph.poses is not None
+    base = fim_matrix(graph, frame)
+    if base.degenerate or graph.node_count <= 1:
+        return np.array(
+            [
+                [fim_criteria(extend_graph(graph, e), frame, spectrum)[c] for c in ALL_CRITERIA]
+                for e in extensions
+            ]
+        ).reshape(len(extensions), len(ALL_CRITERIA))
+    for c in (Criterion.E, Criterion.ETILDE):
+        base.criterion(c, spectrum)  # eigenvectors that warm-start the extensions'
+    b = base.block
+    old = np.concatenate([e.edges[e.edges < graph.node_count] for e in extensions])
+    touched = np.unique(old[old != 0]) - 1
+    base.cache_inverse_columns((touched[:, None] * b + np.arange(b)).reshape(-1))
+    rows = []
+    for extension in extensions:
+        poses = np.vstack([graph.poses, extension.poses])[extension.edges[:, 0]]
+        info = information_in_frame(graph.group, poses, extension.information, frame)
+        bordered = BorderedLaplacian(base, extension.ids.size, extension.edges, info)
+        rows.append([bordered.criterion(c, spectrum) for c in ALL_CRITERIA])
+    return np.array(rows).reshape(len(extensions), len(ALL_CRITERIA))
 
 
 @dataclass
@@ -170,9 +226,7 @@ def ranking_agreement(
     if graph.poses is None:
         raise ValueError('agreement needs vertex poses')
     rng = np.random.default_rng(seed)
-    width = 2 if graph.group is Group.SE2 else 3
-    steps = np.linalg.norm(np.diff(graph.poses[:, :width], axis=0), axis=1)
-    spacing = float(np.median(steps[steps > 0])) if np.any(steps > 0) else 1.0
+    spacing = typical_spacing(graph)
     length = path_length if path_length is not None else 10.0 * spacing
     model = dataset_model(graph, spacing, 2.0 * spacing)
     counts = np.unique(np.linspace(0.2 * graph.node_count, graph.node_count, batches).astype(int))
@@ -184,13 +238,9 @@ def ranking_agreement(
     for index in iterator:
         current = graph.induced_by_first(int(counts[index]))
         batch = candidate_batch(current, candidates, length, rng)
-        expected = [expected_graph(current, path, model) for path in batch.paths]
-        y = np.array(
-            [[fim_criteria(e, frame, spectrum)[c] for c in ALL_CRITERIA] for e in expected]
-        )
-        lap = np.array(
-            [[laplacian_criteria(e, frame, spectrum)[c] for c in ALL_CRITERIA] for e in expected]
-        )
+        scorer = CandidateScorer(current, ALL_CRITERIA, model, frame, spectrum)
+        lap = scorer.score(batch.paths, Utility.ABSOLUTE)
+        y = expected_fim_criteria(current, scorer.extensions(batch.paths), frame, spectrum)
         for j, c in enumerate(ALL_CRITERIA):
             if not _spread(y[:, j]):
                 continue

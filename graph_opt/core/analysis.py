@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -13,6 +14,11 @@ from graph_opt.core.laplacian import laplacian_matrix
 from graph_opt.core.pose_graph import PoseGraph
 
 Values = dict[Criterion, float]
+
+#: Condition ``E~ / E`` of ``Y_r`` above which the selected-inversion trace (A) is not
+#: certified: on a synthetic stiff graph with 1e4 m lever arms (condition 3e16) it was 0.8%
+#: off the dense reference although the factor passed its probe check.
+SELECTED_INVERSION_CONDITION = 1e10
 
 
 def fim_criteria(
@@ -75,6 +81,8 @@ class GraphReport:
     laplacian: Values
     bounds: dict[Criterion, tuple[float, float]]
     seconds: dict[str, float] = field(default_factory=dict)
+    #: Why the FIM's criteria could not be certified accurate (empty: all checks passed).
+    accuracy_notes: list[str] = field(default_factory=list)
 
     def as_json(self) -> dict[str, object]:
         """The command's JSON contract (keys ``nodes, edges, dim, anchor, frame, ...``)."""
@@ -89,6 +97,7 @@ class GraphReport:
             'laplacian': {c.value: v for c, v in self.laplacian.items()},
             'bounds': {c.value: [lo, hi] for c, (lo, hi) in self.bounds.items()},
             'seconds': self.seconds,
+            'accuracy': {'certified': not self.accuracy_notes, 'notes': self.accuracy_notes},
         }
 
 
@@ -98,9 +107,32 @@ def analyse_graph(
     spectrum: Spectrum = Spectrum.ANCHORED,
     method: Method = Method.SPARSE,
 ) -> GraphReport:
-    """All criteria of ``Y`` and ``L_gamma`` and the bounds, timed."""
+    """All criteria of ``Y`` and ``L_gamma`` and the bounds, timed.
+
+    Notes
+    -----
+    The sparse path certifies what it can check a posteriori: every refined solve converged
+    (A, E), and the eigenpairs of E and E~ have a residual below
+    :data:`~graph_opt.core.gauged.CERTIFIED_RESIDUAL` of the eigenvalue, against the
+    square-root product. Its cost is bounded (at most four refinement steps per solve, at
+    most ``_ARPACK_MAX_RESTARTS`` eigensolver restarts); whatever fails a check is named in
+    :attr:`GraphReport.accuracy_notes` instead of being retried without bound. D comes from
+    the factorization's pivots and T is exact.
+    """
     start = time.perf_counter()
-    fim = fim_criteria(graph, frame, spectrum, method)
+    y = fim_matrix(graph, frame)
+    if method is Method.SPARSE:
+        fim = y.criteria(ALL_CRITERIA, spectrum)
+    else:
+        fim = y.dense_criteria(ALL_CRITERIA, spectrum, method)
+    notes = list(dict.fromkeys(y.notes()))
+    condition = fim[Criterion.ETILDE] / fim[Criterion.E] if fim[Criterion.E] > 0 else math.inf
+    if method is Method.SPARSE and not y.degenerate and y.factor_is_accurate:
+        if condition > SELECTED_INVERSION_CONDITION:
+            notes.append(
+                f'A: trace of the inverse by selected inversion at condition {condition:.1e} '
+                f'(certified below {SELECTED_INVERSION_CONDITION:.0e})'
+            )
     middle = time.perf_counter()
     lap = laplacian_criteria(graph, frame, spectrum)
     end = time.perf_counter()
@@ -113,4 +145,5 @@ def analyse_graph(
         lap,
         bounds,
         {'fim': middle - start, 'laplacian': end - middle},
+        notes,
     )

@@ -22,6 +22,7 @@ import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -33,6 +34,9 @@ from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, edge_information, information_in_frame
 from graph_opt.core.incremental import ExtensionScorer
 from graph_opt.core.pose_graph import FloatArray, Group, IntArray, PoseGraph, information_problems
+
+#: Criteria whose values need the current graph's eigenvectors (warm starts).
+_EIGEN_CRITERIA = frozenset({Criterion.E, Criterion.ETILDE})
 
 #: The constant, non-isotropic edge FIM of the paper's constant-uncertainty experiment (eq. 47),
 #: over ``(x, y, theta)``.
@@ -109,8 +113,11 @@ class ExpectedGraphModel:
         A new vertex closes a loop with an old vertex at most this far away [m] (xy for SE(2),
         xyz for SE(3)); 0 predicts no loop closures.
     loop_closure_min_id_gap
-        Only old vertices whose id is at least this much lower than the new vertex's id are
-        loop-closure candidates, so the robot's own recent vertices do not count.
+        Only old vertices whose id is at least this much lower than the robot's current
+        vertex (the graph's latest id) are loop-closure candidates: ``id <= latest_id - gap``.
+        The robot's own recent trail never closes loops, however far along a candidate the
+        new vertex is, so a path back along the trail with no older vertex near it scores
+        exactly like pure exploration of the same length.
     loop_closure_information
         ``l x l`` FIM of a predicted loop-closure edge.
     loop_closure_max_per_node
@@ -205,20 +212,30 @@ class GraphExtension:
 
 @dataclass(frozen=True, eq=False)
 class _VertexIndex:
-    """The old vertices' positions in a k-d tree, built once per graph."""
+    """What the geometry needs of a graph, built once per graph and model.
 
-    tree: cKDTree
-    positions: FloatArray
+    ``tree`` holds the positions of the old vertices that may close loops: ids at most the
+    latest id minus ``loop_closure_min_id_gap`` (a prefix, vertices being sorted by id).
+    """
+
+    tree: cKDTree | None
+    latest: FloatArray
 
     @classmethod
-    def of(cls, graph: PoseGraph) -> _VertexIndex:
+    def of(cls, graph: PoseGraph, model: ExpectedGraphModel) -> _VertexIndex:
         if graph.node_count == 0:
             raise GraphError('an empty graph has no latest vertex to extend')
         if graph.poses is None:
             raise GraphError('expected graphs need vertex poses and this graph has none')
         width = 2 if graph.group is Group.SE2 else 3
         positions = np.ascontiguousarray(graph.poses[:, :width])
-        return cls(cKDTree(positions), positions)
+        eligible = int(
+            np.searchsorted(graph.ids, int(graph.ids[-1]) - model.loop_closure_min_id_gap, 'right')
+        )
+        tree = None
+        if model.loop_closure_radius > 0.0 and eligible > 0:
+            tree = cKDTree(positions[:eligible])
+        return cls(tree, positions[-1])
 
 
 def _path_points(path: ArrayLike, graph: PoseGraph) -> FloatArray:
@@ -227,8 +244,6 @@ def _path_points(path: ArrayLike, graph: PoseGraph) -> FloatArray:
         raise GraphError(f'a path must be rows of (x, y) or (x, y, z), not shape {points.shape}')
     if points.shape[0] < 2:
         raise GraphError(f'a path needs at least two points, got {points.shape[0]}')
-    if not np.isfinite(points).all():
-        raise GraphError('a path point is not finite')
     if graph.group is Group.SE2:
         return points[:, :2]
     if points.shape[1] == 3:
@@ -257,74 +272,177 @@ def segment_headings(points: ArrayLike) -> FloatArray:
     [0.0, 0.0, 1.5708]
     """
     steps = np.diff(np.asarray(points, dtype=np.float64), axis=0)
+    return _headings(steps, np.zeros(steps.shape[0], dtype=np.int64))
+
+
+def _headings(steps: FloatArray, first: IntArray) -> FloatArray:
+    """Yaw of segments ``steps``; ``first[s]`` is the first segment of ``s``'s polyline."""
     planar = np.hypot(steps[:, 0], steps[:, 1]) > 0.0
     last_planar = np.maximum.accumulate(np.where(planar, np.arange(planar.size), -1))
     source = steps[np.maximum(last_planar, 0)]
-    return np.where(last_planar >= 0, np.arctan2(source[:, 1], source[:, 0]), 0.0)
+    return np.where(last_planar >= first, np.arctan2(source[:, 1], source[:, 0]), 0.0)
 
 
-def _place_vertices(
-    points: FloatArray, spacing: float
-) -> tuple[FloatArray, FloatArray, float, int]:
-    """New vertex positions and headings along a polyline: ``(k, d)``, ``(k,)``, length, k."""
-    lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
-    points = points[np.concatenate([[True], lengths > 0.0])]
-    steps = np.diff(points, axis=0)
-    lengths = lengths[lengths > 0.0]
-    total = float(lengths.sum())
-    if total <= 0.0:
-        raise GraphError('a path has zero length (all its points coincide)')
-    count = max(1, round(total / spacing))
-    arc = total * np.arange(1, count + 1) / count
-    ends = np.cumsum(lengths)
-    segment = np.minimum(np.searchsorted(ends, arc, side='left'), lengths.size - 1)
-    along = (arc - (ends[segment] - lengths[segment])) / lengths[segment]
-    positions = points[:-1][segment] + along[:, None] * steps[segment]
-    return positions, segment_headings(points)[segment], total, count
+@dataclass(frozen=True, eq=False)
+class _ExtensionBatch:
+    """The extensions of a batch of candidates as flat arrays, candidate after candidate.
+
+    ``edges`` are in each candidate's own extended indexing (new vertices ``n .. n+k-1``),
+    ``candidate`` says whose each edge is; each candidate's odometry edges come first, then
+    its loop closures (by new vertex, then old index).
+    """
+
+    node_count: int
+    first_id: int
+    counts: IntArray
+    poses: FloatArray
+    path_lengths: FloatArray
+    edges: IntArray
+    information: FloatArray
+    candidate: IntArray
+    loop_closures: IntArray
+    #: Per edge: whether it is a loop closure, and the factor on the model's matrix.
+    is_loop: IntArray
+    scale: FloatArray
+
+    @cached_property
+    def vertex_offsets(self) -> IntArray:
+        return np.concatenate([[0], np.cumsum(self.counts)]).astype(np.int64)
+
+    @cached_property
+    def edge_offsets(self) -> IntArray:
+        per = np.bincount(self.candidate, minlength=self.counts.size)
+        return np.concatenate([[0], np.cumsum(per)]).astype(np.int64)
+
+    def from_poses(self, graph_poses: FloatArray) -> FloatArray:
+        """Pose of each edge's ``from`` vertex, ``(e, w)``."""
+        start = self.edges[:, 0]
+        new = start >= self.node_count
+        rows = np.where(new, self.vertex_offsets[self.candidate] + start - self.node_count, 0)
+        return np.where(new[:, None], self.poses[rows], graph_poses[np.where(new, 0, start)])
+
+    def extension(self, i: int) -> GraphExtension:
+        """Candidate ``i``'s :class:`GraphExtension`."""
+        v0, v1 = int(self.vertex_offsets[i]), int(self.vertex_offsets[i + 1])
+        e0, e1 = int(self.edge_offsets[i]), int(self.edge_offsets[i + 1])
+        return GraphExtension(
+            ids=self.first_id + np.arange(v1 - v0, dtype=np.int64),
+            poses=self.poses[v0:v1],
+            edges=self.edges[e0:e1],
+            information=self.information[e0:e1],
+            path_length=float(self.path_lengths[i]),
+        )
 
 
-def _extension(
-    graph: PoseGraph, path: ArrayLike, model: ExpectedGraphModel, index: _VertexIndex
-) -> GraphExtension:
+def _extension_batch(
+    graph: PoseGraph, paths: Sequence[ArrayLike], model: ExpectedGraphModel, index: _VertexIndex
+) -> _ExtensionBatch:
+    """The expected extensions of all ``paths`` at once (see :func:`candidate_extension`)."""
     if model.group is not graph.group:
         raise GraphError(
             f'the model is for {model.group.value} and the graph is {graph.group.value}'
         )
-    points = _path_points(path, graph)
-    positions, yaw, length, count = _place_vertices(points, model.node_spacing)
     n = graph.node_count
-    new_index = n + np.arange(count)
-    new_ids = int(graph.ids[-1]) + 1 + np.arange(count, dtype=np.int64)
+    dof = graph.dof
+    count = len(paths)
+    if count == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return _ExtensionBatch(
+            n,
+            int(graph.ids[-1]) + 1,
+            empty,
+            np.zeros((0, graph.group.pose_width)),
+            np.zeros(0),
+            np.zeros((0, 2), dtype=np.int64),
+            np.zeros((0, dof, dof)),
+            empty,
+            empty,
+            empty.astype(bool),
+            np.zeros(0),
+        )
+    polylines = [_path_points(p, graph) for p in paths]
+    sizes = np.array([p.shape[0] for p in polylines], dtype=np.int64)
+    points = np.concatenate(polylines)
+    finite = np.isfinite(points).all(axis=1)
+    if not finite.all():
+        raise GraphError('a path point is not finite')
+    owner = np.repeat(np.arange(count), sizes)
+    steps = np.diff(points, axis=0)
+    lengths = np.linalg.norm(steps, axis=1)
+    # Segments within one path, of non-zero length (repeated points are dropped).
+    keep = (owner[1:] == owner[:-1]) & (lengths > 0.0)
+    seg_path, seg_step, seg_length = owner[1:][keep], steps[keep], lengths[keep]
+    seg_start = points[:-1][keep]
+    totals = np.bincount(seg_path, weights=seg_length, minlength=count).astype(np.float64)
+    if not (totals > 0.0).all():
+        raise GraphError('a path has zero length (all its points coincide)')
+    seg_count = np.bincount(seg_path, minlength=count)
+    seg_first = np.concatenate([[0], np.cumsum(seg_count)[:-1]])
+    local_seg = np.arange(seg_path.size) - seg_first[seg_path]
+    padded = np.zeros((count, int(seg_count.max())))
+    padded[seg_path, local_seg] = seg_length
+    ends = np.cumsum(padded, axis=1)
+    ends[padded == 0.0] = np.inf
+    vertex_counts = np.maximum(1, np.rint(totals / model.node_spacing)).astype(np.int64)
+    vertex_path = np.repeat(np.arange(count), vertex_counts)
+    offsets = np.concatenate([[0], np.cumsum(vertex_counts)])
+    local = np.arange(vertex_path.size) - offsets[vertex_path]
+    arc = totals[vertex_path] * (local + 1) / vertex_counts[vertex_path]
+    which = np.minimum((ends[vertex_path] < arc[:, None]).sum(axis=1), seg_count[vertex_path] - 1)
+    segment = seg_first[vertex_path] + which
+    along = (arc - (ends[vertex_path, which] - seg_length[segment])) / seg_length[segment]
+    positions = seg_start[segment] + along[:, None] * seg_step[segment]
+    yaw = _headings(seg_step, seg_first[seg_path])[segment]
 
-    odometry_edges = np.column_stack([np.concatenate([[n - 1], new_index[:-1]]), new_index])
-    step = np.full(count, length / count)
-    step[0] += float(np.linalg.norm(points[0] - index.positions[-1]))
-    scale = model.node_spacing / step if model.odometry_scale_with_distance else np.ones(count)
+    odometry_from = np.where(local == 0, n - 1, n + local - 1)
+    odometry = np.column_stack([odometry_from, n + local])
+    step = totals[vertex_path] / vertex_counts[vertex_path]
+    first_points = points[np.concatenate([[0], np.cumsum(sizes)[:-1]])]
+    lead = np.linalg.norm(first_points - index.latest, axis=1)
+    step = step + np.where(local == 0, lead[vertex_path], 0.0)
+    scale = model.node_spacing / step if model.odometry_scale_with_distance else np.ones(step.size)
     odometry_info = scale[:, None, None] * model.odometry_information
 
-    loop_pairs: list[tuple[int, int]] = []
-    if model.loop_closure_radius > 0.0:
-        near = index.tree.query_ball_point(positions, model.loop_closure_radius)
-        # Vertices are sorted by id, so the old vertices far enough back form a prefix.
-        eligible = np.searchsorted(graph.ids, new_ids - model.loop_closure_min_id_gap, 'right')
-        for i in range(count):
-            old = np.asarray(near[i], dtype=np.int64)
-            old = old[old < eligible[i]]
-            if model.loop_closure_max_per_node and old.size > model.loop_closure_max_per_node:
-                distance = np.linalg.norm(index.positions[old] - positions[i], axis=1)
-                order = np.lexsort((old, distance))
-                old = old[order[: model.loop_closure_max_per_node]]
-            loop_pairs.extend((int(new_index[i]), int(j)) for j in np.sort(old))
-    loop_edges = np.array(loop_pairs, dtype=np.int64).reshape(-1, 2)
-    loop_info = np.broadcast_to(
-        model.loop_closure_information, (loop_edges.shape[0], graph.dof, graph.dof)
-    )
-    return GraphExtension(
-        ids=new_ids,
-        poses=_yaw_pose_rows(graph.group, positions, yaw),
-        edges=np.vstack([odometry_edges, loop_edges]).astype(np.int64),
-        information=np.concatenate([odometry_info, loop_info]),
-        path_length=length,
+    loop_vertex = np.zeros(0, dtype=np.int64)
+    loop_old = np.zeros(0, dtype=np.int64)
+    if index.tree is not None:
+        # A throwaway tree of the new vertices: unbalanced and not compacted builds 3x faster.
+        new_tree = cKDTree(positions, leafsize=32, compact_nodes=False, balanced_tree=False)
+        near = new_tree.sparse_distance_matrix(
+            index.tree, model.loop_closure_radius, output_type='ndarray'
+        )
+        loop_vertex = near['i'].astype(np.int64)
+        loop_old = near['j'].astype(np.int64)
+        limit = model.loop_closure_max_per_node
+        if limit and loop_vertex.size:
+            distance = np.linalg.norm(index.tree.data[loop_old] - positions[loop_vertex], axis=1)
+            order = np.lexsort((loop_old, distance, loop_vertex))
+            loop_vertex, loop_old = loop_vertex[order], loop_old[order]
+            starts = np.flatnonzero(np.concatenate([[True], loop_vertex[1:] != loop_vertex[:-1]]))
+            group_start = np.repeat(starts, np.diff(np.concatenate([starts, [loop_vertex.size]])))
+            chosen = np.arange(loop_vertex.size) - group_start < limit
+            loop_vertex, loop_old = loop_vertex[chosen], loop_old[chosen]
+        order = np.lexsort((loop_old, loop_vertex))
+        loop_vertex, loop_old = loop_vertex[order], loop_old[order]
+    loop_path = vertex_path[loop_vertex]
+    loop_edges = np.column_stack([n + local[loop_vertex], loop_old])
+    loop_info = np.broadcast_to(model.loop_closure_information, (loop_vertex.size, dof, dof))
+
+    candidate = np.concatenate([vertex_path, loop_path])
+    is_loop = np.concatenate([np.zeros(vertex_path.size, bool), np.ones(loop_path.size, bool)])
+    order = np.argsort(candidate, kind='stable')
+    return _ExtensionBatch(
+        n,
+        int(graph.ids[-1]) + 1,
+        vertex_counts,
+        _yaw_pose_rows(graph.group, positions, yaw),
+        totals,
+        np.vstack([odometry, loop_edges]).astype(np.int64)[order],
+        np.concatenate([odometry_info, loop_info])[order],
+        candidate[order],
+        np.bincount(loop_path, minlength=count),
+        is_loop[order],
+        np.concatenate([scale, np.ones(loop_path.size)])[order],
     )
 
 
@@ -349,8 +467,8 @@ def candidate_extension(
         New vertices every ``node_spacing`` along the path (see the model), headed along it
         (yaw of the path's direction; no roll or pitch for SE(3)), with ids continuing after
         the highest id; odometry edges chaining them from the latest vertex; and loop closures
-        from each new vertex to old vertices within ``loop_closure_radius`` that are at least
-        ``loop_closure_min_id_gap`` older.
+        from each new vertex to old vertices within ``loop_closure_radius`` whose id is at
+        least ``loop_closure_min_id_gap`` below the latest vertex's (the robot's).
 
     Raises
     ------
@@ -373,7 +491,7 @@ def candidate_extension(
     >>> ext.ids.tolist(), ext.edges.tolist(), ext.poses[-1].round(4).tolist()
     ([2, 3, 4], [[1, 2], [2, 3], [3, 4]], [1.0, 3.0, 1.5708])
     """
-    return _extension(graph, path, model, _VertexIndex.of(graph))
+    return _extension_batch(graph, [path], model, _VertexIndex.of(graph, model)).extension(0)
 
 
 def extend_graph(graph: PoseGraph, extension: GraphExtension) -> PoseGraph:
@@ -487,6 +605,25 @@ def score_candidates(
     return scorer.score(paths, utility)
 
 
+@dataclass(frozen=True, eq=False)
+class CandidateScores:
+    """What :meth:`CandidateScorer.evaluate` finds for a batch, rows in the order of the paths.
+
+    Attributes
+    ----------
+    utilities
+        ``(P, len(criteria))`` utilities, larger is better.
+    loop_closures
+        ``(P,)`` predicted loop-closure edges of each candidate.
+    path_lengths
+        ``(P,)`` length of each candidate polyline [m].
+    """
+
+    utilities: FloatArray
+    loop_closures: IntArray
+    path_lengths: FloatArray
+
+
 class CandidateScorer:
     """Scores batches of candidate paths against one graph: build once per graph update.
 
@@ -494,6 +631,14 @@ class CandidateScorer:
     the Laplacians' factorizations, the current criteria, cached inverse columns) is kept,
     so each batch pays only for its candidates. :func:`score_candidates` is the one-shot
     form; parameters are as there.
+
+    Notes
+    -----
+    A batch is processed as arrays: the geometry of every candidate at once (one k-d tree
+    search for all new vertices), then D and T of all expected graphs together from one
+    block of the current inverse over the touched old vertices
+    (:meth:`~graph_opt.core.incremental.ExtensionScorer.extended_batch`); A, E and E~, which
+    need full inverse columns and eigensolvers, per candidate.
     """
 
     def __init__(
@@ -511,7 +656,7 @@ class CandidateScorer:
         self.frame = frame
         self.spectrum = spectrum
         self.scoring = scoring
-        self._index = _VertexIndex.of(graph)
+        self._index = _VertexIndex.of(graph, model)
         self._current: FloatArray | None = None
         self._extensions: ExtensionScorer | None = None
         if scoring is Scoring.INCREMENTAL:
@@ -543,38 +688,80 @@ class CandidateScorer:
         GraphError
             As :func:`candidate_extension`, for any path.
         """
-        extensions = [_extension(self.graph, p, self.model, self._index) for p in paths]
-        rows = self._expected_criteria(extensions) if extensions else []
-        base = None if utility is Utility.ABSOLUTE else self.current()
-        out = []
-        for extension, row in zip(extensions, rows, strict=True):
-            if base is None:
-                out.append(row)
-            elif utility is Utility.GAIN:
-                out.append(row - base)
-            else:
-                out.append((row - base) / extension.path_length)
-        return np.array(out, dtype=np.float64).reshape(len(paths), len(self.criteria))
+        return self.evaluate(paths, utility).utilities
 
-    def _expected_criteria(self, extensions: Sequence[GraphExtension]) -> list[FloatArray]:
+    def extensions(self, paths: Sequence[ArrayLike]) -> list[GraphExtension]:
+        """Each path's :class:`GraphExtension` (as :func:`candidate_extension`), batched.
+
+        Raises
+        ------
+        GraphError
+            As :func:`candidate_extension`, for any path.
+        """
+        batch = _extension_batch(self.graph, paths, self.model, self._index)
+        return [batch.extension(i) for i in range(len(paths))]
+
+    def evaluate(self, paths: Sequence[ArrayLike], utility: Utility) -> CandidateScores:
+        """Utilities, loop-closure counts and lengths of a batch (see :class:`CandidateScores`).
+
+        Raises
+        ------
+        GraphError
+            As :func:`candidate_extension`, for any path.
+        """
+        batch = _extension_batch(self.graph, paths, self.model, self._index)
+        values = self._expected_criteria(batch)
+        if utility is not Utility.ABSOLUTE:
+            values = values - self.current()
+            if utility is Utility.GAIN_PER_METRE:
+                values = values / batch.path_lengths[:, None]
+        return CandidateScores(
+            np.asarray(values, dtype=np.float64).reshape(len(paths), len(self.criteria)),
+            batch.loop_closures,
+            batch.path_lengths,
+        )
+
+    def _expected_criteria(self, batch: _ExtensionBatch) -> FloatArray:
         graph = self.graph
+        total = batch.counts.size
+        if total == 0:
+            return np.zeros((0, len(self.criteria)))
         if self._extensions is None:
-            return [
-                _criteria_row(extend_graph(graph, e), self.criteria, self.frame, self.spectrum)
-                for e in extensions
-            ]
-        if graph.node_count > 1:
-            self.current()  # also finds the eigenvectors that warm-start E and E~
-        assert graph.poses is not None
-        self._extensions.prefetch(np.vstack([e.edges for e in extensions]))
-        rows = []
-        for extension in extensions:
-            poses = np.vstack([graph.poses, extension.poses])[extension.edges[:, 0]]
-            info = information_in_frame(graph.group, poses, extension.information, self.frame)
-            weights = {c: kiefer_matrix_norms(info, c) for c in self.criteria}
-            values = self._extensions.extended(extension.ids.shape[0], extension.edges, weights)
-            rows.append(np.array([values[c] for c in self.criteria]))
-        return rows
+            return np.array(
+                [
+                    _criteria_row(
+                        extend_graph(graph, batch.extension(i)),
+                        self.criteria,
+                        self.frame,
+                        self.spectrum,
+                    )
+                    for i in range(total)
+                ]
+            )
+        if graph.node_count > 1 and _EIGEN_CRITERIA.intersection(self.criteria):
+            self.current()  # finds the eigenvectors that warm-start E and E~
+        weights = self._weights(batch)
+        self._extensions.prefetch(batch.edges)
+        values = self._extensions.extended_batch(
+            batch.counts, batch.edges, batch.candidate, weights
+        )
+        return np.column_stack([values[c] for c in self.criteria])
+
+    def _weights(self, batch: _ExtensionBatch) -> dict[Criterion, FloatArray]:
+        """The new edges' weights ``gamma_j = ||Phi_j||_p`` per criterion (paper eq. 41)."""
+        if self.frame is Frame.LOCAL:
+            # Every new edge's information is the model's odometry or loop-closure matrix
+            # times a positive factor, and Kiefer norms are homogeneous of degree 1.
+            both = np.stack([self.model.odometry_information, self.model.loop_closure_information])
+            return {
+                c: np.where(batch.is_loop, norms[1], norms[0]) * batch.scale
+                for c in self.criteria
+                for norms in [kiefer_matrix_norms(both, c)]
+            }
+        assert self.graph.poses is not None
+        from_poses = batch.from_poses(self.graph.poses)
+        info = information_in_frame(self.graph.group, from_poses, batch.information, self.frame)
+        return {c: kiefer_matrix_norms(info, c) for c in self.criteria}
 
 
 def best_candidate(utilities: FloatArray, column: int = 0) -> int | None:

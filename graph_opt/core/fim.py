@@ -15,6 +15,7 @@ spectra of ``Phi_j`` and ``Y``: its criteria depend on where the world origin is
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 
 import numpy as np
@@ -33,6 +34,60 @@ class Frame(enum.Enum):
     LOCAL = 'local'
     ROTATED = 'rotated'
     ADJOINT = 'adjoint'
+
+
+class Information(enum.Enum):
+    """Which edge information the FIM is built from.
+
+    ``RECORDED``: the matrices of the file. ``CONSTANT``: every edge gets the same
+    :func:`constant_information` (the paper's constant-uncertainty case, Sec. V-A).
+    """
+
+    RECORDED = 'recorded'
+    CONSTANT = 'constant'
+
+
+#: The paper's constant edge FIM (Sec. V-A, eq. 47): non-isotropic, the translational
+#: variances correlated; order ``x, y, theta`` as g2o's EDGE_SE2.
+CONSTANT_INFORMATION_SE2: FloatArray = np.array(
+    [[11.11, -3.0, 0.0], [-3.0, 6.25, 0.0], [0.0, 0.0, 250.0]]
+)
+#: Its SE(3) counterpart (the paper gives none), order ``x, y, z, rx, ry, rz`` as g2o's
+#: EDGE_SE3:QUAT: the SE(2) translation block for ``x, y`` (correlated), ``z`` with ``y``'s
+#: information 6.25, uncorrelated, and the SE(2) rotation information 250 on every axis.
+CONSTANT_INFORMATION_SE3: FloatArray = np.array(
+    [
+        [11.11, -3.0, 0.0, 0.0, 0.0, 0.0],
+        [-3.0, 6.25, 0.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 6.25, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 250.0, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 250.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0, 0.0, 250.0],
+    ]
+)
+
+
+def constant_information(group: Group) -> FloatArray:
+    """The constant edge FIM ``Phi_bar`` of :data:`CONSTANT_INFORMATION_SE2` / ``_SE3``."""
+    return (CONSTANT_INFORMATION_SE2 if group is Group.SE2 else CONSTANT_INFORMATION_SE3).copy()
+
+
+def with_information(graph: PoseGraph, information: Information) -> PoseGraph:
+    """``graph`` with its edge information as chosen (``CONSTANT``: every edge ``Phi_bar``).
+
+    Notes
+    -----
+    With ``Phi_j = Phi_bar`` for all ``j`` the FIM is ``Y = L (x) Phi_bar`` (eq. 29 with the
+    Kronecker product's associativity, eq. 30), whose eigenvalues are the products
+    ``mu_k rho_b`` (eq. 33): every Kiefer mean factors, ``||Y||_p = ||L||_p ||Phi_bar||_p``
+    (eq. 34, in both spectra), so ``L_gamma = ||Phi_bar||_p L`` has exactly the criteria of
+    ``Y``. The constant replaces the recorded information in the local frame; use it with
+    ``Frame.LOCAL`` (in the other frames ``Phi_j`` would vary again with the poses).
+    """
+    if information is Information.RECORDED:
+        return graph
+    phi = np.broadcast_to(constant_information(graph.group), graph.information.shape).copy()
+    return dataclasses.replace(graph, information=phi)
 
 
 def _adjoint(group: Group, t: FloatArray) -> FloatArray:
@@ -99,7 +154,7 @@ def fim_matrix(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> BlockLaplacian:
     """The FIM ``Y = sum_j E_j (x) Phi_j`` (paper eq. 29) as a :class:`BlockLaplacian`."""
     return BlockLaplacian(
         graph.node_count,
-        graph.edges,
+        graph.gauge_edges,
         edge_information(graph, frame),
         is_connected(graph.node_count, graph.edges),
     )
@@ -116,4 +171,4 @@ def fisher_information(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> sp.csr_m
     >>> fisher_information(g).toarray()[:3, 3:].diagonal().tolist()
     [-10.0, -10.0, -100.0]
     """
-    return fim_matrix(graph, frame).matrix
+    return fim_matrix(dataclasses.replace(graph, anchor=0), frame).matrix

@@ -44,6 +44,12 @@ _LANCZOS_TOLERANCE = 1e-9
 _ACCURATE_FACTOR = 1e-7
 #: Most refinement steps per solve; each costs one solve and one product.
 _MAX_REFINEMENTS = 4
+#: Most ARPACK restarts (each about 20 operator applications): bounds the cost of an
+#: eigenvalue on an ill-conditioned operator instead of ARPACK's default ``10 N``.
+_ARPACK_MAX_RESTARTS = 100
+#: Relative residual bound ``||M_r v - lambda v|| / lambda`` an eigenpair must meet to be
+#: certified (the distance to the nearest eigenvalue is at most the residual norm).
+CERTIFIED_RESIDUAL = 1e-6
 
 
 class Method(enum.Enum):
@@ -149,6 +155,11 @@ class GaugedOperator(ABC):
     #: warm-start the eigensolvers of matrices derived from this one.
     eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray]
 
+    def notes(self) -> list[str]:
+        """Why a result could not be certified accurate (empty: every check passed so far)."""
+        found: list[str] = self.__dict__.setdefault('accuracy_notes', [])
+        return found
+
     @property
     @abstractmethod
     def block(self) -> int:
@@ -226,8 +237,9 @@ class GaugedOperator(ABC):
             return 0.0
         start = self.eigenvector_guess(Criterion.E, spectrum)
         if spectrum is Spectrum.ANCHORED:
-            value, vector = extreme_eigenpair(self.solve, self.size, start)
+            value, vector = extreme_eigenpair(self.solve, self.size, start, self.notes())
             self.eigenvectors[Criterion.E, spectrum] = vector
+            self._certify_eigenpair('E', value, vector, self.solve)
             return 1.0 / value
         b, n = self.block, self.node_count
         kernel = np.vstack([np.eye(b), self._kernel_columns()]) / math.sqrt(n)
@@ -238,18 +250,52 @@ class GaugedOperator(ABC):
             x[b:] = self.solve(v[b:])
             return x - kernel @ (kernel.T @ x)
 
-        value, vector = extreme_eigenpair(pseudo_inverse, n * b, start)
+        value, vector = extreme_eigenpair(pseudo_inverse, n * b, start, self.notes())
         self.eigenvectors[Criterion.E, spectrum] = vector
+        self._certify_eigenpair('E', value, vector, pseudo_inverse)
         return 1.0 / value
+
+    def apply_full_accurately(self, v: FloatArray) -> FloatArray:
+        """``M v`` as accurately as the operator can (default :meth:`apply_full`)."""
+        return self.apply_full(v)
+
+    def _certify_eigenpair(
+        self,
+        name: str,
+        value: float,
+        vector: FloatArray,
+        product: Callable[[FloatArray], FloatArray] | None = None,
+    ) -> None:
+        """Note when ``||M v - value v|| > CERTIFIED_RESIDUAL value`` (``v`` normalized).
+
+        ``product`` is ``M_r``'s (default), ``M``'s, or for E the (refined) inverse the
+        eigensolver ran on, whose largest eigenvalue is ``1 / E``; a residual ``r`` puts an
+        eigenvalue of the operator within ``||r||`` of ``value``.
+        """
+        norm = float(np.linalg.norm(vector))
+        if norm == 0.0 or not math.isfinite(value) or value <= 0.0:
+            return
+        v = vector / norm
+        apply = self.apply_reduced if product is None else product
+        residual = float(np.linalg.norm(apply(v) - value * v))
+        if residual > CERTIFIED_RESIDUAL * value:
+            self.notes().append(
+                f'{name}: eigenpair residual {residual / value:.1e} of the eigenvalue '
+                f'(certified below {CERTIFIED_RESIDUAL:.0e})'
+            )
 
     def largest_eigenvalue(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
         """``lambda_max(M_r)`` or ``lambda_max(M)``."""
         start = self.eigenvector_guess(Criterion.ETILDE, spectrum)
         if spectrum is Spectrum.ANCHORED:
-            value, vector = extreme_eigenpair(self.apply_reduced, self.size, start)
+            value, vector = extreme_eigenpair(self.apply_reduced, self.size, start, self.notes())
         else:
-            value, vector = extreme_eigenpair(self.apply_full, self.node_count * self.block, start)
+            value, vector = extreme_eigenpair(
+                self.apply_full, self.node_count * self.block, start, self.notes()
+            )
         self.eigenvectors[Criterion.ETILDE, spectrum] = vector
+        accurate = None if spectrum is Spectrum.ANCHORED else self.apply_full_accurately
+        self._certify_eigenpair('Etilde', value, vector, accurate)
         return value
 
     def criterion(self, criterion: Criterion, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
@@ -311,6 +357,7 @@ class BlockLaplacian(GaugedOperator):
     eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray] = field(
         default_factory=dict, init=False, repr=False
     )
+    accuracy_notes: list[str] = field(default_factory=list, init=False, repr=False)
 
     @property
     def block(self) -> int:
@@ -390,16 +437,31 @@ class BlockLaplacian(GaugedOperator):
         if self.factor_is_accurate:
             return x
         scale = np.abs(x).max()
+        change = math.inf
         for _ in range(_MAX_REFINEMENTS):
             dx = np.asarray(lu.solve(rhs - self.apply_reduced(x)))
             x = x + dx
-            if np.abs(dx).max() <= 1e-15 * scale:
+            change = float(np.abs(dx).max() / scale) if scale > 0 else 0.0
+            if change <= 1e-15:
                 break
+        if change > _ACCURATE_FACTOR and not self._noted_refinement:
+            self._noted_refinement = True
+            self.accuracy_notes.append(
+                f'solves: refinement stopped after {_MAX_REFINEMENTS} steps with a last '
+                f'relative change of {change:.1e} (A and E not certified)'
+            )
         return x
+
+    _noted_refinement: bool = field(default=False, init=False, repr=False)
 
     def apply_full(self, v: FloatArray) -> FloatArray:
         """``M v`` with the assembled matrix."""
         return np.asarray(self.matrix @ v)
+
+    def apply_full_accurately(self, v: FloatArray) -> FloatArray:
+        """``M v`` from edge differences, ``B^T W B v``."""
+        incidence, weight = self.square_root_parts
+        return np.asarray(incidence.T @ (weight @ (incidence @ v)))
 
     def reduced_log_det(self) -> float:
         """``log det M_r`` from the factorization's pivots."""
@@ -517,7 +579,10 @@ class BlockLaplacian(GaugedOperator):
 
 
 def extreme_eigenpair(
-    apply: Callable[[FloatArray], FloatArray], size: int, start: FloatArray | None = None
+    apply: Callable[[FloatArray], FloatArray],
+    size: int,
+    start: FloatArray | None = None,
+    notes: list[str] | None = None,
 ) -> tuple[float, FloatArray]:
     """Largest eigenvalue and its eigenvector of a symmetric operator of ``size``.
 
@@ -525,7 +590,9 @@ def extreme_eigenpair(
     a fixed pseudo-random vector: reproducible, and never orthogonal to the top eigenvector
     (a guess alone can be, when the top mode moves to another part of the graph). With a
     guess, a short Lanczos run restarted from its Ritz vector usually converges in one or two
-    rounds; otherwise, or if it does not, ARPACK.
+    rounds; otherwise, or if it does not, ARPACK with at most ``_ARPACK_MAX_RESTARTS``
+    restarts (a bounded cost); if ARPACK does not converge within them, its best Ritz pair
+    is returned and a note is appended to ``notes``.
     """
     if size <= 64:
         dense = np.column_stack([apply(col) for col in np.eye(size)])
@@ -538,7 +605,15 @@ def extreme_eigenpair(
         if found is not None:
             return found
     op = spla.LinearOperator((size, size), matvec=apply, dtype=float)
-    lam, vec = spla.eigsh(op, k=1, which='LA', v0=v0, tol=1e-12)
+    try:
+        lam, vec = spla.eigsh(op, k=1, which='LA', v0=v0, tol=1e-12, maxiter=_ARPACK_MAX_RESTARTS)
+    except spla.ArpackNoConvergence as failed:
+        if notes is not None:
+            notes.append(f'eigenvalue: ARPACK did not converge in {_ARPACK_MAX_RESTARTS} restarts')
+        if failed.eigenvalues.size:
+            return float(failed.eigenvalues[-1]), failed.eigenvectors[:, -1]
+        v = v0 / np.linalg.norm(v0)
+        return float(v @ apply(v)), v
     return float(lam[0]), vec[:, 0]
 
 

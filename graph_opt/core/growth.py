@@ -13,6 +13,8 @@ a running sum, and E~ is Lanczos on the sparse matrix.
 
 from __future__ import annotations
 
+import dataclasses
+import enum
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -23,6 +25,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
+from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, edge_information
 from graph_opt.core.gauged import BlockLaplacian, extreme_eigenpair
 from graph_opt.core.graph_structure import is_connected
@@ -39,6 +42,30 @@ _UPDATE_ROWS = 1024
 #: Relative residual at which power iteration stops; the eigenvalue's error is about
 #: residual^2 / relative gap (measured: 1e-13 against the rebuild on MITb).
 _POWER_TOLERANCE = 1e-6
+#: Largest ``Z`` kept dense (``N = b (n - 1)`` rows: 800 MB), and the most Woodbury work
+#: (``loop-closing edges x N^2`` multiply-adds) worth paying at every step; beyond either,
+#: criteria are computed from the sparse matrix rebuilt at each evaluated step instead (the
+#: path a lost ``Z`` takes), which ``--every K`` makes affordable.
+MAX_DENSE_SIZE = 10_000
+MAX_WOODBURY_WORK = 1e12
+#: A change of a criterion below this fraction of its value counts as no change (sign 0)
+#: in :meth:`ExperimentResult.trend_agreement`.
+TREND_TOLERANCE = 1e-9
+#: Vertices further apart than this in growth order are joined by a loop-closing edge.
+LOOP_GAP = 10
+
+
+class Weighting(enum.Enum):
+    """Edge weights of ``L_gamma`` in the growth experiment.
+
+    ``P``: ``gamma_j = ||Phi_j||_p`` for the criterion of exponent ``p`` (eq. 41, the
+    approximation). ``INF``: ``gamma_j = ||Phi_j||_inf = lambda_max(Phi_j)`` for every
+    criterion, which bounds ``Y`` from above, ``X(Y) <= X(L_gamma)`` for every ``p`` (eq. 40,
+    Loewner order as eq. 31-32).
+    """
+
+    P = 'p'
+    INF = 'inf'
 
 
 def _dominant_eigenpair(
@@ -95,6 +122,7 @@ class GrowingInverse:
 
     block: int
     capacity: int
+    dense: bool = True
     nodes: int = 1
     log_det: float = 0.0
     trace_of_inverse: float = 0.0
@@ -106,9 +134,11 @@ class GrowingInverse:
     _pseudo_eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
-        size = max(self.capacity - 1, 0) * self.block
+        size = max(self.capacity - 1, 0) * self.block if self.dense else 0
         self.z = np.zeros((size, size))
         self.r = np.zeros((size, self.block))
+        # Without a dense Z every criterion comes from the rebuilt sparse matrix.
+        self.lost = self.lost or not self.dense
 
     @property
     def size(self) -> int:
@@ -257,7 +287,9 @@ class GrowthState:
 
     Holds a :class:`GrowingInverse` per criterion that needs one (the FIM shares one; each
     Laplacian weighting has its own) and running traces; E~ is Lanczos on products formed
-    from the edges added so far.
+    from the edges added so far. ``Z`` is kept dense only while it is affordable (at most
+    :data:`MAX_DENSE_SIZE` rows and :data:`MAX_WOODBURY_WORK` of Woodbury work over the
+    growth); otherwise D, A and E come from the sparse matrix rebuilt at each evaluated step.
     """
 
     node_count: int
@@ -278,13 +310,16 @@ class GrowthState:
         )
         shared: dict[int, GrowingInverse] = {}
         self.inverses = {}
+        b = self.block
+        size = b * max(self.node_count - 1, 0)
+        extra_edges = max(self.edges.shape[0] - (self.node_count - 1), 0)
+        dense = size <= MAX_DENSE_SIZE and extra_edges * float(size) ** 2 <= MAX_WOODBURY_WORK
         for c in (Criterion.D, Criterion.A, Criterion.E):
             key = id(self.blocks[c])
             if key not in shared:
-                shared[key] = GrowingInverse(self.blocks[c].shape[-1], self.node_count)
+                shared[key] = GrowingInverse(b, self.node_count, dense)
             self.inverses[c] = shared[key]
         self._trace = dict.fromkeys((Criterion.T, Criterion.ETILDE), 0.0)
-        b = self.block
         m = self.edges.shape[0]
         idx = np.arange(b)
         cols = np.stack([self.edges[:, 0, None] * b + idx, self.edges[:, 1, None] * b + idx], -1)
@@ -389,18 +424,99 @@ def fim_growth(graph: PoseGraph, frame: Frame, spectrum: Spectrum) -> GrowthStat
     return GrowthState(graph.node_count, graph.edges, dict.fromkeys(ALL_CRITERIA, phi), spectrum)
 
 
-def laplacian_growth(graph: PoseGraph, frame: Frame, spectrum: Spectrum) -> GrowthState:
-    """Growth of ``L_gamma`` with ``gamma_j = ||Phi_j||_p`` for each criterion."""
+def laplacian_growth(
+    graph: PoseGraph, frame: Frame, spectrum: Spectrum, weighting: Weighting = Weighting.P
+) -> GrowthState:
+    """Growth of ``L_gamma``: ``gamma_j = ||Phi_j||_p`` per criterion, or ``||Phi_j||_inf``.
+
+    With :attr:`Weighting.INF` every criterion shares one Laplacian (and one inverse).
+    """
     phi = edge_information(graph, frame)
-    weights = {c: kiefer_matrix_norms(phi, c).reshape(-1, 1, 1) for c in ALL_CRITERIA}
+    if weighting is Weighting.INF:
+        upper = kiefer_matrix_norms(phi, Criterion.ETILDE).reshape(-1, 1, 1)
+        weights = dict.fromkeys(ALL_CRITERIA, upper)
+    else:
+        weights = {c: kiefer_matrix_norms(phi, c).reshape(-1, 1, 1) for c in ALL_CRITERIA}
     return GrowthState(graph.node_count, graph.edges, weights, spectrum)
 
 
 def growth_order(graph: PoseGraph) -> PoseGraph:
     """The graph with edges sorted by their later endpoint (the order growth adds them)."""
     order = np.argsort(graph.edges.max(axis=1), kind='stable')
+    return dataclasses.replace(
+        graph, edges=graph.edges[order], information=graph.information[order]
+    )
+
+
+def first_loop_vertex(graph: PoseGraph, gap: int = LOOP_GAP) -> int | None:
+    """Vertex count at which the growth adds its first loop-closing edge (``None``: never).
+
+    A loop-closing edge joins vertices more than ``gap`` apart in growth order (vertex index):
+    the robot returning to a place it saw long before. Edges between near neighbours in the
+    sequence are local constraints (FRH records an ``i -> i+2`` edge beside each odometry
+    edge), not loop closures, although they close short cycles. The returned ``k`` is the
+    later endpoint of the first such edge; the graph grown to ``k`` vertices has none.
+    """
+    edges = graph.edges
+    closing = np.abs(edges[:, 0] - edges[:, 1]) > gap
+    if not closing.any():
+        return None
+    return int(edges[closing].max(axis=1).min())
+
+
+def until_first_loop(graph: PoseGraph, gap: int = LOOP_GAP) -> PoseGraph:
+    """The path before the first loop closure, purely exploratory: the paper's "reduced FRH".
+
+    Parameters
+    ----------
+    graph
+        A pose graph grown in vertex id order.
+    gap
+        An edge joining vertices more than ``gap`` apart in growth order closes a loop.
+
+    Returns
+    -------
+    PoseGraph
+        The ``k`` vertices grown before the first loop-closing edge
+        (:func:`first_loop_vertex`; all vertices when there is none) and, among them, only the
+        odometry edges ``(i, i+1)``: a chain, a tree.
+
+    Raises
+    ------
+    GraphError
+        When a vertex of the path has no odometry edge to its predecessor (the chain would
+        fall apart).
+
+    Notes
+    -----
+    The paper (Sec. V-A, Fig. 2) uses "a reduced trajectory of the FRH 2D dataset that
+    contains the path before the first loop closure occurs (purely exploratory)"; its edges
+    are odometry or loop closures (Fig. 1: ``Y_1`` odometry, ``Y_10`` loop closure), and its
+    FRH has ``m = 1485 = (n - 1) + 170`` edges (Table I). The bundled FRH (2820 edges) also
+    records an ``i -> i+2`` scan match beside every odometry edge, which the paper's file
+    does not have; dropping them leaves the paper's purely exploratory graph: on FRH the first
+    loop closure joins vertex 428 to vertex 39, so the reduced FRH has 428 vertices and 427
+    edges. Vertex poses are kept; the anchor is kept if it is on the path, else vertex 0.
+    """
+    k = first_loop_vertex(graph, gap)
+    prefix = graph if k is None else graph.induced_by_first(k)
+    odometry = np.abs(prefix.edges[:, 0] - prefix.edges[:, 1]) == 1
+    linked = np.zeros(prefix.node_count, dtype=bool)
+    linked[prefix.edges[odometry].max(axis=1)] = True
+    missing = np.flatnonzero(~linked[1:])
+    if missing.size:
+        vertex = int(prefix.ids[missing[0] + 1])
+        raise GraphError(
+            f'vertex {vertex} has no odometry edge to vertex {int(prefix.ids[missing[0]])}: '
+            'the path before the first loop closure is not a chain'
+        )
     return PoseGraph(
-        graph.group, graph.ids, graph.poses, graph.edges[order], graph.information[order]
+        prefix.group,
+        prefix.ids,
+        prefix.poses,
+        prefix.edges[odometry],
+        prefix.information[odometry],
+        prefix.anchor,
     )
 
 
@@ -424,6 +540,7 @@ class ExperimentResult:
     edges: int
     steps: list[ExperimentStep]
     seconds: dict[str, float]
+    weighting: Weighting = Weighting.P
 
     @property
     def avg_degree(self) -> float:
@@ -442,6 +559,50 @@ class ExperimentResult:
             out[c] = float(np.median(errors)) if errors else math.nan
         return out
 
+    def max_relative_error(self) -> dict[Criterion, float]:
+        """Largest ``|X(L_gamma) - X(Y)| / |X(Y)|`` over the evaluated steps, per criterion."""
+        out: dict[Criterion, float] = {}
+        for c in ALL_CRITERIA:
+            errors = [
+                abs(s.laplacian[c] - s.fim[c]) / abs(s.fim[c])
+                for s in self.steps
+                if s.fim is not None and s.fim[c] != 0.0 and math.isfinite(s.fim[c])
+            ]
+            out[c] = max(errors) if errors else math.nan
+        return out
+
+    def trend_agreement(self) -> dict[Criterion, float]:
+        """Fraction of consecutive evaluated steps where ``X(Y)`` and ``X(L_gamma)`` move alike.
+
+        Notes
+        -----
+        The paper (Sec. V-B) states that the two curves always share their trend ("either
+        both increase or decrease"). For each pair of consecutive evaluated steps the sign
+        of the change of ``X(Y)`` is compared with that of ``X(L_gamma)``; a change below
+        :data:`TREND_TOLERANCE` of the larger value counts as sign 0. Pairs with a missing or
+        non-finite value are left out; NaN when none is left (e.g. ``--laplacian-only``).
+        """
+
+        def sign(before: float, after: float) -> int:
+            change = after - before
+            if abs(change) <= TREND_TOLERANCE * max(abs(before), abs(after)):
+                return 0
+            return 1 if change > 0 else -1
+
+        out: dict[Criterion, float] = {}
+        for c in ALL_CRITERIA:
+            agree = total = 0
+            for prev, step in zip(self.steps, self.steps[1:], strict=False):
+                if prev.fim is None or step.fim is None:
+                    continue
+                values = (prev.fim[c], step.fim[c], prev.laplacian[c], step.laplacian[c])
+                if not all(math.isfinite(v) for v in values):
+                    continue
+                total += 1
+                agree += sign(values[0], values[1]) == sign(values[2], values[3])
+            out[c] = agree / total if total else math.nan
+        return out
+
     def time_reduction_pct(self) -> float:
         """``100 (1 - t(L_gamma) / t(Y))``."""
         fim = self.seconds.get('fim', 0.0)
@@ -457,6 +618,7 @@ class ExperimentResult:
             'nodes': self.nodes,
             'edges': self.edges,
             'avg_degree': self.avg_degree,
+            'weights': self.weighting.value,
             'steps': [
                 {
                     'nodes': s.nodes,
@@ -473,6 +635,14 @@ class ExperimentResult:
             'median_error_pct': {
                 c.value: (v if math.isfinite(v) else None)
                 for c, v in self.median_error_pct().items()
+            },
+            'max_relative_error': {
+                c.value: (v if math.isfinite(v) else None)
+                for c, v in self.max_relative_error().items()
+            },
+            'trend_agreement': {
+                c.value: (v if math.isfinite(v) else None)
+                for c, v in self.trend_agreement().items()
             },
             'seconds': self.seconds,
             'time_reduction_pct': (
@@ -496,6 +666,7 @@ def run_experiment(
     spectrum: Spectrum = Spectrum.ANCHORED,
     laplacian_only: bool = False,
     progress: Callable[[Iterator[int]], Iterator[int]] | None = None,
+    weighting: Weighting = Weighting.P,
 ) -> ExperimentResult:
     """Replay the graph's growth and compute criteria of ``Y`` and ``L_gamma`` (Sec. V).
 
@@ -511,6 +682,9 @@ def run_experiment(
         Skip the FIM (its values are then ``None``).
     progress
         Wraps the step iterator (e.g. a progress bar).
+    weighting
+        ``gamma_j = ||Phi_j||_p`` (the approximation, default) or ``||Phi_j||_inf`` (the
+        upper bound), see :class:`Weighting`.
 
     Returns
     -------
@@ -520,7 +694,7 @@ def run_experiment(
     ordered = growth_order(graph)
     seconds = {'fim': 0.0, 'laplacian': 0.0}
     start = time.perf_counter()
-    lap = laplacian_growth(ordered, frame, spectrum)
+    lap = laplacian_growth(ordered, frame, spectrum, weighting)
     seconds['laplacian'] += time.perf_counter() - start
     fim = None
     if not laplacian_only:
@@ -556,4 +730,4 @@ def run_experiment(
                 since[key] = 0.0
     if laplacian_only:
         seconds.pop('fim')
-    return ExperimentResult(graph.node_count, graph.edge_count, steps, seconds)
+    return ExperimentResult(graph.node_count, graph.edge_count, steps, seconds, weighting)

@@ -1,10 +1,16 @@
-"""Reading pose graphs from g2o text files.
+"""Reading pose graphs from g2o text files, as g2o and the tools around it write them.
 
 Supported lines: ``VERTEX_SE2 id x y theta``, ``EDGE_SE2 i j dx dy dtheta`` + 6 upper-triangular
-information entries, ``VERTEX_SE3:QUAT id x y z qx qy qz qw`` and ``EDGE_SE3:QUAT i j`` + 7
-measurement values + 21 upper-triangular information entries. Blank lines and lines starting
-with ``#`` are skipped; anything else is an error naming the file and line, so nothing is
-silently dropped.
+information entries, ``VERTEX_SE3:QUAT id x y z qx qy qz qw``, ``EDGE_SE3:QUAT i j`` + 7
+measurement values + 21 upper-triangular information entries, and ``FIX id [id ...]`` (vertices
+held fixed). A ``#`` starts a comment, at the start of a line or after its data; blank lines are
+skipped; a UTF-8 byte-order mark is accepted. Anything else is an error naming the file and
+line, so nothing is silently dropped.
+
+The anchor: the gauge anchor of the graph (the vertex the anchored ``Y_r`` and ``L_r`` leave
+out) is the fixed vertex; with several fixed vertices, the one with the lowest id (the others
+are treated as free vertices: a criterion averages ``N = l (n - 1)`` eigenvalues, one anchor);
+without ``FIX`` lines, the vertex with the lowest id. :class:`G2oFile` lists them all.
 """
 
 from __future__ import annotations
@@ -18,7 +24,13 @@ import numpy as np
 
 from graph_opt.core import lie
 from graph_opt.core.errors import GraphError, ParseError
-from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph, information_problems
+from graph_opt.core.pose_graph import (
+    FloatArray,
+    Group,
+    PoseGraph,
+    information_problems,
+)
+from graph_opt.core.pose_graph import repair_information as repair_information_matrices
 
 
 @dataclass(frozen=True)
@@ -46,6 +58,41 @@ class _Collected:
     edge_lines: list[int] = field(default_factory=list)
     measurements: list[list[float]] = field(default_factory=list)
     upper: list[list[float]] = field(default_factory=list)
+    fixed_ids: list[int] = field(default_factory=list)
+    fixed_lines: list[int] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class G2oFile:
+    """A g2o file read: the graph and what the reader did to get it.
+
+    Attributes
+    ----------
+    graph
+        The pose graph, anchored at :attr:`anchor_id`.
+    fixed_ids
+        Ids named by ``FIX`` lines, in file order without repeats (empty: none).
+    repaired_lines
+        Lines of the edges whose indefinite information was projected onto the PSD cone
+        (``repair_information=True``; empty otherwise).
+    smallest_eigenvalue
+        The most negative eigenvalue of the repaired information (``0.0`` when none was).
+    """
+
+    graph: PoseGraph
+    fixed_ids: tuple[int, ...] = ()
+    repaired_lines: tuple[int, ...] = ()
+    smallest_eigenvalue: float = 0.0
+
+    @property
+    def anchor_id(self) -> int:
+        """The gauge anchor: the lowest fixed id, else the lowest id."""
+        return self.graph.anchor_id
+
+    @property
+    def repaired_edges(self) -> int:
+        """Number of edge lines whose information was repaired."""
+        return len(self.repaired_lines)
 
 
 #: Vertex ids are stored as int64.
@@ -77,9 +124,16 @@ def _parse_floats(tokens: list[str], source: str, line: int) -> list[float]:
 
 def _collect(text: str, source: str) -> _Collected:
     out = _Collected()
-    for number, raw in enumerate(text.splitlines(), start=1):
-        tokens = raw.split()
-        if not tokens or tokens[0].startswith('#'):
+    for number, raw in enumerate(text.removeprefix('\ufeff').splitlines(), start=1):
+        tokens = raw.split('#', 1)[0].split()
+        if not tokens:
+            continue
+        if tokens[0] == 'FIX':
+            if len(tokens) == 1:
+                raise ParseError(source, number, 'FIX needs at least one vertex id')
+            for token in tokens[1:]:
+                out.fixed_ids.append(_parse_int(token, source, number, 'vertex id'))
+                out.fixed_lines.append(number)
             continue
         tag = _TAGS.get(tokens[0])
         if tag is None:
@@ -164,31 +218,7 @@ def chain_poses(
 
 
 def parse_g2o(text: str, source: str = '<string>') -> PoseGraph:
-    """Parse g2o text into a :class:`PoseGraph`.
-
-    Parameters
-    ----------
-    text
-        The file's contents.
-    source
-        Name used in error messages.
-
-    Returns
-    -------
-    PoseGraph
-        With vertex poses from the VERTEX lines; for a file of edges only, vertices are the
-        edges' endpoints and poses are chained from the measurements (:func:`chain_poses`),
-        or ``None`` when the edges do not connect every vertex to the lowest id.
-
-    Raises
-    ------
-    ParseError
-        Unknown tag, wrong field count, non-numeric or non-finite value, a vertex id outside
-        int64, information that is not positive semi-definite, an edge to an unknown vertex
-        or to itself, a duplicate vertex id, mixed SE2/SE3 lines, or a file with no vertices
-        and no edges; the message names ``source`` and the line. Problems of the whole file
-        (poses chained from the edges that overflow, parallel edges whose summed information
-        overflows) name ``source`` only.
+    """Parse g2o text into a :class:`PoseGraph`; see :func:`parse_g2o_file`.
 
     Examples
     --------
@@ -197,6 +227,51 @@ def parse_g2o(text: str, source: str = '<string>') -> PoseGraph:
     >>> g.node_count, g.edge_count, g.group.value
     (2, 1, 'SE2')
     """
+    return parse_g2o_file(text, source).graph
+
+
+def parse_g2o_file(
+    text: str, source: str = '<string>', *, repair_information: bool = False
+) -> G2oFile:
+    """Parse g2o text into a :class:`G2oFile` (the graph, its fixed vertices, any repairs).
+
+    Parameters
+    ----------
+    text
+        The file's contents.
+    source
+        Name used in error messages.
+    repair_information
+        Project edge information that is not positive semi-definite onto the PSD cone
+        (:func:`~graph_opt.core.pose_graph.repair_information`) instead of refusing it.
+
+    Returns
+    -------
+    G2oFile
+        Its graph has the vertex poses of the VERTEX lines; for a file of edges only, vertices
+        are the edges' endpoints and poses are chained from the measurements
+        (:func:`chain_poses`), or ``None`` when the edges do not connect every vertex to the
+        lowest id. The anchor is the lowest id of a ``FIX`` line, else the lowest id.
+
+    Raises
+    ------
+    ParseError
+        Unknown tag, wrong field count, non-numeric or non-finite value, a vertex id outside
+        int64, information that is not positive semi-definite (unless repaired) or not
+        symmetric, an edge to an unknown vertex or to itself, a ``FIX`` of an unknown vertex,
+        a duplicate vertex id, mixed SE2/SE3 lines, or a file with no vertices and no edges;
+        the message names ``source`` and the line. Problems of the whole file (poses chained
+        from the edges that overflow, parallel edges whose summed information overflows) name
+        ``source`` only.
+
+    Examples
+    --------
+    >>> got = parse_g2o_file('VERTEX_SE2 5 0 0 0\\nVERTEX_SE2 9 1 0 0  # the second pose\\n'
+    ...                      'FIX 9\\nEDGE_SE2 5 9 1 0 0 1 3 0 1 0 1\\n',
+    ...                      repair_information=True)
+    >>> got.anchor_id, got.fixed_ids, got.repaired_lines, got.smallest_eigenvalue
+    (9, (9,), (4,), -2.0)
+    """
     got = _collect(text, source)
     if got.group is None:
         raise ParseError(source, None, 'no vertices and no edges')
@@ -204,6 +279,13 @@ def parse_g2o(text: str, source: str = '<string>') -> PoseGraph:
     dof = group.dof
     upper = np.asarray(got.upper, dtype=np.float64).reshape(-1, dof * (dof + 1) // 2)
     info = _information_from_upper(upper, dof)
+    repaired_lines: tuple[int, ...] = ()
+    smallest = 0.0
+    if repair_information and info.shape[0]:
+        repair = repair_information_matrices(info)
+        info = repair.information
+        repaired_lines = tuple(got.edge_lines[int(j)] for j in repair.repaired)
+        smallest = repair.smallest_eigenvalue
     problems = information_problems(info)
     if problems:
         j, reason = problems[0]
@@ -244,23 +326,70 @@ def parse_g2o(text: str, source: str = '<string>') -> PoseGraph:
             raise ParseError(
                 source, None, f'pose of vertex {vid} chained from the edges overflows'
             )
+    known = set(ids)
+    for vid, number in zip(got.fixed_ids, got.fixed_lines, strict=True):
+        if vid not in known:
+            raise ParseError(source, number, f'FIX of unknown vertex {vid}')
+    fixed = tuple(dict.fromkeys(got.fixed_ids))
     try:
-        return PoseGraph.from_arrays(group, ids, poses, got.edge_ids, info)
+        graph = PoseGraph.from_arrays(
+            group, ids, poses, got.edge_ids, info, min(fixed) if fixed else None
+        )
     except GraphError as exc:
         raise ParseError(source, None, str(exc)) from None
+    return G2oFile(graph, fixed, repaired_lines, smallest)
 
 
 def read_g2o(path: str | Path) -> PoseGraph:
-    """Read a g2o file; see :func:`parse_g2o`.
+    """Read a g2o file; see :func:`read_g2o_file`."""
+    return read_g2o_file(path).graph
+
+
+def read_g2o_file(path: str | Path, *, repair_information: bool = False) -> G2oFile:
+    """Read a g2o file; see :func:`parse_g2o_file`.
 
     Raises
     ------
     ParseError
-        As :func:`parse_g2o`, and when the file cannot be read or is not UTF-8 text.
+        As :func:`parse_g2o_file`; when the file cannot be read (no line); when it is not
+        UTF-8 text, naming the line of the first undecodable byte.
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding='utf-8')
-    except (OSError, UnicodeDecodeError) as exc:
+        data = path.read_bytes()
+    except OSError as exc:
         raise ParseError(str(path), None, f'cannot read: {exc}') from None
-    return parse_g2o(text, str(path))
+    return parse_g2o_file(
+        decode_text(data, str(path)), str(path), repair_information=repair_information
+    )
+
+
+def decode_text(data: bytes, source: str) -> str:
+    """UTF-8 ``data`` as text, without a leading byte-order mark.
+
+    Raises
+    ------
+    ParseError
+        At the first byte that is not UTF-8, naming its line (counted as
+        :meth:`str.splitlines` counts them, like the parser) and column.
+
+    Examples
+    --------
+    >>> decode_text(b'\\xef\\xbb\\xbfFIX 0\\n', 'f.g2o')
+    'FIX 0\\n'
+    >>> decode_text(b'# ok\\nFIX \\xff\\n', 'f.g2o')
+    Traceback (most recent call last):
+    ...
+    graph_opt.core.errors.ParseError: f.g2o:2: not UTF-8 text: byte 0xff at column 5
+    """
+    data = data.removeprefix(b'\xef\xbb\xbf')
+    try:
+        return data.decode('utf-8')
+    except UnicodeDecodeError as exc:
+        before = data[: exc.start].decode('utf-8')
+        lines = (before + '.').splitlines()
+        line, column = len(lines), len(lines[-1])
+        byte = data[exc.start]
+        raise ParseError(
+            source, line, f'not UTF-8 text: byte 0x{byte:02x} at column {column}'
+        ) from None

@@ -45,4 +45,4 @@ def edge_weights(graph: PoseGraph, criterion: Criterion, frame: Frame = Frame.LO
 
 def laplacian_matrix(graph: PoseGraph, weights: FloatArray) -> BlockLaplacian:
     """``L_gamma`` of ``graph`` with per-edge ``weights``."""
-    return laplacian_of_edges(graph.node_count, graph.edges, weights)
+    return laplacian_of_edges(graph.node_count, graph.gauge_edges, weights)

@@ -4,7 +4,12 @@ A :class:`PoseGraph` is immutable and validated on construction: every edge join
 distinct vertices, every information matrix is finite, symmetric and positive semi-definite,
 and parallel edges between one pair of vertices are merged by adding their information (the
 FIM is a sum over edges, paper eq. 29, so merging changes neither ``Y`` nor its criteria).
-Vertices are kept sorted by id; index 0 is the vertex with the lowest id, the gauge anchor.
+Vertices are kept sorted by id. The gauge anchor, the vertex whose block the anchored matrices
+``Y_r`` and ``L_r`` leave out, is a fixed vertex when the source names one (g2o's ``FIX``), else
+the vertex with the lowest id (index 0).
+
+:func:`repair_information` projects indefinite edge information onto the PSD cone, for sources
+that write it (the reader's ``--repair-information``).
 """
 
 from __future__ import annotations
@@ -72,28 +77,114 @@ def information_problems(information: FloatArray) -> list[tuple[int, str]]:
     problems: list[tuple[int, str]] = []
     if information.shape[0] == 0:
         return problems
-    finite: NDArray[np.bool_] = np.asarray(np.isfinite(information).all(axis=(1, 2)))
-    for index in np.flatnonzero(~finite):
+    checks = _check_information(information)
+    for index in np.flatnonzero(~checks.finite):
         problems.append((int(index), 'information is not finite'))
-    safe = np.where(finite[:, None, None], information, 0.0)
-    scale = np.abs(safe).max(axis=(1, 2))
-    scale = np.where(scale > 0.0, scale, 1.0)
-    unit = safe / scale[:, None, None]
-    asym = np.abs(unit - np.swapaxes(unit, 1, 2)).max(axis=(1, 2))
-    nonsym = finite & (asym > PSD_TOLERANCE)
-    for index in np.flatnonzero(nonsym):
+    for index in np.flatnonzero(checks.finite & ~checks.symmetric):
         problems.append((int(index), 'information is not symmetric'))
-    eig = np.linalg.eigvalsh(0.5 * (unit + np.swapaxes(unit, 1, 2)))
-    with np.errstate(over='ignore'):
-        floor = np.maximum(1.0 / scale, eig[:, -1])
-    nonpsd = finite & ~nonsym & (eig[:, 0] < -PSD_TOLERANCE * floor)
-    for index in np.flatnonzero(nonpsd):
-        smallest = float(eig[index, 0]) * float(scale[index])
+    for index in np.flatnonzero(checks.symmetric & ~checks.psd):
+        smallest = float(checks.smallest[index])
         problems.append(
             (int(index), f'information is not positive semi-definite (eigenvalue {smallest:.3g})')
         )
     problems.sort()
     return problems
+
+
+@dataclass(frozen=True)
+class _InformationChecks:
+    finite: NDArray[np.bool_]
+    symmetric: NDArray[np.bool_]
+    psd: NDArray[np.bool_]
+    #: Smallest eigenvalue of each matrix's symmetric part (0 where not finite).
+    smallest: FloatArray
+
+
+def _check_information(information: FloatArray) -> _InformationChecks:
+    finite: NDArray[np.bool_] = np.asarray(np.isfinite(information).all(axis=(1, 2)))
+    safe = np.where(finite[:, None, None], information, 0.0)
+    scale = np.abs(safe).max(axis=(1, 2))
+    scale = np.where(scale > 0.0, scale, 1.0)
+    unit = safe / scale[:, None, None]
+    asym = np.abs(unit - np.swapaxes(unit, 1, 2)).max(axis=(1, 2))
+    symmetric = finite & (asym <= PSD_TOLERANCE)
+    eig = np.linalg.eigvalsh(0.5 * (unit + np.swapaxes(unit, 1, 2)))
+    with np.errstate(over='ignore'):
+        floor = np.maximum(1.0 / scale, eig[:, -1])
+    psd = symmetric & (eig[:, 0] >= -PSD_TOLERANCE * floor)
+    with np.errstate(over='ignore'):
+        smallest: FloatArray = np.asarray(eig[:, 0] * scale, dtype=np.float64)
+    return _InformationChecks(finite, symmetric, psd, smallest)
+
+
+@dataclass(frozen=True)
+class InformationRepair:
+    """What :func:`repair_information` did.
+
+    Attributes
+    ----------
+    information
+        The matrices, ``(m, l, l)``: the repaired ones projected, the others unchanged.
+    repaired
+        Indices of the projected matrices, increasing.
+    smallest_eigenvalue
+        The most negative eigenvalue among them before the repair (``0.0`` when none was).
+    """
+
+    information: FloatArray
+    repaired: IntArray
+    smallest_eigenvalue: float
+
+    @property
+    def count(self) -> int:
+        """Number of matrices projected."""
+        return int(self.repaired.shape[0])
+
+
+def repair_information(information: ArrayLike) -> InformationRepair:
+    """Project indefinite information matrices onto the PSD cone (negative eigenvalues to 0).
+
+    Parameters
+    ----------
+    information
+        A stack of ``(m, l, l)`` edge information matrices.
+
+    Returns
+    -------
+    InformationRepair
+        Every finite, symmetric matrix that fails the PSD check of
+        :func:`information_problems` replaced by its projection; matrices that are not finite
+        or not symmetric are left as they are, so that validation still rejects them.
+
+    Notes
+    -----
+    With ``A = V diag(lambda) V^T`` the symmetric part of an edge's information, the nearest
+    PSD matrix in the Frobenius norm is ``A_+ = V diag(max(lambda, 0)) V^T`` (Higham 1988).
+    The FIM is the sum over edges ``Y = sum_j E_j (x) Phi_j`` (paper eq. 29): a projected edge
+    adds only the directions it is certain about, and none with negative information.
+
+    Examples
+    --------
+    >>> fixed = repair_information([[[1.0, 2.0], [2.0, 1.0]], [[2.0, 0.0], [0.0, 1.0]]])
+    >>> fixed.repaired.tolist(), round(fixed.smallest_eigenvalue, 12)
+    ([0], -1.0)
+    >>> fixed.information[0].round(12).tolist()
+    [[1.5, 1.5], [1.5, 1.5]]
+    """
+    info = np.array(information, dtype=np.float64)
+    if info.ndim != 3 or info.shape[1] != info.shape[2]:
+        raise GraphError(f'expected a stack of square information matrices, got {info.shape}')
+    if info.shape[0] == 0:
+        return InformationRepair(info, np.zeros(0, dtype=np.int64), 0.0)
+    checks = _check_information(info)
+    repaired = np.flatnonzero(checks.symmetric & ~checks.psd).astype(np.int64)
+    if not repaired.size:
+        return InformationRepair(info, repaired, 0.0)
+    bad = info[repaired]
+    lam, vec = np.linalg.eigh(0.5 * (bad + np.swapaxes(bad, 1, 2)))
+    projected = (vec * np.maximum(lam, 0.0)[:, None, :]) @ np.swapaxes(vec, 1, 2)
+    info[repaired] = 0.5 * (projected + np.swapaxes(projected, 1, 2))
+    return InformationRepair(info, repaired, float(checks.smallest[repaired].min()))
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,6 +204,9 @@ class PoseGraph:
         Vertex indices (not ids) of each edge, shape ``(m, 2)``: ``from, to``.
     information
         Edge information matrices in the frame of ``from`` as recorded, ``(m, l, l)``.
+    anchor
+        Vertex index (not id) of the gauge anchor: 0, the lowest id, unless the source fixed
+        another vertex (:meth:`from_arrays` ``anchor_id``).
     """
 
     group: Group
@@ -120,6 +214,7 @@ class PoseGraph:
     poses: FloatArray | None
     edges: IntArray
     information: FloatArray
+    anchor: int = 0
 
     @property
     def dof(self) -> int:
@@ -138,10 +233,26 @@ class PoseGraph:
 
     @property
     def anchor_id(self) -> int:
-        """Id of the gauge anchor: the vertex with the lowest id."""
+        """Id of the gauge anchor: the fixed vertex, else the vertex with the lowest id."""
         if self.node_count == 0:
             raise GraphError('an empty graph has no anchor')
-        return int(self.ids[0])
+        return int(self.ids[self.anchor])
+
+    @property
+    def gauge_edges(self) -> IntArray:
+        """``edges`` relabelled so that the anchor is vertex 0, for the gauged matrices.
+
+        :class:`~graph_opt.core.gauged.BlockLaplacian` leaves out the block of vertex 0; with
+        the anchor's index and 0 swapped it leaves out the anchor's. A relabelling permutes
+        ``Y`` and ``L`` symmetrically (``P^T M P``), so it changes no eigenvalue of the full
+        matrices, only which block the anchored ones drop. ``edges`` itself when the anchor
+        is index 0.
+        """
+        if self.anchor == 0:
+            return self.edges
+        swap = np.arange(self.node_count, dtype=np.int64)
+        swap[[0, self.anchor]] = [self.anchor, 0]
+        return swap[self.edges]
 
     @classmethod
     def from_arrays(
@@ -151,6 +262,7 @@ class PoseGraph:
         poses: ArrayLike | None,
         edge_ids: ArrayLike,
         information: ArrayLike,
+        anchor_id: int | None = None,
     ) -> PoseGraph:
         """Validate arrays that refer to vertices by id and build a graph.
 
@@ -166,6 +278,8 @@ class PoseGraph:
             ``(m, 2)`` vertex ids ``from, to`` of each edge.
         information
             ``(m, l, l)`` information matrices.
+        anchor_id
+            Id of the vertex held fixed (the gauge anchor); ``None``: the lowest id.
 
         Returns
         -------
@@ -176,9 +290,9 @@ class PoseGraph:
         ------
         GraphError
             Duplicate vertex ids, unknown or identical endpoints, bad shapes, non-finite poses,
-            information that is not finite, symmetric and PSD, or parallel edges whose summed
-            information overflows float64; the message names the offending vertex or edge (by
-            position in the input and by ids).
+            information that is not finite, symmetric and PSD, parallel edges whose summed
+            information overflows float64, or an ``anchor_id`` that is not a vertex; the
+            message names the offending vertex or edge (by position in the input and by ids).
         """
         ids_arr = np.asarray(ids, dtype=np.int64).reshape(-1)
         dof = group.dof
@@ -196,6 +310,11 @@ class PoseGraph:
         dup = np.flatnonzero(np.diff(sorted_ids) == 0)
         if dup.size:
             raise GraphError(f'vertex id {int(sorted_ids[dup[0]])} appears more than once')
+        anchor = 0
+        if anchor_id is not None:
+            anchor = int(np.searchsorted(sorted_ids, anchor_id))
+            if anchor >= sorted_ids.size or int(sorted_ids[anchor]) != anchor_id:
+                raise GraphError(f'the anchor {anchor_id} is not a vertex')
         pose_arr: FloatArray | None = None
         if poses is not None:
             pose_arr = np.asarray(poses, dtype=np.float64)
@@ -242,10 +361,14 @@ class PoseGraph:
         if overflow.size:
             i, k = (int(v) for v in sorted_ids[edges[overflow[0]]])
             raise GraphError(f'merged information of the edges between {i} and {k} overflows')
-        return cls(group, sorted_ids, pose_arr, edges, info)
+        return cls(group, sorted_ids, pose_arr, edges, info, anchor)
 
     def induced_by_first(self, count: int) -> PoseGraph:
-        """The subgraph of the ``count`` lowest-id vertices and the edges among them."""
+        """The subgraph of the ``count`` lowest-id vertices and the edges among them.
+
+        It keeps the anchor when the anchor is among those vertices; otherwise its anchor is
+        its lowest id.
+        """
         keep = (self.edges < count).all(axis=1)
         return PoseGraph(
             self.group,
@@ -253,6 +376,7 @@ class PoseGraph:
             None if self.poses is None else self.poses[:count],
             self.edges[keep],
             self.information[keep],
+            self.anchor if self.anchor < count else 0,
         )
 
 

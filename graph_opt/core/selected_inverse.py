@@ -1,19 +1,26 @@
 """Selected inversion: the diagonal of ``M^-1`` from a sparse ``L D L^T`` factorization.
 
 Takahashi's recurrences give the entries of ``Z = M^-1`` on the filled pattern of ``L``
-without forming any other entry: going from the last column to the first,
+without forming any other entry (:func:`selected_inverse_diagonal`): going from the last
+column to the first,
 
     Z[S, j] = -Z[S, S] L[S, j],     Z[j, j] = 1 / d_j - L[S, j]^T Z[S, j],
 
 where ``S`` is the structure of column ``j`` below the diagonal. ``S`` is a clique of the
 filled graph, so every ``Z[S, S]`` needed is already known. The cost is
 ``sum_j |S_j|^2``, far below the ``N`` solves of forming the inverse column by column.
+
+Blocks ``(M^-1)[S, S]`` for a few rows ``S`` anywhere (:class:`PartialInverse`) come from
+forward solves restricted to ``S``'s ancestors in the elimination tree.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
@@ -98,3 +105,69 @@ def selected_inverse_diagonal(
         z[start + 1 : end] = solved
         z[start] = 1.0 / pivots[j] - column @ solved
     return z[indptr[:-1]]
+
+
+@dataclass(frozen=True, eq=False)
+class PartialInverse:
+    """Blocks ``(M^-1)[S, S]`` of a factored SPD matrix, from solves over ``S``'s reach only.
+
+    Built from a SuperLU factorization in symmetric mode without pivoting (``perm_r ==
+    perm_c``), ``P M P^T = L D L^T`` with ``U = D L^T``.
+
+    Notes
+    -----
+    With ``p`` the permutation, ``(M^-1)[i, j] = y_i^T D^-1 y_j`` where ``y_i = L^-1 e_p[i]``.
+    ``y_i`` is non-zero only on the ancestors of ``p[i]`` in the elimination tree (the parent
+    of column ``j`` is the first row below the diagonal of ``L[:, j]``), so the forward solves
+    need only ``L`` restricted to the union ``R`` of those ancestors: ``O(nnz(L_RR))`` per
+    column instead of the ``O(nnz(L))`` forward and backward sweeps of a full solve.
+    """
+
+    lower: sp.csc_matrix
+    parent: IntArray
+    pivots: FloatArray
+    permutation: IntArray
+
+    @classmethod
+    def of(cls, lu: spla.SuperLU) -> PartialInverse | None:
+        """The partial inverse of ``lu``, or ``None`` when its row and column orders differ."""
+        if not np.array_equal(lu.perm_r, lu.perm_c):
+            return None
+        lower = sp.csc_matrix(lu.L)
+        lower.sort_indices()
+        counts = np.diff(lower.indptr)
+        below = np.minimum(lower.indptr[:-1] + 1, max(lower.indices.size - 1, 0))
+        parent = np.where(counts > 1, lower.indices[below], -1).astype(np.int64)
+        return cls(lower, parent, lu.U.diagonal().copy(), np.asarray(lu.perm_r, dtype=np.int64))
+
+    def reach(self, columns: IntArray) -> IntArray:
+        """Sorted union of the elimination-tree ancestors of ``columns`` (themselves included)."""
+        marked = np.zeros(self.parent.size + 1, dtype=bool)
+        marked[-1] = True  # the roots' parent, -1
+        front = columns
+        while front.size:
+            front = front[~marked[front]]
+            marked[front] = True
+            front = self.parent[front]
+        return np.flatnonzero(marked[:-1])
+
+    def block(self, rows: IntArray) -> FloatArray:
+        """``(M^-1)[rows, rows]``, ``(len(rows), len(rows))``.
+
+        Examples
+        --------
+        >>> m = sp.csc_matrix(np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 1.0]]))
+        >>> lu = spla.splu(m, diag_pivot_thresh=0.0, options={'SymmetricMode': True})
+        >>> PartialInverse.of(lu).block(np.array([0, 2])).round(12).tolist()
+        [[1.0, 1.0], [1.0, 3.0]]
+        """
+        if rows.size == 0:
+            return np.zeros((0, 0))
+        columns = self.permutation[rows]
+        reach = self.reach(columns)
+        restricted = sp.csc_matrix(self.lower[reach][:, reach])
+        unit = np.zeros((reach.size, rows.size))
+        unit[np.searchsorted(reach, columns), np.arange(rows.size)] = 1.0
+        solved = spla.spsolve_triangular(restricted, unit, lower=True, unit_diagonal=True)
+        scaled = solved / np.sqrt(self.pivots[reach])[:, None]
+        return np.asarray(scaled.T @ scaled)

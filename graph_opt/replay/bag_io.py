@@ -119,11 +119,40 @@ def _reader_errors() -> tuple[type[BaseException], ...]:
     return (AnyReaderError, ReaderError, SerdeError, TypesysError)
 
 
+_STORAGE_SUFFIXES = {'.mcap': 'mcap', '.db3': 'sqlite3'}
+
+
+def _storage_suffix(path: Path) -> str:
+    """``.mcap`` or ``.db3``, also of a file-compressed ``NAME.mcap.zstd``."""
+    return path.with_suffix('').suffix if path.suffix == '.zstd' else path.suffix
+
+
 def _storage_of(path: Path) -> str:
     if path.is_dir():
-        files = sorted(p.suffix for p in path.iterdir() if p.suffix in ('.mcap', '.db3'))
-        return {'.mcap': 'mcap', '.db3': 'sqlite3'}.get(files[0], '?') if files else '?'
-    return {'.mcap': 'mcap', '.db3': 'sqlite3'}.get(path.suffix, '?')
+        files = sorted(
+            _storage_suffix(p) for p in path.iterdir() if _storage_suffix(p) in _STORAGE_SUFFIXES
+        )
+        return _STORAGE_SUFFIXES[files[0]] if files else '?'
+    return _STORAGE_SUFFIXES.get(_storage_suffix(path), '?')
+
+
+def compression_mode(path: Path) -> str | None:
+    """rosbag2's ``compression_mode`` of a bag directory (``file`` or ``message``), or ``None``.
+
+    Read from ``metadata.yaml``; a single storage file, a bag without metadata or with mode
+    ``none`` gives ``None``.
+    """
+    import yaml
+
+    metadata = path / 'metadata.yaml'
+    if not metadata.is_file():
+        return None
+    try:
+        info = yaml.safe_load(metadata.read_text(encoding='utf-8'))['rosbag2_bagfile_information']
+        mode = str(info.get('compression_mode') or '').lower()
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return None
+    return mode if mode in ('file', 'message') else None
 
 
 class BagReader:
@@ -182,7 +211,13 @@ class BagReader:
 
         if not self.path.exists():
             raise BagError(f'{self.path}: no such bag')
-        errors: tuple[type[BaseException], ...] = (*_reader_errors(), OSError, sqlite3.Error)
+        # EOFError: a file-compressed (.mcap.zstd) storage cut short
+        errors: tuple[type[BaseException], ...] = (
+            *_reader_errors(),
+            OSError,
+            EOFError,
+            sqlite3.Error,
+        )
         try:
             reader = AnyReader([self.path], default_typestore=jazzy_typestore())
             reader.open()
@@ -214,18 +249,19 @@ class BagReader:
 
     def _mcap_file(self) -> Path | None:
         if self.path.is_file():
-            return self.path if self.path.suffix == '.mcap' else None
-        files = sorted(self.path.glob('*.mcap'))
+            return self.path if _storage_suffix(self.path) == '.mcap' else None
+        files = sorted(p for p in self.path.iterdir() if _storage_suffix(p) == '.mcap')
         return files[0] if len(files) == 1 else None
 
     def _salvage_or_raise(self, reason: str) -> None:
-        from graph_opt.replay.mcap_salvage import salvage_mcap
+        from graph_opt.replay.mcap_salvage import salvage_mcap, zstd_message
 
         mcap = self._mcap_file()
         if mcap is None:
             raise BagError(f'{self.path}: {reason}')
+        per_message = self.path.is_dir() and compression_mode(self.path) == 'message'
         try:
-            salvage = salvage_mcap(mcap)
+            salvage = salvage_mcap(mcap, zstd_message if per_message else None)
         except (OSError, ValueError):
             raise BagError(f'{self.path}: {reason}') from None
         if salvage.stop_reason is None:

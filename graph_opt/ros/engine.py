@@ -29,7 +29,13 @@ from typing import Any
 from graph_opt.core.candidates import CandidateScorer, best_candidate
 from graph_opt.core.criteria import Criterion
 from graph_opt.core.errors import GraphOptError, MessageError
-from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph, information_problems
+from graph_opt.core.pose_graph import (
+    FloatArray,
+    IntArray,
+    PoseGraph,
+    information_problems,
+    repair_information,
+)
 from graph_opt.ros import conversions
 from graph_opt.ros.settings import GraphLayout, ServerSettings
 
@@ -189,8 +195,11 @@ class EngineResult:
     error: GraphOptError | None = None
     #: The scoring that is due, when :attr:`status` is :attr:`Status.PENDING`.
     job: ScoringJob | None = None
-    #: Edges whose information had to be made PSD in this message (ExplORB-SLAM layout).
+    #: Edges whose information had to be made PSD in this message (ExplORB-SLAM layout, or
+    #: ``repair_information``); ``None`` for messages that carry no edges table.
     repaired_edges: int | None = None
+    #: A vertices or edges message held because the pair was not consistent.
+    unpaired: bool = False
 
 
 class UtilityEngine:
@@ -282,6 +291,20 @@ class UtilityEngine:
                     else conversions.edges_from_explorb
                 )
                 edges = read_edges(msg, topic, settings.limits)
+                warning = None
+                if settings.repair_information:
+                    repair = repair_information(edges.information)
+                    if repair.count:
+                        edges = replace(
+                            edges,
+                            information=repair.information,
+                            repaired=edges.repaired + repair.count,
+                        )
+                        warning = (
+                            f'{repair.count} edges had indefinite information (smallest '
+                            f'eigenvalue {repair.smallest_eigenvalue:.3g}), projected onto the '
+                            'PSD cone (repair_information)'
+                        )
                 # Refuse bad information now, not when the pair is built: a held edges message
                 # is then known good, and the rejection is counted on the edges topic.
                 for row, reason in information_problems(edges.information)[:1]:
@@ -289,7 +312,9 @@ class UtilityEngine:
                 self._edges = edges
                 self._edges_count += 1
                 result = self._pair(kind, topic)
-                return result if labelled else replace(result, repaired_edges=edges.repaired)
+                return replace(
+                    result, repaired_edges=edges.repaired, warning=result.warning or warning
+                )
             if kind.is_graph:
                 return self._set_graph(kind, topic, self._convert_graph(kind, topic, msg))
             if kind is InputKind.CANDIDATE_MARKERS:
@@ -342,6 +367,7 @@ class UtilityEngine:
                 kind,
                 topic,
                 f'holding the graph until the other topic catches up: {problem}',
+                unpaired=True,
             )
         self._paired = (self._vertices_count, self._edges_count)
         graph = conversions.graph_from_tables(self._vertices, self._edges, topic)

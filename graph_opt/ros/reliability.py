@@ -148,7 +148,7 @@ class Counters:
                 counters.last_rejection = text.splitlines()[0][:300] if text else reason.value
                 return reason
             counters.accepted += 1
-            if result.status is Status.HELD and result.warning is not None:
+            if result.unpaired:
                 counters.unpaired += 1
             if result.repaired_edges is not None:
                 counters.repaired_edges = result.repaired_edges

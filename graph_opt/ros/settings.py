@@ -148,7 +148,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         'loop_closure_min_id_gap',
         10,
-        'Expected loop closures join vertices whose ids differ by at least this',
+        "Expected loop closures join only vertices at least this many ids older than the robot's",
         limits=(1, 1_000_000_000),
     ),
     ParameterSpec(
@@ -229,6 +229,12 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         constraints=_choices(GraphLayout),
     ),
     ParameterSpec(
+        'repair_information',
+        False,
+        'Project indefinite pose_graph/edges information onto the PSD cone (negative '
+        'eigenvalues to 0) and count it, instead of refusing the message',
+    ),
+    ParameterSpec(
         'graph_durability',
         GraphDurability.AUTOMATIC.value,
         'Durability of the pose-graph subscriptions',
@@ -284,6 +290,7 @@ class ServerSettings:
     limits: Limits
     map_frame: str
     graph_layout: GraphLayout
+    repair_information: bool
     graph_durability: GraphDurability
     max_pending_batches: int
     warning_throttle_sec: float
@@ -489,6 +496,7 @@ def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
         limits=limits,
         map_frame=_map_frame(read),
         graph_layout=read.choice('graph_layout', _enum_parser(GraphLayout)),
+        repair_information=read.flag('repair_information'),
         graph_durability=read.choice('graph_durability', _enum_parser(GraphDurability)),
         max_pending_batches=read.integer('max_pending_batches'),
         warning_throttle_sec=read.number('warning_throttle_sec'),

@@ -146,3 +146,35 @@ def test_module_and_executables_run(tmp_path: Path) -> None:
     )
     assert good.returncode == 0, good.stderr
     assert json.loads(good.stdout)['nodes'] == 9
+
+
+def test_experiment_constant_information_json_and_no_progress_bar(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = run_json(
+        capsys,
+        'experiment',
+        str(DATA / 'MITb.g2o'),
+        '--information',
+        'constant',
+        '--until-first-loop',
+        '--every',
+        '5',
+    )
+    assert out['information'] == 'constant' and out['weights'] == 'p'
+    trend, errors, constants = (
+        out['trend_agreement'],
+        out['max_relative_error'],
+        out['proportionality'],
+    )
+    assert isinstance(trend, dict) and isinstance(errors, dict) and isinstance(constants, dict)
+    assert set(trend) == set(errors) == set(constants) == KEYS
+    assert all(v <= 1e-10 for v in errors.values())
+    assert constants['Etilde'] == 250.0
+    assert capsys.readouterr().err == ''
+
+
+def test_experiment_inf_weights_table_has_trend_column(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(['experiment', str(DATA / 'tinyGrid3D.g2o'), '--weights', 'inf']) == 0
+    header, row = capsys.readouterr().out.splitlines()[:2]
+    assert header.endswith('trend Ẽ/T/D/A/E') and len(row.split(' | ')) == 13

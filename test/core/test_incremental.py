@@ -29,6 +29,7 @@ from graph_opt.core.incremental import ExtensionScorer
 from graph_opt.core.io import read_g2o
 from graph_opt.core.laplacian import laplacian_of_edges
 from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.selected_inverse import PartialInverse
 from graph_opt.core.synthetic import grid_world
 
 DATA = Path(graph_opt.__file__).parent / 'data'
@@ -211,3 +212,142 @@ def test_100k_vertex_grid_world_scores_candidates() -> None:
         graph, paths[:1], [Criterion.D], Utility.GAIN, model, scoring=Scoring.REBUILD
     )
     assert gains[0, 0] == pytest.approx(expected[0, 0], rel=1e-9, abs=1e-12)
+
+
+@st.composite
+def graph_and_extensions(draw: st.DrawFn) -> tuple[int, np.ndarray, dict, list[tuple]]:
+    """A random connected weighted graph and several extensions of it (a candidate batch)."""
+    n, edges, weights, *_ = draw(graph_and_extension())
+    extensions = []
+    for _ in range(draw(st.integers(1, 6))):
+        _, _, _, k, new, new_weights = draw(graph_and_extension())
+        new = new.copy()
+        # Re-target the drawn extension's old endpoints onto this graph's vertices.
+        old = new < new.max() - k + 1
+        new[new >= new.max() - k + 1] += n - (new.max() - k + 1)
+        new[old] %= n
+        extensions.append((k, new, new_weights))
+    return n, edges, weights, extensions
+
+
+@settings(max_examples=60, deadline=None)
+@given(case=graph_and_extensions(), spectrum=st.sampled_from(list(Spectrum)))
+def test_batched_extensions_equal_rebuild(case: tuple, spectrum: Spectrum) -> None:
+    n, edges, weights, extensions = case
+    scorer = ExtensionScorer(n, edges, weights, spectrum)
+    scorer.current()
+    counts = np.array([k for k, _, _ in extensions])
+    new_edges = np.vstack([e for _, e, _ in extensions])
+    owner = np.concatenate([np.full(len(e), i) for i, (_, e, _) in enumerate(extensions)])
+    new_weights = {c: np.concatenate([w[c] for _, _, w in extensions]) for c in ALL_CRITERIA}
+    got = scorer.extended_batch(counts, new_edges, owner, new_weights)
+    for i, (k, new, w) in enumerate(extensions):
+        want = {
+            c: laplacian_of_edges(
+                n + k, np.vstack([edges, new]), np.concatenate([weights[c], w[c]])
+            ).criterion(c, spectrum)
+            for c in ALL_CRITERIA
+        }
+        assert_same({c: float(got[c][i]) for c in ALL_CRITERIA}, want, f'batch {i}')
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), size=st.integers(2, 60))
+def test_partial_inverse_blocks_equal_the_dense_inverse(seed: int, size: int) -> None:
+    rng = np.random.default_rng(seed)
+    parents = [int(rng.integers(0, i)) for i in range(1, size)]
+    edges = [(p, i) for i, p in zip(range(1, size), parents, strict=True)]
+    edges += [tuple(rng.choice(size, 2, replace=False)) for _ in range(size // 3)]
+    base = laplacian_of_edges(size, np.array(edges), rng.uniform(0.1, 10.0, len(edges)))
+    assert base.factor.lu is not None
+    partial = PartialInverse.of(base.factor.lu)
+    assert partial is not None
+    rows = rng.choice(size - 1, int(rng.integers(1, size)), replace=False)
+    want = np.linalg.inv(base.reduced.toarray())[np.ix_(rows, rows)]
+    np.testing.assert_allclose(
+        partial.block(rows), want, rtol=1e-9, atol=1e-12 * np.abs(want).max()
+    )
+
+
+@pytest.mark.parametrize('spectrum', list(Spectrum))
+@pytest.mark.parametrize('name', ['MITb', 'INTEL'])
+def test_a_random_batch_scores_as_the_rebuild(name: str, spectrum: Spectrum) -> None:
+    from graph_opt.core.agreement import candidate_batch, dataset_model, typical_spacing
+
+    graph = read_g2o(DATA / f'{name}.g2o').induced_by_first(500)
+    spacing = typical_spacing(graph)
+    model = dataset_model(graph, spacing, 2.0 * spacing)
+    paths = candidate_batch(graph, 30, 10.0 * spacing, np.random.default_rng(3)).paths
+    got, want = (
+        score_candidates(
+            graph, paths, ALL_CRITERIA, Utility.ABSOLUTE, model, Frame.LOCAL, spectrum, scoring
+        )
+        for scoring in (Scoring.INCREMENTAL, Scoring.REBUILD)
+    )
+    for j, c in enumerate(ALL_CRITERIA):
+        scale = np.abs(want[:, j]).max()
+        assert np.abs(got[:, j] - want[:, j]).max() <= TOLERANCE[c] * scale, c
+
+
+@pytest.mark.parametrize(
+    ('name', 'frame', 'spectrum'),
+    [
+        ('MITb', Frame.LOCAL, Spectrum.ANCHORED),
+        ('INTEL', Frame.ADJOINT, Spectrum.NONZERO),
+        ('smallGrid3D', Frame.ROTATED, Spectrum.ANCHORED),
+    ],
+)
+def test_expected_fim_criteria_equal_rebuild(name: str, frame: Frame, spectrum: Spectrum) -> None:
+    from graph_opt.core.agreement import (
+        candidate_batch,
+        dataset_model,
+        expected_fim_criteria,
+        typical_spacing,
+    )
+    from graph_opt.core.candidates import CandidateScorer, extend_graph
+
+    graph = read_g2o(DATA / f'{name}.g2o').induced_by_first(120)
+    spacing = typical_spacing(graph)
+    model = dataset_model(graph, spacing, 3.0 * spacing)
+    paths = candidate_batch(graph, 6, 10.0 * spacing, np.random.default_rng(1)).paths
+    extensions = CandidateScorer(graph, [Criterion.D], model, frame, spectrum).extensions(paths)
+    assert sum(e.loop_closure_count for e in extensions) > 0
+    got = expected_fim_criteria(graph, extensions, frame, spectrum)
+    for row, extension in zip(got, extensions, strict=True):
+        want = fim_criteria(extend_graph(graph, extension), frame, spectrum)
+        # As for the growth experiment: FIMs of INTEL's condition are good to 1e-6.
+        tolerance = 1e-6 if name == 'INTEL' else None
+        assert_same(dict(zip(ALL_CRITERIA, row, strict=True)), want, name, tolerance)
+
+
+def test_a_single_vertex_graph_extends_under_every_criterion() -> None:
+    scorer = ExtensionScorer(
+        1, np.zeros((0, 2), dtype=np.int64), {c: np.zeros(0) for c in ALL_CRITERIA}
+    )
+    chain = np.array([[0, 1], [1, 2]])
+    weights = {c: np.array([2.0, 3.0]) for c in ALL_CRITERIA}
+    got = scorer.extended_batch(np.array([2]), chain, np.array([0, 0]), weights)
+    want = laplacian_of_edges(3, chain, np.array([2.0, 3.0])).criteria(ALL_CRITERIA)
+    assert_same({c: float(v[0]) for c, v in got.items()}, want, 'single vertex')
+
+
+def test_long_batches_are_scored_in_chunks_with_the_same_results(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import graph_opt.core.incremental as incremental
+    from graph_opt.core.agreement import candidate_batch, dataset_model, typical_spacing
+
+    graph = read_g2o(DATA / 'MITb.g2o').induced_by_first(400)
+    spacing = typical_spacing(graph)
+    model = dataset_model(graph, spacing, 2.0 * spacing)
+    rng = np.random.default_rng(5)
+    paths = candidate_batch(graph, 20, 10.0 * spacing, rng).paths
+    paths += candidate_batch(graph, 5, 40.0 * spacing, rng).paths
+    whole = score_candidates(graph, paths, [Criterion.D], Utility.ABSOLUTE, model)
+    monkeypatch.setattr(incremental, '_STACK_ENTRIES', 2000)
+    chunked = score_candidates(graph, paths, [Criterion.D], Utility.ABSOLUTE, model)
+    np.testing.assert_allclose(chunked, whole, rtol=1e-12)
+    rebuilt = score_candidates(
+        graph, paths, [Criterion.D], Utility.ABSOLUTE, model, scoring=Scoring.REBUILD
+    )
+    np.testing.assert_allclose(chunked, rebuilt, rtol=1e-9)

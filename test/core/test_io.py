@@ -21,7 +21,7 @@ from graph_opt.core.errors import (
     ParseError,
 )
 from graph_opt.core.fim import Frame, edge_information, fim_matrix
-from graph_opt.core.io import parse_g2o, read_g2o
+from graph_opt.core.io import parse_g2o, parse_g2o_file, read_g2o, read_g2o_file
 from graph_opt.core.pose_graph import Group, PoseGraph
 
 SE2_INFO = '10 0 0 10 0 100'
@@ -106,7 +106,11 @@ def test_parse_g2o_default_source_name() -> None:
 
 V = 'VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n'
 BAD_LINES = {
-    'unknown tag': (V + 'FIX 0\n', 3, 'unknown tag'),
+    'unknown tag': (V + 'VERTEX_XY 2 0 0\n', 3, 'unknown tag'),
+    'FIX without an id': (V + 'FIX\n', 3, 'FIX needs at least one vertex id'),
+    'FIX of a non-integer': (V + 'FIX 0 one\n', 3, 'not an integer'),
+    'FIX of an unknown vertex': (V + 'FIX 0\nFIX 4\n', 4, 'FIX of unknown vertex 4'),
+    'non-UTF-8 byte': (V + '# caf\udce9\n', 3, 'not UTF-8 text: byte 0xe9 at column 6'),
     'edge with too few fields': (V + 'EDGE_SE2 0 1 1 0 0 10 0 0 10 0\n', 3, 'needs 11 fields'),
     'vertex with too many fields': (V + 'VERTEX_SE2 2 0 0 0 0\n', 3, 'needs 4 fields'),
     'non-numeric value': (V + 'VERTEX_SE2 2 zero 0 0\n', 3, 'not a number'),
@@ -146,20 +150,22 @@ BAD_LINES = {
 @pytest.mark.parametrize('case', sorted(BAD_LINES))
 def test_bad_line_raises_parse_error_naming_file_and_line(tmp_path: Path, case: str) -> None:
     text, line, reason = BAD_LINES[case]
-    path = _write(tmp_path, text)
-    with pytest.raises(ParseError) as info:
-        read_g2o(path)
-    assert f'{path}:{line}: ' in str(info.value)
-    assert reason in str(info.value)
-    assert (info.value.source, info.value.line) == (str(path), line)
-    with pytest.raises(ParseError, match=f'^src:{line}: '):
-        parse_g2o(text, 'src')
+    path = _write(tmp_path, text.encode('utf-8', errors='surrogateescape'))
+    # --repair-information changes nothing but PSD failures
+    for repair in (False,) if 'semi-definite' in reason else (False, True):
+        with pytest.raises(ParseError) as info:
+            read_g2o_file(path, repair_information=repair)
+        assert f'{path}:{line}: ' in str(info.value)
+        assert reason in str(info.value)
+        assert (info.value.source, info.value.line) == (str(path), line)
+    if '\udce9' not in text:
+        with pytest.raises(ParseError, match=f'^src:{line}: '):
+            parse_g2o(text, 'src')
 
 
 BAD_FILES: dict[str, tuple[Callable[[Path], Path], str]] = {
     'empty file': (lambda d: _write(d, ''), 'no vertices and no edges'),
     'comment-only file': (lambda d: _write(d, '# nothing\n\n   \n# here\n'), 'no vertices'),
-    'non-UTF-8 file': (lambda d: _write(d, b'VERTEX_SE2 0 0 0 0\n\xff\xfe\x80\n'), 'cannot read'),
     'missing file': (lambda d: d / 'absent.g2o', 'cannot read'),
     'directory': (lambda d: d, 'cannot read'),
 }
@@ -356,3 +362,185 @@ def test_every_bundled_dataset_matches_its_own_lines(name: str) -> None:
     assert graph.ids.tolist() == sorted(vertices)
     assert graph.edge_count == len(pairs)
     assert np.all(graph.edges[:, 0] != graph.edges[:, 1])
+
+
+# --- g2o as real tools write it: FIX, byte-order mark, trailing comments -----------------
+
+#: Four vertices, a loop, non-isotropic information: the anchored criteria depend on the anchor.
+LOOP_SE2 = """VERTEX_SE2 0 0 0 0
+VERTEX_SE2 1 1 0 0
+VERTEX_SE2 2 1 1 0.5
+VERTEX_SE2 3 0 1 1.0
+EDGE_SE2 0 1 1 0 0 10 1 0 20 0 300
+EDGE_SE2 1 2 0 1 0.5 40 0 2 10 0 100
+EDGE_SE2 2 3 -1 0 0.5 10 0 0 10 0 50
+EDGE_SE2 3 0 0 -1 -1 30 2 0 5 1 80
+"""
+
+
+def _relabelled(text: str, new_id: dict[int, int]) -> str:
+    """``text`` with vertex ids replaced (``new_id``), every other token unchanged."""
+    lines = []
+    for raw in text.splitlines():
+        tokens = raw.split()
+        count = 2 if tokens[0].startswith('EDGE') else 1
+        ids = [str(new_id[int(v)]) for v in tokens[1 : 1 + count]]
+        lines.append(' '.join([tokens[0], *ids, *tokens[1 + count :]]))
+    return '\n'.join(lines) + '\n'
+
+
+def test_fix_line_makes_its_vertex_the_anchor() -> None:
+    from graph_opt.core.analysis import analyse_graph
+
+    free = parse_g2o(LOOP_SE2)
+    fixed = parse_g2o_file(LOOP_SE2 + 'FIX 2\n')
+    assert (free.anchor_id, fixed.anchor_id, fixed.fixed_ids) == (0, 2, (2,))
+    np.testing.assert_array_equal(fixed.graph.ids, free.ids)
+    # the same graph with vertex 2 renamed to the lowest id: anchored there by convention
+    moved = parse_g2o(_relabelled(LOOP_SE2, {0: 10, 1: 11, 2: -1, 3: 13}))
+    assert moved.anchor_id == -1
+    got = analyse_graph(fixed.graph).as_json()
+    assert got['anchor'] == 2
+    want = analyse_graph(moved).as_json()
+    other = analyse_graph(free).as_json()
+    for key in ('fim', 'laplacian'):
+        for c in Criterion:
+            assert got[key][c.value] == pytest.approx(want[key][c.value], rel=1e-12)
+    # D (a determinant, eq. 4) does not depend on the anchor; T and E do, so the test can fail
+    assert got['fim']['D'] == pytest.approx(other['fim']['D'], rel=1e-12)
+    assert got['fim']['T'] != pytest.approx(other['fim']['T'], rel=1e-6)
+    assert got['fim']['E'] != pytest.approx(other['fim']['E'], rel=1e-6)
+
+
+def test_several_fixed_vertices_anchor_the_lowest_fixed_id() -> None:
+    got = parse_g2o_file(LOOP_SE2 + 'FIX 3\nFIX 2 3\n')
+    assert (got.anchor_id, got.fixed_ids) == (2, (3, 2))
+    assert parse_g2o_file(LOOP_SE2 + 'FIX 0\n').anchor_id == 0
+
+
+def test_fix_in_an_edges_only_file_and_in_growth_subgraphs() -> None:
+    edges = ''.join(line + '\n' for line in LOOP_SE2.splitlines() if line.startswith('EDGE'))
+    graph = parse_g2o(edges + 'FIX 3\n')
+    assert graph.poses is not None and graph.anchor_id == 3
+    assert graph.induced_by_first(4).anchor_id == 3
+    # the first three vertices do not hold the anchor: anchored at their lowest id
+    assert graph.induced_by_first(3).anchor_id == 0
+    with pytest.raises(ParseError, match=r'^<string>:5: FIX of unknown vertex 9$'):
+        parse_g2o(edges + 'FIX 9\n')
+
+
+def test_gauge_edges_swap_the_anchor_with_vertex_zero() -> None:
+    graph = parse_g2o(LOOP_SE2 + 'FIX 2\n')
+    assert graph.edges.tolist() == [[0, 1], [1, 2], [2, 3], [3, 0]]
+    assert graph.gauge_edges.tolist() == [[2, 1], [1, 0], [0, 3], [3, 2]]
+    free = parse_g2o(LOOP_SE2)
+    assert free.gauge_edges is free.edges
+    with pytest.raises(GraphError, match='the anchor 7 is not a vertex'):
+        PoseGraph.from_arrays(Group.SE2, [0, 1], None, [[0, 1]], [np.eye(3)], anchor_id=7)
+
+
+def test_fisher_information_keeps_vertex_order_with_a_fixed_vertex() -> None:
+    from graph_opt.core.fim import fisher_information
+
+    fixed = parse_g2o(LOOP_SE2 + 'FIX 2\n')
+    free = parse_g2o(LOOP_SE2)
+    a, b = fisher_information(fixed), fisher_information(free)
+    assert (a != b).nnz == 0
+
+
+def test_byte_order_mark_and_trailing_comments(tmp_path: Path) -> None:
+    plain = parse_g2o(GOOD_SE2)
+    commented = ''.join(
+        f'{line}  # line {n}: measured\n' if line else '\n'
+        for n, line in enumerate(GOOD_SE2.splitlines(), start=1)
+    )
+    assert 'EDGE_SE2 3 5 1.0 0.0 -0.25 10 1 2 20 3 300  # line 6: measured' in commented
+    for graph in (
+        parse_g2o('\ufeff' + GOOD_SE2),
+        parse_g2o(commented),
+        read_g2o(_write(tmp_path, b'\xef\xbb\xbf' + commented.encode('utf-8'))),
+        parse_g2o(GOOD_SE2.replace('VERTEX_SE2 3 0.0 0.0 0.0', 'VERTEX_SE2 3 0.0 0.0 0.0#x')),
+    ):
+        assert graph.ids.tolist() == plain.ids.tolist()
+        np.testing.assert_array_equal(graph.information, plain.information)
+    with pytest.raises(ParseError, match=r'^<string>:2: unknown tag'):
+        parse_g2o('VERTEX_SE2 0 0 0 0\n\ufeffVERTEX_SE2 1 0 0 0\n')
+
+
+def test_undecodable_byte_names_file_line_and_column(tmp_path: Path) -> None:
+    path = _write(tmp_path, b'\xef\xbb\xbfVERTEX_SE2 0 0 0 0\r\n# \xff\xfe\nVERTEX_SE2 1 0 0 0\n')
+    with pytest.raises(ParseError) as info:
+        read_g2o(path)
+    assert str(info.value) == f'{path}:2: not UTF-8 text: byte 0xff at column 3'
+    assert info.value.line == 2
+
+
+# --- repairing indefinite information ----------------------------------------------------
+
+#: SE(2) information with eigenvalues -4, 6 and 100 (upper triangle 1 5 0 1 0 100).
+INDEFINITE_SE2 = '1 5 0 1 0 100'
+
+
+def test_repair_information_projects_onto_the_psd_cone() -> None:
+    from graph_opt.core.pose_graph import information_problems, repair_information
+
+    rng = np.random.default_rng(3)
+    q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    lam = np.array([-6e6, -2.0, 0.5, 3.0, 1e3, 4e6])
+    bad = q @ np.diag(lam) @ q.T
+    good = np.diag([1.0, 2, 3, 4, 5, 6])
+    nan = np.full((6, 6), np.nan)
+    asymmetric = good.copy()
+    asymmetric[0, 1] = 1.0
+    got = repair_information(np.stack([good, bad, nan, asymmetric]))
+    assert got.repaired.tolist() == [1] and got.count == 1
+    assert got.smallest_eigenvalue == pytest.approx(-6e6, rel=1e-9)
+    want = q @ np.diag(np.maximum(lam, 0.0)) @ q.T
+    np.testing.assert_allclose(got.information[1], want, rtol=0, atol=1e-9 * 4e6)
+    np.testing.assert_allclose(
+        np.linalg.eigvalsh(got.information[1]),
+        [0, 0, 0.5, 3, 1e3, 4e6],
+        rtol=1e-9,
+        atol=1e-9 * 4e6,
+    )
+    np.testing.assert_array_equal(got.information[0], good)
+    assert np.isnan(got.information[2]).all()
+    np.testing.assert_array_equal(got.information[3], asymmetric)
+    assert [j for j, _ in information_problems(got.information)] == [2, 3]
+    empty = repair_information(np.zeros((0, 3, 3)))
+    assert empty.count == 0 and empty.smallest_eigenvalue == 0.0
+
+
+def test_repair_information_flag_of_the_reader(tmp_path: Path) -> None:
+    from graph_opt.core.analysis import analyse_graph
+    from graph_opt.core.pose_graph import repair_information
+
+    text = LOOP_SE2.replace('0 1 1 0 0 10 1 0 20 0 300', f'0 1 1 0 0 {INDEFINITE_SE2}')
+    text = text.replace('2 3 -1 0 0.5 10 0 0 10 0 50', f'2 3 -1 0 0.5 {INDEFINITE_SE2}')
+    path = _write(tmp_path, text)
+    with pytest.raises(ParseError, match=rf'^{path}:5: .*semi-definite \(eigenvalue -4\)'):
+        read_g2o(path)
+    got = read_g2o_file(path, repair_information=True)
+    assert got.repaired_lines == (5, 7) and got.repaired_edges == 2
+    assert got.smallest_eigenvalue == pytest.approx(-4.0)
+    phi = parse_g2o(LOOP_SE2).information.copy()
+    upper = np.array([1.0, 5, 0, 1, 0, 100])
+    rows, cols = np.triu_indices(3)
+    for j in (0, 2):
+        phi[j][rows, cols] = upper
+        phi[j][cols, rows] = upper
+    projected = repair_information(phi).information
+    assert np.linalg.eigvalsh(projected[0]).min() >= -1e-12
+    np.testing.assert_allclose(got.graph.information, projected, rtol=1e-15, atol=0)
+    want = PoseGraph.from_arrays(
+        Group.SE2,
+        [0, 1, 2, 3],
+        parse_g2o(LOOP_SE2).poses,
+        [[0, 1], [1, 2], [2, 3], [3, 0]],
+        projected,
+    )
+    a, b = analyse_graph(got.graph).as_json(), analyse_graph(want).as_json()
+    assert a['fim'] == b['fim'] and a['laplacian'] == b['laplacian']
+    clean = read_g2o_file(_write(tmp_path, LOOP_SE2, 'clean.g2o'), repair_information=True)
+    assert clean.repaired_edges == 0 and clean.smallest_eigenvalue == 0.0
+    np.testing.assert_array_equal(clean.graph.information, parse_g2o(LOOP_SE2).information)

@@ -34,7 +34,10 @@ SOURCES = {
     'mitb_slam_toolbox_markers': ('MITb', 'markers'),
     'csail_rtabmap_map_graph': ('CSAIL', 'tables'),
     'm3500_slam_toolbox_pose_graph': ('M3500', 'tables'),
+    'smallgrid3d_explorb_slam': ('smallGrid3D', 'explorb_slam'),
 }
+#: The server parameters a bag is replayed with (default: none, the server's defaults).
+PARAMS = {'smallgrid3d_explorb_slam': REPO / 'config' / 'explorb_slam.yaml'}
 
 
 @dataclass(frozen=True)
@@ -65,7 +68,8 @@ def copy_bag(source: Path, target: Path, storage: Storage = Storage.MCAP) -> Pat
 
 def _vertex_count(msg: Any, msgtype: str) -> int:
     if msgtype == 'std_msgs/msg/Float64MultiArray':
-        return int(msg.layout.dim[0].size)
+        dim = msg.layout.dim[0]
+        return int(dim.size) if len(msg.layout.dim) == 2 else int(dim.size) // int(dim.stride)
     if msgtype == 'visualization_msgs/msg/MarkerArray':
         return sum(1 for m in msg.markers if m.ns == 'slam_toolbox')
     if msgtype == 'rtabmap_msgs/msg/MapGraph':

@@ -26,13 +26,14 @@ def regenerated(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def test_the_five_recordings_are_committed() -> None:
+def test_the_six_recordings_are_committed() -> None:
     assert BAG_NAMES == [
         'csail_rtabmap_map_graph',
         'garage_growth',
         'm3500_slam_toolbox_pose_graph',
         'mitb_growth',
         'mitb_slam_toolbox_markers',
+        'smallgrid3d_explorb_slam',
     ]
     assert (BAGS / 'README.md').exists()
 

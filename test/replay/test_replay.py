@@ -13,6 +13,7 @@ import pytest
 from bag_helpers import (
     BAG_NAMES,
     BAGS,
+    PARAMS,
     REPO,
     assert_same_utilities,
     copy_bag,
@@ -34,7 +35,7 @@ _NO_ROS_SCRIPT = """
 import json, sys
 from graph_opt.cli import main
 jobs = json.loads(sys.argv[1])
-codes = [main(['replay', bag, '--out', out, '--no-progress']) for bag, out in jobs]
+codes = [main(['replay', b, '--out', o, '--no-progress', *p]) for b, o, p in jobs]
 assert 'rclpy' not in sys.modules, 'replay imported rclpy'
 ros = [m for m in sys.modules if m.split('.')[0].endswith('_msgs')]
 assert not ros, f'replay imported ROS messages: {ros}'
@@ -52,7 +53,7 @@ def csv_outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             sys.executable,
             '-c',
             _NO_ROS_SCRIPT,
-            json.dumps([[str(BAGS / n), str(p)] for n, p in jobs.items()]),
+            json.dumps([[str(BAGS / n), str(p), params_option(n)] for n, p in jobs.items()]),
         ],
         capture_output=True,
         text=True,
@@ -61,6 +62,10 @@ def csv_outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     )
     assert done.returncode == 0, done.stderr
     return jobs
+
+
+def params_option(bag_name: str) -> list[str]:
+    return ['--params', str(PARAMS[bag_name])] if bag_name in PARAMS else []
 
 
 def read_csv(path: Path) -> list[tuple[int, list[int], np.ndarray]]:
@@ -80,7 +85,7 @@ def read_csv(path: Path) -> list[tuple[int, list[int], np.ndarray]]:
 def test_every_committed_bag_replays_to_the_core_utilities(
     bag_name: str, csv_outputs: dict[str, Path]
 ) -> None:
-    default_settings = settings_from_yaml(None)
+    default_settings = settings_from_yaml(PARAMS.get(bag_name))
     got = read_csv(csv_outputs[bag_name])
     want = expected_scorings(BAGS / bag_name, default_settings)
     assert len(want) >= 8
@@ -146,9 +151,10 @@ def test_output_bag_has_the_node_topics_and_reads_back(tmp_path: Path) -> None:
         ]
     assert len(utilities) == len(result.outputs)
     for msg, output in zip(utilities, result.outputs, strict=True):
-        ids, criteria, values = conversions.utilities_from_multiarray(msg)
-        assert ids.tolist() == output.scored.ids.tolist()
-        np.testing.assert_array_equal(values, output.scored.utilities)
+        table = conversions.utilities_from_multiarray(msg)
+        assert table.ids.tolist() == output.scored.ids.tolist()
+        assert table.stamp == output.scored.batch.stamp
+        np.testing.assert_array_equal(table.utilities, output.scored.utilities)
 
 
 def test_summary_table_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -66,6 +66,30 @@ def test_colcon_installs_the_executable_where_ros2_run_looks(workspace: Path) ->
     assert Path(found.stdout.strip()) == workspace / 'install' / 'graph_opt'
 
 
+def test_colcon_installs_the_launch_file_rviz_config_and_fastdds_profile(
+    workspace: Path,
+) -> None:
+    """``ros2 launch`` is not installable here, so the launch file is checked as far as it
+    can be: installed where ``ros2 launch graph_opt utility_server.launch.py`` looks, and it
+    compiles; the RViz configuration and the Fast DDS profile are installed and parse."""
+    import xml.etree.ElementTree as ElementTree
+
+    import yaml
+
+    share = workspace / 'install' / 'graph_opt' / 'share' / 'graph_opt'
+    launch_file = share / 'launch' / 'utility_server.launch.py'
+    assert launch_file.is_file()
+    code = compile(launch_file.read_text(), str(launch_file), 'exec')
+    assert 'generate_launch_description' in code.co_names
+    rviz = yaml.safe_load((share / 'rviz' / 'graph_opt.rviz').read_text())
+    topics = [
+        d['Topic']['Value'] for d in rviz['Visualization Manager']['Displays'] if 'Topic' in d
+    ]
+    assert 'candidate_utilities/markers' in topics and 'best_path' in topics
+    profile = ElementTree.parse(share / 'config' / 'fastdds_large_graphs.xml').getroot()
+    assert profile.tag.endswith('profiles')
+
+
 def test_the_installed_executable_starts_its_node(
     workspace: Path, module_domain: int, peer: Peer, tmp_path: Path
 ) -> None:

@@ -15,7 +15,7 @@ import pytest
 
 from graph_opt.core.candidates import PAPER_CONSTANT_INFORMATION
 from graph_opt.core.criteria import Criterion
-from graph_opt.core.errors import LimitError, MessageError
+from graph_opt.core.errors import FrameMismatchError, LimitError, MessageError
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import Group, PoseGraph
 from graph_opt.ros import conversions as cv
@@ -318,13 +318,112 @@ def test_bad_slam_toolbox_markers() -> None:
     stray = marker_array(
         [*good.markers, marker('slam_toolbox_edges', 2, cv.LINE_LIST, [(0, 0), (5, 5)])]
     )
-    with pytest.raises(MessageError, match='\\(5, 5\\) is not within 0.001 m of any vertex'):
+    with pytest.raises(
+        MessageError,
+        match='markers\\[6\\].points\\[1\\]: edge point \\(5, 5\\) is not within 0.001 m',
+    ):
         cv.graph_from_markers(stray, PAPER, PAPER)
     duplicate = marker_array([*good.markers, marker('slam_toolbox', 3, cv.SPHERE)])
     with pytest.raises(MessageError, match='vertex id 3 appears more than once'):
         cv.graph_from_markers(duplicate, PAPER, PAPER)
     with pytest.raises(LimitError):
         cv.graph_from_markers(good, PAPER, PAPER, limits=Limits(max_nodes=2))
+
+
+def test_slam_toolbox_markers_in_another_frame_are_refused() -> None:
+    xy = np.array([[0, 0], [1, 0], [2, 0]], dtype=float)
+    good = slam_toolbox_markers(xy, [(0, 1), (1, 2)], [1, 2, 3])
+    assert cv.graph_from_markers(good, PAPER, PAPER, map_frame='map').node_count == 3
+    good.markers[2].header.frame_id = 'odom'
+    with pytest.raises(FrameMismatchError, match="markers\\[2\\].header.frame_id: frame 'odom'"):
+        cv.graph_from_markers(good, PAPER, PAPER, map_frame='map')
+
+
+# ----------------------------------------------------------------------------- labels
+
+
+def test_labels_are_case_insensitive() -> None:
+    graph = small_graph()
+    vertices, edges = graph_tables(graph)
+    upper_v = multiarray('VERTICES', 'ID, X, Y, THETA', vertices)
+    upper_e = multiarray('Edges', edge_label(Group.SE2).upper(), edges)
+    got = cv.graph_from_tables(
+        cv.vertices_from_multiarray(roundtrip(upper_v)), cv.edges_from_multiarray(upper_e)
+    )
+    assert_same_graph(got, graph)
+
+
+# ----------------------------------------------------------------------------- ExplORB-SLAM
+
+
+def strided(rows: np.ndarray, stride: int | None = None, dims: int = 1) -> Any:
+    """ExplORB-SLAM's layout: one dimension, size = every value, stride = the row length."""
+    dim = T['std_msgs/msg/MultiArrayDimension']
+    layout = T['std_msgs/msg/MultiArrayLayout'](
+        dim=[dim(label='', size=rows.size, stride=stride or rows.shape[1])] * dims, data_offset=0
+    )
+    return T['std_msgs/msg/Float64MultiArray'](layout=layout, data=rows.reshape(-1))
+
+
+def test_explorb_slam_layout_reads_the_graph_it_was_made_from() -> None:
+    graph = read_g2o(DATA + 'tinyGrid3D.g2o')
+    vertex_rows, edge_rows = cv.explorb_tables(graph)
+    assert vertex_rows.shape == (graph.node_count, 8) and edge_rows.shape[1] == 38
+    assert edge_rows.shape[0] == 2 * graph.edge_count  # every pair from both keyframes
+    vertices = cv.vertices_from_explorb(roundtrip(strided(vertex_rows)))
+    edges = cv.edges_from_explorb(roundtrip(strided(edge_rows)))
+    assert edges.repaired == 0
+    got = cv.graph_from_tables(vertices, edges)
+    assert got.ids.tolist() == graph.ids.tolist()
+    assert got.poses is not None and graph.poses is not None
+    np.testing.assert_allclose(got.poses, graph.poses, atol=1e-12)
+    order = np.lexsort(np.sort(graph.edges, axis=1).T[::-1])
+    assert got.edges.tolist() == np.sort(graph.edges, axis=1)[order].tolist()
+    np.testing.assert_allclose(got.information, graph.information[order], rtol=1e-12, atol=1e-9)
+
+
+def test_explorb_slam_vertices_are_the_inverse_of_t_cw() -> None:
+    # A keyframe at world (1, 2, 3), turned 90 degrees about z: T_cw = T_wc^-1.
+    q_wc = np.array([0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)])
+    t_cw = -np.array([[0, 1, 0], [-1, 0, 0], [0, 0, 1.0]]) @ [1.0, 2.0, 3.0]
+    row = np.array([[7, q_wc[3], -q_wc[0], -q_wc[1], -q_wc[2], *t_cw]])
+    table = cv.vertices_from_explorb(strided(row))
+    assert table.ids.tolist() == [7]
+    np.testing.assert_allclose(table.poses[0], [1, 2, 3, *q_wc], atol=1e-12)
+
+
+def test_explorb_slam_edges_negate_symmetrize_and_project_the_hessian_block() -> None:
+    phi = np.diag([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])  # x, y, z, rx, ry, rz
+    expmap = np.diag([4.0, 5.0, 6.0, 1.0, 2.0, 3.0])  # the same over rx, ry, rz, x, y, z
+    skew = np.zeros((6, 6))
+    skew[0, 1], skew[1, 0] = 0.5, -0.5  # the antisymmetric part is dropped
+    indefinite = -np.diag([1.0, 1.0, 1.0, 1.0, 1.0, -2.0])  # negation has eigenvalue -2
+    rows = np.array(
+        [
+            [3, 5, *(-expmap + skew).reshape(-1)],
+            [5, 3, *(-expmap - skew).reshape(-1)],
+            [5, 8, *indefinite.reshape(-1)],
+        ]
+    )
+    edges = cv.edges_from_explorb(strided(rows))
+    assert edges.edge_ids.tolist() == [[3, 5], [5, 8]]
+    np.testing.assert_allclose(edges.information[0], phi, atol=1e-12)
+    # expmap index 5 (translation z) is graph_opt index 2
+    np.testing.assert_allclose(edges.information[1], np.diag([1, 1, 0, 1, 1, 1.0]), atol=1e-12)
+    assert edges.repaired == 1
+
+
+def test_bad_explorb_slam_messages_name_the_field() -> None:
+    rows = np.zeros((2, 8))
+    rows[:, 1] = 1.0
+    with pytest.raises(MessageError, match='layout.dim: expected 1 dimension'):
+        cv.vertices_from_explorb(strided(rows, dims=2))
+    with pytest.raises(MessageError, match='layout.dim\\[0\\].stride: expected 8, got 7'):
+        cv.vertices_from_explorb(strided(rows.reshape(-1)[:14].reshape(2, 7)))
+    with pytest.raises(MessageError, match='vertex id 0 appears more than once'):
+        cv.vertices_from_explorb(strided(rows))
+    with pytest.raises(LimitError):
+        cv.edges_from_explorb(strided(np.zeros((3, 38))), limits=Limits(max_edges=2))
 
 
 # ----------------------------------------------------------------------------- rtabmap
@@ -473,6 +572,16 @@ def nav_path(points: list[tuple[float, float]]) -> Any:
         header=header('odom'),
         poses=[stamped(header=header('odom'), pose=pose(*p)) for p in points],
     )
+
+
+def test_candidates_in_another_frame_are_refused() -> None:
+    path = nav_path([(0, 0), (1, 0)])
+    path.header.frame_id = 'odom'
+    with pytest.raises(FrameMismatchError, match="header.frame_id: frame 'odom' is not the map"):
+        cv.candidate_from_path(path, map_frame='map')
+    path.header.frame_id = ''
+    assert cv.candidate_from_path(path, map_frame='map').frame_id == 'map'
+    assert cv.candidate_from_path(path).frame_id == ''
 
 
 def test_candidate_path() -> None:

@@ -75,7 +75,7 @@ def test_defaults_make_the_documented_settings() -> None:
         ('loop_closure_information_se3', [1.0, 0.5] + [0.0] * 34, 'not symmetric'),
         ('node_spacing', 'far', 'node_spacing: expected a number'),
         ('node_spacing', 0.0, 'node_spacing: 0.0 is outside [0.01, 100]'),
-        ('node_spacing', 0, 'node_spacing: 0 is outside [0.01, 100]'),
+        ('node_spacing', 0, 'node_spacing: 0.0 is outside [0.01, 100]'),
         ('map_frame', '', 'map_frame: must not be empty'),
         ('frame_id', ' ', 'frame_id: must not be empty'),
         ('graph_layout', 'orb', 'graph_layout'),

@@ -107,8 +107,11 @@ def labelled_table(
     layout = read_field(msg, 'layout', topic)
     dims = list(read_field(layout, 'dim', topic, 'layout'))
     if len(dims) != 2:
+        hint = (
+            ' (the ExplORB-SLAM layout? set graph_layout: explorb_slam)' if len(dims) == 1 else ''
+        )
         raise MessageError(
-            topic, 'layout.dim', f'expected 2 dimensions (rows, columns), got {len(dims)}'
+            topic, 'layout.dim', f'expected 2 dimensions (rows, columns), got {len(dims)}{hint}'
         )
     rows_dim, cols_dim = dims
     if str(rows_dim.label).strip().lower() != row_label:

@@ -1,0 +1,134 @@
+"""The ``demo`` command of ``python -m graph_opt``: the ``simulate`` loop over DDS.
+
+Thin over :func:`graph_opt.ros.demo.run_demo` (a SLAM simulator, a planner and the real
+``utility_server``, three processes); it prints the report ``simulate --strategy laplacian``
+prints, from the same settings (:func:`graph_opt.simulate.scoring_from_settings`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+from pathlib import Path
+
+from graph_opt.core.errors import GraphOptError
+from graph_opt.core.io import read_g2o
+from graph_opt.simulate import _finite_or_null, _print_table, scoring_from_settings
+
+#: The dataset of ``demo`` when none is given (bundled, 808 places).
+DEFAULT_DATASET = Path(__file__).resolve().parent / 'data' / 'MITb.g2o'
+
+DESCRIPTION = """\
+The closed loop of `simulate --strategy laplacian`, over DDS: a simulated SLAM node publishes
+the graph the robot builds on pose_graph/vertices and pose_graph/edges (default QoS), a planner
+publishes each decision's candidates on candidate_paths with a stamp of its own and drives the
+best of the candidate_utilities answer with that stamp, and utility_server (the venv's, started
+here unless --no-server) scores them; RViz can show its candidate_utilities/markers. Prints the
+report simulate prints for the same dataset and options.
+"""
+
+
+def add_demo_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``demo`` subcommand to ``python -m graph_opt``'s subparsers."""
+    parser = sub.add_parser(
+        'demo',
+        help='the simulate loop over DDS: SLAM simulator, planner and utility_server',
+        description=DESCRIPTION,
+    )
+    parser.add_argument(
+        'file',
+        type=Path,
+        nargs='?',
+        default=DEFAULT_DATASET,
+        help='pose graph in g2o format, with poses (default: the bundled MITb)',
+    )
+    parser.add_argument('--decisions', type=int, default=30, help='decisions made')
+    parser.add_argument(
+        '--seed', type=int, default=0, help="as simulate's (used by its random strategy only)"
+    )
+    parser.add_argument(
+        '--budget',
+        type=float,
+        default=None,
+        metavar='METRES',
+        help='length budget of a candidate path (default 20 median odometry steps)',
+    )
+    parser.add_argument(
+        '--revisits', type=int, default=4, help='most revisit candidates per decision'
+    )
+    parser.add_argument(
+        '--params',
+        type=Path,
+        default=None,
+        metavar='YAML',
+        help="utility_server's parameters file (given to the server started here, and used "
+        'for the report)',
+    )
+    parser.add_argument(
+        '--no-server',
+        action='store_true',
+        help='use a utility_server already running on this ROS domain (default namespace, '
+        'started with the same --params)',
+    )
+    parser.add_argument(
+        '--timeout',
+        type=float,
+        default=30.0,
+        metavar='SECONDS',
+        help='most seconds to wait for any one answer or match (default 30)',
+    )
+    parser.add_argument(
+        '--log-dir',
+        type=Path,
+        default=None,
+        help="keep the server's and the SLAM simulator's output here",
+    )
+    parser.add_argument('--json', action='store_true', help="print simulate's JSON")
+    parser.set_defaults(run=run_demo_command)
+
+
+def run_demo_command(args: argparse.Namespace) -> int:
+    """The ``demo`` command."""
+    from graph_opt.ros.demo import run_demo
+    from graph_opt.ros.settings import settings_from_yaml
+
+    if args.revisits < 0:
+        raise GraphOptError(f'--revisits must be >= 0, got {args.revisits}')
+    graph = read_g2o(args.file)
+    if graph.poses is None:
+        raise GraphOptError(f'{args.file}: demo needs vertex poses')
+    result = run_demo(
+        args.file,
+        scoring_from_settings(graph, args.params),
+        settings_from_yaml(args.params),
+        decisions=args.decisions,
+        seed=args.seed,
+        budget=args.budget,
+        revisits=args.revisits,
+        params=args.params,
+        start_server=not args.no_server,
+        timeout=args.timeout,
+        log_dir=args.log_dir,
+    )
+    trips = result.round_trips
+    server = f'pid {result.pids["server"]}' if 'server' in result.pids else 'yours'
+    timing = (
+        f'batch to answer median {1e3 * statistics.median(trips):.1f} ms, '
+        f'max {1e3 * max(trips):.1f} ms'
+        if trips
+        else 'no batch sent'
+    )
+    print(
+        f'demo over DDS: planner pid {result.pids["planner"]}, SLAM simulator pid '
+        f'{result.pids["slam"]}, utility_server {server}; {len(trips)} batches answered, '
+        f'{timing}',
+        file=sys.stderr,
+    )
+    if args.json:
+        json.dump(_finite_or_null(result.report.as_json()), sys.stdout, indent=2, allow_nan=False)
+        sys.stdout.write('\n')
+        return 0
+    _print_table(args.file.stem, result.report)
+    return 0

@@ -1,0 +1,272 @@
+"""The ``score`` command: utilities of candidate paths on a g2o graph, as the node scores them.
+
+``python -m graph_opt score GRAPH.g2o (--candidates FILE.csv | --random N [--seed S])
+[--criteria D,...] [--utility ...] [--params config.yaml] [--json]`` builds the expected graph
+of every candidate with the utility server's model and parameters
+(:mod:`graph_opt.ros.settings`, the defaults or a parameters file) and scores the batch with
+the node's own :class:`~graph_opt.core.candidates.CandidateScorer`. It also times one
+factorization of the current graph's reduced ``L_gamma``, the yardstick of scoring speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse.linalg as spla
+
+from graph_opt.core.agreement import candidate_batch, typical_spacing
+from graph_opt.core.candidates import CandidateScorer, CandidateScores, Utility
+from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
+from graph_opt.core.errors import GraphOptError, ParseError
+from graph_opt.core.fim import edge_information
+from graph_opt.core.laplacian import laplacian_matrix
+from graph_opt.core.pose_graph import FloatArray, PoseGraph
+from graph_opt.ros.settings import ServerSettings, settings_from_yaml
+
+#: Factorizations timed for ``seconds.factorization`` (their median).
+_FACTORIZATION_REPEAT = 5
+#: Times the graph state is prepared and the batch scored for ``seconds`` (medians).
+_SCORE_REPEAT = 3
+
+
+@dataclass(frozen=True)
+class ScoreReport:
+    """What the ``score`` command prints: one row per candidate and the timings."""
+
+    ids: list[str]
+    criteria: tuple[Criterion, ...]
+    scores: CandidateScores
+    seconds: dict[str, float]
+
+    def as_json(self) -> dict[str, object]:
+        """``{"candidates": [{"id", "utilities", "loop_closures"}], "seconds": {...}}``."""
+        rows = [
+            {
+                'id': _json_id(name),
+                'utilities': {
+                    c.value: float(self.scores.utilities[i, j])
+                    for j, c in enumerate(self.criteria)
+                },
+                'loop_closures': int(self.scores.loop_closures[i]),
+            }
+            for i, name in enumerate(self.ids)
+        ]
+        return {'candidates': rows, 'seconds': self.seconds}
+
+
+def _json_id(name: str) -> int | str:
+    try:
+        return int(name)
+    except ValueError:
+        return name
+
+
+def read_candidates(path: Path) -> tuple[list[str], list[FloatArray]]:
+    """Candidate polylines from a CSV of rows ``id,x,y[,z]`` (a header row is allowed).
+
+    Rows of one id are that candidate's points in order; candidates keep the order of their
+    first row.
+
+    Raises
+    ------
+    ParseError
+        For an unreadable file, a row of the wrong width or a coordinate that is not a number,
+        naming the file and line; for a file with no candidates.
+    """
+    points: dict[str, list[list[float]]] = {}
+    try:
+        with path.open(newline='') as handle:
+            for line, row in enumerate(csv.reader(handle), start=1):
+                cells = [cell.strip() for cell in row]
+                if not cells or not any(cells) or cells[0].startswith('#'):
+                    continue
+                if len(cells) not in (3, 4):
+                    raise ParseError(
+                        str(path), line, f'expected id,x,y[,z], got {len(cells)} fields'
+                    )
+                try:
+                    coordinates = [float(cell) for cell in cells[1:]]
+                except ValueError:
+                    if line == 1 and not points:
+                        continue
+                    raise ParseError(str(path), line, f'not a number in {cells[1:]}') from None
+                points.setdefault(cells[0], []).append(coordinates)
+    except OSError as exc:
+        raise ParseError(str(path), None, exc.strerror or str(exc)) from None
+    if not points:
+        raise ParseError(str(path), None, 'no candidates')
+    paths = []
+    for name, rows in points.items():
+        width = {len(r) for r in rows}
+        if len(width) > 1:
+            raise ParseError(str(path), None, f'candidate {name} mixes 2-D and 3-D points')
+        paths.append(np.array(rows, dtype=np.float64))
+    return list(points), paths
+
+
+def random_candidates(graph: PoseGraph, count: int, seed: int) -> list[FloatArray]:
+    """``count`` paths of the ``agreement`` generator: 10 median odometry steps long."""
+    if graph.poses is None:
+        raise GraphOptError('random candidates need vertex poses')
+    length = 10.0 * typical_spacing(graph)
+    return candidate_batch(graph, count, length, np.random.default_rng(seed)).paths
+
+
+def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
+    """Median time of one SuperLU factorization of the current reduced ``L_gamma``.
+
+    The weights are the first criterion's, as the scorer factors them (symmetric mode,
+    MMD ordering, no pivoting: :class:`~graph_opt.core.gauged.Factor`).
+    """
+    phi = edge_information(graph, settings.frame)
+    reduced = laplacian_matrix(graph, kiefer_matrix_norms(phi, settings.criteria[0])).reduced
+    if reduced.shape[0] == 0:
+        return 0.0
+    times = []
+    for _ in range(_FACTORIZATION_REPEAT):
+        start = time.perf_counter()
+        spla.splu(
+            reduced,
+            permc_spec='MMD_AT_PLUS_A',
+            diag_pivot_thresh=0.0,
+            options={'SymmetricMode': True},
+        )
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def score_graph(
+    graph: PoseGraph,
+    paths: Sequence[FloatArray],
+    ids: Sequence[str],
+    settings: ServerSettings,
+) -> ScoreReport:
+    """Score ``paths`` on ``graph`` with the server's ``settings``, timed.
+
+    ``seconds``: ``prepare`` builds the graph state (factorizations and current criteria),
+    ``score`` is the whole batch on the prepared graph, ``factorization`` one factorization
+    of the current reduced ``L_gamma`` (:func:`factorization_seconds`). Each is the median of
+    a few runs (the state is built afresh each time; every run gives the same utilities), so
+    that one busy moment of a shared machine does not decide the ratios.
+
+    Raises
+    ------
+    GraphOptError
+        For a graph without poses or a bad path (:class:`~graph_opt.core.errors.GraphError`).
+    """
+    prepare_times, score_times = [], []
+    for _ in range(_SCORE_REPEAT):
+        start = time.perf_counter()
+        scorer = CandidateScorer(
+            graph,
+            settings.criteria,
+            settings.models[graph.group],
+            settings.frame,
+            settings.spectrum,
+        )
+        scorer.current()
+        prepared = time.perf_counter()
+        scores = scorer.evaluate(paths, settings.utility)
+        scored = time.perf_counter()
+        prepare_times.append(prepared - start)
+        score_times.append(scored - prepared)
+    seconds = {
+        'prepare': float(np.median(prepare_times)),
+        'score': float(np.median(score_times)),
+        'factorization': factorization_seconds(graph, settings),
+    }
+    return ScoreReport(list(ids), settings.criteria, scores, seconds)
+
+
+def _settings(args: argparse.Namespace) -> ServerSettings:
+    import dataclasses
+
+    settings = settings_from_yaml(args.params)
+    changes: dict[str, object] = {}
+    try:
+        if args.criteria is not None:
+            criteria = [Criterion.parse(name) for name in args.criteria.split(',') if name]
+            if not criteria:
+                raise ValueError('--criteria names no criterion')
+            changes['criteria'] = tuple(dict.fromkeys(criteria))
+        if args.utility is not None:
+            changes['utility'] = Utility.parse(args.utility)
+    except ValueError as exc:
+        raise GraphOptError(str(exc)) from None
+    return dataclasses.replace(settings, **changes)  # type: ignore[arg-type]
+
+
+def _format(value: float) -> str:
+    return f'{value:.6g}' if math.isfinite(value) else str(value)
+
+
+def run_score(args: argparse.Namespace) -> int:
+    """The ``score`` command."""
+    from graph_opt.core.io import read_g2o
+
+    settings = _settings(args)
+    graph = read_g2o(args.file)
+    if graph.poses is None:
+        raise GraphOptError(f'{args.file}: scoring candidates needs vertex poses')
+    if args.candidates is not None:
+        ids, paths = read_candidates(args.candidates)
+    else:
+        if args.random < 1:
+            raise GraphOptError(f'--random must be at least 1, not {args.random}')
+        paths = random_candidates(graph, args.random, args.seed)
+        ids = [str(i) for i in range(len(paths))]
+    report = score_graph(graph, paths, ids, settings)
+    if args.json:
+        from graph_opt.cli import _print_json
+
+        _print_json(report.as_json())
+        return 0
+    heads = [c.value for c in report.criteria]
+    print(f'{"id":>8}  ' + '  '.join(f'{h:>12}' for h in heads) + f'  {"loops":>5}')
+    for i, name in enumerate(report.ids):
+        values = '  '.join(f'{_format(v):>12}' for v in report.scores.utilities[i])
+        print(f'{name:>8}  {values}  {int(report.scores.loop_closures[i]):>5}')
+    s = report.seconds
+    ratio = s['score'] / s['factorization'] if s['factorization'] > 0 else math.nan
+    print(
+        f'seconds: prepare {s["prepare"]:.4f}, score {s["score"]:.4f} '
+        f'({len(paths)} candidates), one factorization {s["factorization"]:.4f} '
+        f'(score = {ratio:.2f} factorizations)'
+    )
+    return 0
+
+
+def add_score_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``score`` subcommand to ``python -m graph_opt``'s subparsers."""
+    parser = sub.add_parser(
+        'score',
+        help="score candidate paths on a graph with the utility server's model and engine",
+        description=__doc__.splitlines()[0] if __doc__ else None,
+    )
+    parser.add_argument('file', type=Path, help='pose graph in g2o format')
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument(
+        '--candidates', type=Path, metavar='FILE.csv', help='rows id,x,y[,z], points in order'
+    )
+    source.add_argument(
+        '--random', type=int, metavar='N', help="N paths of the agreement command's generator"
+    )
+    parser.add_argument('--seed', type=int, default=0, help='seed of --random')
+    parser.add_argument(
+        '--criteria', default=None, help='comma-separated criteria (default: the parameters)'
+    )
+    parser.add_argument(
+        '--utility', default=None, help='absolute, gain or gain_per_metre (default: parameters)'
+    )
+    parser.add_argument(
+        '--params', type=Path, default=None, metavar='YAML', help='server parameters file'
+    )
+    parser.add_argument('--json', action='store_true', help='print JSON')
+    parser.set_defaults(run=run_score)

@@ -1,0 +1,136 @@
+"""``python -m graph_opt simulate``: JSON contract, one strategy, plots, bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graph_opt.cli import main
+
+STRATEGIES = {'fim', 'laplacian', 'nearest', 'random'}
+CRITERIA = {'T', 'D', 'A', 'E', 'Etilde'}
+
+
+def write_world(tmp_path: Path) -> Path:
+    """Two laps of a 4 m square corridor, 1 m steps, with loop closures between the laps (1 m
+    apart sideways, inside the node's default 2 m loop-closure radius), as g2o."""
+    poses: list[tuple[float, float, float]] = []
+    for lap in range(2):
+        for side, (dx, dy) in enumerate([(1, 0), (0, 1), (-1, 0), (0, -1)]):
+            cx, cy = [(0, 0), (4, 0), (4, 4), (0, 4)][side]
+            for step in range(4):
+                poses.append((cx + dx * step, cy + dy * step + lap, math.atan2(dy, dx)))
+    edges = [(i, i + 1) for i in range(len(poses) - 1)] + [(i, i + 16) for i in range(0, 16, 3)]
+    lines = [f'VERTEX_SE2 {i} {x} {y} {t}' for i, (x, y, t) in enumerate(poses)]
+    rng = np.random.default_rng(1)
+    for i, j in edges:
+        a = rng.normal(size=(3, 3))
+        info = a @ a.T + np.diag([20.0, 20.0, 200.0])
+        upper = ' '.join(f'{info[r, c]:.6f}' for r in range(3) for c in range(r, 3))
+        lines.append(f'EDGE_SE2 {i} {j} 0 0 0 {upper}')
+    path = tmp_path / 'laps.g2o'
+    path.write_text('\n'.join(lines) + '\n')
+    return path
+
+
+def run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict[str, object]:
+    assert main(['simulate', *argv, '--json']) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_simulate_json_contract(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = run_json(capsys, str(write_world(tmp_path)), '--decisions', '4', '--budget', '5')
+    assert set(out) == {'strategies', 'decision_agreement'}
+    strategies = out['strategies']
+    assert isinstance(strategies, dict) and set(strategies) == STRATEGIES
+    for entry in strategies.values():
+        assert {'decisions', 'distance', 'final', 'seconds_deciding'} <= set(entry)
+        assert entry['decisions'] == 4
+        assert entry['distance'] > 0 and entry['seconds_deciding'] >= 0
+        final = entry['final']
+        assert set(final) == CRITERIA and all(v > 0 for v in final.values())
+    agreement = out['decision_agreement']
+    assert isinstance(agreement, float) and 0.0 <= agreement <= 1.0
+
+
+def test_simulate_is_deterministic_for_a_seed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    world = str(write_world(tmp_path))
+    runs = [run_json(capsys, world, '--decisions', '5', '--seed', '3') for _ in range(2)]
+    for out in runs:
+        strategies = out['strategies']
+        assert isinstance(strategies, dict)
+        for entry in strategies.values():
+            entry.pop('seconds_deciding')
+    assert runs[0] == runs[1]
+
+
+def test_one_strategy_and_its_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    plots = tmp_path / 'plots'
+    out = run_json(
+        capsys, str(write_world(tmp_path)), '--strategy', 'nearest', '--plot', str(plots)
+    )
+    strategies = out['strategies']
+    assert isinstance(strategies, dict) and set(strategies) == {'nearest'}
+    assert out['decision_agreement'] is None
+    pngs = sorted(p.name for p in plots.glob('*.png'))
+    assert pngs == ['laps_criteria.png', 'laps_routes.png']
+    assert all((plots / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for name in pngs)
+
+
+def test_params_file_changes_the_scoring(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    world = str(write_world(tmp_path))
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    criteria: [T]\n')
+    out = run_json(capsys, world, '--strategy', 'laplacian', '--params', str(params))
+    # T of L_gamma is T of Y exactly, so laplacian always picks what fim would.
+    assert out['decision_agreement'] == 1.0
+
+
+def test_text_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(['simulate', str(write_world(tmp_path)), '--decisions', '2']) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[1].startswith('strategy | decisions | distance [m] | places')
+    assert [line.split(' | ')[0] for line in lines[2:6]] == [
+        'fim',
+        'laplacian',
+        'nearest',
+        'random',
+    ]
+    assert lines[-1].startswith('decision agreement')
+
+
+@pytest.mark.parametrize(
+    ('extra', 'needle'),
+    [
+        (['--decisions', '-1'], '--decisions must be >= 0'),
+        (['--budget', '0'], 'budget must be positive'),
+        (['--params', 'missing.yaml'], 'missing.yaml: cannot read'),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], needle: str
+) -> None:
+    assert main(['simulate', str(write_world(tmp_path)), *extra]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and err.count('\n') == 1 and 'Traceback' not in err
+
+
+def test_simulate_runs_as_a_module(tmp_path: Path) -> None:
+    done = subprocess.run(
+        [sys.executable, '-m', 'graph_opt', 'simulate', str(write_world(tmp_path)), '--json'],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=300,
+    )
+    assert set(json.loads(done.stdout)['strategies']) == STRATEGIES

@@ -1,0 +1,152 @@
+"""The paper's Section V from the library: constant uncertainty, trends, the inf-norm bound,
+and bounded, self-certifying criteria on an ill-conditioned adjoint-frame FIM."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from graphs import PHI_BAR, assert_at_most, random_spd
+
+from graph_opt.core.analysis import analyse_graph
+from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.errors import GraphError
+from graph_opt.core.fim import (
+    Frame,
+    Information,
+    constant_information,
+    fim_matrix,
+    with_information,
+)
+from graph_opt.core.gauged import Method
+from graph_opt.core.growth import (
+    ExperimentResult,
+    ExperimentStep,
+    Weighting,
+    first_loop_vertex,
+    run_experiment,
+    until_first_loop,
+)
+from graph_opt.core.pose_graph import Group, PoseGraph
+
+
+def chain_graph(
+    group: Group, n: int, loops: list[tuple[int, int]], seed: int = 0, offset: float = 0.0
+) -> PoseGraph:
+    """Odometry chain ``i -> i+1`` and ``i -> i+2`` along x, plus ``loops``; random SPD FIMs."""
+    rng = np.random.default_rng(seed)
+    pairs = [(i, i + 1) for i in range(n - 1)] + [(i, i + 2) for i in range(n - 2)] + loops
+    width = group.pose_width
+    poses = np.zeros((n, width))
+    poses[:, 0] = offset + np.arange(n, dtype=float)
+    if group is Group.SE3:
+        poses[:, 6] = 1.0
+    info = np.array([random_spd(rng, group.dof, 1e3) for _ in pairs])
+    return PoseGraph.from_arrays(group, np.arange(n), poses, pairs, info)
+
+
+@pytest.mark.parametrize('group', list(Group))
+@pytest.mark.parametrize('spectrum', list(Spectrum))
+def test_constant_uncertainty_criteria_of_y_and_l_gamma_agree_to_rounding(
+    group: Group, spectrum: Spectrum
+) -> None:
+    graph = with_information(chain_graph(group, 40, [(3, 35), (10, 30)]), Information.CONSTANT)
+    assert np.array_equal(graph.information[5], constant_information(group))
+    result = run_experiment(graph, spectrum=spectrum)
+    for c, error in result.max_relative_error().items():
+        assert error <= 1e-10, (c, error)
+    assert all(v == 1.0 for v in result.trend_agreement().values())
+
+
+def test_constant_information_is_the_papers_eq_47() -> None:
+    assert np.array_equal(constant_information(Group.SE2), PHI_BAR)
+    se3 = constant_information(Group.SE3)
+    assert np.linalg.eigvalsh(se3).min() > 0.0 and np.array_equal(se3, se3.T)
+
+
+def test_until_first_loop_keeps_the_odometry_chain_before_the_first_distant_edge() -> None:
+    graph = chain_graph(Group.SE2, 50, [(4, 31), (2, 45)])
+    assert first_loop_vertex(graph) == 31
+    reduced = until_first_loop(graph)
+    assert reduced.node_count == 31
+    np.testing.assert_array_equal(reduced.edges, [(i, i + 1) for i in range(30)])
+    odometry = np.abs(graph.edges[:, 0] - graph.edges[:, 1]) == 1
+    np.testing.assert_array_equal(reduced.information, graph.information[odometry][:30])
+    whole = until_first_loop(chain_graph(Group.SE2, 20, []))
+    assert (whole.node_count, whole.edge_count) == (20, 19)
+
+
+def test_until_first_loop_refuses_a_path_that_is_not_a_chain() -> None:
+    rng = np.random.default_rng(3)
+    pairs = [(0, 1), (1, 3), (2, 3)]
+    info = np.array([random_spd(rng, 3, 1e3) for _ in pairs])
+    graph = PoseGraph.from_arrays(Group.SE2, np.arange(4), np.zeros((4, 3)), pairs, info)
+    with pytest.raises(GraphError, match='vertex 2 has no odometry edge to vertex 1'):
+        until_first_loop(graph)
+
+
+def test_trend_agreement_counts_matching_signs() -> None:
+    def step(y: float, lap: float) -> ExperimentStep:
+        return ExperimentStep(
+            2, 1, dict.fromkeys(ALL_CRITERIA, y), dict.fromkeys(ALL_CRITERIA, lap)
+        )
+
+    # Y: up, up, down, flat; L: up, down, down, flat -> 3 of 4 agree.
+    steps = [step(1, 1), step(2, 2), step(3, 1), step(2, 0.5), step(2, 0.5)]
+    result = ExperimentResult(3, 2, steps, {'fim': 1.0, 'laplacian': 1.0})
+    assert result.trend_agreement() == dict.fromkeys(ALL_CRITERIA, 0.75)
+    only_laplacian = ExperimentResult(
+        3, 2, [ExperimentStep(2, 1, None, s.laplacian) for s in steps], {'laplacian': 1.0}
+    )
+    assert all(math.isnan(v) for v in only_laplacian.trend_agreement().values())
+
+
+@pytest.mark.parametrize('spectrum', list(Spectrum))
+def test_inf_weights_bound_every_criterion_of_y_from_above(spectrum: Spectrum) -> None:
+    graph = chain_graph(Group.SE2, 30, [(2, 25), (7, 20)], seed=3)
+    result = run_experiment(graph, spectrum=spectrum, weighting=Weighting.INF)
+    assert result.weighting is Weighting.INF
+    for s in result.steps:
+        assert s.fim is not None
+        for c in ALL_CRITERIA:
+            assert_at_most(s.fim[c], s.laplacian[c], 1e-9, f'{c.value} at {s.nodes}')
+
+
+def stiff_lever_graph(n: int = 60) -> PoseGraph:
+    """Stiff edges far from the world origin: the adjoint frame couples rotation and
+    translation through lever arms of 1e4 m, so ``Y_r`` has condition beyond 1e15."""
+    info = np.diag([1e6, 1e6, 1e8])
+    pairs = [(i, i + 1) for i in range(n - 1)] + [(0, n - 1), (5, n - 10)]
+    poses = np.zeros((n, 3))
+    poses[:, 0] = 1e4 + np.arange(n, dtype=float)
+    poses[:, 1] = 1e4
+    poses[:, 2] = np.linspace(0.0, 3.0, n)
+    return PoseGraph.from_arrays(Group.SE2, np.arange(n), poses, pairs, [info] * len(pairs))
+
+
+def test_ill_conditioned_adjoint_fim_is_certified_or_says_so() -> None:
+    graph = stiff_lever_graph()
+    lam = fim_matrix(graph, Frame.ADJOINT).eigenvalues(Spectrum.ANCHORED, Method.DENSE)
+    assert lam[-1] / lam[0] > 1e15
+    report = analyse_graph(graph, Frame.ADJOINT)
+    reference = dict(
+        zip(
+            ALL_CRITERIA, [float(v) for v in [lam.max(), lam.mean(), 0, 0, lam.min()]], strict=True
+        )
+    )
+    reference[Criterion.D] = float(np.exp(np.log(lam).mean()))
+    reference[Criterion.A] = float(1.0 / np.mean(1.0 / lam))
+    payload = report.as_json()['accuracy']
+    assert isinstance(payload, dict) and payload['certified'] is (not report.accuracy_notes)
+    if report.accuracy_notes:
+        assert all(isinstance(note, str) and note for note in report.accuracy_notes)
+    else:
+        for c in (Criterion.T, Criterion.A, Criterion.E, Criterion.ETILDE):
+            assert math.isclose(report.fim[c], reference[c], rel_tol=1e-6), c
+
+
+def test_well_conditioned_graph_is_certified() -> None:
+    report = analyse_graph(chain_graph(Group.SE2, 80, [(1, 70)]), Frame.LOCAL)
+    assert report.accuracy_notes == []
+    assert report.as_json()['accuracy'] == {'certified': True, 'notes': []}

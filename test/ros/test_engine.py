@@ -1,0 +1,161 @@
+"""The server's engine and scoring queue without ROS: layouts, repair, stamps, re-scoring."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+import pytest
+
+from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.ros import conversions
+from graph_opt.ros.engine import InputKind, ScoringJob, Status, UtilityEngine
+from graph_opt.ros.reliability import Counters, RejectReason, ScoringQueue
+from graph_opt.ros.settings import default_parameters, settings_from_parameters
+
+TYPES = conversions.rosbags_output_types()
+TOPICS = {kind: f'/{kind.value}' for kind in InputKind}
+
+
+def engine(**parameters: Any) -> UtilityEngine:
+    settings = settings_from_parameters({**default_parameters(), **parameters})
+    return UtilityEngine(settings, TYPES)
+
+
+def square() -> PoseGraph:
+    return PoseGraph.from_arrays(
+        Group.SE2,
+        [0, 1, 2, 3],
+        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]],
+        [[0, 1], [1, 2], [2, 3], [3, 0]],
+        [np.eye(3) * 10.0] * 4,
+    )
+
+
+def feed_graph(
+    target: UtilityEngine, graph: PoseGraph, last_information: np.ndarray | None = None
+) -> Any:
+    """Publish ``graph``'s tables to the engine, the last edge's information replaced."""
+    vertices, edges = conversions.graph_messages(TYPES, graph)
+    if last_information is not None:
+        table = np.array(edges.data).reshape(graph.edge_count, -1)
+        table[-1, 2:] = last_information.reshape(-1)
+        edges.data = table.reshape(-1)
+    target.handle(InputKind.VERTICES, TOPICS[InputKind.VERTICES], vertices)
+    return target.handle(InputKind.EDGES, TOPICS[InputKind.EDGES], edges)
+
+
+def batch(paths: list[np.ndarray], stamp: tuple[int, int], frame: str = 'map') -> Any:
+    ids = list(range(len(paths)))
+    return conversions.candidates_message(TYPES, paths, ids, frame, stamp)
+
+
+PATHS = [np.array([[0.0, 1.0], [0.0, 4.0]]), np.array([[0.0, 1.0], [0.5, 0.5], [0.0, 0.0]])]
+
+
+def test_indefinite_edges_are_refused_unless_repaired() -> None:
+    indefinite = np.diag([5.0, 5.0, -2.0])
+    graph = square()
+    refused = feed_graph(engine(), graph, indefinite)
+    assert refused.status is Status.REJECTED and 'positive semi-definite' in refused.warning
+    repairing = engine(repair_information=True)
+    accepted = feed_graph(repairing, graph, indefinite)
+    assert accepted.status is Status.STORED and accepted.repaired_edges == 1
+    assert 'smallest eigenvalue -2' in accepted.warning
+    assert repairing.graph is not None
+    np.testing.assert_allclose(repairing.graph.information[3], np.diag([5.0, 5.0, 0.0]))
+    counters = Counters([])
+    counters.message(accepted.topic, accepted)
+    topics, _ = counters.snapshot()
+    assert topics[accepted.topic].repaired_edges == 1 and topics[accepted.topic].unpaired == 0
+
+
+def test_answers_carry_the_batch_stamp_and_a_parameter_change_rescores() -> None:
+    target = engine()
+    feed_graph(target, square())
+    result = target.handle(
+        InputKind.CANDIDATE_MARKERS, '/candidate_paths', batch(PATHS, (12, 500_000_000))
+    )
+    assert result.status is Status.SCORED and result.scored is not None
+    table = conversions.utilities_from_multiarray(result.scored.utilities_message)
+    assert table.stamp == 12.5 and table.ids.tolist() == [0, 1]
+    target.settings = settings_from_parameters({**default_parameters(), 'criteria': ['D', 'T']})
+    job = target.rescore()
+    assert job is not None and job.kind is None and not job.answers_new_batch
+    rescored = conversions.utilities_from_multiarray(target.score(job).utilities_message)
+    assert rescored.stamp == 12.5 and rescored.utilities.shape == (2, 2)
+    np.testing.assert_allclose(rescored.utilities[:, 0], table.utilities[:, 0], rtol=1e-12)
+
+
+def test_candidates_in_another_frame_are_rejected_as_wrong_frame() -> None:
+    target = engine()
+    feed_graph(target, square())
+    result = target.handle(InputKind.CANDIDATE_MARKERS, '/c', batch(PATHS, (1, 0), 'odom'))
+    assert result.status is Status.REJECTED
+    assert RejectReason.of(result.error) is RejectReason.WRONG_FRAME
+    assert "'odom' is not the map frame 'map'" in str(result.error)
+    moved = engine(map_frame='odom')
+    feed_graph(moved, square())
+    scored = moved.handle(InputKind.CANDIDATE_MARKERS, '/c', batch(PATHS, (1, 0), 'odom'))
+    assert scored.status is Status.SCORED and scored.scored is not None
+    assert scored.scored.best_path_message.header.frame_id == 'odom'
+
+
+def test_the_explorb_layout_is_read_when_asked_for() -> None:
+    from graph_opt.core.io import read_g2o
+    from graph_opt.ros.conversions import explorb_graph_messages
+
+    graph = read_g2o(conversions.__file__.rsplit('/ros/', 1)[0] + '/data/tinyGrid3D.g2o')
+    vertices, edges = explorb_graph_messages(TYPES, graph)
+    labelled = engine()
+    refused = labelled.handle(InputKind.VERTICES, '/pose_graph/vertices', vertices)
+    assert (
+        refused.status is Status.REJECTED and 'set graph_layout: explorb_slam' in refused.warning
+    )
+    explorb = engine(graph_layout='explorb_slam')
+    explorb.handle(InputKind.VERTICES, '/pose_graph/vertices', vertices)
+    result = explorb.handle(InputKind.EDGES, '/pose_graph/edges', edges)
+    assert result.status is Status.STORED and result.repaired_edges == 0
+    assert explorb.graph is not None and explorb.graph.node_count == graph.node_count
+
+
+def job(kind: InputKind | None, batch_update: int, graph: str) -> ScoringJob:
+    return ScoringJob(graph, None, 's', 1, batch_update, kind, 't', 0.0)  # type: ignore[arg-type]
+
+
+def test_the_queue_answers_every_batch_and_coalesces_rescoring() -> None:
+    queue = ScoringQueue(max_batches=3)
+    offered = dropped = 0
+
+    def put(item: ScoringJob) -> None:
+        nonlocal offered, dropped
+        offered += 1
+        dropped += queue.put(item)
+
+    put(job(InputKind.EDGES, 0, 'g1'))  # a re-scoring of the latest batch
+    put(job(InputKind.CANDIDATE_MARKERS, 1, 'g1'))  # supersedes it
+    assert [j.batch_update for j in queue.jobs()] == [1] and dropped == 1
+    put(job(InputKind.CANDIDATE_MARKERS, 2, 'g1'))
+    put(job(InputKind.EDGES, 2, 'g2'))  # batch 2 waits: it will use g2, nothing added
+    put(job(None, 2, 'g3'))  # a parameter change, likewise
+    assert [(j.batch_update, j.graph) for j in queue.jobs()] == [(1, 'g3'), (2, 'g3')]
+    taken = [queue.take(0.0), queue.take(0.0)]
+    put(job(InputKind.EDGES, 2, 'g4'))  # nothing waits: the latest batch is re-scored
+    taken.append(queue.take(0.0))
+    for k in range(3, 8):
+        put(job(InputKind.CANDIDATE_MARKERS, k, 'g4'))
+    assert [j.batch_update for j in queue.jobs()] == [5, 6, 7]  # the oldest two dropped
+    while queue.pending:
+        taken.append(queue.take(0.0))
+    assert offered == len(taken) + dropped  # every offer is taken or counted as dropped
+
+
+@pytest.mark.parametrize('depth', [1, 10])
+def test_a_full_queue_drops_the_oldest_batch(depth: int) -> None:
+    queue = ScoringQueue(max_batches=depth)
+    drops = [queue.put(job(InputKind.CANDIDATE_PATH, k, 'g')) for k in range(depth + 2)]
+    assert sum(drops) == 2 and queue.pending == depth
+    assert queue.jobs()[0].batch_update == 2
+    ready = replace(queue.jobs()[-1])
+    assert ready.answers_new_batch
