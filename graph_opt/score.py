@@ -209,10 +209,10 @@ def _format(value: float) -> str:
 
 def run_score(args: argparse.Namespace) -> int:
     """The ``score`` command."""
-    from graph_opt.core.io import read_g2o
+    from graph_opt.cli import _load, _print_json
 
     settings = _settings(args)
-    graph = read_g2o(args.file)
+    graph = _load(args.file, args)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: scoring candidates needs vertex poses')
     if args.candidates is not None:
@@ -224,9 +224,7 @@ def run_score(args: argparse.Namespace) -> int:
         ids = [str(i) for i in range(len(paths))]
     report = score_graph(graph, paths, ids, settings)
     if args.json:
-        from graph_opt.cli import _print_json
-
-        _print_json(report.as_json())
+        _print_json(report.as_json(), args)
         return 0
     heads = [c.value for c in report.criteria]
     print(f'{"id":>8}  ' + '  '.join(f'{h:>12}' for h in heads) + f'  {"loops":>5}')
@@ -269,4 +267,7 @@ def add_score_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -
         '--params', type=Path, default=None, metavar='YAML', help='server parameters file'
     )
     parser.add_argument('--json', action='store_true', help='print JSON')
+    from graph_opt.cli import add_repair_information_option
+
+    add_repair_information_option(parser)
     parser.set_defaults(run=run_score)

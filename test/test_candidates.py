@@ -301,3 +301,32 @@ def test_the_batched_geometry_equals_one_path_at_a_time() -> None:
     counts = [candidate_extension(graph, p, model).loop_closure_count for p in paths]
     assert scores.loop_closures.tolist() == counts
     assert counts[0] > 0 and counts[1] == 0
+
+
+def test_a_fixed_anchor_is_kept_by_incremental_and_rebuilt_scoring() -> None:
+    """A g2o FIX vertex is the anchor of the expected graphs too, in both scorings."""
+    from pathlib import Path
+
+    from graph_opt.core.candidates import Scoring, extend_graph
+    from graph_opt.core.io import read_g2o
+
+    data = Path(__file__).resolve().parents[1] / 'graph_opt' / 'data'
+    base = read_g2o(data / 'MITb.g2o').induced_by_first(120)
+    assert base.poses is not None
+    fixed = PoseGraph.from_arrays(
+        base.group, base.ids, base.poses, base.ids[base.edges], base.information, anchor_id=60
+    )
+    here = fixed.poses[-1, :2]
+    paths = [np.array([here, here + [3.0, 1.0]]), fixed.poses[-1:-30:-1, :2]]
+    model = ExpectedGraphModel()
+    criteria = [Criterion.T, Criterion.D, Criterion.A, Criterion.E]
+    incremental = score_candidates(fixed, paths, criteria, Utility.ABSOLUTE, model)
+    rebuilt = score_candidates(
+        fixed, paths, criteria, Utility.ABSOLUTE, model, scoring=Scoring.REBUILD
+    )
+    np.testing.assert_allclose(incremental, rebuilt, rtol=1e-8)
+    extension = CandidateScorer(fixed, criteria, model).extensions(paths[:1])[0]
+    assert extend_graph(fixed, extension).anchor_id == 60
+    lowest = score_candidates(base, paths, criteria, Utility.ABSOLUTE, model)
+    assert not np.allclose(incremental[:, 0], lowest[:, 0])  # T depends on the anchor
+    np.testing.assert_allclose(incremental[:, 1], lowest[:, 1], rtol=1e-9)  # D does not

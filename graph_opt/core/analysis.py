@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -14,11 +13,6 @@ from graph_opt.core.laplacian import laplacian_matrix
 from graph_opt.core.pose_graph import PoseGraph
 
 Values = dict[Criterion, float]
-
-#: Condition ``E~ / E`` of ``Y_r`` above which the selected-inversion trace (A) is not
-#: certified: on a synthetic stiff graph with 1e4 m lever arms (condition 3e16) it was 0.8%
-#: off the dense reference although the factor passed its probe check.
-SELECTED_INVERSION_CONDITION = 1e10
 
 
 def fim_criteria(
@@ -116,8 +110,11 @@ def analyse_graph(
     :data:`~graph_opt.core.gauged.CERTIFIED_RESIDUAL` of the eigenvalue, against the
     square-root product. Its cost is bounded (at most four refinement steps per solve, at
     most ``_ARPACK_MAX_RESTARTS`` eigensolver restarts); whatever fails a check is named in
-    :attr:`GraphReport.accuracy_notes` instead of being retried without bound. D comes from
-    the factorization's pivots and T is exact.
+    :attr:`GraphReport.accuracy_notes` instead of being retried without bound. A comes from
+    selected inversion only when one refinement step of a probe solve changes it by less
+    than 1e-7 (otherwise from refined solves): on a synthetic stiff graph with 1e4 m lever
+    arms (condition 2.5e17) it agrees with the dense reference to 1.5e-8. D comes from the
+    factorization's pivots and T is exact.
     """
     start = time.perf_counter()
     y = fim_matrix(graph, frame)
@@ -126,13 +123,6 @@ def analyse_graph(
     else:
         fim = y.dense_criteria(ALL_CRITERIA, spectrum, method)
     notes = list(dict.fromkeys(y.notes()))
-    condition = fim[Criterion.ETILDE] / fim[Criterion.E] if fim[Criterion.E] > 0 else math.inf
-    if method is Method.SPARSE and not y.degenerate and y.factor_is_accurate:
-        if condition > SELECTED_INVERSION_CONDITION:
-            notes.append(
-                f'A: trace of the inverse by selected inversion at condition {condition:.1e} '
-                f'(certified below {SELECTED_INVERSION_CONDITION:.0e})'
-            )
     middle = time.perf_counter()
     lap = laplacian_criteria(graph, frame, spectrum)
     end = time.perf_counter()

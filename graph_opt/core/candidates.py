@@ -507,6 +507,7 @@ def extend_graph(graph: PoseGraph, extension: GraphExtension) -> PoseGraph:
         np.vstack([graph.poses, extension.poses]),
         np.vstack([graph.edges, extension.edges]),
         np.concatenate([graph.information, extension.information]),
+        anchor=graph.anchor,  # new vertices come after the old: the anchor keeps its index
     )
 
 
@@ -663,7 +664,7 @@ class CandidateScorer:
             phi = edge_information(graph, frame)
             self._extensions = ExtensionScorer(
                 graph.node_count,
-                graph.edges,
+                graph.gauge_edges,
                 {c: kiefer_matrix_norms(phi, c) for c in self.criteria},
                 spectrum,
             )
@@ -741,11 +742,19 @@ class CandidateScorer:
         if graph.node_count > 1 and _EIGEN_CRITERIA.intersection(self.criteria):
             self.current()  # finds the eigenvectors that warm-start E and E~
         weights = self._weights(batch)
-        self._extensions.prefetch(batch.edges)
-        values = self._extensions.extended_batch(
-            batch.counts, batch.edges, batch.candidate, weights
-        )
+        edges = self._gauged(batch.edges)
+        self._extensions.prefetch(edges)
+        values = self._extensions.extended_batch(batch.counts, edges, batch.candidate, weights)
         return np.column_stack([values[c] for c in self.criteria])
+
+    def _gauged(self, edges: IntArray) -> IntArray:
+        """Extension edges relabelled as :attr:`PoseGraph.gauge_edges` (anchor <-> vertex 0)."""
+        anchor = self.graph.anchor
+        if anchor == 0:
+            return edges
+        swapped = edges.copy()
+        swapped[edges == 0], swapped[edges == anchor] = anchor, 0
+        return swapped
 
     def _weights(self, batch: _ExtensionBatch) -> dict[Criterion, FloatArray]:
         """The new edges' weights ``gamma_j = ||Phi_j||_p`` per criterion (paper eq. 41)."""

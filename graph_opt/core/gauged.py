@@ -74,9 +74,33 @@ def _block_diagonal(blocks: FloatArray) -> sp.csr_matrix:
 
 
 def _symmetric_sqrt_factors(blocks: FloatArray) -> FloatArray:
-    """``S_j`` with ``S_j^T S_j = B_j`` for PSD blocks, by eigendecomposition."""
-    lam, vec = np.linalg.eigh(blocks)
-    return np.sqrt(np.maximum(lam, 0.0))[:, :, None] * np.swapaxes(vec, 1, 2)
+    """``S_j`` with ``S_j^T S_j = B_j`` for PSD blocks: Cholesky, else eigendecomposition.
+
+    Notes
+    -----
+    Cholesky is componentwise backward stable, so it keeps the weak directions of a graded
+    block: an adjoint-frame block ``Ad^T Phi' Ad`` with 1e4 m lever arms has eigenvalues from
+    0.5 to 2e14, and ``eigh`` returns the small one with an absolute error of
+    ``eps ||B_j||`` (8% here), which moved the dense reference's ``tr(Y_r^-1)`` by 0.8% on
+    such a graph while the factorization, selected inversion and ``Phi'^(1/2) Ad`` agreed to
+    1e-8. Blocks that are only semidefinite (Cholesky fails) take the eigendecomposition.
+    """
+    try:
+        return np.asarray(np.swapaxes(np.linalg.cholesky(blocks), 1, 2))
+    except np.linalg.LinAlgError:
+        pass
+    roots = np.zeros_like(blocks)
+    definite = np.zeros(blocks.shape[0], dtype=bool)
+    for j, block in enumerate(blocks):
+        try:
+            roots[j] = np.linalg.cholesky(block).T
+            definite[j] = True
+        except np.linalg.LinAlgError:
+            pass
+    if not definite.all():
+        lam, vec = np.linalg.eigh(blocks[~definite])
+        roots[~definite] = np.sqrt(np.maximum(lam, 0.0))[:, :, None] * np.swapaxes(vec, 1, 2)
+    return roots
 
 
 @dataclass

@@ -1,4 +1,5 @@
-"""Synthetic pose graphs for scale tests and benchmarks: lawnmower grid worlds.
+"""Synthetic pose graphs for scale tests and benchmarks: lawnmower grid worlds, and a
+stiff graph with long lever arms (an ill-conditioned adjoint-frame FIM).
 
 A robot sweeps a ``rows x cols`` grid row by row (boustrophedon), one vertex per cell, with
 odometry edges between consecutive vertices and loop closures between vertically adjacent
@@ -62,3 +63,37 @@ def grid_world(
     edges = np.vstack([odometry, loops])
     information = np.broadcast_to(GRID_INFORMATION, (edges.shape[0], 3, 3))
     return PoseGraph.from_arrays(Group.SE2, ids, poses, edges, information)
+
+
+def stiff_lever_graph(n: int = 60) -> PoseGraph:
+    """Stiff edges far from the world origin: an ill-conditioned adjoint-frame FIM.
+
+    Parameters
+    ----------
+    n
+        Vertices, 1 m apart along x starting at ``(1e4, 1e4)``, heading turning from 0 to
+        3 rad; odometry edges plus loop closures ``(0, n-1)`` and ``(5, n-10)``, all with
+        information ``diag(1e6, 1e6, 1e8)``.
+
+    Returns
+    -------
+    PoseGraph
+        In the adjoint frame (paper eq. 28) the lever arms of 1e4 m couple rotation and
+        translation: each edge block has eigenvalues from 0.5 to 2e14, and ``Y_r`` (n = 60)
+        condition 2.5e17, beyond ``1 / eps``.
+
+    Examples
+    --------
+    >>> g = stiff_lever_graph()
+    >>> g.node_count, g.edge_count
+    (60, 61)
+    """
+    information = np.diag([1e6, 1e6, 1e8])
+    pairs = [(i, i + 1) for i in range(n - 1)] + [(0, n - 1), (5, n - 10)]
+    poses = np.zeros((n, 3))
+    poses[:, 0] = 1e4 + np.arange(n, dtype=float)
+    poses[:, 1] = 1e4
+    poses[:, 2] = np.linspace(0.0, 3.0, n)
+    return PoseGraph.from_arrays(
+        Group.SE2, np.arange(n), poses, pairs, np.broadcast_to(information, (len(pairs), 3, 3))
+    )

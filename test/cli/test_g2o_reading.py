@@ -39,6 +39,7 @@ def indefinite_grid(tmp_path: Path, edges: tuple[int, ...]) -> Path:
         ['criteria'],
         ['experiment', '--every', '4'],
         ['agreement', '--batches', '2', '--candidates', '3'],
+        ['score', '--random', '3'],
     ],
     ids=lambda argv: argv[0],
 )

@@ -10,7 +10,7 @@ import pytest
 from graphs import PHI_BAR, assert_at_most, random_spd
 
 from graph_opt.core.analysis import analyse_graph
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.criteria import ALL_CRITERIA, Spectrum, kiefer_mean
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import (
     Frame,
@@ -28,7 +28,9 @@ from graph_opt.core.growth import (
     run_experiment,
     until_first_loop,
 )
+from graph_opt.core.lie import homogeneous_inverse, se2_adjoint, se2_to_matrix
 from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.synthetic import stiff_lever_graph
 
 
 def chain_graph(
@@ -113,37 +115,38 @@ def test_inf_weights_bound_every_criterion_of_y_from_above(spectrum: Spectrum) -
             assert_at_most(s.fim[c], s.laplacian[c], 1e-9, f'{c.value} at {s.nodes}')
 
 
-def stiff_lever_graph(n: int = 60) -> PoseGraph:
-    """Stiff edges far from the world origin: the adjoint frame couples rotation and
-    translation through lever arms of 1e4 m, so ``Y_r`` has condition beyond 1e15."""
-    info = np.diag([1e6, 1e6, 1e8])
-    pairs = [(i, i + 1) for i in range(n - 1)] + [(0, n - 1), (5, n - 10)]
-    poses = np.zeros((n, 3))
-    poses[:, 0] = 1e4 + np.arange(n, dtype=float)
-    poses[:, 1] = 1e4
-    poses[:, 2] = np.linspace(0.0, 3.0, n)
-    return PoseGraph.from_arrays(Group.SE2, np.arange(n), poses, pairs, [info] * len(pairs))
-
-
-def test_ill_conditioned_adjoint_fim_is_certified_or_says_so() -> None:
+@pytest.mark.parametrize('spectrum', list(Spectrum))
+def test_ill_conditioned_adjoint_fim_is_certified_and_matches_the_dense_reference(
+    spectrum: Spectrum,
+) -> None:
+    # The dense reference roots each block by Cholesky: an eigh root of these blocks
+    # (eigenvalues 0.5 to 2e14) moved tr(Y_r^-1) by 0.8% and lambda_min by 1.5%.
     graph = stiff_lever_graph()
-    lam = fim_matrix(graph, Frame.ADJOINT).eigenvalues(Spectrum.ANCHORED, Method.DENSE)
+    lam = fim_matrix(graph, Frame.ADJOINT).eigenvalues(spectrum, Method.DENSE)
     assert lam[-1] / lam[0] > 1e15
-    report = analyse_graph(graph, Frame.ADJOINT)
-    reference = dict(
-        zip(
-            ALL_CRITERIA, [float(v) for v in [lam.max(), lam.mean(), 0, 0, lam.min()]], strict=True
-        )
-    )
-    reference[Criterion.D] = float(np.exp(np.log(lam).mean()))
-    reference[Criterion.A] = float(1.0 / np.mean(1.0 / lam))
+    report = analyse_graph(graph, Frame.ADJOINT, spectrum)
     payload = report.as_json()['accuracy']
-    assert isinstance(payload, dict) and payload['certified'] is (not report.accuracy_notes)
-    if report.accuracy_notes:
-        assert all(isinstance(note, str) and note for note in report.accuracy_notes)
-    else:
-        for c in (Criterion.T, Criterion.A, Criterion.E, Criterion.ETILDE):
-            assert math.isclose(report.fim[c], reference[c], rel_tol=1e-6), c
+    assert payload == {'certified': True, 'notes': []}
+    for c in ALL_CRITERIA:
+        assert math.isclose(report.fim[c], kiefer_mean(lam, c), rel_tol=1e-6), c
+
+
+def test_dense_reference_keeps_the_weak_directions_of_graded_blocks() -> None:
+    graph = stiff_lever_graph()
+    phi = fim_matrix(graph, Frame.ADJOINT)
+    t = se2_to_matrix(graph.poses[graph.edges[:, 0]])
+    ad = se2_adjoint(homogeneous_inverse(t))
+    # Phi'^(1/2) Ad (Phi' diagonal): a root that never forms the ill-conditioned block.
+    roots = np.sqrt(np.diagonal(graph.information, axis1=1, axis2=2))[:, :, None] * ad
+    stacked = np.zeros((3 * graph.edge_count, phi.size))
+    for j, (a, c) in enumerate(graph.edges):
+        rows = slice(3 * j, 3 * j + 3)
+        if a:
+            stacked[rows, 3 * (a - 1) : 3 * a] += roots[j]
+        if c:
+            stacked[rows, 3 * (c - 1) : 3 * c] -= roots[j]
+    exact = np.sort(np.linalg.svd(stacked, compute_uv=False) ** 2)
+    np.testing.assert_allclose(phi.eigenvalues(Spectrum.ANCHORED, Method.DENSE), exact, rtol=1e-6)
 
 
 def test_well_conditioned_graph_is_certified() -> None:

@@ -128,3 +128,18 @@ def test_no_answer_is_an_error_naming_the_topic(tmp_path: Path) -> None:
     assert done.stdout == ''
     assert 'graph_opt demo: error: no subscriber of /candidate_paths' in done.stderr
     assert 'within 2 s' in done.stderr
+
+
+def test_the_slam_simulator_drives_only_candidate_paths() -> None:
+    from graph_opt.core.errors import GraphOptError
+    from graph_opt.core.simulation import ActiveSlamSimulation, Roadmap
+    from graph_opt.ros.demo import DRIVE_TOPIC, candidate_through, path_message, path_points
+
+    simulation = ActiveSlamSimulation(Roadmap.of(read_g2o(DATASET)))
+    candidate = simulation.candidates()[-1]
+    sent = path_points(path_message(candidate.points, 'map'))
+    assert sent.shape == (candidate.points.shape[0], 3) and not sent[:, 2].any()
+    assert candidate_through(simulation, sent) is candidate
+    sent[-1, 0] += 1e-6
+    with pytest.raises(GraphOptError, match=f'{DRIVE_TOPIC}: the path of .* is not a candidate'):
+        candidate_through(simulation, sent)
