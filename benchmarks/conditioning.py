@@ -90,7 +90,11 @@ def main() -> None:
     args = parser.parse_args()
     graphs = [
         ('INTEL', read_g2o(DATA_DIR / 'INTEL.g2o'), False),
-        (f'stiff_lever_graph({args.stiff_vertices})', stiff_lever_graph(args.stiff_vertices), True),
+        (
+            f'stiff_lever_graph({args.stiff_vertices})',
+            stiff_lever_graph(args.stiff_vertices),
+            True,
+        ),
     ]
     rows = []
     with single_threaded_blas():

@@ -12,7 +12,8 @@ from __future__ import annotations
 import signal
 import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
@@ -195,6 +196,22 @@ def server_in(namespace: str, start: Callable[..., ServerProcess], *args: str) -
     return start('-r', f'__ns:={namespace}', '-p', 'warning_throttle_sec:=0.0', *args)
 
 
+@contextmanager
+def serving(
+    peer: Peer, start: Callable[..., ServerProcess], namespace: str, *args: str
+) -> Iterator[tuple[Stranger, ServerProcess]]:
+    """A server in ``namespace`` (extra ``--ros-args``) and a stranger matched with it; the
+    server must exit with 0 when stopped."""
+    server = server_in(namespace, start, *args)
+    stranger = Stranger(peer, namespace)
+    try:
+        stranger.wait_for_server()
+        yield stranger, server
+    finally:
+        stranger.close()
+    assert server.stop() == 0, server.log()
+
+
 @pytest.mark.parametrize('latched', [False, True], ids=['default_qos', 'latched'])
 @pytest.mark.parametrize('server_first', [True, False], ids=['server_first', 'slam_first'])
 def test_slam_publishers_are_heard_in_either_start_order(
@@ -234,17 +251,11 @@ def test_upper_case_labels_are_read(
     peer: Peer, start_server: Callable[..., ServerProcess], namespace: str
 ) -> None:
     graph = small_graph()
-    server = server_in(namespace, start_server)
-    stranger = Stranger(peer, namespace)
-    try:
-        stranger.wait_for_server()
+    with serving(peer, start_server, namespace) as (stranger, _):
         stranger.publish_graph_periodically(labelled_messages(graph, upper=True))
         want = expected(graph, PATHS)
         stranger.candidates.publish(candidate_markers(PATHS, [1, 2], 7, ''))
         stranger.answer_for(7, lambda a: np.allclose(a.utilities, want, rtol=1e-12))
-    finally:
-        stranger.close()
-    assert server.stop() == 0, server.log()
 
 
 def explorb_messages(graph: PoseGraph) -> tuple[Any, Any]:
@@ -265,8 +276,7 @@ def explorb_messages(graph: PoseGraph) -> tuple[Any, Any]:
 def test_explorb_slam_layout_gives_the_labelled_utilities(
     peer: Peer, start_server: Callable[..., ServerProcess], namespace: str
 ) -> None:
-    """The same SE(3) graph in the authors' layout and labelled: the same utilities, and the
-    diagnostics count the edges whose information had to be made PSD (none here)."""
+    """The same SE(3) graph in the authors' layout and labelled: the same utilities."""
     graph = read_g2o(DATA / 'tinyGrid3D.g2o')
     assert graph.poses is not None
     # What the authors' float arrays carry, so that both servers see the same numbers.
@@ -279,17 +289,11 @@ def test_explorb_slam_layout_gives_the_labelled_utilities(
     answers = {}
     for layout in ('labelled', 'explorb_slam'):
         ns = f'{namespace}_{layout}'
-        server = server_in(ns, start_server, '-p', f'graph_layout:={layout}')
-        stranger = Stranger(peer, ns)
-        try:
-            stranger.wait_for_server()
+        with serving(peer, start_server, ns, '-p', f'graph_layout:={layout}') as (stranger, _):
             messages = labelled_messages(graph) if layout == 'labelled' else None
             stranger.publish_graph_periodically(messages or explorb_messages(graph))
             stranger.candidates.publish(candidate_markers(paths, [1, 2], 3, 'map'))
             answers[layout] = stranger.answer_for(3).utilities
-        finally:
-            stranger.close()
-        assert server.stop() == 0, server.log()
     np.testing.assert_allclose(answers['explorb_slam'], answers['labelled'], rtol=1e-6)
 
 
@@ -297,10 +301,7 @@ def test_batches_sent_back_to_back_are_each_answered_with_their_stamp(
     peer: Peer, start_server: Callable[..., ServerProcess], namespace: str
 ) -> None:
     graph = small_graph()
-    server = server_in(namespace, start_server)
-    stranger = Stranger(peer, namespace)
-    try:
-        stranger.wait_for_server()
+    with serving(peer, start_server, namespace) as (stranger, _):
         stranger.publish_graph_periodically(labelled_messages(graph), period=1.0)
         stranger.candidates.publish(candidate_markers(PATHS, [1, 2], 1, 'map'))
         stranger.answer_for(1)
@@ -313,9 +314,6 @@ def test_batches_sent_back_to_back_are_each_answered_with_their_stamp(
             assert answer.ids == [stamp]
         order = [a.stamp for a in stranger.answers if a.stamp in batches]
         assert order[: len(batches)] == list(batches), order
-    finally:
-        stranger.close()
-    assert server.stop() == 0, server.log()
 
 
 def test_candidates_in_another_frame_are_refused_and_counted(
@@ -324,8 +322,6 @@ def test_candidates_in_another_frame_are_refused_and_counted(
     from diagnostic_msgs.msg import DiagnosticArray
 
     graph = small_graph()
-    server = server_in(namespace, start_server, '-p', 'diagnostics_period_sec:=0.1')
-    stranger = Stranger(peer, namespace)
     statuses: dict[str, dict[str, str]] = {}
 
     def on_diagnostics(msg: Any) -> None:
@@ -336,22 +332,23 @@ def test_candidates_in_another_frame_are_refused_and_counted(
         DiagnosticArray, '/diagnostics', on_diagnostics, 10
     )
     try:
-        stranger.wait_for_server()
-        stranger.publish_graph_periodically(labelled_messages(graph))
-        stranger.candidates.publish(candidate_markers(PATHS, [1, 2], 5, 'odom'))
-        name = f'{namespace}/utility_server: {namespace}/candidate_paths'
-        assert peer.spin_until(
-            lambda: statuses.get(name, {}).get('rejected.wrong_frame') == '1', 10.0
-        ), statuses
-        server.wait_for_log(r"frame 'odom' is not the map frame 'map'")
-        stranger.candidates.publish(candidate_markers(PATHS, [1, 2], 6, 'map'))
-        stranger.answer_for(6)
-        assert all(a.stamp != 5 for a in stranger.answers)
-        assert f'{namespace}/utility_server: scoring' in statuses
+        with serving(peer, start_server, namespace, '-p', 'diagnostics_period_sec:=0.1') as (
+            stranger,
+            server,
+        ):
+            stranger.publish_graph_periodically(labelled_messages(graph))
+            stranger.candidates.publish(candidate_markers(PATHS, [1, 2], 5, 'odom'))
+            name = f'{namespace}/utility_server: {namespace}/candidate_paths'
+            assert peer.spin_until(
+                lambda: statuses.get(name, {}).get('rejected.wrong_frame') == '1', 10.0
+            ), statuses
+            server.wait_for_log(r"frame 'odom' is not the map frame 'map'")
+            stranger.candidates.publish(candidate_markers(PATHS, [1, 2], 6, 'map'))
+            stranger.answer_for(6)
+            assert all(a.stamp != 5 for a in stranger.answers)
+            assert f'{namespace}/utility_server: scoring' in statuses
     finally:
         peer.node.destroy_subscription(diagnostics)
-        stranger.close()
-    assert server.stop() == 0, server.log()
 
 
 def test_a_parameter_change_rescores_the_latest_batch(
@@ -361,10 +358,8 @@ def test_a_parameter_change_rescores_the_latest_batch(
     from rclpy.parameter_client import AsyncParameterClient
 
     graph = small_graph()
-    server = server_in(namespace, start_server)
-    stranger = Stranger(peer, namespace)
     client = AsyncParameterClient(peer.node, f'{namespace}/utility_server')
-    try:
+    with serving(peer, start_server, namespace) as (stranger, _):
         stranger.wait_for_server(graph=True)
         stranger.publish_graph(labelled_messages(graph))  # once: no re-scoring from the graph
         stranger.candidates.publish(candidate_markers(PATHS, [1, 2], 9, 'map'))
@@ -376,26 +371,17 @@ def test_a_parameter_change_rescores_the_latest_batch(
         want = expected(graph, PATHS, node_spacing=0.5)
         assert not np.allclose(want, expected(graph, PATHS))
         stranger.answer_for(9, lambda a: np.allclose(a.utilities, want, rtol=1e-12))
-    finally:
-        stranger.close()
-    assert server.stop() == 0, server.log()
 
 
 def test_an_integer_for_a_double_parameter_is_accepted(
     peer: Peer, start_server: Callable[..., ServerProcess], namespace: str
 ) -> None:
     graph = small_graph()
-    server = server_in(namespace, start_server, '-p', 'node_spacing:=2')
-    stranger = Stranger(peer, namespace)
-    try:
-        stranger.wait_for_server()
+    with serving(peer, start_server, namespace, '-p', 'node_spacing:=2') as (stranger, _):
         stranger.publish_graph_periodically(labelled_messages(graph))
         want = expected(graph, PATHS, node_spacing=2.0)
         stranger.candidates.publish(candidate_markers(PATHS, [1, 2], 4, 'map'))
         stranger.answer_for(4, lambda a: np.allclose(a.utilities, want, rtol=1e-12))
-    finally:
-        stranger.close()
-    assert server.stop() == 0, server.log()
 
 
 def test_an_empty_map_frame_is_refused(module_domain: int) -> None:
