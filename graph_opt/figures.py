@@ -100,7 +100,7 @@ LOG_SPAN = 20.0
 
 def _red_label(spec: FigureSpec) -> str:
     if spec.information is Information.CONSTANT:
-        return 'L ‖Φ̄‖p (constant Φ̄)'
+        return 'L ‖Φ̄‖p (constant FIM, eq. 47)'
     return 'L_γ, γ=‖Φ‖∞' if spec.weighting is Weighting.INF else 'L_γ, γ=‖Φ‖p'
 
 
@@ -116,6 +116,9 @@ def _set_scale(ax: Any, curves: list[list[float]], log: bool | None = None) -> N
         ax.yaxis.set_minor_formatter(NullFormatter())
     else:
         ax.ticklabel_format(axis='y', style='sci', scilimits=(-2, 3), useOffset=False)
+        if values and max(values) - min(values) <= 1e-9 * max(values):
+            # A constant curve (T-opt of a chain under constant uncertainty): show it flat.
+            ax.set_ylim(0.9 * min(values), 1.1 * max(values))
 
 
 def plot_figure(spec: FigureSpec, result: ExperimentResult, directory: Path) -> list[Path]:

@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from graph_opt.core.agreement import candidate_batch, typical_spacing
-from graph_opt.core.candidates import CandidateScorer, CandidateScores, Utility
+from graph_opt.core.candidates import CandidateScores, Utility
 from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
 from graph_opt.core.errors import GraphOptError, ParseError
 from graph_opt.core.fim import edge_information
@@ -164,13 +164,7 @@ def score_graph(
     prepare_times, score_times = [], []
     for _ in range(_SCORE_REPEAT):
         start = time.perf_counter()
-        scorer = CandidateScorer(
-            graph,
-            settings.criteria,
-            settings.models[graph.group],
-            settings.frame,
-            settings.spectrum,
-        )
+        scorer = settings.scorer(graph)
         scorer.current()
         prepared = time.perf_counter()
         scores = scorer.evaluate(paths, settings.utility)

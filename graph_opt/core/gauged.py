@@ -31,8 +31,6 @@ from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_me
 from graph_opt.core.pose_graph import FloatArray, IntArray
 from graph_opt.core.selected_inverse import filled_pattern, selected_inverse_diagonal
 
-#: Columns solved at once when forming the trace of an inverse.
-_TRACE_BLOCK = 256
 #: A pivot of ``L D L^T`` below this fraction of its diagonal entry counts as zero.
 _SINGULAR_PIVOT = 1e-13
 #: Lanczos steps between restarts, restarts, and the relative residual that ends them: an
@@ -50,6 +48,9 @@ _ARPACK_MAX_RESTARTS = 100
 #: Relative residual bound ``||M_r v - lambda v|| / lambda`` an eigenpair must meet to be
 #: certified (the distance to the nearest eigenvalue is at most the residual norm).
 CERTIFIED_RESIDUAL = 1e-6
+#: Largest :attr:`BlockLaplacian.probe_change` at which the selected-inversion trace of the
+#: inverse (A) is certified; its relative error measured about a third of the probe change.
+CERTIFIED_TRACE = 1e-6
 
 
 class Method(enum.Enum):
@@ -494,11 +495,9 @@ class BlockLaplacian(GaugedOperator):
     def reduced_trace_of_inverse(self) -> float:
         """``tr(M_r^-1)``, computed once.
 
-        By selected inversion of the factorization (``O(sum |S_j|^2)``) when the factor is
-        accurate: one refinement step of a random probe solve changes it by less than
-        ``1e-7`` relative (measured: 1e-13 to 3e-8 on the bundled datasets in every frame).
-        Otherwise (INTEL's FIMs of condition 2.4e11: 5e-5 to 7e-4) by refined solves of unit
-        columns, exact to working precision but ``O(N nnz)``.
+        By selected inversion of the factorization (``O(sum |S_j|^2)``), whatever the
+        conditioning, so its cost is bounded. Its relative error follows
+        :attr:`probe_change`; above :data:`CERTIFIED_TRACE` a note says A is not certified.
         """
         return self._reduced_trace_of_inverse
 
@@ -536,27 +535,38 @@ class BlockLaplacian(GaugedOperator):
         return {}
 
     @cached_property
-    def factor_is_accurate(self) -> bool:
-        """Whether solves with the factor need no refinement (see above)."""
+    def probe_change(self) -> float:
+        """Relative change of a random probe solve under one refinement step.
+
+        About the relative error of the factor's unrefined solves against the square-root
+        product: 1e-13 to 3e-8 on the bundled datasets in the local frame, 1e-4 on INTEL's
+        adjoint-frame FIM, 1e-7 to 3e-6 on :func:`~graph_opt.core.synthetic.stiff_lever_graph`
+        of 600 to 2000 vertices.
+        """
         lu = self.factor.lu
         assert lu is not None
         probe = np.random.default_rng(0).standard_normal(self.size)
         x = np.asarray(lu.solve(probe))
         dx = np.asarray(lu.solve(probe - self.apply_reduced(x)))
-        return bool(np.linalg.norm(dx) <= _ACCURATE_FACTOR * np.linalg.norm(x))
+        return float(np.linalg.norm(dx) / np.linalg.norm(x))
+
+    @cached_property
+    def factor_is_accurate(self) -> bool:
+        """Whether solves with the factor need no refinement (:attr:`probe_change` <= 1e-7)."""
+        return self.probe_change <= _ACCURATE_FACTOR
 
     @cached_property
     def _reduced_trace_of_inverse(self) -> float:
-        size = self.size
-        if self.factor_is_accurate:
-            return float(self.factor.inverse_diagonal().sum())
-        total = 0.0
-        for start in range(0, size, _TRACE_BLOCK):
-            stop = min(size, start + _TRACE_BLOCK)
-            cols = np.arange(stop - start)
-            rhs = np.zeros((size, stop - start))
-            rhs[start + cols, cols] = 1.0
-            total += float(self.solve(rhs)[start + cols, cols].sum())
+        # Refined solves of all N unit columns would be exact but cost O(N nnz(L)): 122 s
+        # on INTEL's adjoint FIM against 0.4 s for selected inversion, whose error follows
+        # the probe (measured 2.9e-5 there at a probe change of 9.6e-5, 2.8e-8 at 1.1e-7).
+        total = float(self.factor.inverse_diagonal().sum())
+        if self.probe_change > CERTIFIED_TRACE:
+            self.accuracy_notes.append(
+                f'A: trace of the inverse by selected inversion of a factor whose probe solve '
+                f'changes by {self.probe_change:.1e} under refinement (certified below '
+                f'{CERTIFIED_TRACE:.0e})'
+            )
         return total
 
     def trace(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:

@@ -399,13 +399,7 @@ class UtilityEngine:
     def _scorer_for(self, graph: PoseGraph, settings: ServerSettings) -> CandidateScorer:
         scorer = self._scorer
         if scorer is None or scorer.graph is not graph or self._scorer_settings is not settings:
-            scorer = CandidateScorer(
-                graph,
-                settings.criteria,
-                settings.models[graph.group],
-                settings.frame,
-                settings.spectrum,
-            )
+            scorer = settings.scorer(graph)
             self._scorer, self._scorer_settings = scorer, settings
         return scorer
 

@@ -18,9 +18,9 @@ from numpy.typing import ArrayLike
 
 from graph_opt.core.candidates import (
     PAPER_CONSTANT_INFORMATION,
+    CandidateScorer,
     ExpectedGraphModel,
     Utility,
-    score_candidates,
 )
 from graph_opt.core.criteria import Criterion, Spectrum
 from graph_opt.core.errors import GraphError
@@ -297,19 +297,18 @@ class ServerSettings:
     diagnostics_period_sec: float
     counters_log_period_sec: float
 
-    def score(self, graph: PoseGraph, paths: Sequence[ArrayLike]) -> FloatArray:
-        """Utilities of ``paths`` on ``graph`` as the server scores them: these settings'
-        criteria, utility, frame and spectrum, and the expected-graph model of the graph's group
-        (see :func:`~graph_opt.core.candidates.score_candidates`)."""
-        return score_candidates(
-            graph,
-            paths,
-            self.criteria,
-            self.utility,
-            self.models[graph.group],
-            self.frame,
-            self.spectrum,
+    def scorer(self, graph: PoseGraph) -> CandidateScorer:
+        """The :class:`~graph_opt.core.candidates.CandidateScorer` the server keeps for
+        ``graph``: these settings' criteria, frame and spectrum, and the expected-graph model
+        of the graph's group."""
+        return CandidateScorer(
+            graph, self.criteria, self.models[graph.group], self.frame, self.spectrum
         )
+
+    def score(self, graph: PoseGraph, paths: Sequence[ArrayLike]) -> FloatArray:
+        """Utilities of ``paths`` on ``graph`` as the server scores them, with these
+        settings' utility (see :func:`~graph_opt.core.candidates.score_candidates`)."""
+        return self.scorer(graph).score(paths, self.utility)
 
 
 def information_from_values(values: Sequence[float], group: Group, name: str) -> FloatArray:

@@ -10,7 +10,7 @@ import pytest
 from graphs import PHI_BAR, assert_at_most, random_spd
 
 from graph_opt.core.analysis import analyse_graph
-from graph_opt.core.criteria import ALL_CRITERIA, Spectrum, kiefer_mean
+from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import (
     Frame,
@@ -19,7 +19,7 @@ from graph_opt.core.fim import (
     fim_matrix,
     with_information,
 )
-from graph_opt.core.gauged import Method
+from graph_opt.core.gauged import CERTIFIED_TRACE, Method
 from graph_opt.core.growth import (
     ExperimentResult,
     ExperimentStep,
@@ -153,3 +153,18 @@ def test_well_conditioned_graph_is_certified() -> None:
     report = analyse_graph(chain_graph(Group.SE2, 80, [(1, 70)]), Frame.LOCAL)
     assert report.accuracy_notes == []
     assert report.as_json()['accuracy'] == {'certified': True, 'notes': []}
+
+
+def test_a_from_an_inaccurate_factor_is_reported_uncertified() -> None:
+    # 2000 vertices: the factor's probe solve changes by 3e-6 under refinement.
+    y = fim_matrix(stiff_lever_graph(2000), Frame.ADJOINT)
+    a = y.criterion(Criterion.A)
+    assert y.probe_change > CERTIFIED_TRACE
+    assert math.isfinite(a) and a > 0.0
+    assert any(
+        note.startswith('A: trace of the inverse by selected inversion') for note in y.notes()
+    )
+    small = fim_matrix(stiff_lever_graph(), Frame.ADJOINT)
+    small.criterion(Criterion.A)
+    assert small.probe_change <= CERTIFIED_TRACE
+    assert not any(note.startswith('A:') for note in small.notes())

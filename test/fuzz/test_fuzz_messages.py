@@ -370,7 +370,7 @@ def test_pose_graph_multiarrays_convert_or_raise_message_error(
 @FUZZ
 @given(
     rows=st.integers(0, 5),
-    columns=st.lists(st.sampled_from(['D', 'E', 'A', 'T', 'Etilde', 'x']), max_size=4),
+    columns=st.lists(st.sampled_from(['D', 'E', 'A', 'T', 'Etilde', 'x', 'stamp']), max_size=4),
     seed=st.integers(0, 2**32 - 1),
     data=st.data(),
 )
@@ -387,9 +387,9 @@ def test_utilities_multiarray(rows: int, columns: list[str], seed: int, data: An
         lambda: cv.utilities_from_multiarray(msg),
     )
     if result is not None:
-        ids, criteria, values = result
-        assert values.shape == (ids.shape[0], len(criteria))
-        assert not np.isinf(values).any()
+        assert result.utilities.shape == (result.ids.shape[0], len(result.criteria))
+        assert result.stamps.shape == result.ids.shape
+        assert not np.isinf(result.utilities).any()
 
 
 # --- slam_toolbox MarkerArray graphs -----------------------------------------------------
