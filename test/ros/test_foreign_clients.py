@@ -114,6 +114,7 @@ class Stranger:
     """A SLAM node and a planner in one rclpy node, written without graph_opt's helpers."""
 
     def __init__(self, peer: Peer, namespace: str = '', latched: bool = False) -> None:
+        from nav_msgs.msg import Path
         from rclpy.qos import DurabilityPolicy, QoSProfile
         from std_msgs.msg import Float64MultiArray
         from visualization_msgs.msg import MarkerArray
@@ -131,6 +132,11 @@ class Stranger:
             Float64MultiArray, prefix + 'pose_graph/edges', graph_qos
         )
         self.candidates = node.create_publisher(MarkerArray, prefix + 'candidate_paths', 10)
+        self.path = node.create_publisher(Path, prefix + 'candidate_path', 10)
+        self.best_path_frame: str | None = None
+        self.best_path = node.create_subscription(
+            Path, prefix + 'best_path', self._on_best_path, 10
+        )
         self.answers: list[Answer] = []
         self.subscription = node.create_subscription(
             Float64MultiArray,
@@ -139,6 +145,26 @@ class Stranger:
             10,
         )
         self.timer: Any = None
+
+    def _on_best_path(self, msg: Any) -> None:
+        self.best_path_frame = msg.header.frame_id
+
+    def publish_path(self, points: np.ndarray, stamp: int, frame: str) -> None:
+        """One candidate as a nav_msgs/Path stamped ``stamp`` seconds in ``frame``."""
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Path
+
+        path = Path()
+        path.header.frame_id = frame
+        path.header.stamp.sec = stamp
+        for x, y in points:
+            pose = PoseStamped()
+            pose.header = path.header
+            pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+            pose.pose.orientation.w = 1.0
+            path.poses.append(pose)
+        assert self.peer.spin_until(lambda: self.path.get_subscription_count() > 0)
+        self.path.publish(path)
 
     def publish_graph(self, messages: tuple[Any, Any]) -> None:
         self.vertices.publish(messages[0])
@@ -178,9 +204,10 @@ class Stranger:
         node = self.peer.node
         if self.timer is not None:
             node.destroy_timer(self.timer)
-        for endpoint in (self.vertices, self.edges, self.candidates):
+        for endpoint in (self.vertices, self.edges, self.candidates, self.path):
             node.destroy_publisher(endpoint)
         node.destroy_subscription(self.subscription)
+        node.destroy_subscription(self.best_path)
 
 
 PATHS = [np.array([[0.1, 0.1], [0.1, -3.0]]), np.array([[0.1, 0.1], [1.0, 0.2], [1.0, 1.0]])]
@@ -347,6 +374,17 @@ def test_candidates_in_another_frame_are_refused_and_counted(
             stranger.answer_for(6)
             assert all(a.stamp != 5 for a in stranger.answers)
             assert f'{namespace}/utility_server: scoring' in statuses
+            # A nav_msgs/Path, e.g. a nav2 planner's, in odom: refused; in map: answered, and
+            # best_path comes back in map.
+            path_name = f'{namespace}/utility_server: {namespace}/candidate_path'
+            stranger.publish_path(PATHS[0], 21, 'odom')
+            assert peer.spin_until(
+                lambda: statuses.get(path_name, {}).get('rejected.wrong_frame') == '1', 10.0
+            ), statuses
+            stranger.publish_path(PATHS[0], 22, 'map')
+            assert stranger.answer_for(22).ids == [0]
+            assert all(a.stamp != 21 for a in stranger.answers)
+            assert peer.spin_until(lambda: stranger.best_path_frame == 'map', 10.0)
     finally:
         peer.node.destroy_subscription(diagnostics)
 
