@@ -7,7 +7,8 @@ frames on INTEL (adjoint FIM: E~ 6e12, E 6e-4) and on the synthetic stiff graph 
 (:func:`graph_opt.core.synthetic.stiff_lever_graph`, condition 2.5e17 at 60 vertices), the
 two frames alternating, median of ``--repeat`` runs each. It reports the ratio
 adjoint / local (target: at most 3), whether each result was certified, and for the
-synthetic graph the largest relative error against the dense reference (all eigenvalues).
+synthetic graph (up to 1000 vertices) the largest relative error against the dense reference
+(all eigenvalues).
 Run from the repository root:
 
     .venv/bin/python benchmarks/conditioning.py [--repeat 3] [--stiff-vertices 600] [--json OUT]
@@ -35,6 +36,8 @@ from graph_opt.threads import single_threaded_blas
 
 #: What ``--frame adjoint`` may cost, as a multiple of ``--frame local``.
 TARGET_RATIO = 3.0
+#: Largest synthetic graph checked against the dense ``O(N^3)`` reference.
+MAX_REFERENCE_VERTICES = 1000
 
 
 def _timed(graph: PoseGraph, frame: Frame) -> tuple[float, GraphReport]:
@@ -93,7 +96,7 @@ def main() -> None:
         (
             f'stiff_lever_graph({args.stiff_vertices})',
             stiff_lever_graph(args.stiff_vertices),
-            True,
+            args.stiff_vertices <= MAX_REFERENCE_VERTICES,
         ),
     ]
     rows = []

@@ -7,7 +7,7 @@ criteria of ``Y`` in blue, of ``L_gamma`` in red, and the time per evaluated ste
 =========  ========================================================================
 Figure     Experiment
 =========  ========================================================================
-fig2a/b    reduced FRH (before the first loop closure), constant FIM of eq. 47
+fig2a/b    reduced FRH (odometry chain before the first loop closure), FIM of eq. 47
 fig3a      FRH, recorded FIMs, ``gamma_j = ||Phi_j||_inf`` (the upper bound, eq. 40)
 fig3b      FRH, ``gamma_j = ||Phi_j||_p`` (the approximation, eq. 41)
 fig3c      MITb, ``gamma_j = ||Phi_j||_p``

@@ -111,10 +111,13 @@ def analyse_graph(
     square-root product. Its cost is bounded (at most four refinement steps per solve, at
     most ``_ARPACK_MAX_RESTARTS`` eigensolver restarts); whatever fails a check is named in
     :attr:`GraphReport.accuracy_notes` instead of being retried without bound. A comes from
-    selected inversion only when one refinement step of a probe solve changes it by less
-    than 1e-7 (otherwise from refined solves): on a synthetic stiff graph with 1e4 m lever
-    arms (condition 2.5e17) it agrees with the dense reference to 1.5e-8. D comes from the
-    factorization's pivots and T is exact.
+    selected inversion when one refinement step of a probe solve changes it by less than
+    1e-7, otherwise from refined solves of every column while their work ``N nnz(L)`` is at
+    most :data:`~graph_opt.core.gauged.EXACT_TRACE_WORK`, and beyond that from selected
+    inversion with a note (``BlockLaplacian.reduced_trace_of_inverse``). On the synthetic
+    stiff graph with 1e4 m lever arms
+    (:func:`~graph_opt.core.synthetic.stiff_lever_graph`, condition 2.5e17) it agrees with
+    the dense reference to 1.5e-8. D comes from the factorization's pivots and T is exact.
     """
     start = time.perf_counter()
     y = fim_matrix(graph, frame)

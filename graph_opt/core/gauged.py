@@ -48,9 +48,18 @@ _ARPACK_MAX_RESTARTS = 100
 #: Relative residual bound ``||M_r v - lambda v|| / lambda`` an eigenpair must meet to be
 #: certified (the distance to the nearest eigenvalue is at most the residual norm).
 CERTIFIED_RESIDUAL = 1e-6
-#: Largest :attr:`BlockLaplacian.probe_change` at which the selected-inversion trace of the
-#: inverse (A) is certified; its relative error measured about a third of the probe change.
-CERTIFIED_TRACE = 1e-6
+#: Largest :attr:`BlockLaplacian.probe_change` at which the trace of the inverse comes from
+#: selected inversion and is still certified: its relative error follows the probe change
+#: (2.8e-8 at 1.1e-7 on the stiff lever graph), so it stays below :data:`CERTIFIED_RESIDUAL`.
+_SELECTED_INVERSION_PROBE = 1e-6
+#: Work ``N nnz(L)`` below which the trace of the inverse always comes from refined solves
+#: (milliseconds: exact to working precision whatever the factor's accuracy).
+_CHEAP_TRACE_WORK = 1e6
+#: Most work ``N nnz(L)`` spent on refined solves of every unit column for an exact trace of
+#: the inverse when the factor is not accurate enough for selected inversion (1-5 s here).
+EXACT_TRACE_WORK = 2e8
+#: Columns solved at once when forming the trace of an inverse.
+_TRACE_BLOCK = 256
 
 
 class Method(enum.Enum):
@@ -495,9 +504,17 @@ class BlockLaplacian(GaugedOperator):
     def reduced_trace_of_inverse(self) -> float:
         """``tr(M_r^-1)``, computed once.
 
-        By selected inversion of the factorization (``O(sum |S_j|^2)``), whatever the
-        conditioning, so its cost is bounded. Its relative error follows
-        :attr:`probe_change`; above :data:`CERTIFIED_TRACE` a note says A is not certified.
+        By selected inversion of the factorization (``O(sum |S_j|^2)``) when the factor is
+        accurate (:attr:`factor_is_accurate`), or accurate enough and the exact path not cheap
+        (:attr:`probe_change` at most 1e-6, where selected inversion's relative error, which
+        follows the probe change, stays below the certification level, and ``N nnz(L)`` above
+        1e6). Otherwise by refined solves of all unit
+        columns, exact to working precision, if their work ``N nnz(L)`` is at most
+        :data:`EXACT_TRACE_WORK` (INTEL, FIMs of condition 2.4e11, probe change 7e-4 local and
+        1e-4 adjoint: 7e7 and 1.3e8; selected inversion would be 5.8e-4 and 2.9e-5 off);
+        beyond it by selected inversion with a note that A is not certified, so the cost stays
+        bounded (the exact path grows as ``N^2``). Selected inversion's relative error follows
+        :attr:`probe_change` (measured 2.8e-8 at 1.1e-7).
         """
         return self._reduced_trace_of_inverse
 
@@ -557,16 +574,28 @@ class BlockLaplacian(GaugedOperator):
 
     @cached_property
     def _reduced_trace_of_inverse(self) -> float:
-        # Refined solves of all N unit columns would be exact but cost O(N nnz(L)): 122 s
-        # on INTEL's adjoint FIM against 0.4 s for selected inversion, whose error follows
-        # the probe (measured 2.9e-5 there at a probe change of 9.6e-5, 2.8e-8 at 1.1e-7).
-        total = float(self.factor.inverse_diagonal().sum())
-        if self.probe_change > CERTIFIED_TRACE:
-            self.accuracy_notes.append(
-                f'A: trace of the inverse by selected inversion of a factor whose probe solve '
-                f'changes by {self.probe_change:.1e} under refinement (certified below '
-                f'{CERTIFIED_TRACE:.0e})'
-            )
+        size = self.size
+        work = float(size) * self.factor.lu.L.nnz if self.factor.lu is not None else 0.0
+        selected_is_accurate = self.factor_is_accurate or (
+            self.probe_change <= _SELECTED_INVERSION_PROBE and work > _CHEAP_TRACE_WORK
+        )
+        if selected_is_accurate or work > EXACT_TRACE_WORK:
+            total = float(self.factor.inverse_diagonal().sum())
+            if not selected_is_accurate:
+                self.accuracy_notes.append(
+                    f'A: trace of the inverse by selected inversion of a factor whose probe '
+                    f'solve changes by {self.probe_change:.1e} under refinement (certified '
+                    f'below {_SELECTED_INVERSION_PROBE:.0e}; refined solves of all {size} '
+                    f'columns would cost {work:.1e} > {EXACT_TRACE_WORK:.0e})'
+                )
+            return total
+        total = 0.0
+        for start in range(0, size, _TRACE_BLOCK):
+            stop = min(size, start + _TRACE_BLOCK)
+            cols = np.arange(stop - start)
+            rhs = np.zeros((size, stop - start))
+            rhs[start + cols, cols] = 1.0
+            total += float(self.solve(rhs)[start + cols, cols].sum())
         return total
 
     def trace(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:

@@ -110,15 +110,7 @@ def intel_like(seed: int) -> PoseGraph:
     return loop_graph(8, info, seed=seed)
 
 
-_DENSE_DEFECT = pytest.mark.xfail(
-    strict=True,
-    reason='Method.DENSE takes square roots of the edge blocks by eigh, which resolves a '
-    "block's small eigenvalue only to eps * lambda_max (5e-5 relative at condition 2.4e11): "
-    'A is 7.2e-6 off the exact value here, while the sparse path is 5.5e-10 off',
-)
-
-
-@pytest.mark.parametrize('seed', [0, pytest.param(1, marks=_DENSE_DEFECT), 2])
+@pytest.mark.parametrize('seed', [0, 1, 2])
 @pytest.mark.parametrize('spectrum', SPECTRA)
 def test_near_singular_edge_fim_sparse_equals_dense(seed: int, spectrum: Spectrum) -> None:
     """An INTEL-like edge FIM (condition 2.4e11) in an 8-vertex graph: finite, sparse = dense."""
@@ -143,8 +135,8 @@ def test_near_singular_edge_fim_sparse_equals_exact_rational_value(seed: int) ->
 def test_every_edge_near_singular_in_a_larger_graph() -> None:
     """40 vertices (Lanczos, not the small dense path), every edge of condition 1e11.
 
-    Sparse and dense agree to 1e-5: the dense reference's own error bound here is about
-    ``eps * cond(Phi_j) = 2e-5`` (see the xfail above).
+    Sparse and dense agree to 1e-5, the bound ``eps * cond(Phi_j) = 2e-5`` of an ``eigh``
+    root of the blocks (``Method.DENSE`` roots them by Cholesky, which does better).
     """
     rng = np.random.default_rng(5)
     n = 40

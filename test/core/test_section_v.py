@@ -4,6 +4,7 @@ and bounded, self-certifying criteria on an ill-conditioned adjoint-frame FIM.""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +20,7 @@ from graph_opt.core.fim import (
     fim_matrix,
     with_information,
 )
-from graph_opt.core.gauged import CERTIFIED_TRACE, Method
+from graph_opt.core.gauged import Method
 from graph_opt.core.growth import (
     ExperimentResult,
     ExperimentStep,
@@ -159,12 +160,35 @@ def test_a_from_an_inaccurate_factor_is_reported_uncertified() -> None:
     # 2000 vertices: the factor's probe solve changes by 3e-6 under refinement.
     y = fim_matrix(stiff_lever_graph(2000), Frame.ADJOINT)
     a = y.criterion(Criterion.A)
-    assert y.probe_change > CERTIFIED_TRACE
+    assert not y.factor_is_accurate
     assert math.isfinite(a) and a > 0.0
     assert any(
         note.startswith('A: trace of the inverse by selected inversion') for note in y.notes()
     )
     small = fim_matrix(stiff_lever_graph(), Frame.ADJOINT)
     small.criterion(Criterion.A)
-    assert small.probe_change <= CERTIFIED_TRACE
+    assert small.factor_is_accurate
     assert not any(note.startswith('A:') for note in small.notes())
+
+
+def test_paper_figure_is_a_small_png_with_readable_axes(tmp_path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from graph_opt.figures import FIGURES, _set_scale, plot_figure
+
+    graph = with_information(chain_graph(Group.SE2, 25, [(1, 20)]), Information.CONSTANT)
+    result = run_experiment(until_first_loop(graph), spectrum=Spectrum.NONZERO)
+    spec = next(s for s in FIGURES if s.name == 'fig2a')
+    written = plot_figure(spec, result, tmp_path)
+    assert [p.name for p in written] == ['fig2a.png', 'fig2b.png']
+    for path in written:
+        assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and path.stat().st_size < 100_000
+    _, (wide, flat) = plt.subplots(1, 2)
+    _set_scale(wide, [[1.0, 100.0]])
+    _set_scale(flat, [[178.24, 178.24]])
+    assert wide.get_yscale() == 'log' and flat.get_yscale() == 'linear'
+    assert flat.get_ylim() == pytest.approx((0.9 * 178.24, 1.1 * 178.24))
+    plt.close('all')
