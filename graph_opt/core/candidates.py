@@ -773,8 +773,15 @@ class CandidateScorer:
         return {c: kiefer_matrix_norms(info, c) for c in self.criteria}
 
 
+#: Utilities within this relative distance of the best count as equal to it: they differ by
+#: rounding (e.g. two candidates whose expected graphs are the same up to the order of edges).
+TIE_TOLERANCE = 1e-12
+
+
 def best_candidate(utilities: FloatArray, column: int = 0) -> int | None:
-    """Row of the largest utility in ``column`` (first on ties; NaNs never win).
+    """Row of the largest utility in ``column``: the first of those within
+    :data:`TIE_TOLERANCE` (relative) of the largest, so that a tie is not decided by rounding;
+    NaNs never win.
 
     Returns ``None`` when there are no rows or every value is NaN.
 
@@ -782,6 +789,8 @@ def best_candidate(utilities: FloatArray, column: int = 0) -> int | None:
     --------
     >>> best_candidate(np.array([[1.0], [np.nan], [3.0], [3.0]]))
     2
+    >>> best_candidate(np.array([[24.721918291278648], [1.0], [24.721918291278673]]))
+    0
     """
     values = np.asarray(utilities, dtype=np.float64)
     if values.shape[0] == 0:
@@ -789,4 +798,8 @@ def best_candidate(utilities: FloatArray, column: int = 0) -> int | None:
     col = values[:, column]
     if np.isnan(col).all():
         return None
-    return int(np.nanargmax(col))
+    best = float(np.nanmax(col))
+    if not math.isfinite(best):
+        return int(np.nanargmax(col))
+    tied = np.flatnonzero(col >= best - TIE_TOLERANCE * abs(best))
+    return int(tied[0])
