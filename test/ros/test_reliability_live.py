@@ -421,9 +421,10 @@ def test_slow_scoring_does_not_block_new_graphs(
 ) -> None:
     """While city10000 with 100 candidates is scored (seconds), two small graphs arrive: both
     are taken at once, the first is dropped as stale, the next output is for the second."""
+    # D alone scores 100 candidates on city10000 in 0.2 s; with A and E it takes seconds.
     server = start_server(
-        '--params-file', str(PARAMS_FILE), '-p', 'diagnostics_period_sec:=0.05', '-r',
-        '__ns:=/busy',
+        '--params-file', str(PARAMS_FILE), '-p', 'diagnostics_period_sec:=0.05', '-p',
+        'criteria:=[D, A, E]', '-r', '__ns:=/busy',
     )  # fmt: skip
     diagnostics = Diagnostics(Channels(peer, '/busy'), '/busy')
     channels = diagnostics.channels
@@ -445,9 +446,9 @@ def test_slow_scoring_does_not_block_new_graphs(
     scoring = diagnostics.scoring()
     assert scoring['busy'] == 'true', 'the slow scoring ended before the new graphs came'
     assert int(scoring['graph_updates']) == 3 and int(scoring['dropped_stale']) == 1, scoring
-    default = default_settings()
-    slow_expected = expected_utilities(city, paths, default)
-    new_expected = expected_utilities(newest, paths, default)
+    slow = default_settings(criteria=['D', 'A', 'E'])
+    slow_expected = expected_utilities(city, paths, slow)
+    new_expected = expected_utilities(newest, paths, slow)
     assert peer.spin_until(lambda: len(channels.received.utilities) >= first + 2, 30.0)
     outputs = [t.utilities for t in channels.received.utilities[first:]]
     np.testing.assert_allclose(outputs[0], slow_expected, rtol=1e-9, atol=1e-12)
@@ -458,10 +459,10 @@ def test_slow_scoring_does_not_block_new_graphs(
     assert server.stop() == 0, server.log()
 
 
-def default_settings() -> ServerSettings:
+def default_settings(**changes: object) -> ServerSettings:
     import yaml
 
     from graph_opt.ros.settings import settings_from_parameters
 
     values = yaml.safe_load(PARAMS_FILE.read_text())['/**']['ros__parameters']
-    return settings_from_parameters(values)
+    return settings_from_parameters({**values, **changes})
