@@ -8,14 +8,13 @@ prints, from the same settings (:func:`graph_opt.simulate.scoring_from_settings`
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import sys
 from pathlib import Path
 
 from graph_opt.core.errors import GraphOptError
 from graph_opt.core.io import read_g2o
-from graph_opt.simulate import _finite_or_null, _print_table, scoring_from_settings
+from graph_opt.simulate import add_loop_options, print_report, scoring_from_settings
 
 #: The dataset of ``demo`` when none is given (bundled, 808 places).
 DEFAULT_DATASET = Path(__file__).resolve().parent / 'data' / 'MITb.g2o'
@@ -44,20 +43,7 @@ def add_demo_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=DEFAULT_DATASET,
         help='pose graph in g2o format, with poses (default: the bundled MITb)',
     )
-    parser.add_argument('--decisions', type=int, default=30, help='decisions made')
-    parser.add_argument(
-        '--seed', type=int, default=0, help="as simulate's (used by its random strategy only)"
-    )
-    parser.add_argument(
-        '--budget',
-        type=float,
-        default=None,
-        metavar='METRES',
-        help='length budget of a candidate path (default 20 median odometry steps)',
-    )
-    parser.add_argument(
-        '--revisits', type=int, default=4, help='most revisit candidates per decision'
-    )
+    add_loop_options(parser)
     parser.add_argument(
         '--params',
         type=Path,
@@ -127,8 +113,9 @@ def run_demo_command(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     if args.json:
-        json.dump(_finite_or_null(result.report.as_json()), sys.stdout, indent=2, allow_nan=False)
-        sys.stdout.write('\n')
+        from graph_opt.cli import _print_json
+
+        _print_json(result.report.as_json())
         return 0
-    _print_table(args.file.stem, result.report)
+    print_report(args.file.stem, result.report)
     return 0

@@ -8,7 +8,6 @@ server's settings (its defaults, or a parameters file), read by
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -51,6 +50,23 @@ def scoring_from_settings(graph: PoseGraph, params: Path | None) -> DecisionScor
     )
 
 
+def add_loop_options(parser: argparse.ArgumentParser) -> None:
+    """``--decisions``, ``--seed``, ``--budget`` and ``--revisits``: the loop's options, shared
+    by ``simulate`` and ``demo`` so that the same values give the same run."""
+    parser.add_argument('--decisions', type=int, default=30, help='decisions per strategy')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the random strategy')
+    parser.add_argument(
+        '--budget',
+        type=float,
+        default=None,
+        metavar='METRES',
+        help='length budget of a candidate path (default 20 median odometry steps)',
+    )
+    parser.add_argument(
+        '--revisits', type=int, default=4, help='most revisit candidates per decision'
+    )
+
+
 def add_simulate_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``simulate`` subcommand to ``python -m graph_opt``'s subparsers."""
     parser = sub.add_parser(
@@ -65,18 +81,7 @@ def add_simulate_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]
         default=ALL,
         help='strategy run (default all, each from the same start)',
     )
-    parser.add_argument('--decisions', type=int, default=30, help='decisions per strategy')
-    parser.add_argument('--seed', type=int, default=0, help='seed of the random strategy')
-    parser.add_argument(
-        '--budget',
-        type=float,
-        default=None,
-        metavar='METRES',
-        help='length budget of a candidate path (default 20 median odometry steps)',
-    )
-    parser.add_argument(
-        '--revisits', type=int, default=4, help='most revisit candidates per decision'
-    )
+    add_loop_options(parser)
     parser.add_argument(
         '--params', type=Path, default=None, metavar='YAML', help='utility_server parameters file'
     )
@@ -85,19 +90,12 @@ def add_simulate_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]
     parser.set_defaults(run=run_simulate)
 
 
-def _finite_or_null(value: object) -> object:
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite_or_null(v) for k, v in value.items()}
-    return value
-
-
 def _format(value: float) -> str:
     return f'{value:.6g}' if math.isfinite(value) else '-'
 
 
-def _print_table(name: str, report: SimulationReport) -> None:
+def print_report(name: str, report: SimulationReport) -> None:
+    """The report as a table on stdout (``simulate`` and ``demo``)."""
     heads = ['strategy', 'decisions', 'distance [m]', 'places', *(c.value for c in ALL_CRITERIA)]
     print(f"{name}: final criteria of the built graph's FIM Y")
     print(' | '.join([*heads, 'seconds deciding']))
@@ -142,8 +140,9 @@ def run_simulate(args: argparse.Namespace) -> int:
         for path in plot_simulation(graph, report, args.plot, args.file.stem):
             print(f'wrote {path}', file=sys.stderr)
     if args.json:
-        json.dump(_finite_or_null(report.as_json()), sys.stdout, indent=2, allow_nan=False)
-        sys.stdout.write('\n')
+        from graph_opt.cli import _print_json
+
+        _print_json(report.as_json())
         return 0
-    _print_table(args.file.stem, report)
+    print_report(args.file.stem, report)
     return 0
