@@ -290,9 +290,10 @@ class UtilityServer(Node):
         topic = self.resolve_topic_name(INPUTS[kind].name)
 
         def guarded(msg: Any, info: dict[str, Any]) -> None:
-            # A resubscription delivers a latched message again: use each message once.
+            # A resubscription delivers a latched message again: use each message once. A
+            # middleware that fills in no source timestamp or sequence number is not filtered.
             key = (info.get('source_timestamp'), info.get('publication_sequence_number'))
-            if not self._deliveries.first(topic, key):
+            if all(key) and not self._deliveries.first(topic, key):
                 self._counters.duplicate(topic)
                 return
             try:
