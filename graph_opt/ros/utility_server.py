@@ -201,7 +201,6 @@ class UtilityServer(Node):
             None if durability is GraphDurability.AUTOMATIC else _qos(_DURABILITY[durability])
         )
         request_qos = _qos(DurabilityPolicy.VOLATILE, REQUEST_DEPTH)
-        self._subscriptions_by_topic: dict[str, Any] = {}
         self._adaptive: dict[str, _AdaptiveInput] = {}
         self._subscribe(Float64MultiArray, InputKind.VERTICES, graph_qos)
         self._subscribe(Float64MultiArray, InputKind.EDGES, graph_qos)
@@ -238,8 +237,9 @@ class UtilityServer(Node):
         self._diagnostics_timer = self.create_timer(period, self._publish_diagnostics)
         self._burst_timer = self.create_timer(min(BURST_DELAY, period), self._on_burst)
         self._burst_timer.cancel()
-        self._adapt_timer = self.create_timer(ADAPT_PERIOD, self._adapt_subscriptions)
-        self._adapt_subscriptions()
+        if self._adaptive:
+            self._adapt_timer = self.create_timer(ADAPT_PERIOD, self._adapt_subscriptions)
+            self._adapt_subscriptions()
         self._worker = threading.Thread(target=self._work, name='scoring', daemon=True)
         self._worker.start()
         utilities_topic = self._publishers_by_output[OutputKind.UTILITIES].topic_name
@@ -309,9 +309,7 @@ class UtilityServer(Node):
         if qos is None:
             self._adaptive[topic] = _AdaptiveInput(kind, msg_type, guarded)
         else:
-            self._subscriptions_by_topic[topic] = self.create_subscription(
-                msg_type, topic, guarded, qos
-            )
+            self.create_subscription(msg_type, topic, guarded, qos)
 
     def _adapt_subscriptions(self) -> None:
         """Match each adaptive graph subscription again to the publishers discovered."""
@@ -329,7 +327,6 @@ class UtilityServer(Node):
             entry.subscription = self.create_subscription(
                 entry.msg_type, topic, entry.callback, wanted
             )
-            self._subscriptions_by_topic[topic] = entry.subscription
             self.get_logger().info(
                 f'{topic}: subscribed {wanted.reliability.name.lower()}, '
                 f'{wanted.durability.name.lower()} to match its publishers'

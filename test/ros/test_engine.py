@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -157,5 +156,4 @@ def test_a_full_queue_drops_the_oldest_batch(depth: int) -> None:
     drops = [queue.put(job(InputKind.CANDIDATE_PATH, k, 'g')) for k in range(depth + 2)]
     assert sum(drops) == 2 and queue.pending == depth
     assert queue.jobs()[0].batch_update == 2
-    ready = replace(queue.jobs()[-1])
-    assert ready.answers_new_batch
+    assert queue.jobs()[-1].answers_new_batch

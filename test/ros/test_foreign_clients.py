@@ -4,13 +4,13 @@ The peers here are written the usual rclpy way from the node's documentation
 (docs/utility_server.md), not with the package's helpers: default-QoS and latched publishers
 in either start order, upper-case labels, the paper authors' ExplORB-SLAM arrays, batches sent
 back to back and matched to their answers by the ``stamp`` column, candidates in the wrong
-frame, parameter changes, an integer for a double parameter, and Ctrl-C.
+frame, parameter changes, an integer for a double parameter, and Ctrl-C (an empty
+``map_frame`` is refused in ``test_utility_server.py``, with the other start-up errors).
 """
 
 from __future__ import annotations
 
 import signal
-import subprocess
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from ros_harness import REPO, SERVER_EXECUTABLE, Peer, ServerProcess, ros_environment
+from ros_harness import REPO, Peer, ServerProcess
 
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import Group, PoseGraph
@@ -420,18 +420,6 @@ def test_an_integer_for_a_double_parameter_is_accepted(
         want = expected(graph, PATHS, node_spacing=2.0)
         stranger.candidates.publish(candidate_markers(PATHS, [1, 2], 4, 'map'))
         stranger.answer_for(4, lambda a: np.allclose(a.utilities, want, rtol=1e-12))
-
-
-def test_an_empty_map_frame_is_refused(module_domain: int) -> None:
-    done = subprocess.run(
-        [str(SERVER_EXECUTABLE), '--ros-args', '-p', "map_frame:=''"],
-        env=ros_environment(module_domain),
-        capture_output=True,
-        text=True,
-        timeout=30,
-    )
-    assert done.returncode == 2, done.stderr
-    assert 'map_frame: must not be empty' in done.stderr
 
 
 def test_ctrl_c_stops_cleanly_without_rosout_errors(

@@ -401,13 +401,22 @@ def test_namespace_remap(
     assert robot.stop() == 0, robot.log()
 
 
-def test_invalid_start_up_parameters_exit_with_code_2(module_domain: int) -> None:
+@pytest.mark.parametrize(
+    ('parameter', 'reason'),
+    [
+        ('criteria:=[D, X]', "invalid parameters: criteria: unknown criterion 'X'"),
+        ("map_frame:=''", 'invalid parameters: map_frame: must not be empty'),
+    ],
+)
+def test_invalid_start_up_parameters_exit_with_code_2(
+    module_domain: int, parameter: str, reason: str
+) -> None:
     done = subprocess.run(
-        [str(SERVER_EXECUTABLE), '--ros-args', '-p', 'criteria:=[D, X]'],
+        [str(SERVER_EXECUTABLE), '--ros-args', '-p', parameter],
         env=ros_environment(module_domain),
         capture_output=True,
         text=True,
         timeout=30,
     )
-    assert done.returncode == 2
-    assert "invalid parameters: criteria: unknown criterion 'X'" in done.stderr
+    assert done.returncode == 2, done.stderr
+    assert reason in done.stderr

@@ -198,12 +198,26 @@ class UtilityTable:
         return float(self.stamps[0]) if self.stamps.size else float('nan')
 
 
-def _utility_columns(names: tuple[str, ...]) -> tuple[int, int | None, tuple[Criterion, ...]]:
+@dataclass(frozen=True)
+class _UtilityColumns:
+    """Where the columns of a ``candidate_utilities`` table are."""
+
+    id: int
+    stamp: int | None
+    values: list[int]
+    criteria: tuple[Criterion, ...]
+
+
+def _utility_columns(names: tuple[str, ...]) -> _UtilityColumns:
     if 'id' not in names:
         raise ValueError(f"expected 'id,stamp,<criterion>...', got {','.join(names)!r}")
-    others = [(k, n) for k, n in enumerate(names) if n not in ('id', 'stamp')]
-    criteria = tuple(Criterion.parse(name) for _, name in others)
-    return names.index('id'), names.index('stamp') if 'stamp' in names else None, criteria
+    values = [k for k, n in enumerate(names) if n not in ('id', 'stamp')]
+    return _UtilityColumns(
+        names.index('id'),
+        names.index('stamp') if 'stamp' in names else None,
+        values,
+        tuple(Criterion.parse(names[k]) for k in values),
+    )
 
 
 def utilities_from_multiarray(msg: Any, topic: str = 'candidate_utilities') -> UtilityTable:
@@ -217,13 +231,12 @@ def utilities_from_multiarray(msg: Any, topic: str = 'candidate_utilities') -> U
     MessageError
         As :func:`~graph_opt.ros.conversions.labelled.vertices_from_multiarray`.
     """
-    table, (id_col, stamp_col, criteria), names = labelled_table(
+    table, columns, _ = labelled_table(
         msg, topic, CANDIDATES_LABEL, _utility_columns, None, 'rows', finite=False
     )
-    ids = integer_ids(table[:, id_col], topic, 'data', 'id')
-    value_cols = [k for k, n in enumerate(names) if n not in ('id', 'stamp')]
-    stamps = table[:, stamp_col] if stamp_col is not None else np.full(ids.size, np.nan)
-    return UtilityTable(ids, stamps, criteria, table[:, value_cols])
+    ids = integer_ids(table[:, columns.id], topic, 'data', 'id')
+    stamps = table[:, columns.stamp] if columns.stamp is not None else np.full(ids.size, np.nan)
+    return UtilityTable(ids, stamps, columns.criteria, table[:, columns.values])
 
 
 def _point(types: OutputTypes, xyz: FloatArray) -> Any:
