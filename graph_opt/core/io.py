@@ -16,6 +16,7 @@ without ``FIX`` lines, the vertex with the lowest id. :class:`G2oFile` lists the
 from __future__ import annotations
 
 import math
+import re
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +25,7 @@ import numpy as np
 
 from graph_opt.core import lie
 from graph_opt.core.errors import GraphError, ParseError
+from graph_opt.core.limits import DEFAULT_BOUNDS, Bounds, coordinate_problem, information_problem
 from graph_opt.core.pose_graph import (
     FloatArray,
     Group,
@@ -99,11 +101,23 @@ class G2oFile:
 _ID_RANGE = (-(2**63), 2**63 - 1)
 
 
+#: An integer as g2o's C++ reader takes it: ASCII digits, an optional minus sign (no ``+``,
+#: no ``_`` separators, no other scripts' digits, all of which Python's ``int`` accepts).
+_INTEGER = re.compile(r'-?[0-9]+')
+#: A decimal number in ASCII (``strtod``'s form without hexadecimal); ``nan`` and ``inf`` are
+#: matched to be refused as not finite.
+_NUMBER = re.compile(
+    r'[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)', re.IGNORECASE
+)
+#: Fields are separated by ASCII whitespace only (``str.split()`` would also split on U+0085,
+#: U+00A0, U+2028 and the other Unicode spaces).
+_FIELD_SEPARATOR = re.compile(r'[ \t\r\f\v]+')
+
+
 def _parse_int(token: str, source: str, line: int, what: str) -> int:
-    try:
-        value = int(token)
-    except ValueError:
-        raise ParseError(source, line, f'{what} {token!r} is not an integer') from None
+    if _INTEGER.fullmatch(token) is None:
+        raise ParseError(source, line, f'{what} {token!r} is not an integer')
+    value = int(token)
     if not _ID_RANGE[0] <= value <= _ID_RANGE[1]:
         raise ParseError(source, line, f'{what} {token!r} is out of the int64 range')
     return value
@@ -112,20 +126,36 @@ def _parse_int(token: str, source: str, line: int, what: str) -> int:
 def _parse_floats(tokens: list[str], source: str, line: int) -> list[float]:
     values = []
     for token in tokens:
-        try:
-            value = float(token)
-        except ValueError:
-            raise ParseError(source, line, f'{token!r} is not a number') from None
+        if _NUMBER.fullmatch(token) is None:
+            raise ParseError(source, line, f'{token!r} is not a number')
+        value = float(token)
         if not math.isfinite(value):
             raise ParseError(source, line, f'{token!r} is not finite')
         values.append(value)
     return values
 
 
-def _collect(text: str, source: str) -> _Collected:
+def split_lines(text: str) -> list[str]:
+    """Lines of ``text`` split at ``\\n`` only, a ``\\r`` before it dropped.
+
+    :meth:`str.splitlines` also breaks at U+0085, U+2028, form feeds and lone ``\\r``, which a
+    comment may hold; g2o and every C++ reader break lines at ``\\n`` only.
+
+    Examples
+    --------
+    >>> split_lines('a\\r\\nb # x\\u2028y\\nc')
+    ['a', 'b # x\\u2028y', 'c']
+    """
+    lines = text.split('\n')
+    if lines and lines[-1] == '':
+        lines.pop()
+    return [line.removesuffix('\r') for line in lines]
+
+
+def _collect(text: str, source: str, bounds: Bounds) -> _Collected:
     out = _Collected()
-    for number, raw in enumerate(text.removeprefix('\ufeff').splitlines(), start=1):
-        tokens = raw.split('#', 1)[0].split()
+    for number, raw in enumerate(split_lines(text.removeprefix('\ufeff')), start=1):
+        tokens = [t for t in _FIELD_SEPARATOR.split(raw.split('#', 1)[0]) if t]
         if not tokens:
             continue
         if tokens[0] == 'FIX':
@@ -151,6 +181,7 @@ def _collect(text: str, source: str) -> _Collected:
             k = _parse_int(tokens[2], source, number, 'vertex id')
             width = tag.group.pose_width
             values = _parse_floats(tokens[3:], source, number)
+            _check_bounds(values[:width], values[width:], bounds, source, number)
             out.edge_ids.append((i, k))
             out.edge_lines.append(number)
             out.measurements.append(values[:width])
@@ -158,8 +189,22 @@ def _collect(text: str, source: str) -> _Collected:
         else:
             out.vertex_ids.append(_parse_int(tokens[1], source, number, 'vertex id'))
             out.vertex_lines.append(number)
-            out.poses.append(_parse_floats(tokens[2:], source, number))
+            pose = _parse_floats(tokens[2:], source, number)
+            _check_bounds(pose, [], bounds, source, number)
+            out.poses.append(pose)
     return out
+
+
+def _check_bounds(
+    coordinates: list[float], upper: list[float], bounds: Bounds, source: str, line: int
+) -> None:
+    """ParseError naming the line when a value is beyond ``bounds``."""
+    for found in (
+        coordinate_problem([coordinates], bounds.max_coordinate),
+        information_problem([upper], bounds.max_information) if upper else None,
+    ):
+        if found is not None:
+            raise ParseError(source, line, found[1])
 
 
 def _information_from_upper(upper: FloatArray, dof: int) -> FloatArray:
@@ -231,7 +276,11 @@ def parse_g2o(text: str, source: str = '<string>') -> PoseGraph:
 
 
 def parse_g2o_file(
-    text: str, source: str = '<string>', *, repair_information: bool = False
+    text: str,
+    source: str = '<string>',
+    *,
+    repair_information: bool = False,
+    bounds: Bounds = DEFAULT_BOUNDS,
 ) -> G2oFile:
     """Parse g2o text into a :class:`G2oFile` (the graph, its fixed vertices, any repairs).
 
@@ -244,6 +293,9 @@ def parse_g2o_file(
     repair_information
         Project edge information that is not positive semi-definite onto the PSD cone
         (:func:`~graph_opt.core.pose_graph.repair_information`) instead of refusing it.
+    bounds
+        Largest coordinate (of poses and measurements) and information entry accepted
+        (:class:`~graph_opt.core.limits.Bounds`).
 
     Returns
     -------
@@ -256,12 +308,15 @@ def parse_g2o_file(
     Raises
     ------
     ParseError
-        Unknown tag, wrong field count, non-numeric or non-finite value, a vertex id outside
-        int64, information that is not positive semi-definite (unless repaired) or not
-        symmetric, an edge to an unknown vertex or to itself, a ``FIX`` of an unknown vertex,
+        Unknown tag, wrong field count, non-numeric or non-finite value (numbers and ids are
+        ASCII: ``1_000``, ``+7`` as an id and other scripts' digits are refused; lines end at
+        ``\\n`` only), a value beyond ``bounds``, a vertex id outside int64, information that
+        is not positive semi-definite (unless repaired) or not symmetric, an edge to an unknown
+        vertex or to itself, a ``FIX`` of an unknown vertex,
         a duplicate vertex id, mixed SE2/SE3 lines, or a file with no vertices and no edges;
         the message names ``source`` and the line. Problems of the whole file (poses chained
-        from the edges that overflow, parallel edges whose summed information overflows) name
+        from the edges that overflow or exceed ``bounds``, parallel edges whose summed
+        information overflows) name
         ``source`` only.
 
     Examples
@@ -272,7 +327,7 @@ def parse_g2o_file(
     >>> got.anchor_id, got.fixed_ids, got.repaired_lines, got.smallest_eigenvalue
     (9, (9,), (4,), -2.0)
     """
-    got = _collect(text, source)
+    got = _collect(text, source, bounds)
     if got.group is None:
         raise ParseError(source, None, 'no vertices and no edges')
     group = got.group
@@ -326,6 +381,11 @@ def parse_g2o_file(
             raise ParseError(
                 source, None, f'pose of vertex {vid} chained from the edges overflows'
             )
+        far = None if poses is None else coordinate_problem(poses, bounds.max_coordinate)
+        if far is not None:
+            raise ParseError(
+                source, None, f'pose of vertex {ids[far[0]]} chained from the edges: {far[1]}'
+            )
     known = set(ids)
     for vid, number in zip(got.fixed_ids, got.fixed_lines, strict=True):
         if vid not in known:
@@ -345,7 +405,9 @@ def read_g2o(path: str | Path) -> PoseGraph:
     return read_g2o_file(path).graph
 
 
-def read_g2o_file(path: str | Path, *, repair_information: bool = False) -> G2oFile:
+def read_g2o_file(
+    path: str | Path, *, repair_information: bool = False, bounds: Bounds = DEFAULT_BOUNDS
+) -> G2oFile:
     """Read a g2o file; see :func:`parse_g2o_file`.
 
     Raises
@@ -360,7 +422,10 @@ def read_g2o_file(path: str | Path, *, repair_information: bool = False) -> G2oF
     except OSError as exc:
         raise ParseError(str(path), None, f'cannot read: {exc}') from None
     return parse_g2o_file(
-        decode_text(data, str(path)), str(path), repair_information=repair_information
+        decode_text(data, str(path)),
+        str(path),
+        repair_information=repair_information,
+        bounds=bounds,
     )
 
 
@@ -370,8 +435,8 @@ def decode_text(data: bytes, source: str) -> str:
     Raises
     ------
     ParseError
-        At the first byte that is not UTF-8, naming its line (counted as
-        :meth:`str.splitlines` counts them, like the parser) and column.
+        At the first byte that is not UTF-8, naming its line (counted at ``\\n``, like the
+        parser) and column.
 
     Examples
     --------
@@ -387,8 +452,8 @@ def decode_text(data: bytes, source: str) -> str:
         return data.decode('utf-8')
     except UnicodeDecodeError as exc:
         before = data[: exc.start].decode('utf-8')
-        lines = (before + '.').splitlines()
-        line, column = len(lines), len(lines[-1])
+        line = before.count('\n') + 1
+        column = len(before) - before.rfind('\n')
         byte = data[exc.start]
         raise ParseError(
             source, line, f'not UTF-8 text: byte 0x{byte:02x} at column {column}'
