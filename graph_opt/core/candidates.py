@@ -32,7 +32,9 @@ from graph_opt.core.analysis import laplacian_criteria
 from graph_opt.core.criteria import Criterion, Spectrum, kiefer_matrix_norms
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, edge_information, information_in_frame
+from graph_opt.core.graph_structure import is_connected
 from graph_opt.core.incremental import ExtensionScorer
+from graph_opt.core.limits import DEFAULT_BOUNDS, Bounds, coordinate_problem, information_problem
 from graph_opt.core.pose_graph import FloatArray, Group, IntArray, PoseGraph, information_problems
 
 #: Criteria whose values need the current graph's eigenvectors (warm starts).
@@ -335,9 +337,16 @@ class _ExtensionBatch:
 
 
 def _extension_batch(
-    graph: PoseGraph, paths: Sequence[ArrayLike], model: ExpectedGraphModel, index: _VertexIndex
+    graph: PoseGraph,
+    paths: Sequence[ArrayLike],
+    model: ExpectedGraphModel,
+    index: _VertexIndex,
+    bounds: Bounds = DEFAULT_BOUNDS,
 ) -> _ExtensionBatch:
-    """The expected extensions of all ``paths`` at once (see :func:`candidate_extension`)."""
+    """The expected extensions of all ``paths`` at once (see :func:`candidate_extension`).
+
+    ``bounds`` are checked before anything the size of the expected graphs is allocated.
+    """
     if model.group is not graph.group:
         raise GraphError(
             f'the model is for {model.group.value} and the graph is {graph.group.value}'
@@ -364,9 +373,12 @@ def _extension_batch(
     sizes = np.array([p.shape[0] for p in polylines], dtype=np.int64)
     points = np.concatenate(polylines)
     finite = np.isfinite(points).all(axis=1)
-    if not finite.all():
-        raise GraphError('a path point is not finite')
     owner = np.repeat(np.arange(count), sizes)
+    if not finite.all():
+        raise GraphError(f'path {int(owner[np.flatnonzero(~finite)[0]])}: a point is not finite')
+    far = coordinate_problem(points, bounds.max_coordinate)
+    if far is not None:
+        raise GraphError(f'path {int(owner[far[0]])}: {far[1]}')
     steps = np.diff(points, axis=0)
     lengths = np.linalg.norm(steps, axis=1)
     # Segments within one path, of non-zero length (repeated points are dropped).
@@ -376,6 +388,15 @@ def _extension_batch(
     totals = np.bincount(seg_path, weights=seg_length, minlength=count).astype(np.float64)
     if not (totals > 0.0).all():
         raise GraphError('a path has zero length (all its points coincide)')
+    wanted = np.rint(totals / model.node_spacing)
+    over = np.flatnonzero(wanted > bounds.max_new_vertices_per_candidate)
+    if over.size:
+        i = int(over[0])
+        raise GraphError(
+            f'path {i}: {totals[i]:.6g} m at node_spacing {model.node_spacing:g} m would add '
+            f'{wanted[i]:.0f} vertices, over max_new_vertices_per_candidate '
+            f'{bounds.max_new_vertices_per_candidate}'
+        )
     seg_count = np.bincount(seg_path, minlength=count)
     seg_first = np.concatenate([[0], np.cumsum(seg_count)[:-1]])
     local_seg = np.arange(seg_path.size) - seg_first[seg_path]
@@ -650,6 +671,7 @@ class CandidateScorer:
         frame: Frame = Frame.LOCAL,
         spectrum: Spectrum = Spectrum.ANCHORED,
         scoring: Scoring = Scoring.INCREMENTAL,
+        bounds: Bounds = DEFAULT_BOUNDS,
     ) -> None:
         self.graph = graph
         self.criteria = tuple(criteria)
@@ -657,17 +679,29 @@ class CandidateScorer:
         self.frame = frame
         self.spectrum = spectrum
         self.scoring = scoring
+        self.bounds = bounds
+        #: Batches whose incremental result failed its accuracy check and were rebuilt.
+        self.fallbacks = 0
+        for name in ('odometry_information', 'loop_closure_information'):
+            found = information_problem(getattr(model, name)[None], bounds.max_information)
+            if found is not None:
+                raise GraphError(f'{name}: {found[1]}')
         self._index = _VertexIndex.of(graph, model)
         self._current: FloatArray | None = None
         self._extensions: ExtensionScorer | None = None
+        self._weight_ranges: dict[Criterion, tuple[float, float]] = {}
         if scoring is Scoring.INCREMENTAL:
             phi = edge_information(graph, frame)
-            self._extensions = ExtensionScorer(
-                graph.node_count,
-                graph.gauge_edges,
-                {c: kiefer_matrix_norms(phi, c) for c in self.criteria},
-                spectrum,
-            )
+            weights = {c: kiefer_matrix_norms(phi, c) for c in self.criteria}
+            if graph.node_count > 1 and is_connected(
+                graph.node_count, graph.edges, next(iter(weights.values()))
+            ):
+                self._extensions = ExtensionScorer(
+                    graph.node_count, graph.gauge_edges, weights, spectrum
+                )
+                self._weight_ranges = {c: _positive_range(w) for c, w in weights.items()}
+            # else a disconnected graph (or one edge of zero information): the incremental
+            # updates need a factorization of the current graph, the rebuild does not.
 
     def current(self) -> FloatArray:
         """Criteria of the current graph (0 for a single vertex), computed once."""
@@ -699,7 +733,7 @@ class CandidateScorer:
         GraphError
             As :func:`candidate_extension`, for any path.
         """
-        batch = _extension_batch(self.graph, paths, self.model, self._index)
+        batch = _extension_batch(self.graph, paths, self.model, self._index, self.bounds)
         return [batch.extension(i) for i in range(len(paths))]
 
     def evaluate(self, paths: Sequence[ArrayLike], utility: Utility) -> CandidateScores:
@@ -710,8 +744,8 @@ class CandidateScorer:
         GraphError
             As :func:`candidate_extension`, for any path.
         """
-        batch = _extension_batch(self.graph, paths, self.model, self._index)
-        values = self._expected_criteria(batch)
+        batch = _extension_batch(self.graph, paths, self.model, self._index, self.bounds)
+        values = self._checked(batch, self._expected_criteria(batch))
         if utility is not Utility.ABSOLUTE:
             values = values - self.current()
             if utility is Utility.GAIN_PER_METRE:
@@ -722,23 +756,60 @@ class CandidateScorer:
             batch.path_lengths,
         )
 
+    def _rebuilt(self, batch: _ExtensionBatch, row: int) -> FloatArray:
+        """Criteria of candidate ``row``'s expected graph, built and scored from scratch."""
+        graph = extend_graph(self.graph, batch.extension(row))
+        return _criteria_row(graph, self.criteria, self.frame, self.spectrum)
+
+    def _checked(self, batch: _ExtensionBatch, values: FloatArray) -> FloatArray:
+        """The incremental ``values`` after their accuracy check; the rebuild when it fails.
+
+        Notes
+        -----
+        The low-rank updates (matrix determinant lemma, Woodbury) subtract quantities of the
+        size of the largest weight ``gamma_j``; their rounding error relative to the result
+        grows with the ratio ``r`` of the largest to the smallest positive weight of the
+        current and new edges (per criterion). For ``r <=`` :data:`INCREMENTAL_RANGE` the
+        result is taken as it is; beyond, the batch is rebuilt from scratch, candidate by
+        candidate (counted in :attr:`fallbacks`); beyond :data:`TRUSTED_RANGE` neither is
+        trusted and the batch is refused. A row that is not finite for finite input is
+        rebuilt; if it stays not finite, the batch is refused.
+
+        Raises
+        ------
+        GraphError
+            Weights spanning more than :data:`TRUSTED_RANGE`, or criteria that are not finite.
+        """
+        if batch.counts.size == 0:
+            return values
+        if self._extensions is not None:
+            ratio = 0.0
+            for c, new in self._weights(batch).items():
+                (low, high), (new_low, new_high) = self._weight_ranges[c], _positive_range(new)
+                ratio = max(ratio, max(high, new_high) / min(low, new_low))
+            if ratio > TRUSTED_RANGE:
+                raise GraphError(
+                    f'edge weights gamma_j span a ratio of {ratio:.3g} (over {TRUSTED_RANGE:g}): '
+                    'criteria of the expected graphs cannot be computed accurately'
+                )
+            if ratio > INCREMENTAL_RANGE:
+                self.fallbacks += 1
+                values = np.array([self._rebuilt(batch, i) for i in range(values.shape[0])])
+        values = np.array(values, dtype=np.float64)
+        for row in np.flatnonzero(~np.isfinite(values).all(axis=1)):
+            values[row] = self._rebuilt(batch, int(row))
+        bad = np.flatnonzero(~np.isfinite(values).all(axis=1))
+        if bad.size:
+            raise GraphError(f"path {int(bad[0])}: its expected graph's criteria are not finite")
+        return values
+
     def _expected_criteria(self, batch: _ExtensionBatch) -> FloatArray:
         graph = self.graph
         total = batch.counts.size
         if total == 0:
             return np.zeros((0, len(self.criteria)))
         if self._extensions is None:
-            return np.array(
-                [
-                    _criteria_row(
-                        extend_graph(graph, batch.extension(i)),
-                        self.criteria,
-                        self.frame,
-                        self.spectrum,
-                    )
-                    for i in range(total)
-                ]
-            )
+            return np.array([self._rebuilt(batch, i) for i in range(total)])
         if graph.node_count > 1 and _EIGEN_CRITERIA.intersection(self.criteria):
             self.current()  # finds the eigenvectors that warm-start E and E~
         weights = self._weights(batch)
@@ -771,6 +842,23 @@ class CandidateScorer:
         from_poses = batch.from_poses(self.graph.poses)
         info = information_in_frame(self.graph.group, from_poses, batch.information, self.frame)
         return {c: kiefer_matrix_norms(info, c) for c in self.criteria}
+
+
+#: Ratio of the largest to the smallest positive edge weight beyond which an incremental batch
+#: is rebuilt instead (:meth:`CandidateScorer._checked`). The bundled datasets span at most
+#: 6.7e8 (garage, E), most below 1e4; MITb with expected odometry information 1e10 I (ratio
+#: 1e11) gives incremental A gains 0.5 % off the rebuild's.
+INCREMENTAL_RANGE = 1e9
+#: Beyond this ratio neither the incremental nor the rebuilt criteria are trusted: refused.
+TRUSTED_RANGE = 1e12
+
+
+def _positive_range(weights: FloatArray) -> tuple[float, float]:
+    """``(smallest positive, largest)`` of ``weights`` (``(inf, 0)``: none positive)."""
+    positive = weights[weights > 0.0]
+    if positive.size == 0:
+        return math.inf, 0.0
+    return float(positive.min()), float(positive.max())
 
 
 #: Utilities within this relative distance of the best count as equal to it: they differ by
