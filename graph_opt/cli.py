@@ -13,6 +13,13 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
+from graph_opt.arguments import (
+    OneLineParser,
+    every_option,
+    output_directory,
+    positive_int,
+    seed,
+)
 from graph_opt.core.analysis import analyse_graph
 from graph_opt.core.criteria import ALL_CRITERIA, Spectrum
 from graph_opt.core.errors import GraphOptError
@@ -201,8 +208,7 @@ def _print_constants(graph: PoseGraph, result: ExperimentResult) -> None:
 
 def run_experiment_command(args: argparse.Namespace) -> int:
     """The ``experiment`` command."""
-    if args.every < 1:
-        raise GraphOptError(f'--every must be at least 1, got {args.every}')
+    output_directory(args.plot, '--plot')
     from graph_opt.core.fim import Information, with_information
     from graph_opt.core.growth import Weighting, until_first_loop
 
@@ -253,6 +259,7 @@ def run_paper_table(args: argparse.Namespace) -> int:
 
     frame, spectrum = Frame(args.frame), Spectrum(args.spectrum)
     label = f'graph_opt, {frame.value}, {spectrum.value}'
+    output_directory(args.json_dir, '--json-dir')
     lines = list(MARKDOWN_HEADER)
     payload: dict[str, object] = {}
     for dataset in args.datasets:
@@ -263,7 +270,6 @@ def run_paper_table(args: argparse.Namespace) -> int:
         lines += markdown_rows(dataset, result, label + (f', every {every}' if every > 1 else ''))
         payload[dataset] = {**result.as_json(), 'every': every}
         if args.json_dir is not None:
-            args.json_dir.mkdir(parents=True, exist_ok=True)
             with open(args.json_dir / f'{dataset}.json', 'w', encoding='utf-8') as out:
                 json.dump(_json_safe(payload[dataset]), out, indent=1, allow_nan=False)
         print(lines[-2], lines[-1], sep='\n', file=sys.stderr)
@@ -298,17 +304,9 @@ def run_agreement(args: argparse.Namespace) -> int:
     return 0
 
 
-def _every_option(text: str) -> int | dict[str, int]:
-    """``K`` for all datasets, or ``name=K,name=K`` per dataset."""
-    if '=' not in text:
-        return int(text)
-    pairs = (item.split('=', 1) for item in text.split(','))
-    return {name.strip(): int(k) for name, k in pairs}
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m graph_opt``."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog='graph_opt', description='Optimality criteria of pose graphs and their Laplacians.'
     )
     sub = parser.add_subparsers(dest='command', required=True)
@@ -324,7 +322,9 @@ def build_parser() -> argparse.ArgumentParser:
     criteria.set_defaults(run=run_criteria)
     experiment = sub.add_parser('experiment', help="the paper's growth experiment (Table I)")
     _graph_options(experiment)
-    experiment.add_argument('--every', type=int, default=1, help='evaluate every K-th step')
+    experiment.add_argument(
+        '--every', type=positive_int, default=1, help='evaluate every K-th step'
+    )
     experiment.add_argument(
         '--laplacian-only', action='store_true', help='skip the FIM (only L_gamma criteria)'
     )
@@ -365,7 +365,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     table.add_argument(
         '--every',
-        type=_every_option,
+        type=every_option,
         default={'garage': 10},
         metavar='K|NAME=K,...',
         help='evaluate every K-th step (default: every step, garage every 10th)',
@@ -376,9 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
         'agreement', help='rank candidate batches by Y and by L_gamma: top-1 agreement, tau'
     )
     _graph_options(agreement)
-    agreement.add_argument('--batches', type=int, default=8, help='growth steps sampled')
-    agreement.add_argument('--candidates', type=int, default=20, help='paths per batch')
-    agreement.add_argument('--seed', type=int, default=0, help='seed of the path generator')
+    agreement.add_argument('--batches', type=positive_int, default=8, help='growth steps sampled')
+    agreement.add_argument('--candidates', type=positive_int, default=20, help='paths per batch')
+    agreement.add_argument('--seed', type=seed, default=0, help='seed of the path generator')
     agreement.set_defaults(run=run_agreement)
     from graph_opt.replay.command import add_replay_parser
 
@@ -399,8 +399,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``python -m graph_opt``."""
-    args = build_parser().parse_args(argv)
+    """Entry point of ``python -m graph_opt``: its exit code.
+
+    0 on success; 2 for a bad argument (argparse's one line naming the option, raised while
+    parsing, before any work) or a :class:`~graph_opt.core.errors.GraphOptError` (one line
+    naming the file and line, the option or the parameter). Anything else keeps its traceback.
+    """
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # argparse: --help (0) or a bad argument (2), already printed
+        return exc.code if isinstance(exc.code, int) else EXIT_INPUT_ERROR
     try:
         with single_threaded_blas():
             return int(args.run(args))

@@ -12,6 +12,7 @@ import statistics
 import sys
 from pathlib import Path
 
+from graph_opt.arguments import positive_float
 from graph_opt.core.errors import GraphOptError
 from graph_opt.core.io import read_g2o
 from graph_opt.simulate import add_loop_options, print_report, scoring_from_settings
@@ -60,7 +61,7 @@ def add_demo_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument(
         '--timeout',
-        type=float,
+        type=positive_float,
         default=30.0,
         metavar='SECONDS',
         help='most seconds to wait for any one answer or match (default 30)',
@@ -80,8 +81,6 @@ def run_demo_command(args: argparse.Namespace) -> int:
     from graph_opt.ros.demo import run_demo
     from graph_opt.ros.settings import settings_from_yaml
 
-    if args.revisits < 0:
-        raise GraphOptError(f'--revisits must be >= 0, got {args.revisits}')
     graph = read_g2o(args.file)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: demo needs vertex poses')

@@ -198,14 +198,20 @@ def paper_figures(
 
 
 def _every(text: str) -> dict[str, int]:
-    pairs = (item.split('=', 1) for item in text.split(',') if item)
-    return {name.strip(): int(k) for name, k in pairs}
+    from graph_opt.arguments import every_option
+
+    every = every_option(text)
+    if isinstance(every, int):
+        raise argparse.ArgumentTypeError(f'{text!r} is not NAME=K,...')
+    return every
 
 
 def run_paper_figures(args: argparse.Namespace) -> int:
     """The ``paper-figures`` command."""
+    from graph_opt.arguments import output_directory
     from graph_opt.cli import _progress
 
+    output_directory(args.directory, 'DIRECTORY')
     for path in paper_figures(
         args.directory, args.every, args.figures, lambda name: _progress(None, name)
     ):

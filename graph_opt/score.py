@@ -21,12 +21,14 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse.linalg as spla
 
+from graph_opt.arguments import positive_int, seed
 from graph_opt.core.agreement import candidate_batch, typical_spacing
 from graph_opt.core.candidates import CandidateScores, Utility
 from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
 from graph_opt.core.errors import GraphOptError, ParseError
 from graph_opt.core.fim import edge_information
 from graph_opt.core.laplacian import laplacian_matrix
+from graph_opt.core.limits import DEFAULT_BOUNDS, Bounds, coordinate_problem
 from graph_opt.core.pose_graph import FloatArray, PoseGraph
 from graph_opt.ros.settings import ServerSettings, settings_from_yaml
 
@@ -68,47 +70,72 @@ def _json_id(name: str) -> int | str:
         return name
 
 
-def read_candidates(path: Path) -> tuple[list[str], list[FloatArray]]:
+def read_candidates(
+    path: Path, bounds: Bounds = DEFAULT_BOUNDS
+) -> tuple[list[str], list[FloatArray]]:
     """Candidate polylines from a CSV of rows ``id,x,y[,z]`` (a header row is allowed).
 
     Rows of one id are that candidate's points in order; candidates keep the order of their
-    first row.
+    first row. The file is UTF-8; coordinates are decimal numbers within
+    ``bounds.max_coordinate``.
 
     Raises
     ------
     ParseError
-        For an unreadable file, a row of the wrong width or a coordinate that is not a number,
-        naming the file and line; for a file with no candidates.
+        For an unreadable or non-UTF-8 file, a row of the wrong width, a field over 131,072
+        characters (the csv module's limit), a coordinate that is not a finite number or is
+        beyond ``bounds``, naming the file and line; for a file with no candidates.
     """
+    import io
+
+    from graph_opt.core.io import decode_text
+
     points: dict[str, list[list[float]]] = {}
+    source = str(path)
     try:
-        with path.open(newline='') as handle:
-            for line, row in enumerate(csv.reader(handle), start=1):
-                cells = [cell.strip() for cell in row]
-                if not cells or not any(cells) or cells[0].startswith('#'):
-                    continue
-                if len(cells) not in (3, 4):
-                    raise ParseError(
-                        str(path), line, f'expected id,x,y[,z], got {len(cells)} fields'
-                    )
-                try:
-                    coordinates = [float(cell) for cell in cells[1:]]
-                except ValueError:
-                    if line == 1 and not points:
-                        continue
-                    raise ParseError(str(path), line, f'not a number in {cells[1:]}') from None
-                points.setdefault(cells[0], []).append(coordinates)
+        text = decode_text(path.read_bytes(), source)
     except OSError as exc:
-        raise ParseError(str(path), None, exc.strerror or str(exc)) from None
+        raise ParseError(source, None, f'cannot read: {exc.strerror or exc}') from None
+    reader = csv.reader(io.StringIO(text, newline=''))
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            break
+        except csv.Error as exc:
+            raise ParseError(source, reader.line_num, f'not CSV: {exc}') from None
+        line = reader.line_num
+        cells = [cell.strip() for cell in row]
+        if not cells or not any(cells) or cells[0].startswith('#'):
+            continue
+        if len(cells) not in (3, 4):
+            raise ParseError(source, line, f'expected id,x,y[,z], got {len(cells)} fields')
+        try:
+            coordinates = [float(cell) for cell in cells[1:]]
+        except ValueError:
+            if not points:
+                continue  # a header row
+            raise ParseError(source, line, f'not a number in {_shown(cells[1:])}') from None
+        if not all(math.isfinite(v) for v in coordinates):
+            raise ParseError(source, line, f'not finite: {_shown(cells[1:])}')
+        far = coordinate_problem([coordinates], bounds.max_coordinate)
+        if far is not None:
+            raise ParseError(source, line, far[1])
+        points.setdefault(cells[0], []).append(coordinates)
     if not points:
-        raise ParseError(str(path), None, 'no candidates')
+        raise ParseError(source, None, 'no candidates')
     paths = []
     for name, rows in points.items():
         width = {len(r) for r in rows}
         if len(width) > 1:
-            raise ParseError(str(path), None, f'candidate {name} mixes 2-D and 3-D points')
+            raise ParseError(source, None, f'candidate {name[:40]!r} mixes 2-D and 3-D points')
         paths.append(np.array(rows, dtype=np.float64))
     return list(points), paths
+
+
+def _shown(cells: list[str]) -> str:
+    """Cells for an error message, each cut to 40 characters."""
+    return '[' + ', '.join(repr(c[:40]) for c in cells) + ']'
 
 
 def random_candidates(graph: PoseGraph, count: int, seed: int) -> list[FloatArray]:
@@ -132,12 +159,15 @@ def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
     times = []
     for _ in range(_FACTORIZATION_REPEAT):
         start = time.perf_counter()
-        spla.splu(
-            reduced,
-            permc_spec='MMD_AT_PLUS_A',
-            diag_pivot_thresh=0.0,
-            options={'SymmetricMode': True},
-        )
+        try:
+            spla.splu(
+                reduced,
+                permc_spec='MMD_AT_PLUS_A',
+                diag_pivot_thresh=0.0,
+                options={'SymmetricMode': True},
+            )
+        except RuntimeError:  # singular: a disconnected graph (or zero information)
+            return math.nan
         times.append(time.perf_counter() - start)
     return float(np.median(times))
 
@@ -152,9 +182,9 @@ def score_graph(
 
     ``seconds``: ``prepare`` builds the graph state (factorizations and current criteria),
     ``score`` is the whole batch on the prepared graph, ``factorization`` one factorization
-    of the current reduced ``L_gamma`` (:func:`factorization_seconds`). Each is the median of
-    a few runs (the state is built afresh each time; every run gives the same utilities), so
-    that one busy moment of a shared machine does not decide the ratios.
+    of the current reduced ``L_gamma`` (:func:`factorization_seconds`, NaN when singular).
+    Each is the median of a few runs (the state is built afresh each time; every run gives the
+    same utilities), so that one busy moment of a shared machine does not decide the ratios.
 
     Raises
     ------
@@ -198,7 +228,7 @@ def _settings(args: argparse.Namespace) -> ServerSettings:
 
 
 def _format(value: float) -> str:
-    return f'{value:.6g}' if math.isfinite(value) else str(value)
+    return f'{value:.6g}' if math.isfinite(value) else '-'
 
 
 def run_score(args: argparse.Namespace) -> int:
@@ -210,10 +240,8 @@ def run_score(args: argparse.Namespace) -> int:
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: scoring candidates needs vertex poses')
     if args.candidates is not None:
-        ids, paths = read_candidates(args.candidates)
+        ids, paths = read_candidates(args.candidates, settings.bounds)
     else:
-        if args.random < 1:
-            raise GraphOptError(f'--random must be at least 1, not {args.random}')
         paths = random_candidates(graph, args.random, args.seed)
         ids = [str(i) for i in range(len(paths))]
     report = score_graph(graph, paths, ids, settings)
@@ -227,10 +255,11 @@ def run_score(args: argparse.Namespace) -> int:
         print(f'{name:>8}  {values}  {int(report.scores.loop_closures[i]):>5}')
     s = report.seconds
     ratio = s['score'] / s['factorization'] if s['factorization'] > 0 else math.nan
+    one = _format(s['factorization'])
     print(
         f'seconds: prepare {s["prepare"]:.4f}, score {s["score"]:.4f} '
-        f'({len(paths)} candidates), one factorization {s["factorization"]:.4f} '
-        f'(score = {ratio:.2f} factorizations)'
+        f'({len(paths)} candidates), one factorization {one} '
+        f'(score = {_format(ratio)} factorizations)'
     )
     return 0
 
@@ -248,9 +277,12 @@ def add_score_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -
         '--candidates', type=Path, metavar='FILE.csv', help='rows id,x,y[,z], points in order'
     )
     source.add_argument(
-        '--random', type=int, metavar='N', help="N paths of the agreement command's generator"
+        '--random',
+        type=positive_int,
+        metavar='N',
+        help="N paths of the agreement command's generator",
     )
-    parser.add_argument('--seed', type=int, default=0, help='seed of --random')
+    parser.add_argument('--seed', type=seed, default=0, help='seed of --random')
     parser.add_argument(
         '--criteria', default=None, help='comma-separated criteria (default: the parameters)'
     )

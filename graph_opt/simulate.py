@@ -12,6 +12,7 @@ import math
 import sys
 from pathlib import Path
 
+from graph_opt.arguments import non_negative_int, output_directory, positive_float, seed
 from graph_opt.core.criteria import ALL_CRITERIA
 from graph_opt.core.errors import GraphOptError
 from graph_opt.core.io import read_g2o
@@ -53,17 +54,19 @@ def scoring_from_settings(graph: PoseGraph, params: Path | None) -> DecisionScor
 def add_loop_options(parser: argparse.ArgumentParser) -> None:
     """``--decisions``, ``--seed``, ``--budget`` and ``--revisits``: the loop's options, shared
     by ``simulate`` and ``demo`` so that the same values give the same run."""
-    parser.add_argument('--decisions', type=int, default=30, help='decisions per strategy')
-    parser.add_argument('--seed', type=int, default=0, help='seed of the random strategy')
+    parser.add_argument(
+        '--decisions', type=non_negative_int, default=30, help='decisions per strategy'
+    )
+    parser.add_argument('--seed', type=seed, default=0, help='seed of the random strategy')
     parser.add_argument(
         '--budget',
-        type=float,
+        type=positive_float,
         default=None,
         metavar='METRES',
         help='length budget of a candidate path (default 20 median odometry steps)',
     )
     parser.add_argument(
-        '--revisits', type=int, default=4, help='most revisit candidates per decision'
+        '--revisits', type=non_negative_int, default=4, help='most revisit candidates per decision'
     )
 
 
@@ -116,10 +119,7 @@ def print_report(name: str, report: SimulationReport) -> None:
 
 def run_simulate(args: argparse.Namespace) -> int:
     """The ``simulate`` command."""
-    if args.decisions < 0:
-        raise GraphOptError(f'--decisions must be >= 0, got {args.decisions}')
-    if args.revisits < 0:
-        raise GraphOptError(f'--revisits must be >= 0, got {args.revisits}')
+    output_directory(args.plot, '--plot')
     graph = read_g2o(args.file)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: simulate needs vertex poses')

@@ -10,6 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from graph_opt.arguments import non_negative_float, output_directory, output_file, positive_float
 from graph_opt.core.errors import GraphOptError
 
 DESCRIPTION = """\
@@ -46,11 +47,14 @@ def add_replay_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
         '--publish', action='store_true', help='play the bag onto live topics (needs rclpy)'
     )
     parser.add_argument(
-        '--rate', type=float, default=1.0, help='--publish: speed factor (2: twice as fast)'
+        '--rate',
+        type=positive_float,
+        default=1.0,
+        help='--publish: speed factor (2: twice as fast)',
     )
     parser.add_argument(
         '--wait-for-subscribers',
-        type=float,
+        type=non_negative_float,
         default=0.0,
         metavar='SEC',
         help='--publish: wait up to SEC for every topic to have a subscriber before playing',
@@ -69,8 +73,6 @@ def run_replay(args: argparse.Namespace) -> int:
     if args.publish:
         if args.out is not None or args.plot is not None or args.params is not None:
             raise GraphOptError('--publish plays the bag; --out, --plot and --params are offline')
-        if not args.rate > 0:
-            raise GraphOptError(f'--rate must be positive, got {args.rate}')
         try:
             from graph_opt.ros.playback import play_bag
         except ImportError as exc:
@@ -91,6 +93,9 @@ def run_replay(args: argparse.Namespace) -> int:
         return 0
 
     from graph_opt.replay.replay import ReplayFault, print_summary, replay
+
+    output_directory(args.plot, '--plot')
+    output_file(args.out, '--out')
 
     try:
         result = replay(

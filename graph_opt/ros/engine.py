@@ -28,7 +28,8 @@ from typing import Any
 
 from graph_opt.core.candidates import CandidateScorer, best_candidate
 from graph_opt.core.criteria import Criterion
-from graph_opt.core.errors import GraphOptError, MessageError
+from graph_opt.core.errors import GraphOptError, LimitError, MessageError
+from graph_opt.core.limits import graph_problem
 from graph_opt.core.pose_graph import (
     FloatArray,
     IntArray,
@@ -374,6 +375,9 @@ class UtilityEngine:
         return self._set_graph(kind, topic, graph)
 
     def _set_graph(self, kind: InputKind, topic: str, graph: PoseGraph) -> EngineResult:
+        beyond = graph_problem(graph, self.settings.bounds)
+        if beyond is not None:
+            raise LimitError(topic, 'graph', beyond)
         self.graph = conversions.require_connected(graph, topic)
         self.graph_updates += 1
         return self._due(kind, topic, graph)

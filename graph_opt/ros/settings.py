@@ -25,6 +25,7 @@ from graph_opt.core.candidates import (
 from graph_opt.core.criteria import Criterion, Spectrum
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame
+from graph_opt.core.limits import DEFAULT_BOUNDS, Bounds, information_problem
 from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph, information_problems
 from graph_opt.ros.conversions import Limits, RtabmapProjection
 
@@ -210,6 +211,33 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         limits=(2, 100_000_000),
     ),
     ParameterSpec(
+        'max_new_vertices_per_candidate',
+        DEFAULT_BOUNDS.max_new_vertices_per_candidate,
+        'Candidates whose expected graph adds more vertices (path length / node_spacing) are '
+        'refused',
+        limits=(1, 100_000_000),
+    ),
+    ParameterSpec(
+        'max_coordinate',
+        DEFAULT_BOUNDS.max_coordinate,
+        'Vertex poses and candidate points with a coordinate beyond +-this are refused [m]',
+        limits=(1.0, 1e300),
+    ),
+    ParameterSpec(
+        'max_information',
+        DEFAULT_BOUNDS.max_information,
+        'Information matrices with an entry beyond +-this are refused (graph edges, the '
+        'expected-graph model)',
+        limits=(1.0, 1e300),
+    ),
+    ParameterSpec(
+        'max_message_bytes',
+        64 * 1024 * 1024,
+        'Messages whose serialized size exceeds this are refused before they are decoded [bytes]',
+        limits=(1024, 2**31 - 1),
+        read_only=True,
+    ),
+    ParameterSpec(
         'map_frame',
         'map',
         'Frame of the pose graph: candidates and graph markers stamped in another (non-empty) '
@@ -288,6 +316,8 @@ class ServerSettings:
     marker_match_tolerance: float
     rtabmap_projection: RtabmapProjection
     limits: Limits
+    bounds: Bounds
+    max_message_bytes: int
     map_frame: str
     graph_layout: GraphLayout
     repair_information: bool
@@ -302,7 +332,12 @@ class ServerSettings:
         ``graph``: these settings' criteria, frame and spectrum, and the expected-graph model
         of the graph's group."""
         return CandidateScorer(
-            graph, self.criteria, self.models[graph.group], self.frame, self.spectrum
+            graph,
+            self.criteria,
+            self.models[graph.group],
+            self.frame,
+            self.spectrum,
+            bounds=self.bounds,
         )
 
     def score(self, graph: PoseGraph, paths: Sequence[ArrayLike]) -> FloatArray:
@@ -335,6 +370,12 @@ def information_from_values(values: Sequence[float], group: Group, name: str) ->
     )
 
 
+def _shown(value: object) -> str:
+    """``repr(value)`` cut to 60 characters, for one-line messages."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + '...'
+
+
 class _Values:
     """Typed reads of raw parameter values; a wrong type is a ValueError naming the parameter."""
 
@@ -347,38 +388,46 @@ class _Values:
     def number(self, name: str) -> float:
         value = self.values[name]
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f'{name}: expected a number, got {value!r}')
+            raise ValueError(f'{name}: expected a number, got {_shown(value)}')
         return float(value)
 
     def integer(self, name: str) -> int:
         value = self.values[name]
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f'{name}: expected an integer, got {value!r}')
+            raise ValueError(f'{name}: expected an integer, got {_shown(value)}')
         return value
 
     def flag(self, name: str) -> bool:
         value = self.values[name]
         if not isinstance(value, bool):
-            raise ValueError(f'{name}: expected true or false, got {value!r}')
+            raise ValueError(f'{name}: expected true or false, got {_shown(value)}')
         return value
 
     def text(self, name: str) -> str:
         value = self.values[name]
         if not isinstance(value, str):
-            raise ValueError(f'{name}: expected a string, got {value!r}')
+            raise ValueError(f'{name}: expected a string, got {_shown(value)}')
         return value
 
     def texts(self, name: str) -> list[str]:
         value = self.values[name]
         if isinstance(value, str) or not isinstance(value, Sequence):
-            raise ValueError(f'{name}: expected a list of strings, got {value!r}')
-        return [str(v) for v in value]
+            raise ValueError(f'{name}: expected a list of strings, got {_shown(value)}')
+        for v in value:
+            if not isinstance(v, str):
+                raise ValueError(f'{name}: expected a list of strings, got {_shown(v)} in it')
+        return list(value)
 
     def numbers(self, name: str) -> list[float]:
         value = self.values[name]
         if isinstance(value, str) or not isinstance(value, Sequence | np.ndarray):
-            raise ValueError(f'{name}: expected a list of numbers, got {value!r}')
-        return [float(v) for v in value]
+            raise ValueError(f'{name}: expected a list of numbers, got {_shown(value)}')
+        numbers = []
+        for v in value:
+            if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.number):
+                raise ValueError(f'{name}: expected a list of numbers, got {_shown(v)} in it')
+            numbers.append(float(v))
+        return numbers
 
     def choice(self, name: str, parse: Callable[[str], E]) -> E:
         try:
@@ -390,6 +439,9 @@ class _Values:
         matrix = information_from_values(self.numbers(name), group, name)
         for _, reason in information_problems(matrix[None]):
             raise ValueError(f'{name}: {reason}')
+        found = information_problem(matrix[None], self.number('max_information'))
+        if found is not None:
+            raise ValueError(f'{name}: {found[1]}')
         return matrix
 
 
@@ -474,11 +526,18 @@ def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
     tolerance = read.number('marker_match_tolerance')
     if not tolerance > 0.0:
         raise ValueError(f'marker_match_tolerance: must be > 0, not {tolerance}')
+    bounds = Bounds(
+        max_coordinate=read.number('max_coordinate'),
+        max_information=read.number('max_information'),
+        max_new_vertices_per_candidate=read.integer('max_new_vertices_per_candidate'),
+    )
     limits = Limits(
         max_nodes=read.integer('max_nodes'),
         max_edges=read.integer('max_edges'),
         max_candidates=read.integer('max_candidates'),
         max_points_per_candidate=read.integer('max_points_per_candidate'),
+        max_coordinate=bounds.max_coordinate,
+        max_path_length=bounds.max_new_vertices_per_candidate * read.number('node_spacing'),
     )
     return ServerSettings(
         criteria=criteria,
@@ -493,6 +552,8 @@ def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
         marker_match_tolerance=tolerance,
         rtabmap_projection=read.choice('rtabmap_group', RtabmapProjection.parse),
         limits=limits,
+        bounds=bounds,
+        max_message_bytes=read.integer('max_message_bytes'),
         map_frame=_map_frame(read),
         graph_layout=read.choice('graph_layout', _enum_parser(GraphLayout)),
         repair_information=read.flag('repair_information'),
@@ -525,16 +586,25 @@ def parameters_from_yaml(path: str | Path) -> dict[str, ParameterValue]:
     import yaml
 
     from graph_opt.core.errors import ParseError
+    from graph_opt.core.io import decode_text
 
     source = str(path)
     try:
-        document = yaml.safe_load(Path(path).read_text(encoding='utf-8'))
+        text = decode_text(Path(path).read_bytes(), source)
     except OSError as exc:
-        raise ParseError(source, None, f'cannot read: {exc.strerror}') from None
+        raise ParseError(source, None, f'cannot read: {exc.strerror or exc}') from None
+    depth = _nesting_depth(text)
+    if depth > MAX_YAML_DEPTH:
+        raise ParseError(source, None, f'nested {depth} levels deep (at most {MAX_YAML_DEPTH})')
+    try:
+        document = yaml.load(text, Loader=_ParametersLoader)  # noqa: S506 (a safe loader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         line = None if mark is None else int(mark.line) + 1
-        raise ParseError(source, line, f'not YAML: {getattr(exc, "problem", exc)}') from None
+        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
+        raise ParseError(source, line, f'not YAML: {problem}') from None
+    except RecursionError:
+        raise ParseError(source, None, 'not YAML: nested too deeply') from None
     if not isinstance(document, dict):
         raise ParseError(source, None, 'expected a mapping of node names to ros__parameters')
     values: object = None
@@ -551,10 +621,50 @@ def parameters_from_yaml(path: str | Path) -> dict[str, ParameterValue]:
                 source, None, "no '/**' or 'utility_server' entry with ros__parameters"
             )
     assert isinstance(values, dict)
-    unknown = sorted(str(k) for k in values if k not in PARAMETER_NAMES)
+    unknown = sorted(str(k)[:60] for k in values if k not in PARAMETER_NAMES)
     if unknown:
-        raise ParseError(source, None, f'unknown parameters: {", ".join(unknown)}')
+        raise ParseError(source, None, f'unknown parameters: {", ".join(unknown[:10])}')
     return {**default_parameters(), **values}
+
+
+#: Deepest nesting of brackets or indentation read from a parameters file (ROS 2 parameter
+#: files nest three levels: node, ``ros__parameters``, value).
+MAX_YAML_DEPTH = 32
+
+
+def _nesting_depth(text: str) -> int:
+    """Deepest flow nesting (``[`` / ``{``) of ``text``, counted without parsing, so that a
+    hostile file cannot drive the YAML parser into a :class:`RecursionError`."""
+    depth = deepest = 0
+    for char in text:
+        if char in '[{':
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in ']}':
+            depth = max(0, depth - 1)
+    indents = {len(line) - len(line.lstrip(' ')) for line in text.split('\n') if line.strip()}
+    return max(deepest, len(indents))
+
+
+def _parameters_loader() -> type:
+    """A safe YAML loader that reads floats as ROS 2 parameter files do (YAML 1.2's core
+    schema: ``1e-3`` and ``1E5`` are numbers, where PyYAML's YAML 1.1 wants ``1.0e-3``)."""
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        'tag:yaml.org,2002:float',
+        re.compile(r'^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$'),
+        list('-+0123456789.'),
+    )
+    return Loader
+
+
+_ParametersLoader = _parameters_loader()
 
 
 def settings_from_yaml(path: str | Path | None) -> ServerSettings:

@@ -112,8 +112,8 @@ def test_text_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 @pytest.mark.parametrize(
     ('extra', 'needle'),
     [
-        (['--decisions', '-1'], '--decisions must be >= 0'),
-        (['--budget', '0'], 'budget must be positive'),
+        (['--decisions', '-1'], 'argument --decisions: -1 is below 0'),
+        (['--budget', '0'], "argument --budget: '0' is not a positive finite number"),
         (['--params', 'missing.yaml'], 'missing.yaml: cannot read'),
     ],
 )

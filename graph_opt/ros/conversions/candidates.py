@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 from graph_opt.core import lie
-from graph_opt.core.errors import MessageError
+from graph_opt.core.errors import LimitError, MessageError
+from graph_opt.core.limits import coordinate_problem
 from graph_opt.core.pose_graph import FloatArray, IntArray
 from graph_opt.ros.conversions.validation import (
     ADD,
@@ -58,15 +59,30 @@ class CandidateBatch:
         return self.stamp_sec + 1e-9 * self.stamp_nanosec
 
 
-def _candidate_points(points: FloatArray, topic: str, field_name: str) -> FloatArray:
+def _candidate_points(
+    points: FloatArray, topic: str, field_name: str, limits: Limits
+) -> FloatArray:
     if points.shape[0] < 2:
         raise MessageError(
             topic, field_name, f'a candidate needs at least two points, got {points.shape[0]}'
         )
     if not np.isfinite(points).all():
         raise MessageError(topic, field_name, 'a point is not finite')
-    if not (np.linalg.norm(np.diff(points, axis=0), axis=1) > 0.0).any():
+    if limits.max_coordinate is not None:
+        far = coordinate_problem(points, limits.max_coordinate)
+        if far is not None:
+            raise LimitError(topic, f'{field_name}[{far[0]}]', far[1])
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    if not (steps > 0.0).any():
         raise MessageError(topic, field_name, 'the candidate has zero length')
+    length = float(steps.sum())
+    if limits.max_path_length is not None and length > limits.max_path_length:
+        raise LimitError(
+            topic,
+            field_name,
+            f'path length {length:.6g} m exceeds {limits.max_path_length:g} m '
+            '(max_new_vertices_per_candidate * node_spacing)',
+        )
     return points
 
 
@@ -136,7 +152,9 @@ def candidates_from_markers(
             raise MessageError(topic, f'markers[{i}].pose', 'not finite or zero quaternion')
         if np.any(pose != (0, 0, 0, 0, 0, 0, 1)):
             points = points @ lie.quaternion_to_matrix(pose[3:]).T + pose[:3]
-        candidates.append(Candidate(candidate_id, _candidate_points(points, topic, field_name)))
+        candidates.append(
+            Candidate(candidate_id, _candidate_points(points, topic, field_name, limits))
+        )
     if header is None:
         raise MessageError(topic, 'markers', 'no LINE_STRIP candidates')
     frame_id = header[0] or (map_frame or '')
@@ -176,5 +194,5 @@ def candidate_from_path(
         frame_id or (map_frame or ''),
         sec,
         nanosec,
-        (Candidate(candidate_id, _candidate_points(points, topic, 'poses')),),
+        (Candidate(candidate_id, _candidate_points(points, topic, 'poses', limits)),),
     )

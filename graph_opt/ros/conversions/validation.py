@@ -34,6 +34,10 @@ class Limits:
     max_edges: int | None = None
     max_candidates: int | None = None
     max_points_per_candidate: int | None = None
+    #: Largest ``|x|, |y|, |z|`` of a candidate point [m].
+    max_coordinate: float | None = None
+    #: Longest candidate path [m] (``max_new_vertices_per_candidate * node_spacing``).
+    max_path_length: float | None = None
 
 
 NO_LIMITS = Limits()
