@@ -662,6 +662,8 @@ def extreme_eigenpair(
         lam, vec = np.linalg.eigh(0.5 * (dense + dense.T))
         return float(lam[-1]), vec[:, -1]
     v0 = np.random.default_rng(0).standard_normal(size)
+    if not np.any(apply(v0)):  # the zero operator (no edges): ARPACK cannot start from it
+        return 0.0, v0 / np.linalg.norm(v0)
     if start is not None and start.shape == (size,) and np.linalg.norm(start) > 0:
         v0 = start / np.linalg.norm(start) + 0.1 * v0 / np.linalg.norm(v0)
         found = _short_lanczos(apply, v0)
