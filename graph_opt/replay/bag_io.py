@@ -110,6 +110,16 @@ class BagFault(BagError):
         super().__init__(f'{path}: corrupt or truncated, {where}: {reason}')
 
 
+class _Salvaged(Exception):
+    """The storage was damaged: read from what the salvage found, not with rosbags."""
+
+
+def _first_line(exc: BaseException) -> str:
+    """An exception's message as one line (YAML errors span several)."""
+    text = str(exc).strip() or type(exc).__name__
+    return ' '.join(part.strip() for part in text.splitlines() if part.strip())[:300]
+
+
 def _reader_errors() -> tuple[type[BaseException], ...]:
     from rosbags.highlevel import AnyReaderError
     from rosbags.rosbag2 import ReaderError
@@ -211,18 +221,26 @@ class BagReader:
 
         if not self.path.exists():
             raise BagError(f'{self.path}: no such bag')
-        # EOFError: a file-compressed (.mcap.zstd) storage cut short
+        # EOFError: a file-compressed (.mcap.zstd) storage cut short; UnicodeError: a
+        # metadata.yaml that is not text
         errors: tuple[type[BaseException], ...] = (
             *_reader_errors(),
             OSError,
             EOFError,
+            UnicodeError,
             sqlite3.Error,
         )
+        self._check_metadata()
+        self._check_mcap()
         try:
+            if self._salvage is not None:
+                raise _Salvaged
             reader = AnyReader([self.path], default_typestore=jazzy_typestore())
             reader.open()
+        except _Salvaged:
+            pass
         except errors as exc:
-            self._salvage_or_raise(f'cannot open the bag: {exc}')
+            self._salvage_or_raise(f'cannot open the bag: {_first_line(exc)}')
         else:
             self._reader = reader
             topics = {
@@ -253,21 +271,63 @@ class BagReader:
         files = sorted(p for p in self.path.iterdir() if _storage_suffix(p) == '.mcap')
         return files[0] if len(files) == 1 else None
 
+    def _check_metadata(self) -> None:
+        """One line naming ``metadata.yaml`` when it is not UTF-8 YAML (rosbags' error spans
+        several lines or is a UnicodeDecodeError)."""
+        import yaml
+
+        metadata = self.path / 'metadata.yaml'
+        if not metadata.is_file():
+            return
+        try:
+            document = yaml.safe_load(metadata.read_bytes().decode('utf-8'))
+        except (UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
+            reason = 'not UTF-8' if isinstance(exc, UnicodeDecodeError) else 'not YAML'
+        else:
+            if isinstance(document, dict) and 'rosbag2_bagfile_information' in document:
+                return
+            reason = 'no rosbag2_bagfile_information'
+        storage = sorted(p.name for p in self.path.iterdir() if p.suffix in ('.mcap', '.db3'))
+        hint = f'; replay the storage file itself ({storage[0]})' if storage else ''
+        raise BagError(f'{metadata}: {reason}{hint}')
+
+    def _check_mcap(self) -> None:
+        """Read an MCAP storage record by record, checking its CRCs (rosbags checks none);
+        if it is damaged or cut short, read the bag from what this finds
+        (:attr:`_salvage`) so that the messages before the fault are replayed."""
+        if self.path.is_dir() and not (self.path / 'metadata.yaml').is_file():
+            return
+        if self._mcap_file() is None:
+            return
+        with contextlib.suppress(BagError):
+            self._salvage_or_raise('')
+
     def _salvage_or_raise(self, reason: str) -> None:
         from graph_opt.replay.mcap_salvage import salvage_mcap, zstd_message
+        from graph_opt.replay.sqlite_salvage import salvage_sqlite3
 
         mcap = self._mcap_file()
         if mcap is None:
-            raise BagError(f'{self.path}: {reason}')
-        per_message = self.path.is_dir() and compression_mode(self.path) == 'message'
-        try:
-            salvage = salvage_mcap(mcap, zstd_message if per_message else None)
-        except (OSError, ValueError):
-            raise BagError(f'{self.path}: {reason}') from None
-        if salvage.stop_reason is None:
+            database = self._sqlite3_file()
+            if database is None:
+                raise BagError(f'{self.path}: {reason}')
+            salvage = salvage_sqlite3(database)
+        else:
+            per_message = self.path.is_dir() and compression_mode(self.path) == 'message'
+            try:
+                salvage = salvage_mcap(mcap, zstd_message if per_message else None)
+            except (OSError, ValueError):
+                raise BagError(f'{self.path}: {reason}') from None
+        if salvage.stop_reason is None or not salvage.channels:
             raise BagError(f'{self.path}: {reason}')
         self._salvage = salvage
         self._salvage_typestore = None
+
+    def _sqlite3_file(self) -> Path | None:
+        if self.path.is_file():
+            return self.path if self.path.suffix == '.db3' else None
+        files = sorted(self.path.glob('*.db3'))
+        return files[0] if len(files) == 1 else None
 
     def _salvaged_topics(self) -> dict[str, tuple[str, int, list[int]]]:
         assert self._salvage is not None
@@ -401,8 +461,14 @@ class BagReader:
         if self._salvage_typestore is None:
             from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-            typestore = get_typestore(Stores.EMPTY)
-            for channel in self._salvage.channels.values():
+            from graph_opt.ros.message_definitions import jazzy_typestore
+
+            channels = self._salvage.channels.values()
+            if all(c.msgdef for c in channels):
+                typestore = get_typestore(Stores.EMPTY)
+            else:  # a sqlite3 bag without message definitions: the Jazzy types
+                typestore = jazzy_typestore()
+            for channel in channels:
                 if channel.msgdef:
                     typestore.register(get_types_from_msg(channel.msgdef, channel.msgtype))
             self._salvage_typestore = typestore

@@ -32,7 +32,13 @@ RTOL = 1e-9
 CHUNK_BYTES = 8 * 1024
 
 
-def mcap_copy(source: Path, target: Path, compression: CompressionType) -> Path:
+def mcap_copy(
+    source: Path,
+    target: Path,
+    compression: CompressionType,
+    chunk_size: int = CHUNK_BYTES,
+    data_crcs: bool = False,
+) -> Path:
     """``source`` (a bag directory) rewritten record for record with chunks of ``compression``.
 
     Header profile, schemas, channels with their metadata (offered QoS) and every message
@@ -44,7 +50,12 @@ def mcap_copy(source: Path, target: Path, compression: CompressionType) -> Path:
     (mcap_in,) = source.glob('*.mcap')
     with mcap_in.open('rb') as stream_in, (target / mcap_in.name).open('wb') as stream_out:
         reader = make_reader(stream_in)
-        writer = Writer(stream_out, chunk_size=CHUNK_BYTES, compression=compression)
+        writer = Writer(
+            stream_out,
+            chunk_size=chunk_size,
+            compression=compression,
+            enable_data_crcs=data_crcs,
+        )
         writer.start(reader.get_header().profile, 'graph_opt tests')
         schema_ids: dict[int, int] = {}
         channel_ids: dict[int, int] = {}
@@ -170,7 +181,7 @@ def test_a_damaged_compressed_chunk_stops_the_salvage_there(tmp_path: Path) -> N
     data[middle : middle + 32] = bytes(32)
     mcap.write_bytes(bytes(data[: int(len(data) * 0.8)]))
     cut = salvage_mcap(mcap)
-    assert cut.stop_reason is not None and 'unreadable record' in cut.stop_reason
+    assert cut.stop_reason is not None and cut.stop_reason.startswith('unreadable: chunk ')
     assert 0 < len(cut.messages) < len(whole.messages)
     assert cut.messages == whole.messages[: len(cut.messages)]
 
