@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import enum
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -330,6 +331,23 @@ class UtilityEngine:
             return self._due(kind, topic, None)
         except GraphOptError as exc:
             return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
+
+    def accept_serialized(
+        self, kind: InputKind, topic: str, data: bytes, decode: Callable[[bytes], Any]
+    ) -> EngineResult:
+        """:meth:`accept` for a message still serialized: refused undecoded when over
+        ``max_message_bytes`` or (a Path) over ``max_points_per_candidate``
+        (:func:`~graph_opt.ros.conversions.serialized.check_serialized`), else ``decode``-d
+        and accepted."""
+        from graph_opt.ros.conversions.serialized import check_serialized
+
+        settings = self.settings
+        is_path = kind is InputKind.CANDIDATE_PATH
+        try:
+            check_serialized(data, topic, settings.max_message_bytes, settings.limits, is_path)
+        except GraphOptError as exc:
+            return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
+        return self.accept(kind, topic, decode(data))
 
     def rescore(self, topic: str = 'parameters') -> ScoringJob | None:
         """The scoring of the latest graph and batch with the current :attr:`settings` (after a

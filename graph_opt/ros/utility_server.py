@@ -36,6 +36,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
@@ -297,7 +298,10 @@ class UtilityServer(Node):
                 self._counters.duplicate(topic)
                 return
             try:
-                result = self._engine.accept(kind, topic, msg)
+                # Raw: the size is checked before the bytes are decoded.
+                result = self._engine.accept_serialized(
+                    kind, topic, msg, lambda data: deserialize_message(data, msg_type)
+                )
             except Exception as exc:  # the node keeps serving, whatever a message holds
                 self._counters.message(topic, None, exc)
                 self._warn(topic, f'unexpected error, dropped:\n{traceback.format_exc()}')
@@ -309,7 +313,7 @@ class UtilityServer(Node):
         if qos is None:
             self._adaptive[topic] = _AdaptiveInput(kind, msg_type, guarded)
         else:
-            self.create_subscription(msg_type, topic, guarded, qos)
+            self.create_subscription(msg_type, topic, guarded, qos, raw=True)
 
     def _adapt_subscriptions(self) -> None:
         """Match each adaptive graph subscription again to the publishers discovered."""
@@ -325,7 +329,7 @@ class UtilityServer(Node):
                 self.get_logger().info(f'{topic}: no publishers, unsubscribed')
                 continue
             entry.subscription = self.create_subscription(
-                entry.msg_type, topic, entry.callback, wanted
+                entry.msg_type, topic, entry.callback, wanted, raw=True
             )
             self.get_logger().info(
                 f'{topic}: subscribed {wanted.reliability.name.lower()}, '
