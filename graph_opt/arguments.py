@@ -36,8 +36,8 @@ def _integer(text: str) -> int:
     return int(stripped)
 
 
-def at_least(low: int) -> Callable[[str], int]:
-    """An argparse type: an ASCII integer ``>= low``.
+def at_least(low: int, high: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an ASCII integer ``>= low`` (and ``<= high``, when given).
 
     Examples
     --------
@@ -47,24 +47,32 @@ def at_least(low: int) -> Callable[[str], int]:
     Traceback (most recent call last):
     ...
     argparse.ArgumentTypeError: -1 is below 0
+    >>> at_least(1, 10)('11')
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: 11 is above 10
     """
 
     def parse(text: str) -> int:
         value = _integer(text)
         if value < low:
             raise argparse.ArgumentTypeError(f'{value} is below {low}')
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f'{value} is above {high}')
         return value
 
     parse.__name__ = f'integer >= {low}'
     return parse
 
 
-#: A seed of numpy's generators: a non-negative integer.
-seed = at_least(0)
-#: A count that must be at least one.
-positive_int = at_least(1)
-#: A count that may be zero.
-non_negative_int = at_least(0)
+#: Largest count of batches, candidates, decisions... a command takes: a bound of its time.
+MAX_COUNT = 100_000
+#: A seed of numpy's generators: a non-negative integer below 2**63.
+seed = at_least(0, 2**63 - 1)
+#: A count that must be at least one (at most :data:`MAX_COUNT`).
+positive_int = at_least(1, MAX_COUNT)
+#: A count that may be zero (at most :data:`MAX_COUNT`).
+non_negative_int = at_least(0, MAX_COUNT)
 
 
 def positive_float(text: str) -> float:

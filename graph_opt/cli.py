@@ -109,8 +109,14 @@ def _load(path: Path, args: argparse.Namespace | None = None) -> PoseGraph:
     return read.graph
 
 
+def _fixed(value: float, digits: int) -> str:
+    """``value`` with ``digits`` decimals; ``-`` where it is not defined (NaN)."""
+    return f'{value:.{digits}f}' if math.isfinite(value) else '-'
+
+
 def _format_value(value: float) -> str:
-    return f'{value:.6g}'
+    """A criterion for the table; ``-`` where it is not defined (one vertex: NaN)."""
+    return f'{value:.6g}' if math.isfinite(value) else '-'
 
 
 def run_criteria(args: argparse.Namespace) -> int:
@@ -300,7 +306,8 @@ def run_agreement(args: argparse.Namespace) -> int:
     print(f'{args.file.stem}: {result.batches} batches of {result.candidates} candidates')
     print(f'{"criterion":>9}  {"top-1 agreement":>15}  {"Kendall tau":>11}')
     for c in ALL_CRITERIA:
-        print(f'{c.value:>9}  {result.top1[c]:>15.2f}  {result.kendall_tau[c]:>11.3f}')
+        top1, tau = _fixed(result.top1[c], 2), _fixed(result.kendall_tau[c], 3)
+        print(f'{c.value:>9}  {top1:>15}  {tau:>11}')
     return 0
 
 

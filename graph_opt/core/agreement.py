@@ -30,6 +30,7 @@ from graph_opt.core.candidates import (
     extend_graph,
 )
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, fim_matrix, information_in_frame
 from graph_opt.core.incremental import BorderedLaplacian
 from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph
@@ -225,11 +226,14 @@ def ranking_agreement(
     """
     if graph.poses is None:
         raise ValueError('agreement needs vertex poses')
+    if graph.edge_count == 0:
+        raise GraphError('agreement needs edges (their median information is the model)')
     rng = np.random.default_rng(seed)
     spacing = typical_spacing(graph)
     length = path_length if path_length is not None else 10.0 * spacing
     model = dataset_model(graph, spacing, 2.0 * spacing)
     counts = np.unique(np.linspace(0.2 * graph.node_count, graph.node_count, batches).astype(int))
+    counts = counts[counts >= 2]  # a batch needs a current graph with a latest vertex and an edge
     top1: dict[Criterion, list[float]] = {c: [] for c in ALL_CRITERIA}
     taus: dict[Criterion, list[float]] = {c: [] for c in ALL_CRITERIA}
     iterator: Iterator[int] = iter(range(counts.size))

@@ -198,6 +198,8 @@ class BagReader:
         self._reader: Any = None
         self._connections: dict[int, tuple[InputKind | None, str]] = {}
         self._salvage: Salvage | None = None
+        #: The last salvage read, also of an intact storage (its summary may be damaged).
+        self._checked: Salvage | None = None
         self._salvage_typestore: Any = None
         self.contents: BagContents | None = None
 
@@ -228,6 +230,7 @@ class BagReader:
             OSError,
             EOFError,
             UnicodeError,
+            MemoryError,  # a damaged length in a summary the salvage did not catch
             sqlite3.Error,
         )
         self._check_metadata()
@@ -301,6 +304,11 @@ class BagReader:
             return
         with contextlib.suppress(BagError):
             self._salvage_or_raise('')
+        if self._salvage is None and self._checked is not None:
+            if self._checked.summary_problem is not None:
+                # The data section is whole; rosbags would read the damaged summary (and may
+                # try to allocate what a changed length says): read the salvage instead.
+                self._salvage = self._checked
 
     def _salvage_or_raise(self, reason: str) -> None:
         from graph_opt.replay.mcap_salvage import salvage_mcap, zstd_message
@@ -318,6 +326,7 @@ class BagReader:
                 salvage = salvage_mcap(mcap, zstd_message if per_message else None)
             except (OSError, ValueError):
                 raise BagError(f'{self.path}: {reason}') from None
+        self._checked = salvage
         if salvage.stop_reason is None or not salvage.channels:
             raise BagError(f'{self.path}: {reason}')
         self._salvage = salvage

@@ -51,6 +51,9 @@ class Salvage:
     stop_reason: str | None = None
     #: Chunks read whole (with their CRC checked when set) and the one cut short, if any.
     chunks: int = 0
+    #: What is wrong after the data section (summary records, footer, closing magic), which
+    #: rosbags reads to open the file; ``None`` when it is sound.
+    summary_problem: str | None = None
 
 
 def zstd_prefix(data: bytes) -> bytes:
@@ -172,6 +175,30 @@ def _chunk_records(body: _Fields, number: int, at: int) -> tuple[bytes, bool]:
                 f'computed 0x{zlib.crc32(records):08x})'
             )
     return records, whole
+
+
+def _summary_problem(data: bytes, start: int) -> str | None:
+    """What is wrong with the records after the data section (from byte ``start``), else
+    ``None``: each must fit in the file, the last be the footer followed by the magic, and the
+    footer's ``summary_crc`` (when set) match."""
+    at = start
+    footer = len(data) - len(MCAP_MAGIC) - 29
+    if footer < start or not data.endswith(MCAP_MAGIC) or data[footer] != _FOOTER:
+        return 'no footer and closing magic at the end of the file'
+    while at < footer:
+        if at + 9 > footer:
+            return f'the summary record at byte {at} is cut short'
+        at += 9 + int.from_bytes(data[at + 1 : at + 9], 'little')
+    if at != footer:
+        return f'the summary records overrun the footer (byte {at}, footer at {footer})'
+    summary_start = int.from_bytes(data[footer + 9 : footer + 17], 'little')
+    crc = int.from_bytes(data[footer + 25 : footer + 29], 'little')
+    if summary_start and crc:
+        if not start <= summary_start <= footer:
+            return f'the footer names a summary at byte {summary_start}, outside the file'
+        if zlib.crc32(data[summary_start : footer + 25]) != crc:
+            return 'summary CRC mismatch'
+    return None
 
 
 def salvage_mcap(
@@ -317,7 +344,11 @@ def salvage_mcap(
 
     try:
         records(memoryview(data), len(MCAP_MAGIC), False)
-    except StopIteration:
+    except StopIteration as end:
+        at = int(end.args[0])
+        salvage.summary_problem = _summary_problem(
+            data, at + 9 + int.from_bytes(data[at + 1 : at + 9], 'little')
+        )
         return salvage
     except _Incomplete as cut:
         at = cut.args[0] if cut.args else len(data)
