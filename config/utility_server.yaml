@@ -37,11 +37,7 @@
     max_edges: 1000000
     max_candidates: 100
     max_points_per_candidate: 10000
-    max_new_vertices_per_candidate: 2000  # path length / node_spacing; longer candidates refused
-    max_coordinate: 10000000.0      # [m] poses and candidate points beyond +-this refused
-    max_information: 1.0e+15        # information entries beyond +-this refused (edges, model)
-    max_message_bytes: 67108864     # read-only: larger serialized messages refused undecoded
-    max_new_vertices_per_candidate: 2000  # path length / node_spacing; longer candidates refused
+    max_new_vertices_per_candidate: 1000  # path length / node_spacing; longer candidates refused
     max_coordinate: 10000000.0      # [m] poses and candidate points beyond +-this refused
     max_information: 1.0e+15        # information entries beyond +-this refused (edges, model)
     max_message_bytes: 67108864     # read-only: larger serialized messages refused undecoded

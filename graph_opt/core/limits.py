@@ -46,7 +46,7 @@ class Bounds:
 
     max_coordinate: float = 1e7
     max_information: float = 1e15
-    max_new_vertices_per_candidate: int = 2000
+    max_new_vertices_per_candidate: int = 1000
 
     def __post_init__(self) -> None:
         for name in ('max_coordinate', 'max_information'):
