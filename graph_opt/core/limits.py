@@ -83,22 +83,25 @@ def first_over(values: ArrayLike, bound: float) -> int | None:
     return int(over[0]) if over.size else None
 
 
-def coordinate_problem(values: ArrayLike, bound: float) -> tuple[int, str] | None:
-    """``(row, reason)`` of the first row of coordinates beyond ``bound``, else ``None``."""
+def _problem(
+    values: ArrayLike, bound: float, what: str, parameter: str, unit: str = ''
+) -> tuple[int, str] | None:
+    """``(row, 'WHAT v exceeds PARAMETER bound UNIT')`` of the first row beyond ``bound``."""
     row = first_over(values, bound)
     if row is None:
         return None
     worst = float(np.abs(np.asarray(values, dtype=np.float64)[row]).max())
-    return row, f'coordinate {worst:.3g} exceeds max_coordinate {bound:g} m'
+    return row, f'{what} {worst:.3g} exceeds {parameter} {bound:g}{unit}'
+
+
+def coordinate_problem(values: ArrayLike, bound: float) -> tuple[int, str] | None:
+    """``(row, reason)`` of the first row of coordinates beyond ``bound``, else ``None``."""
+    return _problem(values, bound, 'coordinate', 'max_coordinate', ' m')
 
 
 def information_problem(information: ArrayLike, bound: float) -> tuple[int, str] | None:
     """``(index, reason)`` of the first matrix with an entry beyond ``bound``, else ``None``."""
-    index = first_over(information, bound)
-    if index is None:
-        return None
-    worst = float(np.abs(np.asarray(information, dtype=np.float64)[index]).max())
-    return index, f'information entry {worst:.3g} exceeds max_information {bound:g}'
+    return _problem(information, bound, 'information entry', 'max_information')
 
 
 def graph_problem(graph: Any, bounds: Bounds = DEFAULT_BOUNDS) -> str | None:

@@ -261,6 +261,16 @@ def main_child() -> int:
         suppress_health_check=list(HealthCheck),
     )
 
+    def params_option(draw: st.DrawFn, hostile: str) -> list[str]:
+        """``--params FILE`` (a hostile or a valid parameters file) or nothing."""
+        if hostile not in ('params', 'options'):
+            return []
+        extra = draw(option('--params', st.just(str(params))))
+        if extra:
+            clean = hostile != 'params'
+            params.write_bytes(draw(file_bytes(yaml_text(clean), clean)))
+        return extra
+
     @st.composite
     def arguments(draw: st.DrawFn) -> list[str]:
         # One part of the input is hostile, the others are valid, so that each hostile
@@ -300,15 +310,7 @@ def main_child() -> int:
             ]
         if target == 'score':
             source = draw(st.sampled_from(['random', 'csv']))
-            extra = (
-                draw(option('--params', st.just(str(params))))
-                if hostile in ('params', 'options')
-                else []
-            )
-            if extra:
-                params.write_bytes(
-                    draw(file_bytes(yaml_text(hostile != 'params'), hostile != 'params'))
-                )
+            extra = params_option(draw, hostile)
             crit = draw(
                 option('--criteria', st.sampled_from(['D', 'D,A', 'T,E', 'x', ',', 'Etilde']))
             )
@@ -332,15 +334,7 @@ def main_child() -> int:
                 *draw(st.sampled_from([[], ['--json']])),
             ]
         if target == 'simulate':
-            extra = (
-                draw(option('--params', st.just(str(params))))
-                if hostile in ('params', 'options')
-                else []
-            )
-            if extra:
-                params.write_bytes(
-                    draw(file_bytes(yaml_text(hostile != 'params'), hostile != 'params'))
-                )
+            extra = params_option(draw, hostile)
             strategy = draw(
                 option(
                     '--strategy',
@@ -384,15 +378,7 @@ def main_child() -> int:
                 at = draw(st.integers(0, len(data)))
                 data[at:at] = draw(st.binary(min_size=1, max_size=16))
             mcap.write_bytes(bytes(data))
-            extra = (
-                draw(option('--params', st.just(str(params))))
-                if hostile in ('params', 'options')
-                else []
-            )
-            if extra:
-                params.write_bytes(
-                    draw(file_bytes(yaml_text(hostile != 'params'), hostile != 'params'))
-                )
+            extra = params_option(draw, hostile)
             remap = draw(
                 option(
                     '--topic-remap',
