@@ -398,3 +398,25 @@ def test_a_serialized_path_is_refused_from_its_header() -> None:
         check_serialized(data, 't', 1 << 20, Limits(max_points_per_candidate=7), True)
     with pytest.raises(MessageError, match='not a serialized nav_msgs/Path'):
         check_serialized(b'\x01\x02', 't', 1 << 20, Limits(), True)
+
+
+def test_the_engine_refuses_serialized_messages_before_decoding() -> None:
+    from graph_opt.ros.engine import InputKind, Status, UtilityEngine
+    from graph_opt.ros.reliability import RejectReason
+    from graph_opt.ros.settings import default_parameters, settings_from_parameters
+
+    settings = settings_from_parameters({**default_parameters(), 'max_message_bytes': 2048})
+    engine = UtilityEngine(settings, rosbags_output_types())
+    decoded: list[bytes] = []
+
+    def decode(data: bytes) -> object:
+        decoded.append(data)
+        raise ValueError('garbage')
+
+    big = engine.accept_serialized(InputKind.CANDIDATE_MARKERS, 'c', bytes(4096), decode)
+    assert big.status is Status.REJECTED and RejectReason.of(big.error) is RejectReason.OVER_LIMIT
+    assert decoded == []  # refused from its size, never decoded
+    bad = engine.accept_serialized(InputKind.CANDIDATE_MARKERS, 'c', b'\x00\x01\x00\x00', decode)
+    assert bad.status is Status.REJECTED and 'serialized: does not decode: garbage' in str(
+        bad.error
+    )

@@ -345,9 +345,13 @@ class UtilityEngine:
         is_path = kind is InputKind.CANDIDATE_PATH
         try:
             check_serialized(data, topic, settings.max_message_bytes, settings.limits, is_path)
+            try:
+                msg = decode(data)
+            except Exception as exc:  # whatever the middleware's decoder raises on bad bytes
+                raise MessageError(topic, 'serialized', f'does not decode: {exc}') from None
         except GraphOptError as exc:
             return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
-        return self.accept(kind, topic, decode(data))
+        return self.accept(kind, topic, msg)
 
     def rescore(self, topic: str = 'parameters') -> ScoringJob | None:
         """The scoring of the latest graph and batch with the current :attr:`settings` (after a
