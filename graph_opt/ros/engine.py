@@ -23,12 +23,14 @@ from __future__ import annotations
 
 import enum
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
 from graph_opt.core.candidates import CandidateScorer, best_candidate
 from graph_opt.core.criteria import Criterion
-from graph_opt.core.errors import GraphOptError, MessageError
+from graph_opt.core.errors import GraphOptError, LimitError, MessageError
+from graph_opt.core.limits import graph_problem
 from graph_opt.core.pose_graph import (
     FloatArray,
     IntArray,
@@ -330,6 +332,27 @@ class UtilityEngine:
         except GraphOptError as exc:
             return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
 
+    def accept_serialized(
+        self, kind: InputKind, topic: str, data: bytes, decode: Callable[[bytes], Any]
+    ) -> EngineResult:
+        """:meth:`accept` for a message still serialized: refused undecoded when over
+        ``max_message_bytes`` or (a Path) over ``max_points_per_candidate``
+        (:func:`~graph_opt.ros.conversions.serialized.check_serialized`), else ``decode``-d
+        and accepted."""
+        from graph_opt.ros.conversions.serialized import check_serialized
+
+        settings = self.settings
+        is_path = kind is InputKind.CANDIDATE_PATH
+        try:
+            check_serialized(data, topic, settings.max_message_bytes, settings.limits, is_path)
+            try:
+                msg = decode(data)
+            except Exception as exc:  # whatever the middleware's decoder raises on bad bytes
+                raise MessageError(topic, 'serialized', f'does not decode: {exc}') from None
+        except GraphOptError as exc:
+            return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
+        return self.accept(kind, topic, msg)
+
     def rescore(self, topic: str = 'parameters') -> ScoringJob | None:
         """The scoring of the latest graph and batch with the current :attr:`settings` (after a
         parameter change), or ``None`` when there is nothing to score yet."""
@@ -374,6 +397,9 @@ class UtilityEngine:
         return self._set_graph(kind, topic, graph)
 
     def _set_graph(self, kind: InputKind, topic: str, graph: PoseGraph) -> EngineResult:
+        beyond = graph_problem(graph, self.settings.bounds)
+        if beyond is not None:
+            raise LimitError(topic, 'graph', beyond)
         self.graph = conversions.require_connected(graph, topic)
         self.graph_updates += 1
         return self._due(kind, topic, graph)
