@@ -124,9 +124,11 @@ class ScoringJob:
     """A scoring that is due: the graph, batch and settings it uses, immutable.
 
     Taken when the message that made it due was accepted, so later messages do not change it.
+    A batch that arrives before the first graph is a job without a graph (``graph`` is
+    ``None``): it waits until the first graph is given to it.
     """
 
-    graph: PoseGraph
+    graph: PoseGraph | None
     batch: conversions.CandidateBatch
     settings: ServerSettings
     #: 1-based numbers of the graph update and of the batch, in the order accepted.
@@ -137,12 +139,19 @@ class ScoringJob:
     topic: str
     #: Wall-clock time (``time.time()``) when that message was accepted.
     accepted_at: float
+    #: The graph's header stamp, or when it was received [s] (``graph_stamp`` of the answer).
+    graph_stamp: float = float('nan')
 
     @property
     def answers_new_batch(self) -> bool:
         """Whether a new candidate batch made it due (its answer must not be dropped); else
         it re-scores the latest batch after a new graph or a parameter change."""
         return self.kind is not None and not self.kind.is_graph
+
+    @property
+    def waits_for_graph(self) -> bool:
+        """Whether this batch arrived before any graph and waits for the first one."""
+        return self.graph is None
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,6 +165,10 @@ class ScoredBatch:
     node_count: int
     edge_count: int
     scoring_seconds: float
+    #: The graph it was scored on, as the answer's ``graph_*`` columns name it.
+    graph: conversions.GraphIdentity
+    #: Whether it re-scores a batch answered before (the answer's ``rescore`` column).
+    rescore: bool
     utilities_message: Any
     markers_message: Any
     #: ``None`` when no candidate has a finite utility.
@@ -189,8 +202,11 @@ class EngineResult:
     warning: str | None = None
     #: The graph this message made current, if it did.
     graph: PoseGraph | None = None
-    #: The outputs, when :attr:`status` is :attr:`Status.SCORED`.
+    #: The outputs, when :attr:`status` is :attr:`Status.SCORED` (the last of :attr:`answers`).
     scored: ScoredBatch | None = None
+    #: Every scoring :meth:`UtilityEngine.handle` did for this message, in order: more than
+    #: one when batches waited for the first graph and this message brought it.
+    answers: tuple[ScoredBatch, ...] = ()
     #: The error that rejected the message, when :attr:`status` is :attr:`Status.REJECTED`.
     error: GraphOptError | None = None
     #: The scoring that is due, when :attr:`status` is :attr:`Status.PENDING`.
@@ -231,6 +247,8 @@ class UtilityEngine:
         self.settings = settings
         self.types = types
         self.graph: PoseGraph | None = None
+        #: :attr:`graph`'s header stamp, or when it was received [s].
+        self.graph_stamp = float('nan')
         self.batch: conversions.CandidateBatch | None = None
         self._vertices: conversions.VertexTable | None = None
         self._edges: conversions.EdgeTable | None = None
@@ -241,37 +259,82 @@ class UtilityEngine:
         self.batch_updates = 0
         self._scorer: CandidateScorer | None = None
         self._scorer_settings: ServerSettings | None = None
+        #: Batches that arrived before the first graph (:meth:`handle` only; the live node
+        #: keeps them in its scoring queue).
+        self._awaiting: list[ScoringJob] = []
 
-    def handle(self, kind: InputKind, topic: str, msg: Any) -> EngineResult:
-        """Process one message of ``kind`` received on ``topic`` (named in warnings): accept it
-        and, when a scoring is due, score at once.
+    def handle(
+        self, kind: InputKind, topic: str, msg: Any, received: float | None = None
+    ) -> EngineResult:
+        """Process one message of ``kind`` received on ``topic`` (named in warnings) at
+        ``received`` seconds: accept it and, when a scoring is due, score at once.
+
+        Batches that arrive before the first graph wait (at most ``max_pending_batches``, the
+        oldest dropped) and are each answered, in order, when it arrives, as the live node does.
 
         Returns
         -------
         EngineResult
-            Status, warning and, when scored, the outputs. Errors that bad input causes are
-            returned as :attr:`Status.REJECTED` with the reason; any other exception propagates.
+            Status, warning and, when scored, the outputs (:attr:`EngineResult.answers`). Errors
+            that bad input causes are returned as :attr:`Status.REJECTED` with the reason; any
+            other exception propagates.
         """
-        result = self.accept(kind, topic, msg)
-        if result.job is None:
+        result = self.accept(kind, topic, msg, received)
+        job = result.job
+        if job is None:
             return result
-        try:
-            scored = self.score(result.job)
-        except GraphOptError as exc:
-            return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
-        return EngineResult(Status.SCORED, kind, topic, graph=result.graph, scored=scored)
+        if job.waits_for_graph:
+            self._awaiting.append(job)
+            del self._awaiting[: -self.settings.max_pending_batches]
+            return replace(result, status=Status.STORED, job=None)
+        jobs = [
+            replace(j, graph=job.graph, graph_stamp=job.graph_stamp, settings=job.settings)
+            for j in self._awaiting
+        ]
+        if not (jobs and not job.answers_new_batch and jobs[-1].batch_update == job.batch_update):
+            jobs.append(job)  # else the first graph's re-scoring is the latest batch's answer
+        self._awaiting = []
+        answers = []
+        for each in jobs:
+            try:
+                answers.append(self.score(each))
+            except GraphOptError as exc:
+                return EngineResult(
+                    Status.REJECTED,
+                    kind,
+                    topic,
+                    f'rejected: {exc}',
+                    error=exc,
+                    answers=tuple(answers),
+                )
+        return EngineResult(
+            Status.SCORED,
+            kind,
+            topic,
+            graph=result.graph,
+            scored=answers[-1],
+            answers=tuple(answers),
+        )
 
-    def accept(self, kind: InputKind, topic: str, msg: Any) -> EngineResult:
+    def accept(
+        self, kind: InputKind, topic: str, msg: Any, received: float | None = None
+    ) -> EngineResult:
         """Convert and keep one message of ``kind`` from ``topic``, without scoring.
+
+        ``received`` [s] (default: now, ``time.time()``) is the graph's stamp when its message
+        has no header stamp.
 
         Returns
         -------
         EngineResult
             :attr:`Status.PENDING` with the :class:`ScoringJob` when the latest graph and batch
-            are to be scored, else stored, held or rejected. Errors that bad input causes are
-            returned as :attr:`Status.REJECTED` with the reason and the error; any other
-            exception propagates.
+            are to be scored (or, before the first graph, a job that waits for it), else stored,
+            held or rejected. Errors that bad input causes are returned as
+            :attr:`Status.REJECTED` with the reason and the error; any other exception
+            propagates.
         """
+        if received is None:
+            received = time.time()
         settings = self.settings
         labelled = settings.graph_layout is GraphLayout.LABELLED
         try:
@@ -283,7 +346,7 @@ class UtilityEngine:
                 )
                 self._vertices = read_vertices(msg, topic, settings.limits)
                 self._vertices_count += 1
-                return self._pair(kind, topic)
+                return self._pair(kind, topic, received)
             if kind is InputKind.EDGES:
                 read_edges = (
                     conversions.edges_from_multiarray
@@ -311,12 +374,13 @@ class UtilityEngine:
                     raise MessageError(topic, 'data', f'row {row}: {reason}')
                 self._edges = edges
                 self._edges_count += 1
-                result = self._pair(kind, topic)
+                result = self._pair(kind, topic, received)
                 return replace(
                     result, repaired_edges=edges.repaired, warning=result.warning or warning
                 )
             if kind.is_graph:
-                return self._set_graph(kind, topic, self._convert_graph(kind, topic, msg))
+                graph = self._convert_graph(kind, topic, msg)
+                return self._set_graph(kind, topic, graph, _header_stamp(kind, msg) or received)
             if kind is InputKind.CANDIDATE_MARKERS:
                 self.batch = conversions.candidates_from_markers(
                     msg, topic, settings.limits, settings.map_frame
@@ -353,7 +417,7 @@ class UtilityEngine:
             )
         return conversions.graph_from_slam_toolbox_pose_graph(msg, topic, settings.limits)
 
-    def _pair(self, kind: InputKind, topic: str) -> EngineResult:
+    def _pair(self, kind: InputKind, topic: str, received: float) -> EngineResult:
         if self._vertices is None or self._edges is None:
             return EngineResult(Status.HELD, kind, topic)
         vertices_new = self._vertices_count != self._paired[0]
@@ -371,10 +435,13 @@ class UtilityEngine:
             )
         self._paired = (self._vertices_count, self._edges_count)
         graph = conversions.graph_from_tables(self._vertices, self._edges, topic)
-        return self._set_graph(kind, topic, graph)
+        return self._set_graph(kind, topic, graph, received)
 
-    def _set_graph(self, kind: InputKind, topic: str, graph: PoseGraph) -> EngineResult:
+    def _set_graph(
+        self, kind: InputKind, topic: str, graph: PoseGraph, stamp: float
+    ) -> EngineResult:
         self.graph = conversions.require_connected(graph, topic)
+        self.graph_stamp = stamp
         self.graph_updates += 1
         return self._due(kind, topic, graph)
 
@@ -382,7 +449,8 @@ class UtilityEngine:
         self, kind: InputKind | None, topic: str, new_graph: PoseGraph | None
     ) -> EngineResult:
         graph, batch = self.graph, self.batch
-        if graph is None or batch is None:
+        new_batch = kind is not None and not kind.is_graph
+        if batch is None or (graph is None and not new_batch):
             return EngineResult(Status.STORED, kind, topic, graph=new_graph)
         job = ScoringJob(
             graph,
@@ -393,6 +461,7 @@ class UtilityEngine:
             kind,
             topic,
             time.time(),
+            self.graph_stamp,
         )
         return EngineResult(Status.PENDING, kind, topic, graph=new_graph, job=job)
 
@@ -415,6 +484,8 @@ class UtilityEngine:
             From the core, when a candidate cannot be scored on the graph.
         """
         graph, batch, settings = job.graph, job.batch, job.settings
+        if graph is None:
+            raise ValueError('a job waiting for the first graph cannot be scored')
         start = time.perf_counter()
         utilities = self._scorer_for(graph, settings).score(batch.paths, settings.utility)
         seconds = time.perf_counter() - start
@@ -422,6 +493,8 @@ class UtilityEngine:
             batch = replace(batch, frame_id=settings.map_frame)
         best = best_candidate(utilities)
         types = self.types
+        identity = conversions.GraphIdentity.of(graph, job.graph_stamp)
+        rescore = not job.answers_new_batch
         scored = ScoredBatch(
             batch=batch,
             criteria=settings.criteria,
@@ -430,8 +503,10 @@ class UtilityEngine:
             node_count=graph.node_count,
             edge_count=graph.edge_count,
             scoring_seconds=seconds,
+            graph=identity,
+            rescore=rescore,
             utilities_message=conversions.utilities_message(
-                types, batch.ids, settings.criteria, utilities, batch.stamp
+                types, batch.ids, settings.criteria, utilities, batch.stamp, identity, rescore
             ),
             markers_message=conversions.utility_markers(
                 types, batch, utilities, settings.criteria[0], best
@@ -441,3 +516,25 @@ class UtilityEngine:
             ),
         )
         return scored
+
+
+def _header_stamp(kind: InputKind, msg: Any) -> float | None:
+    """The header stamp [s] of a graph message that has one (``None``: none, or zero).
+
+    slam_toolbox's markers: the first vertex or edge marker's; rtabmap's MapGraph and
+    slam_toolbox's PoseGraph: the message's. The ``pose_graph/*`` tables have no header.
+    """
+    header = getattr(msg, 'header', None)
+    if kind is InputKind.MARKER_GRAPH:
+        header = next(
+            (
+                m.header
+                for m in msg.markers
+                if m.action not in (conversions.DELETE, conversions.DELETEALL)
+            ),
+            None,
+        )
+    if header is None:
+        return None
+    stamp = int(header.stamp.sec) + 1e-9 * int(header.stamp.nanosec)
+    return stamp if stamp != 0.0 else None

@@ -109,6 +109,17 @@ class ScoringCounters:
     #: From accepting the message that made the scoring due to publishing its outputs.
     last_latency_seconds: float = float('nan')
     last_failure: str = ''
+    #: Whether the latest scoring failed (until one succeeds).
+    failing: bool = False
+    #: Replies to batches on ``candidate_utilities/status``, by code (``answered``,
+    #: ``rescored``, ``superseded``, ``no_graph_yet``, ``scoring_failed``, a rejection reason).
+    replies: dict[str, int] = field(default_factory=dict)
+    #: The latest batch's final reply: its code, stamp [s] and reason ('' before any).
+    last_reply: str = ''
+    last_reply_stamp: float = float('nan')
+    last_reply_reason: str = ''
+    #: Seconds since the node started (filled in by the node when it reports).
+    uptime_seconds: float = 0.0
 
 
 class Counters:
@@ -180,6 +191,7 @@ class Counters:
             self.version += 1
             scoring = self.scoring
             scoring.busy = False
+            scoring.failing = failure is not None
             if failure is None:
                 scoring.scored += 1
                 scoring.last_scoring_seconds = seconds
@@ -188,6 +200,18 @@ class Counters:
             else:
                 scoring.failed += 1
                 scoring.last_failure = failure.splitlines()[0][:300]
+
+    def replied(self, code: str, final: bool, stamp: float, reason: str) -> None:
+        """A reply went out on ``candidate_utilities/status``; ``final``: a batch's first
+        (answered or refused), not a re-scoring."""
+        with self._lock:
+            self.version += 1
+            scoring = self.scoring
+            scoring.replies[code] = scoring.replies.get(code, 0) + 1
+            if final:
+                scoring.last_reply = code
+                scoring.last_reply_stamp = stamp
+                scoring.last_reply_reason = reason.splitlines()[0][:300] if reason else ''
 
     def snapshot(self) -> tuple[dict[str, TopicCounters], ScoringCounters]:
         with self._lock:
@@ -208,17 +232,58 @@ def _seconds_ms(value: float) -> str:
     return 'nan' if value != value else f'{1e3 * value:.1f}'
 
 
+@dataclass(frozen=True)
+class HealthThresholds:
+    """When the scoring report stops being OK (see :func:`diagnostic_reports`)."""
+
+    #: WARN while no graph has arrived this long after start [s].
+    no_graph_seconds: float = float('inf')
+    #: WARN while at least this many batches wait.
+    pending_batches: int = 2**31
+
+
+def scoring_health(scoring: ScoringCounters, thresholds: HealthThresholds) -> tuple[Level, str]:
+    """The level of the scoring report and why ('' when OK).
+
+    ERROR while the latest scoring failed; WARN while no graph has arrived
+    ``no_graph_seconds`` after start, while ``pending_batches`` or more wait, or while the
+    latest batch's final reply was a refusal; else OK. Every condition that holds is named.
+
+    Examples
+    --------
+    >>> scoring_health(ScoringCounters(uptime_seconds=12.0), HealthThresholds(10.0, 5))
+    (<Level.WARN: 1>, 'no graph 12 s after start')
+    >>> scoring_health(ScoringCounters(graph_updates=1, failing=True), HealthThresholds())[0]
+    <Level.ERROR: 2>
+    """
+    s = scoring
+    reasons: list[tuple[Level, str]] = []
+    if s.failing:
+        reasons.append((Level.ERROR, f'scoring failed: {s.last_failure}'))
+    if s.graph_updates == 0 and s.uptime_seconds >= thresholds.no_graph_seconds:
+        reasons.append((Level.WARN, f'no graph {s.uptime_seconds:.0f} s after start'))
+    if s.pending >= thresholds.pending_batches:
+        reasons.append((Level.WARN, f'{s.pending} scorings pending'))
+    if s.last_reply and s.last_reply != 'answered':
+        reasons.append((Level.WARN, f'last batch refused: {s.last_reply}'))
+    if not reasons:
+        return Level.OK, ''
+    return max(level for level, _ in reasons), '; '.join(text for _, text in reasons)
+
+
 def diagnostic_reports(
     node: str,
     topics: dict[str, TopicCounters],
     scoring: ScoringCounters,
     previous: tuple[dict[str, TopicCounters], ScoringCounters] | None = None,
+    thresholds: HealthThresholds | None = None,
 ) -> list[Report]:
     """One report per input topic (``<node>: <topic>``) and one for scoring (``<node>:
     scoring``).
 
     A topic's level is WARN when it rejected a message since the ``previous`` counters (ERROR
-    for an unexpected exception), else OK; scoring's is WARN when a scoring failed since.
+    for an unexpected exception), else OK; scoring's is :func:`scoring_health` with
+    ``thresholds``, and at least WARN when a scoring failed since the ``previous`` counters.
 
     Examples
     --------
@@ -262,12 +327,20 @@ def diagnostic_reports(
         ('last_scoring_ms', _seconds_ms(s.last_scoring_seconds)),
         ('last_latency_ms', _seconds_ms(s.last_latency_seconds)),
         ('last_failure', s.last_failure),
+        *((f'replies.{code}', str(n)) for code, n in sorted(s.replies.items())),
+        ('last_reply', s.last_reply),
+        ('last_reply_stamp', repr(s.last_reply_stamp)),
+        ('last_reply_reason', s.last_reply_reason),
     ]
     message = (
         f'{s.scored} scored, {s.dropped_stale} dropped as stale, {s.failed} failed '
         f'of {s.requested} requested'
     )
-    level = Level.WARN if s.failed > before_scoring.failed else Level.OK
+    level, why = scoring_health(s, thresholds or HealthThresholds())
+    if s.failed > before_scoring.failed:
+        level = max(level, Level.WARN)
+    if why:
+        message = f'{why}; {message}'
     reports.append(Report(f'{node}: scoring', level, message, tuple(values)))
     return reports
 
@@ -294,7 +367,9 @@ class ScoringQueue:
     own answer, in order); at most ``max_batches`` wait, more drop the oldest. A re-scoring
     (new graph, parameter change) is latest-wins: it replaces a waiting re-scoring, and it is
     not queued at all when the latest batch waits anyway. Every waiting job is moved onto the
-    newest graph and settings, so answers use the newest graph there is.
+    newest graph and settings, so answers use the newest graph there is. Batches that arrive
+    before the first graph (jobs without a graph) wait, in order, until a graph moves them onto
+    it; they are not taken before.
 
     Examples
     --------
@@ -303,13 +378,14 @@ class ScoringQueue:
     ...     return ScoringJob(graph, None, 's', 1, batch, kind, 't', 0.0)
     >>> queue = ScoringQueue(max_batches=2)
     >>> new = InputKind.CANDIDATE_MARKERS
-    >>> queue.put(job(new, 1, 'g1')), queue.put(job(new, 2, 'g1')), queue.put(job(new, 3, 'g1'))
-    (0, 0, 1)
-    >>> queue.put(job(InputKind.EDGES, 3, 'g2')), [(j.batch_update, j.graph) for j in queue.jobs()]
-    (1, [(2, 'g2'), (3, 'g2')])
-    >>> queue.take(0.0).batch_update; queue.close(); queue.take() is None
-    2
-    True
+    >>> [len(queue.put(job(new, k, 'g1'))) for k in (1, 2, 3)]
+    [0, 0, 1]
+    >>> len(queue.put(job(InputKind.EDGES, 3, 'g2')))
+    1
+    >>> [(j.batch_update, j.graph) for j in queue.jobs()]
+    [(2, 'g2'), (3, 'g2')]
+    >>> queue.take(0.0).batch_update, len(queue.close()), queue.take() is None
+    (2, 1, True)
     """
 
     def __init__(self, max_batches: int = 10) -> None:
@@ -318,35 +394,48 @@ class ScoringQueue:
         self._jobs: deque[ScoringJob] = deque()
         self._closed = False
 
-    def put(self, job: ScoringJob) -> int:
-        """Offer ``job``; the number of jobs dropped (waiting ones, or ``job`` itself when the
-        batch it would re-score waits anyway), so that every job offered is either taken or
-        counted as dropped."""
+    def put(self, job: ScoringJob) -> list[ScoringJob]:
+        """Offer ``job``; the jobs dropped (waiting ones, or ``job`` itself when the batch it
+        would re-score waits anyway), so that every job offered is either taken or returned
+        here as dropped. A dropped job that answers a new batch leaves that batch unanswered
+        (superseded by a newer one)."""
         with self._condition:
-            dropped = 0
+            dropped: list[ScoringJob] = []
             if job.answers_new_batch:
-                stale = [j for j in self._jobs if not j.answers_new_batch]
-                dropped += len(stale)
+                dropped += [j for j in self._jobs if not j.answers_new_batch]
                 self._jobs = deque(j for j in self._jobs if j.answers_new_batch)
                 self._jobs.append(job)
                 while len(self._jobs) > self.max_batches:
-                    self._jobs.popleft()
-                    dropped += 1
+                    dropped.append(self._jobs.popleft())
             else:
-                dropped = sum(1 for j in self._jobs if not j.answers_new_batch)
+                dropped += [j for j in self._jobs if not j.answers_new_batch]
                 self._jobs = deque(
                     replace(
-                        j, graph=job.graph, settings=job.settings, graph_update=job.graph_update
+                        j,
+                        graph=job.graph,
+                        graph_stamp=job.graph_stamp,
+                        settings=job.settings,
+                        graph_update=job.graph_update,
                     )
                     for j in self._jobs
                     if j.answers_new_batch
                 )
                 if any(j.batch_update == job.batch_update for j in self._jobs):
-                    dropped += 1  # the latest batch waits: its answer will use this graph
+                    dropped.append(job)  # the latest batch waits: its answer uses this graph
                 else:
                     self._jobs.append(job)
             self._condition.notify()
             return dropped
+
+    def expire(self, accepted_before: float) -> list[ScoringJob]:
+        """Remove and return the batches waiting for the first graph that were accepted
+        before ``accepted_before`` (``time.time()`` seconds)."""
+        with self._condition:
+            expired = [
+                j for j in self._jobs if j.waits_for_graph and j.accepted_at < accepted_before
+            ]
+            self._jobs = deque(j for j in self._jobs if j not in expired)
+            return expired
 
     def jobs(self) -> list[ScoringJob]:
         """The waiting jobs, oldest first (a copy)."""
@@ -359,20 +448,26 @@ class ScoringQueue:
         with self._condition:
             return len(self._jobs)
 
+    def _ready(self) -> bool:
+        return bool(self._jobs) and not self._jobs[0].waits_for_graph
+
     def take(self, timeout: float | None = None) -> ScoringJob | None:
-        """Wait for the oldest job and take it; ``None`` when closed (or after ``timeout``)."""
+        """Wait for the oldest job with a graph and take it; ``None`` when closed (or after
+        ``timeout``)."""
         with self._condition:
-            self._condition.wait_for(lambda: bool(self._jobs) or self._closed, timeout)
-            if self._closed or not self._jobs:
+            self._condition.wait_for(lambda: self._ready() or self._closed, timeout)
+            if self._closed or not self._ready():
                 return None
             return self._jobs.popleft()
 
-    def close(self) -> None:
-        """Wake the taker with ``None``; later jobs are ignored."""
+    def close(self) -> list[ScoringJob]:
+        """Wake the taker with ``None``; later jobs are ignored. Returns the jobs that waited."""
         with self._condition:
             self._closed = True
+            left = list(self._jobs)
             self._jobs.clear()
             self._condition.notify_all()
+            return left
 
 
 class DeliveryFilter:

@@ -160,29 +160,72 @@ def _dimension(types: OutputTypes, label: str, size: int, stride: int) -> Any:
     return dim
 
 
+#: The columns of ``candidate_utilities`` before the criteria: which batch (``stamp``) and
+#: which graph (``graph_stamp``, ``graph_vertices``, ``graph_latest_id``) an answer belongs to,
+#: and whether it re-scores a batch answered before (``rescore``: 1, else 0).
+REPLY_COLUMNS = ('id', 'stamp', 'graph_stamp', 'graph_vertices', 'graph_latest_id', 'rescore')
+
+
+@dataclass(frozen=True)
+class GraphIdentity:
+    """Which graph an answer was scored on, as ``candidate_utilities`` names it.
+
+    ``stamp`` is the graph message's header stamp [s], or the time the server received it when
+    the message has none (``pose_graph/*`` tables); ``vertices`` the graph's vertex count and
+    ``latest_id`` its highest vertex id (the robot's current vertex).
+    """
+
+    stamp: float
+    vertices: int
+    latest_id: int
+
+    @classmethod
+    def of(cls, graph: PoseGraph, stamp: float) -> GraphIdentity:
+        """The identity of ``graph`` received (or stamped) at ``stamp`` seconds."""
+        return cls(float(stamp), int(graph.node_count), int(np.max(graph.ids)))
+
+
 def utilities_message(
     types: OutputTypes,
     ids: IntArray,
     criteria: Sequence[Criterion],
     utilities: FloatArray,
     stamp: float = 0.0,
+    graph: GraphIdentity | None = None,
+    rescore: bool = False,
 ) -> Any:
-    """``candidate_utilities``: rows ``candidates``, columns ``id,stamp,<criterion>...``.
+    """``candidate_utilities``: rows ``candidates``, columns :data:`REPLY_COLUMNS` then one per
+    criterion (``id,stamp,graph_stamp,graph_vertices,graph_latest_id,rescore,D``).
 
     ``stamp`` is the answered batch's header stamp in seconds (float64, the same in every
-    row), so a planner can tell which of its batches an answer belongs to.
+    row), so a planner can tell which of its batches an answer belongs to; the ``graph_*``
+    columns name the graph it was scored on (NaN when ``graph`` is ``None``), so a planner can
+    drop an answer scored on an older graph than one it has; ``rescore`` is 1 when the batch was
+    answered before and this answer scores it again (a newer graph or a parameter change).
     """
     count = len(ids)
+    known = graph is not None
+    header = [
+        float(stamp),
+        graph.stamp if known else np.nan,
+        graph.vertices if known else np.nan,
+        graph.latest_id if known else np.nan,
+        1.0 if rescore else 0.0,
+    ]
     table = np.column_stack(
-        [np.asarray(ids, dtype=np.float64), np.full(count, float(stamp)), utilities]
+        [np.asarray(ids, dtype=np.float64), np.tile(header, (count, 1)), utilities]
     )
-    columns = ['id', 'stamp'] + [c.value for c in criteria]
+    columns = [*REPLY_COLUMNS, *(c.value for c in criteria)]
     return _table_message(types, CANDIDATES_LABEL, columns, table.reshape(count, len(columns)))
 
 
 @dataclass(frozen=True, eq=False)
 class UtilityTable:
-    """A ``candidate_utilities`` message read back."""
+    """A ``candidate_utilities`` message read back.
+
+    Tables recorded before a column existed read it as NaN (``stamp``, the ``graph_*``
+    columns) or 0 (``rescore``).
+    """
 
     #: Candidate ids, ``(n,)``.
     ids: IntArray
@@ -191,6 +234,12 @@ class UtilityTable:
     criteria: tuple[Criterion, ...]
     #: ``(n, len(criteria))``, larger is better; NaN where a criterion is undefined.
     utilities: FloatArray
+    #: The ``graph_stamp``, ``graph_vertices``, ``graph_latest_id`` and ``rescore`` columns'
+    #: value (the same in every row; NaN, or 0 for ``rescore``, when absent or no rows).
+    graph_stamp: float = float('nan')
+    graph_vertices: float = float('nan')
+    graph_latest_id: float = float('nan')
+    rescore: bool = False
 
     @property
     def stamp(self) -> float:
@@ -200,21 +249,23 @@ class UtilityTable:
 
 @dataclass(frozen=True)
 class _UtilityColumns:
-    """Where the columns of a ``candidate_utilities`` table are."""
+    """Where the columns of a ``candidate_utilities`` table are (``None``: absent)."""
 
     id: int
-    stamp: int | None
+    reply: dict[str, int | None]
     values: list[int]
     criteria: tuple[Criterion, ...]
 
 
 def _utility_columns(names: tuple[str, ...]) -> _UtilityColumns:
     if 'id' not in names:
-        raise ValueError(f"expected 'id,stamp,<criterion>...', got {','.join(names)!r}")
-    values = [k for k, n in enumerate(names) if n not in ('id', 'stamp')]
+        raise ValueError(
+            f"expected '{','.join(REPLY_COLUMNS)},<criterion>...', got {','.join(names)!r}"
+        )
+    values = [k for k, n in enumerate(names) if n not in REPLY_COLUMNS]
     return _UtilityColumns(
         names.index('id'),
-        names.index('stamp') if 'stamp' in names else None,
+        {n: names.index(n) if n in names else None for n in REPLY_COLUMNS[1:]},
         values,
         tuple(Criterion.parse(names[k]) for k in values),
     )
@@ -222,7 +273,8 @@ def _utility_columns(names: tuple[str, ...]) -> _UtilityColumns:
 
 def utilities_from_multiarray(msg: Any, topic: str = 'candidate_utilities') -> UtilityTable:
     """Read ``candidate_utilities`` back, its columns found by their labels (any order, any
-    case); a table without ``stamp`` (recorded before it existed) gives NaN stamps.
+    case); a table without ``stamp`` or the ``graph_*`` columns (recorded before they existed)
+    reads them as NaN, one without ``rescore`` as 0.
 
     NaN utilities are allowed (a criterion undefined for a graph).
 
@@ -235,8 +287,26 @@ def utilities_from_multiarray(msg: Any, topic: str = 'candidate_utilities') -> U
         msg, topic, CANDIDATES_LABEL, _utility_columns, None, 'rows', finite=False
     )
     ids = integer_ids(table[:, columns.id], topic, 'data', 'id')
-    stamps = table[:, columns.stamp] if columns.stamp is not None else np.full(ids.size, np.nan)
-    return UtilityTable(ids, stamps, columns.criteria, table[:, columns.values])
+
+    def column(name: str) -> FloatArray:
+        k = columns.reply[name]
+        return table[:, k] if k is not None else np.full(ids.size, np.nan)
+
+    def first(name: str) -> float:
+        values = column(name)
+        return float(values[0]) if values.size else float('nan')
+
+    rescore = first('rescore')
+    return UtilityTable(
+        ids,
+        column('stamp'),
+        columns.criteria,
+        table[:, columns.values],
+        graph_stamp=first('graph_stamp'),
+        graph_vertices=first('graph_vertices'),
+        graph_latest_id=first('graph_latest_id'),
+        rescore=bool(rescore == rescore and rescore != 0.0),
+    )
 
 
 def _point(types: OutputTypes, xyz: FloatArray) -> Any:
