@@ -47,6 +47,8 @@
     # volatile | best_available
     graph_durability: 'automatic'
     max_pending_batches: 10         # read-only: batches waiting to be answered; more drop the oldest
+    first_graph_timeout_sec: 10.0   # read-only: [s] batches wait this long for the first graph
+    pending_warn_batches: 5         # read-only: diagnostics WARN while this many scorings wait
     warning_throttle_sec: 5.0       # read-only: [s] between repeated warnings, per topic
     diagnostics_period_sec: 1.0     # read-only: [s] between DiagnosticArrays on diagnostics
     counters_log_period_sec: 10.0   # read-only: [s] between INFO logs of the counters; 0: never

@@ -99,17 +99,16 @@ def run_engine(
 ) -> ReplayResult:
     """Feed ``messages`` to ``engine`` in the order given and collect into ``result``."""
     for message in messages:
-        handled = engine.handle(message.kind, '/' + message.topic, message.msg)
+        received = message.timestamp_ns * 1e-9  # the recorder's receive time
+        handled = engine.handle(message.kind, '/' + message.topic, message.msg, received)
         result.messages_read += 1
         result.status_counts[handled.status] += 1
         if handled.warning is not None:
             result.warnings.append(
                 ReplayWarning(message.timestamp_ns, message.topic, handled.status, handled.warning)
             )
-        if handled.scored is not None:
-            result.outputs.append(
-                ReplayOutput(message.timestamp_ns, message.topic, handled.scored)
-            )
+        for scored in handled.answers:
+            result.outputs.append(ReplayOutput(message.timestamp_ns, message.topic, scored))
     return result
 
 
@@ -238,7 +237,19 @@ def write_output_bag(result: ReplayResult, out: Path | str) -> Path:
     return path
 
 
-CSV_COLUMNS = ('time_s', 'timestamp_ns', 'after_topic', 'vertices', 'edges', 'candidate', 'best')
+CSV_COLUMNS = (
+    'time_s',
+    'timestamp_ns',
+    'after_topic',
+    'vertices',
+    'edges',
+    'candidate',
+    'best',
+    'stamp',
+    'graph_stamp',
+    'graph_latest_id',
+    'rescore',
+)
 
 
 def utility_rows(result: ReplayResult) -> Iterator[list[object]]:
@@ -255,6 +266,10 @@ def utility_rows(result: ReplayResult) -> Iterator[list[object]]:
                 scored.edge_count,
                 candidate_id,
                 int(row == scored.best),
+                repr(scored.batch.stamp),
+                repr(scored.graph.stamp),
+                scored.graph.latest_id,
+                int(scored.rescore),
                 *(repr(float(v)) for v in scored.utilities[row]),
             ]
 

@@ -394,6 +394,12 @@ class UtilityEngine:
         except GraphOptError as exc:
             return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
 
+    def forget_batch(self, batch_update: int) -> None:
+        """Drop the latest batch if it is batch number ``batch_update`` (it was refused while
+        waiting for the first graph: that graph must not answer it as a re-scoring)."""
+        if self.batch is not None and self.batch_updates == batch_update:
+            self.batch = None
+
     def rescore(self, topic: str = 'parameters') -> ScoringJob | None:
         """The scoring of the latest graph and batch with the current :attr:`settings` (after a
         parameter change), or ``None`` when there is nothing to score yet."""

@@ -111,8 +111,9 @@ class ScoringCounters:
     last_failure: str = ''
     #: Whether the latest scoring failed (until one succeeds).
     failing: bool = False
-    #: Replies to batches on ``candidate_utilities/status``, by code (``answered``,
-    #: ``rescored``, ``superseded``, ``no_graph_yet``, ``scoring_failed``, a rejection reason).
+    #: Final replies to batches on ``candidate_utilities/status``, by code (``answered``,
+    #: ``superseded``, ``no_graph_yet``, ``scoring_failed``, a rejection reason); replies to
+    #: re-scorings as ``rescore_<code>``.
     replies: dict[str, int] = field(default_factory=dict)
     #: The latest batch's final reply: its code, stamp [s] and reason ('' before any).
     last_reply: str = ''
@@ -181,6 +182,12 @@ class Counters:
             self.scoring.requested += 1
             self.scoring.dropped_stale += dropped
 
+    def dropped(self, count: int) -> None:
+        """``count`` requested scorings were dropped after they were queued (expired)."""
+        with self._lock:
+            self.version += 1
+            self.scoring.dropped_stale += count
+
     def started(self) -> None:
         with self._lock:
             self.scoring.busy = True
@@ -207,7 +214,8 @@ class Counters:
         with self._lock:
             self.version += 1
             scoring = self.scoring
-            scoring.replies[code] = scoring.replies.get(code, 0) + 1
+            key = code if final else f'rescore_{code}'
+            scoring.replies[key] = scoring.replies.get(key, 0) + 1
             if final:
                 scoring.last_reply = code
                 scoring.last_reply_stamp = stamp

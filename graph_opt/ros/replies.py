@@ -4,8 +4,10 @@ Every batch a planner sends gets exactly one *final* reply: ``answered`` (its ut
 ``candidate_utilities``) or a refusal whose code says why (a rejection reason of
 :class:`~graph_opt.ros.reliability.RejectReason`, ``superseded``, ``no_graph_yet``,
 ``scoring_failed``). A re-scoring of the latest batch on a newer graph or after a parameter
-change is replied to as ``rescored`` (not final: the batch had its final reply before). A
-:class:`Reply` is what the node publishes; :func:`reply_values` are its key-value pairs.
+change is replied to again, with ``rescore`` true (not final: the batch had its final reply
+before). A :class:`Reply` is what the node publishes; :func:`reply_values` are its key-value
+pairs. Refusals of candidate messages are made from the rejection's reason and text by
+:func:`message_refused`, whatever the reason, so a reason added later reaches the planner too.
 
 Pure Python (no rclpy): :mod:`graph_opt.ros.utility_server` turns a reply into a
 ``diagnostic_msgs/DiagnosticArray`` whose header stamp is the batch's.
@@ -14,6 +16,7 @@ Pure Python (no rclpy): :mod:`graph_opt.ros.utility_server` turns a reply into a
 from __future__ import annotations
 
 import enum
+import struct
 from dataclasses import dataclass
 from typing import Any
 
@@ -29,8 +32,6 @@ class ReplyCode(enum.Enum):
 
     #: Scored: the utilities are on ``candidate_utilities`` with the same ``stamp``.
     ANSWERED = 'answered'
-    #: The latest batch scored again (newer graph, parameter change); not a final reply.
-    RESCORED = 'rescored'
     #: Dropped unscored: more than ``max_pending_batches`` batches waited.
     SUPERSEDED = 'superseded'
     #: Waited ``first_graph_timeout_sec`` for the first graph, none came.
@@ -55,8 +56,10 @@ class Reply:
     stamp_nanosec: int
     #: Candidates in the batch (-1 when the message could not be read that far).
     candidates: int = -1
-    #: The graph it was scored on (answered, rescored, scoring_failed).
+    #: The graph it was scored on (answered, scoring_failed).
     graph: conversions.GraphIdentity | None = None
+    #: A re-scoring of the latest batch, answered (or refused) before: not a final reply.
+    rescore: bool = False
 
     @property
     def stamp(self) -> float:
@@ -65,13 +68,13 @@ class Reply:
 
     @property
     def final(self) -> bool:
-        """Whether this is the batch's final reply (everything but ``rescored``)."""
-        return self.code != ReplyCode.RESCORED.value
+        """Whether this is the batch's final reply (its first; not a re-scoring)."""
+        return not self.rescore
 
     @property
     def refused(self) -> bool:
-        """Whether the batch was not answered."""
-        return self.code not in (ReplyCode.ANSWERED.value, ReplyCode.RESCORED.value)
+        """Whether the batch (or its re-scoring) was not answered."""
+        return self.code != ReplyCode.ANSWERED.value
 
     @property
     def level(self) -> Level:
@@ -100,7 +103,7 @@ def reply_values(reply: Reply) -> list[tuple[str, str]]:
         ('stamp_sec', str(reply.stamp_sec)),
         ('stamp_nanosec', str(reply.stamp_nanosec)),
         ('final', str(reply.final).lower()),
-        ('rescore', str(reply.code == ReplyCode.RESCORED.value).lower()),
+        ('rescore', str(reply.rescore).lower()),
         ('topic', reply.topic),
         ('candidates', str(reply.candidates)),
         ('graph_stamp', nan if graph is None else repr(graph.stamp)),
@@ -112,10 +115,9 @@ def reply_values(reply: Reply) -> list[tuple[str, str]]:
 def answered(job: ScoringJob, scored: ScoredBatch) -> Reply:
     """The reply to a scoring that was published."""
     batch = scored.batch
-    code = ReplyCode.RESCORED if scored.rescore else ReplyCode.ANSWERED
     graph = scored.graph
     return Reply(
-        code.value,
+        ReplyCode.ANSWERED.value,
         f'{len(batch.candidates)} candidates scored on the graph of {graph.vertices} vertices '
         f'(latest id {graph.latest_id}, stamp {graph.stamp:.9f})',
         job.topic,
@@ -123,6 +125,7 @@ def answered(job: ScoringJob, scored: ScoredBatch) -> Reply:
         batch.stamp_nanosec,
         len(batch.candidates),
         graph,
+        scored.rescore,
     )
 
 
@@ -138,6 +141,7 @@ def job_refused(job: ScoringJob, code: ReplyCode, reason: str) -> Reply:
         batch.stamp_nanosec,
         len(batch.candidates),
         graph,
+        not job.answers_new_batch,
     )
 
 
@@ -158,7 +162,8 @@ def batch_stamp(kind: InputKind, msg: Any) -> tuple[int, int]:
 
     ``candidate_path``: the header's; ``candidate_paths``: the first marker's that is not a
     ``DELETE``/``DELETEALL`` (as :func:`~graph_opt.ros.conversions.candidates_from_markers`).
-    Never raises: a malformed message still gets a reply.
+    A message still serialized (``bytes``, CDR) is read at the offsets of those fields. Never
+    raises: a malformed message still gets a reply.
 
     Examples
     --------
@@ -166,6 +171,8 @@ def batch_stamp(kind: InputKind, msg: Any) -> tuple[int, int]:
     (0, 0)
     """
     try:
+        if isinstance(msg, bytes | bytearray | memoryview):
+            return _cdr_stamp(kind, bytes(msg))
         header = getattr(msg, 'header', None)
         if kind is InputKind.CANDIDATE_MARKERS:
             header = next(
@@ -180,7 +187,18 @@ def batch_stamp(kind: InputKind, msg: Any) -> tuple[int, int]:
         return 0, 0
 
 
+def _cdr_stamp(kind: InputKind, data: bytes) -> tuple[int, int]:
+    """The stamp of a serialized ``Path`` (its header's) or ``MarkerArray`` (its first
+    marker's): after the 4-byte encapsulation header, and for the array its 4-byte length."""
+    offset = 8 if kind is InputKind.CANDIDATE_MARKERS else 4
+    order = '<' if data[1] & 1 else '>'
+    sec, nanosec = struct.unpack_from(order + 'iI', data, offset)
+    return int(sec), int(nanosec)
+
+
 def _count(kind: InputKind, msg: Any) -> int:
+    if isinstance(msg, bytes | bytearray | memoryview):
+        return -1
     try:
         if kind is InputKind.CANDIDATE_PATH:
             return 1

@@ -249,6 +249,21 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         read_only=True,
     ),
     ParameterSpec(
+        'first_graph_timeout_sec',
+        10.0,
+        'Batches sent before the first graph wait this long for it, then are refused '
+        '(no_graph_yet); diagnostics WARN while no graph has come this long after start [s]',
+        limits=(0.0, 86400.0),
+        read_only=True,
+    ),
+    ParameterSpec(
+        'pending_warn_batches',
+        5,
+        'Diagnostics WARN while at least this many scorings wait',
+        limits=(1, 10_000),
+        read_only=True,
+    ),
+    ParameterSpec(
         'warning_throttle_sec',
         5.0,
         'Warnings about bad messages repeat at most this often, per topic [s]',
@@ -293,6 +308,8 @@ class ServerSettings:
     repair_information: bool
     graph_durability: GraphDurability
     max_pending_batches: int
+    first_graph_timeout_sec: float
+    pending_warn_batches: int
     warning_throttle_sec: float
     diagnostics_period_sec: float
     counters_log_period_sec: float
@@ -498,6 +515,8 @@ def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
         repair_information=read.flag('repair_information'),
         graph_durability=read.choice('graph_durability', _enum_parser(GraphDurability)),
         max_pending_batches=read.integer('max_pending_batches'),
+        first_graph_timeout_sec=read.number('first_graph_timeout_sec'),
+        pending_warn_batches=read.integer('pending_warn_batches'),
         warning_throttle_sec=read.number('warning_throttle_sec'),
         diagnostics_period_sec=read.number('diagnostics_period_sec'),
         counters_log_period_sec=read.number('counters_log_period_sec'),

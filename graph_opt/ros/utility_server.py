@@ -6,13 +6,16 @@ the outputs. Each subscription hands its message to :meth:`~UtilityEngine.accept
 and validation, in the executor), counts what became of it and logs its warnings; a scoring
 that is due goes to one worker thread through a :class:`~graph_opt.ros.reliability.ScoringQueue`
 (every new batch answered, re-scorings latest-wins), which scores and publishes, so heavy
-scoring never blocks receiving. Counters go out on ``/diagnostics``. Parameters are declared from
-:mod:`graph_opt.ros.settings`. Topics, QoS, parameters, the pairing rule and the counters are
-documented in ``docs/utility_server.md``.
+scoring never blocks receiving. Every batch gets one final reply on
+``candidate_utilities/status`` (:mod:`graph_opt.ros.replies`). Counters go out on
+``/diagnostics``. Parameters are declared from :mod:`graph_opt.ros.settings`. Topics, QoS,
+parameters, the pairing rule, the replies and the counters are documented in
+``docs/utility_server.md``.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 import time
@@ -40,18 +43,21 @@ from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
 from graph_opt.core.errors import GraphOptError
-from graph_opt.ros import conversions
+from graph_opt.ros import conversions, replies, startup
 from graph_opt.ros.engine import (
     INPUTS,
     OUTPUTS,
     EngineResult,
     InputKind,
     OutputKind,
+    ScoringJob,
     UtilityEngine,
 )
 from graph_opt.ros.reliability import (
     Counters,
     DeliveryFilter,
+    HealthThresholds,
+    Report,
     ScoringQueue,
     counters_summary,
     diagnostic_reports,
@@ -77,20 +83,28 @@ CANDIDATE_PATH_TOPIC = INPUTS[InputKind.CANDIDATE_PATH].name
 UTILITIES_TOPIC = OUTPUTS[OutputKind.UTILITIES].name
 MARKERS_TOPIC = OUTPUTS[OutputKind.MARKERS].name
 BEST_PATH_TOPIC = OUTPUTS[OutputKind.BEST_PATH].name
+#: One final reply per candidate batch (``diagnostic_msgs/DiagnosticArray``).
+STATUS_TOPIC = startup.EXTRA_OUTPUTS[0][0]
 #: Absolute, as diagnostic_updater publishes (status names carry the node's namespace).
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: After a rejection, the counters are published this much later (a burst is coalesced) [s].
 BURST_DELAY = 0.1
-#: How long shutdown waits for a scoring in progress [s].
-WORKER_JOIN_TIMEOUT = 5.0
+#: How long shutdown waits for the scoring worker to stop [s]; a scoring in progress is not
+#: waited for (its result would not be published): the worker is abandoned (a daemon thread).
+WORKER_JOIN_TIMEOUT = 0.2
 
 #: Queue depth of the candidate subscriptions (batches sent back to back are all received) and
 #: of ``candidate_utilities`` (answers published back to back all reach a planner).
 REQUEST_DEPTH = 10
+#: Depth of ``candidate_utilities/status`` (a burst of refusals all reaches a planner).
+STATUS_DEPTH = 100
 
-#: How often the graph subscriptions are matched again to the publishers discovered [s]
-#: (``graph_durability: automatic``).
+#: How often the graph subscriptions are matched again to the publishers discovered, and the
+#: input topics checked for publishers of another type [s].
 ADAPT_PERIOD = 0.2
+#: How often batches waiting for the first graph are checked against
+#: ``first_graph_timeout_sec`` [s].
+EXPIRY_PERIOD = 0.1
 
 _DURABILITY = {
     GraphDurability.TRANSIENT_LOCAL: DurabilityPolicy.TRANSIENT_LOCAL,
@@ -133,13 +147,22 @@ def qos_matching(publishers: list[Any]) -> QoSProfile | None:
 
 @dataclass
 class _AdaptiveInput:
-    """A graph input whose one subscription follows the publishers' QoS."""
+    """A graph input whose subscriptions follow the publishers' QoS.
+
+    ``base`` is volatile and exists from the start (reliable; best effort once a best-effort
+    publisher is discovered), so a publisher matches it as soon as DDS discovers the two,
+    without waiting for the ROS graph; ``latched`` is an extra transient-local subscription
+    while every publisher discovered offers transient local, which receives their last
+    message published before it matched.
+    """
 
     kind: InputKind
     msg_type: Any
     callback: Callable[[Any, dict[str, Any]], None]
-    qos: QoSProfile | None = None
-    subscription: Any = None
+    base_qos: QoSProfile | None = None
+    base: Any = None
+    latched_qos: QoSProfile | None = None
+    latched: Any = None
 
 
 def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -183,6 +206,7 @@ class UtilityServer(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, **kwargs)
+        self._started_at = time.monotonic()
         for spec in PARAMETERS:
             self.declare_parameter(spec.name, spec.default, descriptor(spec))
         self._settings: ServerSettings = settings_from_parameters(self._parameter_values())
@@ -195,6 +219,7 @@ class UtilityServer(Node):
         self._publish_lock = threading.Lock()
         self._closing = False
         self._log_deprecations(self._parameter_values())
+        self._warn_unknown_parameters()
 
         durability = self._settings.graph_durability
         graph_qos = (
@@ -202,6 +227,9 @@ class UtilityServer(Node):
         )
         request_qos = _qos(DurabilityPolicy.VOLATILE, REQUEST_DEPTH)
         self._adaptive: dict[str, _AdaptiveInput] = {}
+        #: Every input topic and the type it takes (to warn of publishers of another type).
+        self._input_types: dict[str, str] = {}
+        self._type_warned: set[tuple[str, str]] = set()
         self._subscribe(Float64MultiArray, InputKind.VERTICES, graph_qos)
         self._subscribe(Float64MultiArray, InputKind.EDGES, graph_qos)
         self._subscribe(MarkerArray, InputKind.MARKER_GRAPH, graph_qos)
@@ -229,6 +257,9 @@ class UtilityServer(Node):
             OutputKind.MARKERS: self.create_publisher(MarkerArray, MARKERS_TOPIC, latched),
             OutputKind.BEST_PATH: self.create_publisher(Path, BEST_PATH_TOPIC, latched),
         }
+        self._status = self.create_publisher(
+            DiagnosticArray, STATUS_TOPIC, _qos(DurabilityPolicy.TRANSIENT_LOCAL, STATUS_DEPTH)
+        )
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._reported: Any = None
         self._logged_version = 0
@@ -237,17 +268,18 @@ class UtilityServer(Node):
         self._diagnostics_timer = self.create_timer(period, self._publish_diagnostics)
         self._burst_timer = self.create_timer(min(BURST_DELAY, period), self._on_burst)
         self._burst_timer.cancel()
-        if self._adaptive:
-            self._adapt_timer = self.create_timer(ADAPT_PERIOD, self._adapt_subscriptions)
-            self._adapt_subscriptions()
+        self._adapt_timer = self.create_timer(ADAPT_PERIOD, self._check_publishers)
+        self._check_publishers()
+        self._expiry_timer = self.create_timer(EXPIRY_PERIOD, self._expire_waiting)
         self._worker = threading.Thread(target=self._work, name='scoring', daemon=True)
         self._worker.start()
         utilities_topic = self._publishers_by_output[OutputKind.UTILITIES].topic_name
         self.get_logger().info(
             f'ready: scoring {",".join(c.value for c in self._settings.criteria)} '
-            f'({self._settings.utility.value}); utilities on {utilities_topic}; graph layout '
-            f'{self._settings.graph_layout.value}, map frame {self._settings.map_frame!r}, '
-            f'graph durability {self._settings.graph_durability.value}'
+            f'({self._settings.utility.value}); utilities on {utilities_topic}, replies on '
+            f'{self._status.topic_name}; graph layout {self._settings.graph_layout.value}, '
+            f'map frame {self._settings.map_frame!r}, graph durability '
+            f'{self._settings.graph_durability.value}'
         )
 
     # ------------------------------------------------------------------ parameters
@@ -260,6 +292,16 @@ class UtilityServer(Node):
             self.get_logger().warning(
                 f'frame_id is deprecated, use map_frame (the map frame is '
                 f'{self._settings.map_frame!r})'
+            )
+
+    def _warn_unknown_parameters(self) -> None:
+        """Warn of parameters given for this node (``-p``, ``--params-file``) it does not have."""
+        given = getattr(self, '_parameter_overrides', {})
+        unknown = startup.unknown_parameters(given, PARAMETER_NAMES)
+        if unknown:
+            self.get_logger().warning(
+                f'unknown parameters ignored: {", ".join(unknown)} (utility_server --help lists '
+                'the parameters)'
             )
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
@@ -279,58 +321,111 @@ class UtilityServer(Node):
             self._log_deprecations(values)
         job = self._engine.rescore()
         if job is not None:
-            self._counters.requested(self._queue.put(job))
+            self._enqueue(job)
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ plumbing
 
     def _subscribe(self, msg_type: Any, kind: InputKind, qos: QoSProfile | None) -> None:
-        """Subscribe ``kind``'s topic with ``qos``, or (``None``) with a subscription that
-        follows the QoS of the publishers discovered (:func:`qos_matching`)."""
+        """Subscribe ``kind``'s topic with ``qos``, or (``None``) with subscriptions that
+        follow the QoS of the publishers discovered (:class:`_AdaptiveInput`)."""
         topic = self.resolve_topic_name(INPUTS[kind].name)
 
         def guarded(msg: Any, info: dict[str, Any]) -> None:
-            # A resubscription delivers a latched message again: use each message once. A
-            # middleware that fills in no source timestamp or sequence number is not filtered.
+            # A message delivered to both subscriptions of an adaptive input, or again after a
+            # resubscription, is used once. A middleware that fills in no source timestamp or
+            # sequence number is not filtered.
             key = (info.get('source_timestamp'), info.get('publication_sequence_number'))
             if all(key) and not self._deliveries.first(topic, key):
                 self._counters.duplicate(topic)
                 return
             try:
-                result = self._engine.accept(kind, topic, msg)
+                result = self._engine.accept(kind, topic, msg, self._now())
             except Exception as exc:  # the node keeps serving, whatever a message holds
-                self._counters.message(topic, None, exc)
-                self._warn(topic, f'unexpected error, dropped:\n{traceback.format_exc()}')
-                self._rejected()
+                text = f'unexpected error, dropped:\n{traceback.format_exc()}'
+                self._settle(kind, topic, msg, None, exc, text)
                 return
-            self._accepted(result)
+            self._settle(kind, topic, msg, result)
 
         self._counters.add_topic(topic)
+        self._input_types[topic] = INPUTS[kind].msgtype
         if qos is None:
-            self._adaptive[topic] = _AdaptiveInput(kind, msg_type, guarded)
+            entry = _AdaptiveInput(kind, msg_type, guarded)
+            self._adaptive[topic] = entry
+            self._resubscribe(topic, entry, _qos(DurabilityPolicy.VOLATILE), None)
         else:
             self.create_subscription(msg_type, topic, guarded, qos)
 
-    def _adapt_subscriptions(self) -> None:
-        """Match each adaptive graph subscription again to the publishers discovered."""
-        for topic, entry in self._adaptive.items():
-            wanted = qos_matching(self.get_publishers_info_by_topic(topic))
-            if wanted == entry.qos:
+    def _now(self) -> float:
+        """The node clock's time [s] (a graph's stamp when its message has none)."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _check_publishers(self) -> None:
+        """Warn of publishers of another type on an input topic; match each adaptive graph
+        input again to the publishers discovered."""
+        for topic, expected in self._input_types.items():
+            publishers = self.get_publishers_info_by_topic(topic)
+            for info in publishers:
+                other = str(info.topic_type)
+                if other != expected and (topic, other) not in self._type_warned:
+                    self._type_warned.add((topic, other))
+                    node = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                    self.get_logger().warning(
+                        f'{topic}: node {node} publishes {other}, but this topic takes '
+                        f'{expected}: its messages are not received'
+                    )
+            entry = self._adaptive.get(topic)
+            if entry is None:
                 continue
-            if entry.subscription is not None:
-                self.destroy_subscription(entry.subscription)
-                entry.subscription = None
-            entry.qos = wanted
-            if wanted is None:
-                self.get_logger().info(f'{topic}: no publishers, unsubscribed')
-                continue
-            entry.subscription = self.create_subscription(
-                entry.msg_type, topic, entry.callback, wanted
+            matching = [p for p in publishers if str(p.topic_type) == expected]
+            wanted = qos_matching(matching)
+            best_effort = (
+                wanted is not None and wanted.reliability is ReliabilityPolicy.BEST_EFFORT
             )
-            self.get_logger().info(
-                f'{topic}: subscribed {wanted.reliability.name.lower()}, '
-                f'{wanted.durability.name.lower()} to match its publishers'
+            base = _qos(
+                DurabilityPolicy.VOLATILE,
+                reliability=ReliabilityPolicy.BEST_EFFORT
+                if best_effort
+                else ReliabilityPolicy.RELIABLE,
             )
+            latched = (
+                wanted
+                if wanted is not None and wanted.durability is DurabilityPolicy.TRANSIENT_LOCAL
+                else None
+            )
+            self._resubscribe(topic, entry, base, latched)
+
+    def _resubscribe(
+        self,
+        topic: str,
+        entry: _AdaptiveInput,
+        base: QoSProfile,
+        latched: QoSProfile | None,
+    ) -> None:
+        if base != entry.base_qos:
+            if entry.base is not None:
+                self.destroy_subscription(entry.base)
+            entry.base_qos = base
+            entry.base = self.create_subscription(entry.msg_type, topic, entry.callback, base)
+            self.get_logger().debug(
+                f'{topic}: subscribed {base.reliability.name.lower()}, volatile'
+            )
+        if latched != entry.latched_qos:
+            if entry.latched is not None:
+                self.destroy_subscription(entry.latched)
+                entry.latched = None
+            entry.latched_qos = latched
+            if latched is not None:
+                entry.latched = self.create_subscription(
+                    entry.msg_type, topic, entry.callback, latched
+                )
+            state = (
+                'every publisher is latched'
+                if latched is not None
+                else 'not every publisher is latched'
+            )
+            action = 'added' if latched is not None else 'no'
+            self.get_logger().info(f'{topic}: {state}: {action} transient-local subscription')
 
     def _warn(self, topic: str, text: str) -> None:
         logger = self._topic_loggers.get(topic)
@@ -340,20 +435,96 @@ class UtilityServer(Node):
             self._topic_loggers[topic] = logger
         logger.warning(text, throttle_duration_sec=self._settings.warning_throttle_sec)
 
-    def _accepted(self, result: EngineResult) -> None:
-        """Count and log what the engine made of a message; hand a due scoring to the worker."""
-        reason = self._counters.message(result.topic, result)
-        if result.warning is not None:
-            self._warn(result.topic, result.warning)
+    def _settle(
+        self,
+        kind: InputKind,
+        topic: str,
+        msg: Any,
+        result: EngineResult | None,
+        error: BaseException | None = None,
+        text: str | None = None,
+    ) -> None:
+        """Count what became of a message and log its warning; reply to a refused batch; hand
+        a due scoring to the worker.
+
+        Every input message ends here, refused ones included (``result`` ``None``: ``error``
+        was raised, ``text`` says so): a refused candidate message is replied to on
+        ``candidate_utilities/status`` with its reason's code, whatever the reason.
+        """
+        reason = self._counters.message(topic, result, error)
+        warning = text if result is None else result.warning
+        if warning is not None:
+            self._warn(topic, warning)
         if reason is not None:
             self._rejected()
+            if not kind.is_graph:
+                line = (warning or (str(error) if error else '') or reason.value).splitlines()[0]
+                self._reply(replies.message_refused(kind, topic, msg, reason.value, line))
+            return
+        assert result is not None
         graph = result.graph
         if graph is not None:
             self.get_logger().debug(
                 f'graph from {result.topic}: {graph.node_count} vertices, {graph.edge_count} edges'
             )
         if result.job is not None:
-            self._counters.requested(self._queue.put(result.job))
+            self._enqueue(result.job)
+
+    def _enqueue(self, job: ScoringJob) -> None:
+        """Queue ``job``; reply to the batches its arrival dropped (``superseded``)."""
+        dropped = self._queue.put(job)
+        self._counters.requested(len(dropped))
+        limit = self._settings.max_pending_batches
+        for old in dropped:
+            if old.answers_new_batch:
+                self._reply(
+                    replies.job_refused(
+                        old,
+                        replies.ReplyCode.SUPERSEDED,
+                        f'more than max_pending_batches={limit} batches waited: dropped for '
+                        'newer ones',
+                    )
+                )
+
+    def _expire_waiting(self) -> None:
+        """Refuse batches that waited ``first_graph_timeout_sec`` for the first graph."""
+        if self._engine.graph is not None:
+            self._expiry_timer.cancel()
+            return
+        timeout = self._settings.first_graph_timeout_sec
+        for job in self._queue.expire(time.time() - timeout):
+            self._engine.forget_batch(job.batch_update)
+            self._counters.dropped(1)
+            self._reply(
+                replies.job_refused(
+                    job,
+                    replies.ReplyCode.NO_GRAPH_YET,
+                    f'no graph within first_graph_timeout_sec={timeout:g} s of this batch',
+                )
+            )
+
+    def _reply(self, reply: replies.Reply) -> None:
+        """Publish ``reply`` on ``candidate_utilities/status`` and count it (any thread)."""
+        array = DiagnosticArray()
+        array.header.stamp.sec = reply.stamp_sec
+        array.header.stamp.nanosec = reply.stamp_nanosec
+        name = self.get_fully_qualified_name()
+        array.status = [
+            DiagnosticStatus(
+                level=bytes([int(reply.level)]),
+                name=f'{name}: {reply.code}',
+                message=reply.reason,
+                hardware_id=name,
+                values=[KeyValue(key=k, value=v) for k, v in replies.reply_values(reply)],
+            )
+        ]
+        with self._publish_lock:
+            if self._closing:
+                return
+            self._status.publish(array)
+        self._counters.replied(reply.code, reply.final, reply.stamp, reply.reason)
+        if reply.refused and reply.final:
+            self._rejected()
 
     def _rejected(self) -> None:
         if self._burst_timer.is_canceled():
@@ -362,7 +533,7 @@ class UtilityServer(Node):
     # ------------------------------------------------------------------ scoring worker
 
     def _work(self) -> None:
-        """The scoring thread: take the latest job, score it, publish; until shutdown."""
+        """The scoring thread: take the oldest job, score it, publish; until shutdown."""
         while True:
             job = self._queue.take()
             if job is None:
@@ -372,10 +543,14 @@ class UtilityServer(Node):
             try:
                 scored = self._engine.score(job)
             except Exception as exc:
+                if self._closing:
+                    return
                 expected = isinstance(exc, GraphOptError)
                 text = str(exc) if expected else traceback.format_exc()
                 self._counters.finished(time.perf_counter() - start, None, text)
                 self._warn(job.topic, f'scoring failed: {text}')
+                line = text.strip().splitlines()[-1 if not expected else 0]
+                self._reply(replies.job_refused(job, replies.ReplyCode.SCORING_FAILED, line))
                 continue
             published = time.perf_counter()
             with self._publish_lock:
@@ -383,16 +558,23 @@ class UtilityServer(Node):
                     return
                 for output, msg in scored.messages().items():
                     self._publishers_by_output[output].publish(msg)
+            self._reply(replies.answered(job, scored))
             latency = time.time() - job.accepted_at
             self._counters.finished(scored.scoring_seconds, latency)
             self.get_logger().debug(
                 f'{len(scored.batch.candidates)} candidates scored on {scored.node_count} '
-                f'vertices (ids from {int(job.graph.ids[0])}) '
+                f'vertices (ids from {int(job.graph.ids[0]) if job.graph is not None else -1}) '
                 f'in {1e3 * scored.scoring_seconds:.1f} ms, outputs published '
                 f'{1e3 * (time.perf_counter() - published):.1f} ms later (after {job.topic}; '
                 f'graph update {job.graph_update}, batch {job.batch_update}, '
                 f'{1e3 * latency:.1f} ms after it was accepted)'
             )
+
+    @property
+    def scoring_in_progress(self) -> bool:
+        """Whether the scoring worker is still running (after :meth:`destroy_node`: it was
+        abandoned in a scoring)."""
+        return self._worker.is_alive()
 
     # ------------------------------------------------------------------ diagnostics
 
@@ -400,15 +582,25 @@ class UtilityServer(Node):
         self._burst_timer.cancel()
         self._publish_diagnostics()
 
+    def _reports(self) -> list[Report]:
+        topics, scoring = self._counters.snapshot()
+        scoring.pending = self._queue.pending
+        scoring.uptime_seconds = time.monotonic() - self._started_at
+        settings = self._settings
+        thresholds = HealthThresholds(
+            settings.first_graph_timeout_sec, settings.pending_warn_batches
+        )
+        reports = diagnostic_reports(
+            self.get_fully_qualified_name(), topics, scoring, self._reported, thresholds
+        )
+        self._reported = (topics, scoring)
+        return reports
+
     def _publish_diagnostics(self) -> None:
         """Publish the counters on ``diagnostics``; log them at INFO when due and changed."""
         version = self._counters.version
-        topics, scoring = self._counters.snapshot()
-        scoring.pending = self._queue.pending
-        reports = diagnostic_reports(
-            self.get_fully_qualified_name(), topics, scoring, self._reported
-        )
-        self._reported = (topics, scoring)
+        reports = self._reports()
+        topics, scoring = self._reported
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         hardware_id = self.get_fully_qualified_name()
@@ -436,7 +628,11 @@ class UtilityServer(Node):
         return self._counters
 
     def destroy_node(self) -> None:
-        """Stop the scoring worker (waiting for a scoring in progress), then the node."""
+        """Stop the scoring worker, then the node.
+
+        A scoring in progress is not waited for: nothing is published after this, and the
+        worker (a daemon thread) is abandoned; batches still waiting get no reply.
+        """
         with self._publish_lock:
             self._closing = True
         self._queue.close()
@@ -452,12 +648,37 @@ class UtilityServer(Node):
         super().destroy_node()
 
 
-def main(args: list[str] | None = None) -> int:
-    """Run the node until Ctrl-C or shutdown: ``utility_server [--ros-args ...]``.
+def _flush_standard_streams() -> None:
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # closed, or a reader that went away
+            pass
 
-    Returns 0 after a shutdown, 2 when the start-up parameters are invalid.
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until Ctrl-C or shutdown: ``utility_server [-h] [--ros-args ...]``.
+
+    Returns 0 after a shutdown (or ``--help``), 2 when the start-up parameters or a
+    ``--params-file`` are invalid (one line on stderr). When a scoring was in progress at
+    shutdown, the process ends here (``os._exit(0)`` after flushing its output), so that the
+    abandoned scoring thread cannot delay or disturb the interpreter's exit.
     """
-    rclpy.init(args=args)
+    argv = list(sys.argv if args is None else args)
+    if startup.help_requested(argv):
+        print(startup.usage(os.path.basename(argv[0]) if argv else NODE_NAME))
+        return 0
+    try:
+        startup.check_params_files(argv)
+    except GraphOptError as exc:
+        print(f'{NODE_NAME}: --params-file {exc}', file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rcl refuses the command line (RCLError): one line, not a trace
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f'{NODE_NAME}: invalid arguments: {first}', file=sys.stderr)
+        return 2
     try:
         node = UtilityServer()
     except (ValueError, ParameterException) as exc:
@@ -476,6 +697,9 @@ def main(args: list[str] | None = None) -> int:
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+    if node.scoring_in_progress:
+        _flush_standard_streams()
+        os._exit(0)
     return 0
 
 

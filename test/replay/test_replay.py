@@ -70,10 +70,14 @@ def params_option(bag_name: str) -> list[str]:
 
 def read_csv(path: Path) -> list[tuple[int, list[int], np.ndarray]]:
     """``(timestamp, candidate ids, utilities)`` per scoring."""
+    from graph_opt.replay.replay import CSV_COLUMNS
+
     scorings: dict[int, tuple[list[int], list[list[float]]]] = {}
     with path.open(newline='') as stream:
         reader = csv.DictReader(stream)
-        criteria = reader.fieldnames[7:] if reader.fieldnames else []
+        assert reader.fieldnames is not None
+        assert tuple(reader.fieldnames[: len(CSV_COLUMNS)]) == CSV_COLUMNS
+        criteria = reader.fieldnames[len(CSV_COLUMNS) :]
         for row in reader:
             ids, values = scorings.setdefault(int(row['timestamp_ns']), ([], []))
             ids.append(int(row['candidate']))

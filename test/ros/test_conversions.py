@@ -603,15 +603,50 @@ def types() -> cv.OutputTypes:
 
 def test_utilities_message_reads_back(types: cv.OutputTypes) -> None:
     values = np.array([[1.5, math.nan], [-2.0, 3.0]])
+    graph = cv.GraphIdentity(stamp=1700000000.25, vertices=808, latest_id=807)
     msg = cv.utilities_message(
-        types, np.array([4, 9]), (Criterion.D, Criterion.T), values, stamp=12.000000034
+        types,
+        np.array([4, 9]),
+        (Criterion.D, Criterion.T),
+        values,
+        stamp=12.000000034,
+        graph=graph,
+        rescore=True,
     )
-    assert [d.label for d in msg.layout.dim] == ['candidates', 'id,stamp,D,T']
-    assert [(d.size, d.stride) for d in msg.layout.dim] == [(2, 8), (4, 4)]
+    assert [d.label for d in msg.layout.dim] == [
+        'candidates',
+        'id,stamp,graph_stamp,graph_vertices,graph_latest_id,rescore,D,T',
+    ]
+    assert [(d.size, d.stride) for d in msg.layout.dim] == [(2, 16), (8, 8)]
     table = cv.utilities_from_multiarray(msg)
     assert table.ids.tolist() == [4, 9] and table.criteria == (Criterion.D, Criterion.T)
     assert table.stamps.tolist() == [12.000000034, 12.000000034] and table.stamp == 12.000000034
+    assert (table.graph_stamp, table.graph_vertices, table.graph_latest_id) == (
+        1700000000.25,
+        808,
+        807,
+    )
+    assert table.rescore
     np.testing.assert_array_equal(table.utilities, values)
+    # Without a graph (an answer built by hand): the graph columns are NaN, rescore 0.
+    bare = cv.utilities_from_multiarray(
+        cv.utilities_message(types, np.array([1]), (Criterion.D,), np.array([[0.5]]))
+    )
+    assert math.isnan(bare.graph_stamp) and math.isnan(bare.graph_latest_id) and not bare.rescore
+
+
+def test_a_table_recorded_before_the_graph_columns_reads_them_as_nan(
+    types: cv.OutputTypes,
+) -> None:
+    msg = types.float64_multi_array()
+    msg.layout.dim = [types.multi_array_dimension(), types.multi_array_dimension()]
+    msg.layout.dim[0].label, msg.layout.dim[0].size, msg.layout.dim[0].stride = 'candidates', 1, 3
+    msg.layout.dim[1].label, msg.layout.dim[1].size, msg.layout.dim[1].stride = 'id,stamp,D', 3, 3
+    msg.data = [3.0, 7.25, 0.5]
+    table = cv.utilities_from_multiarray(msg)
+    assert table.criteria == (Criterion.D,) and table.utilities.tolist() == [[0.5]]
+    assert math.isnan(table.graph_stamp) and math.isnan(table.graph_vertices)
+    assert not table.rescore
 
 
 def test_utilities_columns_are_found_by_label_in_any_order_and_case(

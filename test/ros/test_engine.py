@@ -130,7 +130,7 @@ def test_the_queue_answers_every_batch_and_coalesces_rescoring() -> None:
     def put(item: ScoringJob) -> None:
         nonlocal offered, dropped
         offered += 1
-        dropped += queue.put(item)
+        dropped += len(queue.put(item))
 
     put(job(InputKind.EDGES, 0, 'g1'))  # a re-scoring of the latest batch
     put(job(InputKind.CANDIDATE_MARKERS, 1, 'g1'))  # supersedes it
@@ -154,6 +154,6 @@ def test_the_queue_answers_every_batch_and_coalesces_rescoring() -> None:
 def test_a_full_queue_drops_the_oldest_batch(depth: int) -> None:
     queue = ScoringQueue(max_batches=depth)
     drops = [queue.put(job(InputKind.CANDIDATE_PATH, k, 'g')) for k in range(depth + 2)]
-    assert sum(drops) == 2 and queue.pending == depth
+    assert [j.batch_update for d in drops for j in d] == [0, 1] and queue.pending == depth
     assert queue.jobs()[0].batch_update == 2
     assert queue.jobs()[-1].answers_new_batch

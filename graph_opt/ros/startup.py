@@ -1,0 +1,157 @@
+"""What ``utility_server`` checks before and while it starts: ``--help``, the parameters files
+named on its command line, and parameters given for it that it does not have.
+
+Pure Python (no rclpy): :func:`graph_opt.ros.utility_server.main` calls :func:`help_requested`
+and :func:`check_params_files` before ``rclpy.init``, so ``-h`` prints :func:`usage` and a
+missing or unparsable ``--params-file`` is one line on stderr and exit code 2 (not an
+``RCLError`` traceback), and the node warns by name about :func:`unknown_parameters`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+
+from graph_opt.core.errors import ParseError
+from graph_opt.ros.engine import INPUTS, OUTPUTS
+from graph_opt.ros.settings import PARAMETERS
+
+#: Topics the server publishes besides :data:`~graph_opt.ros.engine.OUTPUTS`.
+EXTRA_OUTPUTS = (
+    ('candidate_utilities/status', 'diagnostic_msgs/msg/DiagnosticArray'),
+    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
+)
+
+#: Parameters every rclpy node has, or declares when asked (never unknown).
+_NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+
+
+def docs_path() -> str:
+    """Where ``docs/utility_server.md`` is: in the source tree, else the installed copy."""
+    source = Path(__file__).resolve().parents[2] / 'docs' / 'utility_server.md'
+    if source.is_file():
+        return str(source)
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        installed = Path(get_package_share_directory('graph_opt')) / 'doc' / 'utility_server.md'
+        if installed.is_file():
+            return str(installed)
+    except Exception:  # no ament index, or the package is not in it
+        pass
+    return 'docs/utility_server.md in the graph_opt sources'
+
+
+def usage(program: str = 'utility_server') -> str:
+    """The text of ``utility_server --help``: how to run it, its topics and parameters."""
+    lines = [
+        f'usage: {program} [-h] [--ros-args [-r __ns:=/NS] [-p NAME:=VALUE] '
+        '[--params-file FILE] ...]',
+        '',
+        'Scores candidate paths against the latest pose graph (weighted-Laplacian criteria)',
+        'and answers each candidate batch on candidate_utilities, with one final reply per',
+        'batch on candidate_utilities/status. Ctrl-C or SIGTERM: exit 0. Invalid start-up',
+        'parameters or an unreadable --params-file: one line on stderr, exit 2.',
+        '',
+        'topics (relative to the node namespace):',
+    ]
+    for spec in INPUTS.values():
+        lines.append(f'  in   {spec.name:<34} {spec.msgtype}')
+    for spec in OUTPUTS.values():
+        lines.append(f'  out  {spec.name:<34} {spec.msgtype}')
+    for name, msgtype in EXTRA_OUTPUTS:
+        lines.append(f'  out  {name:<34} {msgtype}')
+    lines += ['', 'parameters (name, default, meaning; read-only ones only at start-up):']
+    for spec in PARAMETERS:
+        note = ' (read-only)' if spec.read_only else ''
+        lines.append(f'  {spec.name:<34} {spec.default!r}')
+        lines.append(f'      {spec.description}{note}')
+    lines += ['', f'documentation: {docs_path()}']
+    return '\n'.join(lines)
+
+
+def help_requested(args: Sequence[str]) -> bool:
+    """Whether ``-h`` or ``--help`` is among the arguments before ``--ros-args``.
+
+    Examples
+    --------
+    >>> help_requested(['utility_server', '-h']), help_requested(['x', '--ros-args', '-h'])
+    (True, False)
+    """
+    for arg in args[1:]:
+        if arg == '--ros-args':
+            return False
+        if arg in ('-h', '--help'):
+            return True
+    return False
+
+
+def params_files(args: Sequence[str]) -> list[str]:
+    """The files named by ``--params-file`` inside ``--ros-args`` sections.
+
+    Examples
+    --------
+    >>> params_files(['s', '--ros-args', '--params-file', 'a.yaml', '--', '--params-file', 'b'])
+    ['a.yaml']
+    """
+    files = []
+    inside = False
+    items = list(args[1:])
+    for k, arg in enumerate(items):
+        if arg == '--ros-args':
+            inside = True
+        elif arg == '--':
+            inside = False
+        elif inside and arg == '--params-file' and k + 1 < len(items):
+            files.append(items[k + 1])
+    return files
+
+
+def check_params_file(path: str) -> None:
+    """Whether ``path`` is a readable YAML mapping, as rcl needs a parameters file to be.
+
+    Raises
+    ------
+    ParseError
+        It cannot be read, is not UTF-8 or YAML, or is not a mapping (naming the file, and
+        the line when YAML says which).
+    """
+    import yaml
+
+    try:
+        text = Path(path).read_text(encoding='utf-8')
+    except OSError as exc:
+        raise ParseError(path, None, f'cannot read: {exc.strerror or exc}') from None
+    except UnicodeDecodeError as exc:
+        raise ParseError(path, None, f'not UTF-8 ({exc.reason} at byte {exc.start})') from None
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        line = None if mark is None else int(mark.line) + 1
+        raise ParseError(path, line, f'not YAML: {getattr(exc, "problem", exc)}') from None
+    except RecursionError:
+        raise ParseError(path, None, 'not YAML: nested too deeply') from None
+    if not isinstance(document, dict):
+        raise ParseError(path, None, 'expected a mapping of node names to ros__parameters')
+
+
+def check_params_files(args: Sequence[str]) -> None:
+    """:func:`check_params_file` for every ``--params-file`` of the command line."""
+    for path in params_files(args):
+        check_params_file(path)
+
+
+def unknown_parameters(given: Iterable[str], declared: Iterable[str]) -> list[str]:
+    """Parameters given for this node (``-p``, ``--params-file``) that it does not declare.
+
+    Examples
+    --------
+    >>> unknown_parameters(['criteria', 'critera', 'use_sim_time', 'qos_overrides./a'],
+    ...                    ['criteria'])
+    ['critera']
+    """
+    known = set(declared) | set(_NODE_PARAMETERS)
+    return sorted(
+        name for name in given if name not in known and not name.startswith('qos_overrides.')
+    )
