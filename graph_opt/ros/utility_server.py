@@ -370,9 +370,10 @@ class UtilityServer(Node):
                 if other != expected and (topic, other) not in self._type_warned:
                     self._type_warned.add((topic, other))
                     node = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+                    who = 'a publisher' if 'UNKNOWN' in node else f'node {node}'
                     self.get_logger().warning(
-                        f'{topic}: node {node} publishes {other}, but this topic takes '
-                        f'{expected}: its messages are not received'
+                        f'{topic}: {who} publishes {other}, but this topic takes {expected}: '
+                        'its messages are not received'
                     )
             entry = self._adaptive.get(topic)
             if entry is None:
