@@ -64,6 +64,8 @@ VERTICES_TOPIC = INPUTS[InputKind.VERTICES].name
 EDGES_TOPIC = INPUTS[InputKind.EDGES].name
 CANDIDATES_TOPIC = INPUTS[InputKind.CANDIDATE_MARKERS].name
 UTILITIES_TOPIC = OUTPUTS[OutputKind.UTILITIES].name
+#: The server's final reply to each batch (diagnostic_msgs/DiagnosticArray, stamped as it).
+STATUS_TOPIC = UTILITIES_TOPIC + '/status'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 #: The server's fully qualified node name, as its diagnostics name their statuses.
 SERVER_NODE = '/utility_server'
@@ -374,23 +376,20 @@ class DemoPlanner:
 
     Notes
     -----
-    An answer carries its batch's stamp but not the graph it was scored on, and the server
-    re-scores its latest batch when a graph arrives. So that every batch is scored on the graph
-    of its own state, the planner sends batch ``k`` only once the server holds graph ``k``:
-
-    * graph 0 (:meth:`start`): the planner reads ``graph_updates`` from the server's
-      ``/diagnostics`` (status ``<node>: scoring``), asks the SLAM simulator to publish, and
-      waits for the count to grow (a server started by the user may hold an older graph, and
-      answer a new batch on it);
-    * graph ``k > 0``: the server holds batch ``k - 1`` (answered once, on graph ``k - 1``),
-      so graph ``k`` makes it answer batch ``k - 1`` a second time: that answer is the
-      acknowledgement.
+    An answer carries its batch's stamp and names the graph it was scored on
+    (``graph_vertices``, ``graph_latest_id``), and the server re-scores its latest batch when a
+    graph arrives (``rescore`` 1). So every batch is decided on the graph of its own state: the
+    planner sends batch ``k`` at once and takes the first answer with its stamp that names
+    graph ``k`` (the vertex count and latest id of the graph it was given), ignoring an answer
+    on an older graph the server still held (the re-score on graph ``k`` follows). Graph 0 is
+    published when :meth:`start` asks the SLAM simulator; a batch sent before the server has any
+    graph waits for it there.
 
     :meth:`choose` is timed by :func:`~graph_opt.core.simulation.run_strategy` as "seconds
-    deciding": here it includes waiting for that acknowledgement (the simulator driving and
-    publishing, the server taking the graph) besides the batch's round trip. A rejection the
-    server reports on ``/diagnostics`` for the planner's or the simulator's topics ends the
-    demo with its reason.
+    deciding": here it includes waiting for graph ``k`` to reach the server (the simulator
+    driving and publishing) besides the batch's round trip. A refusal of a batch (its final
+    reply on ``candidate_utilities/status``) or a rejection the server reports on
+    ``/diagnostics`` for the simulator's topics ends the demo with its reason.
     """
 
     def __init__(
@@ -420,6 +419,7 @@ class DemoPlanner:
         self.diagnostics = node.create_subscription(
             DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 10
         )
+        self.replies = node.create_subscription(DiagnosticArray, STATUS_TOPIC, self._on_reply, 100)
         self.utilities_topic = self.utilities.topic_name
         self.candidates_topic = self.candidates.topic_name
         self._watched = {
@@ -445,6 +445,18 @@ class DemoPlanner:
             self._failure = exc
             return
         self._answers.setdefault(table.stamp, []).append(_Answer(time.perf_counter(), table))
+
+    def _on_reply(self, msg: Any) -> None:
+        """A refusal of one of the planner's batches (its final reply) ends the demo."""
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            refused = values.get('final') == 'true' and values.get('code') != 'answered'
+            if refused and stamp in self.stamps and self._failure is None:
+                self._failure = GraphOptError(
+                    f'utility_server refused the batch stamped {stamp:.9f} '
+                    f'({values.get("code")}): {status.message}'
+                )
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
@@ -486,6 +498,15 @@ class DemoPlanner:
 
     def _answer_count(self, stamp: float) -> int:
         return len(self._answers.get(stamp, ()))
+
+    def _answer_on(self, stamp: float, graph: PoseGraph) -> _Answer | None:
+        """The first answer to ``stamp`` scored on ``graph`` (by vertex count and latest id)."""
+        latest = float(np.max(graph.ids))
+        for answer in self._answers.get(stamp, ()):
+            table = answer.table
+            if table.graph_vertices == graph.node_count and table.graph_latest_id == latest:
+                return answer
+        return None
 
     def _connect(self) -> None:
         """Wait until the server and the SLAM simulator are matched, and for diagnostics."""
@@ -555,13 +576,6 @@ class DemoPlanner:
         decision = len(self.stamps)
         if not self._started:
             self.start()
-        if decision > 0:
-            previous = self.stamps[-1]
-            self._wait(
-                lambda: self._answer_count(previous) >= 2,
-                f'answer on {self.utilities_topic} re-scoring batch {decision} on graph '
-                f'{decision + 1} (the acknowledgement of the graph)',
-            )
         limit = self.settings.limits.max_candidates
         if limit is not None and len(candidates) > limit:
             raise GraphOptError(
@@ -580,10 +594,12 @@ class DemoPlanner:
         sent = time.perf_counter()
         self.candidates.publish(message)
         self._wait(
-            lambda: self._answer_count(stamp) >= 1,
-            f'answer on {self.utilities_topic} with stamp {stamp:.9f} (batch {decision + 1})',
+            lambda: self._answer_on(stamp, graph) is not None,
+            f'answer on {self.utilities_topic} with stamp {stamp:.9f} (batch {decision + 1}) '
+            f'on the graph of {graph.node_count} vertices',
         )
-        answer = self._answers[stamp][0]
+        answer = self._answer_on(stamp, graph)
+        assert answer is not None
         self.round_trips.append(answer.received - sent)
         table = answer.table
         if not np.array_equal(table.ids, np.arange(len(candidates))):
@@ -606,7 +622,7 @@ class DemoPlanner:
         if self.stamps:
             last = self.stamps[-1]
             self._wait(
-                lambda: self._answer_count(last) >= 2,
+                lambda: any(a.table.rescore for a in self._answers.get(last, ())),
                 f'answer on {self.utilities_topic} re-scoring the last batch on the final graph',
             )
 

@@ -20,8 +20,6 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import rclpy
@@ -38,7 +36,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
@@ -53,6 +51,8 @@ from graph_opt.ros.engine import (
     ScoringJob,
     UtilityEngine,
 )
+from graph_opt.ros.graph_inputs import InputSubscriptions
+from graph_opt.ros.graph_inputs import qos as _qos
 from graph_opt.ros.reliability import (
     Counters,
     DeliveryFilter,
@@ -111,58 +111,6 @@ _DURABILITY = {
     GraphDurability.VOLATILE: DurabilityPolicy.VOLATILE,
     GraphDurability.BEST_AVAILABLE: DurabilityPolicy.BEST_AVAILABLE,
 }
-
-
-def _qos(
-    durability: DurabilityPolicy,
-    depth: int = 1,
-    reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE,
-) -> QoSProfile:
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=reliability,
-        durability=durability,
-    )
-
-
-def qos_matching(publishers: list[Any]) -> QoSProfile | None:
-    """The subscription QoS that hears every publisher and gets a latched message if it can.
-
-    Transient local when every publisher offers it (their last message is then delivered on
-    matching, even if it was published before), else volatile, which matches every
-    publisher; best effort if any publisher is best effort, else reliable; depth 1. ``None``
-    when there are no publishers. This is how rosbag2's recorder adapts to what it discovers.
-    """
-    if not publishers:
-        return None
-    offered = [info.qos_profile for info in publishers]
-    latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
-    best_effort = any(q.reliability == ReliabilityPolicy.BEST_EFFORT for q in offered)
-    return _qos(
-        DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-    )
-
-
-@dataclass
-class _AdaptiveInput:
-    """A graph input whose subscriptions follow the publishers' QoS.
-
-    ``base`` is volatile and exists from the start (reliable; best effort once a best-effort
-    publisher is discovered), so a publisher matches it as soon as DDS discovers the two,
-    without waiting for the ROS graph; ``latched`` is an extra transient-local subscription
-    while every publisher discovered offers transient local, which receives their last
-    message published before it matched.
-    """
-
-    kind: InputKind
-    msg_type: Any
-    callback: Callable[[Any, dict[str, Any]], None]
-    base_qos: QoSProfile | None = None
-    base: Any = None
-    latched_qos: QoSProfile | None = None
-    latched: Any = None
 
 
 def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
@@ -226,10 +174,7 @@ class UtilityServer(Node):
             None if durability is GraphDurability.AUTOMATIC else _qos(_DURABILITY[durability])
         )
         request_qos = _qos(DurabilityPolicy.VOLATILE, REQUEST_DEPTH)
-        self._adaptive: dict[str, _AdaptiveInput] = {}
-        #: Every input topic and the type it takes (to warn of publishers of another type).
-        self._input_types: dict[str, str] = {}
-        self._type_warned: set[tuple[str, str]] = set()
+        self._inputs = InputSubscriptions(self)
         self._subscribe(Float64MultiArray, InputKind.VERTICES, graph_qos)
         self._subscribe(Float64MultiArray, InputKind.EDGES, graph_qos)
         self._subscribe(MarkerArray, InputKind.MARKER_GRAPH, graph_qos)
@@ -268,8 +213,8 @@ class UtilityServer(Node):
         self._diagnostics_timer = self.create_timer(period, self._publish_diagnostics)
         self._burst_timer = self.create_timer(min(BURST_DELAY, period), self._on_burst)
         self._burst_timer.cancel()
-        self._adapt_timer = self.create_timer(ADAPT_PERIOD, self._check_publishers)
-        self._check_publishers()
+        self._adapt_timer = self.create_timer(ADAPT_PERIOD, self._inputs.check)
+        self._inputs.check()
         self._expiry_timer = self.create_timer(EXPIRY_PERIOD, self._expire_waiting)
         self._worker = threading.Thread(target=self._work, name='scoring', daemon=True)
         self._worker.start()
@@ -328,7 +273,7 @@ class UtilityServer(Node):
 
     def _subscribe(self, msg_type: Any, kind: InputKind, qos: QoSProfile | None) -> None:
         """Subscribe ``kind``'s topic with ``qos``, or (``None``) with subscriptions that
-        follow the QoS of the publishers discovered (:class:`_AdaptiveInput`)."""
+        follow the QoS of the publishers discovered (:class:`InputSubscriptions`)."""
         topic = self.resolve_topic_name(INPUTS[kind].name)
 
         def guarded(msg: Any, info: dict[str, Any]) -> None:
@@ -348,85 +293,11 @@ class UtilityServer(Node):
             self._settle(kind, topic, msg, result)
 
         self._counters.add_topic(topic)
-        self._input_types[topic] = INPUTS[kind].msgtype
-        if qos is None:
-            entry = _AdaptiveInput(kind, msg_type, guarded)
-            self._adaptive[topic] = entry
-            self._resubscribe(topic, entry, _qos(DurabilityPolicy.VOLATILE), None)
-        else:
-            self.create_subscription(msg_type, topic, guarded, qos)
+        self._inputs.add(topic, INPUTS[kind].msgtype, msg_type, guarded, qos)
 
     def _now(self) -> float:
         """The node clock's time [s] (a graph's stamp when its message has none)."""
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def _check_publishers(self) -> None:
-        """Warn of publishers of another type on an input topic; match each adaptive graph
-        input again to the publishers discovered."""
-        for topic, expected in self._input_types.items():
-            publishers = self.get_publishers_info_by_topic(topic)
-            for info in publishers:
-                other = str(info.topic_type)
-                if other != expected and (topic, other) not in self._type_warned:
-                    self._type_warned.add((topic, other))
-                    node = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
-                    who = 'a publisher' if 'UNKNOWN' in node else f'node {node}'
-                    self.get_logger().warning(
-                        f'{topic}: {who} publishes {other}, but this topic takes {expected}: '
-                        'its messages are not received'
-                    )
-            entry = self._adaptive.get(topic)
-            if entry is None:
-                continue
-            matching = [p for p in publishers if str(p.topic_type) == expected]
-            wanted = qos_matching(matching)
-            best_effort = (
-                wanted is not None and wanted.reliability is ReliabilityPolicy.BEST_EFFORT
-            )
-            base = _qos(
-                DurabilityPolicy.VOLATILE,
-                reliability=ReliabilityPolicy.BEST_EFFORT
-                if best_effort
-                else ReliabilityPolicy.RELIABLE,
-            )
-            latched = (
-                wanted
-                if wanted is not None and wanted.durability is DurabilityPolicy.TRANSIENT_LOCAL
-                else None
-            )
-            self._resubscribe(topic, entry, base, latched)
-
-    def _resubscribe(
-        self,
-        topic: str,
-        entry: _AdaptiveInput,
-        base: QoSProfile,
-        latched: QoSProfile | None,
-    ) -> None:
-        if base != entry.base_qos:
-            if entry.base is not None:
-                self.destroy_subscription(entry.base)
-            entry.base_qos = base
-            entry.base = self.create_subscription(entry.msg_type, topic, entry.callback, base)
-            self.get_logger().debug(
-                f'{topic}: subscribed {base.reliability.name.lower()}, volatile'
-            )
-        if latched != entry.latched_qos:
-            if entry.latched is not None:
-                self.destroy_subscription(entry.latched)
-                entry.latched = None
-            entry.latched_qos = latched
-            if latched is not None:
-                entry.latched = self.create_subscription(
-                    entry.msg_type, topic, entry.callback, latched
-                )
-            state = (
-                'every publisher is latched'
-                if latched is not None
-                else 'not every publisher is latched'
-            )
-            action = 'added' if latched is not None else 'no'
-            self.get_logger().info(f'{topic}: {state}: {action} transient-local subscription')
 
     def _warn(self, topic: str, text: str) -> None:
         logger = self._topic_loggers.get(topic)

@@ -106,7 +106,8 @@ class Answer:
         table = np.asarray(msg.data, dtype=np.float64).reshape(rows_dim.size, cols_dim.size)
         self.ids = table[:, self.columns.index('id')].astype(int).tolist()
         self.stamp = float(table[0, self.columns.index('stamp')]) if table.size else None
-        criteria = [k for k, c in enumerate(self.columns) if c not in ('id', 'stamp')]
+        # The utility columns are those named by a criterion (the docs' list).
+        criteria = [k for k, c in enumerate(self.columns) if c in ('Etilde', 'T', 'D', 'A', 'E')]
         self.utilities = table[:, criteria]
 
 

@@ -159,7 +159,9 @@ class Diagnostics:
             e.has_graph = True
         else:
             e.has_batch = True
-        if e.has_graph and e.has_batch:
+        # A batch is always a request (before the first graph it waits for it); a graph
+        # re-scores the latest batch, if there is one.
+        if e.has_batch and (e.has_graph or not graph):
             e.requested += 1
 
     def check_counters(self) -> None:
@@ -445,7 +447,9 @@ def test_slow_scoring_does_not_block_new_graphs(
     diagnostics.graph_update('new_graph', newest)
     scoring = diagnostics.scoring()
     assert scoring['busy'] == 'true', 'the slow scoring ended before the new graphs came'
-    assert int(scoring['graph_updates']) == 3 and int(scoring['dropped_stale']) == 1, scoring
+    # Dropped: the city graph's re-scoring (the batch, sent before any graph, waited for it
+    # and is answered on it) and the first small graph's (replaced by the newest).
+    assert int(scoring['graph_updates']) == 3 and int(scoring['dropped_stale']) == 2, scoring
     slow = default_settings(criteria=['D', 'A', 'E'])
     slow_expected = expected_utilities(city, paths, slow)
     new_expected = expected_utilities(newest, paths, slow)
@@ -455,7 +459,7 @@ def test_slow_scoring_does_not_block_new_graphs(
     np.testing.assert_allclose(outputs[1], new_expected, rtol=1e-9, atol=1e-12)
     diagnostics.check_counters()
     scoring = diagnostics.scoring()
-    assert (int(scoring['scored']), int(scoring['dropped_stale'])) == (2, 1)
+    assert (int(scoring['scored']), int(scoring['dropped_stale'])) == (2, 2)
     assert server.stop() == 0, server.log()
 
 
