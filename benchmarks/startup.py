@@ -6,8 +6,9 @@ that window is for utility_server, in both start orders, each trial on a fresh R
 loopback:
 
 * ``server_first``: the server is started and prints ``ready``; then a SLAM node is created
-  (``pose_graph/vertices`` and ``pose_graph/edges`` publishers, default QoS) and publishes a
-  5-vertex graph once, ``--delay`` seconds after its publishers were created.
+  (its own DDS participant, ``pose_graph/vertices`` and ``pose_graph/edges`` publishers,
+  default QoS) and publishes a 5-vertex graph once, ``--delay`` seconds after its publishers
+  were created.
 * ``slam_first``: the SLAM node's publishers exist first; the server is started, and the graph
   is published once ``--delay`` seconds after the server's ``ready``.
 
@@ -68,6 +69,11 @@ class Trial:
         self.pythonpath = pythonpath
         self.server: subprocess.Popen[bytes] | None = None
         self.graph_updates = 0
+        self.publishers: list[Any] = []
+        self.node: Any = None
+
+    def _create_node(self) -> None:
+        """The SLAM node: its own participant, created when the SLAM process would start."""
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
@@ -77,13 +83,14 @@ class Trial:
         self.rclpy = rclpy
         self.context = rclpy.Context()
         rclpy.init(
-            context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO
+            context=self.context,
+            domain_id=self.domain,
+            signal_handler_options=SignalHandlerOptions.NO,
         )
         self.node = rclpy.create_node('startup_benchmark_slam', context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
-        self.publishers: list[Any] = []
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
@@ -100,27 +107,34 @@ class Trial:
             ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
             RCUTILS_LOGGING_BUFFERED_STREAM='0',
         )
+        cwd = None
         if self.pythonpath is None:
             command = [str(SERVER)]
         else:
+            # `python -m` puts the working directory first on sys.path: run it from that tree.
+            cwd = self.pythonpath
             env['PYTHONPATH'] = self.pythonpath + os.pathsep + env.get('PYTHONPATH', '')
             command = [sys.executable, '-m', 'graph_opt.ros.utility_server']
         command += ['--ros-args', '-p', 'diagnostics_period_sec:=0.1']
         self._log = self.log_path.open('w')
         self.server = subprocess.Popen(
-            command, env=env, stdout=self._log, stderr=subprocess.STDOUT
+            command, env=env, stdout=self._log, stderr=subprocess.STDOUT, cwd=cwd
         )
         deadline = time.monotonic() + 30
         while not READY.search(self.log_path.read_text()):
             if time.monotonic() > deadline or self.server.poll() is not None:
                 raise RuntimeError('utility_server did not start:\n' + self.log_path.read_text())
-            self.executor.spin_once(timeout_sec=0.005)
+            if self.node is not None:
+                self.executor.spin_once(timeout_sec=0.005)
+            else:
+                time.sleep(0.005)
         return time.monotonic()
 
     def create_slam(self) -> float:
         """Default-QoS graph publishers (depth 10, reliable, volatile); the time they exist."""
         from std_msgs.msg import Float64MultiArray
 
+        self._create_node()
         self.publishers = [
             self.node.create_publisher(Float64MultiArray, 'pose_graph/vertices', 10),
             self.node.create_publisher(Float64MultiArray, 'pose_graph/edges', 10),
@@ -162,9 +176,10 @@ class Trial:
             self.executor.spin_once(timeout_sec=0.01)
 
     def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.rclpy.try_shutdown(context=self.context)
+        if self.node is not None:
+            self.executor.shutdown()
+            self.node.destroy_node()
+            self.rclpy.try_shutdown(context=self.context)
         if self.server is not None:
             self.server.send_signal(signal.SIGTERM)
             try:
@@ -215,6 +230,8 @@ def main() -> None:
                 trial.close()
             print(order, n, trials[-1], flush=True)
         results[order] = {'summary': summary(trials), 'trials': trials}
+        log = (logs / f'{order}_0.log').read_text().splitlines()
+        results['server_ready_line'] = next((line for line in log if 'ready' in line), '')
         print(order, results[order]['summary'], flush=True)
     results['machine'] = machine()
     args.json.parent.mkdir(parents=True, exist_ok=True)
