@@ -8,8 +8,9 @@ republishes the pose graph (``pose_graph/vertices`` + ``pose_graph/edges``) at `
 The server scores in its worker thread, latest wins: updates that arrive while it scores
 replace each other and are counted as dropped stale. Per scored update the server's debug log
 says which graph update it was and when the outputs were published; with the publish times
-kept here that gives the latency from graph update to utilities published (and, matched in
-order, to utilities received here). The server's ``diagnostics`` give the counters. Run from
+kept here that gives the latency from graph update to utilities published (and, by the
+answer's ``graph_latest_id`` column, which names the update it was scored on, to utilities
+received here). The server's ``diagnostics`` give the counters. Run from
 the repository root:
 
     .venv/bin/python benchmarks/load.py [--graph city10000] [--candidates 50] [--rate 10]
@@ -65,6 +66,9 @@ class Load(LiveServer):
 
     def __init__(self, domain: int, log_path: Path) -> None:
         self.received: list[float] = []
+        #: ``(receive time, update number)`` per answer, the update read from the answer's
+        #: ``graph_latest_id`` column (update k shifted every id by k * ID_STEP).
+        self.answers: list[tuple[float, int]] = []
         self.diagnostics: dict[str, dict[str, str]] = {}
         super().__init__(
             domain,
@@ -80,7 +84,11 @@ class Load(LiveServer):
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
 
     def _on_utilities(self, msg: Any) -> None:
-        self.received.append(time.time())
+        now = time.time()
+        self.received.append(now)
+        table = conversions.utilities_from_multiarray(msg)
+        if table.graph_latest_id == table.graph_latest_id:  # not NaN
+            self.answers.append((now, int(table.graph_latest_id) // ID_STEP))
 
     def _on_diagnostics(self, msg: Any) -> None:
         for status in msg.status:
@@ -150,9 +158,8 @@ def run(load: Load, name: str, count: int, rate: float, seconds: float) -> dict[
             in_node.append(float(match.group(4)) / 1e3)
     assert vertices.layout.data_offset == 0 and edges.layout.data_offset == 0
     to_published = [t - published[k - 1] for t, _, k in events if 1 <= k <= updates]
-    by_graph = [(t, k) for t, _, k in events if 1 <= k <= updates]
-    received = load.received[-len(by_graph) :] if by_graph else []
-    to_received = [r - published[k - 1] for r, (_, k) in zip(received, by_graph, strict=False)]
+    # Each answer names the graph it was scored on (graph_latest_id): matched exactly.
+    to_received = [r - published[k - 1] for r, k in load.answers if 1 <= k <= updates]
     scoring_times = [s for _, s, k in events if 1 <= k <= updates]
     graph_updates = int(scoring.get('graph_updates', 0))
     dropped = int(scoring.get('dropped_stale', 0))

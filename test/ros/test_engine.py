@@ -157,3 +157,77 @@ def test_a_full_queue_drops_the_oldest_batch(depth: int) -> None:
     assert [j.batch_update for d in drops for j in d] == [0, 1] and queue.pending == depth
     assert queue.jobs()[0].batch_update == 2
     assert queue.jobs()[-1].answers_new_batch
+
+
+def test_batches_before_the_first_graph_are_each_answered_on_it_in_order() -> None:
+    target = engine(max_pending_batches=2)
+    stamps = [(1, 0), (2, 0), (3, 0)]
+    for stamp in stamps:
+        waiting = target.handle(InputKind.CANDIDATE_MARKERS, '/c', batch(PATHS, stamp))
+        assert waiting.status is Status.STORED and not waiting.answers
+    vertices, edges = conversions.graph_messages(TYPES, square())
+    target.handle(InputKind.VERTICES, '/v', vertices, received=50.0)
+    result = target.handle(InputKind.EDGES, '/e', edges, received=51.25)
+    # The oldest was dropped (two may wait); the first graph's own re-scoring is not added.
+    assert [a.batch.stamp for a in result.answers] == [2.0, 3.0]
+    assert all(not a.rescore for a in result.answers)
+    assert [a.graph for a in result.answers] == [conversions.GraphIdentity(51.25, 4, 3)] * 2
+    table = conversions.utilities_from_multiarray(result.answers[-1].utilities_message)
+    assert (table.graph_stamp, table.graph_vertices, table.graph_latest_id) == (51.25, 4, 3)
+    want = target.settings.score(square(), PATHS)
+    np.testing.assert_allclose(table.utilities, want, rtol=1e-12)
+    again = feed_graph(target, square())
+    assert [a.rescore for a in again.answers] == [True]
+
+
+def test_a_graph_with_a_header_is_stamped_by_it() -> None:
+    from graph_opt.ros.engine import _header_stamp
+
+    message = conversions.candidates_message(TYPES, PATHS, [0, 1], 'map', (7, 250_000_000))
+    assert _header_stamp(InputKind.MARKER_GRAPH, message) == 7.25
+    message.markers[0].header.stamp.sec = 0
+    message.markers[0].header.stamp.nanosec = 0
+    assert _header_stamp(InputKind.MARKER_GRAPH, message) is None  # zero: use receive time
+    assert (
+        _header_stamp(InputKind.VERTICES, conversions.graph_messages(TYPES, square())[0]) is None
+    )
+
+
+def test_a_waiting_batch_expires_and_is_never_taken_before_a_graph() -> None:
+    queue = ScoringQueue(max_batches=5)
+    early = ScoringJob(None, None, 's', 0, 1, InputKind.CANDIDATE_PATH, 't', 10.0)  # type: ignore[arg-type]
+    late = ScoringJob(None, None, 's', 0, 2, InputKind.CANDIDATE_PATH, 't', 20.0)  # type: ignore[arg-type]
+    queue.put(early)
+    queue.put(late)
+    assert queue.take(0.0) is None  # waiting for the first graph
+    assert queue.expire(15.0) == [early] and [j.batch_update for j in queue.jobs()] == [2]
+    assert [j.batch_update for j in queue.put(job(InputKind.EDGES, 2, 'g1'))] == [2]
+    taken = queue.take(0.0)
+    assert taken is not None and taken.graph == 'g1' and taken.batch_update == 2
+
+
+def test_a_refused_message_is_replied_to_with_the_stamp_it_would_have_had() -> None:
+    from graph_opt.ros import replies
+
+    markers = batch(PATHS, (12, 345))
+    path = conversions.best_path_message(
+        TYPES,
+        conversions.candidates_from_markers(markers, '/c', conversions.NO_LIMITS, 'map'),
+        0,
+    )
+    path.header.stamp.sec, path.header.stamp.nanosec = 99, 7
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for kind, msg, want in (
+        (InputKind.CANDIDATE_MARKERS, markers, (12, 345)),
+        (InputKind.CANDIDATE_PATH, path, (99, 7)),
+    ):
+        assert replies.batch_stamp(kind, msg) == want
+        raw = store.serialize_cdr(msg, msg.__msgtype__)
+        assert replies.batch_stamp(kind, bytes(raw)) == want  # still serialized: same stamp
+        reply = replies.message_refused(kind, '/c', msg, 'over_limit', 'too big\nsecond line')
+        assert (reply.stamp_sec, reply.stamp_nanosec, reply.reason) == (*want, 'too big')
+        assert reply.final and reply.refused and reply.level.name == 'WARN'
+    assert replies.batch_stamp(InputKind.CANDIDATE_MARKERS, object()) == (0, 0)
+    assert replies.Reply('scoring_failed', 'x', '/c', 0, 0).level.name == 'ERROR'
