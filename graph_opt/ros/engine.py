@@ -524,22 +524,23 @@ class UtilityEngine:
         return scored
 
 
+def first_marker_header(msg: Any) -> Any:
+    """The header of a MarkerArray's first marker that is not a DELETE or DELETEALL (``None``
+    when there is none): what a batch or a marker graph is stamped with."""
+    skipped = (conversions.DELETE, conversions.DELETEALL)
+    return next((m.header for m in msg.markers if m.action not in skipped), None)
+
+
 def _header_stamp(kind: InputKind, msg: Any) -> float | None:
     """The header stamp [s] of a graph message that has one (``None``: none, or zero).
 
     slam_toolbox's markers: the first vertex or edge marker's; rtabmap's MapGraph and
     slam_toolbox's PoseGraph: the message's. The ``pose_graph/*`` tables have no header.
     """
-    header = getattr(msg, 'header', None)
     if kind is InputKind.MARKER_GRAPH:
-        header = next(
-            (
-                m.header
-                for m in msg.markers
-                if m.action not in (conversions.DELETE, conversions.DELETEALL)
-            ),
-            None,
-        )
+        header = first_marker_header(msg)
+    else:
+        header = getattr(msg, 'header', None)
     if header is None:
         return None
     stamp = int(header.stamp.sec) + 1e-9 * int(header.stamp.nanosec)

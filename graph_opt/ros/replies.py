@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from graph_opt.ros import conversions
-from graph_opt.ros.engine import InputKind, ScoredBatch, ScoringJob
+from graph_opt.ros.engine import InputKind, ScoredBatch, ScoringJob, first_marker_header
 from graph_opt.ros.reliability import Level, RejectReason
 
 
@@ -173,13 +173,10 @@ def batch_stamp(kind: InputKind, msg: Any) -> tuple[int, int]:
     try:
         if isinstance(msg, bytes | bytearray | memoryview):
             return _cdr_stamp(kind, bytes(msg))
-        header = getattr(msg, 'header', None)
         if kind is InputKind.CANDIDATE_MARKERS:
-            header = next(
-                m.header
-                for m in msg.markers
-                if m.action not in (conversions.DELETE, conversions.DELETEALL)
-            )
+            header = first_marker_header(msg)
+        else:
+            header = getattr(msg, 'header', None)
         if header is None:
             return 0, 0
         return int(header.stamp.sec), int(header.stamp.nanosec)

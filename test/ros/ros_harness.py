@@ -40,6 +40,22 @@ def ros_environment(domain: int) -> dict[str, str]:
     return env
 
 
+def slow_city_batch(count: int = 100) -> tuple[Any, list[Any]]:
+    """city10000 and ``count`` random 8-step paths from its latest vertex: seconds to score
+    under D, A and E (the slow-scoring tests)."""
+    import numpy as np
+
+    from graph_opt.core.io import read_g2o
+
+    city = read_g2o(REPO / 'graph_opt' / 'data' / 'city10000.g2o')
+    assert city.poses is not None
+    rng = np.random.default_rng(0)
+    here = city.poses[-1, :2]
+    paths = [np.vstack([here, here + np.cumsum(rng.normal(0, 3, (8, 2)), axis=0)])
+             for _ in range(count)]  # fmt: skip
+    return city, paths
+
+
 class ServerProcess:
     """A running ``utility_server`` whose console output goes to a log file."""
 

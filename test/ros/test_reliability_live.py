@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from ros_harness import REPO, Peer, ServerProcess
+from ros_harness import REPO, Peer, ServerProcess, slow_city_batch
 from test_utility_server import PARAMS_FILE, Channels, expected_utilities
 
 from graph_opt.core.io import read_g2o
@@ -430,12 +430,7 @@ def test_slow_scoring_does_not_block_new_graphs(
     )  # fmt: skip
     diagnostics = Diagnostics(Channels(peer, '/busy'), '/busy')
     channels = diagnostics.channels
-    city = read_g2o(DATA / 'city10000.g2o')
-    assert city.poses is not None
-    rng = np.random.default_rng(0)
-    here = city.poses[-1, :2]
-    paths = [np.vstack([here, here + np.cumsum(rng.normal(0, 3, (8, 2)), axis=0)])
-             for _ in range(100)]  # fmt: skip
+    city, paths = slow_city_batch(100)
     ids = list(range(100))
     diagnostics.batch('slow_batch', ids, paths)
     first = len(channels.received.utilities)

@@ -12,18 +12,21 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-import numpy as np
 import pytest
-from ros_harness import REPO, SERVER_EXECUTABLE, Peer, ServerProcess, ros_environment
+from ros_harness import (
+    SERVER_EXECUTABLE,
+    Peer,
+    ServerProcess,
+    ros_environment,
+    slow_city_batch,
+)
 
-from graph_opt.core.io import read_g2o
 from graph_opt.ros import conversions
 
 pytest.importorskip('rclpy')
 
 pytestmark = pytest.mark.ros
 DOMAIN_OFFSET = 85
-DATA = REPO / 'graph_opt' / 'data'
 
 
 def run(module_domain: int, *args: str) -> subprocess.CompletedProcess[str]:
@@ -128,12 +131,7 @@ def test_a_signal_while_scoring_exits_0_at_once_and_cleanly(
     candidates = node.create_publisher(MarkerArray, f'{namespace}/candidate_paths', 10)
     try:
         peer.wait_matched([vertices, edges, candidates], [])
-        city = read_g2o(DATA / 'city10000.g2o')
-        assert city.poses is not None
-        rng = np.random.default_rng(0)
-        here = city.poses[-1, :2]
-        paths = [np.vstack([here, here + np.cumsum(rng.normal(0, 3, (8, 2)), axis=0)])
-                 for _ in range(100)]  # fmt: skip
+        city, paths = slow_city_batch(100)
         types = conversions.ros_output_types()
         candidates.publish(conversions.candidates_message(types, paths, range(100)))
         graph = conversions.graph_messages(types, city)
