@@ -39,10 +39,11 @@ _SE3_DIAGONAL = [11.11, 6.25, 6.25, 250.0, 250.0, 250.0]
 class GraphDurability(enum.Enum):
     """Durability QoS of the pose-graph subscriptions (``pose_graph/*`` and the other graphs).
 
-    ``AUTOMATIC`` (default): two subscriptions per graph topic, one transient local (receives a
-    latched graph published before the server started) and one volatile (matches publishers
-    that offer only volatile, e.g. ROS's default QoS); a message delivered to both is used
-    once. So latched and default-QoS publishers are both heard, whichever starts first.
+    ``AUTOMATIC`` (default): a volatile subscription per graph topic from the start (matches
+    every publisher, e.g. ROS's default QoS, as soon as DDS discovers it), and a transient-local
+    one while every publisher discovered is latched (receives their graph published before the
+    server started); a message delivered to both is used once
+    (:mod:`graph_opt.ros.graph_inputs`).
     ``TRANSIENT_LOCAL`` receives a latched graph but matches only transient-local publishers;
     ``VOLATILE`` matches every publisher but misses what was published before it started;
     ``BEST_AVAILABLE`` picks transient-local if every publisher discovered when the server
