@@ -231,3 +231,32 @@ def test_a_refused_message_is_replied_to_with_the_stamp_it_would_have_had() -> N
         assert reply.final and reply.refused and reply.level.name == 'WARN'
     assert replies.batch_stamp(InputKind.CANDIDATE_MARKERS, object()) == (0, 0)
     assert replies.Reply('scoring_failed', 'x', '/c', 0, 0).level.name == 'ERROR'
+
+
+def test_the_scoring_report_names_every_condition_a_monitor_acts_on() -> None:
+    from graph_opt.ros.reliability import (
+        HealthThresholds,
+        Level,
+        ScoringCounters,
+        diagnostic_reports,
+        scoring_health,
+    )
+
+    thresholds = HealthThresholds(no_graph_seconds=10.0, pending_batches=3)
+    quiet = ScoringCounters(graph_updates=1, uptime_seconds=100.0, last_reply='answered')
+    assert scoring_health(quiet, thresholds) == (Level.OK, '')
+    assert scoring_health(ScoringCounters(uptime_seconds=9.9), thresholds)[0] is Level.OK
+    backlog = ScoringCounters(graph_updates=1, pending=3)
+    assert scoring_health(backlog, thresholds) == (Level.WARN, '3 scorings pending')
+    refused = ScoringCounters(graph_updates=1, pending=2, last_reply='superseded')
+    assert scoring_health(refused, thresholds) == (Level.WARN, 'last batch refused: superseded')
+    failing = ScoringCounters(uptime_seconds=11.0, failing=True, last_failure='boom', pending=5)
+    level, why = scoring_health(failing, thresholds)
+    assert level is Level.ERROR
+    assert why == 'scoring failed: boom; no graph 11 s after start; 5 scorings pending'
+    (report,) = [
+        r
+        for r in diagnostic_reports('/s', {}, failing, None, thresholds)
+        if r.name == '/s: scoring'
+    ]
+    assert report.level is Level.ERROR and report.message.startswith(why)
