@@ -63,7 +63,12 @@ def usage(program: str = 'utility_server') -> str:
         lines.append(f'  out  {name:<34} {msgtype}')
     lines += ['', 'parameters (name, default, meaning; read-only ones only at start-up):']
     for spec in PARAMETERS:
-        note = ' (read-only)' if spec.read_only else ''
+        notes = [spec.constraints] if spec.constraints else []
+        if spec.limits is not None:
+            notes.append(f'{spec.limits[0]:g} to {spec.limits[1]:g}')
+        if spec.read_only:
+            notes.append('read-only')
+        note = f' ({"; ".join(notes)})' if notes else ''
         lines.append(f'  {spec.name:<34} {spec.default!r}')
         lines.append(f'      {spec.description}{note}')
     lines += ['', f'documentation: {docs_path()}']
