@@ -139,6 +139,21 @@ def check_params_file(path: str) -> None:
         raise ParseError(path, None, 'not YAML: nested too deeply') from None
     if not isinstance(document, dict):
         raise ParseError(path, None, 'expected a mapping of node names to ros__parameters')
+    _check_entries(path, document, [])
+
+
+def _check_entries(path: str, mapping: dict[object, object], names: list[str]) -> None:
+    """Every ``ros__parameters`` is a mapping and every node entry a mapping (rcl refuses
+    other files with a multi-line error)."""
+    for key, value in mapping.items():
+        where = '/'.join([*names, str(key)])
+        if key == 'ros__parameters':
+            if not isinstance(value, dict):
+                raise ParseError(path, None, f'{where}: expected a mapping of parameter names')
+        elif isinstance(value, dict):
+            _check_entries(path, value, [*names, str(key)])
+        else:
+            raise ParseError(path, None, f'{where}: expected a node entry with ros__parameters')
 
 
 def check_params_files(args: Sequence[str]) -> None:

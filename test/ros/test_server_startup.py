@@ -58,8 +58,9 @@ def test_help_prints_the_usage_and_exits_0(module_domain: int, flag: str) -> Non
         ('/**:\n  ros__parameters: [unclosed\n', 'not YAML'),
         (b'\xff\xfe\x00bad', 'not UTF-8'),
         ('just a string\n', 'expected a mapping'),
+        ('/**:\n  ros__parameters: [1, 2]\n', '/**/ros__parameters: expected a mapping'),
     ],
-    ids=['missing', 'unparsable', 'not_utf8', 'not_a_mapping'],
+    ids=['missing', 'unparsable', 'not_utf8', 'not_a_mapping', 'parameters_not_a_mapping'],
 )
 def test_a_bad_params_file_is_one_line_and_exit_2(
     module_domain: int, tmp_path: Path, content: str | bytes | None, reason: str
