@@ -11,6 +11,7 @@ import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 from ros_harness import (
@@ -120,13 +121,22 @@ def test_a_signal_while_scoring_exits_0_at_once_and_cleanly(
     """city10000 with 100 candidates under D, A and E scores for seconds: a signal in the
     middle ends the process with 0, without waiting for the scoring, and prints no
     'Exception ignored' line."""
+    from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import Float64MultiArray
     from visualization_msgs.msg import MarkerArray
 
     namespace = f'/signal_{sig.name.lower()}'
     server = start_server('-r', f'__ns:={namespace}', '-p', 'criteria:=[D, A, E]',
-                          '--log-level', 'debug')  # fmt: skip
+                          '-p', 'diagnostics_period_sec:=0.05')  # fmt: skip
+    scoring: dict[str, str] = {}
+
+    def on_diagnostics(msg: Any) -> None:
+        for status in msg.status:
+            if status.name == f'{namespace}/utility_server: scoring':
+                scoring.update({kv.key: kv.value for kv in status.values})
+
     node = peer.node
+    diagnostics = node.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     vertices = node.create_publisher(Float64MultiArray, f'{namespace}/pose_graph/vertices', 10)
     edges = node.create_publisher(Float64MultiArray, f'{namespace}/pose_graph/edges', 10)
     candidates = node.create_publisher(MarkerArray, f'{namespace}/candidate_paths', 10)
@@ -138,9 +148,9 @@ def test_a_signal_while_scoring_exits_0_at_once_and_cleanly(
         graph = conversions.graph_messages(types, city)
         vertices.publish(graph[0])
         edges.publish(graph[1])
-        server.wait_for_log(r'graph from .*pose_graph/edges: 10000 vertices', 60.0)
-        time.sleep(0.3)  # well inside a scoring of seconds
-        assert 'candidates scored on' not in server.log(), 'scoring ended before the signal'
+        assert peer.spin_until(lambda: scoring.get('busy') == 'true', 60.0), scoring
+        peer.spin_until(lambda: False, 0.3)  # well inside a scoring of seconds
+        assert scoring.get('busy') == 'true' and scoring.get('scored') == '0', scoring
         start = time.monotonic()
         server.process.send_signal(sig)
         code = server.process.wait(30)
@@ -148,6 +158,7 @@ def test_a_signal_while_scoring_exits_0_at_once_and_cleanly(
     finally:
         for endpoint in (vertices, edges, candidates):
             node.destroy_publisher(endpoint)
+        node.destroy_subscription(diagnostics)
     log = server.log()
     assert code == 0, log
     assert elapsed < EXIT_BOUND, f'{elapsed:.2f} s\n{log}'
