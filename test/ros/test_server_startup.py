@@ -110,7 +110,7 @@ def test_a_graph_publisher_of_another_type_is_warned_about(
 
 
 #: The bound the tests put on the exit after a signal while scoring [s]: the contract is 1 s,
-#: measured 0.3-0.4 s on a loaded 2-core machine; CI gets headroom.
+#: measured 0.27-0.35 s on a 2-core machine at load average 10.9; CI gets headroom.
 EXIT_BOUND = 5.0
 
 
