@@ -126,9 +126,11 @@ class ScoringJob:
     """A scoring that is due: the graph, batch and settings it uses, immutable.
 
     Taken when the message that made it due was accepted, so later messages do not change it.
+    A batch that arrives before the first graph is a job without a graph (``graph`` is
+    ``None``): it waits until the first graph is given to it.
     """
 
-    graph: PoseGraph
+    graph: PoseGraph | None
     batch: conversions.CandidateBatch
     settings: ServerSettings
     #: 1-based numbers of the graph update and of the batch, in the order accepted.
@@ -139,12 +141,19 @@ class ScoringJob:
     topic: str
     #: Wall-clock time (``time.time()``) when that message was accepted.
     accepted_at: float
+    #: The graph's header stamp, or when it was received [s] (``graph_stamp`` of the answer).
+    graph_stamp: float = float('nan')
 
     @property
     def answers_new_batch(self) -> bool:
         """Whether a new candidate batch made it due (its answer must not be dropped); else
         it re-scores the latest batch after a new graph or a parameter change."""
         return self.kind is not None and not self.kind.is_graph
+
+    @property
+    def waits_for_graph(self) -> bool:
+        """Whether this batch arrived before any graph and waits for the first one."""
+        return self.graph is None
 
 
 @dataclass(frozen=True, eq=False)
@@ -158,6 +167,10 @@ class ScoredBatch:
     node_count: int
     edge_count: int
     scoring_seconds: float
+    #: The graph it was scored on, as the answer's ``graph_*`` columns name it.
+    graph: conversions.GraphIdentity
+    #: Whether it re-scores a batch answered before (the answer's ``rescore`` column).
+    rescore: bool
     utilities_message: Any
     markers_message: Any
     #: ``None`` when no candidate has a finite utility.
@@ -191,8 +204,11 @@ class EngineResult:
     warning: str | None = None
     #: The graph this message made current, if it did.
     graph: PoseGraph | None = None
-    #: The outputs, when :attr:`status` is :attr:`Status.SCORED`.
+    #: The outputs, when :attr:`status` is :attr:`Status.SCORED` (the last of :attr:`answers`).
     scored: ScoredBatch | None = None
+    #: Every scoring :meth:`UtilityEngine.handle` did for this message, in order: more than
+    #: one when batches waited for the first graph and this message brought it.
+    answers: tuple[ScoredBatch, ...] = ()
     #: The error that rejected the message, when :attr:`status` is :attr:`Status.REJECTED`.
     error: GraphOptError | None = None
     #: The scoring that is due, when :attr:`status` is :attr:`Status.PENDING`.
@@ -233,6 +249,8 @@ class UtilityEngine:
         self.settings = settings
         self.types = types
         self.graph: PoseGraph | None = None
+        #: :attr:`graph`'s header stamp, or when it was received [s].
+        self.graph_stamp = float('nan')
         self.batch: conversions.CandidateBatch | None = None
         self._vertices: conversions.VertexTable | None = None
         self._edges: conversions.EdgeTable | None = None
@@ -243,37 +261,82 @@ class UtilityEngine:
         self.batch_updates = 0
         self._scorer: CandidateScorer | None = None
         self._scorer_settings: ServerSettings | None = None
+        #: Batches that arrived before the first graph (:meth:`handle` only; the live node
+        #: keeps them in its scoring queue).
+        self._awaiting: list[ScoringJob] = []
 
-    def handle(self, kind: InputKind, topic: str, msg: Any) -> EngineResult:
-        """Process one message of ``kind`` received on ``topic`` (named in warnings): accept it
-        and, when a scoring is due, score at once.
+    def handle(
+        self, kind: InputKind, topic: str, msg: Any, received: float | None = None
+    ) -> EngineResult:
+        """Process one message of ``kind`` received on ``topic`` (named in warnings) at
+        ``received`` seconds: accept it and, when a scoring is due, score at once.
+
+        Batches that arrive before the first graph wait (at most ``max_pending_batches``, the
+        oldest dropped) and are each answered, in order, when it arrives, as the live node does.
 
         Returns
         -------
         EngineResult
-            Status, warning and, when scored, the outputs. Errors that bad input causes are
-            returned as :attr:`Status.REJECTED` with the reason; any other exception propagates.
+            Status, warning and, when scored, the outputs (:attr:`EngineResult.answers`). Errors
+            that bad input causes are returned as :attr:`Status.REJECTED` with the reason; any
+            other exception propagates.
         """
-        result = self.accept(kind, topic, msg)
-        if result.job is None:
+        result = self.accept(kind, topic, msg, received)
+        job = result.job
+        if job is None:
             return result
-        try:
-            scored = self.score(result.job)
-        except GraphOptError as exc:
-            return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
-        return EngineResult(Status.SCORED, kind, topic, graph=result.graph, scored=scored)
+        if job.waits_for_graph:
+            self._awaiting.append(job)
+            del self._awaiting[: -self.settings.max_pending_batches]
+            return replace(result, status=Status.STORED, job=None)
+        jobs = [
+            replace(j, graph=job.graph, graph_stamp=job.graph_stamp, settings=job.settings)
+            for j in self._awaiting
+        ]
+        if not (jobs and not job.answers_new_batch and jobs[-1].batch_update == job.batch_update):
+            jobs.append(job)  # else the first graph's re-scoring is the latest batch's answer
+        self._awaiting = []
+        answers = []
+        for each in jobs:
+            try:
+                answers.append(self.score(each))
+            except GraphOptError as exc:
+                return EngineResult(
+                    Status.REJECTED,
+                    kind,
+                    topic,
+                    f'rejected: {exc}',
+                    error=exc,
+                    answers=tuple(answers),
+                )
+        return EngineResult(
+            Status.SCORED,
+            kind,
+            topic,
+            graph=result.graph,
+            scored=answers[-1],
+            answers=tuple(answers),
+        )
 
-    def accept(self, kind: InputKind, topic: str, msg: Any) -> EngineResult:
+    def accept(
+        self, kind: InputKind, topic: str, msg: Any, received: float | None = None
+    ) -> EngineResult:
         """Convert and keep one message of ``kind`` from ``topic``, without scoring.
+
+        ``received`` [s] (default: now, ``time.time()``) is the graph's stamp when its message
+        has no header stamp.
 
         Returns
         -------
         EngineResult
             :attr:`Status.PENDING` with the :class:`ScoringJob` when the latest graph and batch
-            are to be scored, else stored, held or rejected. Errors that bad input causes are
-            returned as :attr:`Status.REJECTED` with the reason and the error; any other
-            exception propagates.
+            are to be scored (or, before the first graph, a job that waits for it), else stored,
+            held or rejected. Errors that bad input causes are returned as
+            :attr:`Status.REJECTED` with the reason and the error; any other exception
+            propagates.
         """
+        if received is None:
+            received = time.time()
         settings = self.settings
         labelled = settings.graph_layout is GraphLayout.LABELLED
         try:
@@ -285,7 +348,7 @@ class UtilityEngine:
                 )
                 self._vertices = read_vertices(msg, topic, settings.limits)
                 self._vertices_count += 1
-                return self._pair(kind, topic)
+                return self._pair(kind, topic, received)
             if kind is InputKind.EDGES:
                 read_edges = (
                     conversions.edges_from_multiarray
@@ -313,12 +376,13 @@ class UtilityEngine:
                     raise MessageError(topic, 'data', f'row {row}: {reason}')
                 self._edges = edges
                 self._edges_count += 1
-                result = self._pair(kind, topic)
+                result = self._pair(kind, topic, received)
                 return replace(
                     result, repaired_edges=edges.repaired, warning=result.warning or warning
                 )
             if kind.is_graph:
-                return self._set_graph(kind, topic, self._convert_graph(kind, topic, msg))
+                graph = self._convert_graph(kind, topic, msg)
+                return self._set_graph(kind, topic, graph, _header_stamp(kind, msg) or received)
             if kind is InputKind.CANDIDATE_MARKERS:
                 self.batch = conversions.candidates_from_markers(
                     msg, topic, settings.limits, settings.map_frame
@@ -333,12 +397,17 @@ class UtilityEngine:
             return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
 
     def accept_serialized(
-        self, kind: InputKind, topic: str, data: bytes, decode: Callable[[bytes], Any]
+        self,
+        kind: InputKind,
+        topic: str,
+        data: bytes,
+        decode: Callable[[bytes], Any],
+        received: float | None = None,
     ) -> EngineResult:
         """:meth:`accept` for a message still serialized: refused undecoded when over
         ``max_message_bytes`` or (a Path) over ``max_points_per_candidate``
         (:func:`~graph_opt.ros.conversions.serialized.check_serialized`), else ``decode``-d
-        and accepted."""
+        and accepted (``received`` as :meth:`accept` takes it)."""
         from graph_opt.ros.conversions.serialized import check_serialized
 
         settings = self.settings
@@ -351,7 +420,13 @@ class UtilityEngine:
                 raise MessageError(topic, 'serialized', f'does not decode: {exc}') from None
         except GraphOptError as exc:
             return EngineResult(Status.REJECTED, kind, topic, f'rejected: {exc}', error=exc)
-        return self.accept(kind, topic, msg)
+        return self.accept(kind, topic, msg, received)
+
+    def forget_batch(self, batch_update: int) -> None:
+        """Drop the latest batch if it is batch number ``batch_update`` (it was refused while
+        waiting for the first graph: that graph must not answer it as a re-scoring)."""
+        if self.batch is not None and self.batch_updates == batch_update:
+            self.batch = None
 
     def rescore(self, topic: str = 'parameters') -> ScoringJob | None:
         """The scoring of the latest graph and batch with the current :attr:`settings` (after a
@@ -376,7 +451,7 @@ class UtilityEngine:
             )
         return conversions.graph_from_slam_toolbox_pose_graph(msg, topic, settings.limits)
 
-    def _pair(self, kind: InputKind, topic: str) -> EngineResult:
+    def _pair(self, kind: InputKind, topic: str, received: float) -> EngineResult:
         if self._vertices is None or self._edges is None:
             return EngineResult(Status.HELD, kind, topic)
         vertices_new = self._vertices_count != self._paired[0]
@@ -394,13 +469,16 @@ class UtilityEngine:
             )
         self._paired = (self._vertices_count, self._edges_count)
         graph = conversions.graph_from_tables(self._vertices, self._edges, topic)
-        return self._set_graph(kind, topic, graph)
+        return self._set_graph(kind, topic, graph, received)
 
-    def _set_graph(self, kind: InputKind, topic: str, graph: PoseGraph) -> EngineResult:
+    def _set_graph(
+        self, kind: InputKind, topic: str, graph: PoseGraph, stamp: float
+    ) -> EngineResult:
         beyond = graph_problem(graph, self.settings.bounds)
         if beyond is not None:
             raise LimitError(topic, 'graph', beyond)
         self.graph = conversions.require_connected(graph, topic)
+        self.graph_stamp = stamp
         self.graph_updates += 1
         return self._due(kind, topic, graph)
 
@@ -408,7 +486,8 @@ class UtilityEngine:
         self, kind: InputKind | None, topic: str, new_graph: PoseGraph | None
     ) -> EngineResult:
         graph, batch = self.graph, self.batch
-        if graph is None or batch is None:
+        new_batch = kind is not None and not kind.is_graph
+        if batch is None or (graph is None and not new_batch):
             return EngineResult(Status.STORED, kind, topic, graph=new_graph)
         job = ScoringJob(
             graph,
@@ -419,6 +498,7 @@ class UtilityEngine:
             kind,
             topic,
             time.time(),
+            self.graph_stamp,
         )
         return EngineResult(Status.PENDING, kind, topic, graph=new_graph, job=job)
 
@@ -441,6 +521,8 @@ class UtilityEngine:
             From the core, when a candidate cannot be scored on the graph.
         """
         graph, batch, settings = job.graph, job.batch, job.settings
+        if graph is None:
+            raise ValueError('a job waiting for the first graph cannot be scored')
         start = time.perf_counter()
         utilities = self._scorer_for(graph, settings).score(batch.paths, settings.utility)
         seconds = time.perf_counter() - start
@@ -448,6 +530,8 @@ class UtilityEngine:
             batch = replace(batch, frame_id=settings.map_frame)
         best = best_candidate(utilities)
         types = self.types
+        identity = conversions.GraphIdentity.of(graph, job.graph_stamp)
+        rescore = not job.answers_new_batch
         scored = ScoredBatch(
             batch=batch,
             criteria=settings.criteria,
@@ -456,8 +540,10 @@ class UtilityEngine:
             node_count=graph.node_count,
             edge_count=graph.edge_count,
             scoring_seconds=seconds,
+            graph=identity,
+            rescore=rescore,
             utilities_message=conversions.utilities_message(
-                types, batch.ids, settings.criteria, utilities, batch.stamp
+                types, batch.ids, settings.criteria, utilities, batch.stamp, identity, rescore
             ),
             markers_message=conversions.utility_markers(
                 types, batch, utilities, settings.criteria[0], best
@@ -467,3 +553,26 @@ class UtilityEngine:
             ),
         )
         return scored
+
+
+def first_marker_header(msg: Any) -> Any:
+    """The header of a MarkerArray's first marker that is not a DELETE or DELETEALL (``None``
+    when there is none): what a batch or a marker graph is stamped with."""
+    skipped = (conversions.DELETE, conversions.DELETEALL)
+    return next((m.header for m in msg.markers if m.action not in skipped), None)
+
+
+def _header_stamp(kind: InputKind, msg: Any) -> float | None:
+    """The header stamp [s] of a graph message that has one (``None``: none, or zero).
+
+    slam_toolbox's markers: the first vertex or edge marker's; rtabmap's MapGraph and
+    slam_toolbox's PoseGraph: the message's. The ``pose_graph/*`` tables have no header.
+    """
+    if kind is InputKind.MARKER_GRAPH:
+        header = first_marker_header(msg)
+    else:
+        header = getattr(msg, 'header', None)
+    if header is None:
+        return None
+    stamp = int(header.stamp.sec) + 1e-9 * int(header.stamp.nanosec)
+    return stamp if stamp != 0.0 else None

@@ -40,10 +40,11 @@ _SE3_DIAGONAL = [11.11, 6.25, 6.25, 250.0, 250.0, 250.0]
 class GraphDurability(enum.Enum):
     """Durability QoS of the pose-graph subscriptions (``pose_graph/*`` and the other graphs).
 
-    ``AUTOMATIC`` (default): two subscriptions per graph topic, one transient local (receives a
-    latched graph published before the server started) and one volatile (matches publishers
-    that offer only volatile, e.g. ROS's default QoS); a message delivered to both is used
-    once. So latched and default-QoS publishers are both heard, whichever starts first.
+    ``AUTOMATIC`` (default): a volatile subscription per graph topic from the start (matches
+    every publisher, e.g. ROS's default QoS, as soon as DDS discovers it), and a transient-local
+    one while every publisher discovered is latched (receives their graph published before the
+    server started); a message delivered to both is used once
+    (:mod:`graph_opt.ros.graph_inputs`).
     ``TRANSIENT_LOCAL`` receives a latched graph but matches only transient-local publishers;
     ``VOLATILE`` matches every publisher but misses what was published before it started;
     ``BEST_AVAILABLE`` picks transient-local if every publisher discovered when the server
@@ -277,6 +278,21 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         read_only=True,
     ),
     ParameterSpec(
+        'first_graph_timeout_sec',
+        10.0,
+        'Batches sent before the first graph wait this long for it, then are refused '
+        '(no_graph_yet); diagnostics WARN while no graph has come this long after start [s]',
+        limits=(0.0, 86400.0),
+        read_only=True,
+    ),
+    ParameterSpec(
+        'pending_warn_batches',
+        5,
+        'Diagnostics WARN while at least this many scorings wait',
+        limits=(1, 10_000),
+        read_only=True,
+    ),
+    ParameterSpec(
         'warning_throttle_sec',
         5.0,
         'Warnings about bad messages repeat at most this often, per topic [s]',
@@ -323,6 +339,8 @@ class ServerSettings:
     repair_information: bool
     graph_durability: GraphDurability
     max_pending_batches: int
+    first_graph_timeout_sec: float
+    pending_warn_batches: int
     warning_throttle_sec: float
     diagnostics_period_sec: float
     counters_log_period_sec: float
@@ -559,6 +577,8 @@ def settings_from_parameters(values: Mapping[str, object]) -> ServerSettings:
         repair_information=read.flag('repair_information'),
         graph_durability=read.choice('graph_durability', _enum_parser(GraphDurability)),
         max_pending_batches=read.integer('max_pending_batches'),
+        first_graph_timeout_sec=read.number('first_graph_timeout_sec'),
+        pending_warn_batches=read.integer('pending_warn_batches'),
         warning_throttle_sec=read.number('warning_throttle_sec'),
         diagnostics_period_sec=read.number('diagnostics_period_sec'),
         counters_log_period_sec=read.number('counters_log_period_sec'),
