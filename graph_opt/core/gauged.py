@@ -28,6 +28,14 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
+from graph_opt.core.ordering import (
+    Ordering,
+    PermutedLU,
+    block_order,
+    factorize,
+    pattern_order,
+    vertex_order,
+)
 from graph_opt.core.pose_graph import FloatArray, IntArray
 from graph_opt.core.selected_inverse import filled_pattern, selected_inverse_diagonal
 
@@ -117,32 +125,34 @@ def _symmetric_sqrt_factors(blocks: FloatArray) -> FloatArray:
 class Factor:
     """A sparse factorization of a symmetric positive definite matrix, or its failure.
 
-    SuperLU in symmetric mode without pivoting: ``U``'s diagonal holds the pivots of
+    SuperLU in symmetric mode without pivoting, in a fill-reducing order
+    (:mod:`~graph_opt.core.ordering`): ``order`` (a scalar order, as
+    :func:`~graph_opt.core.ordering.block_order` makes for a block Laplacian) when given,
+    else ``ordering`` of the matrix's own pattern. ``U``'s diagonal holds the pivots of
     ``L D L^T``. A pivot below ``1e-13`` of its own diagonal entry marks the matrix singular
     (rank-deficient information leaves round-off pivots of 2e-14 relative and less; the
     worst well-posed bundled FIM, INTEL's, has 3e-11), as does an exactly singular matrix.
     """
 
     matrix: sp.csc_matrix
-    lu: spla.SuperLU | None = field(init=False, default=None)
+    order: IntArray | None = None
+    ordering: Ordering = Ordering.AUTO
+    lu: PermutedLU | None = field(init=False, default=None)
     log_det: float = field(init=False, default=-math.inf)
 
     def __post_init__(self) -> None:
         if self.matrix.shape[0] == 0:
             self.log_det = 0.0
             return
+        order = self.order
+        if order is None and self.ordering not in (Ordering.COLAMD, Ordering.MMD):
+            order = pattern_order(self.matrix, self.ordering)
         try:
-            lu = spla.splu(
-                self.matrix,
-                permc_spec='MMD_AT_PLUS_A',
-                diag_pivot_thresh=0.0,
-                options={'SymmetricMode': True},
-            )
+            lu = factorize(self.matrix, order, self.ordering)
         except RuntimeError:
             return
         pivots = lu.U.diagonal()
-        order = np.argsort(lu.perm_c)
-        diagonal = self.matrix.diagonal()[order]
+        diagonal = self.matrix.diagonal()[lu.order]
         if not np.all(pivots > _SINGULAR_PIVOT * np.maximum(diagonal, 1e-300)):
             return
         self.lu = lu
@@ -157,7 +167,7 @@ class Factor:
         """Diagonal of the inverse by selected inversion (:mod:`selected_inverse`)."""
         lu = self.lu
         assert lu is not None
-        order = np.argsort(lu.perm_c)
+        order = lu.order
         permuted = self.matrix[order][:, order]
         indptr, indices = filled_pattern(permuted)
         lower = sp.csc_matrix(lu.L)
@@ -388,6 +398,8 @@ class BlockLaplacian(GaugedOperator):
     edges: IntArray
     blocks: FloatArray
     connected: bool = True
+    #: The factorization's fill-reducing ordering (:mod:`~graph_opt.core.ordering`).
+    ordering: Ordering = Ordering.AUTO
     eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray] = field(
         default_factory=dict, init=False, repr=False
     )
@@ -452,8 +464,12 @@ class BlockLaplacian(GaugedOperator):
 
     @cached_property
     def factor(self) -> Factor:
-        """The factorization of ``M_r``, computed once."""
-        return Factor(self.reduced)
+        """The factorization of ``M_r``, computed once, in an order chosen on the vertex graph
+        (:func:`~graph_opt.core.ordering.vertex_order`, shared by Laplacians of one graph)."""
+        if self.ordering in (Ordering.COLAMD, Ordering.MMD):
+            return Factor(self.reduced, ordering=self.ordering)
+        order = vertex_order(self.node_count, self.edges, self.ordering)
+        return Factor(self.reduced, block_order(order, self.block), self.ordering)
 
     @property
     def degenerate(self) -> bool:

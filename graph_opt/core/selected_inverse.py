@@ -22,6 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from graph_opt.core.ordering import PermutedLU
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
 
@@ -129,8 +130,10 @@ class PartialInverse:
     permutation: IntArray
 
     @classmethod
-    def of(cls, lu: spla.SuperLU) -> PartialInverse | None:
-        """The partial inverse of ``lu``, or ``None`` when its row and column orders differ."""
+    def of(cls, lu: spla.SuperLU | PermutedLU) -> PartialInverse | None:
+        """The partial inverse of ``lu`` (SuperLU's, or one in a chosen order,
+        :class:`~graph_opt.core.ordering.PermutedLU`), or ``None`` when its row and column
+        orders differ."""
         if not np.array_equal(lu.perm_r, lu.perm_c):
             return None
         lower = sp.csc_matrix(lu.L)

@@ -1,4 +1,5 @@
-"""Synthetic pose graphs for scale tests and benchmarks: lawnmower grid worlds, and a
+"""Synthetic pose graphs for scale tests and benchmarks: lawnmower grid worlds, random walks
+with loop closures, chains, stars, and a
 stiff graph with long lever arms (an ill-conditioned adjoint-frame FIM).
 
 A robot sweeps a ``rows x cols`` grid row by row (boustrophedon), one vertex per cell, with
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph
 
 #: Edge information of the grid world, over ``(x, y, theta)``: the paper's eq. 47.
 GRID_INFORMATION = np.array([[11.11, -3.0, 0.0], [-3.0, 6.25, 0.0], [0.0, 0.0, 250.0]])
@@ -96,4 +97,116 @@ def stiff_lever_graph(n: int = 60) -> PoseGraph:
     poses[:, 2] = np.linspace(0.0, 3.0, n)
     return PoseGraph.from_arrays(
         Group.SE2, np.arange(n), poses, pairs, np.broadcast_to(information, (len(pairs), 3, 3))
+    )
+
+
+def random_walk_world(
+    steps: int,
+    arena: float | None = None,
+    loop_closure_radius: float = 1.5,
+    min_id_gap: int = 20,
+    seed: int = 0,
+) -> PoseGraph:
+    """A random walk of 1 m steps in a square arena, with loop closures, as SE(2).
+
+    Parameters
+    ----------
+    steps
+        Vertices ``n`` (ids ``0 .. n-1`` in driving order).
+    arena
+        Side of the square arena [m]; default ``sqrt(n)``, so that the walk revisits places
+        at every size. The walk turns by a normal angle of 0.3 rad a step and turns back
+        when it would leave the arena.
+    loop_closure_radius, min_id_gap
+        Each vertex closes a loop to the nearest vertex within ``loop_closure_radius`` whose
+        id is at least ``min_id_gap`` below its own (if any).
+    seed
+        Seed of the walk and of the information's scale.
+
+    Returns
+    -------
+    PoseGraph
+        Odometry edges ``(i, i+1)`` and loop closures; information
+        :data:`GRID_INFORMATION` times a factor drawn uniformly in ``[0.5, 2]`` per edge
+        (loop closures at half that), so that the edge weights are not constant.
+
+    Examples
+    --------
+    >>> g = random_walk_world(2000)
+    >>> g.node_count, g.edge_count > 2000
+    (2000, True)
+    """
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    side = float(np.sqrt(steps)) if arena is None else float(arena)
+    turns = rng.normal(0.0, 0.3, steps)
+    poses = np.zeros((steps, 3))
+    x, y, heading = side / 2, side / 2, 0.0
+    for i in range(steps):
+        poses[i] = x, y, heading
+        heading += turns[i]
+        nx, ny = x + np.cos(heading), y + np.sin(heading)
+        if not (0.0 <= nx <= side and 0.0 <= ny <= side):
+            heading += np.pi
+            nx, ny = x + np.cos(heading), y + np.sin(heading)
+        x, y = nx, ny
+    ids = np.arange(steps)
+    tree = cKDTree(poses[:, :2])
+    pairs = tree.query_pairs(loop_closure_radius, output_type='ndarray')
+    pairs = np.sort(pairs, axis=1)[:, ::-1]  # (newer, older)
+    pairs = pairs[pairs[:, 0] - pairs[:, 1] >= min_id_gap]
+    distance = np.linalg.norm(poses[pairs[:, 0], :2] - poses[pairs[:, 1], :2], axis=1)
+    order = np.lexsort((distance, pairs[:, 0]))
+    pairs = pairs[order]
+    first = np.ones(pairs.shape[0], dtype=bool)
+    first[1:] = pairs[1:, 0] != pairs[:-1, 0]
+    loops = pairs[first]
+    edges = np.vstack([np.column_stack([ids[:-1], ids[1:]]), loops])
+    scale: FloatArray = np.asarray(rng.uniform(0.5, 2.0, edges.shape[0]))
+    scale[steps - 1 :] *= 0.5
+    information = scale[:, None, None] * GRID_INFORMATION
+    return PoseGraph.from_arrays(Group.SE2, ids, poses, edges, information)
+
+
+def chain_graph(n: int) -> PoseGraph:
+    """``n`` SE(2) vertices 1 m apart on a line, odometry only (:data:`GRID_INFORMATION`).
+
+    Examples
+    --------
+    >>> chain_graph(5).edge_count
+    4
+    """
+    ids = np.arange(n)
+    poses = np.column_stack([ids.astype(float), np.zeros(n), np.zeros(n)])
+    edges = np.column_stack([ids[:-1], ids[1:]])
+    return PoseGraph.from_arrays(
+        Group.SE2, ids, poses, edges, np.broadcast_to(GRID_INFORMATION, (n - 1, 3, 3))
+    )
+
+
+def star_graph(n: int, hub_last: bool = False) -> PoseGraph:
+    """``n`` SE(2) vertices on a circle around a hub joined to each of them.
+
+    Parameters
+    ----------
+    n
+        Vertices, hub included (``n - 1`` edges).
+    hub_last
+        The hub is vertex ``n - 1`` (the last) instead of 0 (the anchor).
+
+    Examples
+    --------
+    >>> star_graph(6, hub_last=True).edge_count
+    5
+    """
+    ids = np.arange(n)
+    hub = n - 1 if hub_last else 0
+    angle = 2.0 * np.pi * ids / max(n - 1, 1)
+    poses = np.column_stack([np.cos(angle), np.sin(angle), angle])
+    poses[hub] = 0.0
+    leaves = ids[ids != hub]
+    edges = np.column_stack([np.full(leaves.size, hub), leaves])
+    return PoseGraph.from_arrays(
+        Group.SE2, ids, poses, edges, np.broadcast_to(GRID_INFORMATION, (n - 1, 3, 3))
     )
