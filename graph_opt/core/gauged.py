@@ -29,9 +29,10 @@ import scipy.sparse.linalg as spla
 
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
 from graph_opt.core.ordering import (
+    EliminationOrder,
     Ordering,
     PermutedLU,
-    block_order,
+    block_tree,
     factorize,
     pattern_order,
     vertex_order,
@@ -126,8 +127,8 @@ class Factor:
     """A sparse factorization of a symmetric positive definite matrix, or its failure.
 
     SuperLU in symmetric mode without pivoting, in a fill-reducing order
-    (:mod:`~graph_opt.core.ordering`): ``order`` (a scalar order, as
-    :func:`~graph_opt.core.ordering.block_order` makes for a block Laplacian) when given,
+    (:mod:`~graph_opt.core.ordering`): ``order`` (a scalar order and its elimination tree,
+    as :func:`~graph_opt.core.ordering.block_tree` makes for a block Laplacian) when given,
     else ``ordering`` of the matrix's own pattern. ``U``'s diagonal holds the pivots of
     ``L D L^T``. A pivot below ``1e-13`` of its own diagonal entry marks the matrix singular
     (rank-deficient information leaves round-off pivots of 2e-14 relative and less; the
@@ -135,7 +136,7 @@ class Factor:
     """
 
     matrix: sp.csc_matrix
-    order: IntArray | None = None
+    order: EliminationOrder | None = None
     ordering: Ordering = Ordering.AUTO
     lu: PermutedLU | None = field(init=False, default=None)
     log_det: float = field(init=False, default=-math.inf)
@@ -469,7 +470,7 @@ class BlockLaplacian(GaugedOperator):
         if self.ordering in (Ordering.COLAMD, Ordering.MMD):
             return Factor(self.reduced, ordering=self.ordering)
         order = vertex_order(self.node_count, self.edges, self.ordering)
-        return Factor(self.reduced, block_order(order, self.block), self.ordering)
+        return Factor(self.reduced, block_tree(order, self.block), self.ordering)
 
     @property
     def degenerate(self) -> bool:

@@ -57,7 +57,7 @@ class Ordering(enum.Enum):
 _SUPERLU_SPEC = {Ordering.COLAMD: 'COLAMD', Ordering.MMD: 'MMD_AT_PLUS_A'}
 #: Vertex orderings kept, by graph (several Laplacians of one graph share theirs).
 _CACHE_SIZE = 8
-_cache: OrderedDict[tuple[int, str, bytes], IntArray] = OrderedDict()
+_cache: OrderedDict[tuple[int, str, bytes], EliminationOrder] = OrderedDict()
 
 
 def _reduced_vertex_pattern(node_count: int, edges: IntArray) -> sp.csr_matrix:
@@ -112,12 +112,44 @@ def choose_ordering(pattern: sp.spmatrix) -> Ordering:
     return Ordering.AMD if natural_order_may_fill(pattern) else Ordering.NATURAL
 
 
-def amd_order(pattern: sp.spmatrix) -> IntArray:
-    """AMD order of a symmetric pattern, by ``qdldl``'s AMD.
+@dataclass(frozen=True, eq=False)
+class EliminationOrder:
+    """An elimination order and its elimination tree.
+
+    Attributes
+    ----------
+    order
+        ``order[k]``: the row eliminated ``k``-th.
+    parent
+        ``parent[k]``: the position (in elimination order) of the parent of position ``k``
+        in the elimination tree of the symbolic factor, ``-1`` for a root. Computed from the
+        structure alone, so exact zeros of a numeric factor (cancellation, zero entries
+        inside blocks) cannot cut a path to an ancestor.
+    """
+
+    order: IntArray
+    parent: IntArray
+
+
+def _first_below(lower: sp.csc_matrix) -> IntArray:
+    """Per column of a strictly lower pattern, its first row (``-1`` if empty)."""
+    lower = sp.csc_matrix(lower, copy=True)
+    lower.sort_indices()
+    counts = np.diff(lower.indptr)
+    if lower.indices.size == 0:
+        return np.full(counts.size, -1, dtype=np.int64)
+    first = lower.indices[np.minimum(lower.indptr[:-1], lower.indices.size - 1)]
+    return np.where(counts > 0, first, -1).astype(np.int64)
+
+
+def amd_order(pattern: sp.spmatrix) -> EliminationOrder:
+    """AMD order of a symmetric pattern and its elimination tree, by ``qdldl``'s AMD.
 
     ``qdldl.Solver`` orders and factors a diagonally dominant matrix of the pattern (the
     number of off-diagonal entries plus one on the diagonal, so it is positive definite
-    whatever the graph) and returns its permutation; the factor of that matrix is discarded.
+    whatever the graph) and returns its permutation and factor; the factor's stored
+    structure (QDLDL stores every entry of the symbolic pattern, zero or not) gives the
+    elimination tree, and its values are discarded.
     """
     import qdldl
 
@@ -127,31 +159,103 @@ def amd_order(pattern: sp.spmatrix) -> IntArray:
     off.data[:] = -1.0
     size = off.shape[0]
     if size <= 1:
-        return np.arange(size, dtype=np.int64)
+        return EliminationOrder(np.arange(size, dtype=np.int64), np.full(size, -1, np.int64))
     degree = -np.asarray(off.sum(axis=1)).ravel()
     matrix = sp.triu(off, k=1, format='csc') + sp.diags(degree + 1.0, format='csc')
-    solver = qdldl.Solver(sp.csc_matrix(matrix), upper=True)
-    return np.asarray(solver.factors()[2], dtype=np.int64)
+    lower, _, order = qdldl.Solver(sp.csc_matrix(matrix), upper=True).factors()
+    return EliminationOrder(np.asarray(order, dtype=np.int64), _first_below(lower))
 
 
-def pattern_order(pattern: sp.spmatrix, ordering: Ordering = Ordering.AUTO) -> IntArray:
-    """The order of a symmetric pattern's rows for ``NATURAL``, ``AMD`` or ``AUTO``."""
+def natural_order(pattern: sp.spmatrix) -> EliminationOrder:
+    """The pattern's own order; its elimination tree assumes the order cannot fill
+    (:func:`natural_order_may_fill` false), so the factor's structure is the pattern's."""
+    size = pattern.shape[0]
+    lower = sp.tril(sp.csc_matrix(pattern), k=-1, format='csc')
+    lower.eliminate_zeros()
+    return EliminationOrder(np.arange(size, dtype=np.int64), _first_below(lower))
+
+
+def pattern_order(pattern: sp.spmatrix, ordering: Ordering = Ordering.AUTO) -> EliminationOrder:
+    """The order of a symmetric pattern's rows for ``NATURAL``, ``AMD`` or ``AUTO``.
+
+    ``NATURAL`` on a pattern whose order can fill gives the tree of the unfilled pattern,
+    which is not its factor's: it is only chosen by ``AUTO`` when no fill can occur, and
+    ``NATURAL`` asked for explicitly takes AMD's tree machinery only for the order (the
+    tree then comes from :func:`elimination_tree`).
+    """
     if ordering is Ordering.AUTO:
         ordering = choose_ordering(pattern)
     if ordering is Ordering.NATURAL:
-        return np.arange(pattern.shape[0], dtype=np.int64)
+        if natural_order_may_fill(pattern):
+            order = np.arange(pattern.shape[0], dtype=np.int64)
+            return EliminationOrder(order, elimination_tree(pattern))
+        return natural_order(pattern)
     if ordering is not Ordering.AMD:
         raise ValueError(f'{ordering.value} is not computed here (SuperLU orders by it itself)')
     return amd_order(pattern)
 
 
-def vertex_order(node_count: int, edges: IntArray, ordering: Ordering = Ordering.AUTO) -> IntArray:
+def elimination_tree(pattern: sp.spmatrix) -> IntArray:
+    """Elimination tree of a symmetric pattern in its own order (Liu's algorithm).
+
+    A Python loop over the entries, ``O(nnz alpha)``: for orders whose tree is not known
+    otherwise (SuperLU's own COLAMD/MMD, a natural order that fills).
+
+    Examples
+    --------
+    The cycle 0-1-2-3-0: eliminating 0 joins 1 and 3, so 1's parent is 2, 2's is 3:
+
+    >>> cycle = sp.coo_matrix((np.ones(4), ([1, 2, 3, 3], [0, 1, 2, 0])), (4, 4))
+    >>> elimination_tree(cycle + cycle.T).tolist()
+    [1, 2, 3, -1]
+    """
+    upper = sp.csc_matrix(sp.triu(pattern, k=1))
+    upper.sort_indices()
+    size = upper.shape[0]
+    parent = np.full(size, -1, dtype=np.int64)
+    ancestor = np.full(size, -1, dtype=np.int64)
+    indptr, indices = upper.indptr, upper.indices
+    for k in range(size):
+        for i in indices[indptr[k] : indptr[k + 1]].tolist():
+            while i != -1 and i < k:
+                following = int(ancestor[i])
+                ancestor[i] = k
+                if following == -1:
+                    parent[i] = k
+                i = following
+    return parent
+
+
+def block_tree(tree: EliminationOrder, block: int) -> EliminationOrder:
+    """The scalar order and tree of ``b x b`` blocks: each vertex's ``block`` rows in turn.
+
+    The tree is that of the blocks taken dense (a superset of the scalar structure): each
+    vertex's rows form a chain ending at the first row of its parent vertex. Its ancestors
+    contain the true ones, which is all the elimination-tree solves need.
+
+    Examples
+    --------
+    >>> t = block_tree(EliminationOrder(np.array([1, 0]), np.array([1, -1])), 2)
+    >>> t.order.tolist(), t.parent.tolist()
+    ([2, 3, 0, 1], [1, 2, 3, -1])
+    """
+    order = block_order(tree.order, block)
+    within = np.arange(order.size, dtype=np.int64) + 1
+    last = np.arange(block - 1, order.size, block)
+    up = tree.parent
+    within[last] = np.where(up >= 0, up * block, -1)
+    return EliminationOrder(order, within)
+
+
+def vertex_order(
+    node_count: int, edges: IntArray, ordering: Ordering = Ordering.AUTO
+) -> EliminationOrder:
     """:func:`pattern_order` of the reduced vertex graph, cached per graph.
 
     Returns
     -------
-    IntArray
-        ``q`` with ``q[k]`` the reduced vertex (vertex ``q[k] + 1``) eliminated ``k``-th.
+    EliminationOrder
+        ``order[k]`` the reduced vertex (vertex ``order[k] + 1``) eliminated ``k``-th.
     """
     digest = hashlib.blake2b(np.ascontiguousarray(edges, dtype=np.int64).tobytes()).digest()
     key = (node_count, ordering.value, digest)
@@ -189,6 +293,8 @@ class PermutedLU:
 
     lu: spla.SuperLU
     pre_order: IntArray | None
+    #: The elimination tree in the factored order (:class:`EliminationOrder`), if known.
+    parent: IntArray | None = None
 
     @property
     def order(self) -> IntArray:
@@ -235,10 +341,12 @@ class PermutedLU:
         return out
 
 
-def factorize(matrix: sp.csc_matrix, order: IntArray | None, ordering: Ordering) -> PermutedLU:
+def factorize(
+    matrix: sp.csc_matrix, order: EliminationOrder | None, ordering: Ordering
+) -> PermutedLU:
     """``L D L^T`` of a symmetric matrix by SuperLU in the given order (no pivoting).
 
-    ``order`` (a scalar order, e.g. :func:`block_order`) is used when given; otherwise
+    ``order`` (a scalar order, e.g. :func:`block_tree`'s) is used when given; otherwise
     ``ordering`` must be ``COLAMD`` or ``MMD``, which SuperLU computes itself.
 
     Raises
@@ -251,9 +359,11 @@ def factorize(matrix: sp.csc_matrix, order: IntArray | None, ordering: Ordering)
     if order is None:
         spec, pre = _SUPERLU_SPEC[ordering], None
     else:
-        spec, pre = 'NATURAL', np.asarray(order, dtype=np.int64)
+        spec, pre = 'NATURAL', np.asarray(order.order, dtype=np.int64)
         matrix = sp.csc_matrix(matrix[pre][:, pre])
     lu = spla.splu(matrix, permc_spec=spec, diag_pivot_thresh=0.0, options=options)
     if not np.array_equal(lu.perm_r, lu.perm_c):
         raise RuntimeError('the factorization pivoted off the diagonal')
+    if order is not None and np.array_equal(lu.perm_c, np.arange(lu.perm_c.size)):
+        return PermutedLU(lu, pre, order.parent)
     return PermutedLU(lu, pre)

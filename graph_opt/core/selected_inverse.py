@@ -22,7 +22,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from graph_opt.core.ordering import PermutedLU
+from graph_opt.core.ordering import PermutedLU, elimination_tree
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
 
@@ -138,9 +138,12 @@ class PartialInverse:
             return None
         lower = sp.csc_matrix(lu.L)
         lower.sort_indices()
-        counts = np.diff(lower.indptr)
-        below = np.minimum(lower.indptr[:-1] + 1, max(lower.indices.size - 1, 0))
-        parent = np.where(counts > 1, lower.indices[below], -1).astype(np.int64)
+        parent = getattr(lu, 'parent', None)
+        if parent is None:
+            # The tree of L's stored pattern: exact zeros dropped from L may cut the chain of
+            # first rows below the diagonal, but the filled graph of that pattern contains
+            # L's graph, so its ancestors contain every row a solve reaches.
+            parent = elimination_tree(lower + lower.T)
         return cls(lower, parent, lu.U.diagonal().copy(), np.asarray(lu.perm_r, dtype=np.int64))
 
     def reach(self, columns: IntArray) -> IntArray:
