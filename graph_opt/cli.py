@@ -2,6 +2,10 @@
 
 Known errors (:class:`~graph_opt.core.errors.GraphOptError`) print as one line on stderr and
 exit with code 2; anything else keeps its traceback.
+
+Start-up: only the chosen command's options are built, so only its modules are imported
+(``python -m graph_opt --help`` imports neither numpy nor scipy); modules needed by one
+command alone are imported inside it.
 """
 
 from __future__ import annotations
@@ -12,16 +16,15 @@ import math
 import sys
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from graph_opt.core.analysis import analyse_graph
-from graph_opt.core.criteria import ALL_CRITERIA, Spectrum
 from graph_opt.core.errors import GraphOptError
-from graph_opt.core.fim import Frame
-from graph_opt.core.gauged import Method
-from graph_opt.core.growth import ExperimentResult, run_experiment
-from graph_opt.core.io import read_g2o_file
-from graph_opt.core.pose_graph import PoseGraph
-from graph_opt.threads import single_threaded_blas
+
+if TYPE_CHECKING:
+    from graph_opt.core.criteria import Spectrum
+    from graph_opt.core.fim import Frame
+    from graph_opt.core.growth import ExperimentResult
+    from graph_opt.core.pose_graph import PoseGraph
 
 EXIT_INPUT_ERROR = 2
 
@@ -88,6 +91,8 @@ def _load(path: Path, args: argparse.Namespace | None = None) -> PoseGraph:
     Repairs are warned about once on stderr and counted in ``args.repaired_edges`` (which
     :func:`_print_json` adds to the JSON).
     """
+    from graph_opt.core.io import read_g2o_file
+
     repair = bool(getattr(args, 'repair_information', False))
     read = read_g2o_file(path, repair_information=repair)
     if args is not None:
@@ -108,6 +113,11 @@ def _format_value(value: float) -> str:
 
 def run_criteria(args: argparse.Namespace) -> int:
     """The ``criteria`` command."""
+    from graph_opt.core.analysis import analyse_graph
+    from graph_opt.core.criteria import ALL_CRITERIA, Spectrum
+    from graph_opt.core.fim import Frame
+    from graph_opt.core.gauged import Method
+
     graph = _load(args.file, args)
     report = analyse_graph(graph, Frame(args.frame), Spectrum(args.spectrum), Method(args.method))
     if args.json:
@@ -150,6 +160,8 @@ def _progress(total: int | None, label: str) -> Callable[[Iterator[int]], Iterat
 
 def format_table_row(name: str, result: ExperimentResult) -> str:
     """The paper's Table I row: n, m, d, median % errors, accumulated seconds, time reduction."""
+    from graph_opt.core.criteria import ALL_CRITERIA
+
     errors = result.median_error_pct()
     cells = [f'{errors[c]:.2f}%' if math.isfinite(errors[c]) else '-' for c in ALL_CRITERIA]
     trends = result.trend_agreement()
@@ -179,7 +191,7 @@ TABLE_HEADER = (
 
 def _print_constants(graph: PoseGraph, result: ExperimentResult) -> None:
     """Eq. 34's constants ``||Phi_bar||_p`` and the measured ratios ``X(Y) / X(L)``."""
-    from graph_opt.core.criteria import kiefer_matrix_norms
+    from graph_opt.core.criteria import ALL_CRITERIA, kiefer_matrix_norms
     from graph_opt.core.fim import constant_information
 
     phi = constant_information(graph.group)[None]
@@ -203,8 +215,9 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     """The ``experiment`` command."""
     if args.every < 1:
         raise GraphOptError(f'--every must be at least 1, got {args.every}')
-    from graph_opt.core.fim import Information, with_information
-    from graph_opt.core.growth import Weighting, until_first_loop
+    from graph_opt.core.criteria import ALL_CRITERIA, Spectrum
+    from graph_opt.core.fim import Frame, Information, with_information
+    from graph_opt.core.growth import Weighting, run_experiment, until_first_loop
 
     information = Information(args.information)
     if information is Information.CONSTANT and Frame(args.frame) is not Frame.LOCAL:
@@ -249,6 +262,8 @@ def run_experiment_command(args: argparse.Namespace) -> int:
 
 def run_paper_table(args: argparse.Namespace) -> int:
     """The ``paper-table`` command: Table I of the paper beside its reproduction."""
+    from graph_opt.core.criteria import Spectrum
+    from graph_opt.core.fim import Frame
     from graph_opt.paper import MARKDOWN_HEADER, PAPER_TABLE, markdown_rows, reproduce
 
     frame, spectrum = Frame(args.frame), Spectrum(args.spectrum)
@@ -274,6 +289,8 @@ def run_paper_table(args: argparse.Namespace) -> int:
 def run_agreement(args: argparse.Namespace) -> int:
     """The ``agreement`` command: do Y and L_gamma rank candidate batches alike?"""
     from graph_opt.core.agreement import ranking_agreement
+    from graph_opt.core.criteria import ALL_CRITERIA, Spectrum
+    from graph_opt.core.fim import Frame
 
     graph = _load(args.file, args)
     if graph.poses is None:
@@ -306,13 +323,10 @@ def _every_option(text: str) -> int | dict[str, int]:
     return {name.strip(): int(k) for name, k in pairs}
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``python -m graph_opt``."""
-    parser = argparse.ArgumentParser(
-        prog='graph_opt', description='Optimality criteria of pose graphs and their Laplacians.'
-    )
-    sub = parser.add_subparsers(dest='command', required=True)
-    criteria = sub.add_parser('criteria', help='criteria of Y and L_gamma for a whole graph')
+def _add_criteria_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from graph_opt.core.gauged import Method
+
+    criteria = sub.add_parser('criteria', help=COMMANDS['criteria'])
     _graph_options(criteria)
     criteria.add_argument(
         '--method',
@@ -322,7 +336,10 @@ def build_parser() -> argparse.ArgumentParser:
         "eigh (dense eigvalsh, the paper's way)",
     )
     criteria.set_defaults(run=run_criteria)
-    experiment = sub.add_parser('experiment', help="the paper's growth experiment (Table I)")
+
+
+def _add_experiment_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    experiment = sub.add_parser('experiment', help=COMMANDS['experiment'])
     _graph_options(experiment)
     experiment.add_argument('--every', type=int, default=1, help='evaluate every K-th step')
     experiment.add_argument(
@@ -351,9 +368,13 @@ def build_parser() -> argparse.ArgumentParser:
         'bound X(Y) <= X(L_gamma) for every p (eq. 40)',
     )
     experiment.set_defaults(run=run_experiment_command)
-    table = sub.add_parser(
-        'paper-table', help="reproduce the paper's Table I on the bundled datasets"
-    )
+
+
+def _add_paper_table_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    from graph_opt.core.criteria import Spectrum
+    from graph_opt.core.fim import Frame
+
+    table = sub.add_parser('paper-table', help=COMMANDS['paper-table'])
     table.add_argument(
         'datasets', nargs='*', default=['MITb', 'CSAIL', 'INTEL', 'garage'], help='bundled names'
     )
@@ -372,35 +393,91 @@ def build_parser() -> argparse.ArgumentParser:
     )
     table.add_argument('--json-dir', type=Path, default=None, help='also write JSON per dataset')
     table.set_defaults(run=run_paper_table)
-    agreement = sub.add_parser(
-        'agreement', help='rank candidate batches by Y and by L_gamma: top-1 agreement, tau'
-    )
+
+
+def _add_agreement_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    agreement = sub.add_parser('agreement', help=COMMANDS['agreement'])
     _graph_options(agreement)
     agreement.add_argument('--batches', type=int, default=8, help='growth steps sampled')
     agreement.add_argument('--candidates', type=int, default=20, help='paths per batch')
     agreement.add_argument('--seed', type=int, default=0, help='seed of the path generator')
     agreement.set_defaults(run=run_agreement)
-    from graph_opt.replay.command import add_replay_parser
 
-    add_replay_parser(sub)
-    from graph_opt.figures import add_paper_figures_parser
 
-    add_paper_figures_parser(sub)
-    from graph_opt.score import add_score_parser
+def _add_external_parser(
+    sub: argparse._SubParsersAction[argparse.ArgumentParser], command: str
+) -> None:
+    import importlib
 
-    add_score_parser(sub)
-    from graph_opt.simulate import add_simulate_parser
+    module, function = _EXTERNAL[command]
+    getattr(importlib.import_module(module), function)(sub)
 
-    add_simulate_parser(sub)
-    from graph_opt.demo import add_demo_parser
 
-    add_demo_parser(sub)
+#: Every command and its one-line help (the ``--help`` listing, built without imports).
+COMMANDS = {
+    'criteria': 'criteria of Y and L_gamma for a whole graph',
+    'experiment': "the paper's growth experiment (Table I)",
+    'paper-table': "reproduce the paper's Table I on the bundled datasets",
+    'agreement': 'rank candidate batches by Y and by L_gamma: top-1 agreement, tau',
+    'replay': 'replay a bag through the utility server offline, or --publish it onto DDS',
+    'paper-figures': "the paper's Figs. 2, 3a-d and 4a-b as PNGs in DIR",
+    'score': "score candidate paths on a graph with the utility server's model and engine",
+    'simulate': 'closed-loop active SLAM on a dataset: fim, laplacian, nearest, random',
+    'demo': 'the simulate loop over DDS: SLAM simulator, planner and utility_server',
+}
+#: Commands whose options are built in other modules: (module, function).
+_EXTERNAL = {
+    'replay': ('graph_opt.replay.command', 'add_replay_parser'),
+    'paper-figures': ('graph_opt.figures', 'add_paper_figures_parser'),
+    'score': ('graph_opt.score', 'add_score_parser'),
+    'simulate': ('graph_opt.simulate', 'add_simulate_parser'),
+    'demo': ('graph_opt.demo', 'add_demo_parser'),
+}
+_BUILDERS: dict[str, Callable[[argparse._SubParsersAction[argparse.ArgumentParser]], None]] = {
+    'criteria': _add_criteria_parser,
+    'experiment': _add_experiment_parser,
+    'paper-table': _add_paper_table_parser,
+    'agreement': _add_agreement_parser,
+}
+
+
+def build_parser(commands: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser of ``python -m graph_opt``.
+
+    Parameters
+    ----------
+    commands
+        Commands whose options are built (importing their modules); the others appear with
+        their help line only. ``None``: all.
+    """
+    parser = argparse.ArgumentParser(
+        prog='graph_opt', description='Optimality criteria of pose graphs and their Laplacians.'
+    )
+    sub = parser.add_subparsers(dest='command', required=True)
+    for name, text in COMMANDS.items():
+        if commands is not None and name not in commands:
+            sub.add_parser(name, help=text)
+        elif name in _BUILDERS:
+            _BUILDERS[name](sub)
+        else:
+            _add_external_parser(sub, name)
     return parser
+
+
+def _chosen_command(argv: Sequence[str]) -> list[str]:
+    """The command named by ``argv`` (its first word not starting with ``-``), if any."""
+    for word in argv:
+        if not word.startswith('-'):
+            return [word] if word in COMMANDS else []
+    return []
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m graph_opt``."""
-    args = build_parser().parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(_chosen_command(words)).parse_args(words)
+    from graph_opt.threads import single_threaded_blas
+
     try:
         with single_threaded_blas():
             return int(args.run(args))

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse.linalg as spla
 
 from graph_opt.core.agreement import candidate_batch, typical_spacing
 from graph_opt.core.candidates import CandidateScores, Utility
@@ -120,11 +119,15 @@ def random_candidates(graph: PoseGraph, count: int, seed: int) -> list[FloatArra
 
 
 def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
-    """Median time of one SuperLU factorization of the current reduced ``L_gamma``.
+    """Median time of one factorization of the current reduced ``L_gamma``, as the scorer
+    factors it: its fill-reducing ordering computed afresh (:mod:`~graph_opt.core.ordering`)
+    and SuperLU in symmetric mode without pivoting (:class:`~graph_opt.core.gauged.Factor`).
 
-    The weights are the first criterion's, as the scorer factors them (symmetric mode,
-    MMD ordering, no pivoting: :class:`~graph_opt.core.gauged.Factor`).
+    The weights are the first criterion's.
     """
+    from graph_opt.core.gauged import Factor
+    from graph_opt.core.ordering import block_tree, pattern_order, reduced_vertex_pattern
+
     phi = edge_information(graph, settings.frame)
     reduced = laplacian_matrix(graph, kiefer_matrix_norms(phi, settings.criteria[0])).reduced
     if reduced.shape[0] == 0:
@@ -132,12 +135,8 @@ def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
     times = []
     for _ in range(_FACTORIZATION_REPEAT):
         start = time.perf_counter()
-        spla.splu(
-            reduced,
-            permc_spec='MMD_AT_PLUS_A',
-            diag_pivot_thresh=0.0,
-            options={'SymmetricMode': True},
-        )
+        order = pattern_order(reduced_vertex_pattern(graph.node_count, graph.gauge_edges))
+        Factor(reduced, block_tree(order, 1))
         times.append(time.perf_counter() - start)
     return float(np.median(times))
 

@@ -19,7 +19,6 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import kendalltau
 
 from graph_opt.core.analysis import fim_criteria
 from graph_opt.core.candidates import (
@@ -223,6 +222,8 @@ def ranking_agreement(
         not tell the candidates apart on ``Y`` are left out for that criterion (E~ of ``Y`` is
         often set by one stiff old edge, the same for every candidate).
     """
+    from scipy.stats import kendalltau  # here: scipy.stats takes 0.5 s to import
+
     if graph.poses is None:
         raise ValueError('agreement needs vertex poses')
     rng = np.random.default_rng(seed)

@@ -60,7 +60,7 @@ _CACHE_SIZE = 8
 _cache: OrderedDict[tuple[int, str, bytes], EliminationOrder] = OrderedDict()
 
 
-def _reduced_vertex_pattern(node_count: int, edges: IntArray) -> sp.csr_matrix:
+def reduced_vertex_pattern(node_count: int, edges: IntArray) -> sp.csr_matrix:
     """Symmetric pattern (ones) of the vertex graph without vertex 0, no diagonal."""
     i, k = edges[:, 0].astype(np.int64), edges[:, 1].astype(np.int64)
     keep = (i != k) & (i > 0) & (k > 0)
@@ -261,7 +261,7 @@ def vertex_order(
     key = (node_count, ordering.value, digest)
     order = _cache.get(key)
     if order is None:
-        order = pattern_order(_reduced_vertex_pattern(node_count, edges), ordering)
+        order = pattern_order(reduced_vertex_pattern(node_count, edges), ordering)
         _cache[key] = order
         while len(_cache) > _CACHE_SIZE:
             _cache.popitem(last=False)

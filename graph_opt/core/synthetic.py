@@ -16,6 +16,9 @@ from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph
 
 #: Edge information of the grid world, over ``(x, y, theta)``: the paper's eq. 47.
 GRID_INFORMATION = np.array([[11.11, -3.0, 0.0], [-3.0, 6.25, 0.0], [0.0, 0.0, 250.0]])
+#: Loop-closure information of :func:`random_walk_world`: looser in translation, with a
+#: translation-rotation coupling.
+LOOP_INFORMATION = np.array([[4.0, 0.0, 1.0], [0.0, 4.0, -1.0], [1.0, -1.0, 50.0]])
 
 
 def grid_world(
@@ -126,9 +129,10 @@ def random_walk_world(
     Returns
     -------
     PoseGraph
-        Odometry edges ``(i, i+1)`` and loop closures; information
-        :data:`GRID_INFORMATION` times a factor drawn uniformly in ``[0.5, 2]`` per edge
-        (loop closures at half that), so that the edge weights are not constant.
+        Odometry edges ``(i, i+1)`` and loop closures; information :data:`GRID_INFORMATION`
+        (odometry) or :data:`LOOP_INFORMATION` (loop closures) times a factor drawn uniformly
+        in ``[0.5, 2]`` per edge, so that the information is neither constant nor of one
+        shape (``Y`` is no Kronecker product ``L (x) Phi``).
 
     Examples
     --------
@@ -164,8 +168,8 @@ def random_walk_world(
     loops = pairs[first]
     edges = np.vstack([np.column_stack([ids[:-1], ids[1:]]), loops])
     scale: FloatArray = np.asarray(rng.uniform(0.5, 2.0, edges.shape[0]))
-    scale[steps - 1 :] *= 0.5
     information = scale[:, None, None] * GRID_INFORMATION
+    information[steps - 1 :] = scale[steps - 1 :, None, None] * LOOP_INFORMATION
     return PoseGraph.from_arrays(Group.SE2, ids, poses, edges, information)
 
 
