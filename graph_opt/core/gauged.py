@@ -32,8 +32,10 @@ from graph_opt.core.ordering import (
     EliminationOrder,
     Ordering,
     PermutedLU,
+    QdldlLU,
     block_tree,
     factorize,
+    natural_order_may_fill,
     pattern_order,
     vertex_order,
 )
@@ -126,11 +128,12 @@ def _symmetric_sqrt_factors(blocks: FloatArray) -> FloatArray:
 class Factor:
     """A sparse factorization of a symmetric positive definite matrix, or its failure.
 
-    SuperLU in symmetric mode without pivoting, in a fill-reducing order
-    (:mod:`~graph_opt.core.ordering`): ``order`` (a scalar order and its elimination tree,
-    as :func:`~graph_opt.core.ordering.block_tree` makes for a block Laplacian) when given,
-    else ``ordering`` of the matrix's own pattern. ``U``'s diagonal holds the pivots of
-    ``L D L^T``. A pivot below ``1e-13`` of its own diagonal entry marks the matrix singular
+    ``L D L^T`` without pivoting in a fill-reducing order (:mod:`~graph_opt.core.ordering`):
+    SuperLU in symmetric mode in ``order`` (a scalar order and its elimination tree, as
+    :func:`~graph_opt.core.ordering.block_tree` makes for a block Laplacian) when given, or
+    in its own ``COLAMD``/``MMD``; otherwise (``AUTO``, ``AMD``) ``qdldl`` in its AMD order
+    (:class:`~graph_opt.core.ordering.QdldlLU`). ``U``'s diagonal holds the pivots. A
+    pivot below ``1e-13`` of its own diagonal entry marks the matrix singular
     (rank-deficient information leaves round-off pivots of 2e-14 relative and less; the
     worst well-posed bundled FIM, INTEL's, has 3e-11), as does an exactly singular matrix.
     """
@@ -138,7 +141,7 @@ class Factor:
     matrix: sp.csc_matrix
     order: EliminationOrder | None = None
     ordering: Ordering = Ordering.AUTO
-    lu: PermutedLU | None = field(init=False, default=None)
+    lu: PermutedLU | QdldlLU | None = field(init=False, default=None)
     log_det: float = field(init=False, default=-math.inf)
 
     def __post_init__(self) -> None:
@@ -146,11 +149,15 @@ class Factor:
             self.log_det = 0.0
             return
         order = self.order
-        if order is None and self.ordering not in (Ordering.COLAMD, Ordering.MMD):
-            order = pattern_order(self.matrix, self.ordering)
+        lu: PermutedLU | QdldlLU
         try:
-            lu = factorize(self.matrix, order, self.ordering)
-        except RuntimeError:
+            if order is None and self.ordering in (Ordering.AUTO, Ordering.AMD):
+                lu = QdldlLU(self.matrix)
+            else:
+                if order is None and self.ordering is Ordering.NATURAL:
+                    order = pattern_order(self.matrix, self.ordering)
+                lu = factorize(self.matrix, order, self.ordering)
+        except (RuntimeError, ValueError):
             return
         pivots = lu.U.diagonal()
         diagonal = self.matrix.diagonal()[lu.order]
@@ -169,10 +176,16 @@ class Factor:
         lu = self.lu
         assert lu is not None
         order = lu.order
-        permuted = self.matrix[order][:, order]
-        indptr, indices = filled_pattern(permuted)
         lower = sp.csc_matrix(lu.L)
         lower.sort_indices()
+        if isinstance(lu, QdldlLU):
+            diagonal = np.empty(lower.shape[0])
+            diagonal[order] = selected_inverse_diagonal(
+                lower.indptr, lower.indices, lower.data, lu.pivots
+            )
+            return diagonal
+        permuted = self.matrix[order][:, order]
+        indptr, indices = filled_pattern(permuted)
         n = lower.shape[0]
         stored = np.repeat(np.arange(n, dtype=np.int64), np.diff(lower.indptr)) * n
         stored += lower.indices
@@ -469,6 +482,9 @@ class BlockLaplacian(GaugedOperator):
         (:func:`~graph_opt.core.ordering.vertex_order`, shared by Laplacians of one graph)."""
         if self.ordering in (Ordering.COLAMD, Ordering.MMD):
             return Factor(self.reduced, ordering=self.ordering)
+        if self.block == 1 and self.ordering is not Ordering.NATURAL:
+            if self.ordering is Ordering.AMD or natural_order_may_fill(self.reduced):
+                return Factor(self.reduced, ordering=Ordering.AMD)
         order = vertex_order(self.node_count, self.edges, self.ordering)
         return Factor(self.reduced, block_tree(order, self.block), self.ordering)
 

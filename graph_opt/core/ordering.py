@@ -98,11 +98,10 @@ def natural_order_may_fill(pattern: sp.spmatrix) -> bool:
     lower.eliminate_zeros()
     if lower.nnz == 0:
         return False
-    rows = np.repeat(np.arange(lower.shape[0]), np.diff(lower.indptr))
-    first = np.full(lower.shape[0], lower.shape[0], dtype=np.int64)
-    np.minimum.at(first, rows, lower.indices)
-    has = first < lower.shape[0]
-    envelope = int((np.arange(lower.shape[0])[has] - first[has]).sum())
+    lower.sort_indices()
+    has = np.diff(lower.indptr) > 0
+    first = lower.indices[lower.indptr[:-1][has]]
+    envelope = int((np.flatnonzero(has) - first).sum())
     return envelope > lower.nnz
 
 
@@ -338,6 +337,70 @@ class PermutedLU:
         solved = np.asarray(self.lu.solve(np.ascontiguousarray(rhs[q])))
         out = np.empty_like(solved)
         out[q] = solved
+        return out
+
+
+class QdldlLU:
+    """``qdldl``'s ``L D L^T`` of a scalar matrix in its AMD order, seen as SuperLU's factor.
+
+    ``P^T M P = (I + L) D (I + L)^T`` with ``P e_k = e_p[k]``: :attr:`order` is ``p``;
+    :attr:`L` holds the unit diagonal, :attr:`U` only ``D`` (its diagonal is all that is
+    read), and :attr:`parent` is the elimination tree of QDLDL's stored structure, which is
+    the symbolic factor's (entries that cancel to zero are stored too), so the structure
+    of :attr:`L` is the filled pattern itself (:attr:`symbolic`).
+
+    On the scalar Laplacians of the bundled graphs it factors, orders included, about as
+    fast as SuperLU takes for the factorization alone, and solves 2-3 times faster
+    (``docs/performance.md``).
+
+    Raises
+    ------
+    ValueError
+        From ``qdldl`` when a pivot is exactly zero.
+    """
+
+    symbolic = True
+
+    def __init__(self, matrix: sp.csc_matrix) -> None:
+        import qdldl
+
+        self._solver = qdldl.Solver(sp.triu(matrix, format='csc'), upper=True)
+        strict, pivots, order = self._solver.factors()
+        strict = sp.csc_matrix(strict)
+        strict.sort_indices()
+        self.parent = _first_below(strict)
+        size = matrix.shape[0]
+        self.L = sp.csc_matrix(strict + sp.eye(size, format='csc'))
+        self.L.sort_indices()
+        self.pivots = np.asarray(pivots, dtype=np.float64)
+        self.order = np.asarray(order, dtype=np.int64)
+        self.shape = (size, size)
+
+    @property
+    def U(self) -> sp.csc_matrix:  # noqa: N802 (SuperLU's name)
+        """``D`` as a diagonal matrix."""
+        return sp.diags(self.pivots, format='csc')
+
+    @property
+    def perm_c(self) -> IntArray:
+        """Position of each column of ``M`` in the factored order."""
+        position = np.empty_like(self.order)
+        position[self.order] = np.arange(self.order.size)
+        return position
+
+    @property
+    def perm_r(self) -> IntArray:
+        """As :attr:`perm_c` (symmetric ordering, no pivoting)."""
+        return self.perm_c
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        """``M^-1 rhs`` for a vector or a block of columns."""
+        rhs = np.asarray(rhs, dtype=np.float64)
+        if rhs.ndim == 1:
+            return np.asarray(self._solver.solve(rhs))
+        out = np.empty_like(rhs)
+        for k in range(rhs.shape[1]):
+            out[:, k] = self._solver.solve(np.ascontiguousarray(rhs[:, k]))
         return out
 
 
