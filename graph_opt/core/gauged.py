@@ -40,7 +40,11 @@ from graph_opt.core.ordering import (
     vertex_order,
 )
 from graph_opt.core.pose_graph import FloatArray, IntArray
-from graph_opt.core.selected_inverse import filled_pattern, selected_inverse_diagonal
+from graph_opt.core.selected_inverse import (
+    block_selected_inverse_diagonal,
+    filled_pattern,
+    selected_inverse_diagonal,
+)
 
 #: A pivot of ``L D L^T`` below this fraction of its diagonal entry counts as zero.
 _SINGULAR_PIVOT = 1e-13
@@ -178,10 +182,17 @@ class Factor:
         order = lu.order
         lower = sp.csc_matrix(lu.L)
         lower.sort_indices()
+        diagonal = np.empty(lower.shape[0])
         if isinstance(lu, QdldlLU):
-            diagonal = np.empty(lower.shape[0])
             diagonal[order] = selected_inverse_diagonal(
                 lower.indptr, lower.indices, lower.data, lu.pivots
+            )
+            return diagonal
+        tree = lu.tree
+        if tree is not None and tree.structure is not None:
+            blocks = _lower_blocks(lower, tree.structure, tree.block)
+            diagonal[order] = block_selected_inverse_diagonal(
+                *tree.structure, blocks, lu.U.diagonal()
             )
             return diagonal
         permuted = self.matrix[order][:, order]
@@ -196,6 +207,24 @@ class Factor:
         diagonal = np.empty(n)
         diagonal[order] = selected_inverse_diagonal(indptr, indices, values, lu.U.diagonal())
         return diagonal
+
+
+def _lower_blocks(
+    lower: sp.csc_matrix, structure: tuple[IntArray, IntArray], block: int
+) -> FloatArray:
+    """A scalar factor's entries gathered into ``block x block`` blocks on a block pattern.
+
+    The pattern must contain every stored entry's block (a symbolic block pattern does).
+    """
+    indptr, indices = structure
+    n = indptr.size - 1
+    keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
+    columns = np.repeat(np.arange(lower.shape[1], dtype=np.int64), np.diff(lower.indptr))
+    rows = lower.indices.astype(np.int64)
+    position = np.searchsorted(keys, (columns // block) * n + rows // block)
+    blocks = np.zeros((indices.size, block, block))
+    blocks[position, rows % block, columns % block] = lower.data
+    return blocks
 
 
 class GaugedOperator(ABC):

@@ -128,6 +128,21 @@ class EliminationOrder:
 
     order: IntArray
     parent: IntArray
+    #: CSC ``indptr, indices`` of the symbolic factor's pattern (diagonal first), in the
+    #: elimination order, of the vertices when :attr:`block` > 1; ``None`` if not known.
+    structure: tuple[IntArray, IntArray] | None = None
+    #: Rows per vertex: :attr:`order` and :attr:`parent` are over ``block`` times as many rows
+    #: as :attr:`structure` (:func:`block_tree`).
+    block: int = 1
+
+
+def _with_diagonal(strict: sp.spmatrix) -> tuple[IntArray, IntArray]:
+    """``indptr, indices`` of a strictly lower pattern plus the diagonal, sorted."""
+    full = sp.csc_matrix(strict, dtype=float, copy=True)
+    full.data[:] = 1.0
+    full = sp.csc_matrix(full + sp.eye(full.shape[0], format='csc'))
+    full.sort_indices()
+    return full.indptr.astype(np.int64), full.indices.astype(np.int64)
 
 
 def _first_below(lower: sp.csc_matrix) -> IntArray:
@@ -162,7 +177,9 @@ def amd_order(pattern: sp.spmatrix) -> EliminationOrder:
     degree = -np.asarray(off.sum(axis=1)).ravel()
     matrix = sp.triu(off, k=1, format='csc') + sp.diags(degree + 1.0, format='csc')
     lower, _, order = qdldl.Solver(sp.csc_matrix(matrix), upper=True).factors()
-    return EliminationOrder(np.asarray(order, dtype=np.int64), _first_below(lower))
+    return EliminationOrder(
+        np.asarray(order, dtype=np.int64), _first_below(lower), _with_diagonal(lower)
+    )
 
 
 def natural_order(pattern: sp.spmatrix) -> EliminationOrder:
@@ -171,7 +188,9 @@ def natural_order(pattern: sp.spmatrix) -> EliminationOrder:
     size = pattern.shape[0]
     lower = sp.tril(sp.csc_matrix(pattern), k=-1, format='csc')
     lower.eliminate_zeros()
-    return EliminationOrder(np.arange(size, dtype=np.int64), _first_below(lower))
+    return EliminationOrder(
+        np.arange(size, dtype=np.int64), _first_below(lower), _with_diagonal(lower)
+    )
 
 
 def pattern_order(pattern: sp.spmatrix, ordering: Ordering = Ordering.AUTO) -> EliminationOrder:
@@ -243,7 +262,7 @@ def block_tree(tree: EliminationOrder, block: int) -> EliminationOrder:
     last = np.arange(block - 1, order.size, block)
     up = tree.parent
     within[last] = np.where(up >= 0, up * block, -1)
-    return EliminationOrder(order, within)
+    return EliminationOrder(order, within, tree.structure, tree.block * block)
 
 
 def vertex_order(
@@ -292,8 +311,13 @@ class PermutedLU:
 
     lu: spla.SuperLU
     pre_order: IntArray | None
-    #: The elimination tree in the factored order (:class:`EliminationOrder`), if known.
-    parent: IntArray | None = None
+    #: The elimination order's tree and structure (:class:`EliminationOrder`), if known.
+    tree: EliminationOrder | None = None
+
+    @property
+    def parent(self) -> IntArray | None:
+        """The elimination tree in the factored order, if known."""
+        return None if self.tree is None else self.tree.parent
 
     @property
     def order(self) -> IntArray:
@@ -428,5 +452,5 @@ def factorize(
     if not np.array_equal(lu.perm_r, lu.perm_c):
         raise RuntimeError('the factorization pivoted off the diagonal')
     if order is not None and np.array_equal(lu.perm_c, np.arange(lu.perm_c.size)):
-        return PermutedLU(lu, pre, order.parent)
+        return PermutedLU(lu, pre, order)
     return PermutedLU(lu, pre)
