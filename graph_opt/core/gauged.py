@@ -35,7 +35,6 @@ from graph_opt.core.ordering import (
     QdldlLU,
     block_tree,
     factorize,
-    natural_order_may_fill,
     pattern_order,
     vertex_order,
 )
@@ -512,8 +511,9 @@ class BlockLaplacian(GaugedOperator):
         if self.ordering in (Ordering.COLAMD, Ordering.MMD):
             return Factor(self.reduced, ordering=self.ordering)
         if self.block == 1 and self.ordering is not Ordering.NATURAL:
-            if self.ordering is Ordering.AMD or natural_order_may_fill(self.reduced):
-                return Factor(self.reduced, ordering=Ordering.AMD)
+            # qdldl orders (AMD), factors and solves a scalar matrix faster than SuperLU
+            # factors it in any order, even where the natural order has no fill.
+            return Factor(self.reduced, ordering=Ordering.AMD)
         order = vertex_order(self.node_count, self.edges, self.ordering)
         return Factor(self.reduced, block_tree(order, self.block), self.ordering)
 

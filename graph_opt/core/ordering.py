@@ -18,10 +18,18 @@ dense as ``COLAMD``'s, while MMD itself took 45 s on a random walk and 6.8 s on 
 hub is the last vertex. ``COLAMD`` and ``MMD`` stay available (SuperLU's own, for
 comparisons).
 
-The numeric factorization is SuperLU's in symmetric mode without pivoting on the matrix
-permuted beforehand (``permc_spec='NATURAL'``): :class:`PermutedLU` wraps it with the same
-``solve``, ``L``, ``U``, ``perm_r`` and ``perm_c`` as a plain ``scipy`` ``SuperLU`` object,
-so selected inversion and the elimination-tree solves see one ``P M P^T = L D L^T``.
+Factors: a block matrix (``b > 1``, the FIM) is factored by SuperLU in symmetric mode
+without pivoting on the matrix permuted beforehand (``permc_spec='NATURAL'``,
+:class:`PermutedLU`); a scalar one (``L_gamma``) by ``qdldl`` itself in its AMD order
+(:class:`QdldlLU`), which orders, factors and solves it faster than SuperLU factors it in any
+order. Both offer the ``solve``, ``L``, ``U``, ``perm_r`` and ``perm_c`` of a plain
+``scipy`` ``SuperLU`` object, plus the elimination tree of the symbolic factor, so selected
+inversion and the elimination-tree solves see one ``P M P^T = L D L^T``.
+
+A growing graph's order is not kept between updates: each update orders afresh, which costs
+less than one numeric factorization (the table in ``docs/performance.md``), while a kept
+order degrades as vertices are appended. Laplacians of one graph (one per criterion) share
+one vertex order (:func:`vertex_order` keeps the last few).
 """
 
 from __future__ import annotations
