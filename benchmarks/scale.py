@@ -287,13 +287,15 @@ def main() -> None:
     if 'orderings' in args.cases:
         for n in big[1:]:
             for kind in KINDS:
-                mmd = n <= 10_000 or kind not in ('walk', 'star_hub_last')
+                mmd = n <= 10_000 or kind != 'walk'  # MMD: 45-50 s on the 100k walk
                 plan.append(('orderings', kind, n, ['--with-mmd'] if mmd else []))
     if 'score' in args.cases:
         plan += [('score', 'city10000', 10_000, [])]
         plan += [('score', kind, n, []) for n in big for kind in ('grid', 'walk')]
     if 'criteria' in args.cases:
-        plan += [('criteria', kind, big[-1], []) for kind in KINDS]
+        # The chain's E~ of Y (ARPACK on a clustered top spectrum) took 43 s at 10,000.
+        plan += [('criteria', 'chain', big[-2], [])]
+        plan += [('criteria', kind, big[-1], []) for kind in KINDS if kind != 'chain']
     if 'laplacian_td' in args.cases:
         top = 10 * big[-1]
         plan += [('laplacian_td', kind, top, []) for kind in ('grid', 'walk', 'chain')]

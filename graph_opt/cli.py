@@ -51,6 +51,9 @@ def _convention_options(
     parser: argparse.ArgumentParser, frame: Frame, spectrum: Spectrum, note: str
 ) -> None:
     """``--frame`` and ``--spectrum`` with their defaults."""
+    from graph_opt.core.criteria import Spectrum
+    from graph_opt.core.fim import Frame
+
     parser.add_argument(
         '--frame',
         choices=[f.value for f in Frame],
@@ -69,6 +72,9 @@ def _convention_options(
 
 
 def _graph_options(parser: argparse.ArgumentParser) -> None:
+    from graph_opt.core.criteria import Spectrum
+    from graph_opt.core.fim import Frame
+
     parser.add_argument('file', type=Path, help='pose graph in g2o format')
     _convention_options(parser, Frame.LOCAL, Spectrum.ANCHORED, '')
     parser.add_argument('--json', action='store_true', help='print JSON')
