@@ -120,13 +120,13 @@ def random_candidates(graph: PoseGraph, count: int, seed: int) -> list[FloatArra
 
 def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
     """Median time of one factorization of the current reduced ``L_gamma``, as the scorer
-    factors it: its fill-reducing ordering computed afresh (:mod:`~graph_opt.core.ordering`)
-    and SuperLU in symmetric mode without pivoting (:class:`~graph_opt.core.gauged.Factor`).
+    factors it: ``qdldl`` in its AMD order, the ordering included
+    (:class:`~graph_opt.core.gauged.Factor`, :mod:`~graph_opt.core.ordering`).
 
     The weights are the first criterion's.
     """
     from graph_opt.core.gauged import Factor
-    from graph_opt.core.ordering import block_tree, pattern_order, reduced_vertex_pattern
+    from graph_opt.core.ordering import Ordering
 
     phi = edge_information(graph, settings.frame)
     reduced = laplacian_matrix(graph, kiefer_matrix_norms(phi, settings.criteria[0])).reduced
@@ -135,8 +135,7 @@ def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
     times = []
     for _ in range(_FACTORIZATION_REPEAT):
         start = time.perf_counter()
-        order = pattern_order(reduced_vertex_pattern(graph.node_count, graph.gauge_edges))
-        Factor(reduced, block_tree(order, 1))
+        Factor(reduced, ordering=Ordering.AMD)
         times.append(time.perf_counter() - start)
     return float(np.median(times))
 
