@@ -198,7 +198,8 @@ def _ms(seconds: float) -> str:
 def table(rows: list[dict[str, Any]]) -> str:
     """The README's tables: ratios first, then the absolute figures."""
     lines = [
-        '| graph | authors / graph_opt | rebuild / graph_opt | graph_opt batch of '
+        '| graph | authors / graph_opt (prepared) | rebuild / graph_opt (cold / prepared) '
+        '| graph_opt batch of '
         f'{rows[0]["candidates"]} (cold / prepared / warm) in factorizations '
         '| graph_opt per candidate (prepared) in solves | D equal to |',
         '|---|---|---|---|---|---|',
@@ -209,7 +210,7 @@ def table(rows: list[dict[str, Any]]) -> str:
         diff = max(r['d_max_relative_difference'].values())
         lines.append(
             f'| {r["dataset"]} | {per["authors"] / per["prepared"]:,.0f}x '
-            f'| {per["rebuild"] / per["prepared"]:,.0f}x '
+            f'| {per["rebuild"] / per["cold"]:,.0f}x / {per["rebuild"] / per["prepared"]:,.0f}x '
             f'| {fac["cold"]:.2f} / {fac["prepared"]:.2f} / {fac["warm"]:.2f} '
             f'| {sol["prepared"]:.1f} | {diff:.0e} |'
         )
