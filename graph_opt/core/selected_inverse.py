@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -222,17 +223,19 @@ def block_selected_inverse_diagonal(
     eye = np.eye(b)
     for k in range(n - 1, -1, -1):
         start, end = int(indptr[k]), int(indptr[k + 1])
-        diagonal_block = lower_blocks[start]
-        d_tilde = (diagonal_block * pivots[k * b : (k + 1) * b]) @ diagonal_block.T
-        d_inverse = np.linalg.solve(d_tilde, eye)
+        # D~_k^-1 = L_kk^-T D_k^-1 L_kk^-1 from the unit triangular inverse, never by
+        # inverting D~_k itself (as ill-conditioned as the FIM's blocks, 2.4e11 on INTEL).
+        unit_inverse = sla.solve_triangular(
+            lower_blocks[start], eye, lower=True, unit_diagonal=True, check_finite=False
+        )
+        d_inverse = unit_inverse.T @ (unit_inverse / pivots[k * b : (k + 1) * b, None])
         below = indices[start + 1 : end]
         s = below.size
         if s == 0:
             z[start] = 0.5 * (d_inverse + d_inverse.T)
             continue
         # L~[S, k] = L[S, k] L_kk^-1, stacked (s b, b).
-        stacked = lower_blocks[start + 1 : end].reshape(s * b, b)
-        l_tilde = np.linalg.solve(diagonal_block.T, stacked.T).T
+        l_tilde = lower_blocks[start + 1 : end].reshape(s * b, b) @ unit_inverse
         a, c = np.triu_indices(s)
         position = np.searchsorted(keys, below[a] * n + below[c])
         blocks = np.empty((s, s, b, b))
