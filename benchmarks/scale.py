@@ -69,6 +69,7 @@ def _timed(run: Any) -> tuple[float, Any]:
 
 
 def case_orderings(kind: str, n: int, with_mmd: bool) -> dict[str, Any]:
+    import qdldl  # noqa: F401 (imported before the clock starts)
     import scipy.sparse.linalg as spla
 
     from graph_opt.core.gauged import Factor
