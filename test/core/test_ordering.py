@@ -12,6 +12,7 @@ from graph_opt.core.gauged import BlockLaplacian, Factor
 from graph_opt.core.laplacian import laplacian_of_edges
 from graph_opt.core.ordering import (
     Ordering,
+    QdldlLU,
     amd_order,
     block_order,
     choose_ordering,
@@ -118,3 +119,24 @@ def test_factor_of_a_plain_matrix_and_a_singular_one() -> None:
         assert factor.log_det == pytest.approx(0.0, abs=1e-12)  # det = 1
     singular = sp.csc_matrix(np.array([[1.0, -1.0], [-1.0, 1.0]]))
     assert Factor(singular).singular
+
+
+@pytest.mark.parametrize('name', ['walk', 'grid', 'star hub last', 'chain'])
+def test_scalar_laplacian_consumers_on_qdldl(name: str) -> None:
+    """L_gamma's factor (qdldl): log-det, solves, selected inversion, partial inverses."""
+    graph = GRAPHS[name]()
+    weights = np.random.default_rng(5).uniform(0.1, 10.0, graph.edge_count)
+    lap = laplacian_of_edges(graph.node_count, graph.gauge_edges, weights)
+    dense = lap.reduced.toarray()
+    inverse = np.linalg.inv(dense)
+    factor = lap.factor
+    assert isinstance(factor.lu, QdldlLU)
+    assert factor.log_det == pytest.approx(np.linalg.slogdet(dense)[1], rel=1e-10)
+    rhs = np.random.default_rng(1).standard_normal((dense.shape[0], 4))
+    np.testing.assert_allclose(lap.solve(rhs), inverse @ rhs, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(lap.solve(rhs[:, 0]), inverse @ rhs[:, 0], rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(factor.inverse_diagonal(), np.diag(inverse), rtol=1e-9)
+    partial = PartialInverse.of(factor.lu)
+    assert partial is not None
+    rows = np.arange(0, dense.shape[0], 5)
+    np.testing.assert_allclose(partial.block(rows), inverse[np.ix_(rows, rows)], rtol=1e-8)
