@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse.linalg as spla
 
 from graph_opt.arguments import positive_int, seed
 from graph_opt.core.agreement import candidate_batch, typical_spacing
@@ -147,11 +146,15 @@ def random_candidates(graph: PoseGraph, count: int, seed: int) -> list[FloatArra
 
 
 def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
-    """Median time of one SuperLU factorization of the current reduced ``L_gamma``.
+    """Median time of one factorization of the current reduced ``L_gamma``, as the scorer
+    factors it: ``qdldl`` in its AMD order, the ordering included
+    (:class:`~graph_opt.core.gauged.Factor`, :mod:`~graph_opt.core.ordering`).
 
-    The weights are the first criterion's, as the scorer factors them (symmetric mode,
-    MMD ordering, no pivoting: :class:`~graph_opt.core.gauged.Factor`).
+    The weights are the first criterion's.
     """
+    from graph_opt.core.gauged import Factor
+    from graph_opt.core.ordering import Ordering
+
     phi = edge_information(graph, settings.frame)
     reduced = laplacian_matrix(graph, kiefer_matrix_norms(phi, settings.criteria[0])).reduced
     if reduced.shape[0] == 0:
@@ -159,15 +162,8 @@ def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
     times = []
     for _ in range(_FACTORIZATION_REPEAT):
         start = time.perf_counter()
-        try:
-            spla.splu(
-                reduced,
-                permc_spec='MMD_AT_PLUS_A',
-                diag_pivot_thresh=0.0,
-                options={'SymmetricMode': True},
-            )
-        except RuntimeError:  # singular: a disconnected graph (or zero information)
-            return math.nan
+        if Factor(reduced, ordering=Ordering.AMD).lu is None:
+            return math.nan  # singular: a disconnected graph (or zero information)
         times.append(time.perf_counter() - start)
     return float(np.median(times))
 

@@ -28,8 +28,22 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
+from graph_opt.core.ordering import (
+    EliminationOrder,
+    Ordering,
+    PermutedLU,
+    QdldlLU,
+    block_tree,
+    factorize,
+    pattern_order,
+    vertex_order,
+)
 from graph_opt.core.pose_graph import FloatArray, IntArray
-from graph_opt.core.selected_inverse import filled_pattern, selected_inverse_diagonal
+from graph_opt.core.selected_inverse import (
+    block_selected_inverse_diagonal,
+    filled_pattern,
+    selected_inverse_diagonal,
+)
 
 #: A pivot of ``L D L^T`` below this fraction of its diagonal entry counts as zero.
 _SINGULAR_PIVOT = 1e-13
@@ -117,32 +131,39 @@ def _symmetric_sqrt_factors(blocks: FloatArray) -> FloatArray:
 class Factor:
     """A sparse factorization of a symmetric positive definite matrix, or its failure.
 
-    SuperLU in symmetric mode without pivoting: ``U``'s diagonal holds the pivots of
-    ``L D L^T``. A pivot below ``1e-13`` of its own diagonal entry marks the matrix singular
+    ``L D L^T`` without pivoting in a fill-reducing order (:mod:`~graph_opt.core.ordering`):
+    SuperLU in symmetric mode in ``order`` (a scalar order and its elimination tree, as
+    :func:`~graph_opt.core.ordering.block_tree` makes for a block Laplacian) when given, or
+    in its own ``COLAMD``/``MMD``; otherwise (``AUTO``, ``AMD``) ``qdldl`` in its AMD order
+    (:class:`~graph_opt.core.ordering.QdldlLU`). ``U``'s diagonal holds the pivots. A
+    pivot below ``1e-13`` of its own diagonal entry marks the matrix singular
     (rank-deficient information leaves round-off pivots of 2e-14 relative and less; the
     worst well-posed bundled FIM, INTEL's, has 3e-11), as does an exactly singular matrix.
     """
 
     matrix: sp.csc_matrix
-    lu: spla.SuperLU | None = field(init=False, default=None)
+    order: EliminationOrder | None = None
+    ordering: Ordering = Ordering.AUTO
+    lu: PermutedLU | QdldlLU | None = field(init=False, default=None)
     log_det: float = field(init=False, default=-math.inf)
 
     def __post_init__(self) -> None:
         if self.matrix.shape[0] == 0:
             self.log_det = 0.0
             return
+        order = self.order
+        lu: PermutedLU | QdldlLU
         try:
-            lu = spla.splu(
-                self.matrix,
-                permc_spec='MMD_AT_PLUS_A',
-                diag_pivot_thresh=0.0,
-                options={'SymmetricMode': True},
-            )
-        except RuntimeError:
+            if order is None and self.ordering in (Ordering.AUTO, Ordering.AMD):
+                lu = QdldlLU(self.matrix)
+            else:
+                if order is None and self.ordering is Ordering.NATURAL:
+                    order = pattern_order(self.matrix, self.ordering)
+                lu = factorize(self.matrix, order, self.ordering)
+        except (RuntimeError, ValueError):
             return
         pivots = lu.U.diagonal()
-        order = np.argsort(lu.perm_c)
-        diagonal = self.matrix.diagonal()[order]
+        diagonal = self.matrix.diagonal()[lu.order]
         if not np.all(pivots > _SINGULAR_PIVOT * np.maximum(diagonal, 1e-300)):
             return
         self.lu = lu
@@ -157,11 +178,24 @@ class Factor:
         """Diagonal of the inverse by selected inversion (:mod:`selected_inverse`)."""
         lu = self.lu
         assert lu is not None
-        order = np.argsort(lu.perm_c)
-        permuted = self.matrix[order][:, order]
-        indptr, indices = filled_pattern(permuted)
+        order = lu.order
         lower = sp.csc_matrix(lu.L)
         lower.sort_indices()
+        diagonal = np.empty(lower.shape[0])
+        if isinstance(lu, QdldlLU):
+            diagonal[order] = selected_inverse_diagonal(
+                lower.indptr, lower.indices, lower.data, lu.pivots
+            )
+            return diagonal
+        tree = lu.tree
+        if tree is not None and tree.structure is not None:
+            blocks = _lower_blocks(lower, tree.structure, tree.block)
+            diagonal[order] = block_selected_inverse_diagonal(
+                *tree.structure, blocks, lu.U.diagonal()
+            )
+            return diagonal
+        permuted = self.matrix[order][:, order]
+        indptr, indices = filled_pattern(permuted)
         n = lower.shape[0]
         stored = np.repeat(np.arange(n, dtype=np.int64), np.diff(lower.indptr)) * n
         stored += lower.indices
@@ -172,6 +206,24 @@ class Factor:
         diagonal = np.empty(n)
         diagonal[order] = selected_inverse_diagonal(indptr, indices, values, lu.U.diagonal())
         return diagonal
+
+
+def _lower_blocks(
+    lower: sp.csc_matrix, structure: tuple[IntArray, IntArray], block: int
+) -> FloatArray:
+    """A scalar factor's entries gathered into ``block x block`` blocks on a block pattern.
+
+    The pattern must contain every stored entry's block (a symbolic block pattern does).
+    """
+    indptr, indices = structure
+    n = indptr.size - 1
+    keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
+    columns = np.repeat(np.arange(lower.shape[1], dtype=np.int64), np.diff(lower.indptr))
+    rows = lower.indices.astype(np.int64)
+    position = np.searchsorted(keys, (columns // block) * n + rows // block)
+    blocks = np.zeros((indices.size, block, block))
+    blocks[position, rows % block, columns % block] = lower.data
+    return blocks
 
 
 class GaugedOperator(ABC):
@@ -388,6 +440,8 @@ class BlockLaplacian(GaugedOperator):
     edges: IntArray
     blocks: FloatArray
     connected: bool = True
+    #: The factorization's fill-reducing ordering (:mod:`~graph_opt.core.ordering`).
+    ordering: Ordering = Ordering.AUTO
     eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray] = field(
         default_factory=dict, init=False, repr=False
     )
@@ -452,8 +506,16 @@ class BlockLaplacian(GaugedOperator):
 
     @cached_property
     def factor(self) -> Factor:
-        """The factorization of ``M_r``, computed once."""
-        return Factor(self.reduced)
+        """The factorization of ``M_r``, computed once, in an order chosen on the vertex graph
+        (:func:`~graph_opt.core.ordering.vertex_order`, shared by Laplacians of one graph)."""
+        if self.ordering in (Ordering.COLAMD, Ordering.MMD):
+            return Factor(self.reduced, ordering=self.ordering)
+        if self.block == 1 and self.ordering is not Ordering.NATURAL:
+            # qdldl orders (AMD), factors and solves a scalar matrix faster than SuperLU
+            # factors it in any order, even where the natural order has no fill.
+            return Factor(self.reduced, ordering=Ordering.AMD)
+        order = vertex_order(self.node_count, self.edges, self.ordering)
+        return Factor(self.reduced, block_tree(order, self.block), self.ordering)
 
     @property
     def degenerate(self) -> bool:
