@@ -566,11 +566,12 @@ class BlockLaplacian(GaugedOperator):
     def reduced_trace_of_inverse(self) -> float:
         """``tr(M_r^-1)``, computed once.
 
-        By selected inversion of the factorization (``O(sum |S_j|^2)``) when the factor is
-        accurate (:attr:`factor_is_accurate`), or accurate enough and the exact path not cheap
-        (:attr:`probe_change` at most 1e-6, where selected inversion's relative error, which
-        follows the probe change, stays below the certification level, and ``N nnz(L)`` above
-        1e6). Otherwise by refined solves of all unit
+        By refined solves of all unit columns when their work ``N nnz(L)`` is at most 1e6
+        (cheap: exact to working precision whatever the factor's accuracy). Beyond that by
+        selected inversion of the factorization (``O(sum |S_j|^2)``) when the factor is
+        accurate enough (:attr:`probe_change` at most 1e-6, where selected inversion's
+        relative error, which follows the probe change, stays below the certification level).
+        Otherwise by refined solves of all unit
         columns, exact to working precision, if their work ``N nnz(L)`` is at most
         :data:`EXACT_TRACE_WORK` (INTEL, FIMs of condition 2.4e11, probe change 7e-4 local and
         1e-4 adjoint: 7e7 and 1.3e8; selected inversion would be 5.8e-4 and 2.9e-5 off);
@@ -638,8 +639,10 @@ class BlockLaplacian(GaugedOperator):
     def _reduced_trace_of_inverse(self) -> float:
         size = self.size
         work = float(size) * self.factor.lu.L.nnz if self.factor.lu is not None else 0.0
-        selected_is_accurate = self.factor_is_accurate or (
-            self.probe_change <= _SELECTED_INVERSION_PROBE and work > _CHEAP_TRACE_WORK
+        # Refined solves of every column when they are cheap, whatever the probe says:
+        # selected inversion's error follows the probe change, which can pass 1e-8.
+        selected_is_accurate = (
+            work > _CHEAP_TRACE_WORK and self.probe_change <= _SELECTED_INVERSION_PROBE
         )
         if selected_is_accurate or work > EXACT_TRACE_WORK:
             total = float(self.factor.inverse_diagonal().sum())

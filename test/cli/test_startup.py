@@ -53,15 +53,10 @@ def test_every_command_is_listed_with_its_own_help_line() -> None:
 def test_unknown_command_and_no_command_fail_as_argparse_does(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(['no-such-command'])
-    assert exc.value.code == 2
+    """Exit code 2 with argparse's one line; ``-h`` before any command still lists them."""
+    assert main(['no-such-command']) == 2
     assert 'invalid choice' in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        main([])
-    assert exc.value.code == 2
+    assert main([]) == 2
     # Options before the command do not hide it.
-    with pytest.raises(SystemExit) as exc:
-        main(['-h'])
-    assert exc.value.code == 0
+    assert main(['-h']) == 0
     assert 'paper-table' in capsys.readouterr().out

@@ -126,10 +126,17 @@ def test_near_singular_edge_fim_sparse_equals_dense(seed: int, spectrum: Spectru
 
 @pytest.mark.parametrize('seed', [0, 1, 2])
 def test_near_singular_edge_fim_sparse_equals_exact_rational_value(seed: int) -> None:
-    """The sparse path's A-opt (refined solves) is exact to 1e-8 at condition 2.4e11."""
+    """The sparse path's A-opt (refined solves) is within 1e-6 of exact at condition 2.4e11.
+
+    1e-6 is the certification level (:data:`~graph_opt.core.gauged.CERTIFIED_RESIDUAL`). The
+    float64 square-root form of an edge of condition 2.4e11 is itself rounded by about
+    ``eps cond = 5e-5`` in its weak direction, so the last digits vary with the processor's
+    kernels: measured on seeds 0-5, 1e-9 to 4.7e-7 (seed 0: 1.4e-8 on one machine, below 1e-8
+    on another), always closer than the dense references (5e-9 to 1.3e-6).
+    """
     graph = intel_like(seed)
     exact = exact_anchored_a(graph)
-    assert_close(fim_criteria(graph, which=[Criterion.A])[Criterion.A], exact, 1e-8, 'A')
+    assert_close(fim_criteria(graph, which=[Criterion.A])[Criterion.A], exact, 1e-6, 'A')
 
 
 def test_every_edge_near_singular_in_a_larger_graph() -> None:
