@@ -12,19 +12,31 @@ import math
 import sys
 from pathlib import Path
 
-from graph_opt.core.criteria import ALL_CRITERIA
+from graph_opt.core.criteria import ALL_CRITERIA, Criterion
 from graph_opt.core.errors import GraphOptError
+from graph_opt.core.exploration import (
+    DEFAULT_FRONTIERS,
+    FINAL_CRITERIA,
+    ExplorationReport,
+    ExploreUtility,
+    Task,
+    explore,
+)
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import PoseGraph
 from graph_opt.core.simulation import DecisionScoring, SimulationReport, Strategy, simulate
 
 DESCRIPTION = """\
 Close the active-SLAM loop on a recorded pose graph: its vertices are the places, its edges the
-roads and (with their recorded FIMs) the measurements. From the first vertex, each strategy
-makes up to K decisions among candidate paths to frontier places and revisits, scoring them as
-utility_server does, and drives its pick. Reports per strategy the decisions, distance, final
-criteria of the built graph's FIM and seconds deciding, and how often laplacian picked what fim
-would have picked at the same state.
+roads and (with their recorded FIMs) the measurements. From the first vertex each strategy
+scores candidate paths as utility_server does and drives its pick. --task explore (default):
+only paths to frontier places (unvisited places next to the visited set) are offered, until
+every place is visited or --budget metres are driven; with --noise every measurement is drawn
+from its edge's information and the built graph is optimised by GTSAM, giving the map error
+(ATE, RPE) over --seeds noise seeds. --task revisit: K decisions among frontier paths and
+revisits. Reports per strategy the decisions, distance, coverage, final criteria of the built
+graph's FIM, map error and seconds deciding, and how often laplacian picked what fim would
+have picked at the same state.
 """
 
 ALL = 'all'
@@ -50,7 +62,7 @@ def scoring_from_settings(graph: PoseGraph, params: Path | None) -> DecisionScor
     )
 
 
-def add_loop_options(parser: argparse.ArgumentParser) -> None:
+def add_loop_options(parser: argparse.ArgumentParser, budget_help: str | None = None) -> None:
     """``--decisions``, ``--seed``, ``--budget`` and ``--revisits``: the loop's options, shared
     by ``simulate`` and ``demo`` so that the same values give the same run."""
     parser.add_argument('--decisions', type=int, default=30, help='decisions per strategy')
@@ -60,7 +72,7 @@ def add_loop_options(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar='METRES',
-        help='length budget of a candidate path (default 20 median odometry steps)',
+        help=budget_help or 'length budget of a candidate path (default 20 median odometry steps)',
     )
     parser.add_argument(
         '--revisits', type=int, default=4, help='most revisit candidates per decision'
@@ -81,7 +93,59 @@ def add_simulate_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]
         default=ALL,
         help='strategy run (default all, each from the same start)',
     )
-    add_loop_options(parser)
+    parser.add_argument(
+        '--task',
+        choices=[t.value for t in Task],
+        default=Task.EXPLORE.value,
+        help='explore (default): frontier paths only, to full coverage; revisit: --decisions '
+        'decisions among frontier paths and revisits',
+    )
+    add_loop_options(
+        parser,
+        budget_help='explore: stop deciding once this distance is driven (default: at full '
+        'coverage); revisit: length budget of a candidate path (default 20 median odometry '
+        'steps)',
+    )
+    parser.add_argument(
+        '--leg-budget',
+        type=float,
+        default=None,
+        metavar='METRES',
+        help='explore: length of a path beyond its frontier (default 20 median odometry steps)',
+    )
+    parser.add_argument(
+        '--frontiers',
+        type=int,
+        default=DEFAULT_FRONTIERS,
+        help=f'explore: nearest frontier places offered per decision, 0 for all '
+        f'(default {DEFAULT_FRONTIERS})',
+    )
+    parser.add_argument(
+        '--utility',
+        choices=[u.value for u in ExploreUtility],
+        default=ExploreUtility.NODE.value,
+        help="explore: how fim and laplacian rank, the node's utility (default) or the "
+        "authors' normalised D",
+    )
+    parser.add_argument(
+        '--final-criteria',
+        default=','.join(c.value for c in FINAL_CRITERIA),
+        metavar='LIST',
+        help="explore: criteria of the final graph's FIM reported (default "
+        f'{",".join(c.value for c in FINAL_CRITERIA)}; A is slow on large graphs)',
+    )
+    parser.add_argument(
+        '--noise',
+        action='store_true',
+        help='explore: draw the measurements, optimise with GTSAM, report the map error',
+    )
+    parser.add_argument(
+        '--seeds',
+        type=int,
+        default=3,
+        metavar='S',
+        help='explore --noise: noise seeds --seed .. --seed+S-1 (default 3)',
+    )
     parser.add_argument(
         '--params', type=Path, default=None, metavar='YAML', help='utility_server parameters file'
     )
@@ -114,8 +178,91 @@ def print_report(name: str, report: SimulationReport) -> None:
     print(f'decision agreement (laplacian picks what fim would have): {shown}')
 
 
+def _mean_std(summary: dict[str, dict[str, float]] | None, key: str) -> str:
+    if summary is None:
+        return '-'
+    return f'{summary[key]["mean"]:.3g} ± {summary[key]["std"]:.2g}'
+
+
+def print_exploration(name: str, report: ExplorationReport) -> None:
+    """The explore task's report as a table on stdout."""
+    print(f"{name}: explore; final criteria of the built graph's FIM Y, map error [m]")
+    which = list(next(iter(report.runs.values())).final) if report.runs else []
+    heads = ['strategy', 'decisions', 'distance [m]', 'coverage', *(c.value for c in which)]
+    print(' | '.join([*heads, 'ATE', 'RPE', 'seconds deciding']))
+    for strategy, run in report.runs.items():
+        error = None if run.map_error is None else run.map_error.as_json()
+        cells = [
+            strategy.value,
+            str(run.decisions),
+            f'{run.distance:.1f}',
+            f'{run.coverage:.3f}',
+            *(_format(run.final[c]) for c in which),
+            _mean_std(error, 'ate_rmse'),
+            _mean_std(error, 'rpe_rmse'),
+            f'{run.seconds_deciding:.3f}',
+        ]
+        print(' | '.join(cells))
+    agreement = report.decision_agreement
+    shown = '-' if agreement is None else f'{agreement:.2f}'
+    print(f'decision agreement (laplacian picks what fim would have): {shown}')
+    if report.seeds:
+        print(f'noise seeds: {report.seeds}')
+
+
+def run_explore(args: argparse.Namespace, graph: PoseGraph) -> int:
+    """The ``simulate --task explore`` command."""
+    if args.frontiers < 0:
+        raise GraphOptError(f'--frontiers must be >= 0, got {args.frontiers}')
+    if args.seeds < 1:
+        raise GraphOptError(f'--seeds must be >= 1, got {args.seeds}')
+    for option, value in (('--budget', args.budget), ('--leg-budget', args.leg_budget)):
+        if value is not None and not (math.isfinite(value) and value > 0.0):
+            raise GraphOptError(f'{option} must be positive, got {value}')
+    try:
+        final = [Criterion.parse(name) for name in args.final_criteria.split(',') if name.strip()]
+    except ValueError as error:
+        raise GraphOptError(f'--final-criteria: {error}') from None
+    if not final:
+        raise GraphOptError('--final-criteria names no criterion')
+    strategies = list(Strategy) if args.strategy == ALL else [Strategy(args.strategy)]
+    seeds = list(range(args.seed, args.seed + args.seeds)) if args.noise else []
+    report = explore(
+        graph,
+        strategies,
+        scoring_from_settings(graph, args.params),
+        ExploreUtility(args.utility),
+        budget=args.budget,
+        leg_budget=args.leg_budget,
+        frontiers=args.frontiers,
+        seed=args.seed,
+        noise_seeds=seeds,
+        error_trace=args.plot is not None and args.noise,
+        final_criteria=final,
+    )
+    if args.plot is not None:
+        from graph_opt.simulation_plots import plot_exploration
+
+        for path in plot_exploration(graph, report, args.plot, args.file.stem):
+            print(f'wrote {path}', file=sys.stderr)
+    if args.json:
+        from graph_opt.cli import _print_json
+
+        _print_json(report.as_json())
+        return 0
+    print_exploration(args.file.stem, report)
+    return 0
+
+
 def run_simulate(args: argparse.Namespace) -> int:
     """The ``simulate`` command."""
+    if Task(args.task) is Task.EXPLORE:
+        graph = read_g2o(args.file)
+        if graph.poses is None:
+            raise GraphOptError(f'{args.file}: simulate needs vertex poses')
+        return run_explore(args, graph)
+    if args.noise:
+        raise GraphOptError('--noise needs --task explore')
     if args.decisions < 0:
         raise GraphOptError(f'--decisions must be >= 0, got {args.decisions}')
     if args.revisits < 0:

@@ -229,6 +229,7 @@ class ActiveSlamSimulation:
         self.visit_order: list[int] = [0]
         self.measurements = np.zeros(roadmap.graph.edge_count, dtype=np.int64)
         self.observation_order: list[int] = []
+        self.measurement_log: list[int] = []
         self.route: list[int] = [0]
         self._graph: PoseGraph | None = None
         self._candidates: list[Candidate] | None = None
@@ -405,6 +406,7 @@ class ActiveSlamSimulation:
         if self.measurements[edge] == 0:
             self.observation_order.append(edge)
         self.measurements[edge] += 1
+        self.measurement_log.append(edge)
 
     def drive(self, candidate: Candidate) -> None:
         """Drive ``candidate``: measure each road driven, and the loop closures between each
