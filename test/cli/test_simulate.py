@@ -1,4 +1,5 @@
-"""``python -m graph_opt simulate``: JSON contract, one strategy, plots, bad input."""
+"""``python -m graph_opt simulate``: JSON contracts of both tasks, one strategy, plots, bad
+input."""
 
 from __future__ import annotations
 
@@ -40,8 +41,61 @@ def write_world(tmp_path: Path) -> Path:
 
 
 def run_json(capsys: pytest.CaptureFixture[str], *argv: str) -> dict[str, object]:
-    assert main(['simulate', *argv, '--json']) == 0
+    """``simulate --task revisit`` (unless ``argv`` names a task) as JSON."""
+    task = [] if '--task' in argv else ['--task', 'revisit']
+    assert main(['simulate', *argv, *task, '--json']) == 0
     return json.loads(capsys.readouterr().out)
+
+
+def test_explore_is_the_default_and_its_json_contract(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plots = tmp_path / 'plots'
+    world = str(write_world(tmp_path))
+    argv = ['simulate', world, '--noise', '--seeds', '2', '--seed', '5', '--json']
+    assert main([*argv, '--plot', str(plots)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) == {'strategies', 'decision_agreement', 'seeds'}
+    assert out['seeds'] == [5, 6]
+    strategies = out['strategies']
+    assert isinstance(strategies, dict) and set(strategies) == STRATEGIES
+    for entry in strategies.values():
+        assert set(entry) == {
+            'coverage',
+            'distance',
+            'decisions',
+            'final',
+            'map_error',
+            'seconds_deciding',
+        }
+        assert entry['coverage'] == 1.0 and entry['decisions'] >= 1
+        assert set(entry['final']) == {'Etilde', 'T', 'D', 'E'}
+        for metric in ('ate_rmse', 'rpe_rmse'):
+            summary = entry['map_error'][metric]
+            assert set(summary) == {'mean', 'std'} and summary['mean'] > 0
+    pngs = sorted(p.name for p in plots.glob('*.png'))
+    assert pngs == ['laps_ate.png', 'laps_explore_routes.png']
+    # Without --noise: no map error, no seeds; the routes are the same.
+    assert main(['simulate', world, '--seed', '5', '--json', '--final-criteria', 'D,A']) == 0
+    quiet = json.loads(capsys.readouterr().out)
+    assert quiet['seeds'] == []
+    for name, entry in quiet['strategies'].items():
+        assert entry['map_error'] is None and set(entry['final']) == {'D', 'A'}
+        assert entry['distance'] == strategies[name]['distance']
+
+
+def test_explore_normalised_d_and_text_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    world = str(write_world(tmp_path))
+    assert main(['simulate', world, '--utility', 'normalised_d', '--budget', '6']) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert lines[0] == "laps: explore; final criteria of the built graph's FIM Y, map error [m]"
+    assert lines[1].startswith('strategy | decisions | distance [m] | coverage')
+    rows = [line.split(' | ') for line in lines[2:6]]
+    assert [row[0] for row in rows] == ['fim', 'laplacian', 'nearest', 'random']
+    # A 6 m budget ends the runs before the 31 places of the two laps are mapped.
+    assert all(float(row[3]) < 1.0 for row in rows)
 
 
 def test_simulate_json_contract(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -97,7 +151,8 @@ def test_params_file_changes_the_scoring(
 
 
 def test_text_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(['simulate', str(write_world(tmp_path)), '--decisions', '2']) == 0
+    argv = ['simulate', str(write_world(tmp_path)), '--task', 'revisit', '--decisions', '2']
+    assert main(argv) == 0
     lines = capsys.readouterr().out.strip().splitlines()
     assert lines[1].startswith('strategy | decisions | distance [m] | places')
     assert [line.split(' | ')[0] for line in lines[2:6]] == [
@@ -112,8 +167,14 @@ def test_text_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 @pytest.mark.parametrize(
     ('extra', 'needle'),
     [
-        (['--decisions', '-1'], '--decisions must be >= 0'),
-        (['--budget', '0'], 'budget must be positive'),
+        (['--task', 'revisit', '--decisions', '-1'], '--decisions must be >= 0'),
+        (['--task', 'revisit', '--budget', '0'], 'budget must be positive'),
+        (['--task', 'revisit', '--noise'], '--noise needs --task explore'),
+        (['--budget', '0'], '--budget must be positive'),
+        (['--leg-budget', 'nan'], '--leg-budget must be positive'),
+        (['--frontiers', '-1'], '--frontiers must be >= 0'),
+        (['--noise', '--seeds', '0'], '--seeds must be >= 1'),
+        (['--final-criteria', 'D,Q'], "--final-criteria: unknown criterion 'Q'"),
         (['--params', 'missing.yaml'], 'missing.yaml: cannot read'),
     ],
 )
@@ -127,7 +188,16 @@ def test_bad_input_is_one_line_and_exit_2(
 
 def test_simulate_runs_as_a_module(tmp_path: Path) -> None:
     done = subprocess.run(
-        [sys.executable, '-m', 'graph_opt', 'simulate', str(write_world(tmp_path)), '--json'],
+        [
+            sys.executable,
+            '-m',
+            'graph_opt',
+            'simulate',
+            str(write_world(tmp_path)),
+            '--task',
+            'revisit',
+            '--json',
+        ],
         capture_output=True,
         text=True,
         check=True,

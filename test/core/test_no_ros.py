@@ -43,6 +43,9 @@ def test_importing_every_core_module_loads_no_middleware() -> None:
     assert 'graph_opt.core.gauged' in loaded
     middleware = [m for m in loaded if _is_middleware(m)]
     assert middleware == [], f'the core pulled in {middleware}'
+    # The SLAM back end and the trajectory tools load only when a map error is asked for.
+    heavy = [m for m in loaded if m.split('.')[0] in ('gtsam', 'evo', 'pandas')]
+    assert heavy == [], f'importing the core loaded {heavy}'
     outer = [
         m for m in loaded if m.startswith(('graph_opt.ros', 'graph_opt.replay', 'graph_opt.cli'))
     ]
