@@ -116,6 +116,6 @@ ln -sfn "$ROOT/launch" "$VENV/share/$PKG/launch"
 ln -sfn "$ROOT/rviz" "$VENV/share/$PKG/rviz"
 
 log 'checking that the ROS 2 / numeric stack imports'
-"$PY" -c 'import rclpy, std_msgs.msg, geometry_msgs.msg, nav_msgs.msg, visualization_msgs.msg, diagnostic_msgs.msg, numpy, scipy, rosbags, mcap, zstandard, lz4'
+"$PY" -c 'import rclpy, std_msgs.msg, geometry_msgs.msg, nav_msgs.msg, visualization_msgs.msg, diagnostic_msgs.msg, numpy, scipy, rosbags, mcap, zstandard, lz4, gtsam, evo.core.metrics'
 
 log "done: $("$PY" --version 2>&1) in $VENV"
