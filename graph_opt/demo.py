@@ -1,8 +1,9 @@
 """The ``demo`` command of ``python -m graph_opt``: the ``simulate`` loop over DDS.
 
 Thin over :func:`graph_opt.ros.demo.run_demo` (a SLAM simulator, a planner and the real
-``utility_server``, three processes); it prints the report ``simulate --strategy laplacian``
-prints, from the same settings (:func:`graph_opt.simulate.scoring_from_settings`).
+``utility_server``, three processes); it prints the report
+``simulate --task revisit --strategy laplacian`` prints, from the same settings
+(:func:`graph_opt.simulate.scoring_from_settings`).
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ from graph_opt.simulate import add_loop_options, print_report, scoring_from_sett
 DEFAULT_DATASET = Path(__file__).resolve().parent / 'data' / 'MITb.g2o'
 
 DESCRIPTION = """\
-The closed loop of `simulate --strategy laplacian`, over DDS: a simulated SLAM node publishes
-the graph the robot builds on pose_graph/vertices and pose_graph/edges (default QoS), a planner
+The closed loop of `simulate --task revisit --strategy laplacian`, over DDS: a simulated SLAM
+node publishes the graph the robot builds on pose_graph/vertices and pose_graph/edges (default
+QoS), a planner
 publishes each decision's candidates on candidate_paths with a stamp of its own and drives the
 best of the candidate_utilities answer with that stamp, and utility_server (the venv's, started
 here unless --no-server) scores them; RViz can show its candidate_utilities/markers. Prints the
