@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion
 from graph_opt.core.errors import GraphOptError
@@ -243,33 +245,44 @@ def run_explore(args: argparse.Namespace, graph: PoseGraph) -> int:
     if args.plot is not None:
         from graph_opt.simulation_plots import plot_exploration
 
-        for path in plot_exploration(graph, report, args.plot, args.file.stem):
-            print(f'wrote {path}', file=sys.stderr)
+        _wrote(plot_exploration(graph, report, args.plot, args.file.stem))
+    return _print(args, report, print_exploration)
+
+
+def _wrote(paths: list[Path]) -> None:
+    for path in paths:
+        print(f'wrote {path}', file=sys.stderr)
+
+
+def _print(
+    args: argparse.Namespace,
+    report: ExplorationReport | SimulationReport,
+    table: Callable[[str, Any], None],
+) -> int:
+    """The report as JSON (``--json``) or as ``table``'s text; exit code 0."""
     if args.json:
         from graph_opt.cli import _print_json
 
         _print_json(report.as_json())
-        return 0
-    print_exploration(args.file.stem, report)
+    else:
+        table(args.file.stem, report)
     return 0
 
 
 def run_simulate(args: argparse.Namespace) -> int:
     """The ``simulate`` command."""
-    if Task(args.task) is Task.EXPLORE:
-        graph = read_g2o(args.file)
-        if graph.poses is None:
-            raise GraphOptError(f'{args.file}: simulate needs vertex poses')
-        return run_explore(args, graph)
-    if args.noise:
+    explore_task = Task(args.task) is Task.EXPLORE
+    if args.noise and not explore_task:
         raise GraphOptError('--noise needs --task explore')
-    if args.decisions < 0:
+    if not explore_task and args.decisions < 0:
         raise GraphOptError(f'--decisions must be >= 0, got {args.decisions}')
-    if args.revisits < 0:
+    if not explore_task and args.revisits < 0:
         raise GraphOptError(f'--revisits must be >= 0, got {args.revisits}')
     graph = read_g2o(args.file)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: simulate needs vertex poses')
+    if explore_task:
+        return run_explore(args, graph)
     strategies = list(Strategy) if args.strategy == ALL else [Strategy(args.strategy)]
     report = simulate(
         graph,
@@ -284,12 +297,5 @@ def run_simulate(args: argparse.Namespace) -> int:
     if args.plot is not None:
         from graph_opt.simulation_plots import plot_simulation
 
-        for path in plot_simulation(graph, report, args.plot, args.file.stem):
-            print(f'wrote {path}', file=sys.stderr)
-    if args.json:
-        from graph_opt.cli import _print_json
-
-        _print_json(report.as_json())
-        return 0
-    print_report(args.file.stem, report)
-    return 0
+        _wrote(plot_simulation(graph, report, args.plot, args.file.stem))
+    return _print(args, report, print_report)

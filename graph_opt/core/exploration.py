@@ -35,6 +35,7 @@ from graph_opt.core.simulation import (
     DecisionScoring,
     Roadmap,
     Strategy,
+    _RandomDecider,
     fim_utilities,
     is_best,
     laplacian_utilities,
@@ -285,14 +286,6 @@ class _NearestFrontier:
         return min(range(len(candidates)), key=lambda i: (candidates[i].target_distance, i))
 
 
-class _Random:
-    def __init__(self, seed: int) -> None:
-        self.rng = np.random.default_rng(seed)
-
-    def choose(self, graph: PoseGraph, candidates: Sequence[Candidate]) -> int:
-        return int(self.rng.integers(len(candidates)))
-
-
 def explore_decider(
     strategy: Strategy, scoring: DecisionScoring, utility: ExploreUtility, seed: int = 0
 ) -> Decider:
@@ -306,7 +299,7 @@ def explore_decider(
         return _UtilityDecider(strategy, scoring, utility)
     if strategy is Strategy.NEAREST:
         return _NearestFrontier()
-    return _Random(seed)
+    return _RandomDecider(seed)
 
 
 @dataclass
