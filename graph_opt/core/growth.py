@@ -218,6 +218,7 @@ class GrowingInverse:
             self.lost = True
             return
         gain = np.linalg.solve(core, block)
+        gain = 0.5 * (gain + gain.T)
         self.log_det += float(logdet)
         self.trace_of_inverse -= float(np.trace(gain @ (u.T @ u)))
         ug = u @ gain
