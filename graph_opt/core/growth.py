@@ -29,12 +29,22 @@ from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, edge_information
 from graph_opt.core.gauged import BlockLaplacian, extreme_eigenpair
 from graph_opt.core.graph_structure import is_connected
+from graph_opt.core.growth_checks import (
+    FIRST_LOG_DET_CHECK,
+    PROBE_TOLERANCE,
+    StepAccuracy,
+    log_det_agrees,
+    norm_bound,
+    probe_backward_error,
+)
 from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
 
 Values = dict[Criterion, float]
 
 #: Power iterations for E before falling back to Lanczos.
 _POWER_ITERATIONS = 60
+#: Most ARPACK restarts after them (a bounded cost; a note says when they did not suffice).
+_ARPACK_MAX_RESTARTS = 100
 #: ``det(I + B S) >= 1`` in exact arithmetic; below ``exp(-this)`` ``Z`` has lost accuracy.
 _LOST_TOLERANCE = 1e-9
 #: Rows of ``Z`` updated at once by a Woodbury step (bounds the temporary to rows x N).
@@ -70,8 +80,12 @@ class Weighting(enum.Enum):
 
 def _dominant_eigenpair(
     apply: Callable[[FloatArray], FloatArray], start: FloatArray
-) -> tuple[float, FloatArray]:
-    """Largest eigenvalue of a symmetric PSD operator, warm-started from ``start``."""
+) -> tuple[float, FloatArray, bool]:
+    """Largest eigenvalue of a symmetric PSD operator, warm-started from ``start``.
+
+    Power iteration, then (if it has not converged) ARPACK with at most
+    ``_ARPACK_MAX_RESTARTS`` restarts; the flag says whether either converged.
+    """
     size = start.shape[0]
     v = start / np.linalg.norm(start)
     for _ in range(_POWER_ITERATIONS):
@@ -80,17 +94,22 @@ def _dominant_eigenpair(
         residual = float(np.linalg.norm(w - theta * v))
         norm = float(np.linalg.norm(w))
         if norm == 0.0:
-            return 0.0, v
+            return 0.0, v, True
         if residual <= _POWER_TOLERANCE * abs(theta):
-            return theta, w / norm
+            return theta, w / norm, True
         v = w / norm
     if size <= 2:
         dense = np.column_stack([apply(c) for c in np.eye(size)])
         lam, vec = np.linalg.eigh(0.5 * (dense + dense.T))
-        return float(lam[-1]), vec[:, -1]
+        return float(lam[-1]), vec[:, -1], True
     op = spla.LinearOperator((size, size), matvec=apply, dtype=float)
-    lam, vec = spla.eigsh(op, k=1, which='LA', v0=v, tol=1e-12)
-    return float(lam[0]), vec[:, 0]
+    try:
+        lam, vec = spla.eigsh(op, k=1, which='LA', v0=v, tol=1e-12, maxiter=_ARPACK_MAX_RESTARTS)
+    except spla.ArpackNoConvergence as failed:
+        if failed.eigenvalues.size:
+            return float(failed.eigenvalues[-1]), failed.eigenvectors[:, -1], False
+        return theta, v, False
+    return float(lam[0]), vec[:, 0], True
 
 
 @dataclass
@@ -111,13 +130,25 @@ class GrowingInverse:
     determinant by ``det B``; a vertex with no positive definite edge makes ``M_r`` singular.
     An edge ``(a, c)`` with block ``B`` between present vertices,
     ``M_r' = M_r + Q B Q^T``, with ``U = Z Q`` and ``S = Q^T Z Q``, gives
-    ``Z' = Z - U (I + B S)^-1 B U^T`` (Woodbury) and ``det M_r' = det M_r det(I + B S)``
-    (matrix determinant lemma). ``R = Z K`` (``K`` the stacked identities) is kept too, for the
-    pseudo-inverse of the unreduced matrix: ``tr(M^+) = tr Z - tr(K^T Z K) / n``.
+    ``Z' = Z - U G U^T`` with ``G = (I + B S)^-1 B`` (Woodbury) and
+    ``det M_r' = det M_r det(I + B S)`` (matrix determinant lemma). ``tr Z`` and, for the
+    pseudo-inverse of the unreduced matrix, ``tr(M^+) = tr Z - tr(K^T Z K) / n`` (``K`` the
+    stacked identities) are read off ``Z`` when asked for.
+
+    **The drift this class once had** (issue 15): ``G`` is symmetric in exact arithmetic
+    (``(I + B S)^-1 B = B (I + S B)^-1``), but ``solve(I + B S, B)`` returns it with a
+    rounding-level antisymmetric part when ``b > 1``. ``Z - U G U^T`` then is not symmetric,
+    and the next update, which reads ``U = Z Q`` from columns of ``Z`` and uses ``U^T`` for its
+    rows, is no longer the Woodbury update of the matrix it holds: the antisymmetric part grew
+    by orders of magnitude at every loop closure (INTEL under constant information:
+    ``max |Z - Z^T|`` 3e-14 at vertex 150, 1e-10 at 200, 7e-5 at 350; ``|Z M_r - I|`` 1e-3 at
+    350; by the last vertex A and E of ``Y`` were off by 1e26 and 1e44, while ``L_gamma``
+    (``b = 1``, scalar ``G``) stayed exact). Symmetrizing ``G`` keeps ``max |Z - Z^T|`` at
+    5e-15 and ``|Z M_r - I|`` at 1e-12 over the whole of INTEL. The ``det(I + B S) >= 1`` test
+    did not see the drift (``det`` stays above 1); the probes of :mod:`growth_checks` do.
 
     ``lost`` turns true when an update cannot be made (singular ``M_r``) or shows lost accuracy
-    (``det(I + B S) < 1``, impossible in exact arithmetic: covariances of distant vertices grow
-    large in the adjoint frame and their differences cancel); callers then rebuild.
+    (``det(I + B S) < 1``, impossible in exact arithmetic); callers then rebuild.
     """
 
     block: int
@@ -125,18 +156,14 @@ class GrowingInverse:
     dense: bool = True
     nodes: int = 1
     log_det: float = 0.0
-    trace_of_inverse: float = 0.0
-    kernel_trace: float = 0.0
     lost: bool = False
     z: FloatArray = field(init=False, repr=False)
-    r: FloatArray = field(init=False, repr=False)
     _eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
     _pseudo_eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
         size = max(self.capacity - 1, 0) * self.block if self.dense else 0
         self.z = np.zeros((size, size))
-        self.r = np.zeros((size, self.block))
         # Without a dense Z every criterion comes from the rebuilt sparse matrix.
         self.lost = self.lost or not self.dense
 
@@ -150,7 +177,6 @@ class GrowingInverse:
 
     def add_vertex(self, neighbours: IntArray, blocks: FloatArray) -> None:
         """Add the next vertex and its edges to present vertices ``neighbours``."""
-        b = self.block
         if self.lost:
             self.nodes += 1
             return
@@ -175,18 +201,13 @@ class GrowingInverse:
             z[p, :n_old] = 0.0
             z[:n_old, p] = 0.0
             z[p, p] = cov
-            self.r[p] = cov
         else:
             rj = self._rows(j)
             z[p, :n_old] = z[rj, :n_old]
             z[:n_old, p] = z[:n_old, rj]
             z[p, p] = z[rj, rj] + cov
-            self.r[p] = self.r[rj] + z[rj, rj] + cov
-            self.r[:n_old] += z[:n_old, rj]
         self.nodes += 1
         self.log_det += float(np.linalg.slogdet(blocks[first])[1])
-        self.trace_of_inverse += float(np.trace(z[p, p]))
-        self.kernel_trace = float(np.trace(self.r[: self.size].reshape(-1, b, b).sum(axis=0)))
         for index in range(len(neighbours)):
             if index != first:
                 self.add_edge(int(neighbours[index]), self.nodes - 1, blocks[index])
@@ -218,41 +239,56 @@ class GrowingInverse:
             self.lost = True
             return
         gain = np.linalg.solve(core, block)
+        # Symmetric in exact arithmetic; its rounding asymmetry made Z drift (class Notes).
         gain = 0.5 * (gain + gain.T)
         self.log_det += float(logdet)
-        self.trace_of_inverse -= float(np.trace(gain @ (u.T @ u)))
         ug = u @ gain
         for lo in range(0, n, _UPDATE_ROWS):
             hi = min(n, lo + _UPDATE_ROWS)
             self.z[lo:hi, :n] -= ug[lo:hi] @ u.T
-        self.r[:n] -= ug @ u.reshape(-1, b, b).sum(axis=0).T
-        self.kernel_trace = float(np.trace(self.r[:n].reshape(-1, b, b).sum(axis=0)))
 
-    def smallest_eigenvalue(self, spectrum: Spectrum) -> float:
+    def reset(self, inverse: FloatArray, log_det: float) -> None:
+        """Replace ``Z`` and the log-determinant by freshly computed ones (a rebuild)."""
+        n = self.size
+        self.z[:n, :n] = 0.5 * (inverse + inverse.T)
+        self.log_det = log_det
+        self._eigenvector = self._pseudo_eigenvector = None
+
+    def apply(self, v: FloatArray) -> FloatArray:
+        """``Z v``."""
+        n = self.size
+        return np.asarray(self.z[:n, :n] @ v)
+
+    def smallest_eigenvalue(self, spectrum: Spectrum, notes: list[str]) -> float:
         """``lambda_min(M_r)`` or the smallest non-gauge eigenvalue of ``M``."""
         n = self.size
         z = self.z[:n, :n]
         if spectrum is Spectrum.ANCHORED:
             start = self._extend(self._eigenvector, n)
-            lam, self._eigenvector = _dominant_eigenpair(lambda v: z @ v, start)
-            return 1.0 / lam
-        b, nodes = self.block, self.nodes
-        full = nodes * b
+            lam, self._eigenvector, converged = _dominant_eigenpair(lambda v: z @ v, start)
+        else:
+            b, nodes = self.block, self.nodes
+            full = nodes * b
 
-        def project(v: FloatArray) -> FloatArray:
-            mean = v.reshape(nodes, b).mean(axis=0)
-            return v - np.tile(mean, nodes)
+            def project(v: FloatArray) -> FloatArray:
+                mean = v.reshape(nodes, b).mean(axis=0)
+                return v - np.tile(mean, nodes)
 
-        def pseudo_inverse(v: FloatArray) -> FloatArray:
-            v = project(v)
-            x = np.zeros(full)
-            x[b:] = z @ v[b:]
-            return project(x)
+            def pseudo_inverse(v: FloatArray) -> FloatArray:
+                v = project(v)
+                x = np.zeros(full)
+                x[b:] = z @ v[b:]
+                return project(x)
 
-        start = project(self._extend(self._pseudo_eigenvector, full))
-        if np.linalg.norm(start) == 0.0:
-            start = project(np.linspace(1.0, 2.0, full))
-        lam, self._pseudo_eigenvector = _dominant_eigenpair(pseudo_inverse, start)
+            start = project(self._extend(self._pseudo_eigenvector, full))
+            if np.linalg.norm(start) == 0.0:
+                start = project(np.linspace(1.0, 2.0, full))
+            lam, self._pseudo_eigenvector, converged = _dominant_eigenpair(pseudo_inverse, start)
+        if not converged:
+            notes.append(
+                f'E: the eigensolver on the kept inverse did not converge in '
+                f'{_POWER_ITERATIONS} power steps and {_ARPACK_MAX_RESTARTS} ARPACK restarts'
+            )
         return 1.0 / lam
 
     @staticmethod
@@ -264,33 +300,39 @@ class GrowingInverse:
             out[count:] = vector[count - 1] if count else 1.0
         return out
 
-    def criterion(self, criterion: Criterion, spectrum: Spectrum) -> float:
+    def criterion(self, criterion: Criterion, spectrum: Spectrum, notes: list[str]) -> float:
         """D, A or E of the current matrix (T and E~ come from :class:`GrowthState`)."""
         n = self.size
         if n == 0:
             return math.nan
         if criterion is Criterion.E:
-            return self.smallest_eigenvalue(spectrum)
+            return self.smallest_eigenvalue(spectrum, notes)
         if criterion is Criterion.D:
             extra = self.block * math.log(self.nodes) if spectrum is Spectrum.NONZERO else 0.0
             return math.exp((self.log_det + extra) / n)
         if criterion is Criterion.A:
-            trace = self.trace_of_inverse
+            z = self.z[:n, :n]
+            trace = float(np.trace(z))
             if spectrum is Spectrum.NONZERO:
-                trace -= self.kernel_trace / self.nodes
+                k, b = self.nodes - 1, self.block
+                kernel = z.reshape(k, b, k, b).sum(axis=(0, 2))
+                trace -= float(np.trace(kernel)) / self.nodes
             return n / trace
         raise ValueError(f'{criterion.value} is not kept by GrowingInverse')
 
 
 @dataclass
 class GrowthState:
-    """One block Laplacian under growth: all five criteria at any step.
+    """One block Laplacian under growth: all five criteria at any step, self-checked.
 
     Holds a :class:`GrowingInverse` per criterion that needs one (the FIM shares one; each
     Laplacian weighting has its own) and running traces; E~ is Lanczos on products formed
     from the edges added so far. ``Z`` is kept dense only while it is affordable (at most
     :data:`MAX_DENSE_SIZE` rows and :data:`MAX_WOODBURY_WORK` of Woodbury work over the
     growth); otherwise D, A and E come from the sparse matrix rebuilt at each evaluated step.
+    Every evaluation first runs the checks of :mod:`growth_checks` on each kept inverse
+    (their time is kept in :attr:`check_seconds`); :attr:`accuracy` says what the last
+    evaluation found.
     """
 
     node_count: int
@@ -299,11 +341,15 @@ class GrowthState:
     spectrum: Spectrum
     inverses: dict[Criterion, GrowingInverse] = field(init=False)
     nodes: int = field(init=False, default=1)
+    check_seconds: float = field(init=False, default=0.0)
+    accuracy: StepAccuracy = field(init=False, default_factory=StepAccuracy)
     _edge_end: IntArray = field(init=False, repr=False)
     _incidence: sp.csr_matrix = field(init=False, repr=False)
     _incidence_t: sp.csr_matrix = field(init=False, repr=False)
     _trace: dict[Criterion, float] = field(init=False, repr=False)
     _top: dict[Criterion, FloatArray] = field(default_factory=dict, init=False, repr=False)
+    _norms: dict[int, FloatArray] = field(default_factory=dict, init=False, repr=False)
+    _next_log_det_check: int = field(init=False, default=FIRST_LOG_DET_CHECK, repr=False)
 
     def __post_init__(self) -> None:
         self._edge_end = np.searchsorted(
@@ -340,17 +386,21 @@ class GrowthState:
         """Edges among the vertices grown so far."""
         return int(self._edge_end[self.nodes - 1])
 
+    def _distinct(self) -> list[tuple[Criterion, GrowingInverse]]:
+        """Each kept inverse once, with the first criterion that uses it."""
+        seen: dict[int, tuple[Criterion, GrowingInverse]] = {}
+        for c, inverse in self.inverses.items():
+            seen.setdefault(id(inverse), (c, inverse))
+        return list(seen.values())
+
     def grow(self) -> None:
         """Add the next vertex and its edges to earlier vertices."""
         k = self.nodes
         lo, hi = self._edge_end[k - 1], self._edge_end[k]
         pair = self.edges[lo:hi]
         neighbours = np.where(pair[:, 0] == k, pair[:, 1], pair[:, 0])
-        done: set[int] = set()
-        for c, inverse in self.inverses.items():
-            if id(inverse) not in done:
-                done.add(id(inverse))
-                inverse.add_vertex(neighbours, self.blocks[c][lo:hi])
+        for c, inverse in self._distinct():
+            inverse.add_vertex(neighbours, self.blocks[c][lo:hi])
         touches_anchor = (pair == 0).any(axis=1)
         ends = np.where(touches_anchor, 1.0, 2.0)
         if self.spectrum is Spectrum.NONZERO:
@@ -360,11 +410,14 @@ class GrowthState:
         )
         self.nodes += 1
 
-    def _product(self, criterion: Criterion) -> Callable[[FloatArray], FloatArray]:
-        """``v -> M v`` for the graph so far (reduced: the anchor's block dropped)."""
+    def _product(
+        self, criterion: Criterion, spectrum: Spectrum | None = None
+    ) -> Callable[[FloatArray], FloatArray]:
+        """``v -> M v`` of the current matrix (``M_r``: the anchor's block dropped)."""
         b = self.block
         rows = self._edge_end[self.nodes - 1] * b
-        first = b if self.spectrum is Spectrum.ANCHORED else 0
+        anchored = (spectrum or self.spectrum) is Spectrum.ANCHORED
+        first = b if anchored else 0
         stop = self.nodes * b
         blocks = self.blocks[criterion]
         incidence, transposed = self._incidence, self._incidence_t
@@ -394,12 +447,83 @@ class GrowthState:
             self.nodes, edges, blocks, is_connected(self.nodes, edges[informative])
         )
 
-    def criteria(self, which: tuple[Criterion, ...] = ALL_CRITERIA) -> Values:
-        """The criteria of the graph grown so far."""
+    def _norm_bound(self, criterion: Criterion) -> float:
+        blocks = self.blocks[criterion]
+        key = id(blocks)
+        if key not in self._norms:
+            self._norms[key] = np.abs(np.linalg.eigvalsh(blocks)).max(axis=1)
+        m = self.edge_count
+        return norm_bound(self.nodes, self.edges[:m], self._norms[key][:m])
+
+    def _probe(self, criterion: Criterion, inverse: GrowingInverse) -> float:
+        return probe_backward_error(
+            inverse.apply,
+            self._product(criterion, Spectrum.ANCHORED),
+            inverse.size,
+            self._norm_bound(criterion),
+            seed=self.nodes,
+        )
+
+    def _rebuild(self, criterion: Criterion, inverse: GrowingInverse, why: str) -> None:
+        """Refill ``Z`` from a fresh factorization; the sparse path if that fails its probe."""
+        fresh = self._rebuilt(criterion)
+        label = f'{criterion.value} inverse' if self.block == 1 else 'inverse'
+        if fresh.degenerate:
+            inverse.lost = True
+            self.accuracy.rebuilt.append(f'{label}: {why}; singular, sparse path from here')
+            return
+        inverse.reset(fresh.solve(np.eye(inverse.size)), fresh.reduced_log_det())
+        error = self._probe(criterion, inverse)
+        if error > PROBE_TOLERANCE:
+            inverse.lost = True
+            self.accuracy.rebuilt.append(
+                f'{label}: {why}; the rebuilt inverse fails its probe too ({error:.1e}), '
+                'sparse path from here'
+            )
+            return
+        self.accuracy.rebuilt.append(f'{label}: {why}; rebuilt from a fresh factorization')
+
+    def check(self, final: bool = False) -> None:
+        """Probe every kept inverse, and at doubling vertex counts (and ``final``) its log-det.
+
+        A failed check rebuilds (see :mod:`growth_checks`); the outcome goes to
+        :attr:`accuracy`.
+        """
+        start = time.perf_counter()
+        log_det_step = final or self.nodes >= self._next_log_det_check
+        if log_det_step:
+            while self._next_log_det_check <= self.nodes:
+                self._next_log_det_check *= 2
+        for c, inverse in self._distinct():
+            if inverse.lost or inverse.size == 0:
+                continue
+            error = self._probe(c, inverse)
+            self.accuracy.probe = max(self.accuracy.probe, error)
+            if error > PROBE_TOLERANCE:
+                self._rebuild(c, inverse, f'probe backward error {error:.1e} at n={self.nodes}')
+                continue
+            if log_det_step:
+                fresh = self._rebuilt(c)
+                factored = -math.inf if fresh.degenerate else fresh.reduced_log_det()
+                if not log_det_agrees(inverse.log_det, factored, inverse.size):
+                    why = (
+                        f'kept log det {inverse.log_det:.12g} against {factored:.12g} '
+                        f'factored at n={self.nodes}'
+                    )
+                    self._rebuild(c, inverse, why)
+        self.check_seconds += time.perf_counter() - start
+
+    def criteria(
+        self, which: tuple[Criterion, ...] = ALL_CRITERIA, final: bool = False
+    ) -> Values:
+        """The criteria of the graph grown so far, after :meth:`check` (``final``: last step)."""
+        self.accuracy = StepAccuracy()
+        self.check(final)
         b = self.block
         size = b * (self.nodes - 1)
         out: Values = {}
         rebuilt: dict[int, BlockLaplacian] = {}
+        notes = self.accuracy.notes
         for c in which:
             inverse = self.inverses.get(c)
             if size == 0:
@@ -409,13 +533,16 @@ class GrowthState:
                     rebuilt[id(inverse)] = self._rebuilt(c)
                 out[c] = rebuilt[id(inverse)].criterion(c, self.spectrum)
             elif inverse is not None:
-                out[c] = inverse.criterion(c, self.spectrum)
+                out[c] = inverse.criterion(c, self.spectrum, notes)
             elif c is Criterion.T:
                 out[c] = self._trace[Criterion.T] / size
             else:
                 full = size if self.spectrum is Spectrum.ANCHORED else size + b
                 start = GrowingInverse._extend(self._top.get(c), full)
-                out[c], self._top[c] = extreme_eigenpair(self._product(c), full, start)
+                out[c], self._top[c] = extreme_eigenpair(self._product(c), full, start, notes)
+        for matrix in rebuilt.values():
+            notes.extend(matrix.notes())
+        self.accuracy.notes[:] = list(dict.fromkeys(notes))
         return out
 
 
@@ -531,6 +658,8 @@ class ExperimentStep:
     laplacian: Values
     fim_seconds: float = math.nan
     laplacian_seconds: float = math.nan
+    #: What the self-checks found on both sides (notes prefixed ``Y:`` / ``L_gamma:``).
+    accuracy: StepAccuracy = field(default_factory=StepAccuracy)
 
 
 @dataclass
@@ -604,6 +733,10 @@ class ExperimentResult:
             out[c] = agree / total if total else math.nan
         return out
 
+    def uncertified_steps(self) -> list[ExperimentStep]:
+        """The evaluated steps whose values a self-check could not certify."""
+        return [s for s in self.steps if not s.accuracy.certified]
+
     def time_reduction_pct(self) -> float:
         """``100 (1 - t(L_gamma) / t(Y))``."""
         fim = self.seconds.get('fim', 0.0)
@@ -630,6 +763,7 @@ class ExperimentResult:
                         'fim': s.fim_seconds if math.isfinite(s.fim_seconds) else None,
                         'laplacian': s.laplacian_seconds,
                     },
+                    'accuracy': s.accuracy.as_json(),
                 }
                 for s in self.steps
             ],
@@ -646,6 +780,11 @@ class ExperimentResult:
                 for c, v in self.trend_agreement().items()
             },
             'seconds': self.seconds,
+            'accuracy': {
+                'certified': not self.uncertified_steps(),
+                'uncertified_steps': [s.nodes for s in self.uncertified_steps()],
+                'rebuilds': sum(len(s.accuracy.rebuilt) for s in self.steps),
+            },
             'time_reduction_pct': (
                 self.time_reduction_pct() if math.isfinite(self.time_reduction_pct()) else None
             ),
@@ -658,6 +797,14 @@ def experiment_steps(node_count: int, every: int) -> list[int]:
     if steps and steps[-1] != node_count:
         steps.append(node_count)
     return steps
+
+
+def _labelled(accuracy: StepAccuracy, side: str) -> StepAccuracy:
+    return StepAccuracy(
+        [f'{side}: {n}' for n in accuracy.notes],
+        [f'{side}: {n}' for n in accuracy.rebuilt],
+        accuracy.probe,
+    )
 
 
 def run_experiment(
@@ -690,7 +837,15 @@ def run_experiment(
     Returns
     -------
     ExperimentResult
-        Per-step criteria and accumulated seconds for each side.
+        Per-step criteria, each step's :class:`~graph_opt.core.growth_checks.StepAccuracy`,
+        and accumulated seconds for each side (``fim_checks`` and ``laplacian_checks``: the
+        part of them spent on the self-checks of :mod:`~graph_opt.core.growth_checks`).
+
+    Notes
+    -----
+    The growth anchors vertex 0, the first vertex grown (a vertex that g2o's ``FIX`` names
+    elsewhere does not exist at the first steps); the anchored criteria of a step are those
+    of the prefix graph anchored there.
     """
     ordered = growth_order(graph)
     seconds = {'fim': 0.0, 'laplacian': 0.0}
@@ -710,25 +865,35 @@ def run_experiment(
     since = {'fim': 0.0, 'laplacian': 0.0}
     for count in counts:
         evaluated = count in evaluate
+        final = count == graph.node_count
         start = time.perf_counter()
         lap.grow()
-        lap_values = lap.criteria() if evaluated else None
+        lap_values = lap.criteria(final=final) if evaluated else None
         since['laplacian'] += time.perf_counter() - start
         fim_values = None
         if fim is not None:
             start = time.perf_counter()
             fim.grow()
-            fim_values = fim.criteria() if evaluated else None
+            fim_values = fim.criteria(final=final) if evaluated else None
             since['fim'] += time.perf_counter() - start
         if lap_values is not None:
             m = int(lap.edge_count)
             fim_seconds = since['fim'] if fim is not None else math.nan
+            accuracy = _labelled(lap.accuracy, 'L_gamma')
+            if fim is not None:
+                accuracy = _labelled(fim.accuracy, 'Y').merged(accuracy)
             steps.append(
-                ExperimentStep(count, m, fim_values, lap_values, fim_seconds, since['laplacian'])
+                ExperimentStep(
+                    count, m, fim_values, lap_values, fim_seconds, since['laplacian'], accuracy
+                )
             )
             for key in since:
                 seconds[key] += since[key]
                 since[key] = 0.0
+    seconds['laplacian_checks'] = lap.check_seconds
     if laplacian_only:
         seconds.pop('fim')
+    else:
+        assert fim is not None
+        seconds['fim_checks'] = fim.check_seconds
     return ExperimentResult(graph.node_count, graph.edge_count, steps, seconds, weighting)
