@@ -501,6 +501,7 @@ def extend_graph(graph: PoseGraph, extension: GraphExtension) -> PoseGraph:
     vertex, information is PSD), so it is assembled without :meth:`PoseGraph.from_arrays`.
     """
     assert graph.poses is not None
+    against = graph.reversed_information
     return PoseGraph(
         graph.group,
         np.concatenate([graph.ids, extension.ids]),
@@ -508,6 +509,11 @@ def extend_graph(graph: PoseGraph, extension: GraphExtension) -> PoseGraph:
         np.vstack([graph.edges, extension.edges]),
         np.concatenate([graph.information, extension.information]),
         anchor=graph.anchor,  # new vertices come after the old: the anchor keeps its index
+        reversed_information=(
+            None
+            if against is None
+            else np.concatenate([against, np.zeros_like(extension.information)])
+        ),
     )
 
 

@@ -87,7 +87,7 @@ def with_information(graph: PoseGraph, information: Information) -> PoseGraph:
     if information is Information.RECORDED:
         return graph
     phi = np.broadcast_to(constant_information(graph.group), graph.information.shape).copy()
-    return dataclasses.replace(graph, information=phi)
+    return dataclasses.replace(graph, information=phi, reversed_information=None)
 
 
 def _adjoint(group: Group, t: FloatArray) -> FloatArray:
@@ -142,12 +142,23 @@ def information_in_frame(
 def edge_information(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> FloatArray:
     """The graph's edge information matrices ``Phi_j`` in ``frame``, ``(m, l, l)``.
 
-    See :func:`information_in_frame`.
+    See :func:`information_in_frame`. A merged edge whose parallel edges were recorded in
+    both directions (``i -> k`` and ``k -> i``, :attr:`PoseGraph.reversed_information`) gets
+    each part transformed with the pose of the vertex it was recorded from, then summed:
+    ``Phi_j = Ad(X_i^-1)^T Phi'_ik Ad(X_i^-1) + Ad(X_k^-1)^T Phi'_ki Ad(X_k^-1)`` (the
+    same sum as over the unmerged edges, eq. 29). In ``LOCAL`` both parts are taken as
+    recorded, as for unmerged edges.
     """
     if frame is Frame.LOCAL:
         return graph.information
     poses = None if graph.poses is None else graph.poses[graph.edges[:, 0]]
-    return information_in_frame(graph.group, poses, graph.information, frame)
+    against = graph.reversed_information
+    if against is None:
+        return information_in_frame(graph.group, poses, graph.information, frame)
+    along = information_in_frame(graph.group, poses, graph.information - against, frame)
+    assert graph.poses is not None
+    other = graph.poses[graph.edges[:, 1]]
+    return along + information_in_frame(graph.group, other, against, frame)
 
 
 def fim_matrix(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> BlockLaplacian:

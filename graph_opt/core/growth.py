@@ -13,7 +13,6 @@ a running sum, and E~ is Lanczos on the sparse matrix.
 
 from __future__ import annotations
 
-import dataclasses
 import enum
 import math
 import time
@@ -570,10 +569,7 @@ def laplacian_growth(
 
 def growth_order(graph: PoseGraph) -> PoseGraph:
     """The graph with edges sorted by their later endpoint (the order growth adds them)."""
-    order = np.argsort(graph.edges.max(axis=1), kind='stable')
-    return dataclasses.replace(
-        graph, edges=graph.edges[order], information=graph.information[order]
-    )
+    return graph.select_edges(np.argsort(graph.edges.max(axis=1), kind='stable'))
 
 
 def first_loop_vertex(graph: PoseGraph, gap: int = LOOP_GAP) -> int | None:
@@ -638,14 +634,7 @@ def until_first_loop(graph: PoseGraph, gap: int = LOOP_GAP) -> PoseGraph:
             f'vertex {vertex} has no odometry edge to vertex {int(prefix.ids[missing[0]])}: '
             'the path before the first loop closure is not a chain'
         )
-    return PoseGraph(
-        prefix.group,
-        prefix.ids,
-        prefix.poses,
-        prefix.edges[odometry],
-        prefix.information[odometry],
-        prefix.anchor,
-    )
+    return prefix.select_edges(odometry)
 
 
 @dataclass

@@ -15,7 +15,7 @@ that write it (the reader's ``--repair-information``).
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -207,6 +207,11 @@ class PoseGraph:
     anchor
         Vertex index (not id) of the gauge anchor: 0, the lowest id, unless the source fixed
         another vertex (:meth:`from_arrays` ``anchor_id``).
+    reversed_information
+        ``(m, l, l)``: the part of each merged edge's ``information`` that was recorded in the
+        opposite direction (``to -> from``, so in the frame of ``to``), zero where there was
+        none; ``None`` when no merged edge had such a part. The frames that depend on poses
+        transform this part with the pose of ``to`` (:func:`graph_opt.core.fim.edge_information`).
     """
 
     group: Group
@@ -215,6 +220,17 @@ class PoseGraph:
     edges: IntArray
     information: FloatArray
     anchor: int = 0
+    reversed_information: FloatArray | None = None
+
+    def select_edges(self, keep: IntArray | NDArray[np.bool_]) -> PoseGraph:
+        """The graph with only the edges ``keep`` (indices or mask), in that order."""
+        reversed_part = self.reversed_information
+        return replace(
+            self,
+            edges=self.edges[keep],
+            information=self.information[keep],
+            reversed_information=None if reversed_part is None else reversed_part[keep],
+        )
 
     @property
     def dof(self) -> int:
@@ -356,12 +372,12 @@ class PoseGraph:
             pair = f'{int(edge_arr[j, 0])} -> {int(edge_arr[j, 1])}'
             raise GraphError(f'edge {j} ({pair}): {reason}')
         info = 0.5 * info + 0.5 * np.swapaxes(info, 1, 2)
-        edges, info = merge_parallel_edges(index.astype(np.int64), info)
+        edges, info, reversed_info = merge_parallel_edges(index.astype(np.int64), info)
         overflow = np.flatnonzero(~np.isfinite(info).all(axis=(1, 2)))
         if overflow.size:
             i, k = (int(v) for v in sorted_ids[edges[overflow[0]]])
             raise GraphError(f'merged information of the edges between {i} and {k} overflows')
-        return cls(group, sorted_ids, pose_arr, edges, info, anchor)
+        return cls(group, sorted_ids, pose_arr, edges, info, anchor, reversed_info)
 
     def induced_by_first(self, count: int) -> PoseGraph:
         """The subgraph of the ``count`` lowest-id vertices and the edges among them.
@@ -369,38 +385,49 @@ class PoseGraph:
         It keeps the anchor when the anchor is among those vertices; otherwise its anchor is
         its lowest id.
         """
-        keep = (self.edges < count).all(axis=1)
-        return PoseGraph(
-            self.group,
-            self.ids[:count],
-            None if self.poses is None else self.poses[:count],
-            self.edges[keep],
-            self.information[keep],
-            self.anchor if self.anchor < count else 0,
+        keep: NDArray[np.bool_] = np.asarray((self.edges < count).all(axis=1), dtype=bool)
+        return replace(
+            self.select_edges(keep),
+            ids=self.ids[:count],
+            poses=None if self.poses is None else self.poses[:count],
+            anchor=self.anchor if self.anchor < count else 0,
         )
 
 
-def merge_parallel_edges(edges: IntArray, information: FloatArray) -> tuple[IntArray, FloatArray]:
+def merge_parallel_edges(
+    edges: IntArray, information: FloatArray
+) -> tuple[IntArray, FloatArray, FloatArray | None]:
     """Merge edges that join the same pair of vertices by adding their information.
 
     The merged edge keeps the direction and position of the pair's first edge. Information of
     a later edge is added as recorded (in the local frame the direction of an edge does not
-    change ``E_j``, paper eq. 29).
+    change ``E_j``, paper eq. 29); the part recorded in the opposite direction is also summed
+    on its own, because the frames that depend on poses must transform it with the pose of
+    the other endpoint before it is added (:func:`graph_opt.core.fim.edge_information`).
 
     Returns
     -------
-    edges, information
-        Arrays with one row per distinct unordered pair, in first-appearance order.
+    edges, information, reversed_information
+        Arrays with one row per distinct unordered pair, in first-appearance order; the third
+        holds each pair's sum over its edges recorded against the merged direction (``None``
+        when no pair has one).
     """
     if edges.shape[0] == 0:
-        return edges.reshape(0, 2), information
+        return edges.reshape(0, 2), information, None
     lo = np.minimum(edges[:, 0], edges[:, 1])
     hi = np.maximum(edges[:, 0], edges[:, 1])
     key = lo * (int(hi.max()) + 1) + hi
     _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
     if first.size == edges.shape[0]:
-        return edges, information
+        return edges, information, None
+    inverse = inverse.reshape(-1)
+    against = edges[:, 0] != edges[first[inverse], 0]
     merged = np.zeros((first.size,) + information.shape[1:])
-    np.add.at(merged, inverse.reshape(-1), information)
+    np.add.at(merged, inverse, information)
     order = np.argsort(first)
-    return edges[first[order]], merged[order]
+    reversed_info = None
+    if against.any():
+        reversed_info = np.zeros_like(merged)
+        np.add.at(reversed_info, inverse[against], information[against])
+        reversed_info = reversed_info[order]
+    return edges[first[order]], merged[order], reversed_info

@@ -7,6 +7,7 @@ homogeneous matrices with scipy's :class:`~scipy.spatial.transform.Rotation`, no
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 import os
@@ -123,9 +124,8 @@ def change_world(graph: PoseGraph, t0: FloatArray) -> PoseGraph:
     poses = np.array(
         [matrix_pose(graph.group, t0 @ pose_matrix(graph.group, p)) for p in graph.poses]
     )
-    return PoseGraph.from_arrays(
-        graph.group, graph.ids, poses, graph.ids[graph.edges], graph.information
-    )
+    # replace keeps the merged edges' reversed parts (PoseGraph.reversed_information)
+    return dataclasses.replace(graph, poses=poses)
 
 
 # --- information matrices ----------------------------------------------------------------

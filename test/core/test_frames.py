@@ -206,3 +206,87 @@ def test_adjoint_criteria_depend_on_the_world_origin(group: Group) -> None:
     )
     # and the local frame does not care
     assert_criteria_close(fim_criteria(moved), fim_criteria(graph), 1e-12, 'local')
+
+
+# --- parallel edges recorded in both directions ------------------------------------------
+
+
+def _frame_transform(group: Group, frame: Frame, t_from: np.ndarray) -> np.ndarray:
+    """The map ``Ad(X^-1)`` of a frame for an edge recorded from pose ``t_from``, by hand."""
+    if frame is Frame.LOCAL:
+        return np.eye(group.dof)
+    x = t_from.copy()
+    if frame is Frame.ROTATED:
+        x[:-1, -1] = 0.0
+    return adjoint_by_definition(group, np.linalg.inv(x))
+
+
+def _dense_reference(
+    group: Group,
+    frame: Frame,
+    transforms: list[np.ndarray],
+    raw_edges: list[tuple[int, int]],
+    raw_information: list[np.ndarray],
+) -> dict[Criterion, float]:
+    """Criteria of ``Y_r = sum_j E_j (x) Phi_j`` over the *unmerged* edges, densely."""
+    dof, n = group.dof, len(transforms)
+    y = np.zeros((n * dof, n * dof))
+    for (i, k), phi_rec in zip(raw_edges, raw_information, strict=True):
+        ad = _frame_transform(group, frame, transforms[i])
+        phi = ad.T @ phi_rec @ ad
+        for a, c, sign in ((i, i, 1.0), (k, k, 1.0), (i, k, -1.0), (k, i, -1.0)):
+            y[a * dof : (a + 1) * dof, c * dof : (c + 1) * dof] += sign * phi
+    reduced = y[dof:, dof:]
+    lam = np.linalg.eigvalsh(0.5 * (reduced + reduced.T))
+    size = lam.size
+    return {
+        Criterion.ETILDE: float(lam[-1]),
+        Criterion.T: float(lam.sum() / size),
+        Criterion.D: float(np.exp(np.log(lam).sum() / size)),
+        Criterion.A: float(size / (1.0 / lam).sum()),
+        Criterion.E: float(lam[0]),
+    }
+
+
+@pytest.mark.parametrize('group', list(Group))
+@pytest.mark.parametrize('frame', list(Frame))
+def test_reversed_parallel_edges_are_transformed_before_they_are_merged(
+    group: Group, frame: Frame
+) -> None:
+    """``i -> k`` and ``k -> i`` between one pair: each part in its own frame, then summed."""
+    from graph_opt.core.growth import run_experiment
+
+    rng = np.random.default_rng(31 + group.dof)
+    n = 7
+    transforms = [random_transform(rng, group, 6.0) for _ in range(n)]
+    poses = np.array([lie_pose(group, t) for t in transforms])
+    raw_edges = [(k, k + 1) for k in range(n - 1)]
+    # parallel edges: reversed (2 <- 1 twice, 4 <- 3), same direction (5 -> 6), a reversed
+    # loop closure (0 <- 5) and a pair recorded only against the merged direction's first
+    raw_edges += [(2, 1), (2, 1), (4, 3), (5, 6), (5, 0), (0, 5)]
+    raw_information = [random_spd(rng, group.dof, 30.0) for _ in raw_edges]
+    graph = PoseGraph.from_arrays(
+        group, np.arange(n) * 10, poses, np.array(raw_edges) * 10, np.array(raw_information)
+    )
+    assert graph.edge_count == n  # every parallel edge merged
+    assert graph.reversed_information is not None
+    expected = _dense_reference(group, frame, transforms, raw_edges, raw_information)
+    assert_criteria_close(fim_criteria(graph, frame), expected, 1e-9, f'criteria {frame}')
+    last = run_experiment(graph, frame=frame).steps[-1]
+    assert last.fim is not None
+    assert_criteria_close(last.fim, expected, 1e-9, f'experiment {frame}')
+    # merging the reversed edges in the wrong frame would have shown (not a vacuous test)
+    if frame is not Frame.LOCAL:
+        wrong = dict(
+            zip(
+                ALL_CRITERIA,
+                fim_criteria(
+                    PoseGraph(
+                        group, graph.ids, graph.poses, graph.edges, graph.information
+                    ),
+                    frame,
+                ).values(),
+                strict=True,
+            )
+        )
+        assert max(abs(wrong[c] - expected[c]) / expected[c] for c in ALL_CRITERIA) > 1e-6
