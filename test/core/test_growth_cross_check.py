@@ -1,0 +1,144 @@
+"""The growth experiment against ``criteria`` of its prefix graphs, on every bundled dataset.
+
+``run_experiment`` keeps inverses by Woodbury updates; the reference here factors (or, when
+small, fully decomposes) each evaluated prefix graph from scratch. Every dataset is grown with
+recorded and with constant information (eq. 47), in the local and the adjoint frame, and
+evaluated at six steps including the last: each criterion of ``Y`` and of ``L_gamma`` must be
+within 1e-8 of the reference, or the step must say it is not certified. With constant
+information in the local frame, eq. 34 makes every criterion of ``L_gamma`` equal to ``Y``'s:
+to 1e-9 at every evaluated step.
+
+The default run grows the first :data:`PREFIX` vertices of each dataset (every dataset, six
+steps, about a minute in all); ``-m slow`` grows the whole of every dataset.
+
+The reference is ``Method.DENSE`` (squared singular values of the square root) while
+``N = l (n - 1)`` is at most :data:`DENSE_LIMIT`, and the sparse path of ``criteria``
+otherwise: in the adjoint frame the sparse path itself is only certified to 1e-6 (MITb's
+whole graph: E 2.2e-8 and A 1.0e-8 off the dense values, where the growth is 8e-11 off).
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from graphs import dataset
+
+from graph_opt.core.analysis import fim_criteria, laplacian_criteria
+from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.fim import Frame, Information, with_information
+from graph_opt.core.gauged import Method
+from graph_opt.core.growth import ExperimentResult, run_experiment
+from graph_opt.core.pose_graph import PoseGraph
+
+DATASETS = [
+    'tinyGrid3D',
+    'smallGrid3D',
+    'MITb',
+    'CSAIL',
+    'INTEL',
+    'FRH',
+    'garage',
+    'M3500',
+    'city10000',
+    'kitti_00',
+]
+#: Vertices grown in the default run.
+PREFIX = 100
+#: Evaluated steps (the last included).
+STEPS = 6
+#: Largest ``N`` whose reference is the dense decomposition.
+DENSE_LIMIT = 1500
+RELATIVE = 1e-8
+EQ34_RELATIVE = 1e-9
+
+
+def _reference(prefix: PoseGraph, frame: Frame) -> tuple[dict[Criterion, float], ...]:
+    method = Method.DENSE if prefix.dof * (prefix.node_count - 1) <= DENSE_LIMIT else None
+    if method is None:
+        fim = fim_criteria(prefix, frame, Spectrum.ANCHORED)
+    else:
+        fim = fim_criteria(prefix, frame, Spectrum.ANCHORED, method)
+    return fim, laplacian_criteria(prefix, frame, Spectrum.ANCHORED)
+
+
+def _relative(actual: float, expected: float) -> float:
+    if actual == expected:
+        return 0.0
+    return abs(actual - expected) / abs(expected)
+
+
+def _cross_check(graph: PoseGraph, frame: Frame, information: Information) -> ExperimentResult:
+    graph = with_information(graph, information)
+    every = max(1, (graph.node_count - 2) // (STEPS - 1))
+    result = run_experiment(graph, every=every, frame=frame)
+    assert len(result.steps) >= 5
+    assert result.steps[-1].nodes == graph.node_count
+    for step in result.steps:
+        assert step.fim is not None
+        if not step.accuracy.certified:
+            continue
+        fim, lap = _reference(graph.induced_by_first(step.nodes), frame)
+        for c in ALL_CRITERIA:
+            what = f'n={step.nodes} {c.value}'
+            assert _relative(step.fim[c], fim[c]) <= RELATIVE, f'Y {what}: {step.fim[c]} {fim[c]}'
+            assert _relative(step.laplacian[c], lap[c]) <= RELATIVE, f'L {what}'
+    if information is Information.CONSTANT and frame is Frame.LOCAL:
+        worst = result.max_relative_error()
+        assert all(worst[c] <= EQ34_RELATIVE for c in ALL_CRITERIA), worst
+    return result
+
+
+COMBINATIONS = [
+    (Frame.LOCAL, Information.RECORDED),
+    (Frame.ADJOINT, Information.RECORDED),
+    (Frame.LOCAL, Information.CONSTANT),
+    (Frame.ADJOINT, Information.CONSTANT),
+]
+
+
+@pytest.mark.parametrize('name', DATASETS)
+def test_growth_matches_criteria_of_prefix_graphs(name: str) -> None:
+    graph = dataset(name).induced_by_first(PREFIX)
+    certified = 0
+    for frame, information in COMBINATIONS:
+        result = _cross_check(graph, frame, information)
+        certified += len(result.steps) - len(result.uncertified_steps())
+    assert certified > 0  # the checks compared something
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('name', DATASETS)
+@pytest.mark.parametrize(('frame', 'information'), COMBINATIONS)
+def test_whole_growth_matches_criteria_of_prefix_graphs(
+    name: str, frame: Frame, information: Information
+) -> None:
+    _cross_check(dataset(name), frame, information)
+
+
+def test_a_corrupted_kept_inverse_is_caught_and_rebuilt() -> None:
+    """A perturbation of ``Z`` the growth cannot see itself: the probe finds and repairs it."""
+    from graph_opt.core.fim import Frame as F
+    from graph_opt.core.growth import fim_growth, growth_order
+
+    graph = dataset('MITb').induced_by_first(120)
+    state = fim_growth(growth_order(graph), F.LOCAL, Spectrum.ANCHORED)
+    for _ in range(80):
+        state.grow()
+    inverse = state.inverses[Criterion.D]
+    inverse.z[5, 40] += 1e-6 * abs(inverse.z).max()
+    inverse.z[40, 5] = inverse.z[5, 40]
+    values = state.criteria()
+    assert state.accuracy.rebuilt and state.accuracy.certified
+    reference = fim_criteria(graph.induced_by_first(81), F.LOCAL, Spectrum.ANCHORED, Method.DENSE)
+    for c in ALL_CRITERIA:
+        assert _relative(values[c], reference[c]) <= RELATIVE, c
+    # a wrong kept log-determinant is caught at the next check of it (doubling steps, last)
+    inverse.log_det += 1e-3
+    for _ in range(39):
+        state.grow()
+    values = state.criteria(final=True)
+    assert any('log det' in r for r in state.accuracy.rebuilt)
+    reference = fim_criteria(graph, F.LOCAL, Spectrum.ANCHORED, Method.DENSE)
+    assert _relative(values[Criterion.D], reference[Criterion.D]) <= RELATIVE
+    assert math.isfinite(values[Criterion.E])
