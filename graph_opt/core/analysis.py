@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+import scipy.sparse as sp
+
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
 from graph_opt.core.fim import Frame, edge_information, fim_matrix
-from graph_opt.core.gauged import Method
+from graph_opt.core.gauged import BlockLaplacian, Factor, Method
 from graph_opt.core.laplacian import laplacian_matrix
 from graph_opt.core.pose_graph import PoseGraph
 
@@ -57,11 +60,58 @@ def laplacian_bounds(
     sum (eq. 29) give ``L_min (x) I <= Y <= L_max (x) I`` in the Loewner order (eq. 32, and
     its mirror); every Kiefer mean is monotone in that order and ``L (x) I_l`` has the criteria
     of ``L``, so the bounds hold for every criterion and both spectra.
+
+    The two bounds that an eigensolver could get on the wrong side, the upper bound of E~
+    (``lambda_max(L_max)``) and the lower bound of E (``lambda_min(L_min)``), are proved by
+    inertia: ``sigma I - L_max`` (resp. ``L_min,r - sigma I``) factored with positive pivots
+    (Sylvester's law of inertia) shows ``lambda_max(L_max) < sigma`` (resp.
+    ``lambda_min(L_min,r) > sigma``), with ``sigma`` the computed value moved by 1e-9 of itself
+    to the safe side. When the proof fails the upper bound of E~ falls back to the Gershgorin
+    bound of ``L_max`` and the lower bound of E to 0 (both always hold); the other side of each
+    comes from a Rayleigh quotient and holds by construction. For the nonzero spectrum the
+    lower bound of E is ``lambda_min(L_min,r)``, which is at most the smallest nonzero
+    eigenvalue of ``L_min`` by Cauchy interlacing.
     """
     phi = edge_information(graph, frame)
     low = laplacian_matrix(graph, kiefer_matrix_norms(phi, Criterion.E))
     high = laplacian_matrix(graph, kiefer_matrix_norms(phi, Criterion.ETILDE))
-    return {c: (low.criterion(c, spectrum), high.criterion(c, spectrum)) for c in which}
+    bounds = {c: (low.criterion(c, spectrum), high.criterion(c, spectrum)) for c in which}
+    if Criterion.ETILDE in bounds:
+        lo, hi = bounds[Criterion.ETILDE]
+        bounds[Criterion.ETILDE] = (lo, _proved_largest_bound(high, spectrum, hi))
+    if Criterion.E in bounds:
+        lo, hi = bounds[Criterion.E]
+        if spectrum is Spectrum.NONZERO and not low.degenerate:
+            lo = low.criterion(Criterion.E, Spectrum.ANCHORED)
+        bounds[Criterion.E] = (_proved_smallest_bound(low, lo), hi)
+    return bounds
+
+
+#: Relative margin by which a computed extreme eigenvalue is moved before its inertia proof.
+_PROOF_MARGIN = 1e-9
+
+
+def _proved_largest_bound(matrix: BlockLaplacian, spectrum: Spectrum, value: float) -> float:
+    """``value (1 + margin)`` if ``lambda_max`` is proved below it, else the Gershgorin bound."""
+    assembled = matrix.reduced if spectrum is Spectrum.ANCHORED else matrix.matrix
+    size = assembled.shape[0]
+    if size == 0 or not math.isfinite(value):
+        return value
+    sigma = value * (1.0 + _PROOF_MARGIN)
+    if not Factor(sp.csc_matrix(sigma * sp.identity(size) - assembled)).singular:
+        return sigma
+    return matrix.gershgorin_bound(spectrum)
+
+
+def _proved_smallest_bound(matrix: BlockLaplacian, value: float) -> float:
+    """``value (1 - margin)`` if ``lambda_min(M_r)`` is proved above it, else 0."""
+    size = matrix.reduced.shape[0]
+    if size == 0 or matrix.degenerate or not math.isfinite(value) or value <= 0.0:
+        return 0.0 if size else value
+    sigma = value * (1.0 - _PROOF_MARGIN)
+    if not Factor(sp.csc_matrix(matrix.reduced - sigma * sp.identity(size))).singular:
+        return sigma
+    return 0.0
 
 
 @dataclass

@@ -299,36 +299,58 @@ class GaugedOperator(ABC):
         value: float,
         vector: FloatArray,
         product: Callable[[FloatArray], FloatArray] | None = None,
-    ) -> None:
-        """Note when ``||M v - value v|| > CERTIFIED_RESIDUAL value`` (``v`` normalized).
+        record: bool = True,
+    ) -> bool:
+        """Whether ``||M v - value v|| <= CERTIFIED_RESIDUAL value`` (``v`` normalized).
 
         ``product`` is ``M_r``'s (default), ``M``'s, or for E the (refined) inverse the
         eigensolver ran on, whose largest eigenvalue is ``1 / E``; a residual ``r`` puts an
-        eigenvalue of the operator within ``||r||`` of ``value``.
+        eigenvalue of the operator within ``||r||`` of ``value``. A failure is noted when
+        ``record``.
         """
         norm = float(np.linalg.norm(vector))
         if norm == 0.0 or not math.isfinite(value) or value <= 0.0:
-            return
+            return True
         v = vector / norm
         apply = self.apply_reduced if product is None else product
         residual = float(np.linalg.norm(apply(v) - value * v))
         if residual > CERTIFIED_RESIDUAL * value:
-            self.notes().append(
-                f'{name}: eigenpair residual {residual / value:.1e} of the eigenvalue '
-                f'(certified below {CERTIFIED_RESIDUAL:.0e})'
-            )
+            if record:
+                self.notes().append(
+                    f'{name}: eigenpair residual {residual / value:.1e} of the eigenvalue '
+                    f'(certified below {CERTIFIED_RESIDUAL:.0e})'
+                )
+            return False
+        return True
+
+    def largest_by_shift_invert(
+        self, spectrum: Spectrum, start: FloatArray | None
+    ) -> tuple[float, FloatArray] | None:
+        """``lambda_max`` by Lanczos on ``(sigma I - M)^-1`` (``None``: not available here)."""
+        return None
 
     def largest_eigenvalue(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
         """``lambda_max(M_r)`` or ``lambda_max(M)``."""
         start = self.eigenvector_guess(Criterion.ETILDE, spectrum)
+        tried: list[str] = []
         if spectrum is Spectrum.ANCHORED:
-            value, vector = extreme_eigenpair(self.apply_reduced, self.size, start, self.notes())
+            value, vector = extreme_eigenpair(self.apply_reduced, self.size, start, tried)
         else:
             value, vector = extreme_eigenpair(
-                self.apply_full, self.node_count * self.block, start, self.notes()
+                self.apply_full, self.node_count * self.block, start, tried
             )
-        self.eigenvectors[Criterion.ETILDE, spectrum] = vector
         accurate = None if spectrum is Spectrum.ANCHORED else self.apply_full_accurately
+        if not self._certify_eigenpair('Etilde', value, vector, accurate, record=False):
+            # A clustered top (a chain's: relative gaps ~ 1 / n^2) defeats plain Lanczos;
+            # shifted just above the Gershgorin bound the top becomes well separated.
+            found = self.largest_by_shift_invert(spectrum, vector)
+            if found is not None and self._certify_eigenpair(
+                'Etilde', found[0], found[1], accurate, record=False
+            ):
+                value, vector = found
+                tried = []
+        self.notes().extend(tried)
+        self.eigenvectors[Criterion.ETILDE, spectrum] = vector
         self._certify_eigenpair('Etilde', value, vector, accurate)
         return value
 
@@ -487,6 +509,41 @@ class BlockLaplacian(GaugedOperator):
         return x
 
     _noted_refinement: bool = field(default=False, init=False, repr=False)
+
+    def gershgorin_bound(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """``nu >= lambda_max``: the largest absolute row sum of ``M_r`` (or ``M``)."""
+        matrix = self.reduced if spectrum is Spectrum.ANCHORED else self.matrix
+        if matrix.shape[0] == 0:
+            return 0.0
+        return float(np.asarray(abs(matrix).sum(axis=1)).max())
+
+    def largest_by_shift_invert(
+        self, spectrum: Spectrum, start: FloatArray | None
+    ) -> tuple[float, FloatArray] | None:
+        """``lambda_max`` as ``sigma - 1 / mu_max((sigma I - M)^-1)``, ``sigma`` above Gershgorin.
+
+        Notes
+        -----
+        With ``sigma = (1 + 1e-6) nu`` (``nu`` :meth:`gershgorin_bound`) ``sigma I - M`` is
+        positive definite and its inverse has eigenvalues ``1 / (sigma - lambda_k)``: the top
+        of ``M``, however clustered relative to its whole spectrum, is well separated once
+        measured from ``sigma`` (a chain of ``n`` equal edges: ``lambda_max = 4 w cos^2(pi/2n)``,
+        Gershgorin ``4 w``, the inverse's top two eigenvalues about 4 apart). Costs one
+        factorization and a short Lanczos run; ``None`` when the shifted matrix is singular.
+        """
+        matrix = self.reduced if spectrum is Spectrum.ANCHORED else sp.csc_matrix(self.matrix)
+        size = matrix.shape[0]
+        if size <= 64:
+            return None
+        sigma = (1.0 + 1e-6) * self.gershgorin_bound(spectrum)
+        shifted = Factor(sp.csc_matrix(sigma * sp.identity(size) - matrix))
+        lu = shifted.lu
+        if lu is None:
+            return None
+        mu, vector = extreme_eigenpair(lambda v: np.asarray(lu.solve(v)), size, start)
+        if mu <= 0.0:
+            return None
+        return sigma - 1.0 / mu, vector
 
     def apply_full(self, v: FloatArray) -> FloatArray:
         """``M v`` with the assembled matrix."""
