@@ -172,6 +172,22 @@ def format_table_row(name: str, result: ExperimentResult) -> str:
     )
 
 
+def accuracy_line(result: ExperimentResult) -> str:
+    """Whether every evaluated step was certified by the growth's self-checks, and their cost."""
+    failed = result.uncertified_steps()
+    rebuilds = sum(len(s.accuracy.rebuilt) for s in result.steps)
+    checks = result.seconds.get('fim_checks', 0.0) + result.seconds.get('laplacian_checks', 0.0)
+    total = result.seconds.get('fim', 0.0) + result.seconds['laplacian']
+    cost = f'self-checks {checks:.2f} s of {total:.2f} s, {rebuilds} rebuild(s)'
+    if not failed:
+        return f'accuracy: every evaluated step certified ({cost})'
+    first = failed[0]
+    return (
+        f'accuracy NOT certified at {len(failed)} of {len(result.steps)} evaluated steps '
+        f'(first n={first.nodes}: {"; ".join(first.accuracy.notes)}) ({cost})'
+    )
+
+
 TABLE_HEADER = (
     'dataset | n | m | d | ΔẼ | ΔT | ΔD | ΔA | ΔE | t(Y) | t(L_γ) | Δt | trend Ẽ/T/D/A/E'
 )
@@ -242,6 +258,7 @@ def run_experiment_command(args: argparse.Namespace) -> int:
         return 0
     print(TABLE_HEADER)
     print(format_table_row(args.file.stem, result))
+    print(accuracy_line(result))
     if information is Information.CONSTANT:
         _print_constants(graph, result)
     return 0

@@ -49,9 +49,12 @@ class FigureSpec:
     until_first_loop: bool = False
     time_panel: str | None = None
     time_log: bool = False
+    #: Printed on the figure when the bundled file is not the paper's version of the dataset.
+    version_note: str | None = None
 
 
 _MAIN = (Criterion.ETILDE, Criterion.T, Criterion.D, Criterion.E)
+_FRH_NOTE = 'bundled FRH: 2820 edges (paper: 1485), another version of the dataset'
 
 FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec(
@@ -62,13 +65,22 @@ FIGURES: tuple[FigureSpec, ...] = (
         information=Information.CONSTANT,
         until_first_loop=True,
         time_panel='fig2b',
+        version_note=_FRH_NOTE,
     ),
-    FigureSpec('fig3a', 'FRH', 'Fig. 3a: FRH, γ = ‖Φ‖∞', _MAIN, Weighting.INF),
-    FigureSpec('fig3b', 'FRH', 'Fig. 3b: FRH, γ = ‖Φ‖p', _MAIN),
+    FigureSpec(
+        'fig3a', 'FRH', 'Fig. 3a: FRH, γ = ‖Φ‖∞', _MAIN, Weighting.INF, version_note=_FRH_NOTE
+    ),
+    FigureSpec('fig3b', 'FRH', 'Fig. 3b: FRH, γ = ‖Φ‖p', _MAIN, version_note=_FRH_NOTE),
     FigureSpec('fig3c', 'MITb', 'Fig. 3c: MIT, γ = ‖Φ‖p', _MAIN),
     FigureSpec('fig3d', 'INTEL', 'Fig. 3d: INTEL, γ = ‖Φ‖p', _MAIN),
     FigureSpec(
-        'fig4a', 'garage', 'Fig. 4: Garage, γ = ‖Φ‖p', _MAIN, time_panel='fig4b', time_log=True
+        'fig4a',
+        'garage',
+        'Fig. 4: Garage, γ = ‖Φ‖p',
+        _MAIN,
+        time_panel='fig4b',
+        time_log=True,
+        version_note='bundled garage: 6275 edges (paper: 2615), another version of the dataset',
     ),
 )
 
@@ -152,7 +164,8 @@ def plot_figure(spec: FigureSpec, result: ExperimentResult, directory: Path) -> 
         ax.set_xlabel('vertices', fontsize=8)
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc='lower center', ncol=2, fontsize=7, frameon=False)
-    fig.suptitle(spec.caption, fontsize=9)
+    title = spec.caption if spec.version_note is None else f'{spec.caption}\n{spec.version_note}'
+    fig.suptitle(title, fontsize=8 if spec.version_note else 9)
     fig.tight_layout(rect=(0.0, 0.05, 1.0, 1.0))
     written = [directory / f'{spec.name}.png']
     fig.savefig(written[0], dpi=90)
@@ -166,13 +179,18 @@ def plot_figure(spec: FigureSpec, result: ExperimentResult, directory: Path) -> 
         _set_scale(ax, [fim_s, lap_s], log=spec.time_log)
         ax.set_xlabel('vertices', fontsize=8)
         every = result.steps[1].nodes - result.steps[0].nodes if len(result.steps) > 1 else 1
-        unit = 'step' if every == 1 else f'{every} steps'
-        ax.set_ylabel(f'seconds per {unit}', fontsize=8)
+        # Each point is the time since the previous evaluated step: the growth updates of
+        # the steps in between and the criteria of this one.
+        unit = 'seconds per step' if every == 1 else f'seconds per evaluation ({every} steps)'
+        ax.set_ylabel(unit, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.yaxis.get_offset_text().set_fontsize(7)
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, loc='upper left')
-        ax.set_title(spec.caption.split(':')[0] + ': time per step', fontsize=9)
+        title = spec.caption.split(':')[0] + ': time per step'
+        if spec.version_note is not None:
+            title += f'\n{spec.version_note}'
+        ax.set_title(title, fontsize=7 if spec.version_note else 9)
         fig.tight_layout()
         written.append(directory / f'{spec.time_panel}.png')
         fig.savefig(written[-1], dpi=90)

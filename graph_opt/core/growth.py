@@ -51,10 +51,11 @@ _UPDATE_ROWS = 1024
 #: Relative residual at which power iteration stops; the eigenvalue's error is about
 #: residual^2 / relative gap (measured: 1e-13 against the rebuild on MITb).
 _POWER_TOLERANCE = 1e-6
-#: Largest ``Z`` kept dense (``N = b (n - 1)`` rows: 800 MB), and the most Woodbury work
-#: (``loop-closing edges x N^2`` multiply-adds) worth paying at every step; beyond either,
-#: criteria are computed from the sparse matrix rebuilt at each evaluated step instead (the
-#: path a lost ``Z`` takes), which ``--every K`` makes affordable.
+#: Largest ``Z`` kept dense (``N = l (n - 1)`` rows of the FIM: 800 MB), and the most
+#: Woodbury work (``loop-closing edges x N^2 l`` multiply-adds) worth paying over the growth;
+#: beyond either, criteria are computed from the sparse matrix rebuilt at each evaluated step
+#: instead (the path a lost ``Z`` takes), which ``--every K`` makes affordable. The choice is
+#: made once, on the FIM's sizes, for both sides (:func:`dense_growth`).
 MAX_DENSE_SIZE = 10_000
 MAX_WOODBURY_WORK = 1e12
 #: A change of a criterion below this fraction of its value counts as no change (sign 0)
@@ -338,6 +339,8 @@ class GrowthState:
     edges: IntArray
     blocks: dict[Criterion, FloatArray]
     spectrum: Spectrum
+    #: Keep ``Z`` dense (``None``: decide by :func:`dense_growth` on this matrix's block).
+    dense: bool | None = None
     inverses: dict[Criterion, GrowingInverse] = field(init=False)
     nodes: int = field(init=False, default=1)
     check_seconds: float = field(init=False, default=0.0)
@@ -357,9 +360,9 @@ class GrowthState:
         shared: dict[int, GrowingInverse] = {}
         self.inverses = {}
         b = self.block
-        size = b * max(self.node_count - 1, 0)
-        extra_edges = max(self.edges.shape[0] - (self.node_count - 1), 0)
-        dense = size <= MAX_DENSE_SIZE and extra_edges * float(size) ** 2 <= MAX_WOODBURY_WORK
+        dense = self.dense
+        if dense is None:
+            dense = dense_growth(self.node_count, self.edges.shape[0], b)
         for c in (Criterion.D, Criterion.A, Criterion.E):
             key = id(self.blocks[c])
             if key not in shared:
@@ -545,14 +548,33 @@ class GrowthState:
         return out
 
 
-def fim_growth(graph: PoseGraph, frame: Frame, spectrum: Spectrum) -> GrowthState:
+def dense_growth(node_count: int, edge_count: int, block: int) -> bool:
+    """Whether a growth keeps dense inverses (:data:`MAX_DENSE_SIZE`, :data:`MAX_WOODBURY_WORK`).
+
+    ``N = block (n - 1)``; every edge beyond a spanning tree is a Woodbury update of about
+    ``N^2 block`` multiply-adds.
+    """
+    size = block * max(node_count - 1, 0)
+    extra_edges = max(edge_count - (node_count - 1), 0)
+    return size <= MAX_DENSE_SIZE and extra_edges * float(size) ** 2 * block <= MAX_WOODBURY_WORK
+
+
+def fim_growth(
+    graph: PoseGraph, frame: Frame, spectrum: Spectrum, dense: bool | None = None
+) -> GrowthState:
     """Growth of the FIM ``Y``: one inverse shared by D, A and E."""
     phi = edge_information(graph, frame)
-    return GrowthState(graph.node_count, graph.edges, dict.fromkeys(ALL_CRITERIA, phi), spectrum)
+    return GrowthState(
+        graph.node_count, graph.edges, dict.fromkeys(ALL_CRITERIA, phi), spectrum, dense
+    )
 
 
 def laplacian_growth(
-    graph: PoseGraph, frame: Frame, spectrum: Spectrum, weighting: Weighting = Weighting.P
+    graph: PoseGraph,
+    frame: Frame,
+    spectrum: Spectrum,
+    weighting: Weighting = Weighting.P,
+    dense: bool | None = None,
 ) -> GrowthState:
     """Growth of ``L_gamma``: ``gamma_j = ||Phi_j||_p`` per criterion, or ``||Phi_j||_inf``.
 
@@ -564,7 +586,7 @@ def laplacian_growth(
         weights = dict.fromkeys(ALL_CRITERIA, upper)
     else:
         weights = {c: kiefer_matrix_norms(phi, c).reshape(-1, 1, 1) for c in ALL_CRITERIA}
-    return GrowthState(graph.node_count, graph.edges, weights, spectrum)
+    return GrowthState(graph.node_count, graph.edges, weights, spectrum, dense)
 
 
 def growth_order(graph: PoseGraph) -> PoseGraph:
@@ -837,14 +859,17 @@ def run_experiment(
     of the prefix graph anchored there.
     """
     ordered = growth_order(graph)
+    # One choice for both sides, on the FIM's sizes: on the same path every operation on
+    # L_gamma (blocks of 1) costs less than on Y (blocks of l).
+    dense = dense_growth(graph.node_count, graph.edge_count, graph.dof)
     seconds = {'fim': 0.0, 'laplacian': 0.0}
     start = time.perf_counter()
-    lap = laplacian_growth(ordered, frame, spectrum, weighting)
+    lap = laplacian_growth(ordered, frame, spectrum, weighting, dense)
     seconds['laplacian'] += time.perf_counter() - start
     fim = None
     if not laplacian_only:
         start = time.perf_counter()
-        fim = fim_growth(ordered, frame, spectrum)
+        fim = fim_growth(ordered, frame, spectrum, dense)
         seconds['fim'] += time.perf_counter() - start
     evaluate = set(experiment_steps(graph.node_count, every))
     steps: list[ExperimentStep] = []
