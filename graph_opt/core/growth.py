@@ -157,6 +157,10 @@ class GrowingInverse:
     nodes: int = 1
     log_det: float = 0.0
     lost: bool = False
+    #: Whether a Woodbury update (or a rebuild) changed ``Z`` since its last probe.
+    unprobed: bool = True
+    #: The last probe's backward error (:mod:`growth_checks`).
+    probe: float = 0.0
     z: FloatArray = field(init=False, repr=False)
     _eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
     _pseudo_eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
@@ -242,6 +246,7 @@ class GrowingInverse:
         # Symmetric in exact arithmetic; its rounding asymmetry made Z drift (class Notes).
         gain = 0.5 * (gain + gain.T)
         self.log_det += float(logdet)
+        self.unprobed = True
         ug = u @ gain
         for lo in range(0, n, _UPDATE_ROWS):
             hi = min(n, lo + _UPDATE_ROWS)
@@ -252,6 +257,7 @@ class GrowingInverse:
         n = self.size
         self.z[:n, :n] = 0.5 * (inverse + inverse.T)
         self.log_det = log_det
+        self.unprobed = True
         self._eigenvector = self._pseudo_eigenvector = None
 
     def apply(self, v: FloatArray) -> FloatArray:
@@ -458,13 +464,15 @@ class GrowthState:
         return norm_bound(self.nodes, self.edges[:m], self._norms[key][:m])
 
     def _probe(self, criterion: Criterion, inverse: GrowingInverse) -> float:
-        return probe_backward_error(
+        inverse.probe = probe_backward_error(
             inverse.apply,
             self._product(criterion, Spectrum.ANCHORED),
             inverse.size,
             self._norm_bound(criterion),
             seed=self.nodes,
         )
+        inverse.unprobed = False
+        return inverse.probe
 
     def _rebuild(self, criterion: Criterion, inverse: GrowingInverse, why: str) -> None:
         """Refill ``Z`` from a fresh factorization; the sparse path if that fails its probe."""
@@ -486,10 +494,13 @@ class GrowthState:
         self.accuracy.rebuilt.append(f'{label}: {why}; rebuilt from a fresh factorization')
 
     def check(self, final: bool = False) -> None:
-        """Probe every kept inverse, and at doubling vertex counts (and ``final``) its log-det.
+        """Probe the kept inverses, and at doubling vertex counts (and ``final``) the log-dets.
 
-        A failed check rebuilds (see :mod:`growth_checks`); the outcome goes to
-        :attr:`accuracy`.
+        An inverse is probed when a Woodbury update or a rebuild changed it since its last
+        probe (and at the first evaluation and ``final``): a vertex joined by one edge
+        extends ``Z`` by copies of a block row plus ``B^-1``, exact to rounding, which leaves
+        the backward error of the last probe as it was. A failed check rebuilds (see
+        :mod:`growth_checks`); the outcome goes to :attr:`accuracy`.
         """
         start = time.perf_counter()
         log_det_step = final or self.nodes >= self._next_log_det_check
@@ -499,7 +510,7 @@ class GrowthState:
         for c, inverse in self._distinct():
             if inverse.lost or inverse.size == 0:
                 continue
-            error = self._probe(c, inverse)
+            error = self._probe(c, inverse) if inverse.unprobed or final else inverse.probe
             self.accuracy.probe = max(self.accuracy.probe, error)
             if error > PROBE_TOLERANCE:
                 self._rebuild(c, inverse, f'probe backward error {error:.1e} at n={self.nodes}')

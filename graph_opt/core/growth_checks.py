@@ -4,7 +4,9 @@ The growth keeps ``Z = M_r^-1`` up to date by Woodbury updates instead of factor
 each step. An update has no way to see its own rounding errors, so the engine checks itself as
 it goes, at a cost bounded by a fraction of the growth's own work:
 
-* at every evaluated step, a **probe**: for a random ``y``, ``w = Z y`` and the backward error
+* at every evaluated step where a Woodbury update changed ``Z`` since its last probe (an
+  extension by a vertex on one edge copies rows exactly), a **probe**: for a random ``y``,
+  ``w = Z y`` and the backward error
   ``||M_r w - y|| / (nu ||w||)`` with ``M_r w`` formed from edge differences (the square-root
   product, no cancellation of large entries) and ``nu >= ||M_r||_2`` a Gershgorin bound;
   a kept inverse that has drifted from ``M_r^-1`` shows a backward error far above round-off
