@@ -31,10 +31,13 @@ import numpy as np
 
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
-#: Largest probe backward error of a certified kept inverse. An accurate ``Z`` gives 1e-17 to
-#: 1e-15 on the bundled datasets (measured, both frames); the drift this check was written
-#: for gave 1e-12 at INTEL's vertex 200 and 1e-5 at vertex 300.
-PROBE_TOLERANCE = 1e-12
+#: Largest probe backward error of a certified kept inverse. Measured at the evaluated steps
+#: of the bundled datasets (both frames, both informations): 1e-17 to 4e-14, except INTEL's
+#: recorded FIMs (condition 2.4e11), whose kept inverse reaches 9e-13 while its criteria stay
+#: within 5e-11 of the reference (a tolerance of 1e-12 rebuilt it three times for nothing);
+#: the drift this check was written for grew ``|Z M_r - I|`` from 6e-13 at INTEL's vertex 200
+#: to 2e-9 at 250 and 3e-5 at 300.
+PROBE_TOLERANCE = 1e-10
 #: The first vertex count at which the kept log-determinant is compared with a factorization;
 #: the next check comes at twice the vertex count of the previous one.
 FIRST_LOG_DET_CHECK = 64
