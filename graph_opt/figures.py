@@ -54,7 +54,7 @@ class FigureSpec:
 
 
 _MAIN = (Criterion.ETILDE, Criterion.T, Criterion.D, Criterion.E)
-_FRH_NOTE = 'bundled FRH: 2820 edges (paper: 1485), another version of the dataset'
+_FRH_NOTE = 'bundled FRH: 2820 edges, paper 1485 (another version)'
 
 FIGURES: tuple[FigureSpec, ...] = (
     FigureSpec(
@@ -80,7 +80,7 @@ FIGURES: tuple[FigureSpec, ...] = (
         _MAIN,
         time_panel='fig4b',
         time_log=True,
-        version_note='bundled garage: 6275 edges (paper: 2615), another version of the dataset',
+        version_note='bundled garage: 6275 edges, paper 2615 (another version)',
     ),
 )
 
