@@ -73,6 +73,13 @@ def test_experiment_json_contract(capsys: pytest.CaptureFixture[str]) -> None:
     errors = out['median_error_pct']
     assert isinstance(errors, dict) and set(errors) == KEYS
     assert errors['T'] < 1e-9
+    # every step says what the growth's self-checks found, as criteria does
+    for step in steps:
+        assert set(step['accuracy']) == {'certified', 'notes', 'rebuilt', 'probe'}
+        assert step['accuracy']['certified'] is True and step['accuracy']['probe'] < 1e-10
+    assert out['accuracy'] == {'certified': True, 'uncertified_steps': [], 'rebuilds': 0}
+    seconds = out['seconds']
+    assert isinstance(seconds, dict) and {'fim_checks', 'laplacian_checks'} <= set(seconds)
 
 
 def test_experiment_laplacian_only_and_plots(
@@ -96,9 +103,28 @@ def test_experiment_laplacian_only_and_plots(
 
 def test_table_row_text(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(['experiment', str(DATA / 'tinyGrid3D.g2o')]) == 0
-    header, row = capsys.readouterr().out.strip().splitlines()
+    header, row, accuracy = capsys.readouterr().out.strip().splitlines()
     assert header.startswith('dataset | n | m | d')
     assert row.startswith('tinyGrid3D | 9 | 11 |')
+    assert accuracy.startswith('accuracy: every evaluated step certified (self-checks ')
+
+
+def test_accuracy_line_names_the_uncertified_steps() -> None:
+    from graph_opt.cli import accuracy_line
+    from graph_opt.core.growth import ExperimentResult, ExperimentStep
+    from graph_opt.core.growth_checks import StepAccuracy
+
+    good = ExperimentStep(2, 1, None, {}, accuracy=StepAccuracy(rebuilt=['Y: inverse: ...']))
+    bad = ExperimentStep(3, 2, None, {}, accuracy=StepAccuracy(['Y: E: did not converge']))
+    result = ExperimentResult(3, 2, [good, bad], {'laplacian': 1.0})
+    line = accuracy_line(result)
+    assert line.startswith('accuracy NOT certified at 1 of 2 evaluated steps (first n=3: ')
+    assert 'Y: E: did not converge' in line and '1 rebuild(s)' in line
+    assert result.as_json()['accuracy'] == {
+        'certified': False,
+        'uncertified_steps': [3],
+        'rebuilds': 1,
+    }
 
 
 @pytest.mark.parametrize(
