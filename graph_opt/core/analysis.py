@@ -65,12 +65,12 @@ def laplacian_bounds(
     (``lambda_max(L_max)``) and the lower bound of E (``lambda_min(L_min)``), are proved by
     inertia: ``sigma I - L_max`` (resp. ``L_min,r - sigma I``) factored with positive pivots
     (Sylvester's law of inertia) shows ``lambda_max(L_max) < sigma`` (resp.
-    ``lambda_min(L_min,r) > sigma``), with ``sigma`` the computed value moved by 1e-9 of itself
-    to the safe side. When the proof fails the upper bound of E~ falls back to the Gershgorin
-    bound of ``L_max`` and the lower bound of E to 0 (both always hold); the other side of each
-    comes from a Rayleigh quotient and holds by construction. For the nonzero spectrum the
-    lower bound of E is ``lambda_min(L_min,r)``, which is at most the smallest nonzero
-    eigenvalue of ``L_min`` by Cauchy interlacing.
+    ``lambda_min(L_min,r) > sigma``), with ``sigma`` the computed value moved to the safe
+    side by 1e-12, else 1e-9, else 1e-6 of itself. When the proof fails the upper bound of E~
+    falls back to the Gershgorin bound of ``L_max`` and the lower bound of E to 0 (both always
+    hold); the other side of each comes from a Rayleigh quotient and holds by construction.
+    For the nonzero spectrum the lower bound of E is ``lambda_min(L_min,r)``, which is at most
+    the smallest nonzero eigenvalue of ``L_min`` by Cauchy interlacing.
     """
     phi = edge_information(graph, frame)
     low = laplacian_matrix(graph, kiefer_matrix_norms(phi, Criterion.E))
@@ -87,8 +87,9 @@ def laplacian_bounds(
     return bounds
 
 
-#: Relative margin by which a computed extreme eigenvalue is moved before its inertia proof.
-_PROOF_MARGIN = 1e-9
+#: Relative margins by which a computed extreme eigenvalue is moved, in turn, before its
+#: inertia proof (the first that proves it is kept).
+_PROOF_MARGINS = (1e-12, 1e-9, 1e-6)
 
 
 def _proved_largest_bound(matrix: BlockLaplacian, spectrum: Spectrum, value: float) -> float:
@@ -97,9 +98,10 @@ def _proved_largest_bound(matrix: BlockLaplacian, spectrum: Spectrum, value: flo
     size = assembled.shape[0]
     if size == 0 or not math.isfinite(value):
         return value
-    sigma = value * (1.0 + _PROOF_MARGIN)
-    if not Factor(sp.csc_matrix(sigma * sp.identity(size) - assembled)).singular:
-        return sigma
+    for margin in _PROOF_MARGINS:
+        sigma = value * (1.0 + margin)
+        if not Factor(sp.csc_matrix(sigma * sp.identity(size) - assembled)).singular:
+            return sigma
     return matrix.gershgorin_bound(spectrum)
 
 
@@ -108,9 +110,10 @@ def _proved_smallest_bound(matrix: BlockLaplacian, value: float) -> float:
     size = matrix.reduced.shape[0]
     if size == 0 or matrix.degenerate or not math.isfinite(value) or value <= 0.0:
         return 0.0 if size else value
-    sigma = value * (1.0 - _PROOF_MARGIN)
-    if not Factor(sp.csc_matrix(matrix.reduced - sigma * sp.identity(size))).singular:
-        return sigma
+    for margin in _PROOF_MARGINS:
+        sigma = value * (1.0 - margin)
+        if not Factor(sp.csc_matrix(matrix.reduced - sigma * sp.identity(size))).singular:
+            return sigma
     return 0.0
 
 
