@@ -546,7 +546,10 @@ def main(args: list[str] | None = None) -> int:
     """
     argv = list(sys.argv if args is None else args)
     if startup.help_requested(argv):
-        print(startup.usage(os.path.basename(argv[0]) if argv else NODE_NAME))
+        try:
+            print(startup.usage(os.path.basename(argv[0]) if argv else NODE_NAME), flush=True)
+        except BrokenPipeError:  # `utility_server --help | head`: the reader has had enough
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     try:
         startup.check_params_files(argv)
