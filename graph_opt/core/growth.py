@@ -46,6 +46,8 @@ _POWER_ITERATIONS = 60
 _ARPACK_MAX_RESTARTS = 100
 #: ``det(I + B S) >= 1`` in exact arithmetic; below ``exp(-this)`` ``Z`` has lost accuracy.
 _LOST_TOLERANCE = 1e-9
+#: Smallest ratio of a vertex's first edge block's extreme eigenvalues for inverting it.
+_INVERTIBLE = 1e-13
 #: Rows of ``Z`` updated at once by a Woodbury step (bounds the temporary to rows x N).
 _UPDATE_ROWS = 1024
 #: Relative residual at which power iteration stops; the eigenvalue's error is about
@@ -184,12 +186,23 @@ class GrowingInverse:
         if self.lost:
             self.nodes += 1
             return
-        smallest = (
-            (blocks[:, 0, 0] if self.block == 1 else np.linalg.eigvalsh(blocks)[:, 0])
-            if len(neighbours)
-            else np.zeros(0)
-        )
-        order = [int(i) for i in np.argsort(-smallest, kind='stable') if smallest[i] > 0.0]
+        smallest: FloatArray
+        largest: FloatArray
+        if not len(neighbours):
+            smallest = largest = np.zeros(0)
+        elif self.block == 1:
+            smallest = largest = blocks[:, 0, 0]
+        else:
+            spectra = np.asarray(np.linalg.eigvalsh(blocks), dtype=float)
+            smallest, largest = spectra[:, 0], spectra[:, -1]
+        # A block joins the vertex only when it is safely invertible (condition below
+        # 1 / _INVERTIBLE, the factorizations' singular-pivot level); else the next one does,
+        # and with none the growth goes on from the rebuilt sparse matrix.
+        order = [
+            int(i)
+            for i in np.argsort(-smallest, kind='stable')
+            if smallest[i] > _INVERTIBLE * largest[i] and smallest[i] > 0.0
+        ]
         if not order:
             self.nodes += 1
             self.lost = True

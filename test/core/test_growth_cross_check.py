@@ -20,6 +20,7 @@ whole graph: E 2.2e-8 and A 1.0e-8 off the dense values, where the growth is 8e-
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 from graphs import dataset
@@ -29,6 +30,7 @@ from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
 from graph_opt.core.fim import Frame, Information, with_information
 from graph_opt.core.gauged import Method
 from graph_opt.core.growth import ExperimentResult, run_experiment
+from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import PoseGraph
 
 DATASETS = [
@@ -142,3 +144,33 @@ def test_a_corrupted_kept_inverse_is_caught_and_rebuilt() -> None:
     reference = fim_criteria(graph, F.LOCAL, Spectrum.ANCHORED, Method.DENSE)
     assert _relative(values[Criterion.D], reference[Criterion.D]) <= RELATIVE
     assert math.isfinite(values[Criterion.E])
+
+
+def test_a_rank_deficient_first_edge_in_the_adjoint_frame_is_not_inverted(tmp_path: Path) -> None:
+    """A vertex whose only edge has rank-2 information (no rotation) in the adjoint frame.
+
+    The transformed block's smallest eigenvalue is a round-off of either sign, so it must not
+    be inverted into the kept inverse (found by the CLI fuzzing: ``LinAlgError`` from
+    ``np.linalg.inv``). The growth goes on from the sparse matrix and agrees with
+    ``criteria`` of every prefix (sparse: D, A and E 0, the graph is singular).
+    """
+    path = tmp_path / 'g.g2o'
+    path.write_text(
+        'VERTEX_SE2 0 1 0 1\nVERTEX_SE2 1 0 0 0\nVERTEX_SE2 2 0 0 0\nVERTEX_SE2 3 0 0 0\n'
+        'EDGE_SE2 0 1 0 0 0 1 0 0 1 0 0\n'
+    )
+    graph = read_g2o(path)
+    result = run_experiment(graph, frame=Frame.ADJOINT)
+    for step in result.steps:
+        assert step.fim is not None
+        prefix = graph.induced_by_first(step.nodes)
+        # criteria's default (sparse) path: its factorization calls the round-off pivot zero
+        reference = fim_criteria(prefix, Frame.ADJOINT, Spectrum.ANCHORED, Method.SPARSE)
+        for c in ALL_CRITERIA:
+            want, got = reference[c], step.fim[c]
+            assert (math.isnan(want) and math.isnan(got)) or _relative(got, want) <= 1e-9, (
+                step.nodes,
+                c,
+                got,
+                want,
+            )

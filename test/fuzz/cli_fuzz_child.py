@@ -258,6 +258,8 @@ def main_child() -> int:
         max_examples=examples,
         deadline=None,
         database=None,
+        # the same examples every CI run (as fuzz_support.DERANDOMIZE), new ones elsewhere
+        derandomize=os.environ.get('CI', '').lower() == 'true',
         suppress_health_check=list(HealthCheck),
     )
 

@@ -6,7 +6,8 @@ count``); each fuzz module's autouse fixture :func:`report_counts` writes them t
 runs), the figures the README reports.
 
 Budgets: ``GRAPH_OPT_FUZZ_EXAMPLES`` (default 500) examples per property in the default run;
-the ``slow``-marked variants run ``GRAPH_OPT_FUZZ_SLOW_EXAMPLES`` (default 5000).
+the ``slow``-marked variants run ``GRAPH_OPT_FUZZ_SLOW_EXAMPLES`` (default 5000). Under
+``CI=true`` the examples are derandomized (the same every run).
 """
 
 from __future__ import annotations
@@ -29,6 +30,9 @@ from graph_opt.core.pose_graph import PoseGraph
 COUNTS: defaultdict[str, Counter[str]] = defaultdict(Counter)
 
 EXAMPLES = int(os.environ.get('GRAPH_OPT_FUZZ_EXAMPLES', '500'))
+#: Under CI (``CI=true``) every run draws the same examples, as Hypothesis advises for CI, so
+#: a submission's result does not depend on its luck; elsewhere each run draws new ones.
+DERANDOMIZE = os.environ.get('CI', '').lower() == 'true'
 SLOW_EXAMPLES = int(os.environ.get('GRAPH_OPT_FUZZ_SLOW_EXAMPLES', '5000'))
 
 #: A deadline per input that a hang would exceed by far (parsing a small input takes
@@ -36,6 +40,7 @@ SLOW_EXAMPLES = int(os.environ.get('GRAPH_OPT_FUZZ_SLOW_EXAMPLES', '5000'))
 _COMMON: dict[str, Any] = {
     'deadline': timedelta(seconds=5),
     'suppress_health_check': [HealthCheck.too_slow, HealthCheck.data_too_large],
+    'derandomize': DERANDOMIZE,
 }
 FUZZ = settings(max_examples=EXAMPLES, **_COMMON)
 FUZZ_SLOW = settings(max_examples=SLOW_EXAMPLES, **_COMMON)
