@@ -39,6 +39,7 @@ from graph_opt.core.pose_graph import (
     repair_information,
 )
 from graph_opt.ros import conversions
+from graph_opt.ros.conversions.serialized import check_serialized
 from graph_opt.ros.settings import GraphLayout, ServerSettings
 
 
@@ -408,8 +409,6 @@ class UtilityEngine:
         ``max_message_bytes`` or (a Path) over ``max_points_per_candidate``
         (:func:`~graph_opt.ros.conversions.serialized.check_serialized`), else ``decode``-d
         and accepted (``received`` as :meth:`accept` takes it)."""
-        from graph_opt.ros.conversions.serialized import check_serialized
-
         settings = self.settings
         is_path = kind is InputKind.CANDIDATE_PATH
         try:
