@@ -15,7 +15,7 @@ import statistics
 import time
 from pathlib import Path
 
-from graph_opt.core.growth import run_experiment
+from graph_opt.core.experiment import run_experiment
 from graph_opt.core.io import read_g2o
 from graph_opt.paper import DATA_DIR, PAPER_TABLE
 from graph_opt.threads import single_threaded_blas

@@ -76,8 +76,8 @@ def measure(name: str, repeat: int) -> dict[str, object]:
     from graph_opt.core.analysis import fim_criteria, laplacian_criteria
     from graph_opt.core.candidates import CandidateScorer, ExpectedGraphModel, Utility
     from graph_opt.core.criteria import ALL_CRITERIA, Criterion, kiefer_matrix_norms
+    from graph_opt.core.experiment import run_experiment
     from graph_opt.core.fim import fim_matrix
-    from graph_opt.core.growth import run_experiment
     from graph_opt.core.incremental import ExtensionScorer
     from graph_opt.threads import single_threaded_blas
 

@@ -29,8 +29,8 @@ from graph_opt.core.errors import GraphOptError
 
 if TYPE_CHECKING:
     from graph_opt.core.criteria import Spectrum
+    from graph_opt.core.experiment import ExperimentResult
     from graph_opt.core.fim import Frame
-    from graph_opt.core.growth import ExperimentResult
     from graph_opt.core.pose_graph import PoseGraph
 
 EXIT_INPUT_ERROR = 2
@@ -250,8 +250,9 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     """The ``experiment`` command."""
     output_directory(args.plot, '--plot')
     from graph_opt.core.criteria import ALL_CRITERIA, Spectrum
+    from graph_opt.core.experiment import run_experiment
     from graph_opt.core.fim import Frame, Information, with_information
-    from graph_opt.core.growth import Weighting, run_experiment, until_first_loop
+    from graph_opt.core.growth import Weighting, until_first_loop
 
     information = Information(args.information)
     if information is Information.CONSTANT and Frame(args.frame) is not Frame.LOCAL:

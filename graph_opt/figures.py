@@ -27,8 +27,9 @@ from pathlib import Path
 from typing import Any
 
 from graph_opt.core.criteria import Criterion, Spectrum
+from graph_opt.core.experiment import ExperimentResult, run_experiment
 from graph_opt.core.fim import Frame, Information, with_information
-from graph_opt.core.growth import ExperimentResult, Weighting, run_experiment, until_first_loop
+from graph_opt.core.growth import Weighting, until_first_loop
 from graph_opt.core.io import read_g2o
 
 DATA_DIR = Path(__file__).resolve().parent / 'data'

@@ -10,7 +10,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
 from graph_opt.core.criteria import ALL_CRITERIA  # noqa: E402
-from graph_opt.core.growth import ExperimentResult  # noqa: E402
+from graph_opt.core.experiment import ExperimentResult  # noqa: E402
 
 _LABELS = {'Etilde': 'Ẽ-opt', 'T': 'T-opt', 'D': 'D-opt', 'A': 'A-opt', 'E': 'E-opt'}
 

@@ -254,7 +254,7 @@ def test_reversed_parallel_edges_are_transformed_before_they_are_merged(
     group: Group, frame: Frame
 ) -> None:
     """``i -> k`` and ``k -> i`` between one pair: each part in its own frame, then summed."""
-    from graph_opt.core.growth import run_experiment
+    from graph_opt.core.experiment import run_experiment
 
     rng = np.random.default_rng(31 + group.dof)
     n = 7
@@ -281,9 +281,7 @@ def test_reversed_parallel_edges_are_transformed_before_they_are_merged(
             zip(
                 ALL_CRITERIA,
                 fim_criteria(
-                    PoseGraph(
-                        group, graph.ids, graph.poses, graph.edges, graph.information
-                    ),
+                    PoseGraph(group, graph.ids, graph.poses, graph.edges, graph.information),
                     frame,
                 ).values(),
                 strict=True,

@@ -27,9 +27,9 @@ from graphs import dataset
 
 from graph_opt.core.analysis import fim_criteria, laplacian_criteria
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.experiment import ExperimentResult, run_experiment
 from graph_opt.core.fim import Frame, Information, with_information
 from graph_opt.core.gauged import Method
-from graph_opt.core.growth import ExperimentResult, run_experiment
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import PoseGraph
 

@@ -23,8 +23,8 @@ from graph_opt.core.candidates import (
     score_candidates,
 )
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.experiment import run_experiment
 from graph_opt.core.fim import Frame
-from graph_opt.core.growth import run_experiment
 from graph_opt.core.incremental import ExtensionScorer
 from graph_opt.core.io import read_g2o
 from graph_opt.core.laplacian import laplacian_of_edges

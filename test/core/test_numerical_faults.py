@@ -43,9 +43,9 @@ from graph_opt.core.candidates import (
 )
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
 from graph_opt.core.errors import GraphError, ParseError
+from graph_opt.core.experiment import run_experiment
 from graph_opt.core.fim import Frame, fim_matrix
 from graph_opt.core.gauged import Method
-from graph_opt.core.growth import run_experiment
 from graph_opt.core.io import parse_g2o
 from graph_opt.core.laplacian import laplacian_of_edges
 from graph_opt.core.pose_graph import Group, PoseGraph

@@ -13,6 +13,7 @@ from graphs import PHI_BAR, assert_at_most, random_spd
 from graph_opt.core.analysis import analyse_graph
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
 from graph_opt.core.errors import GraphError
+from graph_opt.core.experiment import ExperimentResult, ExperimentStep, run_experiment
 from graph_opt.core.fim import (
     Frame,
     Information,
@@ -21,14 +22,7 @@ from graph_opt.core.fim import (
     with_information,
 )
 from graph_opt.core.gauged import Method
-from graph_opt.core.growth import (
-    ExperimentResult,
-    ExperimentStep,
-    Weighting,
-    first_loop_vertex,
-    run_experiment,
-    until_first_loop,
-)
+from graph_opt.core.growth import Weighting, first_loop_vertex, until_first_loop
 from graph_opt.core.lie import homogeneous_inverse, se2_adjoint, se2_to_matrix
 from graph_opt.core.pose_graph import Group, PoseGraph
 from graph_opt.core.synthetic import stiff_lever_graph
