@@ -72,7 +72,7 @@ def case_orderings(kind: str, n: int, with_mmd: bool) -> dict[str, Any]:
     import qdldl  # noqa: F401 (imported before the clock starts)
     import scipy.sparse.linalg as spla
 
-    from graph_opt.core.gauged import Factor
+    from graph_opt.core.block_factor import Factor
     from graph_opt.core.laplacian import laplacian_of_edges
     from graph_opt.core.ordering import Ordering, choose_ordering, reduced_vertex_pattern
 

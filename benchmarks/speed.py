@@ -74,7 +74,8 @@ def measure(name: str, repeat: int) -> dict[str, object]:
     import networkx as nx
 
     from graph_opt.core.analysis import fim_criteria, laplacian_criteria
-    from graph_opt.core.candidates import CandidateScorer, ExpectedGraphModel, Utility
+    from graph_opt.core.candidate_model import ExpectedGraphModel
+    from graph_opt.core.candidates import CandidateScorer, Utility
     from graph_opt.core.criteria import ALL_CRITERIA, Criterion, kiefer_matrix_norms
     from graph_opt.core.experiment import run_experiment
     from graph_opt.core.fim import fim_matrix

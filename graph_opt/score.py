@@ -148,11 +148,11 @@ def random_candidates(graph: PoseGraph, count: int, seed: int) -> list[FloatArra
 def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
     """Median time of one factorization of the current reduced ``L_gamma``, as the scorer
     factors it: ``qdldl`` in its AMD order, the ordering included
-    (:class:`~graph_opt.core.gauged.Factor`, :mod:`~graph_opt.core.ordering`).
+    (:class:`~graph_opt.core.block_factor.Factor`, :mod:`~graph_opt.core.ordering`).
 
     The weights are the first criterion's.
     """
-    from graph_opt.core.gauged import Factor
+    from graph_opt.core.block_factor import Factor
     from graph_opt.core.ordering import Ordering
 
     phi = edge_information(graph, settings.frame)

@@ -33,7 +33,8 @@ from graph_opt.core.exploration import (
 )
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import PoseGraph
-from graph_opt.core.simulation import DecisionScoring, SimulationReport, Strategy, simulate
+from graph_opt.core.simulation import SimulationReport, simulate
+from graph_opt.core.strategies import DecisionScoring, Strategy
 
 DESCRIPTION = """\
 Close the active-SLAM loop on a recorded pose graph: its vertices are the places, its edges the

@@ -17,7 +17,8 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from graph_opt.core.criteria import ALL_CRITERIA  # noqa: E402
 from graph_opt.core.exploration import ExplorationReport  # noqa: E402
 from graph_opt.core.pose_graph import PoseGraph  # noqa: E402
-from graph_opt.core.simulation import SimulationReport, Strategy  # noqa: E402
+from graph_opt.core.simulation import SimulationReport  # noqa: E402
+from graph_opt.core.strategies import Strategy  # noqa: E402
 
 _LABELS = {'Etilde': 'Ẽ-opt', 'T': 'T-opt', 'D': 'D-opt', 'A': 'A-opt', 'E': 'E-opt'}
 _COLOURS = {

@@ -10,16 +10,14 @@ import numpy as np
 import pytest
 
 from graph_opt.core.analysis import laplacian_criteria
+from graph_opt.core.candidate_geometry import candidate_extension, expected_graph, segment_headings
+from graph_opt.core.candidate_model import ExpectedGraphModel
 from graph_opt.core.candidates import (
     CandidateScorer,
-    ExpectedGraphModel,
     Scoring,
     Utility,
     best_candidate,
-    candidate_extension,
-    expected_graph,
     score_candidates,
-    segment_headings,
 )
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
 from graph_opt.core.errors import GraphError
@@ -307,7 +305,8 @@ def test_a_fixed_anchor_is_kept_by_incremental_and_rebuilt_scoring() -> None:
     """A g2o FIX vertex is the anchor of the expected graphs too, in both scorings."""
     from pathlib import Path
 
-    from graph_opt.core.candidates import Scoring, extend_graph
+    from graph_opt.core.candidate_model import extend_graph
+    from graph_opt.core.candidates import Scoring
     from graph_opt.core.io import read_g2o
 
     data = Path(__file__).resolve().parents[1] / 'graph_opt' / 'data'

@@ -17,11 +17,11 @@ import pytest
 
 from graph_opt.arguments import at_least, every_option, output_directory, positive_float
 from graph_opt.cli import main
+from graph_opt.core.candidate_model import ExpectedGraphModel
 from graph_opt.core.candidates import (
     INCREMENTAL_RANGE,
     TRUSTED_RANGE,
     CandidateScorer,
-    ExpectedGraphModel,
     Scoring,
     Utility,
 )

@@ -3,8 +3,8 @@
 At several steps of a dataset's growth, a batch of candidate paths of equal length is drawn
 from the robot's current pose: exploratory (straight away from the robot), revisiting (toward
 an old vertex) and mixed (away, then back). Each candidate's expected graph
-(:func:`~graph_opt.core.candidates.expected_graph`) is scored by every criterion on the full
-FIM ``Y`` (exact, sparse) and on the weighted Laplacians ``L_gamma`` (paper eq. 41); the
+(:func:`~graph_opt.core.candidate_geometry.expected_graph`) is scored by every criterion on the
+full FIM ``Y`` (exact, sparse) and on the weighted Laplacians ``L_gamma`` (paper eq. 41); the
 rankings are compared by top-1 agreement and Kendall's tau. Both sides are incremental: the
 current graph's matrices are factored once per batch and each candidate enters by exact
 low-rank updates (:mod:`graph_opt.core.incremental`), equal to scoring the rebuilt expected
@@ -21,13 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from graph_opt.core.analysis import fim_criteria
-from graph_opt.core.candidates import (
-    CandidateScorer,
-    ExpectedGraphModel,
-    GraphExtension,
-    Utility,
-    extend_graph,
-)
+from graph_opt.core.candidate_model import ExpectedGraphModel, GraphExtension, extend_graph
+from graph_opt.core.candidates import CandidateScorer, Utility
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, fim_matrix, information_in_frame

@@ -9,9 +9,10 @@ from dataclasses import dataclass, field
 
 import scipy.sparse as sp
 
+from graph_opt.core.block_factor import Factor
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
 from graph_opt.core.fim import Frame, edge_information, fim_matrix
-from graph_opt.core.gauged import BlockLaplacian, Factor, Method
+from graph_opt.core.gauged import BlockLaplacian, Method
 from graph_opt.core.laplacian import laplacian_matrix
 from graph_opt.core.pose_graph import PoseGraph
 
@@ -160,7 +161,7 @@ def analyse_graph(
     -----
     The sparse path certifies what it can check a posteriori: every refined solve converged
     (A, E), and the eigenpairs of E and E~ have a residual below
-    :data:`~graph_opt.core.gauged.CERTIFIED_RESIDUAL` of the eigenvalue, against the
+    :data:`~graph_opt.core.gauged_operator.CERTIFIED_RESIDUAL` of the eigenvalue, against the
     square-root product. Its cost is bounded (at most four refinement steps per solve, at
     most ``_ARPACK_MAX_RESTARTS`` eigensolver restarts); whatever fails a check is named in
     :attr:`GraphReport.accuracy_notes` instead of being retried without bound. A comes from

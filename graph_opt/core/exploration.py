@@ -23,17 +23,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from graph_opt.core.candidates import Utility, candidate_extension
+from graph_opt.core.candidate_geometry import candidate_extension
+from graph_opt.core.candidates import Utility
 from graph_opt.core.criteria import Criterion, Spectrum
 from graph_opt.core.errors import GraphError
+from graph_opt.core.map_error import MapError
 from graph_opt.core.pose_graph import FloatArray, PoseGraph
-from graph_opt.core.simulation import (
-    ActiveSlamSimulation,
-    Candidate,
-    CandidateKind,
+from graph_opt.core.roadmap import ActiveSlamSimulation, Candidate, CandidateKind, Roadmap
+from graph_opt.core.strategies import (
     Decider,
     DecisionScoring,
-    Roadmap,
     Strategy,
     _RandomDecider,
     fim_utilities,
@@ -232,8 +231,8 @@ def explore_utilities(
     """``(c,)`` utilities of ``FIM`` (exact ``Y``) or ``LAPLACIAN`` (``L_gamma``, the node's
     :class:`~graph_opt.core.candidates.CandidateScorer`) for the frontier paths.
 
-    ``NODE``: column 0 of :func:`~graph_opt.core.simulation.laplacian_utilities` /
-    :func:`~graph_opt.core.simulation.fim_utilities` (the node's first criterion and utility).
+    ``NODE``: column 0 of :func:`~graph_opt.core.strategies.laplacian_utilities` /
+    :func:`~graph_opt.core.strategies.fim_utilities` (the node's first criterion and utility).
     ``NORMALISED_D``: :func:`normalised_d` of the expected graph's absolute D.
 
     Raises
@@ -289,7 +288,7 @@ class _NearestFrontier:
 def explore_decider(
     strategy: Strategy, scoring: DecisionScoring, utility: ExploreUtility, seed: int = 0
 ) -> Decider:
-    """The :class:`~graph_opt.core.simulation.Decider` of ``strategy`` in the explore task.
+    """The :class:`~graph_opt.core.strategies.Decider` of ``strategy`` in the explore task.
 
     ``FIM`` and ``LAPLACIAN`` take the first best of :func:`explore_utilities` (a single
     candidate is taken unscored, as ExplORB-SLAM does); ``NEAREST`` the nearest frontier
@@ -303,42 +302,13 @@ def explore_decider(
 
 
 @dataclass
-class MapError:
-    """The map error of one route over noise seeds.
-
-    Attributes
-    ----------
-    ate, rpe
-        Per seed, the ATE and RPE RMSE [m] of GTSAM's estimate
-        (:mod:`graph_opt.core.map_error`).
-    trace
-        ``(distance driven, ATE)`` along the route for the first seed (empty unless asked).
-    """
-
-    ate: list[float]
-    rpe: list[float]
-    trace: list[tuple[float, float]] = field(default_factory=list)
-
-    @staticmethod
-    def _summary(values: list[float]) -> dict[str, float]:
-        array = np.array(values, dtype=np.float64)
-        std = float(np.std(array, ddof=1)) if array.size > 1 else 0.0
-        return {'mean': float(np.mean(array)), 'std': std}
-
-    def as_json(self) -> dict[str, dict[str, float]]:
-        """``{"ate_rmse": {"mean", "std"}, "rpe_rmse": {"mean", "std"}}`` (sample std,
-        ``ddof = 1``; 0 for one seed)."""
-        return {'ate_rmse': self._summary(self.ate), 'rpe_rmse': self._summary(self.rpe)}
-
-
-@dataclass
 class ExplorationRun:
     """One strategy's exploration.
 
     Attributes
     ----------
     strategy
-        The :class:`~graph_opt.core.simulation.Strategy`.
+        The :class:`~graph_opt.core.strategies.Strategy`.
     decisions, distance, coverage
         Decisions made, distance driven [m], fraction of places visited.
     final

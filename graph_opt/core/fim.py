@@ -55,16 +55,12 @@ CONSTANT_INFORMATION_SE2: FloatArray = np.array(
 #: Its SE(3) counterpart (the paper gives none), order ``x, y, z, rx, ry, rz`` as g2o's
 #: EDGE_SE3:QUAT: the SE(2) translation block for ``x, y`` (correlated), ``z`` with ``y``'s
 #: information 6.25, uncorrelated, and the SE(2) rotation information 250 on every axis.
-CONSTANT_INFORMATION_SE3: FloatArray = np.array(
-    [
-        [11.11, -3.0, 0.0, 0.0, 0.0, 0.0],
-        [-3.0, 6.25, 0.0, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 6.25, 0.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 250.0, 0.0, 0.0],
-        [0.0, 0.0, 0.0, 0.0, 250.0, 0.0],
-        [0.0, 0.0, 0.0, 0.0, 0.0, 250.0],
-    ]
-)
+CONSTANT_INFORMATION_SE3: FloatArray = np.zeros((6, 6))
+CONSTANT_INFORMATION_SE3[:2, :2] = CONSTANT_INFORMATION_SE2[:2, :2]
+CONSTANT_INFORMATION_SE3[2, 2] = CONSTANT_INFORMATION_SE2[1, 1]
+CONSTANT_INFORMATION_SE3[3:, 3:] = CONSTANT_INFORMATION_SE2[2, 2] * np.eye(3)
+CONSTANT_INFORMATION_SE2.setflags(write=False)
+CONSTANT_INFORMATION_SE3.setflags(write=False)
 
 
 def constant_information(group: Group) -> FloatArray:

@@ -21,9 +21,10 @@ import numpy as np
 import scipy.sparse as sp
 
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
+from graph_opt.core.eigensolvers import extreme_eigenpair
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, edge_information
-from graph_opt.core.gauged import BlockLaplacian, extreme_eigenpair
+from graph_opt.core.gauged import BlockLaplacian
 from graph_opt.core.graph_structure import is_connected
 from graph_opt.core.growing_inverse import GrowingInverse
 from graph_opt.core.growth_checks import (

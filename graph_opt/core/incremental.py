@@ -37,7 +37,8 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.gauged import BlockLaplacian, GaugedOperator
+from graph_opt.core.gauged import BlockLaplacian
+from graph_opt.core.gauged_operator import GaugedOperator
 from graph_opt.core.pose_graph import FloatArray, IntArray
 from graph_opt.core.selected_inverse import PartialInverse
 

@@ -19,6 +19,7 @@ positions with one common ``z`` both give the same rotation (a test checks again
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -137,3 +138,32 @@ def relative_pose_error(truth: FloatArray, estimate: FloatArray) -> float:
     errors = homogeneous_inverse(step_truth) @ step_estimate
     norms = np.linalg.norm(errors[:, :d, d], axis=1)
     return float(math.sqrt(np.mean(norms**2)))
+
+
+@dataclass
+class MapError:
+    """The map error of one route over noise seeds.
+
+    Attributes
+    ----------
+    ate, rpe
+        Per seed, the ATE and RPE RMSE [m] of GTSAM's estimate
+        (:mod:`graph_opt.core.map_error`).
+    trace
+        ``(distance driven, ATE)`` along the route for the first seed (empty unless asked).
+    """
+
+    ate: list[float]
+    rpe: list[float]
+    trace: list[tuple[float, float]] = field(default_factory=list)
+
+    @staticmethod
+    def _summary(values: list[float]) -> dict[str, float]:
+        array = np.array(values, dtype=np.float64)
+        std = float(np.std(array, ddof=1)) if array.size > 1 else 0.0
+        return {'mean': float(np.mean(array)), 'std': std}
+
+    def as_json(self) -> dict[str, dict[str, float]]:
+        """``{"ate_rmse": {"mean", "std"}, "rpe_rmse": {"mean", "std"}}`` (sample std,
+        ``ddof = 1``; 0 for one seed)."""
+        return {'ate_rmse': self._summary(self.ate), 'rpe_rmse': self._summary(self.rpe)}

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from graph_opt.core.fim import CONSTANT_INFORMATION_SE2
 from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph
 
 #: Edge information of the grid world, over ``(x, y, theta)``: the paper's eq. 47.
-GRID_INFORMATION = np.array([[11.11, -3.0, 0.0], [-3.0, 6.25, 0.0], [0.0, 0.0, 250.0]])
+GRID_INFORMATION = CONSTANT_INFORMATION_SE2
 #: Loop-closure information of :func:`random_walk_world`: looser in translation, with a
 #: translation-rotation coupling.
 LOOP_INFORMATION = np.array([[4.0, 0.0, 1.0], [0.0, 4.0, -1.0], [1.0, -1.0, 50.0]])

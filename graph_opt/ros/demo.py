@@ -3,7 +3,7 @@
 Three processes on one ROS domain:
 
 * the **SLAM simulator** (:func:`slam_main`, run as ``python -m graph_opt.ros.demo``): the robot
-  in the dataset world (:class:`~graph_opt.core.simulation.ActiveSlamSimulation`). It publishes
+  in the dataset world (:class:`~graph_opt.core.roadmap.ActiveSlamSimulation`). It publishes
   the graph it has built on ``pose_graph/vertices`` and ``pose_graph/edges`` with default QoS
   (reliable, volatile, depth 10: a plain ``create_publisher(Float64MultiArray, topic, 10)``),
   and drives each path it receives on :data:`DRIVE_TOPIC`, then publishes the new graph;
@@ -44,15 +44,9 @@ from graph_opt.core.candidates import best_candidate
 from graph_opt.core.errors import GraphOptError
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import FloatArray, PoseGraph
-from graph_opt.core.simulation import (
-    ActiveSlamSimulation,
-    Candidate,
-    DecisionScoring,
-    Roadmap,
-    SimulationReport,
-    Strategy,
-    run_strategy,
-)
+from graph_opt.core.roadmap import ActiveSlamSimulation, Candidate, Roadmap
+from graph_opt.core.simulation import SimulationReport, run_strategy
+from graph_opt.core.strategies import DecisionScoring, Strategy
 from graph_opt.ros import conversions
 from graph_opt.ros.engine import INPUTS, OUTPUTS, InputKind, OutputKind
 from graph_opt.ros.settings import ServerSettings
@@ -89,7 +83,7 @@ class DemoWorld:
     file
         The dataset (g2o, with poses).
     budget, revisits, revisit_min_age
-        As for :class:`~graph_opt.core.simulation.ActiveSlamSimulation`.
+        As for :class:`~graph_opt.core.roadmap.ActiveSlamSimulation`.
     """
 
     file: Path
@@ -361,7 +355,7 @@ class _Answer:
 
 
 class DemoPlanner:
-    """The planner: a :class:`~graph_opt.core.simulation.Decider` that asks the live server.
+    """The planner: a :class:`~graph_opt.core.strategies.Decider` that asks the live server.
 
     Parameters
     ----------

@@ -16,15 +16,11 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from graph_opt.core.candidates import (
-    PAPER_CONSTANT_INFORMATION,
-    CandidateScorer,
-    ExpectedGraphModel,
-    Utility,
-)
+from graph_opt.core.candidate_model import ExpectedGraphModel
+from graph_opt.core.candidates import CandidateScorer, Utility
 from graph_opt.core.criteria import Criterion, Spectrum
 from graph_opt.core.errors import GraphError
-from graph_opt.core.fim import Frame
+from graph_opt.core.fim import CONSTANT_INFORMATION_SE2, CONSTANT_INFORMATION_SE3, Frame
 from graph_opt.core.limits import DEFAULT_BOUNDS, Bounds, information_problem
 from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph, information_problems
 from graph_opt.ros.conversions import Limits, RtabmapProjection
@@ -33,8 +29,8 @@ E = TypeVar('E', bound=enum.Enum)
 
 ParameterValue = bool | int | float | str | list[float] | list[str]
 
-_PAPER_ROW_MAJOR = [float(v) for row in PAPER_CONSTANT_INFORMATION for v in row]
-_SE3_DIAGONAL = [11.11, 6.25, 6.25, 250.0, 250.0, 250.0]
+_PAPER_ROW_MAJOR = [float(v) for v in CONSTANT_INFORMATION_SE2.ravel()]
+_SE3_DIAGONAL = [float(v) for v in np.diag(CONSTANT_INFORMATION_SE3)]
 
 
 class GraphDurability(enum.Enum):

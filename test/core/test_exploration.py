@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_simulation import model, two_laps
 
-from graph_opt.core.candidates import expected_graph
+from graph_opt.core.candidate_geometry import expected_graph
 from graph_opt.core.criteria import Criterion, Spectrum
 from graph_opt.core.errors import GraphError
 from graph_opt.core.exploration import (
@@ -23,7 +23,8 @@ from graph_opt.core.exploration import (
 from graph_opt.core.fim import Frame
 from graph_opt.core.laplacian import edge_weights, weighted_laplacian
 from graph_opt.core.pose_graph import Group, PoseGraph
-from graph_opt.core.simulation import DecisionScoring, Roadmap, Strategy
+from graph_opt.core.roadmap import Roadmap
+from graph_opt.core.strategies import DecisionScoring, Strategy
 
 
 def scoring() -> DecisionScoring:

@@ -198,7 +198,7 @@ SINGULAR_INTEGER_BLOCK = np.array([[18.0, 6.0, 9.0], [6.0, 4.0, 2.0], [9.0, 2.0,
 def test_rank_deficient_information_is_degenerate_without_an_exact_zero_pivot() -> None:
     """A singular ``Y_r`` must be degenerate: D = A = E = 0, never a negative A.
 
-    Core bug: ``gauged.Factor`` calls the matrix singular only when a pivot is exactly
+    Core bug: ``block_factor.Factor`` calls the matrix singular only when a pivot is exactly
     ``<= 0``. For two SE2 vertices joined by one edge with the rank-2 information
     ``[[18, 6, 9], [6, 4, 2], [9, 2, 5]]`` (``= G G^T``, ``G = [[-3, -3], [-2, 0], [-1, -2]]``,
     determinant exactly 0), ``Y_r`` is that matrix, SuperLU's last pivot is round-off, and

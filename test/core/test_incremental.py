@@ -16,12 +16,8 @@ from hypothesis import strategies as st
 
 import graph_opt
 from graph_opt.core.analysis import fim_criteria, laplacian_criteria
-from graph_opt.core.candidates import (
-    ExpectedGraphModel,
-    Scoring,
-    Utility,
-    score_candidates,
-)
+from graph_opt.core.candidate_model import ExpectedGraphModel
+from graph_opt.core.candidates import Scoring, Utility, score_candidates
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
 from graph_opt.core.experiment import run_experiment
 from graph_opt.core.fim import Frame
@@ -304,7 +300,8 @@ def test_expected_fim_criteria_equal_rebuild(name: str, frame: Frame, spectrum: 
         expected_fim_criteria,
         typical_spacing,
     )
-    from graph_opt.core.candidates import CandidateScorer, extend_graph
+    from graph_opt.core.candidate_model import extend_graph
+    from graph_opt.core.candidates import CandidateScorer
 
     graph = read_g2o(DATA / f'{name}.g2o').induced_by_first(120)
     spacing = typical_spacing(graph)

@@ -34,13 +34,8 @@ from graphs import (
 )
 
 from graph_opt.core.analysis import fim_criteria, laplacian_criteria
-from graph_opt.core.candidates import (
-    CandidateScorer,
-    ExpectedGraphModel,
-    Scoring,
-    Utility,
-    score_candidates,
-)
+from graph_opt.core.candidate_model import ExpectedGraphModel
+from graph_opt.core.candidates import CandidateScorer, Scoring, Utility, score_candidates
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
 from graph_opt.core.errors import GraphError, ParseError
 from graph_opt.core.experiment import run_experiment
@@ -128,7 +123,8 @@ def test_near_singular_edge_fim_sparse_equals_dense(seed: int, spectrum: Spectru
 def test_near_singular_edge_fim_sparse_equals_exact_rational_value(seed: int) -> None:
     """The sparse path's A-opt (refined solves) is within 1e-6 of exact at condition 2.4e11.
 
-    1e-6 is the certification level (:data:`~graph_opt.core.gauged.CERTIFIED_RESIDUAL`). The
+    1e-6 is the certification level
+    (:data:`~graph_opt.core.gauged_operator.CERTIFIED_RESIDUAL`). The
     float64 square-root form of an edge of condition 2.4e11 is itself rounded by about
     ``eps cond = 5e-5`` in its weak direction, so the last digits vary with the processor's
     kernels: measured on seeds 0-5, 1e-9 to 4.7e-7 (seed 0: 1.4e-8 on one machine, below 1e-8

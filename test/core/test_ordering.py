@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from graph_opt.core.block_factor import Factor
 from graph_opt.core.criteria import Criterion
 from graph_opt.core.fim import Frame, fim_matrix
-from graph_opt.core.gauged import BlockLaplacian, Factor
+from graph_opt.core.gauged import BlockLaplacian
 from graph_opt.core.laplacian import laplacian_of_edges
 from graph_opt.core.ordering import (
     Ordering,

@@ -8,22 +8,19 @@ import numpy as np
 import pytest
 
 from graph_opt.core.analysis import fim_criteria
-from graph_opt.core.candidates import ExpectedGraphModel, Utility, score_candidates
+from graph_opt.core.candidate_model import ExpectedGraphModel
+from graph_opt.core.candidates import Utility, score_candidates
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion
 from graph_opt.core.errors import GraphError
 from graph_opt.core.pose_graph import Group, PoseGraph
-from graph_opt.core.simulation import (
-    ActiveSlamSimulation,
-    Candidate,
-    CandidateKind,
+from graph_opt.core.roadmap import ActiveSlamSimulation, Candidate, CandidateKind, Roadmap
+from graph_opt.core.simulation import run_strategy, simulate
+from graph_opt.core.strategies import (
     DecisionScoring,
-    Roadmap,
     Strategy,
     decider_for,
     fim_utilities,
     laplacian_utilities,
-    run_strategy,
-    simulate,
 )
 
 SIDE = 4

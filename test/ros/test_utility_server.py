@@ -13,7 +13,7 @@ import yaml
 from ros_harness import REPO, SERVER_EXECUTABLE, Peer, ServerProcess, ros_environment
 from scipy.spatial import cKDTree
 
-from graph_opt.core.candidates import candidate_extension
+from graph_opt.core.candidate_geometry import candidate_extension
 from graph_opt.core.criteria import Criterion
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import Group, PoseGraph

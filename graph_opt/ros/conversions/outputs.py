@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.candidates import segment_headings
+from graph_opt.core.candidate_geometry import segment_headings
 from graph_opt.core.criteria import Criterion
 from graph_opt.core.errors import GraphError
 from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph

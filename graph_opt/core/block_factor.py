@@ -1,0 +1,171 @@
+"""Sparse factorizations of reduced block Laplacians, and the block helpers they need.
+
+:class:`Factor` holds one fill-reducing factorization of ``M_r`` (:mod:`graph_opt.core.ordering`):
+its solves, its log-determinant from the pivots, whether a pivot vanished, and the diagonal of
+the inverse by selected inversion (:mod:`graph_opt.core.selected_inverse`, scalar or by blocks).
+:func:`block_diagonal` and :func:`symmetric_sqrt_factors` build the square-root form
+``M = B^T W B`` of :class:`graph_opt.core.gauged.BlockLaplacian`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from graph_opt.core.ordering import (
+    EliminationOrder,
+    Ordering,
+    PermutedLU,
+    QdldlLU,
+    factorize,
+    pattern_order,
+)
+from graph_opt.core.pose_graph import FloatArray, IntArray
+from graph_opt.core.selected_inverse import (
+    block_selected_inverse_diagonal,
+    filled_pattern,
+    selected_inverse_diagonal,
+)
+
+#: A pivot of ``L D L^T`` below this fraction of its diagonal entry counts as zero.
+_SINGULAR_PIVOT = 1e-13
+
+
+def block_diagonal(blocks: FloatArray) -> sp.csr_matrix:
+    """The block-diagonal sparse matrix of ``(m, b, b)`` blocks."""
+    m, b = blocks.shape[0], blocks.shape[-1]
+    rows = np.repeat(np.arange(m * b), b)
+    cols = (np.arange(m)[:, None, None] * b + np.arange(b)[None, None, :]).repeat(b, axis=1)
+    return sp.csr_matrix((blocks.reshape(-1), (rows, cols.reshape(-1))), shape=(m * b, m * b))
+
+
+def symmetric_sqrt_factors(blocks: FloatArray) -> FloatArray:
+    """``S_j`` with ``S_j^T S_j = B_j`` for PSD blocks: Cholesky, else eigendecomposition.
+
+    Notes
+    -----
+    Cholesky is componentwise backward stable, so it keeps the weak directions of a graded
+    block: an adjoint-frame block ``Ad^T Phi' Ad`` with 1e4 m lever arms has eigenvalues from
+    0.5 to 2e14, and ``eigh`` returns the small one with an absolute error of
+    ``eps ||B_j||`` (8% here), which moved the dense reference's ``tr(Y_r^-1)`` by 0.8% on
+    such a graph while the factorization, selected inversion and ``Phi'^(1/2) Ad`` agreed to
+    1e-8. Blocks that are only semidefinite (Cholesky fails) take the eigendecomposition.
+    """
+    try:
+        return np.asarray(np.swapaxes(np.linalg.cholesky(blocks), 1, 2))
+    except np.linalg.LinAlgError:
+        pass
+    roots = np.zeros_like(blocks)
+    definite = np.zeros(blocks.shape[0], dtype=bool)
+    for j, block in enumerate(blocks):
+        try:
+            roots[j] = np.linalg.cholesky(block).T
+            definite[j] = True
+        except np.linalg.LinAlgError:
+            pass
+    if not definite.all():
+        lam, vec = np.linalg.eigh(blocks[~definite])
+        roots[~definite] = np.sqrt(np.maximum(lam, 0.0))[:, :, None] * np.swapaxes(vec, 1, 2)
+    return roots
+
+
+@dataclass
+class Factor:
+    """A sparse factorization of a symmetric positive definite matrix, or its failure.
+
+    ``L D L^T`` without pivoting in a fill-reducing order (:mod:`~graph_opt.core.ordering`):
+    SuperLU in symmetric mode in ``order`` (a scalar order and its elimination tree, as
+    :func:`~graph_opt.core.ordering.block_tree` makes for a block Laplacian) when given, or
+    in its own ``COLAMD``/``MMD``; otherwise (``AUTO``, ``AMD``) ``qdldl`` in its AMD order
+    (:class:`~graph_opt.core.ordering.QdldlLU`). ``U``'s diagonal holds the pivots. A
+    pivot below ``1e-13`` of its own diagonal entry marks the matrix singular
+    (rank-deficient information leaves round-off pivots of 2e-14 relative and less; the
+    worst well-posed bundled FIM, INTEL's, has 3e-11), as does an exactly singular matrix.
+    """
+
+    matrix: sp.csc_matrix
+    order: EliminationOrder | None = None
+    ordering: Ordering = Ordering.AUTO
+    lu: PermutedLU | QdldlLU | None = field(init=False, default=None)
+    log_det: float = field(init=False, default=-math.inf)
+
+    def __post_init__(self) -> None:
+        if self.matrix.shape[0] == 0:
+            self.log_det = 0.0
+            return
+        order = self.order
+        lu: PermutedLU | QdldlLU
+        try:
+            if order is None and self.ordering in (Ordering.AUTO, Ordering.AMD):
+                lu = QdldlLU(self.matrix)
+            else:
+                if order is None and self.ordering is Ordering.NATURAL:
+                    order = pattern_order(self.matrix, self.ordering)
+                lu = factorize(self.matrix, order, self.ordering)
+        except (RuntimeError, ValueError):
+            return
+        pivots = lu.U.diagonal()
+        diagonal = self.matrix.diagonal()[lu.order]
+        if not np.all(pivots > _SINGULAR_PIVOT * np.maximum(diagonal, 1e-300)):
+            return
+        self.lu = lu
+        self.log_det = float(np.log(pivots).sum())
+
+    @property
+    def singular(self) -> bool:
+        """True when the matrix is not (numerically) positive definite."""
+        return self.lu is None and self.matrix.shape[0] > 0
+
+    def inverse_diagonal(self) -> FloatArray:
+        """Diagonal of the inverse by selected inversion (:mod:`selected_inverse`)."""
+        lu = self.lu
+        assert lu is not None
+        order = lu.order
+        lower = sp.csc_matrix(lu.L)
+        lower.sort_indices()
+        diagonal = np.empty(lower.shape[0])
+        if isinstance(lu, QdldlLU):
+            diagonal[order] = selected_inverse_diagonal(
+                lower.indptr, lower.indices, lower.data, lu.pivots
+            )
+            return diagonal
+        tree = lu.tree
+        if tree is not None and tree.structure is not None:
+            blocks = _lower_blocks(lower, tree.structure, tree.block)
+            diagonal[order] = block_selected_inverse_diagonal(
+                *tree.structure, blocks, lu.U.diagonal()
+            )
+            return diagonal
+        permuted = self.matrix[order][:, order]
+        indptr, indices = filled_pattern(permuted)
+        n = lower.shape[0]
+        stored = np.repeat(np.arange(n, dtype=np.int64), np.diff(lower.indptr)) * n
+        stored += lower.indices
+        filled = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
+        position = np.searchsorted(filled, stored)
+        values = np.zeros(indices.size)
+        values[position] = lower.data
+        diagonal = np.empty(n)
+        diagonal[order] = selected_inverse_diagonal(indptr, indices, values, lu.U.diagonal())
+        return diagonal
+
+
+def _lower_blocks(
+    lower: sp.csc_matrix, structure: tuple[IntArray, IntArray], block: int
+) -> FloatArray:
+    """A scalar factor's entries gathered into ``block x block`` blocks on a block pattern.
+
+    The pattern must contain every stored entry's block (a symbolic block pattern does).
+    """
+    indptr, indices = structure
+    n = indptr.size - 1
+    keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
+    columns = np.repeat(np.arange(lower.shape[1], dtype=np.int64), np.diff(lower.indptr))
+    rows = lower.indices.astype(np.int64)
+    position = np.searchsorted(keys, (columns // block) * n + rows // block)
+    blocks = np.zeros((indices.size, block, block))
+    blocks[position, rows % block, columns % block] = lower.data
+    return blocks

@@ -1,0 +1,100 @@
+"""Extreme eigenpairs of symmetric operators given as products, with a bounded cost.
+
+:func:`extreme_eigenpair` is Lanczos (a short restarted one, then ARPACK with a bounded number
+of restarts) on a product ``v -> M v``; a note says when neither converged, so the caller can
+mark the value as not certified.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse.linalg as spla
+
+from graph_opt.core.pose_graph import FloatArray
+
+#: Lanczos steps between restarts, restarts, and the relative residual that ends them: an
+#: eigenvalue error of about residual^2 / gap.
+_LANCZOS_STEPS = 12
+_LANCZOS_RESTARTS = 6
+_LANCZOS_TOLERANCE = 1e-9
+
+
+#: Most ARPACK restarts (each about 20 operator applications): bounds the cost of an
+#: eigenvalue on an ill-conditioned operator instead of ARPACK's default ``10 N``.
+_ARPACK_MAX_RESTARTS = 100
+
+
+def extreme_eigenpair(
+    apply: Callable[[FloatArray], FloatArray],
+    size: int,
+    start: FloatArray | None = None,
+    notes: list[str] | None = None,
+) -> tuple[float, FloatArray]:
+    """Largest eigenvalue and its eigenvector of a symmetric operator of ``size``.
+
+    Dense below 64. Otherwise Lanczos from ``start`` (a guess of the eigenvector) mixed with
+    a fixed pseudo-random vector: reproducible, and never orthogonal to the top eigenvector
+    (a guess alone can be, when the top mode moves to another part of the graph). With a
+    guess, a short Lanczos run restarted from its Ritz vector usually converges in one or two
+    rounds; otherwise, or if it does not, ARPACK with at most ``_ARPACK_MAX_RESTARTS``
+    restarts (a bounded cost); if ARPACK does not converge within them, its best Ritz pair
+    is returned and a note is appended to ``notes``.
+    """
+    if size <= 64:
+        dense = np.column_stack([apply(col) for col in np.eye(size)])
+        lam, vec = np.linalg.eigh(0.5 * (dense + dense.T))
+        return float(lam[-1]), vec[:, -1]
+    v0 = np.random.default_rng(0).standard_normal(size)
+    if not np.any(apply(v0)):  # the zero operator (no edges): ARPACK cannot start from it
+        return 0.0, v0 / np.linalg.norm(v0)
+    if start is not None and start.shape == (size,) and np.linalg.norm(start) > 0:
+        v0 = start / np.linalg.norm(start) + 0.1 * v0 / np.linalg.norm(v0)
+        found = _short_lanczos(apply, v0)
+        if found is not None:
+            return found
+    op = spla.LinearOperator((size, size), matvec=apply, dtype=float)
+    try:
+        lam, vec = spla.eigsh(op, k=1, which='LA', v0=v0, tol=1e-12, maxiter=_ARPACK_MAX_RESTARTS)
+    except spla.ArpackNoConvergence as failed:
+        if notes is not None:
+            notes.append(f'eigenvalue: ARPACK did not converge in {_ARPACK_MAX_RESTARTS} restarts')
+        if failed.eigenvalues.size:
+            return float(failed.eigenvalues[-1]), failed.eigenvectors[:, -1]
+        v = v0 / np.linalg.norm(v0)
+        return float(v @ apply(v)), v
+    return float(lam[0]), vec[:, 0]
+
+
+def _short_lanczos(
+    apply: Callable[[FloatArray], FloatArray], start: FloatArray
+) -> tuple[float, FloatArray] | None:
+    """Lanczos with full reorthogonalization, ``_LANCZOS_STEPS`` at a time, restarted from the
+    top Ritz vector until its residual is below ``_LANCZOS_TOLERANCE`` (``None`` if not)."""
+    v = start / np.linalg.norm(start)
+    steps = min(_LANCZOS_STEPS, v.shape[0] - 1)
+    for _ in range(_LANCZOS_RESTARTS):
+        basis = np.zeros((steps + 1, v.shape[0]))
+        basis[0] = v
+        alpha = np.zeros(steps)
+        beta = np.zeros(steps)
+        used = steps
+        for j in range(steps):
+            w = apply(basis[j])
+            alpha[j] = basis[j] @ w
+            w = w - basis[: j + 1].T @ (basis[: j + 1] @ w)
+            w = w - basis[: j + 1].T @ (basis[: j + 1] @ w)
+            beta[j] = float(np.linalg.norm(w))
+            if beta[j] <= 1e-14 * max(abs(alpha[j]), 1e-300):
+                used = j + 1
+                break
+            basis[j + 1] = w / beta[j]
+        lam, vec = sla.eigh_tridiagonal(alpha[:used], beta[: used - 1])
+        theta, s = float(lam[-1]), vec[:, -1]
+        v = s @ basis[:used]
+        residual = abs(beta[used - 1] * s[-1])
+        if used < steps or residual <= _LANCZOS_TOLERANCE * abs(theta):
+            return theta, v / np.linalg.norm(v)
+    return None
