@@ -30,10 +30,10 @@ setup(
     extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
-            'graph_opt = graph_opt.cli:main',
-            'criteria = graph_opt.cli:criteria_main',
-            'experiment = graph_opt.cli:experiment_main',
-            'replay = graph_opt.cli:replay_main',
+            'graph_opt = graph_opt.commands.entry_points:main',
+            'criteria = graph_opt.commands.entry_points:criteria_main',
+            'experiment = graph_opt.commands.entry_points:experiment_main',
+            'replay = graph_opt.commands.entry_points:replay_main',
             'utility_server = graph_opt.ros.utility_server:main',
         ],
     },

@@ -24,6 +24,7 @@ import statistics
 import time
 from pathlib import Path
 
+from graph_opt.commands.threads import single_threaded_blas
 from graph_opt.core.analysis import GraphReport, analyse_graph
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, kiefer_mean
 from graph_opt.core.fim import Frame, fim_matrix
@@ -32,7 +33,6 @@ from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import PoseGraph
 from graph_opt.core.synthetic import stiff_lever_graph
 from graph_opt.paper import DATA_DIR
-from graph_opt.threads import single_threaded_blas
 
 #: What ``--frame adjoint`` may cost, as a multiple of ``--frame local``.
 TARGET_RATIO = 3.0

@@ -15,10 +15,11 @@ import statistics
 import time
 from pathlib import Path
 
+from graph_opt.commands.threads import single_threaded_blas
 from graph_opt.core.experiment import run_experiment
 from graph_opt.core.io import read_g2o
-from graph_opt.paper import DATA_DIR, PAPER_TABLE
-from graph_opt.threads import single_threaded_blas
+from graph_opt.paper import DATA_DIR
+from graph_opt.paper.table import PAPER_TABLE
 
 
 def main() -> None:

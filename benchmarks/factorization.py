@@ -24,13 +24,13 @@ import qdldl
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from graph_opt.commands.threads import single_threaded_blas
 from graph_opt.core.criteria import Criterion
 from graph_opt.core.fim import fim_matrix
 from graph_opt.core.io import read_g2o
 from graph_opt.core.laplacian import edge_weights, laplacian_matrix
 from graph_opt.core.synthetic import grid_world
 from graph_opt.paper import DATA_DIR
-from graph_opt.threads import single_threaded_blas
 
 
 def _median(run: Callable[[], object], repeat: int) -> tuple[float, object]:

@@ -99,13 +99,13 @@ def measure(name: str, candidates: int, repeat: int, authors_count: int) -> dict
     """All timings of one dataset."""
     import networkx as nx
 
+    from graph_opt.commands.score import random_candidates
     from graph_opt.core.agreement import dataset_model, typical_spacing
     from graph_opt.core.candidates import CandidateScorer, Utility
     from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
     from graph_opt.core.io import read_g2o
     from graph_opt.core.laplacian import laplacian_matrix
     from graph_opt.paper import DATA_DIR
-    from graph_opt.score import random_candidates
 
     graph = read_g2o(DATA_DIR / f'{name}.g2o')
     spacing = typical_spacing(graph)
@@ -232,7 +232,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 
 def main() -> None:
-    from graph_opt.threads import single_threaded_blas
+    from graph_opt.commands.threads import single_threaded_blas
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--datasets', nargs='*', default=DATASETS)

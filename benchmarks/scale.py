@@ -12,8 +12,8 @@ its peak resident memory is its own; the cases are:
   MMD(A^T A + A), with ``nnz(L)``;
 - ``score``: cold ``score`` (a new ``CandidateScorer`` for the node's default settings,
   current criteria, one batch of 100 random candidates of the ``agreement`` generator), in
-  seconds and in factorizations of ``L_r`` as :func:`graph_opt.score.factorization_seconds`
-  times them;
+  seconds and in factorizations of ``L_r`` as
+  :func:`graph_opt.commands.score.factorization_seconds` times them;
 - ``criteria``: all five criteria of ``Y`` and ``L_gamma`` (``analyse_graph``, the
   ``criteria`` command) with the time of each part;
 - ``laplacian_td``: T and D of ``L_gamma`` alone.
@@ -101,8 +101,8 @@ def case_orderings(kind: str, n: int, with_mmd: bool) -> dict[str, Any]:
 
 
 def case_score(kind: str, n: int) -> dict[str, Any]:
+    from graph_opt.commands.score import factorization_seconds, random_candidates
     from graph_opt.ros.settings import settings_from_yaml
-    from graph_opt.score import factorization_seconds, random_candidates
 
     graph = make_graph(kind, n)
     settings = settings_from_yaml(None)

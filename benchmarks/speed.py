@@ -73,6 +73,7 @@ def measure(name: str, repeat: int) -> dict[str, object]:
     """All timings of one dataset (run inside a dedicated process)."""
     import networkx as nx
 
+    from graph_opt.commands.threads import single_threaded_blas
     from graph_opt.core.analysis import fim_criteria, laplacian_criteria
     from graph_opt.core.candidate_model import ExpectedGraphModel
     from graph_opt.core.candidates import CandidateScorer, Utility
@@ -80,7 +81,6 @@ def measure(name: str, repeat: int) -> dict[str, object]:
     from graph_opt.core.experiment import run_experiment
     from graph_opt.core.fim import fim_matrix
     from graph_opt.core.incremental import ExtensionScorer
-    from graph_opt.threads import single_threaded_blas
 
     graph = _load(name)
     n, m, dof = graph.node_count, graph.edge_count, graph.dof

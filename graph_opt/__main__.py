@@ -1,7 +1,7 @@
-"""``python -m graph_opt``: see :mod:`graph_opt.cli`."""
+"""``python -m graph_opt``: see :mod:`graph_opt.commands.entry_points`."""
 
 import sys
 
-from graph_opt.cli import main
+from graph_opt.commands.entry_points import main
 
 sys.exit(main())

@@ -27,11 +27,11 @@ import numpy as np
 
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import Group, PoseGraph
-from graph_opt.replay.bag_io import BagRecorder
+from graph_opt.replay.bag_writer import BagRecorder
 from graph_opt.ros import conversions
 from graph_opt.ros.engine import INPUTS, InputKind
 from graph_opt.ros.message_definitions import jazzy_typestore
-from graph_opt.ros.settings import GraphLayout
+from graph_opt.ros.parameters import GraphLayout
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO / 'graph_opt' / 'data'

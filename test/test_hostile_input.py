@@ -15,8 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graph_opt.arguments import at_least, every_option, output_directory, positive_float
-from graph_opt.cli import main
+from graph_opt.commands.arguments import at_least, every_option, output_directory, positive_float
+from graph_opt.commands.entry_points import main
+from graph_opt.commands.score import read_candidates
 from graph_opt.core.candidate_model import ExpectedGraphModel
 from graph_opt.core.candidates import (
     INCREMENTAL_RANGE,
@@ -34,7 +35,6 @@ from graph_opt.ros.conversions import Limits, candidates_message, rosbags_output
 from graph_opt.ros.conversions.candidates import candidates_from_markers
 from graph_opt.ros.conversions.serialized import check_serialized, path_pose_count
 from graph_opt.ros.settings import settings_from_yaml
-from graph_opt.score import read_candidates
 
 DATA = Path(__file__).resolve().parents[1] / 'graph_opt' / 'data'
 EDGE = 'EDGE_SE2 0 1 1 0 0 10 0 0 10 0 100'

@@ -1,10 +1,10 @@
 """Offline replay: a bag's messages through the utility server's own engine, in timestamp order.
 
-:func:`replay` opens a recording (:class:`~graph_opt.replay.bag_io.BagReader`), hands every input
-message to a :class:`~graph_opt.ros.engine.UtilityEngine` built with rosbags' message classes,
-and collects what the live node would have published. The outputs can be written as a new bag
-(the node's output topics and types, for Foxglove or RViz), as CSV, or summarized; plots show
-each candidate's utility over time.
+:func:`replay` opens a recording (:class:`~graph_opt.replay.bag_reader.BagReader`), hands every
+input message to a :class:`~graph_opt.ros.engine.UtilityEngine` built with rosbags' message
+classes, and collects what the live node would have published. The outputs can be written as a
+new bag (the node's output topics and types, for Foxglove or RViz), as CSV, or summarized; the
+plots of each candidate's utility over time are :mod:`graph_opt.plots.replay`'s.
 
 Offline every message is processed. The live node's inputs have depth-1 queues, so a node that
 is still scoring when two messages arrive on one topic drops the older; at recorded rate with
@@ -24,7 +24,8 @@ from typing import Any
 import numpy as np
 
 from graph_opt.core.errors import BagError
-from graph_opt.replay.bag_io import BagContents, BagFault, BagMessage, BagReader, BagRecorder
+from graph_opt.replay.bag_reader import BagContents, BagFault, BagMessage, BagReader
+from graph_opt.replay.bag_writer import BagRecorder
 from graph_opt.ros import conversions
 from graph_opt.ros.engine import OUTPUTS, ScoredBatch, Status, UtilityEngine
 from graph_opt.ros.message_definitions import jazzy_typestore
@@ -127,7 +128,6 @@ def replay(
     out: Path | str | None = None,
     *,
     topic_remap: Mapping[str, str] | None = None,
-    plot_dir: Path | str | None = None,
     progress: bool = False,
 ) -> ReplayResult:
     """Replay a bag through the utility server's engine and collect (and write) the outputs.
@@ -142,9 +142,7 @@ def replay(
         ``*.mcap``: write a bag of the node's output topics (see :func:`write_output_bag`);
         ``*.csv``: write :func:`write_csv`; ``None``: write nothing.
     topic_remap
-        ``{bag topic: server topic}``, e.g. from :func:`~graph_opt.replay.bag_io.parse_remap`.
-    plot_dir
-        Write :func:`~graph_opt.replay.plots.plot_utilities` figures there.
+        ``{bag topic: server topic}``, e.g. from :func:`~graph_opt.replay.bag_reader.parse_remap`.
     progress
         Show a progress bar on stderr.
 
@@ -160,7 +158,7 @@ def replay(
         type, or an output cannot be written.
     ReplayFault
         The bag broke part-way: the outputs of the messages read before the fault were written
-        (to ``out`` and ``plot_dir``) and are in the error's ``result``.
+        (to ``out``) and are in the error's ``result``.
     ParseError
         ``params_yaml`` is not a valid parameters file.
     """
@@ -181,10 +179,6 @@ def replay(
             write_output_bag(result, out_path)
         else:
             write_csv(result, out_path)
-    if plot_dir is not None:
-        from graph_opt.replay.plots import plot_utilities
-
-        plot_utilities(result, Path(plot_dir))
     if result.fault is not None:
         raise ReplayFault(result)
     return result

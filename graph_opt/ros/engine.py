@@ -40,7 +40,8 @@ from graph_opt.core.pose_graph import (
 )
 from graph_opt.ros import conversions
 from graph_opt.ros.conversions.serialized import check_serialized
-from graph_opt.ros.settings import GraphLayout, ServerSettings
+from graph_opt.ros.parameters import GraphLayout
+from graph_opt.ros.settings import ServerSettings
 
 
 class InputKind(enum.Enum):

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from graph_opt.core.errors import BagError
-from graph_opt.replay.bag_io import BagReader
+from graph_opt.replay.bag_reader import BagReader
 from graph_opt.ros.engine import INPUTS
 
 NODE_NAME = 'graph_opt_replay'

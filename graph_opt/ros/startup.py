@@ -14,7 +14,7 @@ from pathlib import Path
 
 from graph_opt.core.errors import ParseError
 from graph_opt.ros.engine import INPUTS, OUTPUTS
-from graph_opt.ros.settings import PARAMETERS
+from graph_opt.ros.parameters import PARAMETERS
 
 #: Topics the server publishes besides :data:`~graph_opt.ros.engine.OUTPUTS`.
 EXTRA_OUTPUTS = (

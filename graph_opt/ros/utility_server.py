@@ -54,6 +54,7 @@ from graph_opt.ros.engine import (
 )
 from graph_opt.ros.graph_inputs import InputSubscriptions
 from graph_opt.ros.graph_inputs import qos as _qos
+from graph_opt.ros.parameters import PARAMETER_NAMES, PARAMETERS, GraphDurability, ParameterSpec
 from graph_opt.ros.reliability import (
     Counters,
     DeliveryFilter,
@@ -63,14 +64,7 @@ from graph_opt.ros.reliability import (
     counters_summary,
     diagnostic_reports,
 )
-from graph_opt.ros.settings import (
-    PARAMETER_NAMES,
-    PARAMETERS,
-    GraphDurability,
-    ParameterSpec,
-    ServerSettings,
-    settings_from_parameters,
-)
+from graph_opt.ros.settings import ServerSettings, settings_from_parameters
 
 NODE_NAME = 'utility_server'
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 import graph_opt
-from graph_opt.cli import main
+from graph_opt.commands.entry_points import main
 
 DATA = Path(graph_opt.__file__).parent / 'data'
 KEYS = {'T', 'D', 'A', 'E', 'Etilde'}
@@ -110,7 +110,7 @@ def test_table_row_text(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_accuracy_line_names_the_uncertified_steps() -> None:
-    from graph_opt.cli import accuracy_line
+    from graph_opt.commands.experiment import accuracy_line
     from graph_opt.core.experiment import ExperimentResult, ExperimentStep
     from graph_opt.core.growth_checks import StepAccuracy
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import graph_opt
-from graph_opt.cli import main
+from graph_opt.commands.entry_points import main
 from graph_opt.core.io import read_g2o
 
 DATA = Path(graph_opt.__file__).parent / 'data'

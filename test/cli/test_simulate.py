@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graph_opt.cli import main
+from graph_opt.commands.entry_points import main
 
 STRATEGIES = {'fim', 'laplacian', 'nearest', 'random'}
 CRITERIA = {'T', 'D', 'A', 'E', 'Etilde'}

@@ -8,7 +8,7 @@ import sys
 
 import pytest
 
-from graph_opt.cli import COMMANDS, build_parser, main
+from graph_opt.commands.entry_points import COMMANDS, build_parser, main
 
 HEAVY = ('numpy', 'scipy', 'matplotlib', 'rclpy', 'rosbags', 'tqdm', 'threadpoolctl')
 
@@ -17,7 +17,7 @@ def _modules_after(argv: list[str]) -> set[str]:
     """Top-level modules imported by ``main(argv)`` in a fresh interpreter."""
     code = (
         'import json, sys\n'
-        'from graph_opt.cli import main\n'
+        'from graph_opt.commands.entry_points import main\n'
         'try:\n'
         f'    main({argv!r})\n'
         'except SystemExit:\n'

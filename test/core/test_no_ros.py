@@ -47,7 +47,9 @@ def test_importing_every_core_module_loads_no_middleware() -> None:
     heavy = [m for m in loaded if m.split('.')[0] in ('gtsam', 'evo', 'pandas')]
     assert heavy == [], f'importing the core loaded {heavy}'
     outer = [
-        m for m in loaded if m.startswith(('graph_opt.ros', 'graph_opt.replay', 'graph_opt.cli'))
+        m
+        for m in loaded
+        if m.startswith(('graph_opt.ros', 'graph_opt.replay', 'graph_opt.commands'))
     ]
     assert outer == [], f'the core imports the outer rooms: {outer}'
 

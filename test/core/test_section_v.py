@@ -171,7 +171,8 @@ def test_paper_figure_is_a_small_png_with_readable_axes(tmp_path: Path) -> None:
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
 
-    from graph_opt.figures import FIGURES, _set_scale, plot_figure
+    from graph_opt.paper.figures import FIGURES
+    from graph_opt.plots.paper_figures import _set_scale, plot_figure
 
     graph = with_information(chain_graph(Group.SE2, 25, [(1, 20)]), Information.CONSTANT)
     result = run_experiment(until_first_loop(graph), spectrum=Spectrum.NONZERO)

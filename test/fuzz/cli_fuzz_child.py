@@ -1,9 +1,9 @@
 """The child process of test_fuzz_cli: hypothesis over one command, under a memory limit.
 
-``python cli_fuzz_child.py TARGET EXAMPLES MEMORY_MB WORKDIR [BAG]`` limits its own address
-space (``RLIMIT_AS``), then runs ``graph_opt.cli.main`` in-process on ``EXAMPLES`` generated
-inputs (files of arbitrary bytes and structured-but-hostile content, argument values of every
-kind) and checks each outcome: exit code 0 or 2, no traceback, exactly one ``error:`` line
+``python cli_fuzz_child.py TARGET EXAMPLES MEMORY_MB WORKDIR [BAG]`` limits its own address space
+(``RLIMIT_AS``), then runs ``graph_opt.commands.entry_points.main`` in-process on ``EXAMPLES``
+generated inputs (files of arbitrary bytes and structured-but-hostile content, argument values of
+every kind) and checks each outcome: exit code 0 or 2, no traceback, exactly one ``error:`` line
 when it is 2, and no ``nan`` / ``inf`` printed when it is 0. It prints the outcome counts as
 JSON; a failing input is reported by hypothesis (exit code 1).
 """
@@ -217,7 +217,7 @@ def pytest_fail(name: str, argv: list[str]) -> None:
 
 def run(argv: list[str], counts: Counter[str]) -> None:
     """``main(argv)`` with the outcome checks of the module's docstring."""
-    from graph_opt.cli import main
+    from graph_opt.commands.entry_points import main
 
     out, err = io.StringIO(), io.StringIO()
     if os.environ.get('CLI_FUZZ_SHOW'):

@@ -1,11 +1,12 @@
 """Every command of ``python -m graph_opt`` over hostile files and argument values.
 
 Each target runs in a child process (:mod:`cli_fuzz_child`) that limits its own address space
-(``RLIMIT_AS``, :data:`MEMORY_MB`) and runs hypothesis over ``graph_opt.cli.main``: arbitrary
-and structured-but-hostile g2o files, candidate CSVs, ``--params`` YAML, damaged bags, and
-argument values of every kind (negative seeds, zero counts, huge numbers, other scripts'
-digits). Every outcome must be exit code 0 or 2, no traceback, one ``error:`` line for 2, no
-``nan``/``inf`` printed for 0. A MemoryError under the limit would fail the target.
+(``RLIMIT_AS``, :data:`MEMORY_MB`) and runs hypothesis over
+``graph_opt.commands.entry_points.main``: arbitrary and structured-but-hostile g2o files,
+candidate CSVs, ``--params`` YAML, damaged bags, and argument values of every kind (negative
+seeds, zero counts, huge numbers, other scripts' digits). Every outcome must be exit code 0 or
+2, no traceback, one ``error:`` line for 2, no ``nan``/``inf`` printed for 0. A MemoryError
+under the limit would fail the target.
 
 Budgets: ``GRAPH_OPT_CLI_FUZZ_EXAMPLES`` (default per target below) in the default run; the
 ``slow`` variant runs ten times as many.
@@ -46,7 +47,7 @@ def small_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     sys.path.insert(0, str(REPO / 'test' / 'replay'))
     from bag_helpers import BAGS, recorded_messages
 
-    from graph_opt.replay.bag_io import BagRecorder
+    from graph_opt.replay.bag_writer import BagRecorder
 
     bag = tmp_path_factory.mktemp('bag') / 'small'
     messages = recorded_messages(BAGS / 'mitb_growth')[:8]

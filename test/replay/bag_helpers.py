@@ -19,7 +19,7 @@ from rosbags.highlevel import AnyReader
 
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import Group, PoseGraph
-from graph_opt.replay.bag_io import BagRecorder, Storage
+from graph_opt.replay.bag_writer import BagRecorder, Storage
 from graph_opt.ros.message_definitions import jazzy_typestore
 from graph_opt.ros.settings import ServerSettings
 

@@ -127,7 +127,7 @@ def test_message_comparison_tells_a_real_change() -> None:
 def test_docstring_examples_of_the_replay_modules() -> None:
     import doctest
 
-    from graph_opt.replay import bag_io, mcap_salvage, replay
+    from graph_opt.replay import bag_reader, bag_writer, mcap_salvage, replay
 
-    for module in (bag_io, mcap_salvage, replay):
+    for module in (bag_reader, bag_writer, mcap_salvage, replay):
         assert doctest.testmod(module).failed == 0, module.__name__

@@ -20,7 +20,8 @@ from mcap.writer import CompressionType, Writer
 from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
 from rosbags.rosbag2 import Writer as Rosbag2Writer
 
-from graph_opt.replay.bag_io import compression_mode, qos_profile
+from graph_opt.replay.bag_reader import compression_mode
+from graph_opt.replay.bag_writer import qos_profile
 from graph_opt.replay.mcap_salvage import salvage_mcap, zstd_message
 from graph_opt.replay.replay import ReplayFault, ReplayResult, replay
 from graph_opt.ros.message_definitions import jazzy_typestore

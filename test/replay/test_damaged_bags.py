@@ -19,9 +19,9 @@ from bag_helpers import BAGS, copy_bag
 from mcap.writer import CompressionType
 from test_compressed_bags import mcap_copy
 
-from graph_opt.cli import main
+from graph_opt.commands.entry_points import main
 from graph_opt.core.errors import BagError
-from graph_opt.replay.bag_io import Storage
+from graph_opt.replay.bag_writer import Storage
 from graph_opt.replay.mcap_salvage import salvage_mcap
 from graph_opt.replay.replay import ReplayFault, ReplayResult, replay
 from graph_opt.replay.sqlite_salvage import salvage_sqlite3

@@ -22,8 +22,8 @@ from bag_helpers import (
 )
 from rosbags.highlevel import AnyReader
 
-from graph_opt.cli import main
-from graph_opt.replay.bag_io import Storage
+from graph_opt.commands.entry_points import main
+from graph_opt.replay.bag_writer import Storage
 from graph_opt.replay.replay import replay
 from graph_opt.ros import conversions
 from graph_opt.ros.settings import settings_from_yaml
@@ -33,7 +33,7 @@ RTOL = 1e-9
 
 _NO_ROS_SCRIPT = """
 import json, sys
-from graph_opt.cli import main
+from graph_opt.commands.entry_points import main
 jobs = json.loads(sys.argv[1])
 codes = [main(['replay', b, '--out', o, '--no-progress', *p]) for b, o, p in jobs]
 assert 'rclpy' not in sys.modules, 'replay imported rclpy'
@@ -174,7 +174,7 @@ def test_summary_table_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture[s
 def test_topic_remap(tmp_path: Path) -> None:
     renamed = tmp_path / 'renamed'
     messages = recorded_messages(BAGS / 'mitb_growth')
-    from graph_opt.replay.bag_io import BagRecorder
+    from graph_opt.replay.bag_writer import BagRecorder
 
     with BagRecorder(renamed) as bag:
         for m in messages:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from graph_opt.core.io import read_g2o
-from graph_opt.replay.bag_io import BagRecorder, Storage
+from graph_opt.replay.bag_writer import BagRecorder, Storage
 from graph_opt.replay.replay import replay
 from graph_opt.ros import conversions
 from graph_opt.ros.settings import settings_from_yaml

@@ -16,11 +16,11 @@ from typing import Any
 import pytest
 from ros_harness import REPO, Peer, ServerProcess, domain_id, ros_environment
 
+from graph_opt.commands.simulate import scoring_from_settings
 from graph_opt.core.io import read_g2o
 from graph_opt.core.simulation import simulate
 from graph_opt.core.strategies import Strategy
 from graph_opt.ros import conversions
-from graph_opt.simulate import scoring_from_settings
 
 pytest.importorskip('rclpy')
 
@@ -134,7 +134,7 @@ def test_no_answer_is_an_error_naming_the_topic(tmp_path: Path) -> None:
 def test_the_slam_simulator_drives_only_candidate_paths() -> None:
     from graph_opt.core.errors import GraphOptError
     from graph_opt.core.roadmap import ActiveSlamSimulation, Roadmap
-    from graph_opt.ros.demo import DRIVE_TOPIC, candidate_through, path_message, path_points
+    from graph_opt.ros.demo_slam import DRIVE_TOPIC, candidate_through, path_message, path_points
 
     simulation = ActiveSlamSimulation(Roadmap.of(read_g2o(DATASET)))
     candidate = simulation.candidates()[-1]

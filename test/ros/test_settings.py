@@ -11,13 +11,8 @@ import yaml
 from graph_opt.core.candidates import PAPER_CONSTANT_INFORMATION, Utility
 from graph_opt.core.criteria import Criterion
 from graph_opt.core.pose_graph import Group
-from graph_opt.ros.settings import (
-    PARAMETER_NAMES,
-    PARAMETERS,
-    GraphDurability,
-    default_parameters,
-    settings_from_parameters,
-)
+from graph_opt.ros.parameters import PARAMETER_NAMES, PARAMETERS, GraphDurability
+from graph_opt.ros.settings import default_parameters, settings_from_parameters
 
 REPO = Path(__file__).resolve().parents[2]
 

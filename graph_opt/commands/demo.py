@@ -3,7 +3,7 @@
 Thin over :func:`graph_opt.ros.demo.run_demo` (a SLAM simulator, a planner and the real
 ``utility_server``, three processes); it prints the report
 ``simulate --task revisit --strategy laplacian`` prints, from the same settings
-(:func:`graph_opt.simulate.scoring_from_settings`).
+(:func:`graph_opt.commands.simulate.scoring_from_settings`).
 """
 
 from __future__ import annotations
@@ -13,13 +13,14 @@ import statistics
 import sys
 from pathlib import Path
 
-from graph_opt.arguments import positive_float
+from graph_opt.commands.arguments import positive_float
+from graph_opt.commands.simulate import add_loop_options, print_report, scoring_from_settings
 from graph_opt.core.errors import GraphOptError
 from graph_opt.core.io import read_g2o
-from graph_opt.simulate import add_loop_options, print_report, scoring_from_settings
+from graph_opt.paper import DATA_DIR
 
 #: The dataset of ``demo`` when none is given (bundled, 808 places).
-DEFAULT_DATASET = Path(__file__).resolve().parent / 'data' / 'MITb.g2o'
+DEFAULT_DATASET = DATA_DIR / 'MITb.g2o'
 
 DESCRIPTION = """\
 The closed loop of `simulate --task revisit --strategy laplacian`, over DDS: a simulated SLAM
@@ -114,9 +115,9 @@ def run_demo_command(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     if args.json:
-        from graph_opt.cli import _print_json
+        from graph_opt.commands.common import print_json
 
-        _print_json(result.report.as_json())
+        print_json(result.report.as_json())
         return 0
     print_report(args.file.stem, result.report)
     return 0

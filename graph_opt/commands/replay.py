@@ -9,9 +9,18 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from graph_opt.arguments import non_negative_float, output_directory, output_file, positive_float
+from graph_opt.commands.arguments import (
+    non_negative_float,
+    output_directory,
+    output_file,
+    positive_float,
+)
 from graph_opt.core.errors import GraphOptError
+
+if TYPE_CHECKING:
+    from graph_opt.replay.replay import ReplayResult
 
 DESCRIPTION = """\
 Replay a rosbag2 recording (MCAP or sqlite3) through the utility server's own code, offline,
@@ -67,7 +76,7 @@ def add_replay_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
 
 def run_replay(args: argparse.Namespace) -> int:
     """The ``replay`` command."""
-    from graph_opt.replay.bag_io import parse_remap
+    from graph_opt.replay.bag_reader import parse_remap
 
     remap = parse_remap(args.topic_remap)
     if args.publish:
@@ -103,15 +112,24 @@ def run_replay(args: argparse.Namespace) -> int:
             args.params,
             args.out,
             topic_remap=remap,
-            plot_dir=args.plot,
             progress=not args.no_progress,
         )
     except ReplayFault as fault:
+        _plot(fault.result, args.plot)
         if args.out is None:
             print_summary(fault.result)
         raise
+    _plot(result, args.plot)
     if args.out is None:
         print_summary(result)
     else:
         print(f'wrote {len(result.outputs)} scorings to {args.out}', file=sys.stderr)
     return 0
+
+
+def _plot(result: ReplayResult, directory: Path | None) -> None:
+    """``--plot DIR``: the utilities over the replay (:mod:`graph_opt.plots.replay`)."""
+    if directory is not None:
+        from graph_opt.plots.replay import plot_utilities
+
+        plot_utilities(result, Path(directory))

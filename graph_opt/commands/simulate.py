@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from graph_opt.arguments import (
+from graph_opt.commands.arguments import (
     non_negative_int,
     output_directory,
     positive_float,
@@ -246,7 +246,7 @@ def run_explore(args: argparse.Namespace, graph: PoseGraph) -> int:
         final_criteria=final,
     )
     if args.plot is not None:
-        from graph_opt.simulation_plots import plot_exploration
+        from graph_opt.plots.simulation import plot_exploration
 
         _wrote(plot_exploration(graph, report, args.plot, args.file.stem))
     return _print(args, report, print_exploration)
@@ -264,9 +264,9 @@ def _print(
 ) -> int:
     """The report as JSON (``--json``) or as ``table``'s text; exit code 0."""
     if args.json:
-        from graph_opt.cli import _print_json
+        from graph_opt.commands.common import print_json
 
-        _print_json(report.as_json())
+        print_json(report.as_json())
     else:
         table(args.file.stem, report)
     return 0
@@ -295,7 +295,7 @@ def run_simulate(args: argparse.Namespace) -> int:
         trace=args.plot is not None,
     )
     if args.plot is not None:
-        from graph_opt.simulation_plots import plot_simulation
+        from graph_opt.plots.simulation import plot_simulation
 
         _wrote(plot_simulation(graph, report, args.plot, args.file.stem))
     return _print(args, report, print_report)

@@ -13,14 +13,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from pathlib import Path
 
 from graph_opt.core.criteria import Criterion, Spectrum
 from graph_opt.core.experiment import ExperimentResult, run_experiment
 from graph_opt.core.fim import Frame
 from graph_opt.core.io import read_g2o
-
-DATA_DIR = Path(__file__).resolve().parent / 'data'
+from graph_opt.paper import DATA_DIR
 
 
 @dataclass(frozen=True)

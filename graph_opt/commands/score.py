@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graph_opt.arguments import positive_int, seed
+from graph_opt.commands.arguments import positive_int, seed
 from graph_opt.core.agreement import candidate_batch, typical_spacing
 from graph_opt.core.candidates import CandidateScores, Utility
 from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
@@ -229,10 +229,10 @@ def _format(value: float) -> str:
 
 def run_score(args: argparse.Namespace) -> int:
     """The ``score`` command."""
-    from graph_opt.cli import _load, _print_json
+    from graph_opt.commands.common import load_graph, print_json
 
     settings = _settings(args)
-    graph = _load(args.file, args)
+    graph = load_graph(args.file, args)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: scoring candidates needs vertex poses')
     if args.candidates is not None:
@@ -242,7 +242,7 @@ def run_score(args: argparse.Namespace) -> int:
         ids = [str(i) for i in range(len(paths))]
     report = score_graph(graph, paths, ids, settings)
     if args.json:
-        _print_json(report.as_json(), args)
+        print_json(report.as_json(), args)
         return 0
     heads = [c.value for c in report.criteria]
     print(f'{"id":>8}  ' + '  '.join(f'{h:>12}' for h in heads) + f'  {"loops":>5}')
@@ -289,7 +289,7 @@ def add_score_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -
         '--params', type=Path, default=None, metavar='YAML', help='server parameters file'
     )
     parser.add_argument('--json', action='store_true', help='print JSON')
-    from graph_opt.cli import add_repair_information_option
+    from graph_opt.commands.common import add_repair_information_option
 
     add_repair_information_option(parser)
     parser.set_defaults(run=run_score)

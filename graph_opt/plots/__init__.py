@@ -1,0 +1,7 @@
+"""Figures: one room for every plot graph_opt draws (matplotlib, imported only here).
+
+:mod:`~graph_opt.plots.growth` (``experiment --plot``), :mod:`~graph_opt.plots.paper_figures`
+(``paper-figures``), :mod:`~graph_opt.plots.simulation` (``simulate --plot``) and
+:mod:`~graph_opt.plots.replay` (``replay --plot``). Each module draws results handed to it and
+imports nothing above :mod:`graph_opt.core`, :mod:`graph_opt.paper` and :mod:`graph_opt.replay`.
+"""
