@@ -33,8 +33,8 @@ from fuzz_support import (  # noqa: F401 (report_counts: autouse fixture)
 from hypothesis import given
 from hypothesis import strategies as st
 
-from graph_opt.core.candidates import PAPER_CONSTANT_INFORMATION
 from graph_opt.core.errors import LimitError, MessageError
+from graph_opt.core.fim import CONSTANT_INFORMATION_SE2
 from graph_opt.core.pose_graph import Group
 from graph_opt.ros import conversions as cv
 from graph_opt.ros.conversions import Limits, RtabmapProjection
@@ -42,7 +42,7 @@ from graph_opt.ros.message_definitions import jazzy_typestore
 
 TS = jazzy_typestore()
 T = TS.types
-PAPER = np.array(PAPER_CONSTANT_INFORMATION)
+PAPER = np.array(CONSTANT_INFORMATION_SE2)
 UINT32 = 2**32 - 1
 INT32 = (-(2**31), 2**31 - 1)
 #: How many mutations an input gets (half of them none).

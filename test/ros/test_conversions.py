@@ -13,9 +13,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from graph_opt.core.candidates import PAPER_CONSTANT_INFORMATION
 from graph_opt.core.criteria import Criterion
 from graph_opt.core.errors import FrameMismatchError, LimitError, MessageError
+from graph_opt.core.fim import CONSTANT_INFORMATION_SE2
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import Group, PoseGraph
 from graph_opt.ros import conversions as cv
@@ -27,7 +27,7 @@ DATA = cv.__file__.rsplit('/ros/', 1)[0] + '/data/'
 # The optional packages' types (rtabmap_msgs, slam_toolbox), registered from graph_opt's copy.
 TS = jazzy_typestore()
 T = TS.types
-PAPER = np.array(PAPER_CONSTANT_INFORMATION)
+PAPER = np.array(CONSTANT_INFORMATION_SE2)
 
 
 # ----------------------------------------------------------------------------- rosbags builders

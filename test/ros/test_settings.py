@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import yaml
 
-from graph_opt.core.candidates import PAPER_CONSTANT_INFORMATION, Utility
+from graph_opt.core.candidates import Utility
 from graph_opt.core.criteria import Criterion
+from graph_opt.core.fim import CONSTANT_INFORMATION_SE2
 from graph_opt.core.pose_graph import Group
 from graph_opt.ros.parameters import PARAMETER_NAMES, PARAMETERS, GraphDurability
 from graph_opt.ros.settings import default_parameters, settings_from_parameters
@@ -52,7 +53,7 @@ def test_defaults_make_the_documented_settings() -> None:
     assert settings.utility is Utility.GAIN
     assert settings.graph_durability is GraphDurability.AUTOMATIC
     se2 = settings.models[Group.SE2]
-    np.testing.assert_array_equal(se2.odometry_information, PAPER_CONSTANT_INFORMATION)
+    np.testing.assert_array_equal(se2.odometry_information, CONSTANT_INFORMATION_SE2)
     assert settings.models[Group.SE3].odometry_information.shape == (6, 6)
     assert settings.limits.max_candidates == 100
 
