@@ -5,3 +5,6 @@
 :mod:`~graph_opt.plots.replay` (``replay --plot``). Each module draws results handed to it and
 imports nothing above :mod:`graph_opt.core`, :mod:`graph_opt.paper` and :mod:`graph_opt.replay`.
 """
+
+#: Axis labels of the criteria, by :class:`~graph_opt.core.criteria.Criterion` value.
+CRITERION_LABELS = {'Etilde': 'Ẽ-opt', 'T': 'T-opt', 'D': 'D-opt', 'A': 'A-opt', 'E': 'E-opt'}

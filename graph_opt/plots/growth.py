@@ -11,8 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from graph_opt.core.criteria import ALL_CRITERIA  # noqa: E402
 from graph_opt.core.experiment import ExperimentResult  # noqa: E402
-
-_LABELS = {'Etilde': 'Ẽ-opt', 'T': 'T-opt', 'D': 'D-opt', 'A': 'A-opt', 'E': 'E-opt'}
+from graph_opt.plots import CRITERION_LABELS  # noqa: E402
 
 
 def plot_experiment(result: ExperimentResult, directory: Path, name: str) -> list[Path]:
@@ -33,7 +32,7 @@ def plot_experiment(result: ExperimentResult, directory: Path, name: str) -> lis
             label='L_γ',
             linestyle='--',
         )
-        ax.set_ylabel(_LABELS[c.value])
+        ax.set_ylabel(CRITERION_LABELS[c.value])
         ax.set_yscale('log')
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc='best')

@@ -11,20 +11,11 @@ import math
 from pathlib import Path
 from typing import Any
 
-from graph_opt.core.criteria import Criterion
 from graph_opt.core.experiment import ExperimentResult
 from graph_opt.core.fim import Information
 from graph_opt.core.growth import Weighting
 from graph_opt.paper.figures import FigureSpec
-
-_LABELS = {
-    Criterion.ETILDE: 'Ẽ-opt',
-    Criterion.T: 'T-opt',
-    Criterion.D: 'D-opt',
-    Criterion.A: 'A-opt',
-    Criterion.E: 'E-opt',
-}
-
+from graph_opt.plots import CRITERION_LABELS
 
 #: A curve spanning more than this ratio of values gets a log axis, a narrower one a linear
 #: axis (log ticks over less than a decade are unreadable).
@@ -76,7 +67,7 @@ def plot_figure(spec: FigureSpec, result: ExperimentResult, directory: Path) -> 
         lap = [s.laplacian[c] for s in result.steps]
         ax.plot(nodes, fim, color='tab:blue', linewidth=1.8, label='Y (full FIM)')
         ax.plot(nodes, lap, color='tab:red', linewidth=1.0, linestyle='--', label=red)
-        ax.set_title(_LABELS[c], fontsize=9)
+        ax.set_title(CRITERION_LABELS[c.value], fontsize=9)
         _set_scale(ax, [fim, lap])
         ax.tick_params(labelsize=7)
         ax.yaxis.get_offset_text().set_fontsize(7)

@@ -19,8 +19,8 @@ from graph_opt.core.exploration import ExplorationReport  # noqa: E402
 from graph_opt.core.pose_graph import PoseGraph  # noqa: E402
 from graph_opt.core.simulation import SimulationReport  # noqa: E402
 from graph_opt.core.strategies import Strategy  # noqa: E402
+from graph_opt.plots import CRITERION_LABELS  # noqa: E402
 
-_LABELS = {'Etilde': 'Ẽ-opt', 'T': 'T-opt', 'D': 'D-opt', 'A': 'A-opt', 'E': 'E-opt'}
 _COLOURS = {
     Strategy.FIM: 'tab:blue',
     Strategy.LAPLACIAN: 'tab:red',
@@ -63,7 +63,7 @@ def plot_simulation(
             if points:
                 distance, value = zip(*points, strict=True)
                 ax.plot(distance, value, color=_COLOURS[run.strategy], label=run.strategy.value)
-        ax.set_ylabel(_LABELS[c.value])
+        ax.set_ylabel(CRITERION_LABELS[c.value])
         ax.set_yscale('log')
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc='best', fontsize=8)
