@@ -25,11 +25,13 @@ DEFAULT_DATASET = DATA_DIR / 'MITb.g2o'
 DESCRIPTION = """\
 The closed loop of `simulate --task revisit --strategy laplacian`, over DDS: a simulated SLAM
 node publishes the graph the robot builds on pose_graph/vertices and pose_graph/edges (default
-QoS), a planner
-publishes each decision's candidates on candidate_paths with a stamp of its own and drives the
-best of the candidate_utilities answer with that stamp, and utility_server (the venv's, started
-here unless --no-server) scores them; RViz can show its candidate_utilities/markers. Prints the
-report simulate prints for the same dataset and options.
+QoS), a planner publishes each decision's candidates on candidate_paths with a stamp of its own
+and drives the best of the candidate_utilities answer with that stamp, and utility_server (the
+venv's, started here unless --no-server) scores them; RViz can show its
+candidate_utilities/markers. Prints the report simulate prints for the same dataset and options.
+With --noise the SLAM simulator is a real back end: it draws every measurement from its edge's
+information and publishes GTSAM's iSAM2 estimate, whose final map error the report adds (the
+decisions can then differ from simulate's, as the server scores the estimated poses).
 """
 
 
@@ -75,6 +77,13 @@ def add_demo_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=None,
         help="keep the server's and the SLAM simulator's output here",
     )
+    parser.add_argument(
+        '--noise',
+        action='store_true',
+        help="a real back end: the SLAM simulator draws every measurement from its edge's "
+        "information (noise seed --seed) and publishes GTSAM's iSAM2 estimate; the report "
+        "adds the final estimate's map error (ATE, RPE)",
+    )
     parser.add_argument('--json', action='store_true', help="print simulate's JSON")
     parser.set_defaults(run=run_demo_command)
 
@@ -99,6 +108,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
         start_server=not args.no_server,
         timeout=args.timeout,
         log_dir=args.log_dir,
+        noise_seed=args.seed if args.noise else None,
     )
     trips = result.round_trips
     server = f'pid {result.pids["server"]}' if 'server' in result.pids else 'yours'
@@ -114,10 +124,22 @@ def run_demo_command(args: argparse.Namespace) -> int:
         f'{timing}',
         file=sys.stderr,
     )
+    map_error = None
+    if result.map_error is not None:
+        ate, rpe = result.map_error
+        map_error = {'ate_rmse': ate, 'rpe_rmse': rpe, 'noise_seed': args.seed}
     if args.json:
         from graph_opt.commands.common import print_json
 
-        print_json(result.report.as_json())
+        payload = result.report.as_json()
+        if map_error is not None:
+            payload['map_error'] = map_error
+        print_json(payload)
         return 0
     print_report(args.file.stem, result.report)
+    if map_error is not None:
+        print(
+            f"map error of the SLAM simulator's final estimate (GTSAM iSAM2, noise seed "
+            f'{args.seed}): ATE {map_error["ate_rmse"]:.3f} m, RPE {map_error["rpe_rmse"]:.3f} m'
+        )
     return 0

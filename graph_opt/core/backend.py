@@ -285,6 +285,136 @@ def _estimate_matrices(group: Group, values: Any, count: int) -> FloatArray:
     return np.array([at(key).matrix() for key in range(count)], dtype=np.float64)
 
 
+class IncrementalBackend:
+    """GTSAM's iSAM2 over a route's measurements as they are made: the loop's SLAM back end.
+
+    Parameters
+    ----------
+    graph
+        The dataset (the truth: its poses; the noise: its edges' information).
+    seed
+        Seed of ``numpy.random.default_rng`` for the noise; the measurements are drawn in the
+        order they are made, so updating in several steps draws what one step would.
+
+    Raises
+    ------
+    GraphError
+        A graph without poses.
+
+    Notes
+    -----
+    Each :meth:`update` draws the new measurements (:func:`draw_measurements`) and gives
+    them to iSAM2 as ``BetweenFactor`` s (the first update also a prior of standard deviation
+    :data:`ANCHOR_SIGMA` holding the first place at its true pose); each new vertex starts at
+    the current estimate of the vertex it was measured from composed with the measurement
+    (dead reckoning from the estimate), as a SLAM front end initialises it. :meth:`final` is a
+    batch Levenberg-Marquardt (:func:`optimise`) of every measurement so far, started from
+    iSAM2's estimate.
+    """
+
+    def __init__(self, graph: PoseGraph, seed: int) -> None:
+        import gtsam
+
+        if graph.poses is None:
+            raise GraphError('the map error needs the true vertex poses and this graph has none')
+        self.graph = graph
+        self.group = graph.group
+        self._truth = pose_matrices(graph.group, graph.poses)
+        self._rng = np.random.default_rng(seed)
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(0.01)
+        params.setFactorization('QR')
+        self._isam = gtsam.ISAM2(params)
+        n = graph.node_count
+        self._index = np.full(n, -1, dtype=np.int64)
+        self.order: list[int] = []
+        self._estimate = np.empty((n, *self._truth.shape[1:]))
+        self._placed = np.zeros(n, dtype=bool)
+        self._ends: list[IntArray] = []
+        self._values: list[FloatArray] = []
+        self._information: list[FloatArray] = []
+        self.measurement_count = 0
+
+    def truth(self) -> FloatArray:
+        """The true poses of the places visited so far, in visit order."""
+        return self._truth[np.array(self.order, dtype=np.int64)]
+
+    def update(self, visit_order: Sequence[int], measured: Sequence[int]) -> FloatArray:
+        """Take the measurements made since the last update; the estimate, in visit order.
+
+        Parameters
+        ----------
+        visit_order
+            Places in the order of first visit so far (a prefix of the next call's).
+        measured
+            The dataset's edge of every measurement so far, in order (a prefix of the next
+            call's); those beyond :attr:`measurement_count` are new.
+
+        Raises
+        ------
+        GraphError
+            A measurement of an unvisited place, a visited place no measurement reaches, or
+            as :func:`draw_measurements`.
+        """
+        import gtsam
+
+        group = self.group
+        for place in visit_order[len(self.order) :]:
+            self._index[place] = len(self.order)
+            self.order.append(int(place))
+        if not self.order:
+            raise GraphError('the back end needs a route that visits at least one place')
+        edges = np.asarray(measured[self.measurement_count :], dtype=np.int64)
+        ends = self._index[self.graph.edges[edges]].reshape(-1, 2)
+        if (ends < 0).any():
+            raise GraphError('a measurement joins a place that was never visited')
+        truth = self.truth()
+        information = self.graph.information[edges]
+        values = draw_measurements(group, truth, ends, information, self._rng)
+        factors = _factor_graph(group, ends, values, information)
+        initial = gtsam.Values()
+        estimate, placed = self._estimate, self._placed
+        if self.measurement_count == 0 and not placed[0]:
+            anchor_noise = gtsam.noiseModel.Isotropic.Sigma(self.graph.dof, ANCHOR_SIGMA)
+            prior = gtsam.PriorFactorPose2 if group is Group.SE2 else gtsam.PriorFactorPose3
+            factors.add(prior(0, _gtsam_pose(group, truth[0]), anchor_noise))
+            initial.insert(0, _gtsam_pose(group, truth[0]))
+            estimate[0] = truth[0]
+            placed[0] = True
+        for r in range(ends.shape[0]):
+            i, j = int(ends[r, 0]), int(ends[r, 1])
+            if placed[i] and not placed[j]:
+                estimate[j] = estimate[i] @ values[r]
+                placed[j] = True
+                initial.insert(j, _gtsam_pose(group, estimate[j]))
+            elif placed[j] and not placed[i]:
+                estimate[i] = estimate[j] @ lie.homogeneous_inverse(values[r])
+                placed[i] = True
+                initial.insert(i, _gtsam_pose(group, estimate[i]))
+        self._isam.update(factors, initial)
+        self._ends.append(ends)
+        self._values.append(values)
+        self._information.append(information)
+        self.measurement_count += edges.size
+        count = len(self.order)
+        if not placed[:count].all():
+            missing = self.order[int(np.flatnonzero(~placed[:count])[0])]
+            raise GraphError(f'place {missing} was visited but never measured')
+        estimate[:count] = _estimate_matrices(group, self._isam.calculateEstimate(), count)
+        return estimate[:count].copy()
+
+    def final(self) -> FloatArray:
+        """Batch Levenberg-Marquardt of every measurement so far, from iSAM2's estimate."""
+        count = len(self.order)
+        return optimise(
+            self.group,
+            np.concatenate(self._ends),
+            np.concatenate(self._values),
+            np.concatenate(self._information),
+            self._estimate[:count],
+        )
+
+
 def measured_graph_error(
     graph: PoseGraph,
     visit_order: Sequence[int],
@@ -321,82 +451,43 @@ def measured_graph_error(
 
     Notes
     -----
-    At each step GTSAM's iSAM2 takes the step's measurements as ``BetweenFactor`` s (the
-    first step also a prior of standard deviation :data:`ANCHOR_SIGMA` holding the first
-    place at its true pose); each new vertex starts at the current estimate of the vertex it
-    was measured from composed with the measurement (dead reckoning from the estimate), as a
-    SLAM front end initialises it. The final map is a batch Levenberg-Marquardt
-    (:func:`optimise`) started from iSAM2's last estimate. Its vertices in visit order are
-    compared with the true poses by
-    :func:`~graph_opt.core.map_error.absolute_trajectory_error` and
+    An :class:`IncrementalBackend` updated at each step; the final map is its
+    :meth:`~IncrementalBackend.final` batch solve. Its vertices in visit order are compared
+    with the true poses by :func:`~graph_opt.core.map_error.absolute_trajectory_error` and
     :func:`~graph_opt.core.map_error.relative_pose_error` (consecutive visits).
     """
-    import gtsam
-
     from graph_opt.core.map_error import absolute_trajectory_error, relative_pose_error
 
     if graph.poses is None:
         raise GraphError('the map error needs the true vertex poses and this graph has none')
-    order = np.asarray(visit_order, dtype=np.int64)
-    if order.size < 2:
+    order = [int(v) for v in visit_order]
+    if len(order) < 2:
         raise GraphError('the map error needs a route that visits at least two places')
+    edges = [int(e) for e in measured]
     index = np.full(graph.node_count, -1, dtype=np.int64)
-    index[order] = np.arange(order.size)
-    edges = np.asarray(measured, dtype=np.int64)
-    ends = index[graph.edges[edges]].reshape(-1, 2)
-    if (ends < 0).any():
+    index[order] = np.arange(len(order))
+    if edges and (index[graph.edges[edges]] < 0).any():
         raise GraphError('a measurement joins a place that was never visited')
-    group = graph.group
-    truth = pose_matrices(group, graph.poses[order])
-    information = graph.information[edges]
-    values = draw_measurements(group, truth, ends, information, np.random.default_rng(seed))
-    bounds = [int(k) for k in steps if 0 < int(k) <= edges.size]
-    if not bounds or bounds[-1] != edges.size:
-        bounds.append(edges.size)
-    params = gtsam.ISAM2Params()
-    params.setRelinearizeThreshold(0.01)
-    params.setFactorization('QR')
-    isam = gtsam.ISAM2(params)
-    estimate = np.empty((order.size, *truth.shape[1:]))
-    estimate[0] = truth[0]
-    placed = np.zeros(order.size, dtype=bool)
-    placed[0] = True
-    dof = graph.dof
-    prior = gtsam.PriorFactorPose2 if group is Group.SE2 else gtsam.PriorFactorPose3
+    bounds = [int(k) for k in steps if 0 < int(k) <= len(edges)]
+    if not bounds or bounds[-1] != len(edges):
+        bounds.append(len(edges))
+    backend = IncrementalBackend(graph, seed)
     step_ate: list[float] = []
-    done = 0
     for bound in bounds:
-        factors = _factor_graph(
-            group, ends[done:bound], values[done:bound], information[done:bound]
-        )
-        initial = gtsam.Values()
-        if done == 0:
-            anchor_noise = gtsam.noiseModel.Isotropic.Sigma(dof, ANCHOR_SIGMA)
-            factors.add(prior(0, _gtsam_pose(group, truth[0]), anchor_noise))
-            initial.insert(0, _gtsam_pose(group, truth[0]))
-        for r in range(done, bound):
-            i, j = int(ends[r, 0]), int(ends[r, 1])
-            if placed[i] and not placed[j]:
-                estimate[j] = estimate[i] @ values[r]
-                placed[j] = True
-                initial.insert(j, _gtsam_pose(group, estimate[j]))
-            elif placed[j] and not placed[i]:
-                estimate[i] = estimate[j] @ lie.homogeneous_inverse(values[r])
-                placed[i] = True
-                initial.insert(i, _gtsam_pose(group, estimate[i]))
-        isam.update(factors, initial)
-        count = int(placed.sum())
-        if not placed[:count].all():
+        # The places reached by the measurements so far, in visit order.
+        reached = np.zeros(graph.node_count, dtype=bool)
+        reached[order[0]] = True
+        reached[graph.edges[edges[:bound]].reshape(-1)] = True
+        visited = [v for v in order if reached[v]]
+        if visited != order[: len(visited)]:
             raise GraphError('the measurements do not reach the places in their visit order')
-        current = _estimate_matrices(group, isam.calculateEstimate(), count)
-        estimate[:count] = current
+        current = backend.update(visited, edges[:bound])
         if step_errors:
-            step_ate.append(absolute_trajectory_error(truth[:count], current))
-        done = bound
-    if not placed.all():
-        missing = int(order[np.flatnonzero(~placed)[0]])
-        raise GraphError(f'place {missing} was visited but never measured')
-    final = optimise(group, ends, values, information, estimate)
+            step_ate.append(absolute_trajectory_error(backend.truth(), current))
+    if len(backend.order) < len(order):
+        raise GraphError(f'place {order[len(backend.order)]} was visited but never measured')
+    final = backend.final()
+    truth = backend.truth()
     return RouteError(
         absolute_trajectory_error(truth, final),
         relative_pose_error(truth, final),

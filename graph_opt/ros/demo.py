@@ -77,11 +77,15 @@ class DemoResult:
         Per decision, seconds from publishing the batch to receiving its answer.
     pids
         Process ids: ``planner``, ``slam``, and ``server`` when the demo started it.
+    map_error
+        With a noise seed: ATE and RPE [m] of the SLAM simulator's final estimate (GTSAM's
+        iSAM2 after the last drive) against the true poses; ``None`` without.
     """
 
     report: SimulationReport
     round_trips: list[float] = field(default_factory=list)
     pids: dict[str, int] = field(default_factory=dict)
+    map_error: tuple[float, float] | None = None
 
 
 def run_demo(
@@ -96,6 +100,7 @@ def run_demo(
     start_server: bool = True,
     timeout: float = DEFAULT_TIMEOUT,
     log_dir: Path | None = None,
+    noise_seed: int | None = None,
 ) -> DemoResult:
     """Run ``simulate --strategy laplacian``'s loop through the live ``utility_server``.
 
@@ -119,6 +124,10 @@ def run_demo(
     log_dir
         Where the child processes' output goes (default: a temporary directory, removed
         unless the demo fails).
+    noise_seed
+        ``None``: the SLAM simulator publishes true poses. A seed: it draws every measurement
+        from its edge's information and publishes GTSAM's estimate (a real back end), and the
+        result holds the final estimate's map error.
 
     Raises
     ------
@@ -134,7 +143,9 @@ def run_demo(
     if graph.poses is None:
         raise GraphOptError(f'{file}: the demo needs vertex poses')
     roadmap = Roadmap.of(graph)
-    world = DemoWorld(file.resolve(), budget, revisits, scoring.model.loop_closure_min_id_gap)
+    world = DemoWorld(
+        file.resolve(), budget, revisits, scoring.model.loop_closure_min_id_gap, noise_seed
+    )
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -160,7 +171,9 @@ def run_demo(
         node = rclpy.create_node(PLANNER_NODE_NAME, context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
-        planner = DemoPlanner(node, executor, settings, children, timeout)
+        planner = DemoPlanner(
+            node, executor, settings, children, timeout, map_error=noise_seed is not None
+        )
         planner.start()
         run = run_strategy(
             roadmap,
@@ -174,6 +187,7 @@ def run_demo(
             decider=planner,
         )
         planner.finish()
+        map_error = None if noise_seed is None else planner.map_error()
         failed = False
     finally:
         if executor is not None:
@@ -189,5 +203,8 @@ def run_demo(
             shutil.rmtree(logs, ignore_errors=True)
     agreement = float(np.mean(run.agreement)) if run.agreement else None
     return DemoResult(
-        SimulationReport({Strategy.LAPLACIAN: run}, agreement), planner.round_trips, pids
+        SimulationReport({Strategy.LAPLACIAN: run}, agreement),
+        planner.round_trips,
+        pids,
+        map_error,
     )

@@ -28,6 +28,7 @@ from graph_opt.ros.demo_slam import (
     DIAGNOSTICS_TOPIC,
     DRIVE_TOPIC,
     EDGES_TOPIC,
+    MAP_ERROR_TOPIC,
     SERVER_NODE,
     STATUS_TOPIC,
     UTILITIES_TOPIC,
@@ -56,6 +57,9 @@ class DemoPlanner:
         Processes checked while waiting (an error names the one that ended).
     timeout
         Most seconds to wait for any one answer, match or acknowledgement.
+    map_error
+        Also listen to the SLAM simulator's map error (:data:`MAP_ERROR_TOPIC`), for a
+        simulator that runs a back end.
 
     Notes
     -----
@@ -82,9 +86,11 @@ class DemoPlanner:
         settings: ServerSettings,
         children: Sequence[ChildProcess],
         timeout: float = DEFAULT_TIMEOUT,
+        map_error: bool = False,
     ) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Path as PathMessage
+        from rclpy.qos import DurabilityPolicy, QoSProfile
         from std_msgs.msg import Float64MultiArray
         from visualization_msgs.msg import MarkerArray
 
@@ -103,6 +109,13 @@ class DemoPlanner:
             DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diagnostics, 10
         )
         self.replies = node.create_subscription(DiagnosticArray, STATUS_TOPIC, self._on_reply, 100)
+        #: The latest ``(graphs published, ATE, RPE)`` the SLAM simulator reported.
+        self.latest_map_error: tuple[int, float, float] | None = None
+        if map_error:
+            latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.map_errors = node.create_subscription(
+                Float64MultiArray, MAP_ERROR_TOPIC, self._on_map_error, latched
+            )
         self.utilities_topic = self.utilities.topic_name
         self.candidates_topic = self.candidates.topic_name
         self._watched = {
@@ -128,6 +141,10 @@ class DemoPlanner:
             self._failure = exc
             return
         self._answers.setdefault(table.stamp, []).append(_Answer(time.perf_counter(), table))
+
+    def _on_map_error(self, msg: Any) -> None:
+        graphs, _, ate, rpe = (float(v) for v in msg.data)
+        self.latest_map_error = (int(graphs), ate, rpe)
 
     def _on_reply(self, msg: Any) -> None:
         """A refusal of one of the planner's batches (its final reply) ends the demo."""
@@ -308,3 +325,21 @@ class DemoPlanner:
                 lambda: any(a.table.rescore for a in self._answers.get(last, ())),
                 f'answer on {self.utilities_topic} re-scoring the last batch on the final graph',
             )
+
+    def map_error(self) -> tuple[float, float]:
+        """ATE and RPE [m] of the SLAM simulator's estimate of the last graph it published.
+
+        The start's graph and one per decision: the estimate after the last drive.
+
+        Raises
+        ------
+        GraphOptError
+            As :meth:`_wait`: none within :attr:`timeout`.
+        """
+        graphs = len(self.stamps) + 1
+        self._wait(
+            lambda: self.latest_map_error is not None and self.latest_map_error[0] == graphs,
+            f'map error of the estimate of graph {graphs} on {MAP_ERROR_TOPIC}',
+        )
+        assert self.latest_map_error is not None
+        return self.latest_map_error[1], self.latest_map_error[2]

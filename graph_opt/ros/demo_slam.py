@@ -11,19 +11,23 @@ is :mod:`graph_opt.ros.demo_planner`; the orchestration :mod:`graph_opt.ros.demo
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from graph_opt.core.backend import IncrementalBackend
 from graph_opt.core.errors import GraphOptError
 from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import FloatArray
+from graph_opt.core.lie import se2_from_matrix, se3_from_matrix
+from graph_opt.core.map_error import absolute_trajectory_error, relative_pose_error
+from graph_opt.core.pose_graph import FloatArray, Group
 from graph_opt.core.roadmap import ActiveSlamSimulation, Candidate, Roadmap
 from graph_opt.ros import conversions
 from graph_opt.ros.engine import INPUTS, OUTPUTS, InputKind, OutputKind
@@ -42,6 +46,10 @@ DIAGNOSTICS_TOPIC = '/diagnostics'
 SERVER_NODE = '/utility_server'
 SLAM_NODE_NAME = 'graph_opt_demo_slam'
 PLANNER_NODE_NAME = 'graph_opt_demo_planner'
+#: With a back end (``--noise-seed``): the map error of the SLAM simulator's estimate after each
+#: graph it publishes, std_msgs/Float64MultiArray ``[graphs published, places, ATE, RPE]``
+#: (metres; NaN for fewer than two places), latched.
+MAP_ERROR_TOPIC = 'demo/map_error'
 #: Default wait for any one answer, match or acknowledgement [s].
 DEFAULT_TIMEOUT = 30.0
 
@@ -56,12 +64,18 @@ class DemoWorld:
         The dataset (g2o, with poses).
     budget, revisits, revisit_min_age
         As for :class:`~graph_opt.core.roadmap.ActiveSlamSimulation`.
+    noise_seed
+        ``None``: the simulator publishes the true poses of the places visited. A seed: every
+        measurement is drawn from its edge's information and the published poses are GTSAM's
+        iSAM2 estimate (:class:`~graph_opt.core.backend.IncrementalBackend`), as a SLAM back
+        end publishes them.
     """
 
     file: Path
     budget: float | None
     revisits: int
     revisit_min_age: int
+    noise_seed: int | None = None
 
     def slam_arguments(self) -> list[str]:
         """The command-line arguments of :func:`slam_main` for this world."""
@@ -69,6 +83,8 @@ class DemoWorld:
         args += ['--revisit-min-age', str(self.revisit_min_age)]
         if self.budget is not None:
             args += ['--budget', repr(self.budget)]
+        if self.noise_seed is not None:
+            args += ['--noise-seed', str(self.noise_seed)]
         return args
 
 
@@ -131,10 +147,20 @@ class SlamSimulator:
         The world and the robot.
     timeout
         Most seconds to wait for a subscriber of the graph topics before publishing.
+    backend
+        ``None``: publish the true poses. Else the back end whose estimate is published, and
+        whose map error goes to :data:`MAP_ERROR_TOPIC`.
     """
 
-    def __init__(self, node: Any, simulation: ActiveSlamSimulation, timeout: float) -> None:
+    def __init__(
+        self,
+        node: Any,
+        simulation: ActiveSlamSimulation,
+        timeout: float,
+        backend: IncrementalBackend | None = None,
+    ) -> None:
         from nav_msgs.msg import Path as PathMessage
+        from rclpy.qos import DurabilityPolicy, QoSProfile
         from std_msgs.msg import Float64MultiArray
 
         self.node = node
@@ -147,6 +173,13 @@ class SlamSimulator:
         self.commands: deque[Any] = deque()
         self.subscription = node.create_subscription(PathMessage, DRIVE_TOPIC, self._on_drive, 10)
         self.published = 0
+        self.backend = backend
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.map_error = (
+            None
+            if backend is None
+            else node.create_publisher(Float64MultiArray, MAP_ERROR_TOPIC, latched)
+        )
 
     def _on_drive(self, msg: Any) -> None:
         self.commands.append(msg)
@@ -173,15 +206,37 @@ class SlamSimulator:
                     )
                 spin_once()
         graph = self.simulation.graph()
+        self.published += 1
+        errors = ''
+        if self.backend is not None:
+            estimate = self.backend.update(
+                self.simulation.visit_order, self.simulation.measurement_log
+            )
+            pose_rows = se2_from_matrix if graph.group is Group.SE2 else se3_from_matrix
+            graph = replace(graph, poses=pose_rows(estimate))
+            errors = self._publish_map_error(estimate)
         vertices, edges = conversions.graph_messages(self.types, graph)
         self.vertices.publish(vertices)
         self.edges.publish(edges)
-        self.published += 1
         print(
             f'graph {self.published} published: {graph.node_count} vertices, '
-            f'{graph.edge_count} edges, {self.simulation.distance:.3f} m driven',
+            f'{graph.edge_count} edges, {self.simulation.distance:.3f} m driven{errors}',
             flush=True,
         )
+
+    def _publish_map_error(self, estimate: FloatArray) -> str:
+        """ATE and RPE of ``estimate`` against the truth on :data:`MAP_ERROR_TOPIC`."""
+        from std_msgs.msg import Float64MultiArray
+
+        assert self.backend is not None and self.map_error is not None
+        ate = rpe = math.nan
+        if estimate.shape[0] >= 2:
+            truth = self.backend.truth()
+            ate = absolute_trajectory_error(truth, estimate)
+            rpe = relative_pose_error(truth, estimate)
+        data = [float(self.published), float(estimate.shape[0]), ate, rpe]
+        self.map_error.publish(Float64MultiArray(data=data))
+        return f', estimate ATE {ate:.3f} m, RPE {rpe:.3f} m'
 
 
 def slam_main(argv: Sequence[str] | None = None) -> int:
@@ -202,12 +257,14 @@ def slam_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--revisits', type=int, default=4)
     parser.add_argument('--revisit-min-age', type=int, default=10)
     parser.add_argument('--timeout', type=float, default=DEFAULT_TIMEOUT)
+    parser.add_argument('--noise-seed', type=int, default=None)
     args = parser.parse_args(argv)
     try:
         graph = read_g2o(args.file)
         simulation = ActiveSlamSimulation(
             Roadmap.of(graph), args.budget, args.revisits, args.revisit_min_age
         )
+        backend = None if args.noise_seed is None else IncrementalBackend(graph, args.noise_seed)
     except GraphOptError as exc:
         print(f'graph_opt demo (SLAM simulator): error: {exc}', file=sys.stderr)
         return 2
@@ -215,7 +272,7 @@ def slam_main(argv: Sequence[str] | None = None) -> int:
     node = rclpy.create_node(SLAM_NODE_NAME)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    slam = SlamSimulator(node, simulation, args.timeout)
+    slam = SlamSimulator(node, simulation, args.timeout, backend)
     print(f'ready: {args.file.name}, {simulation.roadmap.place_count} places', flush=True)
 
     def spin_once() -> None:

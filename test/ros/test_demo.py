@@ -10,6 +10,7 @@ import os
 import re
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -17,9 +18,14 @@ import pytest
 from ros_harness import REPO, Peer, ServerProcess, domain_id, ros_environment
 
 from graph_opt.commands.simulate import scoring_from_settings
+from graph_opt.core.backend import IncrementalBackend
+from graph_opt.core.candidates import best_candidate
 from graph_opt.core.io import read_g2o
+from graph_opt.core.lie import se2_from_matrix
+from graph_opt.core.map_error import absolute_trajectory_error, relative_pose_error
+from graph_opt.core.roadmap import ActiveSlamSimulation, Roadmap
 from graph_opt.core.simulation import simulate
-from graph_opt.core.strategies import Strategy
+from graph_opt.core.strategies import Strategy, laplacian_utilities
 from graph_opt.ros import conversions
 
 pytest.importorskip('rclpy')
@@ -119,6 +125,40 @@ def test_demo_against_a_server_the_user_started(
     assert peer.spin_until(lambda: bool(markers)), 'no markers on candidate_utilities/markers'
     lines = [m for m in markers[-1].markers if m.type == conversions.LINE_STRIP]
     assert lines and all(m.header.frame_id == 'map' for m in lines)
+
+
+def test_demo_with_a_back_end_reports_its_estimates_map_error(tmp_path: Path) -> None:
+    """``demo --noise``: the SLAM simulator publishes GTSAM's estimate, and the map error it
+    reports is what the same loop gives in this process (the server's scoring of the estimated
+    poses, the same noise draws, the same iSAM2 updates)."""
+    env = ros_environment(domain_id(DOMAIN_OFFSET + 3))
+    demo, _ = demo_json(env, tmp_path, '--noise', '--seed', '2')
+    graph = read_g2o(DATASET)
+    scoring = scoring_from_settings(graph, None)
+    simulation = ActiveSlamSimulation(
+        Roadmap.of(graph), None, 4, scoring.model.loop_closure_min_id_gap
+    )
+    backend = IncrementalBackend(graph, 2)
+    estimate = backend.update(simulation.visit_order, simulation.measurement_log)
+    for _ in range(DECISIONS):
+        candidates = simulation.candidates()
+        if not candidates:
+            break
+        estimated = replace(simulation.graph(), poses=se2_from_matrix(estimate))
+        best = best_candidate(laplacian_utilities(estimated, candidates, scoring))
+        simulation.drive(candidates[0 if best is None else best])
+        estimate = backend.update(simulation.visit_order, simulation.measurement_log)
+    got = demo['strategies']['laplacian']
+    assert got['places_visited'] == simulation.visited_count
+    assert math.isclose(got['distance'], simulation.distance, rel_tol=RELATIVE)
+    truth = backend.truth()
+    error = demo['map_error']
+    assert error['noise_seed'] == 2
+    assert math.isclose(
+        error['ate_rmse'], absolute_trajectory_error(truth, estimate), rel_tol=1e-9
+    )
+    assert math.isclose(error['rpe_rmse'], relative_pose_error(truth, estimate), rel_tol=1e-9)
+    assert 0.0 < error['ate_rmse'] < 20.0
 
 
 def test_no_answer_is_an_error_naming_the_topic(tmp_path: Path) -> None:
