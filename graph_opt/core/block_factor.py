@@ -2,7 +2,7 @@
 
 :class:`Factor` holds one fill-reducing factorization of ``M_r`` (:mod:`graph_opt.core.ordering`):
 its solves, its log-determinant from the pivots, whether a pivot vanished, and the diagonal of
-the inverse by selected inversion (:mod:`graph_opt.core.selected_inverse`, scalar or by blocks).
+the inverse by supernodal selected inversion (:mod:`graph_opt.core.supernodal`).
 :func:`block_diagonal` and :func:`symmetric_sqrt_factors` build the square-root form
 ``M = B^T W B`` of :class:`graph_opt.core.gauged.BlockLaplacian`.
 """
@@ -23,12 +23,9 @@ from graph_opt.core.ordering import (
     factorize,
     pattern_order,
 )
-from graph_opt.core.pose_graph import FloatArray, IntArray
-from graph_opt.core.selected_inverse import (
-    block_selected_inverse_diagonal,
-    filled_pattern,
-    selected_inverse_diagonal,
-)
+from graph_opt.core.pose_graph import FloatArray
+from graph_opt.core.selected_inverse import filled_pattern
+from graph_opt.core.supernodal import supernodal_inverse_diagonal
 
 #: A pivot of ``L D L^T`` below this fraction of its diagonal entry counts as zero.
 _SINGULAR_PIVOT = 1e-13
@@ -120,52 +117,23 @@ class Factor:
         return self.lu is None and self.matrix.shape[0] > 0
 
     def inverse_diagonal(self) -> FloatArray:
-        """Diagonal of the inverse by selected inversion (:mod:`selected_inverse`)."""
+        """Diagonal of the inverse by supernodal selected inversion (:mod:`supernodal`)."""
         lu = self.lu
         assert lu is not None
         order = lu.order
         lower = sp.csc_matrix(lu.L)
         lower.sort_indices()
         diagonal = np.empty(lower.shape[0])
+        tree = None if isinstance(lu, QdldlLU) else lu.tree
         if isinstance(lu, QdldlLU):
-            diagonal[order] = selected_inverse_diagonal(
-                lower.indptr, lower.indices, lower.data, lu.pivots
-            )
-            return diagonal
-        tree = lu.tree
-        if tree is not None and tree.structure is not None:
-            blocks = _lower_blocks(lower, tree.structure, tree.block)
-            diagonal[order] = block_selected_inverse_diagonal(
-                *tree.structure, blocks, lu.U.diagonal()
-            )
-            return diagonal
-        permuted = self.matrix[order][:, order]
-        indptr, indices = filled_pattern(permuted)
-        n = lower.shape[0]
-        stored = np.repeat(np.arange(n, dtype=np.int64), np.diff(lower.indptr)) * n
-        stored += lower.indices
-        filled = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
-        position = np.searchsorted(filled, stored)
-        values = np.zeros(indices.size)
-        values[position] = lower.data
-        diagonal = np.empty(n)
-        diagonal[order] = selected_inverse_diagonal(indptr, indices, values, lu.U.diagonal())
+            # QDLDL stores the whole symbolic pattern: L's own structure is the filled one.
+            pattern, block, pivots = (lower.indptr, lower.indices), 1, lu.pivots
+        elif tree is not None and tree.structure is not None:
+            pattern, block, pivots = tree.structure, tree.block, lu.U.diagonal()
+        else:
+            pattern, block = filled_pattern(self.matrix[order][:, order]), 1
+            pivots = lu.U.diagonal()
+        diagonal[order] = supernodal_inverse_diagonal(*pattern, lower, pivots, block)
         return diagonal
 
 
-def _lower_blocks(
-    lower: sp.csc_matrix, structure: tuple[IntArray, IntArray], block: int
-) -> FloatArray:
-    """A scalar factor's entries gathered into ``block x block`` blocks on a block pattern.
-
-    The pattern must contain every stored entry's block (a symbolic block pattern does).
-    """
-    indptr, indices = structure
-    n = indptr.size - 1
-    keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
-    columns = np.repeat(np.arange(lower.shape[1], dtype=np.int64), np.diff(lower.indptr))
-    rows = lower.indices.astype(np.int64)
-    position = np.searchsorted(keys, (columns // block) * n + rows // block)
-    blocks = np.zeros((indices.size, block, block))
-    blocks[position, rows % block, columns % block] = lower.data
-    return blocks

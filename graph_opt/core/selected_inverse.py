@@ -10,6 +10,9 @@ where ``S`` is the structure of column ``j`` below the diagonal. ``S`` is a cliq
 filled graph, so every ``Z[S, S]`` needed is already known. The cost is
 ``sum_j |S_j|^2``, far below the ``N`` solves of forming the inverse column by column.
 
+:mod:`~graph_opt.core.supernodal` runs these recurrences over supernodes, batched; the
+per-column form here is its reference in the tests.
+
 Blocks ``(M^-1)[S, S]`` for a few rows ``S`` anywhere (:class:`PartialInverse`) come from
 forward solves restricted to ``S``'s ancestors in the elimination tree.
 """
@@ -19,7 +22,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -178,73 +180,3 @@ class PartialInverse:
         solved = spla.spsolve_triangular(restricted, unit, lower=True, unit_diagonal=True)
         scaled = solved / np.sqrt(self.pivots[reach])[:, None]
         return np.asarray(scaled.T @ scaled)
-
-
-def block_selected_inverse_diagonal(
-    indptr: IntArray, indices: IntArray, lower_blocks: FloatArray, pivots: FloatArray
-) -> FloatArray:
-    """Diagonal of ``(L D L^T)^-1`` for ``L`` in ``b x b`` blocks on a filled block pattern.
-
-    Parameters
-    ----------
-    indptr, indices
-        The filled pattern of the blocks (vertices), CSC, sorted rows, diagonal first.
-    lower_blocks
-        ``(nnz, b, b)``: ``L``'s block at each pattern position (row block, column block);
-        the diagonal blocks are unit lower triangular.
-    pivots
-        ``d``, the diagonal of ``D``, ``(n b,)``.
-
-    Notes
-    -----
-    With ``L = L~ Lambda``, ``Lambda`` the diagonal blocks ``L_kk``, the matrix is
-    ``L~ D~ L~^T`` with unit diagonal blocks and ``D~_k = L_kk D_k L_kk^T``; Takahashi's
-    recurrences (:func:`selected_inverse_diagonal`) hold blockwise:
-
-        Z[S, k] = -Z[S, S] L~[S, k],     Z[k, k] = D~_k^-1 - L~[S, k]^T Z[S, k],
-
-    one step per block column: ``b^2`` times fewer look-ups and Python steps than the scalar
-    recurrences on the blown-up pattern, and the products are dense ``|S| b``-sized ones.
-
-    Examples
-    --------
-    One block of size 2 is the plain inverse: ``[[2, 1], [1, 2]] = L D L^T`` with
-    ``L_10 = 1/2``, ``d = (2, 3/2)``; its inverse has diagonal ``2/3, 2/3``:
-
-    >>> block_selected_inverse_diagonal(
-    ...     np.array([0, 1]), np.array([0]), np.array([[[1.0, 0.0], [0.5, 1.0]]]),
-    ...     np.array([2.0, 1.5])).round(12).tolist()
-    [0.666666666667, 0.666666666667]
-    """
-    n = indptr.size - 1
-    b = lower_blocks.shape[-1]
-    keys = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr)) * n + indices
-    z = np.zeros_like(lower_blocks)
-    eye = np.eye(b)
-    for k in range(n - 1, -1, -1):
-        start, end = int(indptr[k]), int(indptr[k + 1])
-        # D~_k^-1 = L_kk^-T D_k^-1 L_kk^-1 from the unit triangular inverse, never by
-        # inverting D~_k itself (as ill-conditioned as the FIM's blocks, 2.4e11 on INTEL).
-        unit_inverse = sla.solve_triangular(
-            lower_blocks[start], eye, lower=True, unit_diagonal=True, check_finite=False
-        )
-        d_inverse = unit_inverse.T @ (unit_inverse / pivots[k * b : (k + 1) * b, None])
-        below = indices[start + 1 : end]
-        s = below.size
-        if s == 0:
-            z[start] = 0.5 * (d_inverse + d_inverse.T)
-            continue
-        # L~[S, k] = L[S, k] L_kk^-1, stacked (s b, b).
-        l_tilde = lower_blocks[start + 1 : end].reshape(s * b, b) @ unit_inverse
-        a, c = np.triu_indices(s)
-        position = np.searchsorted(keys, below[a] * n + below[c])
-        blocks = np.empty((s, s, b, b))
-        found = z[position]  # Z[below[c], below[a]] (column below[a], row below[c])
-        blocks[c, a] = found
-        blocks[a, c] = np.swapaxes(found, 1, 2)
-        z_ss = blocks.transpose(0, 2, 1, 3).reshape(s * b, s * b)
-        solved = -(z_ss @ l_tilde)
-        z[start + 1 : end] = solved.reshape(s, b, b)
-        z_kk = d_inverse - l_tilde.T @ solved
-        z[start] = 0.5 * (z_kk + z_kk.T)
-    return np.concatenate([np.diag(block) for block in z[indptr[:-1]]]) if n else np.zeros(0)
