@@ -31,9 +31,9 @@ from graph_opt.core.candidate_geometry import (
 )
 from graph_opt.core.candidate_model import ExpectedGraphModel, GraphExtension, extend_graph
 from graph_opt.core.criteria import Criterion, Spectrum, kiefer_matrix_norms
+from graph_opt.core.edge_weights import graph_edge_weights
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, edge_information, information_in_frame
-from graph_opt.core.graph_structure import is_connected
 from graph_opt.core.incremental import ExtensionScorer
 from graph_opt.core.limits import DEFAULT_BOUNDS, Bounds, information_problem
 from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
@@ -217,14 +217,16 @@ class CandidateScorer:
         self._extensions: ExtensionScorer | None = None
         self._weight_ranges: dict[Criterion, tuple[float, float]] = {}
         if scoring is Scoring.INCREMENTAL:
-            phi = edge_information(graph, frame)
-            weights = {c: kiefer_matrix_norms(phi, c) for c in self.criteria}
-            if graph.node_count > 1 and is_connected(
-                graph.node_count, graph.edges, next(iter(weights.values()))
-            ):
-                self._extensions = ExtensionScorer(
+            # Weights of the edges a previous update shared are reused (growing graphs).
+            weights = graph_edge_weights(edge_information(graph, frame), self.criteria)
+            extensions = None
+            if graph.node_count > 1:
+                extensions = ExtensionScorer(
                     graph.node_count, graph.gauge_edges, weights, spectrum
                 )
+            # Connected under the first criterion's weights (each base knows its own).
+            if extensions is not None and extensions.bases[self.criteria[0]].connected:
+                self._extensions = extensions
                 self._weight_ranges = {c: _positive_range(w) for c, w in weights.items()}
             # else a disconnected graph (or one edge of zero information): the incremental
             # updates need a factorization of the current graph, the rebuild does not.

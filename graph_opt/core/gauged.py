@@ -152,7 +152,18 @@ class BlockLaplacian(GaugedOperator):
         return incidence, weight
 
     def apply_reduced(self, v: FloatArray) -> FloatArray:
-        """``M_r v`` from edge differences (no cancellation of large entries)."""
+        """``M_r v`` from edge differences (no cancellation of large entries).
+
+        For a scalar Laplacian of one vector the differences ``w_j (v_i - v_k)`` are summed
+        into their end vertices directly (``bincount``), without assembling ``B_r`` and ``W``.
+        """
+        if self.block == 1 and np.ndim(v) == 1 and self.edges.shape[0]:
+            full = np.concatenate([[0.0], np.asarray(v, dtype=float)])
+            i, k = self.edges[:, 0], self.edges[:, 1]
+            flow = self.blocks[:, 0, 0] * (full[i] - full[k])
+            size = self.node_count
+            summed = np.bincount(i, flow, size) - np.bincount(k, flow, size)
+            return np.asarray(summed[1:])
         incidence, weight = self.reduced_square_root
         return np.asarray(incidence.T @ (weight @ (incidence @ v)))
 
