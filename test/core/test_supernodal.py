@@ -144,3 +144,24 @@ def _vertex_pattern(matrix: sp.csc_matrix, block: int) -> sp.csc_matrix:
     coo = sp.coo_matrix(matrix)
     n = matrix.shape[0] // block
     return sp.csc_matrix((np.ones(coo.nnz), (coo.row // block, coo.col // block)), shape=(n, n))
+
+
+def test_int32_indices_of_a_large_factor() -> None:
+    """A 62,500-vertex grid's scalar ``L_gamma`` (qdldl, int32 indices): products of row
+    indices pass 2^31 (main's per-column loop overflowed there, off by 40x on a 100,000-vertex
+    walk); the diagonal still equals refined solves."""
+    from graph_opt.core.laplacian import laplacian_of_edges
+
+    graph = grid_world(250, 250, seed=0)
+    weights = np.random.default_rng(2).uniform(0.5, 2.0, graph.edge_count)
+    lap = laplacian_of_edges(graph.node_count, graph.gauge_edges, weights)
+    factor = lap.factor
+    assert factor.lu is not None
+    assert factor.lu.L.indices.dtype == np.int32
+    diagonal = factor.inverse_diagonal()
+    rows = np.array([0, 17, 40_000, 51_234, graph.node_count - 2])
+    unit = np.zeros((lap.reduced.shape[0], rows.size))
+    unit[rows, np.arange(rows.size)] = 1.0
+    solved = factor.lu.solve(unit)
+    solved = solved + factor.lu.solve(unit - lap.reduced @ solved)
+    np.testing.assert_allclose(diagonal[rows], solved[rows, np.arange(rows.size)], rtol=1e-9)
