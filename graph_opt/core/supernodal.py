@@ -45,16 +45,23 @@ def _padded(size: IntArray) -> IntArray:
 
 @dataclass(frozen=True, eq=False)
 class Supernodes:
-    """Relaxed supernodes of a filled pattern (vertex level) and their panels' layout.
+    """Relaxed supernodes of a filled pattern (vertex level).
+
+    A supernode is a run of columns ``j, j + 1, ...`` each the elimination-tree parent of the
+    one before; its panel's rows are its columns and the structure ``S`` of its last column
+    below the run, which contains every column's structure (the tree's nesting), so explicit
+    zeros are the only price of merging.
 
     Attributes
     ----------
     first, width
         First column and number of columns of each supernode.
-    below
-        CSR-like ``below_ptr, below_rows``: the rows ``S`` of each supernode below its columns.
+    below_ptr, below_rows
+        CSR-like: the rows ``S`` of each supernode below its columns, sorted.
     depth
         Depth of each supernode in the supernodal elimination tree (roots 0).
+    of_column
+        The supernode of each column.
     """
 
     first: IntArray
@@ -191,10 +198,10 @@ def supernodal_inverse_diagonal(
 
     Notes
     -----
-    The recurrences of the module docstring; with ``J`` one vertex they are
-    :func:`~graph_opt.core.selected_inverse.block_selected_inverse_diagonal`'s, and with
-    ``b = 1`` and ``J`` one column :func:`~graph_opt.core.selected_inverse.
-    selected_inverse_diagonal`'s (Takahashi et al. 1973; Lin et al. 2011, SelInv).
+    The recurrences of the module docstring; with ``b = 1`` and ``J`` one column they are
+    :func:`~graph_opt.core.selected_inverse.selected_inverse_diagonal`'s (Takahashi et al.
+    1973; Lin et al. 2011, SelInv). Their sum ``tr(M_r^-1)`` is A-optimality's (paper eq. 5,
+    ``A = (tr(M_r^-1) / l)^-1`` with ``l`` the rows of ``M_r``, the anchored spectrum).
 
     Examples
     --------
