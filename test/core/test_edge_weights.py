@@ -16,7 +16,7 @@ from graph_opt.core.fim import Frame, edge_information
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import FloatArray
 from graph_opt.core.synthetic import random_walk_world
-from graph_opt.score import random_candidates
+from graph_opt.commands.score import random_candidates
 
 
 @pytest.fixture(autouse=True)
