@@ -22,18 +22,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from graph_opt.core.ordering import PermutedLU, elimination_tree
 from graph_opt.core.pose_graph import FloatArray, IntArray
-
-#: Largest reach (rows) whose touched-set solves are dense, and the most zeros per entry of
-#: the restricted factor that its dense lower triangle may hold (BLAS's triangular solve is
-#: about that much faster per operation than the sparse one, measured on city10000).
-_DENSE_REACH = 2048
-_DENSE_FILL = 16
 
 
 def filled_pattern(matrix: sp.spmatrix) -> tuple[IntArray, IntArray]:
@@ -181,16 +174,9 @@ class PartialInverse:
             return np.zeros((0, 0))
         columns = self.permutation[rows]
         reach = self.reach(columns)
-        restricted = sp.csc_matrix(self.lower[:, reach][reach])
+        restricted = sp.csc_matrix(self.lower[reach][:, reach])
         unit = np.zeros((reach.size, rows.size))
         unit[np.searchsorted(reach, columns), np.arange(rows.size)] = 1.0
-        if reach.size <= _DENSE_REACH and reach.size**2 <= _DENSE_FILL * 2 * restricted.nnz:
-            # A small reach: BLAS's dense triangular solve beats the sparse one (3 ms against
-            # 7 ms for city10000's batch of 100, 814 rows, 25,092 entries, 152 columns).
-            solved = sla.solve_triangular(
-                restricted.toarray(), unit, lower=True, unit_diagonal=True, check_finite=False
-            )
-        else:
-            solved = spla.spsolve_triangular(restricted, unit, lower=True, unit_diagonal=True)
+        solved = spla.spsolve_triangular(restricted, unit, lower=True, unit_diagonal=True)
         scaled = solved / np.sqrt(self.pivots[reach])[:, None]
         return np.asarray(scaled.T @ scaled)

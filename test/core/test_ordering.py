@@ -141,21 +141,3 @@ def test_scalar_laplacian_consumers_on_qdldl(name: str) -> None:
     assert partial is not None
     rows = np.arange(0, dense.shape[0], 5)
     np.testing.assert_allclose(partial.block(rows), inverse[np.ix_(rows, rows)], rtol=1e-8)
-
-
-def test_partial_inverse_dense_and_sparse_reach_agree(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Touched-set blocks by the dense triangular solve (small reach) and by the sparse one
-    equal the dense inverse's block."""
-    from graph_opt.core import selected_inverse
-
-    graph = GRAPHS['walk']()
-    lap = laplacian_of_edges(graph.node_count, graph.gauge_edges, np.ones(graph.edge_count))
-    inverse = np.linalg.inv(lap.reduced.toarray())
-    partial = PartialInverse.of(lap.factor.lu)
-    assert partial is not None
-    rows = np.array([3, 50, 51, 120, 298])
-    dense = partial.block(rows)
-    monkeypatch.setattr(selected_inverse, '_DENSE_REACH', 0)
-    sparse = partial.block(rows)
-    np.testing.assert_allclose(dense, inverse[np.ix_(rows, rows)], rtol=1e-10)
-    np.testing.assert_allclose(sparse, inverse[np.ix_(rows, rows)], rtol=1e-10)
