@@ -7,6 +7,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
+from graph_opt.commands.score import random_candidates
 from graph_opt.core import edge_weights
 from graph_opt.core.candidate_model import ExpectedGraphModel, extend_graph
 from graph_opt.core.candidates import CandidateScorer, Utility
@@ -16,7 +17,6 @@ from graph_opt.core.fim import Frame, edge_information
 from graph_opt.core.io import read_g2o
 from graph_opt.core.pose_graph import FloatArray
 from graph_opt.core.synthetic import random_walk_world
-from graph_opt.commands.score import random_candidates
 
 
 @pytest.fixture(autouse=True)
