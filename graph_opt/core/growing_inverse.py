@@ -121,6 +121,9 @@ class GrowingInverse:
     unprobed: bool = True
     #: The last probe's backward error (:mod:`growth_checks`).
     probe: float = 0.0
+    #: How far ``log_det`` may be from ``log det M_r``, as the last log-determinant check left
+    #: it (:class:`~graph_opt.core.growth_checks.LogDetCheck`; 0 before the first check).
+    log_det_uncertainty: float = 0.0
     z: FloatArray = field(init=False, repr=False)
     _eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
     _pseudo_eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
@@ -223,11 +226,12 @@ class GrowingInverse:
             hi = min(n, lo + _UPDATE_ROWS)
             self.z[lo:hi, :n] -= ug[lo:hi] @ u.T
 
-    def reset(self, inverse: FloatArray, log_det: float) -> None:
+    def reset(self, inverse: FloatArray, log_det: float, uncertainty: float = 0.0) -> None:
         """Replace ``Z`` and the log-determinant by freshly computed ones (a rebuild)."""
         n = self.size
         self.z[:n, :n] = 0.5 * (inverse + inverse.T)
         self.log_det = log_det
+        self.log_det_uncertainty = uncertainty
         self.unprobed = True
         self._eigenvector = self._pseudo_eigenvector = None
 
@@ -235,6 +239,11 @@ class GrowingInverse:
         """``Z v``."""
         n = self.size
         return np.asarray(self.z[:n, :n] @ v)
+
+    def trace(self) -> float:
+        """``tr Z``."""
+        n = self.size
+        return float(np.trace(self.z[:n, :n]))
 
     def smallest_eigenvalue(self, spectrum: Spectrum, notes: list[str]) -> float:
         """``lambda_min(M_r)`` or the smallest non-gauge eigenvalue of ``M``."""
@@ -288,11 +297,13 @@ class GrowingInverse:
             extra = self.block * math.log(self.nodes) if spectrum is Spectrum.NONZERO else 0.0
             return math.exp((self.log_det + extra) / n)
         if criterion is Criterion.A:
-            z = self.z[:n, :n]
-            trace = float(np.trace(z))
+            trace = self.trace()
             if spectrum is Spectrum.NONZERO:
-                k, b = self.nodes - 1, self.block
-                kernel = z.reshape(k, b, k, b).sum(axis=(0, 2))
-                trace -= float(np.trace(kernel)) / self.nodes
+                # tr(K^T Z K) = sum_d s_d^T Z s_d, s_d selecting component d of every vertex:
+                # one BLAS pass over Z (a strided 4-D sum of it took 38 s of INTEL's 94 s).
+                b = self.block
+                select = np.zeros((n, b))
+                select[np.arange(n), np.arange(n) % b] = 1.0
+                trace -= float(np.sum(select * (self.z[:n, :n] @ select))) / self.nodes
             return n / trace
         raise ValueError(f'{criterion.value} is not kept by GrowingInverse')

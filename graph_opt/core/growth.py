@@ -28,12 +28,15 @@ from graph_opt.core.gauged import BlockLaplacian
 from graph_opt.core.graph_structure import is_connected
 from graph_opt.core.growing_inverse import GrowingInverse
 from graph_opt.core.growth_checks import (
+    D_CERTIFIED,
     FIRST_LOG_DET_CHECK,
     PROBE_TOLERANCE,
+    LogDetCheck,
     StepAccuracy,
-    log_det_agrees,
+    compare_log_dets,
     norm_bound,
     probe_backward_error,
+    solve_backward_error,
 )
 from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
 
@@ -212,6 +215,14 @@ class GrowthState:
         inverse.unprobed = False
         return inverse.probe
 
+    def _factor_error(self, fresh: BlockLaplacian) -> float:
+        """``||F - M_r||`` estimated for the fresh factorization ``F`` (unrefined solve)."""
+        lu = fresh.factor.lu
+        assert lu is not None
+        return solve_backward_error(
+            lambda y: np.asarray(lu.solve(y)), fresh.apply_reduced, fresh.size, seed=self.nodes
+        )
+
     def _rebuild(self, criterion: Criterion, inverse: GrowingInverse, why: str) -> None:
         """Refill ``Z`` from a fresh factorization; the sparse path if that fails its probe."""
         fresh = self._rebuilt(criterion)
@@ -229,7 +240,41 @@ class GrowthState:
                 'sparse path from here'
             )
             return
+        inverse.log_det_uncertainty = self._factor_error(fresh) * inverse.trace()
         self.accuracy.rebuilt.append(f'{label}: {why}; rebuilt from a fresh factorization')
+
+    def _check_log_det(self, criterion: Criterion, inverse: GrowingInverse) -> None:
+        """The kept log-determinant against a fresh factorization's, within their trust.
+
+        Called after ``Z`` passed its probe, so ``tr Z`` stands for ``tr(M_r^-1)`` in the trust
+        bounds (:func:`~graph_opt.core.growth_checks.log_det_trust`). When the two disagree
+        beyond both, the accumulated log-determinant is what is wrong (``Z`` is right by its
+        probe): it is replaced by the factorization's and ``Z`` is kept.
+        """
+        fresh = self._rebuilt(criterion)
+        if fresh.degenerate:
+            why = f'kept log det {inverse.log_det:.12g}, the prefix matrix is singular'
+            self._rebuild(criterion, inverse, f'{why} at n={self.nodes}')
+            return
+        factored = fresh.reduced_log_det()
+        outcome: LogDetCheck = compare_log_dets(
+            inverse.log_det,
+            factored,
+            inverse.size,
+            inverse.trace(),
+            inverse.probe * self._norm_bound(criterion),
+            self._factor_error(fresh),
+        )
+        if not outcome.agree:
+            label = f'{criterion.value} log det' if self.block == 1 else 'log det'
+            self.accuracy.rebuilt.append(
+                f'{label}: kept {inverse.log_det:.12g} against {factored:.12g} factored at '
+                f'n={self.nodes}, beyond both trust bounds ({outcome.kept_trust:.1e} kept, '
+                f'{outcome.factored_trust:.1e} factored); the factored one adopted, the kept '
+                'inverse (its probe passed) kept'
+            )
+            inverse.log_det = factored
+        inverse.log_det_uncertainty = outcome.uncertainty
 
     def check(self, final: bool = False) -> None:
         """Probe the kept inverses, and at doubling vertex counts (and ``final``) the log-dets.
@@ -237,8 +282,10 @@ class GrowthState:
         An inverse is probed when a Woodbury update or a rebuild changed it since its last
         probe (and at the first evaluation and ``final``): a vertex joined by one edge
         extends ``Z`` by copies of a block row plus ``B^-1``, exact to rounding, which leaves
-        the backward error of the last probe as it was. A failed check rebuilds (see
-        :mod:`growth_checks`); the outcome goes to :attr:`accuracy`.
+        the backward error of the last probe as it was. A failed probe rebuilds, a log-det
+        disagreement replaces the log-det (see :mod:`growth_checks`); the outcome goes to
+        :attr:`accuracy`, and D is not certified while the last log-det check left it known
+        only to more than :data:`~graph_opt.core.growth_checks.D_CERTIFIED` relative.
         """
         start = time.perf_counter()
         log_det_step = final or self.nodes >= self._next_log_det_check
@@ -252,16 +299,16 @@ class GrowthState:
             self.accuracy.probe = max(self.accuracy.probe, error)
             if error > PROBE_TOLERANCE:
                 self._rebuild(c, inverse, f'probe backward error {error:.1e} at n={self.nodes}')
-                continue
-            if log_det_step:
-                fresh = self._rebuilt(c)
-                factored = -math.inf if fresh.degenerate else fresh.reduced_log_det()
-                if not log_det_agrees(inverse.log_det, factored, inverse.size):
-                    why = (
-                        f'kept log det {inverse.log_det:.12g} against {factored:.12g} '
-                        f'factored at n={self.nodes}'
-                    )
-                    self._rebuild(c, inverse, why)
+            elif log_det_step:
+                self._check_log_det(c, inverse)
+            relative = inverse.log_det_uncertainty / inverse.size
+            if not inverse.lost and relative > D_CERTIFIED:
+                label = f'{c.value} weights' if self.block == 1 else 'Y'
+                self.accuracy.notes.append(
+                    f'D ({label}): the log-determinant is known to {relative:.1e} per '
+                    f'eigenvalue only (checked against a factorization trusted to that; '
+                    f'certified below {D_CERTIFIED:.0e})'
+                )
         self.check_seconds += time.perf_counter() - start
 
     def criteria(self, which: tuple[Criterion, ...] = ALL_CRITERIA, final: bool = False) -> Values:

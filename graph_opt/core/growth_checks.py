@@ -13,12 +13,18 @@ it goes, at a cost bounded by a fraction of the growth's own work:
   (``O(eps sqrt(N))`` for an accurate ``Z``);
 * at a geometric sequence of evaluated steps (vertex counts doubling from
   :data:`FIRST_LOG_DET_CHECK`) and at the last one, the kept **log-determinant** against the
-  pivots of a fresh sparse factorization of the same prefix graph.
+  pivots of a fresh sparse factorization of the same prefix graph, within what either number
+  can be trusted to (:func:`log_det_trust`, :func:`compare_log_dets`).
 
-A failed check rebuilds ``Z`` (and the log-determinant) from a fresh factorization and the
+A failed probe rebuilds ``Z`` (and the log-determinant) from a fresh factorization and the
 growth goes on; if the rebuilt inverse fails the probe too, that matrix's criteria come from
 the sparse matrix (the path a singular or too large ``Z`` takes) for the rest of the growth.
-Each evaluated step records what it saw in a :class:`StepAccuracy`.
+A log-determinant that disagrees beyond both trust bounds while ``Z`` passes its probe is
+replaced by the factorization's, and ``Z`` is kept: re-inverting an ill-conditioned matrix
+from its factorization gives a *less* accurate ``Z`` than the Woodbury updates (INTEL in the
+adjoint frame: the rebuilt inverse failed its next probe and sent the rest of the growth down
+the sparse path, 1360 s instead of 67 s). Each evaluated step records what it saw in a
+:class:`StepAccuracy`.
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from graph_opt.core.gauged_operator import CERTIFIED_RESIDUAL
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
 #: Largest probe backward error of a certified kept inverse. Measured at the evaluated steps
@@ -41,9 +48,9 @@ PROBE_TOLERANCE = 1e-10
 #: The first vertex count at which the kept log-determinant is compared with a factorization;
 #: the next check comes at twice the vertex count of the previous one.
 FIRST_LOG_DET_CHECK = 64
-#: Largest ``|log det kept - log det factored|`` per eigenvalue (``N`` of them): ``D``'s
-#: relative error is about that difference divided by ``N``.
-LOG_DET_TOLERANCE = 1e-10
+#: Largest relative error of D (``|error of log det| / N``) a step is certified with; the
+#: level at which ``criteria`` certifies an eigenvalue (its residual bound).
+D_CERTIFIED = CERTIFIED_RESIDUAL
 
 
 @dataclass
@@ -142,8 +149,106 @@ def probe_backward_error(
     return float(np.linalg.norm(apply_matrix(w) - y) / (bound * norm))
 
 
-def log_det_agrees(kept: float, factored: float, size: int) -> bool:
-    """Whether a kept log-determinant matches a factorization's within the tolerance."""
+def solve_backward_error(
+    solve: Callable[[FloatArray], FloatArray],
+    apply_matrix: Callable[[FloatArray], FloatArray],
+    size: int,
+    seed: int,
+) -> float:
+    """``||y - M x|| / ||x||`` for ``x`` an unrefined solve of ``M x = y``, ``y`` random.
+
+    A factorization ``F = L D L^T`` of ``M`` is exact for ``M + E`` with ``E = F - M``; the
+    residual of one of its solves is ``E x``, so this estimates ``||E||_2`` from below (one
+    random direction; within a small factor of it in practice, see :func:`log_det_trust`).
+    ``apply_matrix`` must be accurate (the square-root product), else it measures its own
+    cancellation. 0 for an empty matrix, ``inf`` when the solve is not finite.
+    """
+    if size == 0:
+        return 0.0
+    y = np.random.default_rng(seed).standard_normal(size)
+    x = np.asarray(solve(y))
+    norm = float(np.linalg.norm(x))
+    if not math.isfinite(norm) or norm == 0.0:
+        return math.inf
+    return float(np.linalg.norm(y - apply_matrix(x)) / norm)
+
+
+def log_det_trust(backward_error: float, inverse_trace: float) -> float:
+    """How far ``log det`` of a matrix ``E``-close to ``M`` can be from ``log det M``.
+
+    Parameters
+    ----------
+    backward_error
+        An estimate of ``||E||_2`` (:func:`solve_backward_error` for a factorization; the
+        probe's ``||M Z y - y|| / ||Z y||`` for a kept inverse ``Z = (M + E)^-1``).
+    inverse_trace
+        ``tr(M^-1)`` (``tr Z`` of a kept inverse that passed its probe).
+
+    Returns
+    -------
+    float
+        ``||E||_2 tr(M^-1)``.
+
+    Notes
+    -----
+    To first order ``log det(M + E) - log det M = tr(M^-1 E)``, and for ``M^-1`` positive
+    definite ``|tr(M^-1 E)| <= ||E||_2 tr(M^-1)`` (von Neumann's trace inequality). A
+    factorization's pivots give ``log det F`` with ``F = M + E``; the bound is the error of the
+    factored log-determinant D (eq. 4) is computed from. Measured against squared singular
+    values of the square root (the dense reference) on the bundled datasets: the factored
+    log-determinant's error was 1/5 to 1/3000 of this bound (INTEL, adjoint frame, 765 rows:
+    3.6e-4 against 6.6e-3; local frame, 1533 rows: 1.3e-3 against 4.1e-2), while the kept
+    log-determinant was 3e-9 (adjoint) and 1e-7 (local) off: at condition 1e16 the Woodbury
+    updates are the more accurate of the two.
+    """
+    return backward_error * inverse_trace
+
+
+@dataclass(frozen=True)
+class LogDetCheck:
+    """The outcome of comparing a kept log-determinant with a factorization's.
+
+    Attributes
+    ----------
+    agree
+        ``|kept - factored|`` is within both numbers' trust bounds (and summation rounding):
+        the factorization cannot tell the kept value wrong.
+    uncertainty
+        What the check leaves known about ``log det M``: ``|kept - factored| + trust`` of the
+        factorization when they agree (the kept value is no further than that from the true
+        one), the factorization's trust when they do not (its value is then adopted).
+    """
+
+    agree: bool
+    uncertainty: float
+    factored_trust: float
+    kept_trust: float
+
+    def relative(self, size: int) -> float:
+        """The uncertainty per eigenvalue: about the relative error of D (``N = size``)."""
+        return self.uncertainty / max(size, 1)
+
+
+def compare_log_dets(
+    kept: float,
+    factored: float,
+    size: int,
+    inverse_trace: float,
+    kept_error: float,
+    factored_error: float,
+) -> LogDetCheck:
+    """Compare a kept and a factored ``log det M_r`` within what either can be trusted to.
+
+    ``kept_error`` and ``factored_error`` estimate ``||E||_2`` of the kept inverse and of the
+    factorization (:func:`log_det_trust`); a floor of ``16 eps (N + |log det|)`` covers the
+    rounding of summing ``N`` logarithms. Not finite numbers never agree.
+    """
     if not (math.isfinite(kept) and math.isfinite(factored)):
-        return False
-    return abs(kept - factored) <= LOG_DET_TOLERANCE * max(size, abs(factored), 1.0)
+        return LogDetCheck(False, math.inf, math.inf, math.inf)
+    factored_trust = log_det_trust(factored_error, inverse_trace)
+    kept_trust = log_det_trust(kept_error, inverse_trace)
+    rounding = 16.0 * np.finfo(float).eps * (size + abs(factored))
+    difference = abs(kept - factored)
+    if difference <= factored_trust + kept_trust + rounding:
+        return LogDetCheck(True, difference + factored_trust, factored_trust, kept_trust)
+    return LogDetCheck(False, factored_trust + rounding, factored_trust, kept_trust)
