@@ -2,9 +2,14 @@
 
 Runs ``experiment --laplacian-only`` on a bundled dataset (every step, all five criteria) the
 given number of times in one process and prints the median wall time, next to the paper's
-reported time for the same Laplacian work. Run from the repository root:
+reported time for the same Laplacian work. With ``--chain N`` it runs the whole ``experiment``
+(both sides, every step) on an ``N``-vertex SE(2) odometry chain
+(:func:`graph_opt.core.synthetic.chain_graph`; issue 18's target: 3,000 vertices in 30 s) and
+prints each side's time, the self-checks' part and the load average. Run from the repository
+root:
 
     .venv/bin/python benchmarks/experiment_speed.py [DATASET] [--repeat N] [--json OUT]
+    .venv/bin/python benchmarks/experiment_speed.py --chain 3000 [--repeat N]
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from pathlib import Path
 from graph_opt.commands.threads import single_threaded_blas
 from graph_opt.core.experiment import run_experiment
 from graph_opt.core.io import read_g2o
+from graph_opt.core.synthetic import chain_graph
 from graph_opt.paper import DATA_DIR
 from graph_opt.paper.table import PAPER_TABLE
 
@@ -27,7 +33,11 @@ def main() -> None:
     parser.add_argument('dataset', nargs='?', default='MITb')
     parser.add_argument('--repeat', type=int, default=5)
     parser.add_argument('--json', type=Path, default=None)
+    parser.add_argument('--chain', type=int, default=None, metavar='N', help='an N-vertex chain')
     args = parser.parse_args()
+    if args.chain is not None:
+        chain(args.chain, args.repeat, args.json)
+        return
     graph = read_g2o(DATA_DIR / f'{args.dataset}.g2o')
     times = []
     with single_threaded_blas():
@@ -52,6 +62,37 @@ def main() -> None:
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=1))
+
+
+def _load() -> str:
+    path = Path('/proc/loadavg')
+    return ' '.join(path.read_text().split()[:3]) if path.exists() else '?'
+
+
+def chain(n: int, repeat: int, out: Path | None) -> None:
+    """The whole experiment (both sides, every step) on an ``n``-vertex chain."""
+    graph = chain_graph(n)
+    rows = []
+    with single_threaded_blas():
+        for _ in range(repeat):
+            load = _load()
+            start = time.perf_counter()
+            result = run_experiment(graph, every=1)
+            wall = time.perf_counter() - start
+            rows.append({'wall': wall, 'seconds': result.seconds, 'load': [load, _load()]})
+            certified = not result.uncertified_steps()
+            sides = result.seconds
+            print(
+                f'chain {n}: experiment, every step: {wall:.1f} s wall (Y {sides["fim"]:.1f} s '
+                f'of which checks {sides["fim_checks"]:.2f} s, L_gamma {sides["laplacian"]:.1f} '
+                f's of which checks {sides["laplacian_checks"]:.2f} s), every step certified: '
+                f'{certified}; load {load} -> {_load()}'
+            )
+    median = statistics.median(row['wall'] for row in rows)
+    print(f'chain {n}: median {median:.1f} s over {repeat} runs (target 30 s at 3,000 vertices)')
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps({'chain': n, 'runs': rows, 'median_seconds': median}, indent=1))
 
 
 if __name__ == '__main__':

@@ -32,6 +32,7 @@ def extreme_eigenpair(
     size: int,
     start: FloatArray | None = None,
     notes: list[str] | None = None,
+    restarts: int = _ARPACK_MAX_RESTARTS,
 ) -> tuple[float, FloatArray]:
     """Largest eigenvalue and its eigenvector of a symmetric operator of ``size``.
 
@@ -39,9 +40,9 @@ def extreme_eigenpair(
     a fixed pseudo-random vector: reproducible, and never orthogonal to the top eigenvector
     (a guess alone can be, when the top mode moves to another part of the graph). With a
     guess, a short Lanczos run restarted from its Ritz vector usually converges in one or two
-    rounds; otherwise, or if it does not, ARPACK with at most ``_ARPACK_MAX_RESTARTS``
-    restarts (a bounded cost); if ARPACK does not converge within them, its best Ritz pair
-    is returned and a note is appended to ``notes``.
+    rounds; otherwise, or if it does not, ARPACK with at most ``restarts`` restarts (a
+    bounded cost, ``_ARPACK_MAX_RESTARTS`` by default); if ARPACK does not converge within
+    them, its best Ritz pair is returned and a note is appended to ``notes``.
     """
     if size <= 64:
         dense = np.column_stack([apply(col) for col in np.eye(size)])
@@ -57,10 +58,10 @@ def extreme_eigenpair(
             return found
     op = spla.LinearOperator((size, size), matvec=apply, dtype=float)
     try:
-        lam, vec = spla.eigsh(op, k=1, which='LA', v0=v0, tol=1e-12, maxiter=_ARPACK_MAX_RESTARTS)
+        lam, vec = spla.eigsh(op, k=1, which='LA', v0=v0, tol=1e-12, maxiter=restarts)
     except spla.ArpackNoConvergence as failed:
         if notes is not None:
-            notes.append(f'eigenvalue: ARPACK did not converge in {_ARPACK_MAX_RESTARTS} restarts')
+            notes.append(f'eigenvalue: ARPACK did not converge in {restarts} restarts')
         if failed.eigenvalues.size:
             return float(failed.eigenvalues[-1]), failed.eigenvectors[:, -1]
         v = v0 / np.linalg.norm(v0)

@@ -25,6 +25,7 @@ from graph_opt.core.eigensolvers import extreme_eigenpair
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, edge_information
 from graph_opt.core.gauged import BlockLaplacian
+from graph_opt.core.gauged_operator import CERTIFIED_RESIDUAL
 from graph_opt.core.graph_structure import is_connected
 from graph_opt.core.growing_inverse import GrowingInverse
 from graph_opt.core.growth_checks import (
@@ -34,6 +35,7 @@ from graph_opt.core.growth_checks import (
     LogDetCheck,
     StepAccuracy,
     compare_log_dets,
+    eigenpair_residual,
     norm_bound,
     probe_backward_error,
     solve_backward_error,
@@ -49,6 +51,8 @@ Values = dict[Criterion, float]
 #: made once, on the FIM's sizes, for both sides (:func:`dense_growth`).
 MAX_DENSE_SIZE = 10_000
 MAX_WOODBURY_WORK = 1e12
+#: ARPACK restarts for E~ before shift-invert takes over (:meth:`GrowthState._largest`).
+_ETILDE_RESTARTS = 10
 
 
 #: Vertices further apart than this in growth order are joined by a loop-closing edge.
@@ -99,6 +103,8 @@ class GrowthState:
     _top: dict[Criterion, FloatArray] = field(default_factory=dict, init=False, repr=False)
     _norms: dict[int, FloatArray] = field(default_factory=dict, init=False, repr=False)
     _next_log_det_check: int = field(init=False, default=FIRST_LOG_DET_CHECK, repr=False)
+    #: Criteria whose E~ needed shift-invert at the last evaluation (:meth:`_largest`).
+    _clustered: set[Criterion] = field(default_factory=set, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._edge_end = np.searchsorted(
@@ -311,6 +317,50 @@ class GrowthState:
                 )
         self.check_seconds += time.perf_counter() - start
 
+    def _largest(self, criterion: Criterion, notes: list[str]) -> float:
+        """E~ by warm-started Lanczos on the product; shift-invert where that is not certified.
+
+        A chain's top spectrum is clustered (relative gaps ~ 1 / n^2): Lanczos and ARPACK
+        returned 182 for E~ of a 1000-vertex chain's FIM whose E~ is 999.998 (noted as not
+        converged after 100 restarts at every step, the growth's cost there). ARPACK is
+        therefore given :data:`_ETILDE_RESTARTS` restarts only, and a pair whose residual is
+        above ``CERTIFIED_RESIDUAL`` is recomputed by Lanczos on ``(sigma I - M)^-1``
+        (:meth:`~graph_opt.core.gauged.BlockLaplacian.largest_by_shift_invert`, one sparse
+        factorization), and so is the next step's first; a pair neither certifies is noted.
+        """
+        size = self.block * (self.nodes - 1)
+        full = size if self.spectrum is Spectrum.ANCHORED else size + self.block
+        product = self._product(criterion)
+        start = GrowingInverse._extend(self._top.get(criterion), full)
+
+        def shift_invert(vector: FloatArray) -> tuple[tuple[float, FloatArray] | None, float]:
+            found = self._rebuilt(criterion).largest_by_shift_invert(self.spectrum, vector)
+            return found, (math.inf if found is None else eigenpair_residual(product, *found))
+
+        if criterion in self._clustered:
+            # The last step needed shift-invert: its top is still clustered, go there first.
+            found, shifted = shift_invert(start)
+            if found is not None and shifted <= CERTIFIED_RESIDUAL:
+                self._top[criterion] = found[1]
+                return found[0]
+            self._clustered.discard(criterion)
+        tried: list[str] = []
+        value, vector = extreme_eigenpair(product, full, start, tried, _ETILDE_RESTARTS)
+        residual = eigenpair_residual(product, value, vector)
+        if residual > CERTIFIED_RESIDUAL:
+            found, shifted = shift_invert(vector)
+            if found is not None and shifted <= CERTIFIED_RESIDUAL:
+                (value, vector), tried = found, []
+                self._clustered.add(criterion)
+            else:
+                tried.append(
+                    f'Etilde: eigenpair residual {min(residual, shifted):.1e} of the eigenvalue '
+                    f'(certified below {CERTIFIED_RESIDUAL:.0e})'
+                )
+        notes.extend(tried)
+        self._top[criterion] = vector
+        return value
+
     def criteria(self, which: tuple[Criterion, ...] = ALL_CRITERIA, final: bool = False) -> Values:
         """The criteria of the graph grown so far, after :meth:`check` (``final``: last step)."""
         self.accuracy = StepAccuracy()
@@ -333,9 +383,7 @@ class GrowthState:
             elif c is Criterion.T:
                 out[c] = self._trace[Criterion.T] / size
             else:
-                full = size if self.spectrum is Spectrum.ANCHORED else size + b
-                start = GrowingInverse._extend(self._top.get(c), full)
-                out[c], self._top[c] = extreme_eigenpair(self._product(c), full, start, notes)
+                out[c] = self._largest(c, notes)
         for matrix in rebuilt.values():
             notes.extend(matrix.notes())
         self.accuracy.notes[:] = list(dict.fromkeys(notes))

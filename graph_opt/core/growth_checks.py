@@ -149,6 +149,18 @@ def probe_backward_error(
     return float(np.linalg.norm(apply_matrix(w) - y) / (bound * norm))
 
 
+def eigenpair_residual(
+    apply_matrix: Callable[[FloatArray], FloatArray], value: float, vector: FloatArray
+) -> float:
+    """``||M v - value v|| / value`` for ``v`` normalized: an eigenvalue of ``M`` lies within
+    ``value`` times this of ``value`` (0 for a zero vector or a non-positive value)."""
+    norm = float(np.linalg.norm(vector))
+    if norm == 0.0 or not math.isfinite(value) or value <= 0.0:
+        return 0.0
+    v = vector / norm
+    return float(np.linalg.norm(apply_matrix(v) - value * v) / value)
+
+
 def solve_backward_error(
     solve: Callable[[FloatArray], FloatArray],
     apply_matrix: Callable[[FloatArray], FloatArray],
