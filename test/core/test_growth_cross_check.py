@@ -12,7 +12,8 @@ The default run grows the first :data:`PREFIX` vertices of each dataset (every d
 steps, about a minute in all); ``-m slow`` grows the whole of every dataset.
 
 The reference is ``Method.DENSE`` (squared singular values of the square root) while
-``N = l (n - 1)`` is at most :data:`DENSE_LIMIT`, and the sparse path of ``criteria``
+``N = l (n - 1)`` is at most :data:`DENSE_LIMIT` (:data:`SLOW_DENSE_LIMIT` under ``-m slow``),
+and the sparse path of ``criteria``
 otherwise: in the adjoint frame the sparse path itself is only certified to 1e-6 (MITb's
 whole graph: E 2.2e-8 and A 1.0e-8 off the dense values, where the growth is 8e-11 off).
 """
@@ -49,14 +50,19 @@ DATASETS = [
 PREFIX = 100
 #: Evaluated steps (the last included).
 STEPS = 6
-#: Largest ``N`` whose reference is the dense decomposition.
+#: Largest ``N`` whose reference is the dense decomposition (default run, and ``-m slow``:
+#: MITb's whole graph, ``N = 2421``, where the sparse reference's E is 1.05e-8 off the dense
+#: one in the adjoint frame at 807 vertices while the growth is 8e-11 off).
 DENSE_LIMIT = 1500
+SLOW_DENSE_LIMIT = 2500
 RELATIVE = 1e-8
 EQ34_RELATIVE = 1e-9
 
 
-def _reference(prefix: PoseGraph, frame: Frame) -> tuple[dict[Criterion, float], ...]:
-    method = Method.DENSE if prefix.dof * (prefix.node_count - 1) <= DENSE_LIMIT else None
+def _reference(
+    prefix: PoseGraph, frame: Frame, dense_limit: int = DENSE_LIMIT
+) -> tuple[dict[Criterion, float], ...]:
+    method = Method.DENSE if prefix.dof * (prefix.node_count - 1) <= dense_limit else None
     if method is None:
         fim = fim_criteria(prefix, frame, Spectrum.ANCHORED)
     else:
@@ -70,7 +76,9 @@ def _relative(actual: float, expected: float) -> float:
     return abs(actual - expected) / abs(expected)
 
 
-def _cross_check(graph: PoseGraph, frame: Frame, information: Information) -> ExperimentResult:
+def _cross_check(
+    graph: PoseGraph, frame: Frame, information: Information, dense_limit: int = DENSE_LIMIT
+) -> ExperimentResult:
     graph = with_information(graph, information)
     every = max(1, (graph.node_count - 2) // (STEPS - 1))
     result = run_experiment(graph, every=every, frame=frame)
@@ -80,7 +88,7 @@ def _cross_check(graph: PoseGraph, frame: Frame, information: Information) -> Ex
         assert step.fim is not None
         if not step.accuracy.certified:
             continue
-        fim, lap = _reference(graph.induced_by_first(step.nodes), frame)
+        fim, lap = _reference(graph.induced_by_first(step.nodes), frame, dense_limit)
         for c in ALL_CRITERIA:
             what = f'n={step.nodes} {c.value}'
             assert _relative(step.fim[c], fim[c]) <= RELATIVE, f'Y {what}: {step.fim[c]} {fim[c]}'
@@ -115,7 +123,7 @@ def test_growth_matches_criteria_of_prefix_graphs(name: str) -> None:
 def test_whole_growth_matches_criteria_of_prefix_graphs(
     name: str, frame: Frame, information: Information
 ) -> None:
-    _cross_check(dataset(name), frame, information)
+    _cross_check(dataset(name), frame, information, SLOW_DENSE_LIMIT)
 
 
 def test_a_corrupted_kept_inverse_is_caught_and_rebuilt() -> None:
