@@ -305,11 +305,14 @@ class GrowthState:
             self.accuracy.probe = max(self.accuracy.probe, error)
             if error > PROBE_TOLERANCE:
                 self._rebuild(c, inverse, f'probe backward error {error:.1e} at n={self.nodes}')
-            elif log_det_step:
+            # Only D reads the log-determinant (L_gamma's A and E weights have their own).
+            if inverse is not self.inverses[Criterion.D]:
+                continue
+            if error <= PROBE_TOLERANCE and log_det_step:
                 self._check_log_det(c, inverse)
             relative = inverse.log_det_uncertainty / inverse.size
             if not inverse.lost and relative > D_CERTIFIED:
-                label = f'{c.value} weights' if self.block == 1 else 'Y'
+                label = 'L_gamma' if self.block == 1 else 'Y'
                 self.accuracy.notes.append(
                     f'D ({label}): the log-determinant is known to {relative:.1e} per '
                     f'eigenvalue only (checked against a factorization trusted to that; '
