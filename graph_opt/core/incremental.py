@@ -39,6 +39,12 @@ import scipy.sparse as sp
 from graph_opt.core.criteria import Criterion, Spectrum
 from graph_opt.core.gauged import BlockLaplacian
 from graph_opt.core.gauged_operator import GaugedOperator
+from graph_opt.core.long_extensions import (
+    LONG_NEW_VERTICES,
+    MAX_HALF_BANDWIDTH,
+    half_bandwidths,
+    long_log_dets,
+)
 from graph_opt.core.pose_graph import FloatArray, IntArray
 from graph_opt.core.selected_inverse import PartialInverse
 
@@ -438,34 +444,55 @@ def _chunked_log_dets(
     candidate: IntArray,
     weights: FloatArray,
 ) -> FloatArray:
-    """:func:`_batched_log_dets` over chunks of similar ``k`` that fit :data:`_STACK_ENTRIES`."""
+    """``log det L'_r`` of every extension: long ones by :func:`long_log_dets`, the others by
+    :func:`_batched_log_dets` over chunks of similar ``k`` that fit :data:`_STACK_ENTRIES`.
+
+    Long: more than :data:`~graph_opt.core.long_extensions.LONG_NEW_VERTICES` new vertices
+    whose own edges keep within :data:`~graph_opt.core.long_extensions.MAX_HALF_BANDWIDTH`;
+    one whose new vertices' block turns out not positive definite goes to the dense stack.
+    """
     total = counts.size
-    if total == 0 or total * int(counts.max()) ** 2 <= _STACK_ENTRIES:
-        return _batched_log_dets(inverse_block, base, counts, edges, candidate, weights)
-    order = np.argsort(counts, kind='stable')
-    out = np.empty(total)
+    out = np.full(total, math.nan)
+    if total == 0:
+        return out
+    long = (counts > LONG_NEW_VERTICES) & (
+        half_bandwidths(base.node_count, counts, edges, candidate) <= MAX_HALF_BANDWIDTH
+    )
+    if long.any():
+        members = np.flatnonzero(long)
+        out[members] = long_log_dets(
+            inverse_block, base, *_subset(members, counts, edges, candidate, weights)
+        )
+    rest = np.flatnonzero(np.isnan(out))
+    order = rest[np.argsort(counts[rest], kind='stable')]
     start = 0
-    while start < total:
+    while start < order.size:
         stop = start + 1
         while (
-            stop < total and (stop + 1 - start) * int(counts[order[stop]]) ** 2 <= _STACK_ENTRIES
+            stop < order.size
+            and (stop + 1 - start) * int(counts[order[stop]]) ** 2 <= _STACK_ENTRIES
         ):
             stop += 1
         members = order[start:stop]
-        renumber = np.full(total, -1)
-        renumber[members] = np.arange(members.size)
-        mine = renumber[candidate] >= 0
-        part = _batched_log_dets(
-            inverse_block,
-            base,
-            counts[members],
-            edges[mine],
-            renumber[candidate[mine]],
-            weights[mine],
+        out[members] = _batched_log_dets(
+            inverse_block, base, *_subset(members, counts, edges, candidate, weights)
         )
-        out[members] = part
         start = stop
     return out
+
+
+def _subset(
+    members: IntArray,
+    counts: IntArray,
+    edges: IntArray,
+    candidate: IntArray,
+    weights: FloatArray,
+) -> tuple[IntArray, IntArray, IntArray, FloatArray]:
+    """The extensions ``members`` of a batch, renumbered ``0 .. len(members) - 1``."""
+    renumber = np.full(counts.size, -1)
+    renumber[members] = np.arange(members.size)
+    mine = renumber[candidate] >= 0
+    return counts[members], edges[mine], renumber[candidate[mine]], weights[mine]
 
 
 def _batched_log_dets(
