@@ -448,11 +448,10 @@ def _chunked_log_dets(
     :func:`_batched_log_dets` over chunks of similar ``k`` that fit :data:`_STACK_ENTRIES`.
 
     Long: more than :data:`~graph_opt.core.long_extensions.LONG_NEW_VERTICES` new vertices
-    whose own edges keep within :data:`~graph_opt.core.long_extensions.MAX_HALF_BANDWIDTH`;
-    one whose new vertices' block turns out not positive definite goes to the dense stack.
+    whose own edges keep within :data:`~graph_opt.core.long_extensions.MAX_HALF_BANDWIDTH`.
     """
     total = counts.size
-    out = np.full(total, math.nan)
+    out = np.empty(total)
     if total == 0:
         return out
     long = (counts > LONG_NEW_VERTICES) & (
@@ -463,7 +462,7 @@ def _chunked_log_dets(
         out[members] = long_log_dets(
             inverse_block, base, *_subset(members, counts, edges, candidate, weights)
         )
-    rest = np.flatnonzero(np.isnan(out))
+    rest = np.flatnonzero(~long)
     order = rest[np.argsort(counts[rest], kind='stable')]
     start = 0
     while start < order.size:

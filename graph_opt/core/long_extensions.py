@@ -17,6 +17,9 @@ cheaper (:class:`LongRoute`):
   one and factored (:class:`~graph_opt.core.block_factor.Factor`, AMD): ``O(nnz(L'))``-ish,
   independent of ``t``, and the cheaper one when a path runs along many visited vertices of a
   small graph.
+
+``det L'_r`` is the weighted spanning-tree count of the expected graph (paper eq. 14-15), so
+D (the Kiefer mean with ``p = 0``, paper eq. 2-7) is ``exp(log det L'_r / N)``.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from graph_opt.core.block_factor import _SINGULAR_PIVOT as SINGULAR_PIVOT
 from graph_opt.core.block_factor import Factor
 from graph_opt.core.gauged import BlockLaplacian
 from graph_opt.core.ordering import Ordering
@@ -84,8 +88,7 @@ def long_log_dets(
     weights: FloatArray,
     route: LongRoute | None = None,
 ) -> FloatArray:
-    """``log det L'_r`` of every extension (block 1; ``-inf`` where singular, NaN where the
-    ``BANDED`` route found ``C`` not positive definite and the caller must decide).
+    """``log det L'_r`` of every extension (block 1; ``-inf`` where it is singular).
 
     Parameters
     ----------
@@ -104,8 +107,11 @@ def long_log_dets(
     Both routes are exact: ``BANDED`` evaluates the same determinant identity as the dense
     stack, ``det K = det C det(I + Z_TT G)`` with ``G = Delta - B C^-1 B^T`` (the Schur
     complement of ``C``; matrix determinant lemma), with ``C`` factored in its band;
-    ``REBUILD`` factors ``L'_r`` itself. ``(L_r^-1)[U, U]`` is taken once for the union ``U``
-    of the ``BANDED`` candidates' touched vertices.
+    ``REBUILD`` factors ``L'_r`` itself. A singular ``C`` makes ``L'_r`` singular (a null
+    vector ``v`` of ``C`` is constant on new vertices without loop closures, and ``[0, v]``
+    is one of ``L'_r``), so both routes give ``-inf`` for it, with the rebuild's test of a
+    pivot (:class:`~graph_opt.core.block_factor.Factor`). ``(L_r^-1)[U, U]`` is taken once
+    for the union ``U`` of the ``BANDED`` candidates' touched vertices.
     """
     n = base.node_count
     total = counts.size
@@ -144,7 +150,7 @@ def long_log_dets(
             weights[mixed],
             z,
         )
-        out[i] = math.nan if value is None else base.reduced_log_det() + value
+        out[i] = base.reduced_log_det() + value
     return out
 
 
@@ -156,8 +162,8 @@ def _banded_log_det(
     slot: IntArray,
     mixed_weights: FloatArray,
     z: FloatArray,
-) -> float | None:
-    """``log det C + log det(I + Z_TT G)`` of one extension; ``None`` if ``C`` is not PD.
+) -> float:
+    """``log det C + log det(I + Z_TT G)`` of one extension (``-inf`` if ``C`` is singular).
 
     ``own``: edges among the new vertices (local indices ``0 .. k - 1``); ``new_side`` and
     ``slot``: each edge to an old vertex, its new end and its old end's row in ``z`` (-1 for
@@ -175,7 +181,9 @@ def _banded_log_det(
     try:
         factor = sla.cholesky_banded(bands, lower=True, check_finite=False)
     except np.linalg.LinAlgError:
-        return None
+        return -math.inf
+    if not np.all(factor[0] ** 2 > SINGULAR_PIVOT * np.maximum(bands[0], 1e-300)):
+        return -math.inf
     log_det_c = 2.0 * float(np.log(factor[0]).sum())
     old = slot >= 0
     if not old.any():
