@@ -380,8 +380,10 @@ class ExtensionScorer:
 
         Notes
         -----
-        D and T are batched across extensions (:func:`_batched_log_dets`, closed-form
-        traces); A, E and E~ are evaluated per extension by :class:`BorderedLaplacian`.
+        D and T are batched across extensions (:func:`_chunked_log_dets`: short extensions
+        in one dense stack, long ones through their band or refactored,
+        :mod:`graph_opt.core.long_extensions`; closed-form traces); A, E and E~ are evaluated
+        per extension by :class:`BorderedLaplacian`.
         """
         out: dict[Criterion, FloatArray] = {}
         total = counts.size
