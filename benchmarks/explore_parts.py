@@ -29,10 +29,10 @@ import sys
 import time
 from pathlib import Path
 
+from graph_opt.commands.simulate import scoring_from_settings
 from graph_opt.core.exploration import ExplorationReport, ExploreUtility, explore
 from graph_opt.core.io import read_g2o
 from graph_opt.core.strategies import Strategy
-from graph_opt.simulate import scoring_from_settings
 
 DATA = Path(__file__).resolve().parents[1] / 'graph_opt' / 'data'
 
@@ -78,7 +78,7 @@ def merge(name: str, directory: Path, plot: Path | None) -> None:
             agreement = report.decision_agreement
     merged = ExplorationReport(runs, agreement, seeds)
     if plot is not None:
-        from graph_opt.simulation_plots import plot_exploration
+        from graph_opt.plots.simulation import plot_exploration
 
         graph = read_g2o(DATA / f'{name}.g2o')
         for written in plot_exploration(graph, merged, plot, name):
