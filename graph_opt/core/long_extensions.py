@@ -42,7 +42,7 @@ from graph_opt.core.pose_graph import FloatArray, IntArray
 #: Extensions with more new vertices than this are *long*: scored here, not in the padded dense
 #: stack of :func:`graph_opt.core.incremental._batched_log_dets` (whose ``(k + t)^3`` is below
 #: either route's per-candidate overhead for short ones).
-LONG_NEW_VERTICES = 24
+LONG_NEW_VERTICES = 64
 #: Largest half-bandwidth ``w = max |a - b|`` over the edges among new vertices for which the
 #: ``BANDED`` route is considered (a chain has 1).
 MAX_HALF_BANDWIDTH = 8

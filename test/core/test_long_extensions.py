@@ -104,7 +104,7 @@ def test_each_route_equals_the_dense_determinant(case: tuple, route: LongRoute) 
 def test_an_unattached_long_chain_is_singular_on_every_route(chain_weight: float) -> None:
     # The chain's only edge to the graph has zero weight: C is singular, so is L'_r (its
     # last Cholesky pivot is 0 exactly for weight 1, round-off for the others).
-    n, k = 5, 40
+    n, k = 5, 80  # long: more than LONG_NEW_VERTICES new vertices
     edges = np.array([(i, i + 1) for i in range(n - 1)])
     new = np.array([(n - 1, n)] + [(n + i, n + i + 1) for i in range(k - 1)])
     w = np.concatenate([[0.0], np.full(k - 1, chain_weight)])
