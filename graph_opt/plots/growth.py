@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from graph_opt.core.criteria import ALL_CRITERIA  # noqa: E402
 from graph_opt.core.experiment import ExperimentResult  # noqa: E402
-from graph_opt.plots import CRITERION_LABELS  # noqa: E402
+from graph_opt.plots import CRITERION_LABELS, saved  # noqa: E402
 
 
 def plot_experiment(result: ExperimentResult, directory: Path, name: str) -> list[Path]:
@@ -38,10 +38,7 @@ def plot_experiment(result: ExperimentResult, directory: Path, name: str) -> lis
     axes[0].legend(loc='best')
     axes[-1].set_xlabel('vertices')
     fig.suptitle(f'{name}: criteria of the FIM and of the weighted Laplacian')
-    fig.tight_layout()
-    criteria_png = directory / f'{name}_criteria.png'
-    fig.savefig(criteria_png, dpi=110)
-    plt.close(fig)
+    criteria_png = saved(fig, directory / f'{name}_criteria.png')
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
     if all(s.fim is not None for s in result.steps):
@@ -52,8 +49,5 @@ def plot_experiment(result: ExperimentResult, directory: Path, name: str) -> lis
     ax.set_ylabel('seconds per evaluated step')
     ax.grid(True, alpha=0.3)
     ax.legend(loc='best')
-    fig.tight_layout()
-    time_png = directory / f'{name}_time.png'
-    fig.savefig(time_png, dpi=110)
-    plt.close(fig)
+    time_png = saved(fig, directory / f'{name}_time.png')
     return [criteria_png, time_png]

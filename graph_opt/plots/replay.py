@@ -9,6 +9,7 @@ import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
+from graph_opt.plots import saved  # noqa: E402
 from graph_opt.replay.replay import ReplayResult  # noqa: E402
 
 
@@ -45,9 +46,6 @@ def plot_utilities(result: ReplayResult, directory: Path, name: str | None = Non
         ax.grid(True, alpha=0.3)
         if series:
             ax.legend(loc='best', fontsize='small')
-        fig.tight_layout()
-        path = directory / f'{stem}_utility_{criterion.value}.png'
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
+        path = saved(fig, directory / f'{stem}_utility_{criterion.value}.png', dpi=100)
         written.append(path)
     return written

@@ -19,7 +19,7 @@ from graph_opt.core.exploration import ExplorationReport  # noqa: E402
 from graph_opt.core.pose_graph import PoseGraph  # noqa: E402
 from graph_opt.core.simulation import SimulationReport  # noqa: E402
 from graph_opt.core.strategies import Strategy  # noqa: E402
-from graph_opt.plots import CRITERION_LABELS  # noqa: E402
+from graph_opt.plots import CRITERION_LABELS, saved  # noqa: E402
 
 _COLOURS = {
     Strategy.FIM: 'tab:blue',
@@ -69,10 +69,7 @@ def plot_simulation(
     axes[0].legend(loc='best', fontsize=8)
     axes[-1].set_xlabel('distance driven [m]')
     fig.suptitle(f"{name}: criteria of the built graph's FIM Y")
-    fig.tight_layout()
-    criteria_png = directory / f'{name}_criteria.png'
-    fig.savefig(criteria_png, dpi=110)
-    plt.close(fig)
+    criteria_png = saved(fig, directory / f'{name}_criteria.png')
     return [routes_png, criteria_png]
 
 
@@ -98,9 +95,7 @@ def _plot_routes(
     for ax in axes.ravel()[len(routes) :]:
         ax.set_visible(False)
     fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    saved(fig, path)
     return path
 
 
@@ -145,9 +140,6 @@ def plot_exploration(
         ax.legend(loc='best', fontsize=8)
         seed = report.seeds[0] if report.seeds else 0
         ax.set_title(f'{name}: map error of the iSAM2 estimate (noise seed {seed})')
-        fig.tight_layout()
-        ate_png = directory / f'{name}_ate.png'
-        fig.savefig(ate_png, dpi=110)
-        plt.close(fig)
+        ate_png = saved(fig, directory / f'{name}_ate.png')
         written.append(ate_png)
     return written
