@@ -346,6 +346,18 @@ def test_no_nan_printed_for_a_single_vertex(
     assert 'nan' not in out.lower() and ' - ' in out
 
 
+@pytest.mark.parametrize('information', ['recorded', 'constant'])
+def test_no_nan_printed_by_experiment_on_vertices_without_edges(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], information: str
+) -> None:
+    """Found by the command fuzzer: eq. 34's table printed nan for a graph with no edges."""
+    graph = tmp_path / 'two.g2o'
+    graph.write_text('VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n')
+    assert main(['experiment', str(graph), '--information', information]) == 0
+    out = capsys.readouterr().out.lower()
+    assert 'nan' not in out and 'inf' not in out.replace('information', '')
+
+
 def test_criteria_of_vertices_without_edges_are_zero(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -124,7 +124,9 @@ def _print_constants(graph: PoseGraph, result: ExperimentResult) -> None:
         ratio = math.nan
         if last is not None and last.fim is not None and last.laplacian[c] != 0.0:
             ratio = last.fim[c] / (last.laplacian[c] / constant)
-        print(f'{c.value:>9}  {constant:>14.10g}  {ratio:>20.10g}  {errors[c]:>22.2e}')
+        shown_ratio = f'{ratio:.10g}' if math.isfinite(ratio) else '-'
+        shown_error = f'{errors[c]:.2e}' if math.isfinite(errors[c]) else '-'
+        print(f'{c.value:>9}  {constant:>14.10g}  {shown_ratio:>20}  {shown_error:>22}')
 
 
 def run_experiment_command(args: argparse.Namespace) -> int:
