@@ -135,5 +135,3 @@ class Factor:
             pivots = lu.U.diagonal()
         diagonal[order] = supernodal_inverse_diagonal(*pattern, lower, pivots, block)
         return diagonal
-
-

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import enum
 import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -38,6 +37,7 @@ from graph_opt.core.strategies import (
     fim_utilities,
     is_best,
     laplacian_utilities,
+    timed_choice,
 )
 
 #: Criteria of the final built graph reported by default: A is left out, as on a fully mapped
@@ -415,11 +415,8 @@ def run_exploration(
         if not candidates:
             break
         graph = simulation.graph()
-        start = time.perf_counter()
-        choice = chooser.choose(graph, candidates)
-        seconds += time.perf_counter() - start
-        if not 0 <= choice < len(candidates):
-            raise GraphError(f'the decider chose candidate {choice} of {len(candidates)}')
+        choice, spent = timed_choice(chooser, graph, candidates)
+        seconds += spent
         if compare_with_fim:
             if len(candidates) == 1:
                 agreement.append(True)

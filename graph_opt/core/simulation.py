@@ -10,7 +10,6 @@ graph's FIM and the time spent deciding. The exploration task is :mod:`graph_opt
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -28,6 +27,7 @@ from graph_opt.core.strategies import (
     decider_for,
     fim_utilities,
     is_best,
+    timed_choice,
 )
 
 
@@ -154,11 +154,8 @@ def run_strategy(
         if not candidates:
             break
         graph = simulation.graph()
-        start = time.perf_counter()
-        choice = chooser.choose(graph, candidates)
-        seconds += time.perf_counter() - start
-        if not 0 <= choice < len(candidates):
-            raise GraphError(f'the decider chose candidate {choice} of {len(candidates)}')
+        choice, spent = timed_choice(chooser, graph, candidates)
+        seconds += spent
         if compare_with_fim:
             agreement.append(is_best(fim_utilities(graph, candidates, scoring), choice))
         chosen.append(candidates[choice])

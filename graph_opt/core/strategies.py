@@ -10,6 +10,7 @@ uncertainty. :func:`decider_for` maps a :class:`Strategy` to its decider.
 from __future__ import annotations
 
 import enum
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -21,6 +22,7 @@ from graph_opt.core.candidate_geometry import candidate_extension
 from graph_opt.core.candidate_model import ExpectedGraphModel, extend_graph
 from graph_opt.core.candidates import CandidateScorer, Utility, best_candidate
 from graph_opt.core.criteria import Criterion, Spectrum
+from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame
 from graph_opt.core.pose_graph import FloatArray, PoseGraph
 from graph_opt.core.roadmap import Candidate, CandidateKind
@@ -134,6 +136,24 @@ class Decider(Protocol):
         """Index of the chosen candidate in ``candidates`` (non-empty) for the built
         ``graph``."""
         ...
+
+
+def timed_choice(
+    decider: Decider, graph: PoseGraph, candidates: Sequence[Candidate]
+) -> tuple[int, float]:
+    """``decider``'s choice among ``candidates`` and the seconds it took to decide.
+
+    Raises
+    ------
+    GraphError
+        The decider chose an index outside ``candidates``.
+    """
+    start = time.perf_counter()
+    choice = decider.choose(graph, candidates)
+    seconds = time.perf_counter() - start
+    if not 0 <= choice < len(candidates):
+        raise GraphError(f'the decider chose candidate {choice} of {len(candidates)}')
+    return choice, seconds
 
 
 class _ScoringDecider:
