@@ -20,7 +20,14 @@ from graph_opt.core.pose_graph import FloatArray
 _LANCZOS_STEPS = 12
 _LANCZOS_RESTARTS = 6
 _LANCZOS_TOLERANCE = 1e-9
+#: Lanczos steps before the first convergence check (warm starts mixed with 10% noise took
+#: 5 to 7 steps over a 600-vertex chain's growth).
+_FIRST_CONVERGENCE_CHECK = 4
 
+
+#: ``sigma / nu`` of a shift-invert (``nu`` a Gershgorin bound): ``sigma I - M`` is then
+#: positive definite however tight the bound.
+SHIFT_ABOVE_GERSHGORIN = 1.0 + 1e-6
 
 #: Most ARPACK restarts (each about 20 operator applications): bounds the cost of an
 #: eigenvalue on an ill-conditioned operator instead of ARPACK's default ``10 N``.
@@ -49,13 +56,13 @@ def extreme_eigenpair(
         lam, vec = np.linalg.eigh(0.5 * (dense + dense.T))
         return float(lam[-1]), vec[:, -1]
     v0 = np.random.default_rng(0).standard_normal(size)
-    if not np.any(apply(v0)):  # the zero operator (no edges): ARPACK cannot start from it
-        return 0.0, v0 / np.linalg.norm(v0)
     if start is not None and start.shape == (size,) and np.linalg.norm(start) > 0:
         v0 = start / np.linalg.norm(start) + 0.1 * v0 / np.linalg.norm(v0)
         found = _short_lanczos(apply, v0)
         if found is not None:
             return found
+    if not np.any(apply(v0)):  # the zero operator (no edges): ARPACK cannot start from it
+        return 0.0, v0 / np.linalg.norm(v0)
     op = spla.LinearOperator((size, size), matvec=apply, dtype=float)
     try:
         lam, vec = spla.eigsh(op, k=1, which='LA', v0=v0, tol=1e-12, maxiter=restarts)
@@ -67,6 +74,43 @@ def extreme_eigenpair(
         v = v0 / np.linalg.norm(v0)
         return float(v @ apply(v)), v
     return float(lam[0]), vec[:, 0]
+
+
+def shifted_inverse_top(
+    solve_shifted: Callable[[FloatArray], FloatArray],
+    sigma: float,
+    size: int,
+    start: FloatArray | None = None,
+) -> tuple[float, FloatArray] | None:
+    """``lambda_max(M) = sigma - 1 / mu_max((sigma I - M)^-1)`` from solves with ``sigma I - M``.
+
+    ``sigma`` must lie above ``lambda_max(M)`` (a Gershgorin bound), so ``sigma I - M`` is
+    positive definite and the top of ``M``, however clustered within its whole spectrum, is
+    well separated in ``(sigma I - M)^-1`` (eigenvalues ``1 / (sigma - lambda_k)``). Lanczos
+    by :func:`extreme_eigenpair`; ``None`` when ``mu <= 0`` (the shift was not above).
+    """
+    mu, vector = extreme_eigenpair(solve_shifted, size, start)
+    if mu <= 0.0:
+        return None
+    return sigma - 1.0 / mu, vector
+
+
+def _ritz_converged(alpha: FloatArray, beta: FloatArray) -> bool:
+    """Whether the top Ritz pair of the Lanczos tridiagonal so far has converged.
+
+    ``alpha`` (``j`` diagonal entries) and ``beta`` (``j`` off-diagonal ones, the last
+    coupling to the next basis vector): the top Ritz pair ``(theta, V s)`` of ``T_j`` has
+    residual ``|beta_j s_j|``, checked against ``_LANCZOS_TOLERANCE |theta|`` after every
+    step, so a warm-started run stops as soon as it can (each step costs one product).
+    """
+    j = alpha.shape[0]
+    if j < _FIRST_CONVERGENCE_CHECK:
+        return False
+    t = np.zeros((j, j))
+    t.flat[:: j + 1] = alpha
+    t.flat[j :: j + 1] = beta[:-1]
+    lam, vec = np.linalg.eigh(t)  # reads the lower triangle
+    return bool(abs(beta[-1] * vec[-1, -1]) <= _LANCZOS_TOLERANCE * abs(lam[-1]))
 
 
 def _short_lanczos(
@@ -88,7 +132,9 @@ def _short_lanczos(
             w = w - basis[: j + 1].T @ (basis[: j + 1] @ w)
             w = w - basis[: j + 1].T @ (basis[: j + 1] @ w)
             beta[j] = float(np.linalg.norm(w))
-            if beta[j] <= 1e-14 * max(abs(alpha[j]), 1e-300):
+            if beta[j] <= 1e-14 * max(abs(alpha[j]), 1e-300) or _ritz_converged(
+                alpha[: j + 1], beta[: j + 1]
+            ):
                 used = j + 1
                 break
             basis[j + 1] = w / beta[j]

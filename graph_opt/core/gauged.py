@@ -28,7 +28,7 @@ import scipy.sparse as sp
 
 from graph_opt.core.block_factor import Factor, block_diagonal, symmetric_sqrt_factors
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
-from graph_opt.core.eigensolvers import extreme_eigenpair
+from graph_opt.core.eigensolvers import SHIFT_ABOVE_GERSHGORIN, shifted_inverse_top
 from graph_opt.core.gauged_operator import GaugedOperator
 from graph_opt.core.ordering import (
     Ordering,
@@ -244,15 +244,12 @@ class BlockLaplacian(GaugedOperator):
         size = matrix.shape[0]
         if size <= 64:
             return None
-        sigma = (1.0 + 1e-6) * self.gershgorin_bound(spectrum)
+        sigma = SHIFT_ABOVE_GERSHGORIN * self.gershgorin_bound(spectrum)
         shifted = Factor(sp.csc_matrix(sigma * sp.identity(size) - matrix))
         lu = shifted.lu
         if lu is None:
             return None
-        mu, vector = extreme_eigenpair(lambda v: np.asarray(lu.solve(v)), size, start)
-        if mu <= 0.0:
-            return None
-        return sigma - 1.0 / mu, vector
+        return shifted_inverse_top(lambda v: np.asarray(lu.solve(v)), sigma, size, start)
 
     def apply_full(self, v: FloatArray) -> FloatArray:
         """``M v`` with the assembled matrix."""

@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 from graph_opt.core.criteria import Criterion, Spectrum
+from graph_opt.core.eigensolvers import extreme_eigenpair
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
 Values = dict[Criterion, float]
@@ -245,13 +246,38 @@ class GrowingInverse:
         n = self.size
         return float(np.trace(self.z[:n, :n]))
 
-    def smallest_eigenvalue(self, spectrum: Spectrum, notes: list[str]) -> float:
-        """``lambda_min(M_r)`` or the smallest non-gauge eigenvalue of ``M``."""
+    def smallest_eigenpair(
+        self,
+        spectrum: Spectrum,
+        notes: list[str],
+        solve: Callable[[FloatArray], FloatArray] | None = None,
+    ) -> tuple[float, FloatArray]:
+        """``lambda_min(M_r)`` (or the smallest non-gauge eigenvalue of ``M``) and its vector.
+
+        Power iteration (then ARPACK) on ``Z``, warm-started from the last step's vector.
+        With ``solve``, another ``v -> M_r^-1 v`` (the banded factorization of
+        :class:`~graph_opt.core.growth_band.GrowthBand`), Lanczos on it instead
+        (:func:`~graph_opt.core.eigensolvers.extreme_eigenpair`: a solve costs more than a
+        product with ``Z`` of that size, and Lanczos needs fewer). The vector has
+        ``N`` entries (anchored) or ``N + b`` (non-zero spectrum: the unreduced ``M``).
+        """
         n = self.size
         z = self.z[:n, :n]
+        inverse = solve if solve is not None else (lambda v: z @ v)
+
+        def top(
+            apply: Callable[[FloatArray], FloatArray], start: FloatArray
+        ) -> tuple[float, FloatArray, bool]:
+            if solve is None:
+                return _dominant_eigenpair(apply, start)
+            tried: list[str] = []
+            value, vector = extreme_eigenpair(apply, start.shape[0], start, tried)
+            return value, vector, not tried
+
         if spectrum is Spectrum.ANCHORED:
             start = self._extend(self._eigenvector, n)
-            lam, self._eigenvector, converged = _dominant_eigenpair(lambda v: z @ v, start)
+            lam, vector, converged = top(inverse, start)
+            self._eigenvector = vector
         else:
             b, nodes = self.block, self.nodes
             full = nodes * b
@@ -263,19 +289,20 @@ class GrowingInverse:
             def pseudo_inverse(v: FloatArray) -> FloatArray:
                 v = project(v)
                 x = np.zeros(full)
-                x[b:] = z @ v[b:]
+                x[b:] = inverse(v[b:])
                 return project(x)
 
             start = project(self._extend(self._pseudo_eigenvector, full))
             if np.linalg.norm(start) == 0.0:
                 start = project(np.linspace(1.0, 2.0, full))
-            lam, self._pseudo_eigenvector, converged = _dominant_eigenpair(pseudo_inverse, start)
+            lam, vector, converged = top(pseudo_inverse, start)
+            self._pseudo_eigenvector = vector
         if not converged:
             notes.append(
                 f'E: the eigensolver on the kept inverse did not converge in '
                 f'{_POWER_ITERATIONS} power steps and {_ARPACK_MAX_RESTARTS} ARPACK restarts'
             )
-        return 1.0 / lam
+        return 1.0 / lam, vector
 
     @staticmethod
     def _extend(vector: FloatArray | None, size: int) -> FloatArray:
@@ -292,7 +319,7 @@ class GrowingInverse:
         if n == 0:
             return math.nan
         if criterion is Criterion.E:
-            return self.smallest_eigenvalue(spectrum, notes)
+            return self.smallest_eigenpair(spectrum, notes)[0]
         if criterion is Criterion.D:
             extra = self.block * math.log(self.nodes) if spectrum is Spectrum.NONZERO else 0.0
             return math.exp((self.log_det + extra) / n)

@@ -4,7 +4,9 @@ Step ``k`` of the growth adds vertex ``k`` (in id order) and its edges to vertic
 :class:`GrowthState` gives all five criteria of one block Laplacian (``Y`` or an ``L_gamma``)
 at any step, from a :class:`~graph_opt.core.growing_inverse.GrowingInverse` while one is
 affordable and from the sparse matrix otherwise, and checks itself (:mod:`growth_checks`).
-T is a running sum and E~ is Lanczos on the sparse matrix. :func:`until_first_loop` is the
+T is a running sum and E~ is Lanczos on the sparse matrix; while the graph is narrow in growth
+order (before its first loop closure) E and E~ iterate on banded factorizations instead
+(:mod:`growth_band`). :func:`until_first_loop` is the
 paper's reduced FRH; the experiment that drives two states side by side is
 :mod:`graph_opt.core.experiment`.
 """
@@ -21,13 +23,18 @@ import numpy as np
 import scipy.sparse as sp
 
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
-from graph_opt.core.eigensolvers import extreme_eigenpair
+from graph_opt.core.eigensolvers import (
+    SHIFT_ABOVE_GERSHGORIN,
+    extreme_eigenpair,
+    shifted_inverse_top,
+)
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, edge_information
 from graph_opt.core.gauged import BlockLaplacian
 from graph_opt.core.gauged_operator import CERTIFIED_RESIDUAL
 from graph_opt.core.graph_structure import is_connected
 from graph_opt.core.growing_inverse import GrowingInverse
+from graph_opt.core.growth_band import GrowthBand
 from graph_opt.core.growth_checks import (
     D_CERTIFIED,
     FIRST_LOG_DET_CHECK,
@@ -81,6 +88,9 @@ class GrowthState:
     from the edges added so far. ``Z`` is kept dense only while it is affordable (at most
     :data:`MAX_DENSE_SIZE` rows and :data:`MAX_WOODBURY_WORK` of Woodbury work over the
     growth); otherwise D, A and E come from the sparse matrix rebuilt at each evaluated step.
+    While every edge so far is within :data:`~graph_opt.core.growth_band.MAX_GROWTH_BAND`
+    vertices in growth order, E and E~'s shift-invert run on :attr:`bands` (``O(N)`` per
+    step for a chain, where ``Z``'s products cost ``O(N^2)``).
     Every evaluation first runs the checks of :mod:`growth_checks` on each kept inverse
     (their time is kept in :attr:`check_seconds`); :attr:`accuracy` says what the last
     evaluation found.
@@ -93,12 +103,15 @@ class GrowthState:
     #: Keep ``Z`` dense (``None``: decide by :func:`dense_growth` on this matrix's block).
     dense: bool | None = None
     inverses: dict[Criterion, GrowingInverse] = field(init=False)
+    #: The band of E's and E~'s matrices while the graph is narrow (:mod:`growth_band`).
+    bands: dict[Criterion, GrowthBand] = field(init=False)
     nodes: int = field(init=False, default=1)
     check_seconds: float = field(init=False, default=0.0)
     accuracy: StepAccuracy = field(init=False, default_factory=StepAccuracy)
     _edge_end: IntArray = field(init=False, repr=False)
     _incidence: sp.csr_matrix = field(init=False, repr=False)
-    _incidence_t: sp.csr_matrix = field(init=False, repr=False)
+    _prefix: sp.csr_matrix | None = field(init=False, default=None, repr=False)
+    _weights: dict[int, sp.bsr_matrix] = field(default_factory=dict, init=False, repr=False)
     _trace: dict[Criterion, float] = field(init=False, repr=False)
     _top: dict[Criterion, FloatArray] = field(default_factory=dict, init=False, repr=False)
     _norms: dict[int, FloatArray] = field(default_factory=dict, init=False, repr=False)
@@ -121,6 +134,13 @@ class GrowthState:
             if key not in shared:
                 shared[key] = GrowingInverse(b, self.node_count, dense)
             self.inverses[c] = shared[key]
+        bands: dict[int, GrowthBand] = {}
+        self.bands = {}
+        for c in (Criterion.E, Criterion.ETILDE):
+            key = id(self.blocks[c])
+            if key not in bands:
+                bands[key] = GrowthBand(b, self.node_count)
+            self.bands[c] = bands[key]
         self._trace = dict.fromkeys((Criterion.T, Criterion.ETILDE), 0.0)
         m = self.edges.shape[0]
         idx = np.arange(b)
@@ -129,7 +149,6 @@ class GrowthState:
             (np.tile([1.0, -1.0], m * b), (np.repeat(np.arange(m * b), 2), cols.reshape(-1))),
             shape=(m * b, self.node_count * b),
         )
-        self._incidence_t = sp.csr_matrix(self._incidence.T)
 
     @property
     def block(self) -> int:
@@ -156,6 +175,8 @@ class GrowthState:
         neighbours = np.where(pair[:, 0] == k, pair[:, 1], pair[:, 0])
         for c, inverse in self._distinct():
             inverse.add_vertex(neighbours, self.blocks[c][lo:hi])
+        for c, band in {id(band): (c, band) for c, band in self.bands.items()}.values():
+            band.add_edges(pair, self.blocks[c][lo:hi])
         touches_anchor = (pair == 0).any(axis=1)
         ends = np.where(touches_anchor, 1.0, 2.0)
         if self.spectrum is Spectrum.NONZERO:
@@ -170,27 +191,46 @@ class GrowthState:
     ) -> Callable[[FloatArray], FloatArray]:
         """``v -> M v`` of the current matrix (``M_r``: the anchor's block dropped)."""
         b = self.block
-        rows = self._edge_end[self.nodes - 1] * b
         anchored = (spectrum or self.spectrum) is Spectrum.ANCHORED
         first = b if anchored else 0
         stop = self.nodes * b
-        blocks = self.blocks[criterion]
-        incidence, transposed = self._incidence, self._incidence_t
+        incidence = self._prefix_incidence()
+        weight = self._prefix_weight(criterion)
 
         def apply(v: FloatArray) -> FloatArray:
-            # Products with the whole graph's incidence, the later edges and vertices masked:
-            # cheaper at this size than slicing sparse matrices at every step.
-            full = np.zeros(incidence.shape[1])
-            full[first:stop] = v
-            d = incidence @ full
-            d[rows:] = 0.0
-            if b == 1:
-                w = blocks[:, 0, 0] * d
-            else:
-                w = (blocks @ d.reshape(-1, b, 1)).reshape(-1)
-            return np.asarray(transposed @ w)[first:stop]
+            full = np.zeros(stop)
+            full[first:] = v
+            return np.asarray(incidence.T @ (weight @ (incidence @ full)))[first:]
 
         return apply
+
+    def _prefix_weight(self, criterion: Criterion) -> sp.bsr_matrix:
+        """``W``: the current edges' blocks as one block-diagonal matrix (cached per step)."""
+        blocks = self.blocks[criterion]
+        m, b = self.edge_count, self.block
+        cached = self._weights.get(id(blocks))
+        if cached is None or cached.shape[0] != m * b:
+            cached = sp.bsr_matrix(
+                (blocks[:m], np.arange(m), np.arange(m + 1)), shape=(m * b, m * b)
+            )
+            self._weights[id(blocks)] = cached
+        return cached
+
+    def _prefix_incidence(self) -> sp.csr_matrix:
+        """The incidence (x) ``I_b`` of the edges and vertices grown so far (cached per step).
+
+        Edges are in growth order, so the current ones are the first rows, and they reach
+        only the current vertices: the prefix is a view of the whole graph's arrays.
+        """
+        if self._prefix is None or self._prefix.shape[1] != self.nodes * self.block:
+            rows = self.edge_count * self.block
+            whole = self._incidence
+            entries = int(whole.indptr[rows])
+            self._prefix = sp.csr_matrix(
+                (whole.data[:entries], whole.indices[:entries], whole.indptr[: rows + 1]),
+                shape=(rows, self.nodes * self.block),
+            )
+        return self._prefix
 
     def _rebuilt(self, criterion: Criterion) -> BlockLaplacian:
         """The matrix so far built from scratch: the reference path, used once ``Z`` is lost."""
@@ -328,16 +368,24 @@ class GrowthState:
         converged after 100 restarts at every step, the growth's cost there). ARPACK is
         therefore given :data:`_ETILDE_RESTARTS` restarts only, and a pair whose residual is
         above ``CERTIFIED_RESIDUAL`` is recomputed by Lanczos on ``(sigma I - M)^-1``
-        (:meth:`~graph_opt.core.gauged.BlockLaplacian.largest_by_shift_invert`, one sparse
-        factorization), and so is the next step's first; a pair neither certifies is noted.
+        (one factorization of ``sigma I - M``: banded while :attr:`bands` holds, else
+        :meth:`~graph_opt.core.gauged.BlockLaplacian.largest_by_shift_invert`'s sparse one),
+        and so is the next step's first; a pair neither certifies is noted.
         """
         size = self.block * (self.nodes - 1)
         full = size if self.spectrum is Spectrum.ANCHORED else size + self.block
         product = self._product(criterion)
         start = GrowingInverse._extend(self._top.get(criterion), full)
 
+        band = self.bands[criterion]
+
         def shift_invert(vector: FloatArray) -> tuple[tuple[float, FloatArray] | None, float]:
-            found = self._rebuilt(criterion).largest_by_shift_invert(self.spectrum, vector)
+            if band.exceeded:
+                found = self._rebuilt(criterion).largest_by_shift_invert(self.spectrum, vector)
+            else:
+                sigma = SHIFT_ABOVE_GERSHGORIN * band.gershgorin_bound(self.nodes, self.spectrum)
+                solve = band.solver(self.nodes, self.spectrum, sigma)
+                found = None if solve is None else shifted_inverse_top(solve, sigma, full, vector)
             return found, (math.inf if found is None else eigenpair_residual(product, *found))
 
         if criterion in self._clustered:
@@ -364,6 +412,32 @@ class GrowthState:
         self._top[criterion] = vector
         return value
 
+    def _smallest(self, inverse: GrowingInverse, notes: list[str]) -> float:
+        """E: by banded solves while the graph is narrow, else from the kept inverse ``Z``.
+
+        While the band holds (:class:`~graph_opt.core.growth_band.GrowthBand`), Lanczos runs
+        on the banded factorization's solves (``O(N w^2)`` each instead of ``O(N^2)`` with
+        ``Z``), when it converged (residual of ``mu`` below ``1e-9`` relative) and the
+        factorization ``F = M_r + E`` is accurate enough: ``||E|| <= CERTIFIED_RESIDUAL E`` by
+        one solve's backward error (:func:`~graph_opt.core.growth_checks.solve_backward_error`;
+        a random right-hand side's solve is dominated by the smallest eigenvectors). Both
+        ``1 / mu`` and the Rayleigh quotient ``rho = v^T M v`` of its vector (square-root
+        product) are then within ``||E||`` of E; ``rho`` is returned, its error second order
+        (about ``||E v||^2 / gap``: INTEL's first 78 vertices, ``||E|| / E ~ 1.6e-8``, gave
+        ``1 / mu`` 1.6e-8 off the refined sparse reference). Otherwise the kept inverse's
+        power iteration decides, as without a band.
+        """
+        solve = self.bands[Criterion.E].solver(self.nodes, Spectrum.ANCHORED)
+        if solve is not None:
+            tried: list[str] = []
+            value, vector = inverse.smallest_eigenpair(self.spectrum, tried, solve)
+            reduced = self._product(Criterion.E, Spectrum.ANCHORED)
+            error = solve_backward_error(solve, reduced, inverse.size, seed=self.nodes)
+            if not tried and error <= CERTIFIED_RESIDUAL * value:
+                v = vector / np.linalg.norm(vector)
+                return float(v @ self._product(Criterion.E)(v))
+        return inverse.smallest_eigenpair(self.spectrum, notes)[0]
+
     def criteria(self, which: tuple[Criterion, ...] = ALL_CRITERIA, final: bool = False) -> Values:
         """The criteria of the graph grown so far, after :meth:`check` (``final``: last step)."""
         self.accuracy = StepAccuracy()
@@ -381,6 +455,8 @@ class GrowthState:
                 if id(inverse) not in rebuilt:
                     rebuilt[id(inverse)] = self._rebuilt(c)
                 out[c] = rebuilt[id(inverse)].criterion(c, self.spectrum)
+            elif c is Criterion.E and inverse is not None:
+                out[c] = self._smallest(inverse, notes)
             elif inverse is not None:
                 out[c] = inverse.criterion(c, self.spectrum, notes)
             elif c is Criterion.T:
