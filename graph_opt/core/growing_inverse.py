@@ -1,7 +1,8 @@
 """The kept inverse of the growth experiment: ``Z = M_r^-1`` of a block Laplacian under growth.
 
-:class:`GrowingInverse` keeps ``Z`` exact while vertices and edges are added: a vertex hanging
-off one edge extends ``Z`` by one block row in ``O(N b^2)``, and every further edge is a
+:class:`GrowingInverse` keeps ``Z`` exact while vertices and edges are added: held by the
+spanning tree until the first cycle (``O(b^3)`` per vertex), then dense, where a vertex hanging
+off one edge extends ``Z`` by one block row in ``O(N b^2)`` and every further edge is a
 rank-``b`` Woodbury update in ``O(N^2 b)``. With ``Z`` at hand D (log-determinant by the matrix
 determinant lemma) and A (trace of ``Z``) cost nothing per step and E is the largest eigenvalue
 of ``Z`` by warm-started power iteration. Its self-checks are in :mod:`growth_checks`; the
@@ -82,7 +83,9 @@ class GrowingInverse:
     block
         Block size ``b`` (1 for ``L_gamma``, ``l`` for ``Y``).
     capacity
-        Most vertices the graph will have (``Z`` is preallocated).
+        Most vertices the graph will have (``Z`` is allocated for them when it is formed).
+    dense
+        Whether a dense ``Z`` may be formed (``N^2`` floats).
 
     Notes
     -----
@@ -108,8 +111,16 @@ class GrowingInverse:
     5e-15 and ``|Z M_r - I|`` at 1e-12 over the whole of INTEL. The ``det(I + B S) >= 1`` test
     did not see the drift (``det`` stays above 1); the probes of :mod:`growth_checks` do.
 
-    ``lost`` turns true when an update cannot be made (singular ``M_r``) or shows lost accuracy
-    (``det(I + B S) < 1``, impossible in exact arithmetic); callers then rebuild.
+    **No dense ``Z`` while the graph is a tree**: before the first edge that closes a cycle,
+    ``Z = P C P^T`` (``P`` the path matrix of the spanning tree, ``C`` its edges' covariances),
+    so the tree itself is kept (each vertex's parent and ``B^-1``, and the diagonal blocks
+    ``Z_pp`` for the trace); :meth:`apply` is two sweeps over it, and the dense ``Z`` is formed
+    (:meth:`materialize`, replaying the rows above) only when a Woodbury update, a rebuild or
+    the power iteration on ``Z`` needs it. A chain's whole growth needs none.
+
+    ``lost`` turns true when an update cannot be made (singular ``M_r``), shows lost accuracy
+    (``det(I + B S) < 1``, impossible in exact arithmetic) or needs a dense ``Z`` that may not
+    be formed (:attr:`dense` false); callers then rebuild.
     """
 
     block: int
@@ -126,14 +137,58 @@ class GrowingInverse:
     #: it (:class:`~graph_opt.core.growth_checks.LogDetCheck`; 0 before the first check).
     log_det_uncertainty: float = 0.0
     z: FloatArray = field(init=False, repr=False)
+    #: ``Z`` is held implicitly by its spanning tree (no Woodbury update or rebuild yet).
+    tree: bool = field(init=False, default=True)
+    _parent: IntArray = field(init=False, repr=False)
+    _cov: FloatArray = field(init=False, repr=False)
+    _diagonal: FloatArray = field(init=False, repr=False)
     _eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
     _pseudo_eigenvector: FloatArray | None = field(init=False, default=None, repr=False)
 
     def __post_init__(self) -> None:
-        size = max(self.capacity - 1, 0) * self.block if self.dense else 0
+        b = self.block
+        self.z = np.zeros((0, 0))
+        self._parent = np.zeros(self.capacity, dtype=np.int64)
+        self._cov = np.zeros((self.capacity, b, b))
+        self._diagonal = np.zeros((self.capacity, b, b))
+
+    def materialize(self) -> bool:
+        """Form the dense ``Z`` from the tree (``O(N^2)``, once); ``False`` if it may not be.
+
+        Needed by the first Woodbury update, a rebuild and the power iteration on ``Z``. An
+        inverse that may not be dense (:attr:`dense` false: too large) is lost instead, and
+        its criteria come from the rebuilt sparse matrix from then on.
+        """
+        if self.lost:
+            return False
+        if not self.tree:
+            return True
+        if not self.dense:
+            self.lost = True
+            return False
+        size = max(self.capacity - 1, 0) * self.block
         self.z = np.zeros((size, size))
-        # Without a dense Z every criterion comes from the rebuilt sparse matrix.
-        self.lost = self.lost or not self.dense
+        self.tree = False
+        nodes, self.nodes = self.nodes, 1
+        for vertex in range(1, nodes):
+            self._extend_rows(int(self._parent[vertex]), self._cov[vertex])
+            self.nodes += 1
+        return True
+
+    def _extend_rows(self, j: int, cov: FloatArray) -> None:
+        """The next vertex's rows and columns of the dense ``Z``, joined to ``j`` by ``cov^-1``."""
+        n_old = self.size
+        p = self._rows(self.nodes)
+        z = self.z
+        if j == 0:
+            z[p, :n_old] = 0.0
+            z[:n_old, p] = 0.0
+            z[p, p] = cov
+        else:
+            rj = self._rows(j)
+            z[p, :n_old] = z[rj, :n_old]
+            z[:n_old, p] = z[:n_old, rj]
+            z[p, p] = z[rj, rj] + cov
 
     @property
     def size(self) -> int:
@@ -171,20 +226,14 @@ class GrowingInverse:
             return
         first = order[0]
         j = int(neighbours[first])
-        n_old = self.size
-        p = self._rows(self.nodes)
-        z = self.z
         cov = np.linalg.inv(blocks[first])
         cov = 0.5 * (cov + cov.T)
-        if j == 0:
-            z[p, :n_old] = 0.0
-            z[:n_old, p] = 0.0
-            z[p, p] = cov
-        else:
-            rj = self._rows(j)
-            z[p, :n_old] = z[rj, :n_old]
-            z[:n_old, p] = z[:n_old, rj]
-            z[p, p] = z[rj, rj] + cov
+        k = self.nodes
+        self._parent[k] = j
+        self._cov[k] = cov
+        self._diagonal[k] = cov if j == 0 else self._diagonal[j] + cov
+        if not self.tree:
+            self._extend_rows(j, cov)
         self.nodes += 1
         self.log_det += float(np.linalg.slogdet(blocks[first])[1])
         for index in range(len(neighbours)):
@@ -202,7 +251,7 @@ class GrowingInverse:
 
     def add_edge(self, a: int, c: int, block: FloatArray) -> None:
         """Add an edge with PSD ``block`` between present vertices ``a`` and ``c``."""
-        if self.lost:
+        if not self.materialize():
             return
         b = self.block
         n = self.size
@@ -230,6 +279,10 @@ class GrowingInverse:
     def reset(self, inverse: FloatArray, log_det: float, uncertainty: float = 0.0) -> None:
         """Replace ``Z`` and the log-determinant by freshly computed ones (a rebuild)."""
         n = self.size
+        if self.tree:
+            size = max(self.capacity - 1, 0) * self.block
+            self.z = np.zeros((size, size))
+            self.tree = False
         self.z[:n, :n] = 0.5 * (inverse + inverse.T)
         self.log_det = log_det
         self.log_det_uncertainty = uncertainty
@@ -237,13 +290,35 @@ class GrowingInverse:
         self._eigenvector = self._pseudo_eigenvector = None
 
     def apply(self, v: FloatArray) -> FloatArray:
-        """``Z v``."""
+        """``Z v`` (``v`` of ``N`` rows, one or more columns).
+
+        On the tree, ``Z = P C P^T`` with ``P`` the vertex-by-edge path matrix (``I`` where
+        the tree edge lies on the path from the anchor to the vertex) and ``C`` the edges'
+        covariances ``B^-1``: ``P^T v`` sums ``v`` over each edge's subtree, ``P`` sums the
+        result along each vertex's path (two sweeps, no dense ``Z``).
+        """
         n = self.size
-        return np.asarray(self.z[:n, :n] @ v)
+        if not self.tree:
+            return np.asarray(self.z[:n, :n] @ v)
+        if n == 0:
+            return np.zeros_like(v)
+        nodes, b = self.nodes, self.block
+        parent = self._parent
+        sums = np.zeros((nodes, b, v.size // n))
+        sums[1:] = v.reshape(nodes - 1, b, -1)
+        for vertex in range(nodes - 1, 0, -1):
+            sums[parent[vertex]] += sums[vertex]
+        edge = self._cov[1:nodes] @ sums[1:]
+        paths = np.zeros_like(sums)
+        for vertex in range(1, nodes):
+            paths[vertex] = paths[parent[vertex]] + edge[vertex - 1]
+        return paths[1:].reshape(v.shape)
 
     def trace(self) -> float:
         """``tr Z``."""
         n = self.size
+        if self.tree:
+            return float(np.trace(self._diagonal[1 : self.nodes], axis1=1, axis2=2).sum())
         return float(np.trace(self.z[:n, :n]))
 
     def smallest_eigenpair(
@@ -262,6 +337,8 @@ class GrowingInverse:
         ``N`` entries (anchored) or ``N + b`` (non-zero spectrum: the unreduced ``M``).
         """
         n = self.size
+        if solve is None and not self.materialize():
+            raise ValueError('no dense Z for power iteration: the inverse is lost')
         z = self.z[:n, :n]
         inverse = solve if solve is not None else (lambda v: z @ v)
 
@@ -331,6 +408,6 @@ class GrowingInverse:
                 b = self.block
                 select = np.zeros((n, b))
                 select[np.arange(n), np.arange(n) % b] = 1.0
-                trace -= float(np.sum(select * (self.z[:n, :n] @ select))) / self.nodes
+                trace -= float(np.sum(select * self.apply(select))) / self.nodes
             return n / trace
         raise ValueError(f'{criterion.value} is not kept by GrowingInverse')

@@ -53,9 +53,11 @@ Values = dict[Criterion, float]
 
 #: Largest ``Z`` kept dense (``N = l (n - 1)`` rows of the FIM: 800 MB), and the most
 #: Woodbury work (``loop-closing edges x N^2 l`` multiply-adds) worth paying over the growth;
-#: beyond either, criteria are computed from the sparse matrix rebuilt at each evaluated step
-#: instead (the path a lost ``Z`` takes), which ``--every K`` makes affordable. The choice is
-#: made once, on the FIM's sizes, for both sides (:func:`dense_growth`).
+#: beyond either, ``Z`` is kept only while its tree holds it (no cycle yet, see
+#: :class:`GrowingInverse`) and criteria are computed from the sparse matrix rebuilt at each
+#: evaluated step after that (the path a lost ``Z`` takes), which ``--every K`` makes
+#: affordable. The choice is made once, on the FIM's sizes, for both sides
+#: (:func:`dense_growth`).
 MAX_DENSE_SIZE = 10_000
 MAX_WOODBURY_WORK = 1e12
 #: ARPACK restarts for E~ before shift-invert takes over (:meth:`GrowthState._largest`).
@@ -110,7 +112,9 @@ class GrowthState:
     accuracy: StepAccuracy = field(init=False, default_factory=StepAccuracy)
     _edge_end: IntArray = field(init=False, repr=False)
     _incidence: sp.csr_matrix = field(init=False, repr=False)
-    _prefix: sp.csr_matrix | None = field(init=False, default=None, repr=False)
+    _prefix: tuple[sp.csr_matrix, sp.csc_matrix] | None = field(
+        init=False, default=None, repr=False
+    )
     _weights: dict[int, sp.bsr_matrix] = field(default_factory=dict, init=False, repr=False)
     _trace: dict[Criterion, float] = field(init=False, repr=False)
     _top: dict[Criterion, FloatArray] = field(default_factory=dict, init=False, repr=False)
@@ -194,13 +198,13 @@ class GrowthState:
         anchored = (spectrum or self.spectrum) is Spectrum.ANCHORED
         first = b if anchored else 0
         stop = self.nodes * b
-        incidence = self._prefix_incidence()
+        incidence, transposed = self._prefix_incidence()
         weight = self._prefix_weight(criterion)
 
         def apply(v: FloatArray) -> FloatArray:
             full = np.zeros(stop)
             full[first:] = v
-            return np.asarray(incidence.T @ (weight @ (incidence @ full)))[first:]
+            return np.asarray(transposed @ (weight @ (incidence @ full)))[first:]
 
         return apply
 
@@ -216,20 +220,22 @@ class GrowthState:
             self._weights[id(blocks)] = cached
         return cached
 
-    def _prefix_incidence(self) -> sp.csr_matrix:
-        """The incidence (x) ``I_b`` of the edges and vertices grown so far (cached per step).
+    def _prefix_incidence(self) -> tuple[sp.csr_matrix, sp.csc_matrix]:
+        """The incidence (x) ``I_b`` of the edges and vertices grown so far, and its transpose.
 
         Edges are in growth order, so the current ones are the first rows, and they reach
-        only the current vertices: the prefix is a view of the whole graph's arrays.
+        only the current vertices: the prefix is a view of the whole graph's arrays (made
+        once per step).
         """
-        if self._prefix is None or self._prefix.shape[1] != self.nodes * self.block:
+        if self._prefix is None or self._prefix[0].shape[1] != self.nodes * self.block:
             rows = self.edge_count * self.block
             whole = self._incidence
             entries = int(whole.indptr[rows])
-            self._prefix = sp.csr_matrix(
+            prefix = sp.csr_matrix(
                 (whole.data[:entries], whole.indices[:entries], whole.indptr[: rows + 1]),
                 shape=(rows, self.nodes * self.block),
             )
+            self._prefix = (prefix, prefix.T)
         return self._prefix
 
     def _rebuilt(self, criterion: Criterion) -> BlockLaplacian:
@@ -273,6 +279,10 @@ class GrowthState:
         """Refill ``Z`` from a fresh factorization; the sparse path if that fails its probe."""
         fresh = self._rebuilt(criterion)
         label = f'{criterion.value} inverse' if self.block == 1 else 'inverse'
+        if not inverse.dense:
+            inverse.lost = True
+            self.accuracy.rebuilt.append(f'{label}: {why}; too large to keep dense, sparse path')
+            return
         if fresh.degenerate:
             inverse.lost = True
             self.accuracy.rebuilt.append(f'{label}: {why}; singular, sparse path from here')
@@ -425,7 +435,8 @@ class GrowthState:
         product) are then within ``||E||`` of E; ``rho`` is returned, its error second order
         (about ``||E v||^2 / gap``: INTEL's first 78 vertices, ``||E|| / E ~ 1.6e-8``, gave
         ``1 / mu`` 1.6e-8 off the refined sparse reference). Otherwise the kept inverse's
-        power iteration decides, as without a band.
+        power iteration decides, as without a band (the rebuilt sparse matrix when ``Z`` may
+        not be dense).
         """
         solve = self.bands[Criterion.E].solver(self.nodes, Spectrum.ANCHORED)
         if solve is not None:
@@ -436,7 +447,12 @@ class GrowthState:
             if not tried and error <= CERTIFIED_RESIDUAL * value:
                 v = vector / np.linalg.norm(vector)
                 return float(v @ self._product(Criterion.E)(v))
-        return inverse.smallest_eigenpair(self.spectrum, notes)[0]
+        if inverse.materialize():
+            return inverse.smallest_eigenpair(self.spectrum, notes)[0]
+        matrix = self._rebuilt(Criterion.E)
+        value = matrix.criterion(Criterion.E, self.spectrum)
+        notes.extend(matrix.notes())
+        return value
 
     def criteria(self, which: tuple[Criterion, ...] = ALL_CRITERIA, final: bool = False) -> Values:
         """The criteria of the graph grown so far, after :meth:`check` (``final``: last step)."""

@@ -15,6 +15,7 @@ import pytest
 from graph_opt.core import growing_inverse
 from graph_opt.core.criteria import Criterion, Spectrum
 from graph_opt.core.fim import Frame, edge_information
+from graph_opt.core.growing_inverse import GrowingInverse
 from graph_opt.core.growth import fim_growth, growth_order, laplacian_growth
 from graph_opt.core.growth_band import MAX_GROWTH_BAND, GrowthBand
 from graph_opt.core.pose_graph import PoseGraph
@@ -162,3 +163,51 @@ def test_growth_e_and_etilde_through_the_band_match_dense_eigenvalues(
                     )
                 )
             assert abs(values[Criterion.ETILDE] - eigenvalues[-1]) <= 1e-10 * eigenvalues[-1]
+
+
+def test_a_tree_inverse_without_dense_z_equals_the_dense_inverse() -> None:
+    """``Z`` held by its spanning tree (products by two sweeps, trace from its diagonal
+    blocks) against ``inv(M_r)``; the first loop-closing edge makes it dense, still exact."""
+    rng = np.random.default_rng(7)
+    n, b = 40, 3
+    parents = np.array([0] + [int(rng.integers(0, k)) for k in range(1, n)])
+    edges = np.column_stack([parents[1:], np.arange(1, n)])
+    blocks = _random_spd(rng, n - 1, b)
+    inverse = GrowingInverse(b, n)
+    for k in range(1, n):
+        inverse.add_vertex(edges[k - 1 : k, 0], blocks[k - 1 : k])
+    assert inverse.tree and inverse.z.size == 0
+    reference = np.linalg.inv(_dense_laplacian(n, edges, blocks)[b:, b:])
+    vectors = rng.standard_normal(((n - 1) * b, 4))
+    assert np.allclose(inverse.apply(vectors), reference @ vectors, rtol=1e-12, atol=1e-12)
+    assert np.allclose(inverse.apply(vectors[:, 0]), reference @ vectors[:, 0], rtol=1e-12)
+    assert inverse.trace() == pytest.approx(np.trace(reference), rel=1e-13)
+    closing = _random_spd(rng, 1, b)[0]
+    inverse.add_edge(3, n - 1, closing)
+    assert not inverse.tree and not inverse.lost
+    grown = _dense_laplacian(
+        n, np.vstack([edges, [[3, n - 1]]]), np.concatenate([blocks, [closing]])
+    )
+    assert np.allclose(inverse.apply(vectors), np.linalg.solve(grown[b:, b:], vectors), rtol=1e-10)
+
+
+def test_a_chain_too_large_for_a_dense_inverse_grows_on_its_tree_and_band() -> None:
+    """``N = 3 (n - 1)`` above ``MAX_DENSE_SIZE``: no dense ``Z`` may be formed, and before
+    the tree and the band every step went to the rebuilt sparse matrix."""
+    from graph_opt.core.analysis import fim_criteria, laplacian_criteria
+    from graph_opt.core.experiment import run_experiment
+    from graph_opt.core.gauged import Method
+    from graph_opt.core.growth import MAX_DENSE_SIZE
+
+    n = MAX_DENSE_SIZE // 3 + 60
+    graph = chain_graph(n)
+    result = run_experiment(graph, every=n // 2)
+    for step in result.steps[1:]:
+        assert step.accuracy.certified, step.accuracy.notes
+        assert step.fim is not None
+        prefix = graph.induced_by_first(step.nodes)
+        fim = fim_criteria(prefix, Frame.LOCAL, Spectrum.ANCHORED, Method.SPARSE)
+        lap = laplacian_criteria(prefix, Frame.LOCAL, Spectrum.ANCHORED)
+        for c in (Criterion.D, Criterion.A, Criterion.E, Criterion.ETILDE):
+            assert step.fim[c] == pytest.approx(fim[c], rel=1e-9), c
+            assert step.laplacian[c] == pytest.approx(lap[c], rel=1e-9), c
