@@ -30,9 +30,11 @@ MAX_GROWTH_BAND = 8
 
 Solve = Callable[[FloatArray], FloatArray]
 
-# LAPACK's banded Cholesky and its solve, called directly: a chain's solve takes about 0.1 ms,
-# and scipy's checking wrappers around them cost a third as much again.
-_PBTRF, _PBTRS = sla.get_lapack_funcs(('pbtrf', 'pbtrs'), (np.zeros(1),))
+# LAPACK's banded and tridiagonal factorizations and solves, called directly: a chain's solve
+# takes about 0.1 ms, and scipy's checking wrappers around them cost a third as much again.
+_PBTRF, _PBTRS, _PTTRF, _PTTRS = sla.get_lapack_funcs(
+    ('pbtrf', 'pbtrs', 'pttrf', 'pttrs'), (np.zeros(1),)
+)
 
 
 @dataclass
@@ -127,6 +129,8 @@ class GrowthBand:
             band[0] += shift
         if band.shape[1] == 0:
             return None
+        if band.shape[0] == 2 and band.shape[1] > 1:
+            return _tridiagonal_solver(band)
         factor, info = _PBTRF(band, lower=1)
         if info != 0 or not np.all(factor[0] ** 2 > SINGULAR_PIVOT * np.maximum(band[0], 1e-300)):
             return None
@@ -136,3 +140,19 @@ class GrowthBand:
             return np.asarray(x)
 
         return solve
+
+
+def _tridiagonal_solver(band: FloatArray) -> Solve | None:
+    """Solves with a tridiagonal matrix (a scalar chain) by ``L D L^T`` (``pttrf``/``pttrs``,
+    a third of the banded routines' time); ``None`` unless every pivot is positive and above
+    ``1e-13`` of its diagonal entry."""
+    diagonal = np.array(band[0])
+    pivots, multipliers, info = _PTTRF(diagonal, band[1, :-1])
+    if info != 0 or not np.all(pivots > SINGULAR_PIVOT * np.maximum(diagonal, 1e-300)):
+        return None
+
+    def solve(v: FloatArray) -> FloatArray:
+        x, _ = _PTTRS(pivots, multipliers, v)
+        return np.asarray(x)
+
+    return solve

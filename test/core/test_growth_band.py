@@ -77,21 +77,30 @@ def test_band_is_the_dense_matrix_band_at_every_step(block: int) -> None:
     assert u == 4 * block - 1  # an edge three poses back: w = 3
 
 
-def test_band_solves_and_shifted_solves_are_the_dense_ones() -> None:
+@pytest.mark.parametrize(('block', 'odometry_only'), [(3, False), (1, False), (1, True)])
+def test_band_solves_and_shifted_solves_are_the_dense_ones(
+    block: int, odometry_only: bool
+) -> None:
+    """Banded Cholesky, and for a scalar chain (tridiagonal) ``L D L^T``, against dense."""
     edges, blocks = _narrow_graph(60, seed=1)
-    band = GrowthBand(3, 60)
+    if odometry_only:
+        chain = edges[:, 1] - edges[:, 0] == 1
+        edges, blocks = edges[chain], blocks[chain]
+    blocks = blocks[:, :block, :block]
+    band = GrowthBand(block, 60)
     band.add_edges(edges, blocks)
+    assert band.half_bandwidth == (1 if odometry_only else 4 * block - 1)
     dense = _dense_laplacian(60, edges, blocks)
-    rhs = np.random.default_rng(2).standard_normal(59 * 3)
+    rhs = np.random.default_rng(2).standard_normal(59 * block)
     solve = band.solver(60, Spectrum.ANCHORED)
     assert solve is not None
-    expected = np.linalg.solve(dense[3:, 3:], rhs)
+    expected = np.linalg.solve(dense[block:, block:], rhs)
     assert np.allclose(solve(rhs), expected, rtol=1e-10, atol=1e-12 * np.abs(expected).max())
     sigma = 1.000001 * band.gershgorin_bound(60, Spectrum.NONZERO)
     shifted = band.solver(60, Spectrum.NONZERO, sigma)
     assert shifted is not None
-    full = np.random.default_rng(3).standard_normal(60 * 3)
-    expected = np.linalg.solve(sigma * np.eye(180) - dense, full)
+    full = np.random.default_rng(3).standard_normal(60 * block)
+    expected = np.linalg.solve(sigma * np.eye(60 * block) - dense, full)
     assert np.allclose(shifted(full), expected, rtol=1e-10, atol=1e-12 * np.abs(expected).max())
     # Below the top eigenvalue the shifted matrix is indefinite: no factorization.
     assert band.solver(60, Spectrum.NONZERO, 0.5 * np.linalg.eigvalsh(dense)[-1]) is None
