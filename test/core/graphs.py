@@ -249,6 +249,45 @@ def dense_laplacian(
     return lap
 
 
+def dense_block_laplacian(n: int, edges: NDArray[np.int64], blocks: FloatArray) -> FloatArray:
+    """``sum_j E_j (x) B_j`` built densely, block by block (paper eq. 29 and eq. 11)."""
+    b = blocks.shape[-1]
+    m = np.zeros((n * b, n * b))
+    for (a, c), block in zip(edges, blocks, strict=True):
+        for i, j, sign in ((a, a, 1.0), (c, c, 1.0), (a, c, -1.0), (c, a, -1.0)):
+            m[i * b : (i + 1) * b, j * b : (j + 1) * b] += sign * block
+    return m
+
+
+def assert_growth_matches_prefix_criteria(
+    graph: PoseGraph,
+    every: int,
+    method: Method,
+    criteria: Iterable[Criterion],
+    rel: float,
+) -> list[int]:
+    """``run_experiment`` on ``graph`` against ``criteria`` of each evaluated prefix graph.
+
+    Every evaluated step after the first must be certified and each of ``criteria`` of both
+    sides within ``rel`` of :func:`~graph_opt.core.analysis.fim_criteria` (by ``method``) and
+    ``laplacian_criteria`` of the graph grown so far. Returns the evaluated vertex counts.
+    """
+    from graph_opt.core.analysis import laplacian_criteria
+    from graph_opt.core.experiment import run_experiment
+
+    result = run_experiment(graph, every=every)
+    for step in result.steps[1:]:
+        assert step.accuracy.certified, step.accuracy.notes
+        assert step.fim is not None
+        prefix = graph.induced_by_first(step.nodes)
+        fim = fim_criteria(prefix, Frame.LOCAL, Spectrum.ANCHORED, method)
+        lap = laplacian_criteria(prefix, Frame.LOCAL, Spectrum.ANCHORED)
+        for c in criteria:
+            assert_close(step.fim[c], fim[c], rel, f'Y {c.value} at n={step.nodes}')
+            assert_close(step.laplacian[c], lap[c], rel, f'L {c.value} at n={step.nodes}')
+    return [s.nodes for s in result.steps]
+
+
 # --- bundled datasets, loaded and analysed once per session ------------------------------
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from graphs import assert_growth_matches_prefix_criteria, dense_block_laplacian
 
 from graph_opt.core import growing_inverse
 from graph_opt.core.criteria import Criterion, Spectrum
@@ -20,16 +21,6 @@ from graph_opt.core.growth import fim_growth, growth_order, laplacian_growth
 from graph_opt.core.growth_band import MAX_GROWTH_BAND, GrowthBand
 from graph_opt.core.pose_graph import PoseGraph
 from graph_opt.core.synthetic import chain_graph
-
-
-def _dense_laplacian(nodes: int, edges: np.ndarray, blocks: np.ndarray) -> np.ndarray:
-    """``sum_j E_j (x) B_j`` entry by entry (eq. 29), the slow reference."""
-    b = blocks.shape[-1]
-    m = np.zeros((nodes * b, nodes * b))
-    for (a, c), block in zip(edges, blocks, strict=True):
-        for i, j, sign in ((a, a, 1.0), (c, c, 1.0), (a, c, -1.0), (c, a, -1.0)):
-            m[i * b : (i + 1) * b, j * b : (j + 1) * b] += sign * block
-    return m
 
 
 def _random_spd(rng: np.random.Generator, count: int, b: int) -> np.ndarray:
@@ -59,7 +50,7 @@ def test_band_is_the_dense_matrix_band_at_every_step(block: int) -> None:
         new = edges.max(axis=1) == k
         band.add_edges(edges[new], blocks[new])
         upto = edges.max(axis=1) <= k
-        dense = _dense_laplacian(k + 1, edges[upto], blocks[upto])
+        dense = dense_block_laplacian(k + 1, edges[upto], blocks[upto])
         for spectrum, first in ((Spectrum.ANCHORED, block), (Spectrum.NONZERO, 0)):
             m = dense[first:, first:]
             got = band._slice(k + 1, spectrum)
@@ -90,7 +81,7 @@ def test_band_solves_and_shifted_solves_are_the_dense_ones(
     band = GrowthBand(block, 60)
     band.add_edges(edges, blocks)
     assert band.half_bandwidth == (1 if odometry_only else 4 * block - 1)
-    dense = _dense_laplacian(60, edges, blocks)
+    dense = dense_block_laplacian(60, edges, blocks)
     rhs = np.random.default_rng(2).standard_normal(59 * block)
     solve = band.solver(60, Spectrum.ANCHORED)
     assert solve is not None
@@ -151,7 +142,7 @@ def test_growth_e_and_etilde_through_the_band_match_dense_eigenvalues(
                 blocks = phi[upto]
             else:
                 blocks = state.blocks[Criterion.E][: int(upto.sum())]
-            dense = _dense_laplacian(k + 1, graph.edges[upto], blocks)
+            dense = dense_block_laplacian(k + 1, graph.edges[upto], blocks)
             b = blocks.shape[-1]
             eigenvalues = (
                 np.linalg.eigvalsh(dense[b:, b:])
@@ -163,12 +154,14 @@ def test_growth_e_and_etilde_through_the_band_match_dense_eigenvalues(
             assert abs(values[Criterion.E] - eigenvalues[0]) <= 1e-9 * eigenvalues[0] + slack
             if make is laplacian_growth:
                 etilde_blocks = state.blocks[Criterion.ETILDE][: int(upto.sum())]
-                top = np.linalg.eigvalsh(_dense_laplacian(k + 1, graph.edges[upto], etilde_blocks))
+                top = np.linalg.eigvalsh(
+                    dense_block_laplacian(k + 1, graph.edges[upto], etilde_blocks)
+                )
                 eigenvalues = (
                     top
                     if spectrum is Spectrum.NONZERO
                     else np.linalg.eigvalsh(
-                        _dense_laplacian(k + 1, graph.edges[upto], etilde_blocks)[1:, 1:]
+                        dense_block_laplacian(k + 1, graph.edges[upto], etilde_blocks)[1:, 1:]
                     )
                 )
             assert abs(values[Criterion.ETILDE] - eigenvalues[-1]) <= 1e-10 * eigenvalues[-1]
@@ -186,7 +179,7 @@ def test_a_tree_inverse_without_dense_z_equals_the_dense_inverse() -> None:
     for k in range(1, n):
         inverse.add_vertex(edges[k - 1 : k, 0], blocks[k - 1 : k])
     assert inverse.tree and inverse.z.size == 0
-    reference = np.linalg.inv(_dense_laplacian(n, edges, blocks)[b:, b:])
+    reference = np.linalg.inv(dense_block_laplacian(n, edges, blocks)[b:, b:])
     vectors = rng.standard_normal(((n - 1) * b, 4))
     assert np.allclose(inverse.apply(vectors), reference @ vectors, rtol=1e-12, atol=1e-12)
     assert np.allclose(inverse.apply(vectors[:, 0]), reference @ vectors[:, 0], rtol=1e-12)
@@ -194,7 +187,7 @@ def test_a_tree_inverse_without_dense_z_equals_the_dense_inverse() -> None:
     closing = _random_spd(rng, 1, b)[0]
     inverse.add_edge(3, n - 1, closing)
     assert not inverse.tree and not inverse.lost
-    grown = _dense_laplacian(
+    grown = dense_block_laplacian(
         n, np.vstack([edges, [[3, n - 1]]]), np.concatenate([blocks, [closing]])
     )
     assert np.allclose(inverse.apply(vectors), np.linalg.solve(grown[b:, b:], vectors), rtol=1e-10)
@@ -203,20 +196,12 @@ def test_a_tree_inverse_without_dense_z_equals_the_dense_inverse() -> None:
 def test_a_chain_too_large_for_a_dense_inverse_grows_on_its_tree_and_band() -> None:
     """``N = 3 (n - 1)`` above ``MAX_DENSE_SIZE``: no dense ``Z`` may be formed, and before
     the tree and the band every step went to the rebuilt sparse matrix."""
-    from graph_opt.core.analysis import fim_criteria, laplacian_criteria
-    from graph_opt.core.experiment import run_experiment
     from graph_opt.core.gauged import Method
     from graph_opt.core.growth import MAX_DENSE_SIZE
 
     n = MAX_DENSE_SIZE // 3 + 60
-    graph = chain_graph(n)
-    result = run_experiment(graph, every=n // 2)
-    for step in result.steps[1:]:
-        assert step.accuracy.certified, step.accuracy.notes
-        assert step.fim is not None
-        prefix = graph.induced_by_first(step.nodes)
-        fim = fim_criteria(prefix, Frame.LOCAL, Spectrum.ANCHORED, Method.SPARSE)
-        lap = laplacian_criteria(prefix, Frame.LOCAL, Spectrum.ANCHORED)
-        for c in (Criterion.D, Criterion.A, Criterion.E, Criterion.ETILDE):
-            assert step.fim[c] == pytest.approx(fim[c], rel=1e-9), c
-            assert step.laplacian[c] == pytest.approx(lap[c], rel=1e-9), c
+    criteria = [Criterion.D, Criterion.A, Criterion.E, Criterion.ETILDE]
+    steps = assert_growth_matches_prefix_criteria(
+        chain_graph(n), n // 2, Method.SPARSE, criteria, 1e-9
+    )
+    assert steps[-1] == n

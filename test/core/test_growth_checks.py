@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from graphs import dataset
+from graphs import assert_growth_matches_prefix_criteria, dataset
 
 from graph_opt.core.criteria import Criterion, Spectrum
 from graph_opt.core.fim import Frame
@@ -69,20 +69,10 @@ def test_an_accurate_kept_log_det_is_not_replaced_by_a_less_accurate_factored_on
 def test_etilde_of_a_long_chain_against_the_dense_reference() -> None:
     """A chain's top spectrum is clustered (relative gaps ~ 1 / n^2): Lanczos alone returned
     182 for the growth's E~ of a 1000-vertex chain (999.998); every step must be right."""
-    from graph_opt.core.analysis import fim_criteria, laplacian_criteria
-    from graph_opt.core.experiment import run_experiment
     from graph_opt.core.gauged import Method
     from graph_opt.core.synthetic import chain_graph
 
-    graph = chain_graph(1000)
-    result = run_experiment(graph, every=333)
-    assert [s.nodes for s in result.steps] == [2, 335, 668, 1000]
-    for step in result.steps[1:]:
-        assert step.accuracy.certified, step.accuracy.notes
-        assert step.fim is not None
-        prefix = graph.induced_by_first(step.nodes)
-        fim = fim_criteria(prefix, Frame.LOCAL, Spectrum.ANCHORED, Method.DENSE)
-        lap = laplacian_criteria(prefix, Frame.LOCAL, Spectrum.ANCHORED)
-        etilde = Criterion.ETILDE
-        assert abs(step.fim[etilde] - fim[etilde]) <= 1e-8 * fim[etilde]
-        assert abs(step.laplacian[etilde] - lap[etilde]) <= 1e-8 * lap[etilde]
+    steps = assert_growth_matches_prefix_criteria(
+        chain_graph(1000), 333, Method.DENSE, [Criterion.ETILDE], 1e-8
+    )
+    assert steps == [2, 335, 668, 1000]
