@@ -1,0 +1,143 @@
+"""Benchmark: cold ``score`` in factorizations of ``L_r``, medians of 9 runs (issue 18).
+
+One cold run is a new ``CandidateScorer`` for the node's default settings
+(``settings_from_yaml(None)``), its ``current()`` criteria and one batch of 100 random
+candidates (``random_candidates(graph, 100, 0)``), divided by
+:func:`graph_opt.commands.score.factorization_seconds` measured right after it, so that each
+ratio is taken within one process at one moment's load. The median over ``--runs`` (9) cold
+runs is printed per graph (city10000, 10k random walk, 10k grid), with the medians of the
+prepare and batch parts in the same unit. The candidates and graphs are built before the clock
+starts; the first run of each graph is a warm-up and is not counted. Each run starts without
+the edge weights :mod:`graph_opt.core.edge_weights` keeps from earlier graphs (``forget()``),
+as the first ``score`` of a process does.
+
+    .venv/bin/python benchmarks/cold_score.py
+    .venv/bin/python benchmarks/cold_score.py --ref /tmp/ref_main   # side by side
+
+``--ref PATH`` also runs the same measurement with the ``graph_opt`` package of another
+checkout (e.g. ``git archive main | tar -x -C /tmp/ref_main``), imported in a child process
+with ``PATH`` first on ``sys.path``; the two run alternately, graph by graph, so that both see
+the same load. BLAS runs on one thread (as the node does), and ``uptime``'s load average is
+printed with the results.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+GRAPHS = ('city10000', 'walk', 'grid')
+
+
+def _graph(kind: str) -> Any:
+    from graph_opt.core import synthetic
+    from graph_opt.core.io import read_g2o
+    from graph_opt.paper import DATA_DIR
+
+    if kind == 'city10000':
+        return read_g2o(DATA_DIR / 'city10000.g2o')
+    if kind == 'walk':
+        return synthetic.random_walk_world(10_000, seed=0)
+    if kind == 'grid':
+        return synthetic.grid_world(100, 100, seed=0)
+    raise ValueError(kind)
+
+
+def measure(kind: str, runs: int) -> dict[str, Any]:
+    """Medians of ``runs`` cold runs on ``kind``, in factorizations of ``L_r``."""
+    import numpy as np
+
+    from graph_opt.commands.score import factorization_seconds, random_candidates
+    from graph_opt.commands.threads import single_threaded_blas
+    from graph_opt.core import edge_weights
+    from graph_opt.ros.settings import settings_from_yaml
+
+    graph = _graph(kind)
+    settings = settings_from_yaml(None)
+    paths = random_candidates(graph, 100, 0)
+    rows = []
+    utilities = None
+    with single_threaded_blas():
+        for run in range(runs + 1):
+            edge_weights.forget()  # cold: no edge weights kept from an earlier graph
+            start = time.perf_counter()
+            scorer = settings.scorer(graph)
+            scorer.current()
+            prepared = time.perf_counter()
+            utilities = scorer.evaluate(paths, settings.utility)
+            done = time.perf_counter()
+            factorization = factorization_seconds(graph, settings)
+            if run:
+                rows.append((done - start, prepared - start, done - prepared, factorization))
+    table = np.array(rows)
+    ratios = table[:, :3] / table[:, 3:]
+    values = np.asarray(utilities.utilities, dtype=float)
+    return {
+        'cold': float(np.median(ratios[:, 0])),
+        'prepare': float(np.median(ratios[:, 1])),
+        'batch': float(np.median(ratios[:, 2])),
+        'factorization_ms': float(np.median(table[:, 3])) * 1e3,
+        'cold_ms': float(np.median(table[:, 0])) * 1e3,
+        'utilities': values.ravel().tolist(),
+    }
+
+
+def _child(root: str | None, kind: str, runs: int) -> dict[str, Any]:
+    first = f'sys.path.insert(0, {root!r})\n' if root is not None else ''
+    code = (
+        'import json, sys\n'
+        + first
+        + f'sys.path.insert(0, {str(Path(__file__).resolve().parent)!r})\n'
+        'import cold_score, graph_opt\n'
+        f'out = cold_score.measure({kind!r}, {runs})\n'
+        'out["package"] = graph_opt.__file__\n'
+        'print(json.dumps(out))\n'
+    )
+    done = subprocess.run(
+        [sys.executable, '-c', code],
+        check=True,
+        capture_output=True,
+        text=True,
+        env={**os.environ, 'OMP_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1'},
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--ref', help='another checkout whose graph_opt runs side by side')
+    parser.add_argument('--runs', type=int, default=9)
+    parser.add_argument('--graphs', nargs='*', default=list(GRAPHS), choices=GRAPHS)
+    args = parser.parse_args()
+    here = str(Path(__file__).resolve().parents[1])
+    trees = {'this': here} | ({'ref': str(Path(args.ref).resolve())} if args.ref else {})
+    print(f'load before: {os.getloadavg()}')
+    print('| graph | tree | cold (prepare, batch) [factorizations] | factorization | cold |')
+    print('|---|---|---|---|---|')
+    for kind in args.graphs:
+        results = {name: _child(root, kind, args.runs) for name, root in trees.items()}
+        for name, out in results.items():
+            print(
+                f'| {kind} | {name} | {out["cold"]:.2f} ({out["prepare"]:.2f}, '
+                f'{out["batch"]:.2f}) | {out["factorization_ms"]:.1f} ms | '
+                f'{out["cold_ms"]:.1f} ms |',
+                flush=True,
+            )
+        if 'ref' in results:
+            import numpy as np
+
+            a = np.array(results['this']['utilities'])
+            b = np.array(results['ref']['utilities'])
+            rel = float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1e-300))) if a.size else 0.0
+            print(f'|  | max relative utility difference | {rel:.2e} | | |', flush=True)
+    print(f'load after: {os.getloadavg()}')
+
+
+if __name__ == '__main__':
+    main()
