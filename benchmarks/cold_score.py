@@ -122,9 +122,10 @@ def main() -> None:
     print('|---|---|---|---|---|')
     for kind in args.graphs:
         results = {name: _child(root, kind, args.runs) for name, root in trees.items()}
-        for name, out in results.items():
+        for out in results.values():
             print(
-                f'| {kind} | {name} | {out["cold"]:.2f} ({out["prepare"]:.2f}, '
+                f'| {kind} | {Path(out["package"]).parents[1]} | {out["cold"]:.2f} '
+                f'({out["prepare"]:.2f}, '
                 f'{out["batch"]:.2f}) | {out["factorization_ms"]:.1f} ms | '
                 f'{out["cold_ms"]:.1f} ms |',
                 flush=True,
