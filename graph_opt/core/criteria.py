@@ -125,15 +125,88 @@ def kiefer_matrix_norms(matrices: FloatArray, criterion: Criterion) -> FloatArra
     The weights ``gamma_j`` of the paper's weighted Laplacian (eq. 41); ``E~`` and ``E`` give
     the Loewner bounds ``lambda_min(Phi) I <= Phi <= lambda_max(Phi) I`` (eq. 31).
 
+    Notes
+    -----
+    T is ``tr(Phi) / b``; E and E~ come from ``eigvalsh``. D and A need no eigenvalues:
+    ``||Phi||_0 = det(Phi)^(1/b)`` and ``||Phi||_-1 = b / tr(Phi^-1)`` (eq. 2-7 at
+    ``p = 0, -1``) follow from ``Phi = L D L^T`` (:func:`_ldl_norms`), which costs a tenth of
+    ``eigvalsh`` on a stack of ``3 x 3`` blocks. That is used for the blocks whose condition
+    bound ``kappa = g tr(Phi^-1)`` (``g`` the largest absolute row sum, ``>= lambda_max``) is
+    at most :data:`_LDL_CONDITION`, where both ways agree to a few ``1e-15`` (both are
+    backward stable, so they differ by about ``kappa`` units of round-off); ``eigvalsh``
+    (clipped at 0) decides the other blocks, as it always did, so a nearly singular block
+    still weighs 0.
+
     Examples
     --------
     >>> phi = np.array([[[4.0, 0.0], [0.0, 1.0]]])
     >>> float(kiefer_matrix_norms(phi, Criterion.D)[0])
     2.0
+    >>> float(kiefer_matrix_norms(phi, Criterion.A)[0])
+    1.6
     """
     matrices = np.asarray(matrices, dtype=float)
     if criterion is Criterion.T:
         return np.trace(matrices, axis1=1, axis2=2) / matrices.shape[-1]
+    if criterion in (Criterion.D, Criterion.A) and matrices.ndim == 3 and matrices.shape[-1]:
+        values, trusted = _ldl_norms(matrices, criterion)
+        rest = ~trusted
+        if rest.any():
+            values[rest] = _eigen_norms(matrices[rest], criterion)
+        return values
+    return _eigen_norms(matrices, criterion)
+
+
+#: Largest condition bound ``g tr(Phi^-1)`` of a block whose D and A weights are taken from
+#: its ``L D L^T`` (:func:`_ldl_norms`). At most this, the weights are within 5.4e-15 (D) and
+#: 1.5e-14 (A) of ``eigvalsh``'s on random blocks of ``b = 3, 6`` (``test/core/test_criteria``);
+#: every edge of city10000, M3500 and the synthetic grids and walks is below it.
+_LDL_CONDITION = 100.0
+
+
+def _ldl_norms(matrices: FloatArray, criterion: Criterion) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """D or A norms of ``(m, b, b)`` blocks from ``L D L^T``, and where they are trusted.
+
+    Notes
+    -----
+    The factorization runs without pivoting on the lower triangles (as ``eigvalsh`` reads
+    them), one column at a time across the whole stack (the stack laid out ``(b, b, m)``).
+    With pivots ``d_k`` and unit lower ``L``, ``det Phi = prod d_k`` and ``tr(Phi^-1) = sum_k
+    ||(L^-1)[k, :]||^2 / d_k``, so ``||Phi||_0 = exp(sum_k log(d_k) / b)`` and
+    ``||Phi||_-1 = b / tr(Phi^-1)``. A block is trusted when every pivot is positive and
+    finite and ``g tr(Phi^-1) <= _LDL_CONDITION``, where ``g = max_i sum_j |Phi_ij| >=
+    lambda_max`` and ``tr(Phi^-1) >= 1 / lambda_min``, so the bound is at least the
+    condition number.
+    """
+    x = np.moveaxis(matrices, 0, -1).copy()
+    b = x.shape[0]
+    bound = np.abs(x).sum(axis=1).max(axis=0)
+    with np.errstate(all='ignore'):
+        for k in range(b - 1):
+            multipliers = x[k + 1 :, k] / x[k, k]
+            x[k + 1 :, k + 1 :] -= multipliers[:, None, :] * x[k + 1 :, k][None, :, :]
+            x[k + 1 :, k] = multipliers
+        pivots = np.diagonal(x, axis1=0, axis2=1).T
+        inverse = np.zeros_like(x)
+        for i in range(b):
+            inverse[i, i] = 1.0
+            for j in range(i):
+                inverse[i, :i] -= x[i, j] * inverse[j, :i]
+        trace = np.einsum('kcm,kcm,km->m', inverse, inverse, 1.0 / pivots)
+        trusted = (
+            np.all(pivots > 0.0, axis=0)
+            & np.all(np.isfinite(pivots), axis=0)
+            & (bound * trace <= _LDL_CONDITION)
+        )
+        if criterion is Criterion.D:
+            values = np.exp(np.log(pivots).sum(axis=0) / b)
+        else:
+            values = b / trace
+    return np.where(trusted, values, 0.0), trusted
+
+
+def _eigen_norms(matrices: FloatArray, criterion: Criterion) -> FloatArray:
+    """``||Phi_j||_p`` from the clipped eigenvalues of each block (``eigvalsh``)."""
     lam = np.maximum(np.linalg.eigvalsh(matrices), 0.0)
     if criterion is Criterion.ETILDE:
         return lam[:, -1]

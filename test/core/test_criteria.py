@@ -12,9 +12,12 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from graph_opt.core.criteria import (
+    _LDL_CONDITION,
     ALL_CRITERIA,
     Criterion,
     Spectrum,
+    _eigen_norms,
+    _ldl_norms,
     kiefer_matrix_norms,
     kiefer_mean,
 )
@@ -134,6 +137,69 @@ def test_kiefer_matrix_norms_known_values() -> None:
     assert kiefer_matrix_norms(phi, Criterion.D).tolist() == [2.0, 0.0]
     assert kiefer_matrix_norms(phi, Criterion.A).tolist() == pytest.approx([1.6, 0.0])
     assert kiefer_matrix_norms(phi, Criterion.E).tolist() == [1.0, 0.0]
+
+
+def _conditioned_stack(rng: np.random.Generator, b: int, cond: float, m: int) -> np.ndarray:
+    """``m`` random SPD ``b x b`` blocks of condition ``cond``, scales ``e^-5 .. e^5``."""
+    q, _ = np.linalg.qr(rng.standard_normal((m, b, b)))
+    lam = np.exp(rng.uniform(0.0, np.log(cond), (m, b)))
+    lam[:, 0], lam[:, -1] = 1.0, cond
+    lam *= np.exp(rng.uniform(-5.0, 5.0, (m, 1)))
+    stack = q @ (lam[:, :, None] * np.swapaxes(q, 1, 2))
+    return (stack + np.swapaxes(stack, 1, 2)) / 2.0
+
+
+@pytest.mark.parametrize('b', [2, 3, 6])
+@pytest.mark.parametrize('cond', [1.0, 10.0, 30.0, 100.0, 1e4, 1e8, 1e12])
+def test_d_and_a_norms_from_ldl_match_eigvalsh(b: int, cond: float) -> None:
+    """D and A from ``L D L^T`` against the eigenvalue path; ill-conditioned blocks are
+    left to ``eigvalsh`` itself, bit for bit."""
+    stack = _conditioned_stack(np.random.default_rng(int(cond) + b), b, cond, 2000)
+    for c, tolerance in ((Criterion.D, 1e-14), (Criterion.A, 3e-14)):
+        got = kiefer_matrix_norms(stack, c)
+        reference = _eigen_norms(stack, c)
+        _, trusted = _ldl_norms(stack, c)
+        assert np.all(np.abs(got - reference) <= tolerance * reference), (c, cond)
+        assert np.array_equal(got[~trusted], reference[~trusted])
+        if cond >= 1e4:
+            assert not trusted.any()  # condition bound >= condition number
+        if cond <= 10.0:
+            assert trusted.all()
+
+
+def test_ldl_condition_bound_is_at_least_the_condition_number() -> None:
+    """Trusted blocks (bound at most ``_LDL_CONDITION``) are at most that ill-conditioned."""
+    rng = np.random.default_rng(7)
+    for b in (2, 3, 6):
+        for cond in (20.0, 50.0, 150.0):
+            stack = _conditioned_stack(rng, b, cond, 500)
+            _, trusted = _ldl_norms(stack, Criterion.D)
+            row_sums = np.abs(stack).sum(axis=2).max(axis=1)
+            bound = row_sums * np.trace(np.linalg.inv(stack), axis1=1, axis2=2)
+            assert np.all(bound >= cond * (1.0 - 1e-9))
+            assert np.all(bound[trusted] <= _LDL_CONDITION * (1.0 + 1e-9))
+            assert not trusted[bound > _LDL_CONDITION * (1.0 + 1e-9)].any()
+
+
+def test_ldl_norms_leave_singular_and_bad_blocks_to_eigvalsh() -> None:
+    singular = np.array([[1.0, 1.0], [1.0, 1.0]])
+    tiny_negative = np.diag([1.0, -1e-17])
+    indefinite = np.diag([1.0, -1.0])
+    stack = np.stack([singular, tiny_negative, indefinite, np.eye(2), np.diag([4.0, 1.0])])
+    for c in (Criterion.D, Criterion.A):
+        values, trusted = _ldl_norms(stack, c)
+        assert trusted.tolist() == [False, False, False, True, True]
+        got = kiefer_matrix_norms(stack, c)
+        assert got[:3].tolist() == [0.0, 0.0, 0.0]
+        assert got[3] == 1.0
+    assert kiefer_matrix_norms(stack[:0], Criterion.D).shape == (0,)
+
+
+def test_ldl_norms_read_the_lower_triangle_as_eigvalsh_does() -> None:
+    phi = np.array([[[2.0, 5.0], [0.5, 1.0]]])
+    lower = np.array([[[2.0, 0.5], [0.5, 1.0]]])
+    for c in (Criterion.D, Criterion.A):
+        assert kiefer_matrix_norms(phi, c)[0] == pytest.approx(_eigen_norms(lower, c)[0], 1e-15)
 
 
 @pytest.mark.parametrize(
