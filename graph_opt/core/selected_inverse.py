@@ -22,9 +22,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as la
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from graph_opt.core.blas import one_blas_thread
 from graph_opt.core.ordering import PermutedLU, elimination_tree
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
@@ -163,6 +165,15 @@ class PartialInverse:
     def block(self, rows: IntArray) -> FloatArray:
         """``(M^-1)[rows, rows]``, ``(len(rows), len(rows))``.
 
+        Notes
+        -----
+        ``Y = L_RR^-1 E`` (``E`` the unit columns of ``rows`` within the reach ``R``) by a
+        dense triangular solve when ``L_RR`` is small and dense enough
+        (:func:`_dense_is_cheaper`: city10000's batch of 100 candidates, 814 rows, 3 ms
+        against 4.4 ms), on one BLAS thread (:func:`~graph_opt.core.blas.one_blas_thread`)
+        so that its last bits are those of every process; otherwise by the sparse
+        ``spsolve_triangular``. Then ``(M^-1)[rows, rows] = Y^T D_R^-1 Y``.
+
         Examples
         --------
         >>> m = sp.csc_matrix(np.array([[2.0, -1.0, 0.0], [-1.0, 2.0, -1.0], [0.0, -1.0, 1.0]]))
@@ -170,6 +181,10 @@ class PartialInverse:
         >>> PartialInverse.of(lu).block(np.array([0, 2])).round(12).tolist()
         [[1.0, 1.0], [1.0, 3.0]]
         """
+        return self._block(rows, dense=None)
+
+    def _block(self, rows: IntArray, dense: bool | None) -> FloatArray:
+        """:meth:`block`, its solve dense, sparse or (``None``) as is cheaper."""
         if rows.size == 0:
             return np.zeros((0, 0))
         columns = self.permutation[rows]
@@ -177,6 +192,30 @@ class PartialInverse:
         restricted = sp.csc_matrix(self.lower[reach][:, reach])
         unit = np.zeros((reach.size, rows.size))
         unit[np.searchsorted(reach, columns), np.arange(rows.size)] = 1.0
+        root = np.sqrt(self.pivots[reach])[:, None]
+        if dense is None:
+            dense = _dense_is_cheaper(reach.size, restricted.nnz)
+        if dense:
+            with one_blas_thread():
+                solved = la.solve_triangular(
+                    restricted.toarray(), unit, lower=True, unit_diagonal=True, check_finite=False
+                )
+                scaled = solved / root
+                return np.asarray(scaled.T @ scaled)
         solved = spla.spsolve_triangular(restricted, unit, lower=True, unit_diagonal=True)
-        scaled = solved / np.sqrt(self.pivots[reach])[:, None]
+        scaled = solved / root
         return np.asarray(scaled.T @ scaled)
+
+
+#: Largest reach whose ``L_RR`` is solved dense (32 MB).
+_DENSE_REACH = 2000
+#: Dense when ``|R|^2 <= _DENSE_FILL nnz(L_RR)``: ``trsm`` does its ``|R|^2 / 2`` flops per column
+#: about 18 times as fast as ``spsolve_triangular`` does its ``nnz`` (city10000's batch:
+#: ``|R|^2 / nnz = 26``, 3.1 ms against 4.4 ms; the 10k grid's 12.5, 0.4 ms against 0.7 ms).
+_DENSE_FILL = 40
+
+
+def _dense_is_cheaper(size: int, nnz: int) -> bool:
+    """Whether a dense triangular solve over a reach of ``size`` rows with ``nnz`` entries
+    in ``L_RR`` beats the sparse one (and fits in memory)."""
+    return size <= _DENSE_REACH and size * size <= _DENSE_FILL * nnz
