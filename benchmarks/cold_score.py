@@ -19,6 +19,14 @@ checkout (e.g. ``git archive main | tar -x -C /tmp/ref_main``), imported in a ch
 with ``PATH`` first on ``sys.path``; the two run alternately, graph by graph, so that both see
 the same load. BLAS runs on one thread (as the node does), and ``uptime``'s load average is
 printed with the results.
+
+The children run with glibc's ``MALLOC_MMAP_THRESHOLD_`` at 32 MB and ``MALLOC_TRIM_THRESHOLD_``
+at 64 MB (``--default-malloc`` leaves them alone): a cold run allocates and frees many arrays of
+a few MB, and with glibc's dynamic threshold whether they come from fresh ``mmap`` pages (a
+page fault per 4 kB) depends on what the process freed before, which moved the factorization
+alone by 20 % between two checkouts that factor alike (city10000: 16.3 ms against 19.7 ms)
+and so the ratios. 32 MB is the largest threshold the dynamic rule reaches, where a
+long-running node's allocator settles.
 """
 
 from __future__ import annotations
@@ -88,7 +96,11 @@ def measure(kind: str, runs: int) -> dict[str, Any]:
     }
 
 
-def _child(root: str | None, kind: str, runs: int) -> dict[str, Any]:
+#: Fixed allocator thresholds of the children (see the module docstring).
+MALLOC = {'MALLOC_MMAP_THRESHOLD_': str(32 << 20), 'MALLOC_TRIM_THRESHOLD_': str(64 << 20)}
+
+
+def _child(root: str | None, kind: str, runs: int, malloc: bool) -> dict[str, Any]:
     first = f'sys.path.insert(0, {root!r})\n' if root is not None else ''
     code = (
         'import json, sys\n'
@@ -104,7 +116,12 @@ def _child(root: str | None, kind: str, runs: int) -> dict[str, Any]:
         check=True,
         capture_output=True,
         text=True,
-        env={**os.environ, 'OMP_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1'},
+        env={
+            **os.environ,
+            'OMP_NUM_THREADS': '1',
+            'OPENBLAS_NUM_THREADS': '1',
+            **(MALLOC if malloc else {}),
+        },
     )
     return json.loads(done.stdout.strip().splitlines()[-1])
 
@@ -114,14 +131,20 @@ def main() -> None:
     parser.add_argument('--ref', help='another checkout whose graph_opt runs side by side')
     parser.add_argument('--runs', type=int, default=9)
     parser.add_argument('--graphs', nargs='*', default=list(GRAPHS), choices=GRAPHS)
+    parser.add_argument(
+        '--default-malloc', action='store_true', help="glibc's dynamic mmap threshold"
+    )
     args = parser.parse_args()
     here = str(Path(__file__).resolve().parents[1])
     trees = {'this': here} | ({'ref': str(Path(args.ref).resolve())} if args.ref else {})
-    print(f'load before: {os.getloadavg()}')
+    print(f'load before: {os.getloadavg()}; fixed malloc thresholds: {not args.default_malloc}')
     print('| graph | tree | cold (prepare, batch) [factorizations] | factorization | cold |')
     print('|---|---|---|---|---|')
     for kind in args.graphs:
-        results = {name: _child(root, kind, args.runs) for name, root in trees.items()}
+        results = {
+            name: _child(root, kind, args.runs, not args.default_malloc)
+            for name, root in trees.items()
+        }
         for out in results.values():
             print(
                 f'| {kind} | {Path(out["package"]).parents[1]} | {out["cold"]:.2f} '
