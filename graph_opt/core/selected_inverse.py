@@ -27,7 +27,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from graph_opt.core.blas import one_blas_thread
-from graph_opt.core.ordering import PermutedLU, elimination_tree
+from graph_opt.core.ordering import PermutedLU, QdldlLU, elimination_tree
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
 
@@ -135,7 +135,7 @@ class PartialInverse:
     permutation: IntArray
 
     @classmethod
-    def of(cls, lu: spla.SuperLU | PermutedLU) -> PartialInverse | None:
+    def of(cls, lu: spla.SuperLU | PermutedLU | QdldlLU) -> PartialInverse | None:
         """The partial inverse of ``lu`` (SuperLU's, or one in a chosen order,
         :class:`~graph_opt.core.ordering.PermutedLU`), or ``None`` when its row and column
         orders differ."""
@@ -149,7 +149,8 @@ class PartialInverse:
             # first rows below the diagonal, but the filled graph of that pattern contains
             # L's graph, so its ancestors contain every row a solve reaches.
             parent = elimination_tree(lower + lower.T)
-        return cls(lower, parent, lu.U.diagonal().copy(), np.asarray(lu.perm_r, dtype=np.int64))
+        pivots = lu.pivots if isinstance(lu, QdldlLU) else lu.U.diagonal()
+        return cls(lower, parent, np.array(pivots), np.asarray(lu.perm_r, dtype=np.int64))
 
     def reach(self, columns: IntArray) -> IntArray:
         """Sorted union of the elimination-tree ancestors of ``columns`` (themselves included)."""
@@ -189,22 +190,46 @@ class PartialInverse:
             return np.zeros((0, 0))
         columns = self.permutation[rows]
         reach = self.reach(columns)
-        restricted = sp.csc_matrix(self.lower[reach][:, reach])
-        unit = np.zeros((reach.size, rows.size))
+        size = reach.size
+        values, row, column = self._restricted(reach)
+        unit = np.zeros((size, rows.size))
         unit[np.searchsorted(reach, columns), np.arange(rows.size)] = 1.0
         root = np.sqrt(self.pivots[reach])[:, None]
         if dense is None:
-            dense = _dense_is_cheaper(reach.size, restricted.nnz)
+            dense = _dense_is_cheaper(size, values.size)
         if dense:
+            square = np.zeros((size, size))
+            square[row, column] = values
             with one_blas_thread():
                 solved = la.solve_triangular(
-                    restricted.toarray(), unit, lower=True, unit_diagonal=True, check_finite=False
+                    square, unit, lower=True, unit_diagonal=True, check_finite=False
                 )
                 scaled = solved / root
                 return np.asarray(scaled.T @ scaled)
+        indptr = np.concatenate([[0], np.cumsum(np.bincount(column, minlength=size))])
+        restricted = sp.csc_matrix((values, row, indptr), shape=(size, size))
         solved = spla.spsolve_triangular(restricted, unit, lower=True, unit_diagonal=True)
         scaled = solved / root
         return np.asarray(scaled.T @ scaled)
+
+    def _restricted(self, reach: IntArray) -> tuple[FloatArray, IntArray, IntArray]:
+        """``L_RR`` as ``(values, rows, columns)`` in ``R``'s positions, column by column.
+
+        Gathered straight from ``L``'s CSC arrays (``R``'s columns, rows kept where they are in
+        ``R``), rows sorted within each column as in ``L``: the same entries as
+        ``L[R][:, R]`` in a fifth of its time.
+        """
+        lower = self.lower
+        position = np.full(lower.shape[0], -1, dtype=np.int64)
+        position[reach] = np.arange(reach.size)
+        starts, stops = lower.indptr[reach], lower.indptr[reach + 1]
+        lengths = stops - starts
+        first = np.cumsum(lengths) - lengths
+        taken = np.arange(int(lengths.sum())) + np.repeat(starts - first, lengths)
+        row = position[lower.indices[taken]]
+        column = np.repeat(np.arange(reach.size), lengths)
+        keep = row >= 0
+        return lower.data[taken][keep], row[keep], column[keep]
 
 
 #: Largest reach whose ``L_RR`` is solved dense (32 MB).

@@ -64,3 +64,18 @@ def test_block_is_the_same_bit_for_bit_on_one_or_two_blas_threads() -> None:
 def test_dense_only_when_small_and_filled(size: int, nnz: int, dense: bool) -> None:
     assert _dense_is_cheaper(size, nnz) is dense
     assert not _dense_is_cheaper(1000, 1000)  # a sparse chain: the sparse solve
+
+
+@pytest.mark.parametrize('size', [2, 30, 400])
+def test_restricted_factor_is_the_fancy_indexed_one(size: int) -> None:
+    partial, _ = _partial(size, size)
+    rows = np.random.default_rng(size).choice(size - 1, max(1, size // 10), replace=False)
+    reach = partial.reach(partial.permutation[rows])
+    values, row, column = partial._restricted(reach)
+    want = partial.lower[reach][:, reach].tocoo()
+    got = np.zeros((reach.size, reach.size))
+    np.add.at(got, (row, column), values)
+    assert values.size == want.nnz
+    assert np.array_equal(got, want.toarray())
+    assert np.all(np.diff(column) >= 0)
+    assert np.all((np.diff(row) > 0) | (np.diff(column) > 0))  # rows sorted within a column
