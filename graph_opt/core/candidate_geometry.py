@@ -251,7 +251,7 @@ def extension_batch(
         loop_old = near['j'].astype(np.int64)
         limit = model.loop_closure_max_per_node
         if limit and loop_vertex.size:
-            distance = np.linalg.norm(index.tree.data[loop_old] - positions[loop_vertex], axis=1)
+            distance = _row_norms(index.tree.data[loop_old] - positions[loop_vertex])
             loop_vertex, loop_old = _nearest(loop_vertex, loop_old, distance, limit)
         order = np.lexsort((loop_old, loop_vertex))
         loop_vertex, loop_old = loop_vertex[order], loop_old[order]
@@ -275,6 +275,19 @@ def extension_batch(
         is_loop[order],
         np.concatenate([scale, np.ones(loop_path.size)])[order],
     )
+
+
+def _row_norms(rows: FloatArray) -> FloatArray:
+    """Euclidean norm of each row of a ``(N, 2)`` or ``(N, 3)`` array.
+
+    The squares added left to right, as ``np.linalg.norm(rows, axis=1)`` adds them along a
+    short row (so the same values bit for bit, ``test_candidate_geometry``), without its
+    per-row reduction: a quarter of its time on 14,000 rows.
+    """
+    total = rows[:, 0] * rows[:, 0]
+    for k in range(1, rows.shape[1]):
+        total = total + rows[:, k] * rows[:, k]
+    return np.sqrt(total)
 
 
 def _nearest(

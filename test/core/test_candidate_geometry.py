@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from graph_opt.commands.score import random_candidates
-from graph_opt.core.candidate_geometry import VertexIndex, _nearest, extension_batch
+from graph_opt.core.candidate_geometry import VertexIndex, _nearest, _row_norms, extension_batch
 from graph_opt.core.candidate_model import ExpectedGraphModel
 from graph_opt.core.synthetic import grid_world, random_walk_world
 
@@ -58,3 +58,11 @@ def test_batch_is_the_same_with_a_balanced_index_tree(graph: object, limit: int)
     assert fast.loop_closures.sum() > 0
     for name in ('edges', 'candidate', 'information', 'scale', 'is_loop', 'loop_closures'):
         assert np.array_equal(getattr(fast, name), getattr(slow, name)), name
+
+
+@pytest.mark.parametrize('width', [2, 3])
+def test_row_norms_are_numpys_bit_for_bit(width: int) -> None:
+    rng = np.random.default_rng(width)
+    rows = rng.standard_normal((5000, width)) * np.exp(rng.uniform(-30.0, 30.0, (5000, 1)))
+    rows[:10] = 0.0
+    assert np.array_equal(_row_norms(rows), np.linalg.norm(rows, axis=1))
