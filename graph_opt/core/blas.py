@@ -4,7 +4,12 @@ OpenBLAS splits a triangular solve (``trsm``) among its threads in blocks whose 
 the thread count, so the same solve gives results that differ in the last bits between
 processes with different thread counts; the utilities a replay compares must not
 (``test/replay``). :func:`one_blas_thread` runs such a kernel on one thread whatever the
-process's setting, through one :class:`threadpoolctl.ThreadpoolController` made on first use.
+process's setting.
+
+Its :class:`threadpoolctl.ThreadpoolController` is made once, when this module is imported,
+after numpy and ``scipy.linalg`` have loaded their BLAS libraries (a controller only sees the
+libraries loaded before it is made): the scan takes the ``realpath`` of every loaded library,
+6-12 ms in a fresh process, which a node's start-up pays instead of its first ``score``.
 """
 
 from __future__ import annotations
@@ -12,10 +17,13 @@ from __future__ import annotations
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Any
+
+import numpy as np  # noqa: F401 (loads numpy's BLAS before the controller looks)
+import scipy.linalg  # noqa: F401 (and scipy's)
+from threadpoolctl import ThreadpoolController
 
 _lock = threading.Lock()
-_controller: list[Any] = []
+_controller = ThreadpoolController()
 
 
 @contextmanager
@@ -25,10 +33,5 @@ def one_blas_thread() -> Iterator[None]:
     Blocks of concurrent threads run one after the other (a lock), so that one thread's exit
     does not restore the limits while another still relies on them.
     """
-    with _lock:
-        if not _controller:
-            from threadpoolctl import ThreadpoolController
-
-            _controller.append(ThreadpoolController())
-        with _controller[0].limit(limits=1, user_api='blas'):
-            yield
+    with _lock, _controller.limit(limits=1, user_api='blas'):
+        yield
