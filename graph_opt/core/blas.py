@@ -1,0 +1,37 @@
+"""One BLAS thread around the dense kernels whose last bits depend on BLAS's thread count.
+
+OpenBLAS splits a triangular solve (``trsm``) among its threads in blocks whose shape follows
+the thread count, so the same solve gives results that differ in the last bits between
+processes with different thread counts; the utilities a replay compares must not
+(``test/replay``). :func:`one_blas_thread` runs such a kernel on one thread whatever the
+process's setting.
+
+Its :class:`threadpoolctl.ThreadpoolController` is made once, when this module is imported,
+after numpy and ``scipy.linalg`` have loaded their BLAS libraries (a controller only sees the
+libraries loaded before it is made): the scan takes the ``realpath`` of every loaded library,
+6-12 ms in a fresh process, which a node's start-up pays instead of its first ``score``.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np  # noqa: F401 (loads numpy's BLAS before the controller looks)
+import scipy.linalg  # noqa: F401 (and scipy's)
+from threadpoolctl import ThreadpoolController
+
+_lock = threading.Lock()
+_controller = ThreadpoolController()
+
+
+@contextmanager
+def one_blas_thread() -> Iterator[None]:
+    """Run the ``with`` block's BLAS calls on one thread, then restore the previous limits.
+
+    Blocks of concurrent threads run one after the other (a lock), so that one thread's exit
+    does not restore the limits while another still relies on them.
+    """
+    with _lock, _controller.limit(limits=1, user_api='blas'):
+        yield
