@@ -62,8 +62,8 @@ def measure(kind: str, runs: int) -> dict[str, Any]:
     import numpy as np
 
     from graph_opt.commands.score import factorization_seconds, random_candidates
-    from graph_opt.commands.threads import single_threaded_blas
     from graph_opt.core import edge_weights
+    from graph_opt.core.blas import single_threaded_blas
     from graph_opt.ros.settings import settings_from_yaml
 
     graph = _graph(kind)

@@ -24,8 +24,8 @@ import statistics
 import time
 from pathlib import Path
 
-from graph_opt.commands.threads import single_threaded_blas
 from graph_opt.core.analysis import GraphReport, analyse_graph
+from graph_opt.core.blas import single_threaded_blas
 from graph_opt.core.criteria import ALL_CRITERIA, Criterion, kiefer_mean
 from graph_opt.core.fim import Frame, fim_matrix
 from graph_opt.core.gauged import Method

@@ -20,7 +20,7 @@ import statistics
 import time
 from pathlib import Path
 
-from graph_opt.commands.threads import single_threaded_blas
+from graph_opt.core.blas import single_threaded_blas
 from graph_opt.core.experiment import run_experiment
 from graph_opt.core.io import read_g2o
 from graph_opt.core.synthetic import chain_graph

@@ -24,7 +24,7 @@ import qdldl
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from graph_opt.commands.threads import single_threaded_blas
+from graph_opt.core.blas import single_threaded_blas
 from graph_opt.core.criteria import Criterion
 from graph_opt.core.fim import fim_matrix
 from graph_opt.core.io import read_g2o

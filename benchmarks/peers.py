@@ -232,7 +232,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 
 def main() -> None:
-    from graph_opt.commands.threads import single_threaded_blas
+    from graph_opt.core.blas import single_threaded_blas
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--datasets', nargs='*', default=DATASETS)

@@ -73,8 +73,8 @@ def measure(name: str, repeat: int) -> dict[str, object]:
     """All timings of one dataset (run inside a dedicated process)."""
     import networkx as nx
 
-    from graph_opt.commands.threads import single_threaded_blas
     from graph_opt.core.analysis import fim_criteria, laplacian_criteria
+    from graph_opt.core.blas import single_threaded_blas
     from graph_opt.core.candidate_model import ExpectedGraphModel
     from graph_opt.core.candidates import CandidateScorer, Utility
     from graph_opt.core.criteria import ALL_CRITERIA, Criterion, kiefer_matrix_norms

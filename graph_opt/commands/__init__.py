@@ -4,7 +4,7 @@
 imported) and holds ``main`` and the console scripts; every command module (``criteria``,
 ``experiment``, ``paper_table``, ``agreement``, ``paper_figures``, ``score``, ``simulate``,
 ``demo``, ``replay``) adds its options and runs a library function; below them all,
-:mod:`~graph_opt.commands.common` (loading a graph, JSON, progress, shared options),
-:mod:`~graph_opt.commands.arguments` (typed argument parsers) and
-:mod:`~graph_opt.commands.threads` (the BLAS threading policy).
+:mod:`~graph_opt.commands.common` (loading a graph, JSON, progress, shared options) and
+:mod:`~graph_opt.commands.arguments` (typed argument parsers). ``main`` runs every command on
+one BLAS thread (:func:`graph_opt.core.blas.single_threaded_blas`).
 """

@@ -1,4 +1,8 @@
-"""One BLAS thread around the dense kernels whose last bits depend on BLAS's thread count.
+"""BLAS threads: one for the executables, and one around kernels whose last bits depend on it.
+
+:func:`single_threaded_blas` is the executables' process-wide policy (the command line and the
+node run BLAS on one thread); :func:`one_blas_thread` holds one thread around a kernel whatever
+the process's setting, for results that must not depend on it.
 
 OpenBLAS splits a triangular solve (``trsm``) among its threads in blocks whose shape follows
 the thread count, so the same solve gives results that differ in the last bits between
@@ -16,7 +20,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 
 import numpy as np  # noqa: F401 (loads numpy's BLAS before the controller looks)
 import scipy.linalg  # noqa: F401 (and scipy's)
@@ -24,6 +28,20 @@ from threadpoolctl import ThreadpoolController
 
 _lock = threading.Lock()
 _controller = ThreadpoolController()
+
+
+def single_threaded_blas() -> AbstractContextManager[object]:
+    """Run BLAS on one thread for the duration of the ``with`` block.
+
+    graph_opt's products and solves are small and memory-bound; on a 2-core machine shared
+    with a SLAM stack, OpenBLAS threads only contend (measured here: a 400-vertex growth
+    experiment ran 5x slower with 2 BLAS threads than with 1 while another process was busy).
+    The executables (command line, node) apply this; the library itself leaves threads alone.
+    The limit covers the libraries loaded when this module was imported (numpy's and
+    scipy's): entered before numpy was imported, as the command line once did, it limited
+    nothing and BLAS ran on every core.
+    """
+    return _controller.limit(limits=1, user_api='blas')
 
 
 @contextmanager

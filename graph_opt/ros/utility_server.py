@@ -562,8 +562,11 @@ def main(args: list[str] | None = None) -> int:
         print(f'{NODE_NAME}: invalid parameters: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    from graph_opt.core.blas import single_threaded_blas
+
     try:
-        rclpy.spin(node)
+        with single_threaded_blas():
+            rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
