@@ -15,7 +15,9 @@ The reference is ``Method.DENSE`` (squared singular values of the square root) w
 ``N = l (n - 1)`` is at most :data:`DENSE_LIMIT` (:data:`SLOW_DENSE_LIMIT` under ``-m slow``),
 and the sparse path of ``criteria``
 otherwise: in the adjoint frame the sparse path itself is only certified to 1e-6 (MITb's
-whole graph: E 2.2e-8 and A 1.0e-8 off the dense values, where the growth is 8e-11 off).
+whole graph: E 2.2e-8 and A 1.0e-8 off the dense values, where the growth is 8e-11 off), so
+where the growth and the sparse reference disagree beyond 1e-8 and ``N`` is at most
+:data:`ARBITER_LIMIT` the dense decomposition decides.
 """
 
 from __future__ import annotations
@@ -55,6 +57,11 @@ STEPS = 6
 #: one in the adjoint frame at 807 vertices while the growth is 8e-11 off).
 DENSE_LIMIT = 1500
 SLOW_DENSE_LIMIT = 2500
+#: Largest ``N`` at which the dense decomposition arbitrates when the growth and the sparse
+#: reference disagree (kitti_00's first 909 vertices in the adjoint frame under constant
+#: information, ``N = 5448``, 13 s: a chain whose tree-kept A is 5e-14 off the dense value and
+#: the sparse reference's 1.2e-8).
+ARBITER_LIMIT = 6000
 RELATIVE = 1e-8
 EQ34_RELATIVE = 1e-9
 
@@ -88,10 +95,20 @@ def _cross_check(
         assert step.fim is not None
         if not step.accuracy.certified:
             continue
-        fim, lap = _reference(graph.induced_by_first(step.nodes), frame, dense_limit)
+        prefix = graph.induced_by_first(step.nodes)
+        fim, lap = _reference(prefix, frame, dense_limit)
+        arbiter: dict[Criterion, float] | None = None
         for c in ALL_CRITERIA:
             what = f'n={step.nodes} {c.value}'
-            assert _relative(step.fim[c], fim[c]) <= RELATIVE, f'Y {what}: {step.fim[c]} {fim[c]}'
+            off = _relative(step.fim[c], fim[c])
+            size = prefix.dof * (prefix.node_count - 1)
+            if off > RELATIVE and dense_limit < size <= ARBITER_LIMIT:
+                # The sparse reference is the less accurate one here (adjoint frame: certified
+                # to 1e-6 only); the dense decomposition decides.
+                if arbiter is None:
+                    arbiter = fim_criteria(prefix, frame, Spectrum.ANCHORED, Method.DENSE)
+                off = _relative(step.fim[c], arbiter[c])
+            assert off <= RELATIVE, f'Y {what}: {step.fim[c]} {fim[c]}'
             assert _relative(step.laplacian[c], lap[c]) <= RELATIVE, f'L {what}'
     if information is Information.CONSTANT and frame is Frame.LOCAL:
         worst = result.max_relative_error()
