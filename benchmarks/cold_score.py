@@ -36,7 +36,6 @@ import json
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -61,7 +60,11 @@ def measure(kind: str, runs: int) -> dict[str, Any]:
     """Medians of ``runs`` cold runs on ``kind``, in factorizations of ``L_r``."""
     import numpy as np
 
-    from graph_opt.commands.score import factorization_seconds, random_candidates
+    from graph_opt.commands.score import (
+        factorization_seconds,
+        random_candidates,
+        timed_cold_score,
+    )
     from graph_opt.core import edge_weights
     from graph_opt.core.blas import single_threaded_blas
     from graph_opt.ros.settings import settings_from_yaml
@@ -74,15 +77,10 @@ def measure(kind: str, runs: int) -> dict[str, Any]:
     with single_threaded_blas():
         for run in range(runs + 1):
             edge_weights.forget()  # cold: no edge weights kept from an earlier graph
-            start = time.perf_counter()
-            scorer = settings.scorer(graph)
-            scorer.current()
-            prepared = time.perf_counter()
-            utilities = scorer.evaluate(paths, settings.utility)
-            done = time.perf_counter()
+            utilities, prepare, batch = timed_cold_score(graph, settings, paths)
             factorization = factorization_seconds(graph, settings)
             if run:
-                rows.append((done - start, prepared - start, done - prepared, factorization))
+                rows.append((prepare + batch, prepare, batch, factorization))
     table = np.array(rows)
     ratios = table[:, :3] / table[:, 3:]
     values = np.asarray(utilities.utilities, dtype=float)

@@ -101,24 +101,23 @@ def case_orderings(kind: str, n: int, with_mmd: bool) -> dict[str, Any]:
 
 
 def case_score(kind: str, n: int) -> dict[str, Any]:
-    from graph_opt.commands.score import factorization_seconds, random_candidates
+    from graph_opt.commands.score import (
+        factorization_seconds,
+        random_candidates,
+        timed_cold_score,
+    )
     from graph_opt.ros.settings import settings_from_yaml
 
     graph = make_graph(kind, n)
     settings = settings_from_yaml(None)
     paths = random_candidates(graph, 100, 0)
-    start = time.perf_counter()
-    scorer = settings.scorer(graph)
-    scorer.current()
-    prepared = time.perf_counter()
-    scorer.evaluate(paths, settings.utility)
-    done = time.perf_counter()
+    _, prepare, batch = timed_cold_score(graph, settings, paths)
     factorization = factorization_seconds(graph, settings)
     return {
-        'prepare': prepared - start,
-        'batch': done - prepared,
+        'prepare': prepare,
+        'batch': batch,
         'factorization': factorization,
-        'cold_factorizations': (done - start) / factorization,
+        'cold_factorizations': (prepare + batch) / factorization,
     }
 
 

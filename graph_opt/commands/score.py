@@ -145,6 +145,22 @@ def random_candidates(graph: PoseGraph, count: int, seed: int) -> list[FloatArra
     return candidate_batch(graph, count, length, np.random.default_rng(seed)).paths
 
 
+def timed_cold_score(
+    graph: PoseGraph, settings: ServerSettings, paths: Sequence[FloatArray]
+) -> tuple[CandidateScores, float, float]:
+    """One cold ``score``: a new scorer for ``graph``, its current criteria, then the batch.
+
+    Returns the batch's scores and the seconds of the two parts (prepare, batch), as the
+    command and the benchmarks time them.
+    """
+    start = time.perf_counter()
+    scorer = settings.scorer(graph)
+    scorer.current()
+    prepared = time.perf_counter()
+    scores = scorer.evaluate(paths, settings.utility)
+    return scores, prepared - start, time.perf_counter() - prepared
+
+
 def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
     """Median time of one factorization of the current reduced ``L_gamma``, as the scorer
     factors it: ``qdldl`` in its AMD order, the ordering included
@@ -189,14 +205,9 @@ def score_graph(
     """
     prepare_times, score_times = [], []
     for _ in range(_SCORE_REPEAT):
-        start = time.perf_counter()
-        scorer = settings.scorer(graph)
-        scorer.current()
-        prepared = time.perf_counter()
-        scores = scorer.evaluate(paths, settings.utility)
-        scored = time.perf_counter()
-        prepare_times.append(prepared - start)
-        score_times.append(scored - prepared)
+        scores, prepare, score = timed_cold_score(graph, settings, paths)
+        prepare_times.append(prepare)
+        score_times.append(score)
     seconds = {
         'prepare': float(np.median(prepare_times)),
         'score': float(np.median(score_times)),
