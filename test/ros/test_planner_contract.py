@@ -247,10 +247,14 @@ def test_refused_batches_hear_why(
         planner.path.publish(path)
         refused[5.0] = 'wrong_frame'
         planner.wait_for_finals([5.0])
-        assert peer.spin_until(
-            lambda: planner.diagnostics.get(planner.scoring_status, (0, ''))[0] == 1, 10.0
-        ), planner.diagnostics
-        assert 'last batch refused: wrong_frame' in planner.diagnostics[planner.scoring_status][1]
+
+        def reported() -> bool:
+            # The refusal's final comes at once; the periodic diagnostics say it at their next
+            # tick (the one before it may still name the batch refused before).
+            level, message = planner.diagnostics.get(planner.scoring_status, (0, ''))
+            return level == 1 and 'last batch refused: wrong_frame' in message
+
+        assert peer.spin_until(reported, 10.0), planner.diagnostics
         # A point at 1e300 is refused: by scoring today (scoring_failed, ERROR), or by an input
         # bound before it (over_limit).
         huge = planner.send([np.array([[0.1, 0.1], [1e300, 0.1]])], 6)
