@@ -5,6 +5,7 @@ imported) and holds ``main`` and the console scripts; every command module (``cr
 ``experiment``, ``paper_table``, ``agreement``, ``paper_figures``, ``score``, ``simulate``,
 ``demo``, ``replay``) adds its options and runs a library function; below them all,
 :mod:`~graph_opt.commands.common` (loading a graph, JSON, progress, shared options) and
-:mod:`~graph_opt.commands.arguments` (typed argument parsers). ``main`` runs every command on
-one BLAS thread (:func:`graph_opt.core.blas.single_threaded_blas`).
+:mod:`~graph_opt.commands.arguments` (typed argument parsers). Commands leave BLAS its own
+thread count (all cores unless ``OPENBLAS_NUM_THREADS`` says otherwise); the node runs on one
+(:func:`graph_opt.core.blas.single_threaded_blas`).
 """

@@ -88,11 +88,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args = build_parser(_chosen_command(words)).parse_args(words)
     except SystemExit as exc:  # argparse: --help (0) or a bad argument (2), already printed
         return exc.code if isinstance(exc.code, int) else EXIT_INPUT_ERROR
-    from graph_opt.core.blas import single_threaded_blas
-
     try:
-        with single_threaded_blas():
-            return int(args.run(args))
+        return int(args.run(args))
     except GraphOptError as exc:
         print(f'graph_opt {args.command}: error: {exc}', file=sys.stderr)
         return EXIT_INPUT_ERROR

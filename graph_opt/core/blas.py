@@ -1,8 +1,8 @@
 """BLAS threads: one for the executables, and one around kernels whose last bits depend on it.
 
-:func:`single_threaded_blas` is the executables' process-wide policy (the command line and the
-node run BLAS on one thread); :func:`one_blas_thread` holds one thread around a kernel whatever
-the process's setting, for results that must not depend on it.
+:func:`single_threaded_blas` is the node's (and the benchmarks') process-wide policy: BLAS on
+one thread; :func:`one_blas_thread` holds one thread around a kernel whatever the process's
+setting, for results that must not depend on it.
 
 OpenBLAS splits a triangular solve (``trsm``) among its threads in blocks whose shape follows
 the thread count, so the same solve gives results that differ in the last bits between
@@ -36,10 +36,11 @@ def single_threaded_blas() -> AbstractContextManager[object]:
     graph_opt's products and solves are small and memory-bound; on a 2-core machine shared
     with a SLAM stack, OpenBLAS threads only contend (measured here: a 400-vertex growth
     experiment ran 5x slower with 2 BLAS threads than with 1 while another process was busy).
-    The executables (command line, node) apply this; the library itself leaves threads alone.
-    The limit covers the libraries loaded when this module was imported (numpy's and
-    scipy's): entered before numpy was imported, as the command line once did, it limited
-    nothing and BLAS ran on every core.
+    The node applies this around its spin, and the benchmarks around what they time; the
+    command line and the library leave BLAS its own count (alone on this machine the main job,
+    ``experiment MITb.g2o``, took 7.8-8.7 s on two threads and 13.0 s on one). The limit
+    covers the libraries loaded when this module was imported (numpy's and scipy's): entered
+    before numpy was imported, as the command line once did, it limited nothing.
     """
     return _controller.limit(limits=1, user_api='blas')
 
