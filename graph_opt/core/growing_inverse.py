@@ -166,14 +166,18 @@ class GrowingInverse:
         if not self.dense:
             self.lost = True
             return False
-        size = max(self.capacity - 1, 0) * self.block
-        self.z = np.zeros((size, size))
-        self.tree = False
+        self._allocate()
         nodes, self.nodes = self.nodes, 1
         for vertex in range(1, nodes):
             self._extend_rows(int(self._parent[vertex]), self._cov[vertex])
             self.nodes += 1
         return True
+
+    def _allocate(self) -> None:
+        """The dense ``Z`` for :attr:`capacity` vertices, zero; the tree is given up."""
+        size = max(self.capacity - 1, 0) * self.block
+        self.z = np.zeros((size, size))
+        self.tree = False
 
     def _extend_rows(self, j: int, cov: FloatArray) -> None:
         """The next vertex's rows and columns of the dense ``Z``, joined to ``j`` by ``cov^-1``."""
@@ -280,9 +284,7 @@ class GrowingInverse:
         """Replace ``Z`` and the log-determinant by freshly computed ones (a rebuild)."""
         n = self.size
         if self.tree:
-            size = max(self.capacity - 1, 0) * self.block
-            self.z = np.zeros((size, size))
-            self.tree = False
+            self._allocate()
         self.z[:n, :n] = 0.5 * (inverse + inverse.T)
         self.log_det = log_det
         self.log_det_uncertainty = uncertainty

@@ -18,6 +18,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -50,6 +51,7 @@ from graph_opt.core.growth_checks import (
 from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
 
 Values = dict[Criterion, float]
+_Shared = TypeVar('_Shared')
 
 #: Largest ``Z`` kept dense (``N = l (n - 1)`` rows of the FIM: 800 MB), and the most
 #: Woodbury work (``loop-closing edges x N^2 l`` multiply-adds) worth paying over the growth;
@@ -127,24 +129,17 @@ class GrowthState:
         self._edge_end = np.searchsorted(
             self.edges.max(axis=1), np.arange(self.node_count), 'right'
         )
-        shared: dict[int, GrowingInverse] = {}
-        self.inverses = {}
         b = self.block
         dense = self.dense
         if dense is None:
             dense = dense_growth(self.node_count, self.edges.shape[0], b)
-        for c in (Criterion.D, Criterion.A, Criterion.E):
-            key = id(self.blocks[c])
-            if key not in shared:
-                shared[key] = GrowingInverse(b, self.node_count, dense)
-            self.inverses[c] = shared[key]
-        bands: dict[int, GrowthBand] = {}
-        self.bands = {}
-        for c in (Criterion.E, Criterion.ETILDE):
-            key = id(self.blocks[c])
-            if key not in bands:
-                bands[key] = GrowthBand(b, self.node_count)
-            self.bands[c] = bands[key]
+        self.inverses = self._per_blocks(
+            (Criterion.D, Criterion.A, Criterion.E),
+            lambda: GrowingInverse(b, self.node_count, dense),
+        )
+        self.bands = self._per_blocks(
+            (Criterion.E, Criterion.ETILDE), lambda: GrowthBand(b, self.node_count)
+        )
         self._trace = dict.fromkeys((Criterion.T, Criterion.ETILDE), 0.0)
         m = self.edges.shape[0]
         idx = np.arange(b)
@@ -164,11 +159,23 @@ class GrowthState:
         """Edges among the vertices grown so far."""
         return int(self._edge_end[self.nodes - 1])
 
-    def _distinct(self) -> list[tuple[Criterion, GrowingInverse]]:
-        """Each kept inverse once, with the first criterion that uses it."""
-        seen: dict[int, tuple[Criterion, GrowingInverse]] = {}
-        for c, inverse in self.inverses.items():
-            seen.setdefault(id(inverse), (c, inverse))
+    def _per_blocks(
+        self, criteria: tuple[Criterion, ...], make: Callable[[], _Shared]
+    ) -> dict[Criterion, _Shared]:
+        """One ``make()`` per distinct blocks array among ``criteria``, shared by their criteria
+        (``Y``'s criteria all share one; each ``L_gamma`` weighting has its own)."""
+        made: dict[int, _Shared] = {}
+        for c in criteria:
+            if id(self.blocks[c]) not in made:
+                made[id(self.blocks[c])] = make()
+        return {c: made[id(self.blocks[c])] for c in criteria}
+
+    @staticmethod
+    def _distinct(shared: dict[Criterion, _Shared]) -> list[tuple[Criterion, _Shared]]:
+        """Each object of ``shared`` once, with the first criterion that uses it."""
+        seen: dict[int, tuple[Criterion, _Shared]] = {}
+        for c, item in shared.items():
+            seen.setdefault(id(item), (c, item))
         return list(seen.values())
 
     def grow(self) -> None:
@@ -177,9 +184,9 @@ class GrowthState:
         lo, hi = self._edge_end[k - 1], self._edge_end[k]
         pair = self.edges[lo:hi]
         neighbours = np.where(pair[:, 0] == k, pair[:, 1], pair[:, 0])
-        for c, inverse in self._distinct():
+        for c, inverse in self._distinct(self.inverses):
             inverse.add_vertex(neighbours, self.blocks[c][lo:hi])
-        for c, band in {id(band): (c, band) for c, band in self.bands.items()}.values():
+        for c, band in self._distinct(self.bands):
             band.add_edges(pair, self.blocks[c][lo:hi])
         touches_anchor = (pair == 0).any(axis=1)
         ends = np.where(touches_anchor, 1.0, 2.0)
@@ -277,12 +284,12 @@ class GrowthState:
 
     def _rebuild(self, criterion: Criterion, inverse: GrowingInverse, why: str) -> None:
         """Refill ``Z`` from a fresh factorization; the sparse path if that fails its probe."""
-        fresh = self._rebuilt(criterion)
         label = f'{criterion.value} inverse' if self.block == 1 else 'inverse'
         if not inverse.dense:
             inverse.lost = True
             self.accuracy.rebuilt.append(f'{label}: {why}; too large to keep dense, sparse path')
             return
+        fresh = self._rebuilt(criterion)
         if fresh.degenerate:
             inverse.lost = True
             self.accuracy.rebuilt.append(f'{label}: {why}; singular, sparse path from here')
@@ -348,7 +355,7 @@ class GrowthState:
         if log_det_step:
             while self._next_log_det_check <= self.nodes:
                 self._next_log_det_check *= 2
-        for c, inverse in self._distinct():
+        for c, inverse in self._distinct(self.inverses):
             if inverse.lost or inverse.size == 0:
                 continue
             error = self._probe(c, inverse) if inverse.unprobed or final else inverse.probe
