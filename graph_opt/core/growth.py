@@ -393,7 +393,6 @@ class GrowthState:
         full = size if self.spectrum is Spectrum.ANCHORED else size + self.block
         product = self._product(criterion)
         start = GrowingInverse._extend(self._top.get(criterion), full)
-
         band = self.bands[criterion]
 
         def shift_invert(vector: FloatArray) -> tuple[tuple[float, FloatArray] | None, float]:
@@ -438,12 +437,10 @@ class GrowthState:
         factorization ``F = M_r + E`` is accurate enough: ``||E|| <= CERTIFIED_RESIDUAL E`` by
         one solve's backward error (:func:`~graph_opt.core.growth_checks.solve_backward_error`;
         a random right-hand side's solve is dominated by the smallest eigenvectors). Both
-        ``1 / mu`` and the Rayleigh quotient ``rho = v^T M v`` of its vector (square-root
-        product) are then within ``||E||`` of E; ``rho`` is returned, its error second order
-        (about ``||E v||^2 / gap``: INTEL's first 78 vertices, ``||E|| / E ~ 1.6e-8``, gave
-        ``1 / mu`` 1.6e-8 off the refined sparse reference). Otherwise the kept inverse's
-        power iteration decides, as without a band (the rebuilt sparse matrix when ``Z`` may
-        not be dense).
+        ``1 / mu`` and the Rayleigh quotient ``v^T M v`` (square-root product) are then within
+        ``||E||`` of E; the latter is returned, its error second order (INTEL's first 78
+        vertices: ``1 / mu`` 1.6e-8 off the refined sparse reference). Otherwise the kept
+        inverse's power iteration decides (the rebuilt sparse matrix if ``Z`` may not be dense).
         """
         solve = self.bands[Criterion.E].solver(self.nodes, Spectrum.ANCHORED)
         if solve is not None:
