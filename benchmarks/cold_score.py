@@ -8,8 +8,9 @@ ratio is taken within one process at one moment's load. The median over ``--runs
 runs is printed per graph (city10000, 10k random walk, 10k grid), with the medians of the
 prepare and batch parts in the same unit. The candidates and graphs are built before the clock
 starts; the first run of each graph is a warm-up and is not counted. Each run starts without
-the edge weights :mod:`graph_opt.core.edge_weights` keeps from earlier graphs (``forget()``),
-as the first ``score`` of a process does.
+the edge weights and Laplacians that :mod:`graph_opt.core.edge_weights` and
+:mod:`graph_opt.core.kept_laplacians` keep from earlier graphs (``forget()``, also done by
+``timed_cold_score``), as the first ``score`` of a process does.
 
     .venv/bin/python benchmarks/cold_score.py
     .venv/bin/python benchmarks/cold_score.py --ref /tmp/ref_main   # side by side
@@ -76,7 +77,7 @@ def measure(kind: str, runs: int) -> dict[str, Any]:
     utilities = None
     with single_threaded_blas():
         for run in range(runs + 1):
-            edge_weights.forget()  # cold: no edge weights kept from an earlier graph
+            edge_weights.forget()  # cold: no weights or Laplacians kept from an earlier graph
             utilities, prepare, batch = timed_cold_score(graph, settings, paths)
             factorization = factorization_seconds(graph, settings)
             if run:

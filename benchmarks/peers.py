@@ -100,6 +100,7 @@ def measure(name: str, candidates: int, repeat: int, authors_count: int) -> dict
     import networkx as nx
 
     from graph_opt.commands.score import random_candidates
+    from graph_opt.core import edge_weights
     from graph_opt.core.agreement import dataset_model, typical_spacing
     from graph_opt.core.candidates import CandidateScorer, Utility
     from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
@@ -119,17 +120,19 @@ def measure(name: str, candidates: int, repeat: int, authors_count: int) -> dict
     rhs = np.random.default_rng(0).standard_normal(reduced.shape[0])
     solve = _median_seconds(lambda: lu.solve(rhs), 21)
 
+    def cold_scorer() -> CandidateScorer:
+        edge_weights.forget()  # nothing kept from an earlier scorer of this graph
+        return CandidateScorer(graph, criteria, model)
+
     def prepared_scorer() -> CandidateScorer:
-        scorer = CandidateScorer(graph, criteria, model)
+        scorer = cold_scorer()
         scorer.current()
         return scorer
 
     extensions = prepared_scorer().extensions(paths)
     values = prepared_scorer().score(paths, Utility.ABSOLUTE)[:, 0]
 
-    cold = _median_seconds(
-        lambda: CandidateScorer(graph, criteria, model).score(paths, Utility.ABSOLUTE), repeat
-    )
+    cold = _median_seconds(lambda: cold_scorer().score(paths, Utility.ABSOLUTE), repeat)
     prepared_times = []
     for _ in range(repeat):
         scorer = prepared_scorer()

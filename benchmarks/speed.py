@@ -73,6 +73,7 @@ def measure(name: str, repeat: int) -> dict[str, object]:
     """All timings of one dataset (run inside a dedicated process)."""
     import networkx as nx
 
+    from graph_opt.core import edge_weights
     from graph_opt.core.analysis import fim_criteria, laplacian_criteria
     from graph_opt.core.blas import single_threaded_blas
     from graph_opt.core.candidate_model import ExpectedGraphModel
@@ -147,14 +148,17 @@ def measure(name: str, repeat: int) -> dict[str, object]:
                 loop_closure_information=info,
             )
             paths = _paths(graph, 100, 10 * spacing)
+            edge_weights.forget()
             scorer = CandidateScorer(graph, [Criterion.D], model)
             start = time.perf_counter()
             scorer.current()
             row['graph_update_seconds'] = time.perf_counter() - start
-            row['candidates_100_seconds'] = _median_seconds(
-                lambda: CandidateScorer(graph, [Criterion.D], model).score(paths, Utility.GAIN),
-                repeat,
-            )
+
+            def cold() -> object:
+                edge_weights.forget()  # nothing kept from an earlier scorer of this graph
+                return CandidateScorer(graph, [Criterion.D], model).score(paths, Utility.GAIN)
+
+            row['candidates_100_seconds'] = _median_seconds(cold, repeat)
             row['candidates_100_warm_seconds'] = _median_seconds(
                 lambda: scorer.score(paths, Utility.GAIN), repeat
             )

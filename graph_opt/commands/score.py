@@ -150,9 +150,14 @@ def timed_cold_score(
 ) -> tuple[CandidateScores, float, float]:
     """One cold ``score``: a new scorer for ``graph``, its current criteria, then the batch.
 
-    Returns the batch's scores and the seconds of the two parts (prepare, batch), as the
-    command and the benchmarks time them.
+    Nothing is kept from an earlier scorer: the edge weights and Laplacians that
+    :mod:`~graph_opt.core.edge_weights` and :mod:`~graph_opt.core.kept_laplacians` keep for a
+    growing graph are dropped first. Returns the batch's scores and the seconds of the two
+    parts (prepare, batch), as the command and the benchmarks time them.
     """
+    from graph_opt.core import edge_weights
+
+    edge_weights.forget()
     start = time.perf_counter()
     scorer = settings.scorer(graph)
     scorer.current()
@@ -163,8 +168,9 @@ def timed_cold_score(
 
 def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
     """Median time of one factorization of the current reduced ``L_gamma``, as the scorer
-    factors it: ``qdldl`` in its AMD order, the ordering included
-    (:class:`~graph_opt.core.block_factor.Factor`, :mod:`~graph_opt.core.ordering`).
+    factors it: ``qdldl`` in its AMD order, the ordering included, given the upper triangle
+    the scorer assembles (:class:`~graph_opt.core.block_factor.Factor`,
+    :mod:`~graph_opt.core.ordering`).
 
     The weights are the first criterion's.
     """
@@ -172,13 +178,13 @@ def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
     from graph_opt.core.ordering import Ordering
 
     phi = edge_information(graph, settings.frame)
-    reduced = laplacian_matrix(graph, kiefer_matrix_norms(phi, settings.criteria[0])).reduced
-    if reduced.shape[0] == 0:
+    upper = laplacian_matrix(graph, kiefer_matrix_norms(phi, settings.criteria[0])).reduced_upper
+    if upper.shape[0] == 0:
         return 0.0
     times = []
     for _ in range(_FACTORIZATION_REPEAT):
         start = time.perf_counter()
-        if Factor(reduced, ordering=Ordering.AMD).lu is None:
+        if Factor(upper, ordering=Ordering.AMD, upper=True).lu is None:
             return math.nan  # singular: a disconnected graph (or zero information)
         times.append(time.perf_counter() - start)
     return float(np.median(times))

@@ -81,11 +81,14 @@ class Factor:
     pivot below ``1e-13`` of its own diagonal entry marks the matrix singular
     (rank-deficient information leaves round-off pivots of 2e-14 relative and less; the
     worst well-posed bundled FIM, INTEL's, has 3e-11), as does an exactly singular matrix.
+    ``upper`` says that ``matrix`` holds only its upper triangle (diagonal included), as
+    ``qdldl`` reads it; the other factorizations are given the whole matrix made from it.
     """
 
     matrix: sp.csc_matrix
     order: EliminationOrder | None = None
     ordering: Ordering = Ordering.AUTO
+    upper: bool = False
     lu: PermutedLU | QdldlLU | None = field(init=False, default=None)
     log_det: float = field(init=False, default=-math.inf)
 
@@ -95,9 +98,14 @@ class Factor:
             return
         order = self.order
         lu: PermutedLU | QdldlLU
+        qdldl = order is None and self.ordering in (Ordering.AUTO, Ordering.AMD)
+        if self.upper and not qdldl:
+            strict = sp.triu(self.matrix, k=1)
+            self.matrix = sp.csc_matrix(self.matrix + strict.T)
+            self.upper = False
         try:
-            if order is None and self.ordering in (Ordering.AUTO, Ordering.AMD):
-                lu = QdldlLU(self.matrix)
+            if qdldl:
+                lu = QdldlLU(self.matrix, upper=self.upper)
             else:
                 if order is None and self.ordering is Ordering.NATURAL:
                     order = pattern_order(self.matrix, self.ordering)

@@ -85,6 +85,10 @@ def graph_edge_weights(
 
 
 def forget() -> None:
-    """Drop the kept weights (tests; a caller that wants every weight computed afresh)."""
+    """Drop the kept weights and Laplacians (:mod:`~graph_opt.core.kept_laplacians`): tests,
+    and a caller that wants every weight and factorization computed afresh."""
+    from graph_opt.core import kept_laplacians
+
     with _lock:
         _kept.clear()
+    kept_laplacians.forget()

@@ -57,6 +57,42 @@ EXACT_TRACE_WORK = 2e8
 _TRACE_BLOCK = 256
 
 
+def scalar_reduced_upper(node_count: int, edges: IntArray, weights: FloatArray) -> sp.csc_matrix:
+    """Upper triangle of the reduced scalar Laplacian ``L_r`` (vertex 0 removed), CSC.
+
+    Every vertex but the anchor has its diagonal entry (explicit zeros included), every edge
+    between two of them its entry ``-w`` at ``(min, max)``; parallel edges are summed and
+    self-loops contribute nothing (``E_j = 0``). The diagonal is summed edge by edge in edge
+    order, so a graph grown by appended edges continues its sums
+    (:func:`~graph_opt.core.kept_laplacians.extended_reduced_upper`).
+
+    Examples
+    --------
+    >>> edges = np.array([[0, 1], [1, 2], [2, 1]])
+    >>> scalar_reduced_upper(3, edges, np.array([2.0, 3.0, 1.0])).toarray()
+    array([[ 6., -4.],
+           [ 0.,  4.]])
+    """
+    size = max(node_count - 1, 0)
+    i, k = edges[:, 0].astype(np.int64), edges[:, 1].astype(np.int64)
+    w = np.asarray(weights, dtype=np.float64)
+    joins = i != k
+    i, k, w = i[joins], k[joins], w[joins]
+    diagonal = np.zeros(node_count)
+    np.add.at(diagonal, np.stack([i, k], axis=1).reshape(-1), np.repeat(w, 2))
+    low, high = np.minimum(i, k), np.maximum(i, k)
+    off = low > 0
+    steps = np.arange(size)
+    upper = sp.csc_matrix(
+        (
+            np.concatenate([-w[off], diagonal[1:]]),
+            (np.concatenate([low[off] - 1, steps]), np.concatenate([high[off] - 1, steps])),
+        ),
+        shape=(size, size),
+    )
+    return upper
+
+
 class Method(enum.Enum):
     """How criteria of a matrix are computed.
 
@@ -137,6 +173,17 @@ class BlockLaplacian(GaugedOperator):
         return sp.csc_matrix(self.matrix[b:, b:])
 
     @cached_property
+    def reduced_upper(self) -> sp.csc_matrix:
+        """The upper triangle of ``M_r`` (diagonal included), the part ``qdldl`` factors.
+
+        A scalar Laplacian's is assembled from the edges (:func:`scalar_reduced_upper`),
+        without the unreduced matrix; a block Laplacian's is taken from :attr:`reduced`.
+        """
+        if self.block != 1:
+            return sp.triu(self.reduced, format='csc')
+        return scalar_reduced_upper(self.node_count, self.edges, self.blocks[:, 0, 0])
+
+    @cached_property
     def square_root_parts(self) -> tuple[sp.csr_matrix, sp.csr_matrix]:
         """``B`` (incidence (x) I_b, ``m b x n b``) and block-diagonal ``W``."""
         b = self.block
@@ -182,7 +229,7 @@ class BlockLaplacian(GaugedOperator):
         if self.block == 1 and self.ordering is not Ordering.NATURAL:
             # qdldl orders (AMD), factors and solves a scalar matrix faster than SuperLU
             # factors it in any order, even where the natural order has no fill.
-            return Factor(self.reduced, ordering=Ordering.AMD)
+            return Factor(self.reduced_upper, ordering=Ordering.AMD, upper=True)
         order = vertex_order(self.node_count, self.edges, self.ordering)
         return Factor(self.reduced, block_tree(order, self.block), self.ordering)
 

@@ -284,6 +284,10 @@ class _Pieces:
 class ExtensionScorer:
     """Criteria of many extensions of one graph, with one factorization per criterion.
 
+    The bases (``L_gamma`` per criterion) come from
+    :func:`~graph_opt.core.kept_laplacians.kept_laplacian`: a recent update's own when the
+    Laplacian is unchanged, its factorization included.
+
     Parameters
     ----------
     node_count, edges
@@ -302,10 +306,10 @@ class ExtensionScorer:
     _partials: dict[Criterion, PartialInverse] = field(init=False, default_factory=dict)
 
     def __post_init__(self) -> None:
-        from graph_opt.core.laplacian import laplacian_of_edges
+        from graph_opt.core.kept_laplacians import kept_laplacian
 
         self.bases = {
-            c: laplacian_of_edges(self.node_count, self.edges, w) for c, w in self.weights.items()
+            c: kept_laplacian(self.node_count, self.edges, w) for c, w in self.weights.items()
         }
 
     def current(self) -> dict[Criterion, float]:

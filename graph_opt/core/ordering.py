@@ -393,10 +393,13 @@ class QdldlLU:
 
     symbolic = True
 
-    def __init__(self, matrix: sp.csc_matrix) -> None:
+    def __init__(self, matrix: sp.csc_matrix, upper: bool = False) -> None:
+        """Factor ``matrix``, of which only the upper triangle is read (``upper``: it holds
+        nothing else)."""
         import qdldl
 
-        self._solver = qdldl.Solver(sp.triu(matrix, format='csc'), upper=True)
+        triangle = matrix if upper else sp.triu(matrix, format='csc')
+        self._solver = qdldl.Solver(triangle, upper=True)
         strict, pivots, order = self._solver.factors()
         strict = sp.csc_matrix(strict)
         strict.sort_indices()

@@ -1,0 +1,178 @@
+"""Scalar Laplacians of a growing graph's recent updates: reused whole, or extended.
+
+A node's graph is republished whole on every update, and between two updates it either stays
+as it was (the poses were re-optimized; in the local frame the edges' information, so the
+weights and ``L_gamma``, do not depend on them) or grows by appended vertices and edges.
+:func:`kept_laplacian` returns the :class:`~graph_opt.core.gauged.BlockLaplacian` of one of the
+last :data:`_KEPT` scalar Laplacians it made when the new one is the same (same vertex count,
+edges and weights, bit for bit): its factorization, probe solve and criteria come with it, so
+a republished graph costs no factorization. When the new graph only appended vertices, and
+edges whose entries of ``L_r`` fall in the new vertices' columns (or on the diagonal), the
+upper triangle that ``qdldl`` factors is extended from the kept one
+(:func:`extended_reduced_upper`) instead of assembled again; the ordering and factorization
+are computed afresh (``qdldl`` takes no permutation).
+
+Both give the matrix :func:`~graph_opt.core.gauged.scalar_reduced_upper` assembles from
+scratch, bit for bit (its diagonal is summed edge by edge, in edge order, so appending edges
+continues the same sums), so a kept or extended Laplacian changes no result.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import scipy.sparse as sp
+
+from graph_opt.core.gauged import BlockLaplacian, scalar_reduced_upper
+from graph_opt.core.graph_structure import is_connected
+from graph_opt.core.pose_graph import FloatArray, IntArray
+
+#: Laplacians remembered (one per criterion of the latest updates of a node).
+_KEPT = 4
+#: Edges above which a Laplacian is not kept (its factor stays alive while it is kept).
+_MOST_EDGES = 500_000
+#: Most appended edges whose connectivity is searched by union-find (:func:`connects_appended`).
+_UNION_FIND_EDGES = 5_000
+_lock = threading.Lock()
+_kept: list[BlockLaplacian] = []
+
+
+def extended_reduced_upper(
+    kept: BlockLaplacian, node_count: int, edges: IntArray, weights: FloatArray
+) -> sp.csc_matrix | None:
+    """The upper triangle of ``L_r`` of ``kept``'s graph grown by ``edges`` (appended, with
+    their ``weights``) to ``node_count`` vertices; ``None`` when an appended edge joins two of
+    ``kept``'s vertices other than the anchor (its entry would go into a kept column).
+
+    Notes
+    -----
+    The kept columns are copied with their diagonal entries (the last of each column) raised
+    by the appended edges' weights; the new columns are assembled as
+    :func:`~graph_opt.core.gauged.scalar_reduced_upper` assembles them, from the appended
+    edges alone, and appended.
+    """
+    old = kept.node_count
+    i, k = edges[:, 0].astype(np.int64), edges[:, 1].astype(np.int64)
+    joins = i != k
+    low, high = np.minimum(i, k)[joins], np.maximum(i, k)[joins]
+    if np.any((low > 0) & (high < old)):
+        return None
+    upper = kept.reduced_upper
+    data = upper.data.copy()
+    diagonal_at = upper.indptr[1:] - 1
+    diagonal = np.zeros(node_count)
+    diagonal[1:old] = data[diagonal_at]
+    w = np.asarray(weights, dtype=np.float64)[joins]
+    np.add.at(diagonal, np.stack([i[joins], k[joins]], axis=1).reshape(-1), np.repeat(w, 2))
+    data[diagonal_at] = diagonal[1:old]
+    size, first = node_count - 1, old - 1
+    off = low > 0
+    steps = np.arange(first, size)
+    added = sp.csc_matrix(
+        (
+            np.concatenate([-w[off], diagonal[old:]]),
+            (np.concatenate([low[off] - 1, steps]), np.concatenate([high[off] - 1, steps])),
+        ),
+        shape=(size, size),
+    )
+    return sp.csc_matrix(
+        (
+            np.concatenate([data, added.data]),
+            np.concatenate([upper.indices, added.indices]),
+            np.concatenate([upper.indptr, upper.nnz + added.indptr[first + 1 :]]),
+        ),
+        shape=(size, size),
+    )
+
+
+def connects_appended(old: int, node_count: int, edges: IntArray, weights: FloatArray) -> bool:
+    """Whether a connected graph of ``old`` vertices stays connected when grown to
+    ``node_count`` vertices by the appended ``edges`` (those of positive weight count).
+
+    The old vertices are one component, so they are contracted into one vertex and only the
+    appended vertices and edges are searched: by union-find in Python for at most
+    :data:`_UNION_FIND_EDGES` edges (a growth step's few dozen take 0.1 ms, ``scipy``'s graph
+    search costs 1-2 ms whatever the size), by :func:`~graph_opt.core.graph_structure.is_connected`
+    beyond.
+
+    Examples
+    --------
+    >>> connects_appended(2, 4, np.array([[1, 2], [2, 3]]), np.array([1.0, 1.0]))
+    True
+    >>> connects_appended(2, 4, np.array([[1, 2], [2, 3]]), np.array([1.0, 0.0]))
+    False
+    """
+    if node_count == old:
+        return True
+    contracted = np.maximum(np.asarray(edges, dtype=np.int64) - (old - 1), 0)
+    size = node_count - old + 1
+    if contracted.shape[0] > _UNION_FIND_EDGES:
+        return is_connected(size, contracted, weights)
+    parent = list(range(size))
+
+    def root(x: int) -> int:
+        while parent[x] != x:
+            parent[x] = parent[parent[x]]
+            x = parent[x]
+        return x
+
+    components = size
+    for a, b in contracted[np.asarray(weights) > 0.0].tolist():
+        ra, rb = root(a), root(b)
+        if ra != rb:
+            parent[ra] = rb
+            components -= 1
+    return components == 1
+
+
+def kept_laplacian(node_count: int, edges: IntArray, weights: FloatArray) -> BlockLaplacian:
+    """``L_gamma`` (block size 1) of ``edges`` with ``weights``, a kept one when it is the same.
+
+    Otherwise a new one, whose upper triangle of ``L_r`` is extended from a kept Laplacian of
+    which this graph is a growth (:func:`extended_reduced_upper`), when there is one; it is
+    kept in turn (graphs of at most :data:`_MOST_EDGES` edges).
+    """
+    edges = np.asarray(edges)
+    w = np.asarray(weights, dtype=np.float64)
+    with _lock:
+        kept = list(_kept)
+    grown: BlockLaplacian | None = None
+    for laplacian in kept:
+        m = laplacian.edges.shape[0]
+        if node_count < laplacian.node_count or edges.shape[0] < m:
+            continue
+        if not (
+            np.array_equal(laplacian.edges, edges[:m])
+            and np.array_equal(laplacian.blocks[:, 0, 0], w[:m])
+        ):
+            continue
+        if node_count == laplacian.node_count and edges.shape[0] == m:
+            with _lock:
+                _kept[:] = [laplacian] + [x for x in _kept if x is not laplacian]
+            return laplacian
+        if grown is None or m > grown.edges.shape[0]:
+            grown = laplacian
+    upper, connected = None, None
+    if grown is not None:
+        m = grown.edges.shape[0]
+        upper = extended_reduced_upper(grown, node_count, edges[m:], w[m:])
+        if grown.connected:
+            connected = connects_appended(grown.node_count, node_count, edges[m:], w[m:])
+    if connected is None:
+        connected = is_connected(node_count, edges, w)
+    made = BlockLaplacian(node_count, edges.copy(), w.reshape(-1, 1, 1).copy(), connected)
+    made.__dict__['reduced_upper'] = (
+        upper if upper is not None else scalar_reduced_upper(node_count, edges, w)
+    )
+    if edges.shape[0] <= _MOST_EDGES:
+        with _lock:
+            _kept.insert(0, made)
+            del _kept[_KEPT:]
+    return made
+
+
+def forget() -> None:
+    """Drop the kept Laplacians (tests, benchmarks of a cold start)."""
+    with _lock:
+        _kept.clear()

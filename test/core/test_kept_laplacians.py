@@ -1,0 +1,139 @@
+"""Laplacians kept across a growing graph's updates: reused when unchanged, extended when
+grown, always the from-scratch matrix bit for bit."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from graph_opt.commands.score import random_candidates
+from graph_opt.core import edge_weights, kept_laplacians
+from graph_opt.core.candidate_model import ExpectedGraphModel
+from graph_opt.core.candidates import CandidateScorer, Utility
+from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
+from graph_opt.core.fim import Frame, edge_information
+from graph_opt.core.gauged import BlockLaplacian, scalar_reduced_upper
+from graph_opt.core.graph_structure import is_connected
+from graph_opt.core.kept_laplacians import connects_appended, kept_laplacian
+from graph_opt.core.pose_graph import FloatArray, IntArray
+from graph_opt.core.synthetic import random_walk_world
+
+
+def _growing_walk() -> tuple[IntArray, FloatArray]:
+    """A random walk's edges in growth order (by their newer vertex), with a parallel edge,
+    a self-loop, a zero-weight edge and edges to the anchor added along the way."""
+    graph = random_walk_world(900, seed=3)
+    edges = graph.gauge_edges
+    weights = kiefer_matrix_norms(edge_information(graph, Frame.LOCAL), Criterion.D)
+    extra_edges = np.array([[400, 399], [500, 500], [0, 650], [700, 0], [801, 802]])
+    extra_weights = np.array([0.7, 2.0, 0.3, 1.1, 0.0])
+    edges = np.vstack([edges, extra_edges])
+    weights = np.concatenate([weights, extra_weights])
+    order = np.argsort(edges.max(axis=1), kind='stable')
+    return edges[order], weights[order]
+
+
+def _same(a: sp.csc_matrix, b: sp.csc_matrix) -> bool:
+    return (
+        a.shape == b.shape
+        and np.array_equal(a.indptr, b.indptr)
+        and np.array_equal(a.indices, b.indices)
+        and np.array_equal(a.data, b.data)
+    )
+
+
+def test_the_direct_assembly_is_the_upper_triangle_of_the_reduced_laplacian() -> None:
+    edges, weights = _growing_walk()
+    laplacian = BlockLaplacian(900, edges, weights.reshape(-1, 1, 1))
+    expected = sp.triu(laplacian.reduced, format='csc')
+    upper = scalar_reduced_upper(900, edges, weights)
+    assert upper.has_sorted_indices
+    np.testing.assert_allclose(upper.toarray(), expected.toarray(), rtol=1e-14, atol=1e-12)
+    # the same sums in another order: equal to the last bits
+    np.testing.assert_allclose(upper.diagonal(), expected.diagonal(), rtol=1e-15)
+
+
+def test_a_growing_graph_extends_the_kept_matrix_bit_for_bit(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    edges, weights = _growing_walk()
+    extended: list[bool] = []
+    extend = kept_laplacians.extended_reduced_upper
+
+    def spy(*args: object) -> sp.csc_matrix | None:
+        out = extend(*args)  # type: ignore[arg-type]
+        extended.append(out is not None)
+        return out
+
+    monkeypatch.setattr(kept_laplacians, 'extended_reduced_upper', spy)
+    newest = edges.max(axis=1)
+    for count in range(300, 901, 50):
+        m = int(np.searchsorted(newest, count))
+        laplacian = kept_laplacian(count, edges[:m], weights[:m])
+        assert _same(laplacian.reduced_upper, scalar_reduced_upper(count, edges[:m], weights[:m]))
+        assert laplacian.connected == is_connected(count, edges[:m], weights[:m])
+        if count > 300:
+            assert extended[-1], count
+    assert len(extended) == 12
+
+
+def test_an_edge_between_old_vertices_is_assembled_from_scratch() -> None:
+    edges, weights = _growing_walk()
+    m = int(np.searchsorted(edges.max(axis=1), 500))
+    kept_laplacian(500, edges[:m], weights[:m])
+    closing = np.vstack([edges[:m], [[120, 480]]])
+    closing_weights = np.concatenate([weights[:m], [0.9]])
+    kept = kept_laplacian(500, edges[:m], weights[:m])
+    appended = closing[m:], closing_weights[m:]
+    assert kept_laplacians.extended_reduced_upper(kept, 500, *appended) is None
+    laplacian = kept_laplacian(500, closing, closing_weights)
+    assert _same(laplacian.reduced_upper, scalar_reduced_upper(500, closing, closing_weights))
+
+
+def test_an_unchanged_laplacian_is_the_kept_one_with_its_factorization() -> None:
+    edges, weights = _growing_walk()
+    first = kept_laplacian(900, edges, weights)
+    log_det = first.reduced_log_det()
+    again = kept_laplacian(900, edges.copy(), weights.copy())
+    assert again is first and again.reduced_log_det() == log_det
+    changed = weights.copy()
+    changed[10] *= 1.5
+    assert kept_laplacian(900, edges, changed) is not first
+    edge_weights.forget()
+    assert kept_laplacian(900, edges, weights) is not first
+
+
+def test_appended_vertices_are_connected_only_through_positive_edges() -> None:
+    edges = np.array([[1, 2], [2, 3], [0, 4]])
+    for weights in ([1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [1.0, 1.0, 0.0]):
+        w = np.array(weights)
+        whole = np.vstack([[[0, 1]], edges])
+        expected = is_connected(5, whole, np.concatenate([[1.0], w]))
+        assert connects_appended(2, 5, edges, w) == expected, weights
+
+
+def test_a_republished_graph_reuses_the_factorization_and_scores_the_same() -> None:
+    """The node's case: the same graph published again with re-optimized poses (local frame:
+    the same information, so the same L_gamma) is scored on the kept factorization, with the
+    utilities of a scorer that keeps nothing."""
+    graph = random_walk_world(1500, seed=4)
+    model = ExpectedGraphModel()
+    criteria = [Criterion.D, Criterion.A]
+    first = CandidateScorer(graph, criteria, model)
+    first.current()
+    assert graph.poses is not None
+    moved = replace(graph, poses=graph.poses + np.array([0.01, -0.02, 0.001]))
+    paths = random_candidates(moved, 30, 2)
+    second = CandidateScorer(moved, criteria, model)
+    assert second._extensions is not None and first._extensions is not None
+    for c in criteria:
+        assert second._extensions.bases[c] is first._extensions.bases[c]
+    kept = second.evaluate(paths, Utility.GAIN).utilities
+    edge_weights.forget()
+    fresh = CandidateScorer(moved, criteria, model)
+    assert fresh._extensions is not None
+    assert fresh._extensions.bases[Criterion.D] is not first._extensions.bases[Criterion.D]
+    np.testing.assert_array_equal(kept, fresh.evaluate(paths, Utility.GAIN).utilities)
