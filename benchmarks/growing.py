@@ -4,7 +4,8 @@ A node builds a :class:`~graph_opt.core.candidates.CandidateScorer` (and its cur
 for every graph update. This replays city10000 as a SLAM node would publish it: its edges in
 the order they were made (by their newer vertex), the graph of the first ``n`` vertices for
 ``n = 9,000, 9,100, ..., 10,000``, then the whole graph again with moved poses (a republish
-after re-optimization: the same information, so the same ``L_gamma``). Each update is
+after re-optimization: the same information, so the same ``L_gamma``), then with every loop
+closure's information scaled by 1.2 (re-estimated: the same edges, other weights). Each update is
 prepared twice, alternately: ``kept`` after the previous update was prepared (the edge weights
 of :mod:`graph_opt.core.edge_weights` and the Laplacians of
 :mod:`graph_opt.core.kept_laplacians` from it), ``scratch`` after ``forget()``; both with the
@@ -43,7 +44,11 @@ def main() -> None:
     updates = [whole.induced_by_first(n) for n in counts]
     assert whole.poses is not None
     updates.append(replace(whole, poses=whole.poses + np.array([0.01, -0.02, 0.001])))
-    labels = [f'{n:,} vertices' for n in counts] + ['10,000 republished']
+    closures = np.abs(whole.edges[:, 1] - whole.edges[:, 0]) > 1
+    scale = np.where(closures, 1.2, 1.0)[:, None, None]
+    updates.append(replace(whole, information=whole.information * scale))
+    labels = [f'{n:,} vertices' for n in counts]
+    labels += ['10,000 republished', '10,000, loop closures re-weighted']
     settings = settings_from_yaml(None)
     print(f'load before: {os.getloadavg()}')
     print('| update | kept | scratch | kept / scratch | kept, scratch [factorizations] |')
@@ -76,7 +81,7 @@ def main() -> None:
                 f'{scratch / factorization:.2f} |',
                 flush=True,
             )
-    print(f'median kept / scratch over the grown updates: {np.median(ratios[1:-1]):.2f}')
+    print(f'median kept / scratch over the grown updates: {np.median(ratios[1:-2]):.2f}')
     print(f'load after: {os.getloadavg()}')
 
 

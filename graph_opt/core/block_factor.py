@@ -83,12 +83,15 @@ class Factor:
     worst well-posed bundled FIM, INTEL's, has 3e-11), as does an exactly singular matrix.
     ``upper`` says that ``matrix`` holds only its upper triangle (diagonal included), as
     ``qdldl`` reads it; the other factorizations are given the whole matrix made from it.
+    ``donor``, a ``qdldl`` factor of a matrix with the same pattern, gives its order and
+    symbolic analysis to this one (:class:`~graph_opt.core.ordering.QdldlLU`).
     """
 
     matrix: sp.csc_matrix
     order: EliminationOrder | None = None
     ordering: Ordering = Ordering.AUTO
     upper: bool = False
+    donor: QdldlLU | None = field(default=None, repr=False)
     lu: PermutedLU | QdldlLU | None = field(init=False, default=None)
     log_det: float = field(init=False, default=-math.inf)
 
@@ -105,7 +108,8 @@ class Factor:
             self.upper = False
         try:
             if qdldl:
-                lu = QdldlLU(self.matrix, upper=self.upper)
+                lu = QdldlLU(self.matrix, upper=self.upper, donor=self.donor)
+                self.donor = None
             else:
                 if order is None and self.ordering is Ordering.NATURAL:
                     order = pattern_order(self.matrix, self.ordering)

@@ -32,6 +32,7 @@ from graph_opt.core.eigensolvers import SHIFT_ABOVE_GERSHGORIN, shifted_inverse_
 from graph_opt.core.gauged_operator import GaugedOperator
 from graph_opt.core.ordering import (
     Ordering,
+    QdldlLU,
     block_tree,
     vertex_order,
 )
@@ -140,6 +141,12 @@ class BlockLaplacian(GaugedOperator):
         default_factory=dict, init=False, repr=False
     )
     accuracy_notes: list[str] = field(default_factory=list, init=False, repr=False)
+    #: A Laplacian of the same edges (other weights) whose ``qdldl`` factor, if it has one,
+    #: hands its order and symbolic analysis to this one's
+    #: (:func:`~graph_opt.core.kept_laplacians.kept_laplacian` sets it).
+    pattern_donor: BlockLaplacian | None = field(
+        default=None, init=False, repr=False, compare=False
+    )
 
     @property
     def block(self) -> int:
@@ -229,9 +236,19 @@ class BlockLaplacian(GaugedOperator):
         if self.block == 1 and self.ordering is not Ordering.NATURAL:
             # qdldl orders (AMD), factors and solves a scalar matrix faster than SuperLU
             # factors it in any order, even where the natural order has no fill.
-            return Factor(self.reduced_upper, ordering=Ordering.AMD, upper=True)
+            return Factor(
+                self.reduced_upper, ordering=Ordering.AMD, upper=True, donor=self._qdldl_donor()
+            )
         order = vertex_order(self.node_count, self.edges, self.ordering)
         return Factor(self.reduced, block_tree(order, self.block), self.ordering)
+
+    def _qdldl_donor(self) -> QdldlLU | None:
+        """The :attr:`pattern_donor`'s ``qdldl`` factor if it made one (the link is dropped)."""
+        donor, self.pattern_donor = self.pattern_donor, None
+        if donor is None or 'factor' not in donor.__dict__:
+            return None
+        lu = donor.factor.lu
+        return lu if isinstance(lu, QdldlLU) else None
 
     @property
     def degenerate(self) -> bool:

@@ -4,13 +4,16 @@ A node's graph is republished whole on every update, and between two updates it 
 as it was (the poses were re-optimized; in the local frame the edges' information, so the
 weights and ``L_gamma``, do not depend on them) or grows by appended vertices and edges.
 :func:`kept_laplacian` returns the :class:`~graph_opt.core.gauged.BlockLaplacian` of one of the
-last :data:`_KEPT` scalar Laplacians it made when the new one is the same (same vertex count,
-edges and weights, bit for bit): its factorization, probe solve and criteria come with it, so
-a republished graph costs no factorization. When the new graph only appended vertices, and
-edges whose entries of ``L_r`` fall in the new vertices' columns (or on the diagonal), the
-upper triangle that ``qdldl`` factors is extended from the kept one
+scalar Laplacians it made for the last :data:`_KEPT_GRAPHS` graphs when the new one is the
+same (same vertex count, edges and weights, bit for bit): its factorization, probe solve and
+criteria come with it, so a republished graph costs no factorization. When the new graph only
+appended vertices, and edges whose entries of ``L_r`` fall in the new vertices' columns (or on
+the diagonal), the upper triangle that ``qdldl`` factors is extended from the kept one
 (:func:`extended_reduced_upper`) instead of assembled again; the ordering and factorization
-are computed afresh (``qdldl`` takes no permutation).
+are computed afresh (``qdldl`` takes no permutation). When only the weights changed (the same
+vertices and edges: information re-estimated, or a pose-dependent frame), the new factor takes
+over the kept one's AMD order and symbolic analysis and redoes only the numeric factorization
+(:attr:`~graph_opt.core.gauged.BlockLaplacian.pattern_donor`).
 
 Both give the matrix :func:`~graph_opt.core.gauged.scalar_reduced_upper` assembles from
 scratch, bit for bit (its diagonal is summed edge by edge, in edge order, so appending edges
@@ -28,8 +31,10 @@ from graph_opt.core.gauged import BlockLaplacian, scalar_reduced_upper
 from graph_opt.core.graph_structure import is_connected
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
-#: Laplacians remembered (one per criterion of the latest updates of a node).
-_KEPT = 4
+#: Graphs whose Laplacians are remembered: the latest and the one before (one Laplacian per
+#: criterion each), so a node holds at most the bases of its last two updates; the older
+#: update's go when a third graph is kept.
+_KEPT_GRAPHS = 2
 #: Edges above which a Laplacian is not kept (its factor stays alive while it is kept).
 _MOST_EDGES = 500_000
 #: Most appended edges whose connectivity is searched by union-find (:func:`connects_appended`).
@@ -161,15 +166,38 @@ def kept_laplacian(node_count: int, edges: IntArray, weights: FloatArray) -> Blo
             connected = connects_appended(grown.node_count, node_count, edges[m:], w[m:])
     if connected is None:
         connected = is_connected(node_count, edges, w)
-    made = BlockLaplacian(node_count, edges.copy(), w.reshape(-1, 1, 1).copy(), connected)
+    same_graph = next((x for x in kept if _same_graph(x, node_count, edges)), None)
+    own_edges = same_graph.edges if same_graph is not None else edges.copy()
+    made = BlockLaplacian(node_count, own_edges, w.reshape(-1, 1, 1).copy(), connected)
     made.__dict__['reduced_upper'] = (
         upper if upper is not None else scalar_reduced_upper(node_count, edges, w)
     )
+    made.pattern_donor = same_graph
     if edges.shape[0] <= _MOST_EDGES:
         with _lock:
             _kept.insert(0, made)
-            del _kept[_KEPT:]
+            _keep_latest_graphs()
     return made
+
+
+def _same_graph(laplacian: BlockLaplacian, node_count: int, edges: IntArray) -> bool:
+    """Whether ``laplacian`` has these vertices and edges (its weights aside)."""
+    return laplacian.node_count == node_count and (
+        laplacian.edges is edges or np.array_equal(laplacian.edges, edges)
+    )
+
+
+def _keep_latest_graphs() -> None:
+    """Drop the kept Laplacians of all but the :data:`_KEPT_GRAPHS` latest graphs (lock held)."""
+    graphs: list[BlockLaplacian] = []
+    kept = []
+    for laplacian in _kept:
+        if not any(_same_graph(g, laplacian.node_count, laplacian.edges) for g in graphs):
+            if len(graphs) == _KEPT_GRAPHS:
+                continue
+            graphs.append(laplacian)
+        kept.append(laplacian)
+    _kept[:] = kept
 
 
 def forget() -> None:

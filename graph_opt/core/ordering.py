@@ -36,8 +36,10 @@ from __future__ import annotations
 
 import enum
 import hashlib
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -66,6 +68,9 @@ _SUPERLU_SPEC = {Ordering.COLAMD: 'COLAMD', Ordering.MMD: 'MMD_AT_PLUS_A'}
 #: Vertex orderings kept, by graph (several Laplacians of one graph share theirs).
 _CACHE_SIZE = 8
 _cache: OrderedDict[tuple[int, str, bytes], EliminationOrder] = OrderedDict()
+#: Held while a ``qdldl`` solver is used or handed over (:class:`QdldlLU`), so that no solve
+#: runs on a solver another thread is refactoring.
+_hand_over_lock = threading.RLock()
 
 
 def reduced_vertex_pattern(node_count: int, edges: IntArray) -> sp.csr_matrix:
@@ -393,14 +398,29 @@ class QdldlLU:
 
     symbolic = True
 
-    def __init__(self, matrix: sp.csc_matrix, upper: bool = False) -> None:
+    def __init__(
+        self, matrix: sp.csc_matrix, upper: bool = False, donor: QdldlLU | None = None
+    ) -> None:
         """Factor ``matrix``, of which only the upper triangle is read (``upper``: it holds
-        nothing else)."""
+        nothing else).
+
+        ``donor``, a factor of a matrix with the same upper pattern, hands over its solver:
+        its AMD order and symbolic analysis are kept and only the numeric factorization is
+        redone (``qdldl``'s ``update``), which gives the factor a new solver would (AMD
+        depends on the pattern alone). The donor makes itself a new solver from its matrix
+        if it solves again (:meth:`_live_solver`).
+        """
         import qdldl
 
         triangle = matrix if upper else sp.triu(matrix, format='csc')
-        self._solver = qdldl.Solver(triangle, upper=True)
-        strict, pivots, order = self._solver.factors()
+        self._triangle = triangle
+        solver = donor._hand_over(triangle) if donor is not None else None
+        if solver is None:
+            solver = qdldl.Solver(triangle, upper=True)
+        else:
+            solver.update(triangle, upper=True)  # no other factor holds it any more
+        self._solver: Any = solver
+        strict, pivots, order = solver.factors()
         strict = sp.csc_matrix(strict)
         strict.sort_indices()
         self.parent = _first_below(strict)
@@ -428,15 +448,43 @@ class QdldlLU:
         """As :attr:`perm_c` (symmetric ordering, no pivoting)."""
         return self.perm_c
 
+    def _hand_over(self, triangle: sp.csc_matrix) -> Any:
+        """This factor's solver for a matrix of the same pattern as ``triangle``, given up
+        (``None`` when the patterns differ or the solver was given up already)."""
+        mine = self._triangle
+        with _hand_over_lock:
+            solver = self._solver
+            same = (
+                solver is not None
+                and mine.shape == triangle.shape
+                and np.array_equal(mine.indptr, triangle.indptr)
+                and np.array_equal(mine.indices, triangle.indices)
+            )
+            if not same:
+                return None
+            self._solver = None
+        return solver
+
+    def _live_solver(self) -> Any:
+        """The solver, made again from this factor's matrix if it was handed over."""
+        with _hand_over_lock:
+            if self._solver is None:
+                import qdldl
+
+                self._solver = qdldl.Solver(self._triangle, upper=True)
+            return self._solver
+
     def solve(self, rhs: FloatArray) -> FloatArray:
         """``M^-1 rhs`` for a vector or a block of columns."""
         rhs = np.asarray(rhs, dtype=np.float64)
-        if rhs.ndim == 1:
-            return np.asarray(self._solver.solve(rhs))
-        out = np.empty_like(rhs)
-        for k in range(rhs.shape[1]):
-            out[:, k] = self._solver.solve(np.ascontiguousarray(rhs[:, k]))
-        return out
+        with _hand_over_lock:
+            solver = self._live_solver()
+            if rhs.ndim == 1:
+                return np.asarray(solver.solve(rhs))
+            out = np.empty_like(rhs)
+            for k in range(rhs.shape[1]):
+                out[:, k] = solver.solve(np.ascontiguousarray(rhs[:, k]))
+            return out
 
 
 def factorize(

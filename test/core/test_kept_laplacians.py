@@ -106,6 +106,49 @@ def test_an_unchanged_laplacian_is_the_kept_one_with_its_factorization() -> None
     assert kept_laplacian(900, edges, weights) is not first
 
 
+def test_only_the_last_two_graphs_are_kept() -> None:
+    """Memory: the Laplacians (and factors) of the last two graphs, every criterion's."""
+    edges, weights = _growing_walk()
+    newest = edges.max(axis=1)
+    made = {}
+    for count in (600, 700, 800):
+        m = int(np.searchsorted(newest, count))
+        made[count] = [kept_laplacian(count, edges[:m], w) for w in (weights[:m], 2 * weights[:m])]
+    assert made[800][0].edges is made[800][1].edges  # one graph's edges held once
+    for count in (700, 800):
+        m = int(np.searchsorted(newest, count))
+        assert kept_laplacian(count, edges[:m], 2 * weights[:m]) is made[count][1]
+    m = int(np.searchsorted(newest, 600))
+    assert kept_laplacian(600, edges[:m], weights[:m]) is not made[600][0]
+
+
+def test_new_weights_on_the_same_edges_refactor_in_the_kept_order() -> None:
+    """The kept factor hands its solver over (numeric refactorization only); the result is the
+    from-scratch factor bit for bit, and the kept factor still solves, with a solver of its own."""
+    from graph_opt.core.ordering import QdldlLU
+
+    edges, weights = _growing_walk()
+    first = kept_laplacian(900, edges, weights)
+    first_lu = first.factor.lu
+    assert isinstance(first_lu, QdldlLU)
+    rhs = np.random.default_rng(0).standard_normal(899)
+    before = first_lu.solve(rhs)
+    changed = weights * np.where(np.arange(weights.size) % 3 == 0, 1.7, 1.0)
+    second = kept_laplacian(900, edges, changed)
+    assert second.pattern_donor is first
+    lu = second.factor.lu
+    assert isinstance(lu, QdldlLU) and first_lu._solver is None  # handed over
+    fresh = BlockLaplacian(900, edges, changed.reshape(-1, 1, 1))
+    expected = fresh.factor.lu
+    assert isinstance(expected, QdldlLU)
+    np.testing.assert_array_equal(lu.order, expected.order)
+    np.testing.assert_array_equal(lu.pivots, expected.pivots)
+    np.testing.assert_array_equal(lu.L.data, expected.L.data)
+    assert second.reduced_log_det() == fresh.reduced_log_det()
+    np.testing.assert_array_equal(lu.solve(rhs), expected.solve(rhs))
+    np.testing.assert_array_equal(first_lu.solve(rhs), before)  # a new solver of its own
+
+
 def test_appended_vertices_are_connected_only_through_positive_edges() -> None:
     edges = np.array([[1, 2], [2, 3], [0, 4]])
     for weights in ([1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [1.0, 1.0, 0.0]):
