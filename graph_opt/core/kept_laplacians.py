@@ -29,6 +29,7 @@ import scipy.sparse as sp
 
 from graph_opt.core.gauged import BlockLaplacian, scalar_reduced_upper
 from graph_opt.core.graph_structure import is_connected
+from graph_opt.core.ordering import QdldlLU
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
 #: Graphs whose Laplacians are remembered: the latest and the one before (one Laplacian per
@@ -166,18 +167,29 @@ def kept_laplacian(node_count: int, edges: IntArray, weights: FloatArray) -> Blo
             connected = connects_appended(grown.node_count, node_count, edges[m:], w[m:])
     if connected is None:
         connected = is_connected(node_count, edges, w)
-    same_graph = next((x for x in kept if _same_graph(x, node_count, edges)), None)
-    own_edges = same_graph.edges if same_graph is not None else edges.copy()
+    same_graph = [x for x in kept if _same_graph(x, node_count, edges)]
+    own_edges = same_graph[0].edges if same_graph else edges.copy()
     made = BlockLaplacian(node_count, own_edges, w.reshape(-1, 1, 1).copy(), connected)
     made.__dict__['reduced_upper'] = (
         upper if upper is not None else scalar_reduced_upper(node_count, edges, w)
     )
-    made.pattern_donor = same_graph
+    promised = {id(x.pattern_donor) for x in kept if x.pattern_donor is not None}
+    made.pattern_donor = next(
+        (x for x in same_graph if id(x) not in promised and _can_donate(x)), None
+    )
     if edges.shape[0] <= _MOST_EDGES:
         with _lock:
             _kept.insert(0, made)
             _keep_latest_graphs()
     return made
+
+
+def _can_donate(laplacian: BlockLaplacian) -> bool:
+    """Whether ``laplacian`` has a ``qdldl`` factor whose solver it can still hand over."""
+    if 'factor' not in laplacian.__dict__:
+        return False
+    lu = laplacian.factor.lu
+    return isinstance(lu, QdldlLU) and lu.can_hand_over
 
 
 def _same_graph(laplacian: BlockLaplacian, node_count: int, edges: IntArray) -> bool:

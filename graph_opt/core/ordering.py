@@ -448,6 +448,11 @@ class QdldlLU:
         """As :attr:`perm_c` (symmetric ordering, no pivoting)."""
         return self.perm_c
 
+    @property
+    def can_hand_over(self) -> bool:
+        """Whether this factor still holds a solver it could hand over."""
+        return self._solver is not None
+
     def _hand_over(self, triangle: sp.csc_matrix) -> Any:
         """This factor's solver for a matrix of the same pattern as ``triangle``, given up
         (``None`` when the patterns differ or the solver was given up already)."""

@@ -149,6 +149,18 @@ def test_new_weights_on_the_same_edges_refactor_in_the_kept_order() -> None:
     np.testing.assert_array_equal(first_lu.solve(rhs), before)  # a new solver of its own
 
 
+def test_each_criterion_of_a_reweighted_graph_gets_a_donor_of_its_own() -> None:
+    edges, weights = _growing_walk()
+    donors = [kept_laplacian(900, edges, weights * s) for s in (1.0, 2.0)]
+    for laplacian in donors:
+        assert laplacian.factor.lu is not None
+    made = [kept_laplacian(900, edges, weights * s) for s in (1.5, 3.0)]
+    assert {id(m.pattern_donor) for m in made} == {id(d) for d in donors}
+    for m in made:
+        assert m.factor.lu is not None
+    assert not any(d.factor.lu.can_hand_over for d in donors)  # type: ignore[union-attr]
+
+
 def test_appended_vertices_are_connected_only_through_positive_edges() -> None:
     edges = np.array([[1, 2], [2, 3], [0, 4]])
     for weights in ([1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0], [1.0, 1.0, 0.0]):
