@@ -5,14 +5,16 @@ for every graph update. This replays city10000 as a SLAM node would publish it: 
 the order they were made (by their newer vertex), the graph of the first ``n`` vertices for
 ``n = 9,000, 9,100, ..., 10,000``, then the whole graph again with moved poses (a republish
 after re-optimization: the same information, so the same ``L_gamma``), then with every loop
-closure's information scaled by 1.2 (re-estimated: the same edges, other weights). Each update is
-prepared twice, alternately: ``kept`` after the previous update was prepared (the edge weights
-of :mod:`graph_opt.core.edge_weights` and the Laplacians of
-:mod:`graph_opt.core.kept_laplacians` from it), ``scratch`` after ``forget()``; both with the
-node's default settings and BLAS on one thread. Times are medians of ``--runs`` (5) and are
-also given in factorizations of that update's ``L_r``
-(:func:`graph_opt.commands.score.factorization_seconds`, measured right after); the scores
-of a batch of 100 candidates on each are compared.
+closure's information scaled by 1.2 (re-estimated: the same edges, other weights), then the
+graph of 9,950 vertices grown by 1 to 32 (a node publishing per keyframe: scored on the
+predecessor's factorization, :mod:`graph_opt.core.grown_scorer`). Each update is prepared and
+scored twice, alternately: ``kept`` after its previous update was prepared (the edge weights of
+:mod:`graph_opt.core.edge_weights` and the Laplacians of :mod:`graph_opt.core.kept_laplacians`
+from it), ``scratch`` after ``forget()``; both with the node's default settings and BLAS on one
+thread. Times are medians of ``--runs`` (5), the prepare also in factorizations of that update's
+``L_r`` (:func:`graph_opt.commands.score.factorization_seconds`, measured right after); the
+batch (100 random candidates) utilities of both are compared (largest difference relative to
+the largest utility).
 
     .venv/bin/python benchmarks/growing.py
 """
@@ -23,13 +25,41 @@ import argparse
 import os
 import time
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
 
-def main() -> None:
+def _row(
+    graph: Any, previous: Any, settings: Any, runs: int
+) -> tuple[float, float, float, float, float, float]:
+    """Medians of prepare and batch, kept and from scratch, one factorization, and the largest
+    relative difference of the batch's utilities."""
     from graph_opt.commands.score import factorization_seconds, random_candidates
     from graph_opt.core import edge_weights
+
+    paths = random_candidates(graph, 100, 0)
+    times: dict[str, list[tuple[float, float]]] = {'kept': [], 'scratch': []}
+    scores = {}
+    for _ in range(runs):
+        for mode in ('kept', 'scratch'):
+            edge_weights.forget()
+            if mode == 'kept' and previous is not None:
+                settings.scorer(previous).current()
+            start = time.perf_counter()
+            scorer = settings.scorer(graph)
+            scorer.current()
+            prepared = time.perf_counter()
+            scores[mode] = scorer.score(paths, settings.utility)
+            times[mode].append((prepared - start, time.perf_counter() - prepared))
+    factorization = factorization_seconds(graph, settings)
+    kept, scratch = (np.median(np.array(times[m]), axis=0) for m in ('kept', 'scratch'))
+    a, b = scores['kept'], scores['scratch']
+    difference = float(np.max(np.abs(a - b)) / np.max(np.abs(b)))
+    return kept[0], scratch[0], kept[1], scratch[1], factorization, difference
+
+
+def main() -> None:
     from graph_opt.core.blas import single_threaded_blas
     from graph_opt.core.io import read_g2o
     from graph_opt.paper import DATA_DIR
@@ -40,48 +70,48 @@ def main() -> None:
     args = parser.parse_args()
     whole = read_g2o(DATA_DIR / 'city10000.g2o')
     whole = whole.select_edges(np.argsort(whole.edges.max(axis=1), kind='stable'))
-    counts = list(range(9_000, 10_001, 100))
-    updates = [whole.induced_by_first(n) for n in counts]
     assert whole.poses is not None
-    updates.append(replace(whole, poses=whole.poses + np.array([0.01, -0.02, 0.001])))
+    counts = list(range(9_000, 10_001, 100))
+    rows: list[tuple[str, Any, Any]] = []
+    for n in counts:
+        previous = whole.induced_by_first(n - 100) if n > counts[0] else None
+        rows.append((f'{n - 100:,} -> {n:,} vertices', whole.induced_by_first(n), previous))
+    rows.append(
+        (
+            '10,000 republished',
+            replace(whole, poses=whole.poses + np.array([0.01, -0.02, 0.001])),
+            whole,
+        )
+    )
     closures = np.abs(whole.edges[:, 1] - whole.edges[:, 0]) > 1
     scale = np.where(closures, 1.2, 1.0)[:, None, None]
-    updates.append(replace(whole, information=whole.information * scale))
-    labels = [f'{n:,} vertices' for n in counts]
-    labels += ['10,000 republished', '10,000, loop closures re-weighted']
+    rows.append(
+        (
+            '10,000, loop closures re-weighted',
+            replace(whole, information=whole.information * scale),
+            whole,
+        )
+    )
+    base = whole.induced_by_first(9_950)
+    for grown_by in (1, 2, 5, 10, 20, 32):
+        label = f'9,950 -> {9_950 + grown_by:,} vertices'
+        rows.append((label, whole.induced_by_first(9_950 + grown_by), base))
     settings = settings_from_yaml(None)
     print(f'load before: {os.getloadavg()}')
-    print('| update | kept | scratch | kept / scratch | kept, scratch [factorizations] |')
+    print(
+        '| update | prepare: kept, scratch | batch of 100: kept, scratch '
+        '| prepare [factorizations]: kept, scratch | utilities: largest difference |'
+    )
     print('|---|---|---|---|---|')
-    ratios = []
     with single_threaded_blas():
-        for index, (label, graph) in enumerate(zip(labels, updates, strict=True)):
-            previous = updates[index - 1] if index else None
-            paths = random_candidates(graph, 100, 0)
-            times: dict[str, list[float]] = {'kept': [], 'scratch': []}
-            scores = {}
-            for _ in range(args.runs):
-                for mode in ('kept', 'scratch'):
-                    edge_weights.forget()
-                    if mode == 'kept' and previous is not None:
-                        settings.scorer(previous).current()
-                    start = time.perf_counter()
-                    scorer = settings.scorer(graph)
-                    scorer.current()
-                    times[mode].append(time.perf_counter() - start)
-                    scores[mode] = scorer.score(paths, settings.utility)
-            factorization = factorization_seconds(graph, settings)
-            kept, scratch = (float(np.median(times[m])) for m in ('kept', 'scratch'))
-            if not np.array_equal(scores['kept'], scores['scratch']):
-                raise SystemExit(f'{label}: the kept and scratch scores differ')
-            ratios.append(kept / scratch)
+        for label, graph, previous in rows:
+            kp, sp, kb, sb, factorization, difference = _row(graph, previous, settings, args.runs)
             print(
-                f'| {label} | {kept * 1e3:.1f} ms | {scratch * 1e3:.1f} ms | '
-                f'{kept / scratch:.2f} | {kept / factorization:.2f}, '
-                f'{scratch / factorization:.2f} |',
+                f'| {label} | {kp * 1e3:.1f} ms, {sp * 1e3:.1f} ms | {kb * 1e3:.1f} ms, '
+                f'{sb * 1e3:.1f} ms | {kp / factorization:.2f}, {sp / factorization:.2f} | '
+                f'{difference:.1e} |',
                 flush=True,
             )
-    print(f'median kept / scratch over the grown updates: {np.median(ratios[1:-2]):.2f}')
     print(f'load after: {os.getloadavg()}')
 
 

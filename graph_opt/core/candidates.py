@@ -34,6 +34,7 @@ from graph_opt.core.criteria import Criterion, Spectrum, kiefer_matrix_norms
 from graph_opt.core.edge_weights import graph_edge_weights
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, edge_information, information_in_frame
+from graph_opt.core.grown_scorer import GrownScorer, grown_scorer
 from graph_opt.core.incremental import ExtensionScorer
 from graph_opt.core.limits import DEFAULT_BOUNDS, Bounds, information_problem
 from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
@@ -214,18 +215,21 @@ class CandidateScorer:
                 raise GraphError(f'{name}: {found[1]}')
         self._index = VertexIndex.of(graph, model)
         self._current: FloatArray | None = None
-        self._extensions: ExtensionScorer | None = None
+        self._extensions: ExtensionScorer | GrownScorer | None = None
         self._weight_ranges: dict[Criterion, tuple[float, float]] = {}
         if scoring is Scoring.INCREMENTAL:
             # Weights of the edges a previous update shared are reused (growing graphs).
             weights = graph_edge_weights(edge_information(graph, frame), self.criteria)
-            extensions = None
+            extensions: ExtensionScorer | GrownScorer | None = None
             if graph.node_count > 1:
-                extensions = ExtensionScorer(
-                    graph.node_count, graph.gauge_edges, weights, spectrum
-                )
+                # Grown by a few vertices since a kept graph: on that graph's factorization.
+                extensions = grown_scorer(graph.node_count, graph.gauge_edges, weights, spectrum)
+                if extensions is None:
+                    extensions = ExtensionScorer(
+                        graph.node_count, graph.gauge_edges, weights, spectrum
+                    )
             # Connected under the first criterion's weights (each base knows its own).
-            if extensions is not None and extensions.bases[self.criteria[0]].connected:
+            if extensions is not None and extensions.is_connected():
                 self._extensions = extensions
                 self._weight_ranges = {c: _positive_range(w) for c, w in weights.items()}
             # else a disconnected graph (or one edge of zero information): the incremental

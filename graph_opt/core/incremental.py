@@ -312,6 +312,14 @@ class ExtensionScorer:
             c: kept_laplacian(self.node_count, self.edges, w) for c, w in self.weights.items()
         }
 
+    def is_connected(self) -> bool:
+        """Whether the graph is connected under the first criterion's weights."""
+        return next(iter(self.bases.values())).connected
+
+    def touched_block(self, criterion: Criterion) -> Callable[[IntArray], FloatArray]:
+        """``rows -> (L_r^-1)[rows, rows]`` of one criterion's base (touched-set solves)."""
+        return self._partial(criterion)
+
     def current(self) -> dict[Criterion, float]:
         """The criteria of the current graph (and the eigenvectors that warm-start E, E~).
 

@@ -15,6 +15,9 @@ vertices and edges: information re-estimated, or a pose-dependent frame), the ne
 over the kept one's AMD order and symbolic analysis and redoes only the numeric factorization
 (:attr:`~graph_opt.core.gauged.BlockLaplacian.pattern_donor`).
 
+A graph grown by only a few vertices since a kept one is not factored at all for D and T
+(:mod:`~graph_opt.core.grown_scorer`).
+
 Both give the matrix :func:`~graph_opt.core.gauged.scalar_reduced_upper` assembles from
 scratch, bit for bit (its diagonal is summed edge by edge, in edge order, so appending edges
 continues the same sums), so a kept or extended Laplacian changes no result.
@@ -210,6 +213,23 @@ def _keep_latest_graphs() -> None:
             graphs.append(laplacian)
         kept.append(laplacian)
     _kept[:] = kept
+
+
+def kept() -> list[BlockLaplacian]:
+    """The kept Laplacians, the latest first."""
+    with _lock:
+        return list(_kept)
+
+
+def find(node_count: int, edges: IntArray, weights: FloatArray) -> BlockLaplacian | None:
+    """The kept Laplacian of exactly this graph and these weights, if there is one."""
+    w = np.asarray(weights, dtype=np.float64)
+    for laplacian in kept():
+        if _same_graph(laplacian, node_count, edges) and np.array_equal(
+            laplacian.blocks[:, 0, 0], w
+        ):
+            return laplacian
+    return None
 
 
 def forget() -> None:
