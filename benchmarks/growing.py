@@ -17,6 +17,7 @@ batch (100 random candidates) utilities of both are compared (largest difference
 the largest utility).
 
     .venv/bin/python benchmarks/growing.py
+    .venv/bin/python benchmarks/growing.py --walk --runs 3   # the 100,000-vertex walk
 """
 
 from __future__ import annotations
@@ -61,13 +62,57 @@ def _row(
 
 def main() -> None:
     from graph_opt.core.blas import single_threaded_blas
-    from graph_opt.core.io import read_g2o
-    from graph_opt.paper import DATA_DIR
     from graph_opt.ros.settings import settings_from_yaml
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--runs', type=int, default=5)
+    parser.add_argument(
+        '--walk', action='store_true', help='a 100,000-vertex random walk instead: three updates'
+    )
     args = parser.parse_args()
+    if args.walk:
+        rows = _walk_rows()
+    else:
+        rows = _city_rows()
+    settings = settings_from_yaml(None)
+    print(f'load before: {os.getloadavg()}')
+    print(
+        '| update | prepare: kept, scratch | batch of 100: kept, scratch '
+        '| prepare [factorizations]: kept, scratch | utilities: largest difference |'
+    )
+    print('|---|---|---|---|---|')
+    with single_threaded_blas():
+        for label, graph, previous in rows:
+            kp, sp, kb, sb, factorization, difference = _row(graph, previous, settings, args.runs)
+            print(
+                f'| {label} | {kp * 1e3:.1f} ms, {sp * 1e3:.1f} ms | {kb * 1e3:.1f} ms, '
+                f'{sb * 1e3:.1f} ms | {kp / factorization:.2f}, {sp / factorization:.2f} | '
+                f'{difference:.1e} |',
+                flush=True,
+            )
+    print(f'load after: {os.getloadavg()}')
+
+
+def _walk_rows() -> list[tuple[str, Any, Any]]:
+    """The 100k walk grown by 100 vertices, republished, and grown by 5."""
+    from graph_opt.core.synthetic import random_walk_world
+
+    whole = random_walk_world(100_000, seed=0)
+    whole = whole.select_edges(np.argsort(whole.edges.max(axis=1), kind='stable'))
+    assert whole.poses is not None
+    moved = replace(whole, poses=whole.poses + np.array([0.01, -0.02, 0.001]))
+    return [
+        ('99,900 -> 100,000 vertices', whole, whole.induced_by_first(99_900)),
+        ('100,000 republished', moved, whole),
+        ('99,995 -> 100,000 vertices', whole, whole.induced_by_first(99_995)),
+    ]
+
+
+def _city_rows() -> list[tuple[str, Any, Any]]:
+    """City10000's updates (the module docstring)."""
+    from graph_opt.core.io import read_g2o
+    from graph_opt.paper import DATA_DIR
+
     whole = read_g2o(DATA_DIR / 'city10000.g2o')
     whole = whole.select_edges(np.argsort(whole.edges.max(axis=1), kind='stable'))
     assert whole.poses is not None
@@ -96,23 +141,7 @@ def main() -> None:
     for grown_by in (1, 2, 5, 10, 20, 32):
         label = f'9,950 -> {9_950 + grown_by:,} vertices'
         rows.append((label, whole.induced_by_first(9_950 + grown_by), base))
-    settings = settings_from_yaml(None)
-    print(f'load before: {os.getloadavg()}')
-    print(
-        '| update | prepare: kept, scratch | batch of 100: kept, scratch '
-        '| prepare [factorizations]: kept, scratch | utilities: largest difference |'
-    )
-    print('|---|---|---|---|---|')
-    with single_threaded_blas():
-        for label, graph, previous in rows:
-            kp, sp, kb, sb, factorization, difference = _row(graph, previous, settings, args.runs)
-            print(
-                f'| {label} | {kp * 1e3:.1f} ms, {sp * 1e3:.1f} ms | {kb * 1e3:.1f} ms, '
-                f'{sb * 1e3:.1f} ms | {kp / factorization:.2f}, {sp / factorization:.2f} | '
-                f'{difference:.1e} |',
-                flush=True,
-            )
-    print(f'load after: {os.getloadavg()}')
+    return rows
 
 
 if __name__ == '__main__':
