@@ -221,9 +221,13 @@ class CandidateScorer:
             # Weights of the edges a previous update shared are reused (growing graphs).
             weights = graph_edge_weights(edge_information(graph, frame), self.criteria)
             extensions: ExtensionScorer | GrownScorer | None = None
+            ranges = {c: _positive_range(w) for c, w in weights.items()}
             if graph.node_count > 1:
-                # Grown by a few vertices since a kept graph: on that graph's factorization.
-                extensions = grown_scorer(graph.node_count, graph.gauge_edges, weights, spectrum)
+                # Grown by a few vertices since a kept graph: on that graph's factorization,
+                # where the low-rank updates are accurate (as for a batch, _checked).
+                if all(high <= INCREMENTAL_RANGE * low for low, high in ranges.values()):
+                    edges = graph.gauge_edges
+                    extensions = grown_scorer(graph.node_count, edges, weights, spectrum)
                 if extensions is None:
                     extensions = ExtensionScorer(
                         graph.node_count, graph.gauge_edges, weights, spectrum
@@ -231,7 +235,7 @@ class CandidateScorer:
             # Connected under the first criterion's weights (each base knows its own).
             if extensions is not None and extensions.is_connected():
                 self._extensions = extensions
-                self._weight_ranges = {c: _positive_range(w) for c, w in weights.items()}
+                self._weight_ranges = ranges
             # else a disconnected graph (or one edge of zero information): the incremental
             # updates need a factorization of the current graph, the rebuild does not.
 

@@ -14,7 +14,9 @@ and the block of ``L'^-1_r`` over any rows follows from one touched-set block of
 bordered matrix. A batch's candidates are then scored against the grown graph by the same
 batched determinant-lemma stacks as on a factored one. After :data:`MAX_GROWTH_VERTICES` new
 vertices (or :data:`MAX_GROWTH_EDGES` edges) since the predecessor, or for the criteria that
-need solves (A, E, Ẽ), the graph is factored afresh and becomes the next predecessor.
+need solves (A, E, Ẽ), or (:class:`~graph_opt.core.candidates.CandidateScorer` decides) when
+the graph's weights span more than ``INCREMENTAL_RANGE``, the graph is factored afresh and
+becomes the next predecessor.
 
 The values equal a factored graph's to rounding, not bit for bit: within ``1e-13`` relative
 on the walks of ``test/core/test_grown_scorer.py``, and a batch's gains within ``7e-13`` of the

@@ -150,3 +150,16 @@ def test_a_growth_with_edges_to_the_anchor_and_parallel_edges() -> None:
     np.testing.assert_allclose(current, f_current, rtol=1e-13)
     np.testing.assert_allclose(absolute, f_absolute, rtol=1e-13)
     np.testing.assert_allclose(gain, f_gain, rtol=0, atol=1e-11 * np.abs(f_gain).max())
+
+
+def test_weights_spanning_more_than_the_incremental_range_are_factored() -> None:
+    whole = _in_growth_order(random_walk_world(400, seed=5))
+    _scored(whole.induced_by_first(390), [Criterion.D], Spectrum.ANCHORED, [])
+    grown = whole.induced_by_first(392)
+    information = grown.information.copy()
+    information[-1] *= 1e10  # the growth's last edge, against weights of order 1-100
+    stiff = type(grown)(
+        grown.group, grown.ids, grown.poses, grown.edges, information, grown.anchor
+    )
+    scorer = CandidateScorer(stiff, [Criterion.D], MODEL)
+    assert isinstance(scorer._extensions, ExtensionScorer)
