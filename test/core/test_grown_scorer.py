@@ -50,6 +50,19 @@ def _fresh(
             kept_laplacians._kept[:] = saved
 
 
+def _assert_grown_scores_as_factored(
+    graph: PoseGraph, criteria: list[Criterion], spectrum: Spectrum, paths: list[FloatArray]
+) -> None:
+    """Scored on a kept predecessor's factorization, as a scorer that factors the graph."""
+    scorer, current, absolute, gain = _scored(graph, criteria, spectrum, paths)
+    assert isinstance(scorer._extensions, GrownScorer)
+    fresh, f_current, f_absolute, f_gain = _fresh(graph, criteria, spectrum, paths)
+    assert isinstance(fresh._extensions, ExtensionScorer)
+    np.testing.assert_allclose(current, f_current, rtol=1e-13)
+    np.testing.assert_allclose(absolute, f_absolute, rtol=1e-13)
+    np.testing.assert_allclose(gain, f_gain, rtol=0, atol=1e-11 * np.abs(f_gain).max())
+
+
 def _paths(graph: PoseGraph, length: float, seed: int) -> list[FloatArray]:
     spacing = typical_spacing(graph)
     return candidate_batch(graph, 30, length * spacing, np.random.default_rng(seed)).paths
@@ -66,13 +79,7 @@ def test_a_walk_grown_by_a_few_vertices_scores_as_factored(
     for count in (861, 867, 860 + MAX_GROWTH_VERTICES):
         graph = whole.induced_by_first(count)
         paths = _paths(graph, 10.0, count)
-        scorer, current, absolute, gain = _scored(graph, criteria, spectrum, paths)
-        assert isinstance(scorer._extensions, GrownScorer), count
-        fresh, f_current, f_absolute, f_gain = _fresh(graph, criteria, spectrum, paths)
-        assert isinstance(fresh._extensions, ExtensionScorer)
-        np.testing.assert_allclose(current, f_current, rtol=1e-13)
-        np.testing.assert_allclose(absolute, f_absolute, rtol=1e-13)
-        np.testing.assert_allclose(gain, f_gain, rtol=0, atol=1e-11 * np.abs(f_gain).max())
+        _assert_grown_scores_as_factored(graph, criteria, spectrum, paths)
 
 
 def test_long_candidates_of_a_grown_graph_score_as_factored() -> None:
@@ -140,16 +147,7 @@ def test_a_growth_with_edges_to_the_anchor_and_parallel_edges() -> None:
         grown.anchor,
     )
     paths = _paths(graph, 10.0, 3)
-    scorer, current, absolute, gain = _scored(
-        graph, [Criterion.D, Criterion.T], Spectrum.ANCHORED, paths
-    )
-    assert isinstance(scorer._extensions, GrownScorer)
-    _, f_current, f_absolute, f_gain = _fresh(
-        graph, [Criterion.D, Criterion.T], Spectrum.ANCHORED, paths
-    )
-    np.testing.assert_allclose(current, f_current, rtol=1e-13)
-    np.testing.assert_allclose(absolute, f_absolute, rtol=1e-13)
-    np.testing.assert_allclose(gain, f_gain, rtol=0, atol=1e-11 * np.abs(f_gain).max())
+    _assert_grown_scores_as_factored(graph, [Criterion.D, Criterion.T], Spectrum.ANCHORED, paths)
 
 
 def test_weights_spanning_more_than_the_incremental_range_are_factored() -> None:
