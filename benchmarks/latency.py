@@ -8,7 +8,11 @@ message arrives. For comparison it also times the core's scoring alone, in this 
 from the repository root:
 
     .venv/bin/python benchmarks/latency.py [GRAPH ...] [--candidates 20] [--repeat 20]
-        [--length 10] [--json out/latency.json] [--fastdds-profile none|FILE|compare]
+        [--length 10] [--grow K] [--json out/latency.json] [--fastdds-profile none|FILE|compare]
+
+``--grow K`` publishes a growing graph instead: its edges in the order they were made, each
+update ``K`` vertices more than the one before, the last the whole graph (a node publishing per
+keyframe when ``K`` is 1).
 
 ``--fastdds-profile FILE`` runs both sides with ``FASTRTPS_DEFAULT_PROFILES_FILE=FILE``;
 ``compare`` runs the whole benchmark twice, in fresh processes, without a profile and with
@@ -99,10 +103,23 @@ class Bench(LiveServer):
         return self.arrivals[before][0] - start
 
 
-def measure(bench: Bench, name: str, count: int, length: float, repeat: int) -> dict[str, Any]:
+def measure(
+    bench: Bench, name: str, count: int, length: float, repeat: int, grow: int = 0
+) -> dict[str, Any]:
     graph = read_g2o(DATA / f'{name}.g2o')
     paths = star_candidates(graph, count, length)
-    vertices, edges = conversions.graph_messages(bench.types, graph)
+    if grow:
+        # A growing graph: its edges in the order they were made, each update `grow` vertices
+        # more, the last one the whole graph.
+        ordered = graph.select_edges(np.argsort(graph.edges.max(axis=1), kind='stable'))
+        sizes = [graph.node_count - grow * (repeat - i) for i in range(repeat + 1)]
+        updates = [
+            conversions.graph_messages(bench.types, ordered.induced_by_first(size))
+            for size in sizes
+        ]
+    else:
+        updates = [conversions.graph_messages(bench.types, graph)] * (repeat + 1)
+    vertices, edges = updates[0]
     before = len(bench.arrivals)
     bench.candidates.publish(conversions.candidates_message(bench.types, paths, range(count)))
     if bench.has_graph:
@@ -112,7 +129,7 @@ def measure(bench: Bench, name: str, count: int, length: float, repeat: int) -> 
     bench.has_graph = True
     logged = len(bench.arrivals)  # the server logs one event per answer, after publishing it
     bench.spin_until(lambda: len(bench.server_events()) >= logged, 5.0)
-    latencies = [bench.latency(vertices, edges) for _ in range(repeat)]
+    latencies = [bench.latency(*update) for update in updates[1:]]
     bench.spin_until(lambda: len(bench.server_events()) >= logged + repeat, 5.0)
     events = bench.server_events()[logged : logged + repeat]
     received = [e[0] - p for e, p in zip(events, bench.published[-repeat:], strict=True)]
@@ -134,6 +151,7 @@ def measure(bench: Bench, name: str, count: int, length: float, repeat: int) -> 
         'edges': graph.edge_count,
         'candidates': count,
         'candidate_length_m': length,
+        'grown_by_per_update': grow,
         'criteria': [c.value for c in settings.criteria],
         'repetitions': repeat,
         'latency_s': latencies,
@@ -155,7 +173,7 @@ def compare_profiles(args: argparse.Namespace) -> None:
         out = args.json.with_name(f'{args.json.stem}_{Path(label).stem}.json')
         command = [
             sys.executable, __file__, *args.graphs, '--candidates', str(args.candidates),
-            '--length', str(args.length), '--repeat', str(args.repeat),
+            '--length', str(args.length), '--repeat', str(args.repeat), '--grow', str(args.grow),
             '--domain-id', str(args.domain_id), '--json', str(out),
             '--fastdds-profile', 'none' if profile is None else str(profile),
         ]  # fmt: skip
@@ -183,6 +201,12 @@ def main() -> None:
     parser.add_argument('--candidates', type=int, default=20)
     parser.add_argument('--length', type=float, default=10.0, help='candidate length [m]')
     parser.add_argument('--repeat', type=int, default=20)
+    parser.add_argument(
+        '--grow',
+        type=int,
+        default=0,
+        help='each update grows the graph by this many vertices (default 0: republished)',
+    )
     parser.add_argument('--domain-id', type=int, default=10 + os.getpid() % 90)
     parser.add_argument('--json', type=Path, default=REPO / 'out' / 'latency.json')
     parser.add_argument(
@@ -204,7 +228,7 @@ def main() -> None:
         bench = Bench(args.domain_id, Path(tmp) / 'utility_server.log')
         try:
             results = [
-                measure(bench, name, args.candidates, args.length, args.repeat)
+                measure(bench, name, args.candidates, args.length, args.repeat, args.grow)
                 for name in args.graphs
             ]
         finally:
