@@ -420,3 +420,34 @@ def test_invalid_start_up_parameters_exit_with_code_2(
     )
     assert done.returncode == 2, done.stderr
     assert reason in done.stderr
+
+
+def test_a_graph_growing_by_keyframes_scores_as_the_core(
+    channels: Channels, settings: ServerSettings
+) -> None:
+    """A SLAM node publishing per keyframe: MITb's first 700 vertices, then 701, 704 and 712
+    (its edges in the order they were made). The server scores the grown graphs on the 700
+    vertices' factorization (``graph_opt.core.grown_scorer``); the core here factors each one
+    (nothing kept), and both agree to rounding."""
+    from graph_opt.core import edge_weights
+
+    whole = read_g2o(REPO / 'graph_opt' / 'data' / 'MITb.g2o')
+    ordered = whole.select_edges(np.argsort(whole.edges.max(axis=1), kind='stable'))
+    for count in (700, 701, 704, 712):
+        graph = ordered.induced_by_first(count)
+        assert graph.poses is not None
+        here = graph.poses[-1, :2]
+        paths = [
+            np.array([here, here + 5.0 * np.array([np.cos(a), np.sin(a)])])
+            for a in (0.3, 2.4, 4.5)
+        ]
+        ids = [10 * count + i for i in range(len(paths))]
+        edge_weights.forget()
+        expected = expected_utilities(graph, paths, settings)
+        channels.publish_graph(graph)
+        channels.publish_candidates(ids, paths)
+        got = channels.wait_for_utilities(
+            ids,
+            lambda u, e=expected: u.shape == e.shape and bool(np.allclose(u, e, rtol=1e-9)),
+        )
+        np.testing.assert_allclose(got, expected, rtol=1e-10)
