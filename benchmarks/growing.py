@@ -11,10 +11,12 @@ predecessor's factorization, :mod:`graph_opt.core.grown_scorer`). Each update is
 scored twice, alternately: ``kept`` after its previous update was prepared (the edge weights of
 :mod:`graph_opt.core.edge_weights` and the Laplacians of :mod:`graph_opt.core.kept_laplacians`
 from it), ``scratch`` after ``forget()``; both with the node's default settings and BLAS on one
-thread. Times are medians of ``--runs`` (5), the prepare also in factorizations of that update's
-``L_r`` (:func:`graph_opt.commands.score.factorization_seconds`, measured right after); the
-batch (100 random candidates) utilities of both are compared (largest difference relative to
-the largest utility).
+thread, glibc's mmap and trim thresholds fixed as :mod:`cold_score` fixes them (the script runs
+itself again with them set). Times are medians of ``--runs`` (5), the prepare also in
+factorizations of that update's ``L_r``
+(:func:`graph_opt.commands.score.factorization_seconds`, measured right after); the batch
+(100 random candidates) utilities of both are compared (largest difference relative to the
+largest utility).
 
     .venv/bin/python benchmarks/growing.py
     .venv/bin/python benchmarks/growing.py --walk --runs 3   # the 100,000-vertex walk
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
 from dataclasses import replace
 from typing import Any
@@ -61,6 +64,11 @@ def _row(
 
 
 def main() -> None:
+    from cold_score import MALLOC
+
+    if any(os.environ.get(name) != value for name, value in MALLOC.items()):
+        # glibc reads its thresholds at start-up: run again with them fixed (cold_score.py).
+        os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, **MALLOC})
     from graph_opt.core.blas import single_threaded_blas
     from graph_opt.ros.settings import settings_from_yaml
 

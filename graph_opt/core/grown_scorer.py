@@ -26,20 +26,21 @@ Laplacian of its own, so its predecessor stays the one kept until a graph is fac
 
 from __future__ import annotations
 
-import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+import scipy.linalg as sla
 
 from graph_opt.core import kept_laplacians
 from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.gauged import BlockLaplacian
 from graph_opt.core.incremental import (
+    BorderedLaplacian,
     ExtensionScorer,
     _chunked_log_dets,
-    _Pieces,
     _subset,
+    batched_traces,
+    d_of_log_dets,
 )
 from graph_opt.core.long_extensions import LONG_NEW_VERTICES, MAX_HALF_BANDWIDTH, half_bandwidths
 from graph_opt.core.pose_graph import FloatArray, IntArray
@@ -53,73 +54,22 @@ GROWN_CRITERIA = frozenset({Criterion.D, Criterion.T})
 
 
 @dataclass
-class GrownLaplacian:
+class GrownLaplacian(BorderedLaplacian):
     """``L'_r`` of a kept, factored scalar Laplacian ``base`` bordered by a growth.
 
-    Parameters
-    ----------
-    base
-        The predecessor's Laplacian (factored, not degenerate).
-    base_block
-        ``rows -> (L_r^-1)[rows, rows]`` of ``base`` (its touched-set solves).
-    new_count, edges, weights
-        The growth: new vertices and their edges (grown graph's indices, each with an endpoint
-        at or above ``base.node_count``), with weights.
+    A :class:`~graph_opt.core.incremental.BorderedLaplacian` (the growth's vertices and edges,
+    each edge with an endpoint at or above ``base.node_count``) whose ``Z_TT`` comes from
+    ``inverse_entries``, the base's touched-set solves, and which also gives blocks of its
+    inverse over any rows (:meth:`inverse_block`).
     """
 
-    base: BlockLaplacian
-    base_block: Callable[[IntArray], FloatArray]
-    new_count: int
-    edges: IntArray
-    weights: FloatArray
-    _pieces: tuple[IntArray, FloatArray, FloatArray, FloatArray] | None = field(
-        default=None, init=False, repr=False
-    )
-    log_det: float = field(default=-math.inf, init=False)
+    @cached_property
+    def _c_inverse(self) -> FloatArray:
+        p = self._pieces
+        assert p is not None and p.c_factor is not None
+        return np.asarray(sla.cho_solve(p.c_factor, np.eye(p.c.shape[0])))
 
-    def __post_init__(self) -> None:
-        s = _Pieces.structure(
-            self.base, self.new_count, self.edges, self.weights.reshape(-1, 1, 1)
-        )
-        try:
-            c_inverse = np.linalg.inv(np.linalg.cholesky(s.c))
-        except np.linalg.LinAlgError:
-            return
-        c_inv = c_inverse.T @ c_inverse
-        f = s.b @ c_inv  # B C^-1, (t, k)
-        g = s.delta - f @ s.b.T
-        z_tt = self.base_block(s.touched) if s.touched.size else np.zeros((0, 0))
-        core = np.eye(s.touched.size) + g @ z_tt
-        sign, log_det_core = np.linalg.slogdet(core) if s.touched.size else (1.0, 0.0)
-        if sign <= 0 or not math.isfinite(log_det_core):
-            return
-        w = np.linalg.solve(core, g) if s.touched.size else np.zeros((0, 0))
-        w = 0.5 * (w + w.T)
-        log_det_c = -2.0 * float(np.log(np.abs(np.diag(c_inverse))).sum())
-        self.log_det = self.base.reduced_log_det() + log_det_c + float(log_det_core)
-        self._pieces = (s.touched, c_inv, f, w)
-
-    @property
-    def node_count(self) -> int:
-        """Vertices of the grown graph."""
-        return self.base.node_count + self.new_count
-
-    @property
-    def degenerate(self) -> bool:
-        """Whether the grown matrix is singular (it is then factored instead)."""
-        return self._pieces is None
-
-    def reduced_log_det(self) -> float:
-        """``log det L'_r``."""
-        return self.log_det
-
-    def trace(self, spectrum: Spectrum) -> float:
-        """``tr L'_r`` (or ``tr L'``)."""
-        joins = self.edges[:, 0] != self.edges[:, 1]
-        ends = 2.0 if spectrum is Spectrum.NONZERO else (self.edges[joins] != 0).sum(axis=1)
-        return self.base.trace(spectrum) + float(np.sum(ends * self.weights[joins]))
-
-    def block(self, rows: IntArray) -> FloatArray:
+    def inverse_block(self, rows: IntArray) -> FloatArray:
         """``(L'^-1_r)[rows, rows]`` (reduced indices of the grown graph).
 
         Notes
@@ -129,13 +79,14 @@ class GrownLaplacian:
         bordered inverse is ``[[M^-1, -M^-1 E_T F], [-F^T E_T^T M^-1, C^-1 + F^T M^-1_TT F]]``
         with ``F = B C^-1``: all from ``L_r^-1`` over the old rows and ``T``.
         """
-        assert self._pieces is not None
-        touched, c_inv, f, w = self._pieces
+        p = self._pieces
+        assert p is not None and self.inverse_entries is not None
+        touched, c_inv, f, w = p.touched, self._c_inverse, p.h.T, p.w
         first_new = self.base.node_count - 1
         old = rows < first_new
         union, where = np.unique(np.concatenate([rows[old], touched]), return_inverse=True)
         at_t = where[old.sum() :]
-        z = self.base_block(union)
+        z = self.inverse_entries(union)
         z_t = z[:, at_t]
         m_inv = z - z_t @ w @ z_t.T
         m_t = m_inv[:, at_t]
@@ -180,15 +131,7 @@ class GrownScorer:
 
     def current(self) -> dict[Criterion, float]:
         """D and T of the grown graph."""
-        n = self.node_count
-        out: dict[Criterion, float] = {}
-        for c, g in self.grown.items():
-            if c is Criterion.T:
-                out[c] = g.trace(self.spectrum) / (n - 1)
-            else:
-                extra = math.log(n) if self.spectrum is Spectrum.NONZERO else 0.0
-                out[c] = math.exp((g.reduced_log_det() + extra) / (n - 1))
-        return out
+        return {c: g.criterion(c, self.spectrum) for c, g in self.grown.items()}
 
     def prefetch(self, edges: IntArray) -> None:
         """Nothing to prefetch: D and T need no inverse columns."""
@@ -211,25 +154,19 @@ class GrownScorer:
         for c, g in self.grown.items():
             w = weights[c]
             if c is Criterion.T:
-                ends = 2.0 * w
-                if self.spectrum is Spectrum.ANCHORED:
-                    ends = w * (edges != 0).sum(axis=1)
-                added = np.bincount(candidate, weights=ends, minlength=counts.size)
-                out[c] = (g.trace(self.spectrum) + added) / (n + counts - 1)
+                out[c] = batched_traces(g, self.spectrum, counts, edges, candidate, w)
                 continue
             log_dets = np.empty(counts.size)
             # Only node_count and reduced_log_det of the base are read on the short route.
             log_dets[short] = _chunked_log_dets(
-                g.block,
+                g.inverse_block,
                 g,  # type: ignore[arg-type]
                 *_subset(short, counts, edges, candidate, w),
             )
             if long.any():
                 members = np.flatnonzero(long)
                 log_dets[long] = self._long_log_dets(c, members, counts, edges, candidate, w)
-            if self.spectrum is Spectrum.NONZERO:
-                log_dets = log_dets + np.log(n + counts)
-            out[c] = np.exp(log_dets / (n + counts - 1))
+            out[c] = d_of_log_dets(log_dets, n + counts, self.spectrum)
         return out
 
     def _long_log_dets(
@@ -275,32 +212,27 @@ def grown_scorer(
     if not set(criteria) <= GROWN_CRITERIA:
         return None
     first = weights[criteria[0]]
-    for kept in kept_laplacians.kept():
-        old, m = kept.node_count, kept.edges.shape[0]
-        grown_by, added = node_count - old, edges.shape[0] - m
-        if not (0 < grown_by <= MAX_GROWTH_VERTICES and 0 <= added <= MAX_GROWTH_EDGES):
-            continue
-        if not (
-            np.array_equal(kept.edges, edges[:m])
-            and np.array_equal(kept.blocks[:, 0, 0], first[:m])
-        ):
-            continue
-        growth = edges[m:]
-        if growth.size and not np.all(growth.max(axis=1) >= old):
-            continue
-        found = [kept_laplacians.find(old, kept.edges, weights[c][:m]) for c in criteria]
-        if any(laplacian is None or laplacian.degenerate for laplacian in found):
-            continue
-        if not kept.connected or not kept_laplacians.connects_appended(
-            old, node_count, growth, first[m:]
-        ):
-            return None
-        inner = ExtensionScorer(old, kept.edges, {c: weights[c][:m] for c in criteria}, spectrum)
-        grown = {
-            c: GrownLaplacian(
-                inner.bases[c], inner.touched_block(c), grown_by, growth, weights[c][m:]
-            )
-            for c in criteria
-        }
-        return GrownScorer(inner, grown, spectrum)
-    return None
+    kept = kept_laplacians.predecessor(node_count, edges, first)
+    if kept is None:
+        return None
+    old, m = kept.node_count, kept.edges.shape[0]
+    growth = edges[m:]
+    if not (0 < node_count - old <= MAX_GROWTH_VERTICES and growth.shape[0] <= MAX_GROWTH_EDGES):
+        return None
+    if growth.size and not np.all(growth.max(axis=1) >= old):
+        return None
+    found = [kept_laplacians.find(old, kept.edges, weights[c][:m]) for c in criteria]
+    if any(laplacian is None or laplacian.degenerate for laplacian in found):
+        return None
+    if not kept.connected or not kept_laplacians.connects_appended(
+        old, node_count, growth, first[m:]
+    ):
+        return None
+    inner = ExtensionScorer(old, kept.edges, {c: weights[c][:m] for c in criteria}, spectrum)
+    grown = {
+        c: GrownLaplacian(
+            inner.bases[c], node_count - old, growth, weights[c][m:], inner.touched_block(c)
+        )
+        for c in criteria
+    }
+    return GrownScorer(inner, grown, spectrum)

@@ -80,6 +80,8 @@ class BorderedLaplacian(GaugedOperator):
     new_count: int
     edges: IntArray
     weights: FloatArray
+    #: ``rows -> (L_r^-1)[rows, rows]`` for ``Z_TT`` (default: the base's inverse columns).
+    inverse_entries: Callable[[IntArray], FloatArray] | None = None
     node_count: int = field(init=False)
     eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray] = field(
         default_factory=dict, init=False, repr=False
@@ -102,7 +104,9 @@ class BorderedLaplacian(GaugedOperator):
 
     @cached_property
     def _pieces(self) -> _Pieces | None:
-        return _Pieces.of(self.base, self.new_count, self.edges, self._blocks)
+        return _Pieces.of(
+            self.base, self.new_count, self.edges, self._blocks, self.inverse_entries
+        )
 
     @property
     def degenerate(self) -> bool:
@@ -246,9 +250,15 @@ class _Pieces:
 
     @classmethod
     def of(
-        cls, base: BlockLaplacian, new_count: int, edges: IntArray, blocks: FloatArray
+        cls,
+        base: BlockLaplacian,
+        new_count: int,
+        edges: IntArray,
+        blocks: FloatArray,
+        inverse_entries: Callable[[IntArray], FloatArray] | None = None,
     ) -> _Pieces | None:
-        """All pieces, or ``None`` when the extended matrix is singular."""
+        """All pieces, or ``None`` when the extended matrix is singular. ``Z_TT`` comes from
+        ``inverse_entries`` (default: the base's cached inverse columns)."""
         if base.degenerate:
             return None
         s = cls.structure(base, new_count, edges, blocks)
@@ -260,7 +270,7 @@ class _Pieces:
         h = sla.cho_solve(c_factor, s.b.T)
         g = s.delta - s.b @ h
         t = s.touched.size
-        z_tt = base.inverse_entries(s.touched)
+        z_tt = (inverse_entries or base.inverse_entries)(s.touched)
         core = np.eye(t) + g @ z_tt
         sign, log_det_core = np.linalg.slogdet(core) if t else (1.0, 0.0)
         if sign <= 0 or not math.isfinite(log_det_core):
@@ -403,13 +413,11 @@ class ExtensionScorer:
         for c, base in self.bases.items():
             w = weights[c]
             if not base.degenerate and c is Criterion.T:
-                out[c] = self._batched_traces(base, counts, edges, candidate, w)
+                out[c] = batched_traces(base, self.spectrum, counts, edges, candidate, w)
                 continue
             if not base.degenerate and c is Criterion.D:
                 log_dets = _chunked_log_dets(self._partial(c), base, counts, edges, candidate, w)
-                if self.spectrum is Spectrum.NONZERO:
-                    log_dets = log_dets + np.log(self.node_count + counts)
-                out[c] = np.exp(log_dets / (self.node_count + counts - 1))
+                out[c] = d_of_log_dets(log_dets, base.node_count + counts, self.spectrum)
                 continue
             values = np.empty(total)
             for i in range(total):
@@ -417,20 +425,6 @@ class ExtensionScorer:
                 values[i] = self.extended(int(counts[i]), edges[part], {c: w[part]})[c]
             out[c] = values
         return out
-
-    def _batched_traces(
-        self,
-        base: BlockLaplacian,
-        counts: IntArray,
-        edges: IntArray,
-        candidate: IntArray,
-        w: FloatArray,
-    ) -> FloatArray:
-        ends = 2.0 * w
-        if self.spectrum is Spectrum.ANCHORED:
-            ends = w * (edges != 0).sum(axis=1)
-        added = np.bincount(candidate, weights=ends, minlength=counts.size)
-        return (base.trace(self.spectrum) + added) / (self.node_count + counts - 1)
 
     def _partial(self, criterion: Criterion) -> Callable[[IntArray], FloatArray]:
         """``rows -> (L_r^-1)[rows, rows]`` of one criterion's base: touched-set solves."""
@@ -443,6 +437,30 @@ class ExtensionScorer:
         if partial is None:
             return base.inverse_entries
         return partial.block
+
+
+def batched_traces(
+    base: BlockLaplacian | BorderedLaplacian,
+    spectrum: Spectrum,
+    counts: IntArray,
+    edges: IntArray,
+    candidate: IntArray,
+    w: FloatArray,
+) -> FloatArray:
+    """T of every extension of ``base`` (block 1): its trace plus the new weights at their
+    non-anchor ends (both ends for ``NONZERO``), over ``n + k - 1``."""
+    ends = 2.0 * w
+    if spectrum is Spectrum.ANCHORED:
+        ends = w * (edges != 0).sum(axis=1)
+    added = np.bincount(candidate, weights=ends, minlength=counts.size)
+    return (base.trace(spectrum) + added) / (base.node_count + counts - 1)
+
+
+def d_of_log_dets(log_dets: FloatArray, node_counts: IntArray, spectrum: Spectrum) -> FloatArray:
+    """D of graphs of ``node_counts`` vertices from ``log det L'_r`` (NONZERO: ``n det L'_r``)."""
+    if spectrum is Spectrum.NONZERO:
+        log_dets = log_dets + np.log(node_counts)
+    return np.exp(log_dets / (node_counts - 1))
 
 
 #: Most entries of the padded stacks of one chunk of a batch (``P k_max^2``): a batch with

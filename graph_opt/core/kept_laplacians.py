@@ -144,24 +144,12 @@ def kept_laplacian(node_count: int, edges: IntArray, weights: FloatArray) -> Blo
     """
     edges = np.asarray(edges)
     w = np.asarray(weights, dtype=np.float64)
-    with _lock:
-        kept = list(_kept)
-    grown: BlockLaplacian | None = None
-    for laplacian in kept:
-        m = laplacian.edges.shape[0]
-        if node_count < laplacian.node_count or edges.shape[0] < m:
-            continue
-        if not (
-            np.array_equal(laplacian.edges, edges[:m])
-            and np.array_equal(laplacian.blocks[:, 0, 0], w[:m])
-        ):
-            continue
-        if node_count == laplacian.node_count and edges.shape[0] == m:
-            with _lock:
-                _kept[:] = [laplacian] + [x for x in _kept if x is not laplacian]
-            return laplacian
-        if grown is None or m > grown.edges.shape[0]:
-            grown = laplacian
+    kept = _snapshot()
+    grown = predecessor(node_count, edges, w)
+    if grown is not None and _same_graph(grown, node_count, edges):
+        with _lock:
+            _kept[:] = [grown] + [x for x in _kept if x is not grown]
+        return grown
     upper, connected = None, None
     if grown is not None:
         m = grown.edges.shape[0]
@@ -215,21 +203,35 @@ def _keep_latest_graphs() -> None:
     _kept[:] = kept
 
 
-def kept() -> list[BlockLaplacian]:
+def _snapshot() -> list[BlockLaplacian]:
     """The kept Laplacians, the latest first."""
     with _lock:
         return list(_kept)
 
 
+def predecessor(node_count: int, edges: IntArray, weights: FloatArray) -> BlockLaplacian | None:
+    """The kept Laplacian of which this graph is a growth, the one with the most edges: at
+    most ``node_count`` vertices, its edges and weights the first of these (the graph itself
+    when it is kept with these weights)."""
+    w = np.asarray(weights, dtype=np.float64)
+    best: BlockLaplacian | None = None
+    for laplacian in _snapshot():
+        m = laplacian.edges.shape[0]
+        if node_count < laplacian.node_count or edges.shape[0] < m:
+            continue
+        if best is not None and m <= best.edges.shape[0]:
+            continue
+        if np.array_equal(laplacian.edges, edges[:m]) and np.array_equal(
+            laplacian.blocks[:, 0, 0], w[:m]
+        ):
+            best = laplacian
+    return best
+
+
 def find(node_count: int, edges: IntArray, weights: FloatArray) -> BlockLaplacian | None:
     """The kept Laplacian of exactly this graph and these weights, if there is one."""
-    w = np.asarray(weights, dtype=np.float64)
-    for laplacian in kept():
-        if _same_graph(laplacian, node_count, edges) and np.array_equal(
-            laplacian.blocks[:, 0, 0], w
-        ):
-            return laplacian
-    return None
+    found = predecessor(node_count, edges, weights)
+    return found if found is not None and _same_graph(found, node_count, edges) else None
 
 
 def forget() -> None:

@@ -40,7 +40,7 @@ def _fresh(
     graph: PoseGraph, criteria: list[Criterion], spectrum: Spectrum, paths: list[FloatArray]
 ) -> tuple[CandidateScorer, FloatArray, FloatArray, FloatArray]:
     """As :func:`_scored` with nothing kept, the kept state put back afterwards."""
-    saved = kept_laplacians.kept()
+    saved = kept_laplacians._snapshot()
     edge_weights.forget()
     try:
         return _scored(graph, criteria, spectrum, paths)
