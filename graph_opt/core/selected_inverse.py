@@ -168,12 +168,12 @@ class PartialInverse:
 
         Notes
         -----
-        ``Y = L_RR^-1 E`` (``E`` the unit columns of ``rows`` within the reach ``R``) by a
-        dense triangular solve when ``L_RR`` is small and dense enough
-        (:func:`_dense_is_cheaper`: city10000's batch of 100 candidates, 814 rows, 3 ms
-        against 4.4 ms), on one BLAS thread (:func:`~graph_opt.core.blas.one_blas_thread`)
-        so that its last bits are those of every process; otherwise by the sparse
-        ``spsolve_triangular``. Then ``(M^-1)[rows, rows] = Y^T D_R^-1 Y``.
+        ``Y = L_RR^-1 E`` (``E`` the unit columns of ``rows`` within the reach ``R``) by
+        dense triangular solves subtree by subtree (:func:`_subtree_solve`) when ``L_RR`` is
+        small and dense enough (:func:`_dense_is_cheaper`), on one BLAS thread
+        (:func:`~graph_opt.core.blas.one_blas_thread`) so that its last bits are those of
+        every process; otherwise by the sparse ``spsolve_triangular``. Then
+        ``(M^-1)[rows, rows] = Y^T D_R^-1 Y``.
 
         Examples
         --------
@@ -192,20 +192,19 @@ class PartialInverse:
         reach = self.reach(columns)
         size = reach.size
         values, row, column = self._restricted(reach)
-        unit = np.zeros((size, rows.size))
-        unit[np.searchsorted(reach, columns), np.arange(rows.size)] = 1.0
+        at = np.searchsorted(reach, columns)
         root = np.sqrt(self.pivots[reach])[:, None]
         if dense is None:
             dense = _dense_is_cheaper(size, values.size)
         if dense:
-            square = np.zeros((size, size))
-            square[row, column] = values
+            parent = self.parent[reach]
+            local_parent = np.where(parent < 0, -1, np.searchsorted(reach, parent))
             with one_blas_thread():
-                solved = la.solve_triangular(
-                    square, unit, lower=True, unit_diagonal=True, check_finite=False
-                )
+                solved = _subtree_solve(size, values, row, column, local_parent, at)
                 scaled = solved / root
                 return np.asarray(scaled.T @ scaled)
+        unit = np.zeros((size, rows.size))
+        unit[at, np.arange(rows.size)] = 1.0
         indptr = np.concatenate([[0], np.cumsum(np.bincount(column, minlength=size))])
         restricted = sp.csc_matrix((values, row, indptr), shape=(size, size))
         solved = spla.spsolve_triangular(restricted, unit, lower=True, unit_diagonal=True)
@@ -232,6 +231,149 @@ class PartialInverse:
         return lower.data[taken][keep], row[keep], column[keep]
 
 
+def _subtree_solve(
+    size: int, values: FloatArray, row: IntArray, column: IntArray, parent: IntArray, at: IntArray
+) -> FloatArray:
+    """``Y = L^-1 E`` for a unit-lower ``L`` (``size`` square, its strict entries ``values`` at
+    ``row, column``) whose pattern follows the elimination tree ``parent`` (``L[i, j] != 0``
+    only for ``i`` an ancestor of ``j``), ``E`` the unit columns at rows ``at``. The columns
+    of ``Y`` are in the order of ``at``.
+
+    Notes
+    -----
+    Column ``k`` of ``Y`` is non-zero only on the ancestors of ``at[k]``. ``L`` is solved dense
+    in a postorder of the tree (:func:`_postorder`, which keeps it lower triangular), where
+    every subtree is a range of rows: a subtree's columns are solved over that subtree alone,
+    its children's subtrees first (each with its own columns), then the chain above them,
+    ``Y_C = L_CC^-1 (E_C - sum_c L_C,c Y_c)``, wherever that costs fewer flops than one
+    triangular solve over the whole subtree (:data:`_SPLIT_FLOPS` for each split). A batch's
+    touched rows hang off a few separators of a nested-dissection-like order, so most columns
+    skip most rows (city10000's batch of 100 candidates: 16 Mflop against 100 for one
+    triangular solve over its 814 rows). Below :data:`_FLAT_FLOPS`, one triangular solve.
+    """
+    if size * size * at.size <= _FLAT_FLOPS:
+        lower = np.zeros((size, size), order='F')
+        lower[row, column] = values
+        unit = np.zeros((size, at.size), order='F')
+        unit[at, np.arange(at.size)] = 1.0
+        return np.asarray(
+            la.solve_triangular(lower, unit, lower=True, unit_diagonal=True, check_finite=False)
+        )
+    sizes = _subtree_sizes(parent)
+    first = np.arange(size) - sizes + 1
+    has_parent = parent >= 0
+    post: IntArray | None = None
+    if np.any(first[has_parent] < first[parent[has_parent]]):
+        post = _postorder(parent, sizes)
+        row, column, at = post[row], post[column], post[at]
+        first = np.empty(size, dtype=np.int64)
+        first[post] = post - sizes + 1
+        permuted = np.full(size, -1, dtype=np.int64)
+        permuted[post[has_parent]] = post[parent[has_parent]]
+        parent = permuted
+    lower = np.zeros((size, size), order='F')
+    lower[row, column] = values
+    children = np.argsort(parent, kind='stable')
+    child_start = np.searchsorted(parent[children], np.arange(size + 1))
+    # The lowest vertex of the chain that ends at each vertex: a chain's single children are
+    # the rows right below it.
+    last_branch = np.maximum.accumulate(np.where(np.diff(child_start) != 1, np.arange(size), -1))
+    order = np.argsort(at, kind='stable')
+    sorted_at = at[order]
+    work = np.zeros((size, at.size), order='F')
+    work[sorted_at, np.arange(at.size)] = 1.0
+
+    def columns_in(lo: int, hi: int) -> tuple[int, int]:
+        return int(np.searchsorted(sorted_at, lo)), int(np.searchsorted(sorted_at, hi, 'right'))
+
+    def solve_rows(rows: slice, cols: slice) -> None:
+        work[rows, cols] = la.solve_triangular(
+            lower[rows, rows], work[rows, cols], lower=True, unit_diagonal=True, check_finite=False
+        )
+
+    def solve(lo: int, hi: int, span: tuple[int, int], depth: int) -> None:
+        """Rows ``lo..hi`` (a subtree, its root ``hi``) for the columns ``span``."""
+        k = span[1] - span[0]
+        branch = int(last_branch[hi])
+        kids = children[child_start[branch] : child_start[branch + 1]]
+        parts = [(int(first[c]), int(c), columns_in(int(first[c]), int(c))) for c in kids]
+        top = hi - branch + 1
+        split = _SPLIT_FLOPS + top * top * k
+        split += sum((top + c - f + 1) * (c - f + 1) * (b - a) for f, c, (a, b) in parts)
+        if not parts or split >= (hi - lo + 1) ** 2 * k or depth == _MOST_SPLITS_DEEP:
+            solve_rows(slice(lo, hi + 1), slice(*span))
+            return
+        chain = slice(branch, hi + 1)
+        for f, c, part in parts:
+            if part[1] > part[0]:
+                solve(f, c, part, depth + 1)
+                below, cols = slice(f, c + 1), slice(*part)
+                work[chain, cols] -= lower[chain, below] @ work[below, cols]
+        solve_rows(chain, slice(*span))
+
+    for tree_root in np.flatnonzero(parent < 0):
+        lo = int(first[tree_root])
+        span = columns_in(lo, int(tree_root))
+        if span[1] > span[0]:
+            solve(lo, int(tree_root), span, 0)
+    solved = work if post is None else work[post]
+    return solved[:, np.argsort(order)]
+
+
+def _subtree_sizes(parent: IntArray) -> IntArray:
+    """Subtree sizes of a forest whose every parent follows its children (an elimination
+    tree), summed up in one pass in that order.
+
+    Examples
+    --------
+    >>> _subtree_sizes(np.array([2, 3, 3, -1])).tolist()
+    [1, 1, 2, 4]
+    """
+    counts = [1] * parent.size
+    for child, up in enumerate(parent.tolist()):
+        if up >= 0:
+            counts[up] += counts[child]
+    return np.array(counts, dtype=np.int64)
+
+
+def _postorder(parent: IntArray, sizes: IntArray) -> IntArray:
+    """Position of each vertex of a forest (:func:`_subtree_sizes`' ``sizes``) in its
+    postorder, children in increasing order.
+
+    Notes
+    -----
+    A vertex's position is its subtree size minus one plus, over itself and its ancestors,
+    the sizes of the earlier siblings (summed up the tree by pointer jumping).
+
+    Examples
+    --------
+    Vertex 3 has children 1 and 2, vertex 2 has child 0: the postorder is 1, 0, 2, 3.
+
+    >>> parent = np.array([2, 3, 3, -1])
+    >>> _postorder(parent, _subtree_sizes(parent)).tolist()
+    [1, 0, 2, 3]
+    """
+    grouped = np.argsort(parent, kind='stable')  # siblings together, in increasing order
+    before = np.cumsum(sizes[grouped]) - sizes[grouped]
+    group_start = np.searchsorted(parent[grouped], parent[grouped])
+    earlier = np.empty(parent.size, dtype=np.int64)
+    earlier[grouped] = before - before[group_start]
+    up = parent.copy()
+    while np.any(up >= 0):
+        going = up >= 0
+        earlier[going] += earlier[up[going]]
+        up[going] = up[up[going]]
+    return earlier + sizes - 1
+
+
+#: Work that one split of :func:`_subtree_solve` is worth, in flops (its Python and copies:
+#: about 0.1 ms).
+_SPLIT_FLOPS = 2_000_000
+#: Most nested splits of :func:`_subtree_solve` (deeper subtrees are solved whole).
+_MOST_SPLITS_DEEP = 64
+#: Flops of one triangular solve below which :func:`_subtree_solve` looks for no split (the
+#: 10k grid's batch of 100: 6 Mflop, 0.3 ms).
+_FLAT_FLOPS = 4 * _SPLIT_FLOPS
 #: Largest reach whose ``L_RR`` is solved dense (32 MB).
 _DENSE_REACH = 2000
 #: Dense when ``|R|^2 <= _DENSE_FILL nnz(L_RR)``: ``trsm`` does its ``|R|^2 / 2`` flops per column

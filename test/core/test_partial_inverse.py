@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from threadpoolctl import threadpool_limits
 
+from graph_opt.core import selected_inverse
 from graph_opt.core.laplacian import laplacian_of_edges
 from graph_opt.core.selected_inverse import PartialInverse, _dense_is_cheaper
 from graph_opt.core.synthetic import random_walk_world
@@ -79,3 +80,116 @@ def test_restricted_factor_is_the_fancy_indexed_one(size: int) -> None:
     assert np.array_equal(got, want.toarray())
     assert np.all(np.diff(column) >= 0)
     assert np.all((np.diff(row) > 0) | (np.diff(column) > 0))  # rows sorted within a column
+
+
+def _random_forest(size: int, rng: np.random.Generator) -> np.ndarray:
+    """A forest in an order where every parent follows its children, not a postorder."""
+    parent = np.full(size, -1, dtype=np.int64)
+    for j in range(size - 1):
+        if rng.random() < 0.9:
+            parent[j] = int(rng.integers(j + 1, size))
+    return parent
+
+
+def _postorder_by_search(parent: np.ndarray) -> np.ndarray:
+    """The postorder by a depth-first search, children in increasing order."""
+    children: list[list[int]] = [[] for _ in parent]
+    for j, p in enumerate(parent.tolist()):
+        if p >= 0:
+            children[p].append(j)
+    position = np.empty(parent.size, dtype=np.int64)
+    count = 0
+
+    def visit(j: int) -> None:
+        nonlocal count
+        for c in children[j]:
+            visit(c)
+        position[j] = count
+        count += 1
+
+    for root in np.flatnonzero(parent < 0).tolist():
+        visit(root)
+    return position
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), size=st.integers(1, 300))
+def test_postorder_is_the_depth_first_one(seed: int, size: int) -> None:
+    parent = _random_forest(size, np.random.default_rng(seed))
+    sizes = selected_inverse._subtree_sizes(parent)
+    assert np.array_equal(selected_inverse._postorder(parent, sizes), _postorder_by_search(parent))
+
+
+def _tree_lower(parent: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """Strict entries of a unit-lower ``L`` on ancestor pairs of ``parent``, random values."""
+    rows, columns = [], []
+    for j in range(parent.size):
+        up = int(parent[j])
+        while up >= 0:
+            if rng.random() < 0.5 or up == parent[j]:
+                rows.append(up)
+                columns.append(j)
+            up = int(parent[up])
+    values = rng.uniform(-0.5, 0.5, len(rows))
+    return values, np.array(rows, dtype=np.int64), np.array(columns, dtype=np.int64)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), size=st.integers(1, 80), split=st.booleans())
+def test_subtree_solve_is_one_triangular_solve(seed: int, size: int, split: bool) -> None:
+    """Split wherever it can (``split``: no threshold) or as the cost model says, in
+    postorder or not, the subtree solves give one dense triangular solve's ``L^-1 E``."""
+    rng = np.random.default_rng(seed)
+    parent = _random_forest(size, rng)
+    if rng.random() < 0.5:  # relabel into the postorder: the no-permutation path
+        post = _postorder_by_search(parent)
+        relabelled = np.full(size, -1, dtype=np.int64)
+        relabelled[post[parent >= 0]] = post[parent[parent >= 0]]
+        parent = relabelled
+    values, row, column = _tree_lower(parent, rng)
+    at = rng.choice(size, int(rng.integers(1, size + 1)), replace=False)
+    lower = np.eye(size)
+    lower[row, column] = values
+    unit = np.zeros((size, at.size))
+    unit[at, np.arange(at.size)] = 1.0
+    want = np.linalg.solve(lower, unit)
+    thresholds = (
+        (0, 0)
+        if split
+        else (
+            selected_inverse._SPLIT_FLOPS,
+            selected_inverse._FLAT_FLOPS,
+        )
+    )
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(selected_inverse, '_SPLIT_FLOPS', thresholds[0])
+        patch.setattr(selected_inverse, '_FLAT_FLOPS', thresholds[1])
+        got = selected_inverse._subtree_solve(size, values, row, column, parent, at)
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10 * max(1.0, np.abs(want).max()))
+
+
+def test_a_batch_block_splits_and_matches_the_dense_inverse() -> None:
+    """On a 3,000-vertex walk with 50 touched rows the dense path splits the reach (one
+    triangular solve over it is over the threshold), and the block is the dense inverse's."""
+    graph = random_walk_world(3000, seed=4)
+    weights = np.random.default_rng(5).uniform(0.5, 2.0, graph.edge_count)
+    base = laplacian_of_edges(graph.node_count, graph.gauge_edges, weights)
+    partial = PartialInverse.of(base.factor.lu)
+    assert partial is not None
+    rows = np.random.default_rng(6).choice(graph.node_count - 1, 50, replace=False)
+    reach = partial.reach(partial.permutation[rows])
+    assert _dense_is_cheaper(reach.size, partial.lower[reach][:, reach].nnz)
+    assert reach.size**2 * rows.size > selected_inverse._FLAT_FLOPS
+    calls = []
+    flat = selected_inverse.la.solve_triangular
+
+    def counted(*args: object, **kwargs: object) -> np.ndarray:
+        calls.append(1)
+        return flat(*args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(selected_inverse.la, 'solve_triangular', counted)
+        got = partial.block(rows)
+    assert len(calls) > 1  # split
+    want = np.linalg.inv(base.reduced.toarray())[np.ix_(rows, rows)]
+    np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-11 * np.abs(want).max())
