@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-import graph_opt.core.incremental as incremental
+import graph_opt.core.batched_extensions as batched_extensions
 import graph_opt.core.long_extensions as long_extensions
 from graph_opt.core.candidate_geometry import extension_batch
 from graph_opt.core.candidates import CandidateScorer, Scoring
@@ -95,7 +95,7 @@ def timed(
 
 def decisions(states: list, scoring: DecisionScoring, repeats: int) -> None:
     """Print the three scorers' seconds per decision, side by side."""
-    long_limit = incremental.LONG_NEW_VERTICES
+    long_limit = batched_extensions.LONG_NEW_VERTICES
     times: dict[str, list[float]] = {'dense': [], 'long': [], 'rebuild': []}
     worst = {'dense': 0.0, 'long': 0.0}
     changed = 0
@@ -104,11 +104,11 @@ def decisions(states: list, scoring: DecisionScoring, repeats: int) -> None:
         if len(candidates) < 2:
             continue
         state = (graph, candidates, scoring)
-        incremental.LONG_NEW_VERTICES = 1 << 62
+        batched_extensions.LONG_NEW_VERTICES = 1 << 62
         try:
             dense, dense_values = timed(laplacian_utilities, repeats, *state)
         finally:
-            incremental.LONG_NEW_VERTICES = long_limit
+            batched_extensions.LONG_NEW_VERTICES = long_limit
         long, long_values = timed(laplacian_utilities, repeats, *state)
         rebuild, want = timed(rebuilt_utilities, repeats, *state)
         scale = np.maximum(np.abs(want), 1e-300)
@@ -157,7 +157,7 @@ def routes(states: list, scoring: DecisionScoring, repeats: int) -> None:
         assert lu is not None
         n = graph.node_count
         for j in range(batch.counts.size):
-            part = incremental._subset(
+            part = batched_extensions.batch_subset(
                 np.array([j]), batch.counts, edges, batch.candidate, weights
             )
             if part[0][0] <= long_extensions.LONG_NEW_VERTICES:

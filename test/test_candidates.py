@@ -329,3 +329,69 @@ def test_a_fixed_anchor_is_kept_by_incremental_and_rebuilt_scoring() -> None:
     lowest = score_candidates(base, paths, criteria, Utility.ABSOLUTE, model)
     assert not np.allclose(incremental[:, 0], lowest[:, 0])  # T depends on the anchor
     np.testing.assert_allclose(incremental[:, 1], lowest[:, 1], rtol=1e-9)  # D does not
+
+
+# ----------------------------------------------------------------------------- notes
+
+
+def two_rows() -> PoseGraph:
+    """Two chains with no edge between them: ids 0-9 along y = 0, 10-19 along y = 3."""
+    poses = [[float(i), 0.0, 0.0] for i in range(10)] + [[float(i), 3.0, 0.0] for i in range(10)]
+    edges = [[i, i + 1] for i in range(9)] + [[i, i + 1] for i in range(10, 19)]
+    return PoseGraph.from_arrays(Group.SE2, list(range(20)), poses, edges, [UNIT] * 18)
+
+
+def test_a_connected_graph_scores_without_notes() -> None:
+    scores = CandidateScorer(row_graph(list(range(10))), [Criterion.D], unit_model()).evaluate(
+        [np.array([[9.0, 0.0], [12.0, 0.0]])], Utility.GAIN
+    )
+    assert scores.notes == ()
+
+
+def test_a_disconnected_graph_says_so_and_only_a_joining_candidate_gains() -> None:
+    """The anchored D of a disconnected graph is 0; a candidate that closes loops onto the
+    other chain connects it (D above 0), one that drives away does not (0), and the note
+    says which graph and why."""
+    graph = two_rows()
+    model = unit_model(loop_closure_radius=1.2, loop_closure_min_id_gap=5)
+    scorer = CandidateScorer(graph, [Criterion.D, Criterion.T], model)
+    joining = np.array([[9.0, 3.0], [9.0, 1.0], [5.0, 0.5]])  # passes over ids 0-9
+    away = np.array([[9.0, 3.0], [15.0, 6.0]])
+    scores = scorer.evaluate([joining, away], Utility.ABSOLUTE)
+    (note,) = scores.notes
+    assert 'not connected' in note and 'leave 2 components' in note and 'positive D weight' in note
+    assert scores.loop_closures[0] > 0
+    assert scores.utilities[0, 0] > 0.0 and scores.utilities[1, 0] == 0.0
+    assert scorer.current()[0] == 0.0 and scorer.current()[1] > 0.0  # T needs no connectivity
+    rebuilt = CandidateScorer(graph, [Criterion.D, Criterion.T], model, scoring=Scoring.REBUILD)
+    again = rebuilt.evaluate([joining, away], Utility.ABSOLUTE)
+    np.testing.assert_allclose(again.utilities, scores.utilities, rtol=1e-10)
+    assert again.notes == scores.notes
+
+
+def test_an_uncertified_eigenvalue_is_noted_for_the_graph_and_each_path(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """An eigensolver that reports non-convergence (made to, here) reaches the batch's notes:
+    the current graph's own, and each expected graph's as ``path i``."""
+    from graph_opt.core import gauged_operator
+
+    solver = gauged_operator.extreme_eigenpair
+
+    def unconverged(*args: object, **kwargs: object) -> object:
+        found = solver(*args, **kwargs)
+        notes = args[3] if len(args) > 3 else kwargs.get('notes')
+        assert isinstance(notes, list)
+        notes.append('eigenvalue: ARPACK did not converge in 0 restarts (made to fail)')
+        return found
+
+    monkeypatch.setattr(gauged_operator, 'extreme_eigenpair', unconverged)
+    graph = row_graph(list(range(12)))
+    paths = [np.array([[11.0, 0.0], [14.0, 0.0]]), np.array([[11.0, 0.0], [11.0, 3.0]])]
+    for scoring in Scoring:
+        scorer = CandidateScorer(graph, [Criterion.E], unit_model(), scoring=scoring)
+        notes = scorer.evaluate(paths, Utility.GAIN).notes
+        made = 'eigenvalue: ARPACK did not converge in 0 restarts (made to fail)'
+        assert made in notes
+        assert {f'path {i}: {made}' for i in range(2)} <= set(notes), scoring
+        assert len(notes) == len(set(notes))

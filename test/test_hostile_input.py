@@ -206,12 +206,13 @@ def test_weights_spanning_a_wide_range_fall_back_to_the_rebuild() -> None:
     )
     criteria = [Criterion.D, Criterion.A, Criterion.E]
     scorer = CandidateScorer(graph, criteria, model)
-    got = scorer.score(paths, Utility.GAIN)
+    scores = scorer.evaluate(paths, Utility.GAIN)
     rebuilt = CandidateScorer(graph, criteria, model, scoring=Scoring.REBUILD)
     assert scorer.fallbacks == 1
-    np.testing.assert_array_equal(got, rebuilt.score(paths, Utility.GAIN))
+    assert any(note.startswith('the batch was rebuilt from scratch') for note in scores.notes)
+    np.testing.assert_array_equal(scores.utilities, rebuilt.score(paths, Utility.GAIN))
     ordinary = CandidateScorer(graph, criteria, ExpectedGraphModel())
-    ordinary.score(paths, Utility.GAIN)
+    assert ordinary.evaluate(paths, Utility.GAIN).notes == ()
     assert ordinary.fallbacks == 0
     assert INCREMENTAL_RANGE < TRUSTED_RANGE
 

@@ -47,7 +47,9 @@ class ScoreReport:
     seconds: dict[str, float]
 
     def as_json(self) -> dict[str, object]:
-        """``{"candidates": [{"id", "utilities", "loop_closures"}], "seconds": {...}}``."""
+        """``{"candidates": [{"id", "utilities", "loop_closures"}], "seconds": {...},
+        "notes": [...]}`` (``notes``: :attr:`CandidateScores.notes`, ``path i`` the ``i``-th
+        candidate counting from 0)."""
         rows = [
             {
                 'id': _json_id(name),
@@ -59,7 +61,7 @@ class ScoreReport:
             }
             for i, name in enumerate(self.ids)
         ]
-        return {'candidates': rows, 'seconds': self.seconds}
+        return {'candidates': rows, 'seconds': self.seconds, 'notes': list(self.scores.notes)}
 
 
 def _json_id(name: str) -> int | str:
@@ -274,6 +276,8 @@ def run_score(args: argparse.Namespace) -> int:
         f'({len(paths)} candidates), one factorization {one} '
         f'(score = {_format(ratio)} factorizations)'
     )
+    for note in report.scores.notes:
+        print(f'note: {note}')
     return 0
 
 

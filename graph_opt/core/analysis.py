@@ -38,13 +38,21 @@ def laplacian_criteria(
     frame: Frame = Frame.LOCAL,
     spectrum: Spectrum = Spectrum.ANCHORED,
     which: Iterable[Criterion] = ALL_CRITERIA,
+    notes: list[str] | None = None,
 ) -> Values:
-    """Each criterion of ``L_gamma`` weighted with ``gamma_j = ||Phi_j||_p`` (paper eq. 41-45)."""
+    """Each criterion of ``L_gamma`` weighted with ``gamma_j = ||Phi_j||_p`` (paper eq. 41-45).
+
+    What keeps a value from being certified is appended to ``notes``
+    (:meth:`~graph_opt.core.gauged_operator.GaugedOperator.notes`).
+    """
     phi = edge_information(graph, frame)
-    return {
-        c: laplacian_matrix(graph, kiefer_matrix_norms(phi, c)).criterion(c, spectrum)
-        for c in which
-    }
+    values = {}
+    for c in which:
+        operator = laplacian_matrix(graph, kiefer_matrix_norms(phi, c))
+        values[c] = operator.criterion(c, spectrum)
+        if notes is not None:
+            notes.extend(operator.notes())
+    return values
 
 
 def laplacian_bounds(

@@ -34,8 +34,9 @@ from graph_opt.core.criteria import Criterion, Spectrum, kiefer_matrix_norms
 from graph_opt.core.edge_weights import graph_edge_weights
 from graph_opt.core.errors import GraphError
 from graph_opt.core.fim import Frame, edge_information, information_in_frame
-from graph_opt.core.grown_scorer import GrownScorer, grown_scorer
-from graph_opt.core.incremental import ExtensionScorer
+from graph_opt.core.graph_structure import component_count
+from graph_opt.core.grown_scorer import grown_scorer
+from graph_opt.core.incremental import BatchScorer, ExtensionScorer
 from graph_opt.core.limits import DEFAULT_BOUNDS, Bounds, information_problem
 from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
 
@@ -78,9 +79,13 @@ class Utility(enum.Enum):
 
 
 def _criteria_row(
-    graph: PoseGraph, criteria: Sequence[Criterion], frame: Frame, spectrum: Spectrum
+    graph: PoseGraph,
+    criteria: Sequence[Criterion],
+    frame: Frame,
+    spectrum: Spectrum,
+    notes: list[str] | None = None,
 ) -> FloatArray:
-    values = laplacian_criteria(graph, frame, spectrum, criteria)
+    values = laplacian_criteria(graph, frame, spectrum, criteria, notes)
     return np.array([values[c] for c in criteria])
 
 
@@ -166,11 +171,16 @@ class CandidateScores:
         ``(P,)`` predicted loop-closure edges of each candidate.
     path_lengths
         ``(P,)`` length of each candidate polyline [m].
+    notes
+        What a reader of the utilities must know: the current graph is not connected, a
+        value is not certified (an eigensolver did not converge, ``path i: ...`` for the
+        ``i``-th path), the batch was rebuilt from scratch. Empty when every check passed.
     """
 
     utilities: FloatArray
     loop_closures: IntArray
     path_lengths: FloatArray
+    notes: tuple[str, ...] = ()
 
 
 class CandidateScorer:
@@ -215,12 +225,15 @@ class CandidateScorer:
                 raise GraphError(f'{name}: {found[1]}')
         self._index = VertexIndex.of(graph, model)
         self._current: FloatArray | None = None
-        self._extensions: ExtensionScorer | GrownScorer | None = None
+        self._extensions: BatchScorer | None = None
         self._weight_ranges: dict[Criterion, tuple[float, float]] = {}
+        self._graph_notes: list[str] = []
+        connected = False
+        weights: dict[Criterion, FloatArray] = {}
         if scoring is Scoring.INCREMENTAL:
             # Weights of the edges a previous update shared are reused (growing graphs).
             weights = graph_edge_weights(edge_information(graph, frame), self.criteria)
-            extensions: ExtensionScorer | GrownScorer | None = None
+            extensions: BatchScorer | None = None
             ranges = {c: _positive_range(w) for c, w in weights.items()}
             if graph.node_count > 1:
                 # Grown by a few vertices since a kept graph: on that graph's factorization,
@@ -236,8 +249,20 @@ class CandidateScorer:
             if extensions is not None and extensions.is_connected():
                 self._extensions = extensions
                 self._weight_ranges = ranges
+                connected = True
             # else a disconnected graph (or one edge of zero information): the incremental
             # updates need a factorization of the current graph, the rebuild does not.
+        if graph.node_count > 1:
+            zeroed = [c for c in self.criteria if c in _ZERO_WHEN_SINGULAR]
+            if not weights and zeroed:
+                weights = graph_edge_weights(edge_information(graph, frame), zeroed)
+            for c in zeroed:
+                # Connected under the first criterion's weights and every weight positive:
+                # connected under these weights too.
+                if not (connected and bool(np.all(weights[c] > 0.0))):
+                    components = component_count(graph.node_count, graph.gauge_edges, weights[c])
+                    if components > 1:
+                        self._graph_notes.append(_disconnected_note(c, components))
 
     def current(self) -> FloatArray:
         """Criteria of the current graph (0 for a single vertex), computed once."""
@@ -248,8 +273,16 @@ class CandidateScorer:
                 values = self._extensions.current()
                 self._current = np.array([values[c] for c in self.criteria])
             else:
-                self._current = _criteria_row(self.graph, self.criteria, self.frame, self.spectrum)
+                self._current = _criteria_row(
+                    self.graph, self.criteria, self.frame, self.spectrum, self._graph_notes
+                )
         return self._current
+
+    def notes(self) -> list[str]:
+        """What keeps the current graph's criteria from being right as they stand: it is not
+        connected, or a value is not certified (so far)."""
+        found = self._extensions.notes() if self._extensions is not None else []
+        return list(dict.fromkeys(self._graph_notes + found))
 
     def score(self, paths: Sequence[ArrayLike], utility: Utility) -> FloatArray:
         """``(len(paths), len(criteria))`` utilities, rows in the order of ``paths``.
@@ -281,7 +314,8 @@ class CandidateScorer:
             As :func:`candidate_extension`, for any path.
         """
         batch = extension_batch(self.graph, paths, self.model, self._index, self.bounds)
-        values = self._checked(batch, self._expected_criteria(batch))
+        found: list[str] = []
+        values = self._checked(batch, self._expected_criteria(batch, found), found)
         if utility is not Utility.ABSOLUTE:
             values = values - self.current()
             if utility is Utility.GAIN_PER_METRE:
@@ -290,14 +324,19 @@ class CandidateScorer:
             np.asarray(values, dtype=np.float64).reshape(len(paths), len(self.criteria)),
             batch.loop_closures,
             batch.path_lengths,
+            tuple(dict.fromkeys(self.notes() + found)),
         )
 
-    def _rebuilt(self, batch: ExtensionBatch, row: int) -> FloatArray:
-        """Criteria of candidate ``row``'s expected graph, built and scored from scratch."""
+    def _rebuilt(self, batch: ExtensionBatch, row: int, notes: list[str]) -> FloatArray:
+        """Criteria of candidate ``row``'s expected graph, built and scored from scratch
+        (what keeps them from being certified appended to ``notes``)."""
         graph = extend_graph(self.graph, batch.extension(row))
-        return _criteria_row(graph, self.criteria, self.frame, self.spectrum)
+        found: list[str] = []
+        values = _criteria_row(graph, self.criteria, self.frame, self.spectrum, found)
+        notes.extend(f'path {row}: {note}' for note in found)
+        return values
 
-    def _checked(self, batch: ExtensionBatch, values: FloatArray) -> FloatArray:
+    def _checked(self, batch: ExtensionBatch, values: FloatArray, notes: list[str]) -> FloatArray:
         """The incremental ``values`` after their accuracy check; the rebuild when it fails.
 
         Notes
@@ -307,9 +346,9 @@ class CandidateScorer:
         grows with the ratio ``r`` of the largest to the smallest positive weight of the
         current and new edges (per criterion). For ``r <=`` :data:`INCREMENTAL_RANGE` the
         result is taken as it is; beyond, the batch is rebuilt from scratch, candidate by
-        candidate (counted in :attr:`fallbacks`); beyond :data:`TRUSTED_RANGE` neither is
-        trusted and the batch is refused. A row that is not finite for finite input is
-        rebuilt; if it stays not finite, the batch is refused.
+        candidate (counted in :attr:`fallbacks`, and noted in ``notes``); beyond
+        :data:`TRUSTED_RANGE` neither is trusted and the batch is refused. A row that is not
+        finite for finite input is rebuilt; if it stays not finite, the batch is refused.
 
         Raises
         ------
@@ -330,28 +369,35 @@ class CandidateScorer:
                 )
             if ratio > INCREMENTAL_RANGE:
                 self.fallbacks += 1
-                values = np.array([self._rebuilt(batch, i) for i in range(values.shape[0])])
+                notes.append(
+                    f'the batch was rebuilt from scratch: edge weights gamma_j span a ratio of '
+                    f'{ratio:.3g} (incremental updates are taken up to {INCREMENTAL_RANGE:g})'
+                )
+                rows = range(values.shape[0])
+                values = np.array([self._rebuilt(batch, i, notes) for i in rows])
         values = np.array(values, dtype=np.float64)
         for row in np.flatnonzero(~np.isfinite(values).all(axis=1)):
-            values[row] = self._rebuilt(batch, int(row))
+            values[row] = self._rebuilt(batch, int(row), notes)
         bad = np.flatnonzero(~np.isfinite(values).all(axis=1))
         if bad.size:
             raise GraphError(f"path {int(bad[0])}: its expected graph's criteria are not finite")
         return values
 
-    def _expected_criteria(self, batch: ExtensionBatch) -> FloatArray:
+    def _expected_criteria(self, batch: ExtensionBatch, notes: list[str]) -> FloatArray:
         graph = self.graph
         total = batch.counts.size
         if total == 0:
             return np.zeros((0, len(self.criteria)))
         if self._extensions is None:
-            return np.array([self._rebuilt(batch, i) for i in range(total)])
+            return np.array([self._rebuilt(batch, i, notes) for i in range(total)])
         if graph.node_count > 1 and _EIGEN_CRITERIA.intersection(self.criteria):
             self.current()  # finds the eigenvectors that warm-start E and E~
         weights = self._weights(batch)
         edges = self._gauged(batch.edges)
         self._extensions.prefetch(edges)
-        values = self._extensions.extended_batch(batch.counts, edges, batch.candidate, weights)
+        values = self._extensions.extended_batch(
+            batch.counts, edges, batch.candidate, weights, notes
+        )
         return np.column_stack([values[c] for c in self.criteria])
 
     def _gauged(self, edges: IntArray) -> IntArray:
@@ -387,6 +433,20 @@ class CandidateScorer:
 INCREMENTAL_RANGE = 1e9
 #: Beyond this ratio neither the incremental nor the rebuilt criteria are trusted: refused.
 TRUSTED_RANGE = 1e12
+
+
+#: Criteria that are 0 on a graph that their weights leave disconnected (``L_r`` singular).
+_ZERO_WHEN_SINGULAR = frozenset({Criterion.D, Criterion.A, Criterion.E})
+
+
+def _disconnected_note(criterion: Criterion, components: int) -> str:
+    """What ``criterion``'s utilities mean on a graph that its weights leave in pieces."""
+    c = criterion.value
+    return (
+        f'the graph is not connected: its edges of positive {c} weight leave {components} '
+        f'components, so its reduced L_gamma for {c} is singular and {c} of it is 0; a '
+        f'candidate raises {c} only if its expected graph is connected'
+    )
 
 
 def _positive_range(weights: FloatArray) -> tuple[float, float]:

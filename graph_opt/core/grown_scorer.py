@@ -33,15 +33,14 @@ import numpy as np
 import scipy.linalg as sla
 
 from graph_opt.core import kept_laplacians
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.incremental import (
-    BorderedLaplacian,
-    ExtensionScorer,
-    _chunked_log_dets,
-    _subset,
+from graph_opt.core.batched_extensions import (
+    batch_subset,
     batched_traces,
+    chunked_log_dets,
     d_of_log_dets,
 )
+from graph_opt.core.criteria import Criterion, Spectrum
+from graph_opt.core.incremental import BorderedLaplacian, ExtensionScorer
 from graph_opt.core.long_extensions import LONG_NEW_VERTICES, MAX_HALF_BANDWIDTH, half_bandwidths
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
@@ -133,6 +132,10 @@ class GrownScorer:
         """D and T of the grown graph."""
         return {c: g.criterion(c, self.spectrum) for c, g in self.grown.items()}
 
+    def notes(self) -> list[str]:
+        """None: D and T of a grown graph need no eigensolver."""
+        return []
+
     def prefetch(self, edges: IntArray) -> None:
         """Nothing to prefetch: D and T need no inverse columns."""
 
@@ -142,9 +145,10 @@ class GrownScorer:
         edges: IntArray,
         candidate: IntArray,
         weights: dict[Criterion, FloatArray],
+        notes: list[str] | None = None,
     ) -> dict[Criterion, FloatArray]:
         """As :meth:`ExtensionScorer.extended_batch`, D and T of every extension of the grown
-        graph."""
+        graph (nothing to note: no eigensolver runs)."""
         n = self.node_count
         out: dict[Criterion, FloatArray] = {}
         long = (counts > LONG_NEW_VERTICES) & (
@@ -158,10 +162,10 @@ class GrownScorer:
                 continue
             log_dets = np.empty(counts.size)
             # Only node_count and reduced_log_det of the base are read on the short route.
-            log_dets[short] = _chunked_log_dets(
+            log_dets[short] = chunked_log_dets(
                 g.inverse_block,
                 g,  # type: ignore[arg-type]
-                *_subset(short, counts, edges, candidate, w),
+                *batch_subset(short, counts, edges, candidate, w),
             )
             if long.any():
                 members = np.flatnonzero(long)
@@ -180,14 +184,14 @@ class GrownScorer:
     ) -> FloatArray:
         """``log det`` of long extensions: the predecessor's, by the growth then the candidate."""
         g = self.grown[criterion]
-        counts, edges, candidate, w = _subset(members, counts, edges, candidate, w)
+        counts, edges, candidate, w = batch_subset(members, counts, edges, candidate, w)
         total, m = counts.size, g.edges.shape[0]
         owner = np.concatenate([np.repeat(np.arange(total), m), candidate])
         order = np.argsort(owner, kind='stable')
         joined = np.vstack([np.tile(g.edges, (total, 1)), edges])[order]
         joined_w = np.concatenate([np.tile(g.weights, total), w])[order]
         base = self.inner.bases[criterion]
-        return _chunked_log_dets(
+        return chunked_log_dets(
             self.inner.touched_block(criterion),
             base,
             counts + g.new_count,

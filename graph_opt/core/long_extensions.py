@@ -39,10 +39,11 @@ from graph_opt.core.gauged import BlockLaplacian
 from graph_opt.core.ordering import Ordering
 from graph_opt.core.pose_graph import FloatArray, IntArray
 
-#: Extensions with more new vertices than this are *long*: scored here, not in the padded dense
-#: stack of :func:`graph_opt.core.incremental._batched_log_dets` (whose ``(k + t)^3`` is below
-#: either route's per-candidate overhead of about 1 ms for short ones; with 24 M3500's median
-#: decision was 5 ms slower than the dense stack's, with 64 it is the same, docs/performance.md).
+#: Extensions with more new vertices than this are *long*: scored here, not in the padded
+#: dense stack of :func:`graph_opt.core.batched_extensions.stacked_log_dets` (whose
+#: ``(k + t)^3`` is below either route's per-candidate overhead of about 1 ms for short ones;
+#: with 24 M3500's median decision was 5 ms slower than the dense stack's, with 64 it is the
+#: same, docs/performance.md).
 LONG_NEW_VERTICES = 64
 #: Largest half-bandwidth ``w = max |a - b|`` over the edges among new vertices for which the
 #: ``BANDED`` route is considered (a chain has 1).

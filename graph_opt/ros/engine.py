@@ -177,6 +177,9 @@ class ScoredBatch:
     markers_message: Any
     #: ``None`` when no candidate has a finite utility.
     best_path_message: Any
+    #: What the planner must know of these utilities
+    #: (:attr:`~graph_opt.core.candidates.CandidateScores.notes`; empty when all is certified).
+    notes: tuple[str, ...] = ()
 
     @property
     def ids(self) -> IntArray:
@@ -524,7 +527,8 @@ class UtilityEngine:
         if graph is None:
             raise ValueError('a job waiting for the first graph cannot be scored')
         start = time.perf_counter()
-        utilities = self._scorer_for(graph, settings).score(batch.paths, settings.utility)
+        scores = self._scorer_for(graph, settings).evaluate(batch.paths, settings.utility)
+        utilities = scores.utilities
         seconds = time.perf_counter() - start
         if not batch.frame_id:
             batch = replace(batch, frame_id=settings.map_frame)
@@ -551,6 +555,7 @@ class UtilityEngine:
             best_path_message=(
                 None if best is None else conversions.best_path_message(types, batch, best)
             ),
+            notes=scores.notes,
         )
         return scored
 

@@ -60,6 +60,9 @@ class Reply:
     graph: conversions.GraphIdentity | None = None
     #: A re-scoring of the latest batch, answered (or refused) before: not a final reply.
     rescore: bool = False
+    #: What the answer's utilities come with: the graph is not connected, a value is not
+    #: certified, the batch was rebuilt (:attr:`ScoredBatch.notes`).
+    notes: tuple[str, ...] = ()
 
     @property
     def stamp(self) -> float:
@@ -78,9 +81,10 @@ class Reply:
 
     @property
     def level(self) -> Level:
-        """OK when answered, ERROR when scoring failed or a bug refused it, else WARN."""
+        """OK when answered (WARN with notes), ERROR when scoring failed or a bug refused it,
+        else WARN."""
         if not self.refused:
-            return Level.OK
+            return Level.WARN if self.notes else Level.OK
         errors = (ReplyCode.SCORING_FAILED.value, RejectReason.UNEXPECTED.value)
         return Level.ERROR if self.code in errors else Level.WARN
 
@@ -88,7 +92,8 @@ class Reply:
 def reply_values(reply: Reply) -> list[tuple[str, str]]:
     """The key-value pairs of a reply's ``DiagnosticStatus`` (strings; NaN when unknown).
 
-    ``stamp`` is written with ``repr`` (it reads back to the same float64).
+    ``stamp`` is written with ``repr`` (it reads back to the same float64); ``notes`` are one
+    per line (empty: none).
 
     Examples
     --------
@@ -109,6 +114,7 @@ def reply_values(reply: Reply) -> list[tuple[str, str]]:
         ('graph_stamp', nan if graph is None else repr(graph.stamp)),
         ('graph_vertices', nan if graph is None else str(graph.vertices)),
         ('graph_latest_id', nan if graph is None else str(graph.latest_id)),
+        ('notes', '\n'.join(reply.notes)),
     ]
 
 
@@ -116,16 +122,21 @@ def answered(job: ScoringJob, scored: ScoredBatch) -> Reply:
     """The reply to a scoring that was published."""
     batch = scored.batch
     graph = scored.graph
+    notes = scored.notes
+    noted = ''
+    if notes:
+        noted = f'; note: {notes[0]}' + (f' (and {len(notes) - 1} more)' if len(notes) > 1 else '')
     return Reply(
         ReplyCode.ANSWERED.value,
         f'{len(batch.candidates)} candidates scored on the graph of {graph.vertices} vertices '
-        f'(latest id {graph.latest_id}, stamp {graph.stamp:.9f})',
+        f'(latest id {graph.latest_id}, stamp {graph.stamp:.9f}){noted}',
         job.topic,
         batch.stamp_sec,
         batch.stamp_nanosec,
         len(batch.candidates),
         graph,
         scored.rescore,
+        notes,
     )
 
 

@@ -433,6 +433,8 @@ class UtilityServer(Node):
                 for output, msg in scored.messages().items():
                     self._publishers_by_output[output].publish(msg)
             self._reply(replies.answered(job, scored))
+            if scored.notes:
+                self._warn(job.topic, 'scored with notes: ' + ' | '.join(scored.notes))
             latency = time.time() - job.accepted_at
             self._counters.finished(scored.scoring_seconds, latency)
             self.get_logger().debug(

@@ -125,3 +125,22 @@ def test_score_errors_are_one_line_and_exit_2(
     assert len(err.splitlines()) == 1 and message in err, err
     assert main(['score', str(graph_file), '--random', '2', '--criteria', 'X']) == 2
     assert 'unknown criterion' in capsys.readouterr().err
+
+
+def test_a_disconnected_graph_is_scored_with_a_note(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A file whose edges stop half-way (the rest of its vertices unjoined) scores D = 0 with a
+    note naming the cause, in JSON and in the table; a connected one has no notes."""
+    whole = tmp_path / 'row.g2o'
+    write_row_graph(whole, 20)
+    lines = whole.read_text().splitlines()
+    cut = tmp_path / 'cut.g2o'
+    cut.write_text('\n'.join(lines[:20] + lines[20:29]) + '\n')  # edges of ids 0-9 only
+    out = run_json(capsys, 'score', str(cut), '--random', '3', '--criteria', 'D')
+    assert [c['utilities']['D'] for c in out['candidates']] == [0.0] * 3
+    (note,) = out['notes']
+    assert 'not connected' in note and 'leave 11 components' in note
+    assert main(['score', str(cut), '--random', '3', '--criteria', 'D']) == 0
+    assert f'note: {note}' in capsys.readouterr().out.splitlines()
+    assert run_json(capsys, 'score', str(whole), '--random', '3')['notes'] == []

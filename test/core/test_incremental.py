@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import graph_opt
+from graph_opt.core import batched_extensions
 from graph_opt.core.analysis import fim_criteria, laplacian_criteria
 from graph_opt.core.candidate_model import ExpectedGraphModel
 from graph_opt.core.candidates import Scoring, Utility, score_candidates
@@ -331,7 +332,6 @@ def test_a_single_vertex_graph_extends_under_every_criterion() -> None:
 def test_long_batches_are_scored_in_chunks_with_the_same_results(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import graph_opt.core.incremental as incremental
     from graph_opt.core.agreement import candidate_batch, dataset_model, typical_spacing
 
     graph = read_g2o(DATA / 'MITb.g2o').induced_by_first(400)
@@ -341,7 +341,7 @@ def test_long_batches_are_scored_in_chunks_with_the_same_results(
     paths = candidate_batch(graph, 20, 10.0 * spacing, rng).paths
     paths += candidate_batch(graph, 5, 40.0 * spacing, rng).paths
     whole = score_candidates(graph, paths, [Criterion.D], Utility.ABSOLUTE, model)
-    monkeypatch.setattr(incremental, '_STACK_ENTRIES', 2000)
+    monkeypatch.setattr(batched_extensions, '_STACK_ENTRIES', 2000)
     chunked = score_candidates(graph, paths, [Criterion.D], Utility.ABSOLUTE, model)
     np.testing.assert_allclose(chunked, whole, rtol=1e-12)
     rebuilt = score_candidates(

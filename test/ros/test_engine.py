@@ -260,3 +260,37 @@ def test_the_scoring_report_names_every_condition_a_monitor_acts_on() -> None:
         if r.name == '/s: scoring'
     ]
     assert report.level is Level.ERROR and report.message.startswith(why)
+
+
+def test_a_graph_disconnected_under_d_weights_is_answered_with_its_note_at_warn() -> None:
+    """A graph whose only bridge has singular information (det 0, so D weight 0; PSD, so the
+    node takes it: a graph in two pieces is refused at the input) is scored, and the reply
+    says why D is 0 (``notes``, level WARN); on a connected graph the reply has no notes and
+    level OK."""
+    from graph_opt.ros import replies
+    from graph_opt.ros.reliability import Level
+
+    bridge = np.diag([10.0, 10.0, 0.0])
+    halves = PoseGraph.from_arrays(
+        Group.SE2,
+        [0, 1, 2, 3],
+        [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]],
+        [[0, 1], [1, 2], [2, 3]],
+        [np.eye(3) * 10.0, bridge, np.eye(3) * 10.0],
+    )
+    for graph, connected in ((halves, False), (square(), True)):
+        target = engine()
+        feed_graph(target, graph)
+        accepted = target.accept(InputKind.CANDIDATE_MARKERS, '/c', batch(PATHS, (3, 0)))
+        assert accepted.job is not None
+        scored = target.score(accepted.job)
+        reply = replies.answered(accepted.job, scored)
+        values = dict(replies.reply_values(reply))
+        assert reply.code == 'answered' and reply.final
+        if connected:
+            assert scored.notes == () and values['notes'] == '' and reply.level is Level.OK
+            continue
+        (note,) = scored.notes
+        assert 'not connected' in note and 'leave 2 components' in note
+        assert values['notes'] == note and reply.level is Level.WARN
+        assert f'note: {note}' in reply.reason
