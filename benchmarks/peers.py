@@ -8,14 +8,18 @@ geometry of :class:`graph_opt.core.candidates.CandidateScorer`):
 1. the paper authors' method (as in their active_graph_slam exploration node): a networkx
    copy of the graph per candidate, the new edges weighted by the D-opt of their FIM from a
    dense eigendecomposition, the anchored Laplacian from networkx and a dense ``slogdet``;
-2. the sparse rebuild: each expected graph's reduced Laplacian assembled and re-factored with
-   ``scipy.sparse.linalg.splu``, its log-determinant from the pivots;
+2. the sparse rebuild: each expected graph's reduced Laplacian assembled (its upper triangle,
+   as graph_opt assembles it) and re-factored by the sparse ``L D L^T`` graph_opt itself uses
+   (``qdldl``, its AMD order included), its log-determinant from the pivots ``D``: the fastest
+   rebuild available here, so the ratios do not flatter graph_opt;
 3. graph_opt, ``cold`` (a new :class:`CandidateScorer`: factorization included),
    ``prepared`` (the graph state built, a first batch) and ``warm`` (the same batch again).
 
 D of every candidate is checked equal across methods (largest relative difference
 reported). Costs are per candidate, also in units of one factorization of the current
-reduced ``L_gamma`` (``splu``, as the ``score`` command times it) and of one solve with it.
+reduced ``L_gamma`` (``qdldl`` through graph_opt's ``Factor``, as the ``score`` command times
+it) and of one solve with it. Each run of graph_opt starts with nothing kept from an earlier
+scorer (``edge_weights.forget()``).
 The authors' method is dense ``O(n^3)`` per candidate, so it scores only the first
 ``--authors-candidates`` candidates on graphs above 2,000 vertices.
 
@@ -53,12 +57,12 @@ def _median_seconds(run: Callable[[], object], repeat: int) -> float:
     return statistics.median(times)
 
 
-def _splu(matrix: Any) -> Any:
-    import scipy.sparse.linalg as spla
+def _factor(upper: Any) -> Any:
+    """graph_opt's factorization of a reduced scalar ``L_r`` given its upper triangle."""
+    from graph_opt.core.block_factor import Factor
+    from graph_opt.core.ordering import Ordering
 
-    return spla.splu(
-        matrix, permc_spec='MMD_AT_PLUS_A', diag_pivot_thresh=0.0, options={'SymmetricMode': True}
-    )
+    return Factor(upper, ordering=Ordering.AMD, upper=True)
 
 
 def authors_d(graph: Any, extension: Any, base: Any) -> float:
@@ -83,16 +87,19 @@ def authors_d(graph: Any, extension: Any, base: Any) -> float:
 
 
 def rebuild_d(graph: Any, extension: Any, weights: Any) -> float:
-    """D of one expected graph by a sparse rebuild: assemble ``L_r``, ``splu``, pivots."""
+    """D of one expected graph by a sparse rebuild: assemble the upper triangle of ``L_r``,
+    factor it with ``qdldl`` (AMD), sum the logs of the pivots."""
+    import qdldl
+
     from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
-    from graph_opt.core.laplacian import weighted_laplacian
+    from graph_opt.core.gauged import scalar_reduced_upper
 
     n = graph.node_count + extension.ids.size
     edges = np.vstack([graph.edges, extension.edges])
     new = kiefer_matrix_norms(extension.information, Criterion.D)
-    laplacian = weighted_laplacian(n, edges, np.concatenate([weights, new])).tocsc()
-    lu = _splu(laplacian[1:, 1:].tocsc())
-    return float(np.exp(np.log(lu.U.diagonal()).sum() / (n - 1)))
+    upper = scalar_reduced_upper(n, edges, np.concatenate([weights, new]))
+    pivots = qdldl.Solver(upper, upper=True).factors()[1]
+    return float(np.exp(np.log(pivots).sum() / (n - 1)))
 
 
 def measure(name: str, candidates: int, repeat: int, authors_count: int) -> dict[str, Any]:
@@ -109,15 +116,16 @@ def measure(name: str, candidates: int, repeat: int, authors_count: int) -> dict
     from graph_opt.paper import DATA_DIR
 
     graph = read_g2o(DATA_DIR / f'{name}.g2o')
+    assert graph.anchor == 0, f'{name}: the rebuilds drop vertex 0, not the anchor'
     spacing = typical_spacing(graph)
     model = dataset_model(graph, spacing, 2.0 * spacing)
     paths = random_candidates(graph, candidates, 0)
     criteria = [Criterion.D]
     weights = kiefer_matrix_norms(graph.information, Criterion.D)
-    reduced = laplacian_matrix(graph, weights).reduced
-    factorization = _median_seconds(lambda: _splu(reduced), 5)
-    lu = _splu(reduced)
-    rhs = np.random.default_rng(0).standard_normal(reduced.shape[0])
+    upper = laplacian_matrix(graph, weights).reduced_upper
+    factorization = _median_seconds(lambda: _factor(upper), 5)
+    lu = _factor(upper).lu
+    rhs = np.random.default_rng(0).standard_normal(upper.shape[0])
     solve = _median_seconds(lambda: lu.solve(rhs), 21)
 
     def cold_scorer() -> CandidateScorer:
@@ -219,7 +227,7 @@ def table(rows: list[dict[str, Any]]) -> str:
         )
     lines += [
         '',
-        '| graph | n | one splu of L_r | one solve | authors per candidate | rebuild per '
+        '| graph | n | one factorization of L_r | one solve | authors per candidate | rebuild per '
         'candidate | graph_opt per candidate (cold / prepared / warm) |',
         '|---|---|---|---|---|---|---|',
     ]

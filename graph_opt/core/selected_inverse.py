@@ -241,14 +241,15 @@ def _subtree_solve(
 
     Notes
     -----
-    Column ``k`` of ``Y`` is non-zero only on the ancestors of ``at[k]``. ``L`` is solved dense
-    in a postorder of the tree (:func:`_postorder`, which keeps it lower triangular), where
-    every subtree is a range of rows: a subtree's columns are solved over that subtree alone,
-    its children's subtrees first (each with its own columns), then the chain above them,
-    ``Y_C = L_CC^-1 (E_C - sum_c L_C,c Y_c)``, wherever that costs fewer flops than one
-    triangular solve over the whole subtree (:data:`_SPLIT_FLOPS` for each split). A batch's
-    touched rows hang off a few separators of a nested-dissection-like order, so most columns
-    skip most rows (city10000's batch of 100 candidates: 16 Mflop against 100 for one
+    Column ``k`` of ``Y`` is non-zero only on the ancestors of ``at[k]``. ``L`` is solved in a
+    postorder of the tree (:func:`_postorder`, which keeps it lower triangular), where every
+    subtree is a range of rows, by dense blocks made from its entries where they are needed: a
+    subtree's columns are solved over that subtree alone, its children's subtrees first (each
+    with its own columns), then the chain above them, ``Y_C = L_CC^-1 (E_C - sum_c L_C,c
+    Y_c)``, wherever that costs fewer flops than one triangular solve over the whole subtree
+    (:data:`_SPLIT_FLOPS` for each split). A batch's touched rows hang off a few separators of
+    a nested-dissection-like order, so most columns skip most rows (city10000's batch of 100
+    candidates: 16 Mflop against 100 for one
     triangular solve over its 814 rows). Below :data:`_FLAT_FLOPS`, one triangular solve.
     """
     if size * size * at.size <= _FLAT_FLOPS:
@@ -271,8 +272,9 @@ def _subtree_solve(
         permuted = np.full(size, -1, dtype=np.int64)
         permuted[post[has_parent]] = post[parent[has_parent]]
         parent = permuted
-    lower = np.zeros((size, size), order='F')
-    lower[row, column] = values
+        by_column = np.argsort(column, kind='stable')
+        values, row, column = values[by_column], row[by_column], column[by_column]
+    column_start = np.searchsorted(column, np.arange(size + 1))
     children = np.argsort(parent, kind='stable')
     child_start = np.searchsorted(parent[children], np.arange(size + 1))
     # The lowest vertex of the chain that ends at each vertex: a chain's single children are
@@ -286,9 +288,18 @@ def _subtree_solve(
     def columns_in(lo: int, hi: int) -> tuple[int, int]:
         return int(np.searchsorted(sorted_at, lo)), int(np.searchsorted(sorted_at, hi, 'right'))
 
+    def dense(rows: slice, cols: slice) -> FloatArray:
+        """``L[rows, cols]`` dense, from the entries of those columns."""
+        a, b = column_start[cols.start], column_start[cols.stop]
+        r = row[a:b]
+        keep = (r >= rows.start) & (r < rows.stop)
+        out = np.zeros((rows.stop - rows.start, cols.stop - cols.start), order='F')
+        out[r[keep] - rows.start, column[a:b][keep] - cols.start] = values[a:b][keep]
+        return out
+
     def solve_rows(rows: slice, cols: slice) -> None:
         work[rows, cols] = la.solve_triangular(
-            lower[rows, rows], work[rows, cols], lower=True, unit_diagonal=True, check_finite=False
+            dense(rows, rows), work[rows, cols], lower=True, unit_diagonal=True, check_finite=False
         )
 
     def solve(lo: int, hi: int, span: tuple[int, int], depth: int) -> None:
@@ -308,7 +319,7 @@ def _subtree_solve(
             if part[1] > part[0]:
                 solve(f, c, part, depth + 1)
                 below, cols = slice(f, c + 1), slice(*part)
-                work[chain, cols] -= lower[chain, below] @ work[below, cols]
+                work[chain, cols] -= dense(chain, below) @ work[below, cols]
         solve_rows(chain, slice(*span))
 
     for tree_root in np.flatnonzero(parent < 0):
