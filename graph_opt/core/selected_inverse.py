@@ -249,8 +249,8 @@ def _subtree_solve(
     Y_c)``, wherever that costs fewer flops than one triangular solve over the whole subtree
     (:data:`_SPLIT_FLOPS` for each split). A batch's touched rows hang off a few separators of
     a nested-dissection-like order, so most columns skip most rows (city10000's batch of 100
-    candidates: 16 Mflop against 100 for one
-    triangular solve over its 814 rows). Below :data:`_FLAT_FLOPS`, one triangular solve.
+    candidates: 16 Mflop against 100 for one triangular solve over its 814 rows). Below
+    :data:`_FLAT_FLOPS`, one triangular solve.
     """
     if size * size * at.size <= _FLAT_FLOPS:
         lower = np.zeros((size, size), order='F')
