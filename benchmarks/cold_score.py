@@ -15,6 +15,11 @@ the edge weights and Laplacians that :mod:`graph_opt.core.edge_weights` and
     .venv/bin/python benchmarks/cold_score.py
     .venv/bin/python benchmarks/cold_score.py --ref /tmp/ref_main   # side by side
 
+``--parts`` also times the main steps of a cold run (:data:`PARTS`: the factorization, edge
+weights, connectivity, assembly, probe, k-d tree, the batch's geometry, its touched-set block
+and its stacked determinants, which include the block), medians in ms per cold run, for this
+checkout (a step this checkout does not have is left out).
+
 ``--ref PATH`` also runs the same measurement with the ``graph_opt`` package of another
 checkout (e.g. ``git archive main | tar -x -C /tmp/ref_main``), imported in a child process
 with ``PATH`` first on ``sys.path``; the two run alternately, graph by graph, so that both see
@@ -41,6 +46,56 @@ from pathlib import Path
 from typing import Any
 
 GRAPHS = ('city10000', 'walk', 'grid')
+#: The steps ``--parts`` times: (name, module, attribute where it is looked up when called).
+PARTS = (
+    ('factorization (QdldlLU)', 'graph_opt.core.ordering', 'QdldlLU.__init__'),
+    ('edge weights', 'graph_opt.core.candidates', 'graph_edge_weights'),
+    ('connectivity', 'graph_opt.core.kept_laplacians', 'is_connected'),
+    ('assembly of L_r', 'graph_opt.core.kept_laplacians', 'scalar_reduced_upper'),
+    ('probe', 'graph_opt.core.gauged', 'BlockLaplacian.probe_change'),
+    ('k-d tree', 'graph_opt.core.candidate_geometry', 'VertexIndex.of'),
+    ("batch's geometry", 'graph_opt.core.candidates', 'extension_batch'),
+    ('touched-set block', 'graph_opt.core.selected_inverse', 'PartialInverse._block'),
+    ('determinants (block in)', 'graph_opt.core.batched_extensions', 'stacked_log_dets'),
+)
+
+
+def _timed_parts() -> dict[str, list[float]]:
+    """Wrap every step of :data:`PARTS` with a timer; the seconds of each call, by name."""
+    import functools
+    import importlib
+    import time
+
+    seconds: dict[str, list[float]] = {}
+    for name, module, attribute in PARTS:
+        try:
+            owner: Any = importlib.import_module(module)
+            *path, leaf = attribute.split('.')
+            for step in path:
+                owner = getattr(owner, step)
+            found = owner.__dict__[leaf]
+        except (ImportError, AttributeError, KeyError):
+            continue
+        cached = isinstance(found, functools.cached_property)
+        classy = isinstance(found, classmethod)
+        function = found.func if cached else found.__func__ if classy else found
+        calls = seconds.setdefault(name, [])
+
+        def timed(*args: Any, _f: Any = function, _calls: list = calls, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return _f(*args, **kwargs)
+            finally:
+                _calls.append(time.perf_counter() - start)
+
+        functools.update_wrapper(timed, function)
+        if cached:
+            wrapped = functools.cached_property(timed)
+            wrapped.__set_name__(owner, leaf)
+            setattr(owner, leaf, wrapped)
+        else:
+            setattr(owner, leaf, classmethod(timed) if classy else timed)
+    return seconds
 
 
 def _graph(kind: str) -> Any:
@@ -57,8 +112,9 @@ def _graph(kind: str) -> Any:
     raise ValueError(kind)
 
 
-def measure(kind: str, runs: int) -> dict[str, Any]:
-    """Medians of ``runs`` cold runs on ``kind``, in factorizations of ``L_r``."""
+def measure(kind: str, runs: int, parts: bool = False) -> dict[str, Any]:
+    """Medians of ``runs`` cold runs on ``kind``, in factorizations of ``L_r`` (and with
+    ``parts`` the median ms per cold run of each of :data:`PARTS`)."""
     import numpy as np
 
     from graph_opt.commands.score import (
@@ -75,10 +131,16 @@ def measure(kind: str, runs: int) -> dict[str, Any]:
     paths = random_candidates(graph, 100, 0)
     rows = []
     utilities = None
+    seconds = _timed_parts() if parts else {}
+    per_run: dict[str, list[float]] = {name: [] for name in seconds}
     with single_threaded_blas():
         for run in range(runs + 1):
             edge_weights.forget()  # cold: no weights or Laplacians kept from an earlier graph
+            for calls in seconds.values():
+                calls.clear()
             utilities, prepare, batch = timed_cold_score(graph, settings, paths)
+            for name, calls in seconds.items():
+                per_run[name].append(sum(calls))
             factorization = factorization_seconds(graph, settings)
             if run:
                 rows.append((prepare + batch, prepare, batch, factorization))
@@ -92,6 +154,7 @@ def measure(kind: str, runs: int) -> dict[str, Any]:
         'factorization_ms': float(np.median(table[:, 3])) * 1e3,
         'cold_ms': float(np.median(table[:, 0])) * 1e3,
         'utilities': values.ravel().tolist(),
+        'parts_ms': {name: float(np.median(t[1:])) * 1e3 for name, t in per_run.items()},
     }
 
 
@@ -99,14 +162,16 @@ def measure(kind: str, runs: int) -> dict[str, Any]:
 MALLOC = {'MALLOC_MMAP_THRESHOLD_': str(32 << 20), 'MALLOC_TRIM_THRESHOLD_': str(64 << 20)}
 
 
-def _child(root: str | None, kind: str, runs: int, malloc: bool) -> dict[str, Any]:
+def _child(
+    root: str | None, kind: str, runs: int, malloc: bool, parts: bool = False
+) -> dict[str, Any]:
     first = f'sys.path.insert(0, {root!r})\n' if root is not None else ''
     code = (
         'import json, sys\n'
         + first
         + f'sys.path.insert(0, {str(Path(__file__).resolve().parent)!r})\n'
         'import cold_score, graph_opt\n'
-        f'out = cold_score.measure({kind!r}, {runs})\n'
+        f'out = cold_score.measure({kind!r}, {runs}, {parts!r})\n'
         'out["package"] = graph_opt.__file__\n'
         'print(json.dumps(out))\n'
     )
@@ -133,6 +198,7 @@ def main() -> None:
     parser.add_argument(
         '--default-malloc', action='store_true', help="glibc's dynamic mmap threshold"
     )
+    parser.add_argument('--parts', action='store_true', help='time the main steps too')
     args = parser.parse_args()
     here = str(Path(__file__).resolve().parents[1])
     trees = {'this': here} | ({'ref': str(Path(args.ref).resolve())} if args.ref else {})
@@ -141,7 +207,7 @@ def main() -> None:
     print('|---|---|---|---|---|')
     for kind in args.graphs:
         results = {
-            name: _child(root, kind, args.runs, not args.default_malloc)
+            name: _child(root, kind, args.runs, not args.default_malloc, args.parts)
             for name, root in trees.items()
         }
         for out in results.values():
@@ -152,6 +218,8 @@ def main() -> None:
                 f'{out["cold_ms"]:.1f} ms |',
                 flush=True,
             )
+        for name, ms in results['this']['parts_ms'].items():
+            print(f'|  | {name} | {ms:.2f} ms | | |', flush=True)
         if 'ref' in results:
             import numpy as np
 
