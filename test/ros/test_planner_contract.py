@@ -332,3 +332,34 @@ def test_a_rescore_on_a_newer_graph_says_so_and_names_the_graph(
             ('answered', 'false', 'true'),
         ]
         assert statuses[1]['graph_vertices'] == '6'
+
+
+def test_an_answer_on_a_graph_cut_by_singular_information_carries_its_note(
+    peer: Peer, start_server: Callable[..., ServerProcess], namespace: str
+) -> None:
+    """A chain whose middle edge has singular information (PSD: the node takes it) is cut
+    under the D weights: the batch is answered with D = 0 at level WARN and a ``notes`` value
+    saying why; re-scored on a connected graph, the reply is OK with no notes."""
+    square = small_graph()
+    assert square.poses is not None
+    information = [np.diag([10.0, 10.0, 100.0])] * 4
+    information[1] = np.diag([10.0, 10.0, 0.0])
+    cut = PoseGraph.from_arrays(
+        Group.SE2, [0, 1, 2, 3, 4], square.poses, [[0, 1], [1, 2], [2, 3], [3, 4]], information
+    )
+    with planning(peer, start_server, namespace) as (planner, _):
+        planner.publish_graph(cut)
+        planner.settle(0.5)
+        stamp = planner.send(PATHS, 40)
+        planner.wait_for_finals([stamp])
+        (final,) = planner.final(stamp)
+        assert final['code'] == 'answered' and final['level'] == 1, final
+        assert 'not connected' in final['notes'] and 'leave 2 components' in final['notes']
+        assert 'note: the graph is not connected' in final['message']
+        (answer,) = planner.answers[stamp]
+        assert answer['utilities'][:, 0].tolist() == [0.0, 0.0]
+        planner.publish_graph(square)
+        assert planner.peer.spin_until(lambda: len(planner.statuses[stamp]) == 2, 20.0)
+        rescored = planner.statuses[stamp][1]
+        assert rescored['rescore'] == 'true' and rescored['code'] == 'answered'
+        assert rescored['level'] == 0 and rescored['notes'] == '', rescored
