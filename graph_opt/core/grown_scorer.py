@@ -133,8 +133,8 @@ class GrownScorer:
         return {c: g.criterion(c, self.spectrum) for c, g in self.grown.items()}
 
     def notes(self) -> list[str]:
-        """None: D and T of a grown graph need no eigensolver."""
-        return []
+        """What keeps a criterion of the grown graph from being certified, so far."""
+        return list(dict.fromkeys(n for g in self.grown.values() for n in g.notes()))
 
     def prefetch(self, edges: IntArray) -> None:
         """Nothing to prefetch: D and T need no inverse columns."""
