@@ -46,11 +46,11 @@ def _median_ms(work: Callable[[], object], runs: int) -> float:
 
 def _grown_pair(kind: str) -> tuple[Any, Any, int]:
     """The upper triangles of ``L_r`` (D weights) before and after the last growth step."""
-    from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
-    from graph_opt.core.fim import edge_information
-    from graph_opt.core.gauged import scalar_reduced_upper
-    from graph_opt.core.io import read_g2o
-    from graph_opt.core.synthetic import random_walk_world
+    from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
+    from graph_opt.core.graph.io import read_g2o
+    from graph_opt.core.information.fim import edge_information
+    from graph_opt.core.information.synthetic import random_walk_world
+    from graph_opt.core.linalg.gauged import scalar_reduced_upper
     from graph_opt.paper import DATA_DIR
 
     if kind == 'city10000':
@@ -125,7 +125,7 @@ def main() -> None:
     except ImportError:
         raise SystemExit('needs cvxopt: .venv/bin/pip install cvxopt==1.3.3') from None
 
-    from graph_opt.core.blas import single_threaded_blas
+    from graph_opt.core.base.blas import single_threaded_blas
 
     cholmod.options['supernodal'] = 0
     print(f'load before: {os.getloadavg()}')

@@ -8,9 +8,9 @@ ratio is taken within one process at one moment's load. The median over ``--runs
 runs is printed per graph (city10000, 10k random walk, 10k grid), with the medians of the
 prepare and batch parts in the same unit. The candidates and graphs are built before the clock
 starts; the first run of each graph is a warm-up and is not counted. Each run starts without
-the edge weights and Laplacians that :mod:`graph_opt.core.edge_weights` and
-:mod:`graph_opt.core.kept_laplacians` keep from earlier graphs (``forget()``, also done by
-``timed_cold_score``), as the first ``score`` of a process does.
+the edge weights and Laplacians that :mod:`graph_opt.core.information.edge_weights` and
+:mod:`graph_opt.core.information.kept_laplacians` keep from earlier graphs (``forget()``, also done
+by ``timed_cold_score``), as the first ``score`` of a process does.
 
     .venv/bin/python benchmarks/cold_score.py
     .venv/bin/python benchmarks/cold_score.py --ref /tmp/ref_main   # side by side
@@ -48,15 +48,15 @@ from typing import Any
 GRAPHS = ('city10000', 'walk', 'grid')
 #: The steps ``--parts`` times: (name, module, attribute where it is looked up when called).
 PARTS = (
-    ('factorization (QdldlLU)', 'graph_opt.core.ordering', 'QdldlLU.__init__'),
-    ('edge weights', 'graph_opt.core.candidates', 'graph_edge_weights'),
-    ('connectivity', 'graph_opt.core.kept_laplacians', 'is_connected'),
-    ('assembly of L_r', 'graph_opt.core.kept_laplacians', 'scalar_reduced_upper'),
-    ('probe', 'graph_opt.core.gauged', 'BlockLaplacian.probe_change'),
-    ('k-d tree', 'graph_opt.core.candidate_geometry', 'VertexIndex.of'),
-    ("batch's geometry", 'graph_opt.core.candidates', 'extension_batch'),
-    ('touched-set block', 'graph_opt.core.selected_inverse', 'PartialInverse._block'),
-    ('determinants (block in)', 'graph_opt.core.batched_extensions', 'stacked_log_dets'),
+    ('factorization (QdldlLU)', 'graph_opt.core.linalg.ordering', 'QdldlLU.__init__'),
+    ('edge weights', 'graph_opt.core.scoring.candidates', 'graph_edge_weights'),
+    ('connectivity', 'graph_opt.core.information.kept_laplacians', 'is_connected'),
+    ('assembly of L_r', 'graph_opt.core.information.kept_laplacians', 'scalar_reduced_upper'),
+    ('probe', 'graph_opt.core.linalg.gauged', 'BlockLaplacian.probe_change'),
+    ('k-d tree', 'graph_opt.core.scoring.candidate_geometry', 'VertexIndex.of'),
+    ("batch's geometry", 'graph_opt.core.scoring.candidates', 'extension_batch'),
+    ('touched-set block', 'graph_opt.core.linalg.selected_inverse', 'PartialInverse._block'),
+    ('determinants (block in)', 'graph_opt.core.scoring.batched_extensions', 'stacked_log_dets'),
 )
 
 
@@ -99,8 +99,8 @@ def _timed_parts() -> dict[str, list[float]]:
 
 
 def _graph(kind: str) -> Any:
-    from graph_opt.core import synthetic
-    from graph_opt.core.io import read_g2o
+    from graph_opt.core.graph.io import read_g2o
+    from graph_opt.core.information import synthetic
     from graph_opt.paper import DATA_DIR
 
     if kind == 'city10000':
@@ -122,8 +122,8 @@ def measure(kind: str, runs: int, parts: bool = False) -> dict[str, Any]:
         random_candidates,
         timed_cold_score,
     )
-    from graph_opt.core import edge_weights
-    from graph_opt.core.blas import single_threaded_blas
+    from graph_opt.core.base.blas import single_threaded_blas
+    from graph_opt.core.information import edge_weights
     from graph_opt.ros.settings import settings_from_yaml
 
     graph = _graph(kind)

@@ -2,14 +2,13 @@
 
 The adjoint frame (paper eq. 28) turns long lever arms into FIMs of condition beyond 1e15.
 This measures, side by side in one process, the whole ``criteria`` computation
-(:func:`graph_opt.core.analysis.analyse_graph`: FIM and Laplacian criteria and bounds) in both
-frames on INTEL (adjoint FIM: E~ 6e12, E 6e-4) and on the synthetic stiff graph of the tests
-(:func:`graph_opt.core.synthetic.stiff_lever_graph`, condition 2.5e17 at 60 vertices), the
-two frames alternating, median of ``--repeat`` runs each. It reports the ratio
-adjoint / local (target: at most 3), whether each result was certified, and for the
-synthetic graph (up to 1000 vertices) the largest relative error against the dense reference
-(all eigenvalues).
-Run from the repository root:
+(:func:`graph_opt.core.criteria.analysis.analyse_graph`: FIM and Laplacian criteria and bounds) in
+both frames on INTEL (adjoint FIM: E~ 6e12, E 6e-4) and on the synthetic stiff graph of the tests
+(:func:`graph_opt.core.information.synthetic.stiff_lever_graph`, condition 2.5e17 at 60 vertices),
+the two frames alternating, median of ``--repeat`` runs each. It reports the ratio adjoint / local
+(target: at most 3), whether each result was certified, and for the synthetic graph (up to 1000
+vertices) the largest relative error against the dense reference (all eigenvalues). Run from the
+repository root:
 
     .venv/bin/python benchmarks/conditioning.py [--repeat 3] [--stiff-vertices 600] [--json OUT]
 """
@@ -24,14 +23,14 @@ import statistics
 import time
 from pathlib import Path
 
-from graph_opt.core.analysis import GraphReport, analyse_graph
-from graph_opt.core.blas import single_threaded_blas
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, kiefer_mean
-from graph_opt.core.fim import Frame, fim_matrix
-from graph_opt.core.gauged import Method
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import PoseGraph
-from graph_opt.core.synthetic import stiff_lever_graph
+from graph_opt.core.base.blas import single_threaded_blas
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, kiefer_mean
+from graph_opt.core.criteria.analysis import GraphReport, analyse_graph
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import PoseGraph
+from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.information.synthetic import stiff_lever_graph
+from graph_opt.core.linalg.gauged import Method
 from graph_opt.paper import DATA_DIR
 
 #: What ``--frame adjoint`` may cost, as a multiple of ``--frame local``.

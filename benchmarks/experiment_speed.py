@@ -4,8 +4,8 @@ Runs ``experiment --laplacian-only`` on a bundled dataset (every step, all five 
 given number of times in one process and prints the median wall time, next to the paper's
 reported time for the same Laplacian work. With ``--chain N`` it runs the whole ``experiment``
 (both sides, every step) on an ``N``-vertex SE(2) odometry chain
-(:func:`graph_opt.core.synthetic.chain_graph`; issue 18's target: 3,000 vertices in 30 s) and
-prints each side's time, the self-checks' part and the load average. Run from the repository
+(:func:`graph_opt.core.information.synthetic.chain_graph`; issue 18's target: 3,000 vertices in 30
+s) and prints each side's time, the self-checks' part and the load average. Run from the repository
 root:
 
     .venv/bin/python benchmarks/experiment_speed.py [DATASET] [--repeat N] [--json OUT]
@@ -20,10 +20,10 @@ import statistics
 import time
 from pathlib import Path
 
-from graph_opt.core.blas import single_threaded_blas
-from graph_opt.core.experiment import run_experiment
-from graph_opt.core.io import read_g2o
-from graph_opt.core.synthetic import chain_graph
+from graph_opt.core.base.blas import single_threaded_blas
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.growth.experiment import run_experiment
+from graph_opt.core.information.synthetic import chain_graph
 from graph_opt.paper import DATA_DIR
 from graph_opt.paper.table import PAPER_TABLE
 

@@ -4,7 +4,7 @@ The explore table of docs/paper.md needs every strategy of a dataset; on the lar
 ``fim`` (the exact ``Y`` of every expected graph) dominates and ``laplacian`` carries the same
 cost again for its decision agreement, so running the strategies as separate processes lets
 two cores work at once. Each ``run`` writes ``DIR/NAME.STRATEGY.pkl`` (the
-:class:`~graph_opt.core.exploration.ExplorationReport` of that strategy, with the first seed's
+:class:`~graph_opt.core.loop.exploration.ExplorationReport` of that strategy, with the first seed's
 error trace, and the run's wall and user seconds); ``merge`` joins a dataset's parts into
 ``DIR/NAME.json``, the JSON ``simulate --json`` prints for all strategies, and with ``--plot``
 writes the same figures as ``simulate --plot``. Settings are ``simulate``'s defaults
@@ -30,9 +30,9 @@ import time
 from pathlib import Path
 
 from graph_opt.commands.simulate import scoring_from_settings
-from graph_opt.core.exploration import ExplorationReport, ExploreUtility, explore
-from graph_opt.core.io import read_g2o
-from graph_opt.core.strategies import Strategy
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.loop.exploration import ExplorationReport, ExploreUtility, explore
+from graph_opt.core.loop.strategies import Strategy
 
 DATA = Path(__file__).resolve().parents[1] / 'graph_opt' / 'data'
 

@@ -24,12 +24,12 @@ import qdldl
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from graph_opt.core.blas import single_threaded_blas
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.fim import fim_matrix
-from graph_opt.core.io import read_g2o
-from graph_opt.core.laplacian import edge_weights, laplacian_matrix
-from graph_opt.core.synthetic import grid_world
+from graph_opt.core.base.blas import single_threaded_blas
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.information.fim import fim_matrix
+from graph_opt.core.information.laplacian import edge_weights, laplacian_matrix
+from graph_opt.core.information.synthetic import grid_world
 from graph_opt.paper import DATA_DIR
 
 

@@ -1,22 +1,22 @@
 """Benchmark: a growing graph's prepare with what earlier updates keep, against from scratch.
 
-A node builds a :class:`~graph_opt.core.candidates.CandidateScorer` (and its current criteria)
-for every graph update. This replays city10000 as a SLAM node would publish it: its edges in
-the order they were made (by their newer vertex), the graph of the first ``n`` vertices for
-``n = 9,000, 9,100, ..., 10,000``, then the whole graph again with moved poses (a republish
-after re-optimization: the same information, so the same ``L_gamma``), then with every loop
-closure's information scaled by 1.2 (re-estimated: the same edges, other weights), then the
-graph of 9,950 vertices grown by 1 to 32 (a node publishing per keyframe: scored on the
-predecessor's factorization, :mod:`graph_opt.core.grown_scorer`). Each update is prepared and
-scored twice, alternately: ``kept`` after its previous update was prepared (the edge weights of
-:mod:`graph_opt.core.edge_weights` and the Laplacians of :mod:`graph_opt.core.kept_laplacians`
-from it), ``scratch`` after ``forget()``; both with the node's default settings and BLAS on one
-thread, glibc's mmap and trim thresholds fixed as :mod:`cold_score` fixes them (the script runs
-itself again with them set). Times are medians of ``--runs`` (5), the prepare also in
-factorizations of that update's ``L_r``
-(:func:`graph_opt.commands.score.factorization_seconds`, measured right after); the batch
-(100 random candidates) utilities of both are compared (largest difference relative to the
-largest utility).
+A node builds a :class:`~graph_opt.core.scoring.candidates.CandidateScorer` (and its current
+criteria) for every graph update. This replays city10000 as a SLAM node would publish it: its edges
+in the order they were made (by their newer vertex), the graph of the first ``n`` vertices for ``n
+= 9,000, 9,100, ..., 10,000``, then the whole graph again with moved poses (a republish after
+re-optimization: the same information, so the same ``L_gamma``), then with every loop closure's
+information scaled by 1.2 (re-estimated: the same edges, other weights), then the graph of 9,950
+vertices grown by 1 to 32 (a node publishing per keyframe: scored on the predecessor's
+factorization, :mod:`graph_opt.core.scoring.grown_scorer`). Each update is prepared and scored
+twice, alternately: ``kept`` after its previous update was prepared (the edge weights of
+:mod:`graph_opt.core.information.edge_weights` and the Laplacians of
+:mod:`graph_opt.core.information.kept_laplacians` from it), ``scratch`` after ``forget()``; both
+with the node's default settings and BLAS on one thread, glibc's mmap and trim thresholds fixed as
+:mod:`cold_score` fixes them (the script runs itself again with them set). Times are medians of
+``--runs`` (5), the prepare also in factorizations of that update's ``L_r``
+(:func:`graph_opt.commands.score.factorization_seconds`, measured right after); the batch (100
+random candidates) utilities of both are compared (largest difference relative to the largest
+utility).
 
     .venv/bin/python benchmarks/growing.py
     .venv/bin/python benchmarks/growing.py --walk --runs 3   # the 100,000-vertex walk
@@ -40,7 +40,7 @@ def _row(
     """Medians of prepare and batch, kept and from scratch, one factorization, and the largest
     relative difference of the batch's utilities."""
     from graph_opt.commands.score import factorization_seconds, random_candidates
-    from graph_opt.core import edge_weights
+    from graph_opt.core.information import edge_weights
 
     paths = random_candidates(graph, 100, 0)
     times: dict[str, list[tuple[float, float]]] = {'kept': [], 'scratch': []}
@@ -69,7 +69,7 @@ def main() -> None:
     if any(os.environ.get(name) != value for name, value in MALLOC.items()):
         # glibc reads its thresholds at start-up: run again with them fixed (cold_score.py).
         os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, **MALLOC})
-    from graph_opt.core.blas import single_threaded_blas
+    from graph_opt.core.base.blas import single_threaded_blas
     from graph_opt.ros.settings import settings_from_yaml
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -103,7 +103,7 @@ def main() -> None:
 
 def _walk_rows() -> list[tuple[str, Any, Any]]:
     """The 100k walk grown by 100 vertices, republished, and grown by 5."""
-    from graph_opt.core.synthetic import random_walk_world
+    from graph_opt.core.information.synthetic import random_walk_world
 
     whole = random_walk_world(100_000, seed=0)
     whole = whole.select_edges(np.argsort(whole.edges.max(axis=1), kind='stable'))
@@ -118,7 +118,7 @@ def _walk_rows() -> list[tuple[str, Any, Any]]:
 
 def _city_rows() -> list[tuple[str, Any, Any]]:
     """City10000's updates (the module docstring)."""
-    from graph_opt.core.io import read_g2o
+    from graph_opt.core.graph.io import read_g2o
     from graph_opt.paper import DATA_DIR
 
     whole = read_g2o(DATA_DIR / 'city10000.g2o')

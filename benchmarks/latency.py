@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import PoseGraph
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import PoseGraph
 from graph_opt.ros import conversions
 from graph_opt.ros.settings import settings_from_parameters
 

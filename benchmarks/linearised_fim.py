@@ -9,7 +9,7 @@ the recorded information) at two points:
   ``N(0, Phi^-1)`` (seed 0), started at the truth.
 
 The Hessian ``H_r = J^T Omega J`` of each, anchored at vertex 0 (its block removed, as
-graph_opt's ``Y_r``; :func:`graph_opt.core.backend.linearised_information`), is compared with
+graph_opt's ``Y_r``; :func:`graph_opt.core.loop.backend.linearised_information`), is compared with
 graph_opt's ``Y_r`` in each frame (local, rotated, adjoint) and with the adjoint frame taken at
 each edge's *to* vertex, ``sum_j E_j (x) Ad(T_j^-1)^T Phi_j Ad(T_j^-1)``: D (log-determinant
 from a sparse LU) and T (trace) on every dataset, and, where ``N = l (n-1)`` is at most
@@ -34,13 +34,14 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from graph_opt.core import backend, lie
-from graph_opt.core.criteria import ALL_CRITERIA, kiefer_mean
-from graph_opt.core.fim import Frame, fim_matrix
-from graph_opt.core.gauged import BlockLaplacian
-from graph_opt.core.graph_structure import is_connected
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.base.kiefer import ALL_CRITERIA, kiefer_mean
+from graph_opt.core.graph import lie
+from graph_opt.core.graph.graph_structure import is_connected
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.linalg.gauged import BlockLaplacian
+from graph_opt.core.loop import backend
 from graph_opt.paper import DATA_DIR
 
 DATASETS = ('MITb', 'INTEL', 'FRH', 'M3500', 'tinyGrid3D', 'smallGrid3D')

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.io import read_g2o
+from graph_opt.core.graph.io import read_g2o
 from graph_opt.ros import conversions
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -1,5 +1,5 @@
 """Benchmark: seconds per explore decision of the incremental scorer, before and after the
-long-extension routes (:mod:`graph_opt.core.long_extensions`), beside the rebuild.
+long-extension routes (:mod:`graph_opt.core.scoring.long_extensions`), beside the rebuild.
 
 The states are those the ``laplacian`` strategy meets in ``simulate --task explore`` on the
 dataset (its first ``--decisions`` decisions, default settings). At each state with two or more
@@ -15,7 +15,7 @@ Each timing is the node's whole decision (scorer construction, current criteria,
 It prints per state the times and the largest relative difference of ``dense`` and ``long``
 from ``rebuild``, then medians and totals, whether any decision changed, and the load.
 ``--routes`` also times both long routes on every long candidate (CPU seconds) against
-``t^3 / (nnz(L) + k)``, the ratio :data:`~graph_opt.core.long_extensions.BANDED_WORK_RATIO`
+``t^3 / (nnz(L) + k)``, the ratio :data:`~graph_opt.core.scoring.long_extensions.BANDED_WORK_RATIO`
 is set from. Run from the repository root:
 
     .venv/bin/python benchmarks/long_extensions.py [MITb] [--decisions 30] [--routes]
@@ -31,16 +31,16 @@ from pathlib import Path
 
 import numpy as np
 
-import graph_opt.core.batched_extensions as batched_extensions
-import graph_opt.core.long_extensions as long_extensions
-from graph_opt.core.candidate_geometry import extension_batch
-from graph_opt.core.candidates import CandidateScorer, Scoring
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.exploration import ExploreUtility, explore_decider, run_exploration
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import FloatArray, PoseGraph
-from graph_opt.core.roadmap import Candidate, Roadmap
-from graph_opt.core.strategies import DecisionScoring, Strategy, laplacian_utilities
+import graph_opt.core.scoring.batched_extensions as batched_extensions
+import graph_opt.core.scoring.long_extensions as long_extensions
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
+from graph_opt.core.loop.exploration import ExploreUtility, explore_decider, run_exploration
+from graph_opt.core.loop.roadmap import Candidate, Roadmap
+from graph_opt.core.loop.strategies import DecisionScoring, Strategy, laplacian_utilities
+from graph_opt.core.scoring.candidate_geometry import extension_batch
+from graph_opt.core.scoring.candidates import CandidateScorer, Scoring
 
 DATA = Path(__file__).resolve().parents[1] / 'graph_opt' / 'data'
 

@@ -3,7 +3,7 @@
 For each dataset, in one process with BLAS on one thread, on the whole graph and one batch of
 random candidates (the ``agreement`` generator, the dataset's median edge FIM, as
 ``python -m graph_opt score --random``), every method scores the same expected graphs (the
-geometry of :class:`graph_opt.core.candidates.CandidateScorer`):
+geometry of :class:`graph_opt.core.scoring.candidates.CandidateScorer`):
 
 1. the paper authors' method (as in their active_graph_slam exploration node): a networkx
    copy of the graph per candidate, the new edges weighted by the D-opt of their FIM from a
@@ -59,8 +59,8 @@ def _median_seconds(run: Callable[[], object], repeat: int) -> float:
 
 def _factor(upper: Any) -> Any:
     """graph_opt's factorization of a reduced scalar ``L_r`` given its upper triangle."""
-    from graph_opt.core.block_factor import Factor
-    from graph_opt.core.ordering import Ordering
+    from graph_opt.core.linalg.block_factor import Factor
+    from graph_opt.core.linalg.ordering import Ordering
 
     return Factor(upper, ordering=Ordering.AMD, upper=True)
 
@@ -69,7 +69,7 @@ def authors_d(graph: Any, extension: Any, base: Any) -> float:
     """D of one expected graph the authors' way: networkx copy, dense anchored ``slogdet``."""
     import networkx as nx
 
-    from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
+    from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
 
     copy = nx.Graph(base)
     n = graph.node_count
@@ -91,8 +91,8 @@ def rebuild_d(graph: Any, extension: Any, weights: Any) -> float:
     factor it with ``qdldl`` (AMD), sum the logs of the pivots."""
     import qdldl
 
-    from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
-    from graph_opt.core.gauged import scalar_reduced_upper
+    from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
+    from graph_opt.core.linalg.gauged import scalar_reduced_upper
 
     n = graph.node_count + extension.ids.size
     edges = np.vstack([graph.edges, extension.edges])
@@ -107,12 +107,12 @@ def measure(name: str, candidates: int, repeat: int, authors_count: int) -> dict
     import networkx as nx
 
     from graph_opt.commands.score import random_candidates
-    from graph_opt.core import edge_weights
-    from graph_opt.core.agreement import dataset_model, typical_spacing
-    from graph_opt.core.candidates import CandidateScorer, Utility
-    from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
-    from graph_opt.core.io import read_g2o
-    from graph_opt.core.laplacian import laplacian_matrix
+    from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
+    from graph_opt.core.graph.io import read_g2o
+    from graph_opt.core.information import edge_weights
+    from graph_opt.core.information.laplacian import laplacian_matrix
+    from graph_opt.core.scoring.agreement import dataset_model, typical_spacing
+    from graph_opt.core.scoring.candidates import CandidateScorer, Utility
     from graph_opt.paper import DATA_DIR
 
     graph = read_g2o(DATA_DIR / f'{name}.g2o')
@@ -243,7 +243,7 @@ def table(rows: list[dict[str, Any]]) -> str:
 
 
 def main() -> None:
-    from graph_opt.core.blas import single_threaded_blas
+    from graph_opt.core.base.blas import single_threaded_blas
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--datasets', nargs='*', default=DATASETS)

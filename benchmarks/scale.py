@@ -1,6 +1,6 @@
 """Benchmark: graph_opt at scale, 1,000 to 1,000,000 vertices, side by side in one run (issue 18).
 
-Graphs come from the generators of :mod:`graph_opt.core.synthetic`: lawnmower grids
+Graphs come from the generators of :mod:`graph_opt.core.information.synthetic`: lawnmower grids
 (``grid_world``), random walks with loop closures (``random_walk_world``: 1 m steps in a
 square arena, a loop closure to the nearest vertex within 1.5 m at least 20 ids back,
 information of two shapes scaled by a random factor per edge), chains and stars (hub the
@@ -8,7 +8,7 @@ anchor, or the last vertex). Each case runs in its own process, BLAS on one thre
 its peak resident memory is its own; the cases are:
 
 - ``orderings``: one factorization of the reduced ``L`` (unit weights) by graph_opt's
-  choice (:mod:`graph_opt.core.ordering`, ordering included), SuperLU's COLAMD and SuperLU's
+  choice (:mod:`graph_opt.core.linalg.ordering`, ordering included), SuperLU's COLAMD and SuperLU's
   MMD(A^T A + A), with ``nnz(L)``;
 - ``score``: cold ``score`` (a new ``CandidateScorer`` for the node's default settings,
   current criteria, one batch of 100 random candidates of the ``agreement`` generator), in
@@ -42,7 +42,7 @@ KINDS = ('grid', 'walk', 'chain', 'star', 'star_hub_last')
 
 def make_graph(kind: str, n: int) -> Any:
     """The ``kind`` graph of about ``n`` vertices."""
-    from graph_opt.core import synthetic
+    from graph_opt.core.information import synthetic
 
     if kind == 'grid':
         side = round(n**0.5)
@@ -56,7 +56,7 @@ def make_graph(kind: str, n: int) -> Any:
     if kind == 'star_hub_last':
         return synthetic.star_graph(n, hub_last=True)
     if kind == 'city10000':
-        from graph_opt.core.io import read_g2o
+        from graph_opt.core.graph.io import read_g2o
 
         return read_g2o(Path(__file__).resolve().parents[1] / 'graph_opt/data/city10000.g2o')
     raise ValueError(kind)
@@ -72,9 +72,9 @@ def case_orderings(kind: str, n: int, with_mmd: bool) -> dict[str, Any]:
     import qdldl  # noqa: F401 (imported before the clock starts)
     import scipy.sparse.linalg as spla
 
-    from graph_opt.core.block_factor import Factor
-    from graph_opt.core.laplacian import laplacian_of_edges
-    from graph_opt.core.ordering import Ordering, choose_ordering, reduced_vertex_pattern
+    from graph_opt.core.information.laplacian import laplacian_of_edges
+    from graph_opt.core.linalg.block_factor import Factor
+    from graph_opt.core.linalg.ordering import Ordering, choose_ordering, reduced_vertex_pattern
 
     graph = make_graph(kind, n)
     lap = laplacian_of_edges(graph.node_count, graph.gauge_edges, np.ones(graph.edge_count))
@@ -122,9 +122,9 @@ def case_score(kind: str, n: int) -> dict[str, Any]:
 
 
 def case_criteria(kind: str, n: int) -> dict[str, Any]:
-    from graph_opt.core.criteria import ALL_CRITERIA, kiefer_matrix_norms
-    from graph_opt.core.fim import Frame, edge_information, fim_matrix
-    from graph_opt.core.laplacian import laplacian_matrix
+    from graph_opt.core.base.kiefer import ALL_CRITERIA, kiefer_matrix_norms
+    from graph_opt.core.information.fim import Frame, edge_information, fim_matrix
+    from graph_opt.core.information.laplacian import laplacian_matrix
 
     graph = make_graph(kind, n)
     parts: dict[str, float] = {}
@@ -148,9 +148,9 @@ def case_criteria(kind: str, n: int) -> dict[str, Any]:
 
 
 def case_laplacian_td(kind: str, n: int) -> dict[str, Any]:
-    from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
-    from graph_opt.core.fim import Frame, edge_information
-    from graph_opt.core.laplacian import laplacian_matrix
+    from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
+    from graph_opt.core.information.fim import Frame, edge_information
+    from graph_opt.core.information.laplacian import laplacian_matrix
 
     graph = make_graph(kind, n)
     start = time.perf_counter()

@@ -8,7 +8,7 @@ For each dataset, in its own process (so peak memory is its own), at the whole g
 3. the sparse weighted Laplacians from scratch;
 4. incremental: the last growth step scored from the previous step's state (its
    factorizations, trace of inverse and eigenvectors, kept by
-   :class:`graph_opt.core.incremental.ExtensionScorer`), i.e. step k reusing step k-1; the
+   :class:`graph_opt.core.scoring.incremental.ExtensionScorer`), i.e. step k reusing step k-1; the
    time to build that state is reported separately (``previous_step_state_seconds``).
 
 All five criteria each time; medians of ``--repeat`` runs. Also: the whole growth
@@ -49,8 +49,8 @@ def _median_seconds(run: Callable[[], object], repeat: int) -> float:
 
 
 def _load(name: str):  # type: ignore[no-untyped-def]
-    from graph_opt.core.io import read_g2o
-    from graph_opt.core.synthetic import grid_world
+    from graph_opt.core.graph.io import read_g2o
+    from graph_opt.core.information.synthetic import grid_world
     from graph_opt.paper import DATA_DIR
 
     if name == 'grid100k':
@@ -73,15 +73,15 @@ def measure(name: str, repeat: int) -> dict[str, object]:
     """All timings of one dataset (run inside a dedicated process)."""
     import networkx as nx
 
-    from graph_opt.core import edge_weights
-    from graph_opt.core.analysis import fim_criteria, laplacian_criteria
-    from graph_opt.core.blas import single_threaded_blas
-    from graph_opt.core.candidate_model import ExpectedGraphModel
-    from graph_opt.core.candidates import CandidateScorer, Utility
-    from graph_opt.core.criteria import ALL_CRITERIA, Criterion, kiefer_matrix_norms
-    from graph_opt.core.experiment import run_experiment
-    from graph_opt.core.fim import fim_matrix
-    from graph_opt.core.incremental import ExtensionScorer
+    from graph_opt.core.base.blas import single_threaded_blas
+    from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, kiefer_matrix_norms
+    from graph_opt.core.criteria.analysis import fim_criteria, laplacian_criteria
+    from graph_opt.core.growth.experiment import run_experiment
+    from graph_opt.core.information import edge_weights
+    from graph_opt.core.information.fim import fim_matrix
+    from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
+    from graph_opt.core.scoring.candidates import CandidateScorer, Utility
+    from graph_opt.core.scoring.incremental import ExtensionScorer
 
     graph = _load(name)
     n, m, dof = graph.node_count, graph.edge_count, graph.dof

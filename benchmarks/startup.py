@@ -45,7 +45,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from live_server import SERVER, machine
 
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.ros import conversions
 
 READY = re.compile(r'utility_server\]: ready')

@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.replay.bag_writer import BagRecorder
 from graph_opt.ros import conversions
 from graph_opt.ros.engine import INPUTS, InputKind

@@ -1,4 +1,5 @@
-"""graph_opt.core.candidates: the expected-graph model and the utilities of candidate paths."""
+"""graph_opt.core.scoring.candidates: the expected-graph model and the utilities of candidate
+paths."""
 
 from __future__ import annotations
 
@@ -9,21 +10,25 @@ import sys
 import numpy as np
 import pytest
 
-from graph_opt.core.analysis import laplacian_criteria
-from graph_opt.core.candidate_geometry import candidate_extension, expected_graph, segment_headings
-from graph_opt.core.candidate_model import ExpectedGraphModel
-from graph_opt.core.candidates import (
+from graph_opt.core.base.errors import GraphError
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.criteria.analysis import laplacian_criteria
+from graph_opt.core.graph.lie import quaternion_to_matrix
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import Frame
+from graph_opt.core.scoring.candidate_geometry import (
+    candidate_extension,
+    expected_graph,
+    segment_headings,
+)
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
+from graph_opt.core.scoring.candidates import (
     CandidateScorer,
     Scoring,
     Utility,
     best_candidate,
     score_candidates,
 )
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
-from graph_opt.core.errors import GraphError
-from graph_opt.core.fim import Frame
-from graph_opt.core.lie import quaternion_to_matrix
-from graph_opt.core.pose_graph import Group, PoseGraph
 
 UNIT = np.eye(3)
 
@@ -243,7 +248,7 @@ def test_best_candidate_and_headings() -> None:
 
 
 def test_the_core_imports_no_ros() -> None:
-    code = 'import sys, graph_opt.core.candidates; sys.exit("rclpy" in sys.modules)'
+    code = 'import sys, graph_opt.core.scoring.candidates; sys.exit("rclpy" in sys.modules)'
     assert subprocess.run([sys.executable, '-c', code], check=False).returncode == 0
 
 
@@ -305,9 +310,9 @@ def test_a_fixed_anchor_is_kept_by_incremental_and_rebuilt_scoring() -> None:
     """A g2o FIX vertex is the anchor of the expected graphs too, in both scorings."""
     from pathlib import Path
 
-    from graph_opt.core.candidate_model import extend_graph
-    from graph_opt.core.candidates import Scoring
-    from graph_opt.core.io import read_g2o
+    from graph_opt.core.graph.io import read_g2o
+    from graph_opt.core.scoring.candidate_model import extend_graph
+    from graph_opt.core.scoring.candidates import Scoring
 
     data = Path(__file__).resolve().parents[1] / 'graph_opt' / 'data'
     base = read_g2o(data / 'MITb.g2o').induced_by_first(120)
@@ -374,7 +379,7 @@ def test_an_uncertified_eigenvalue_is_noted_for_the_graph_and_each_path(
 ) -> None:
     """An eigensolver that reports non-convergence (made to, here) reaches the batch's notes:
     the current graph's own, and each expected graph's as ``path i``."""
-    from graph_opt.core import gauged_operator
+    from graph_opt.core.linalg import gauged_operator
 
     solver = gauged_operator.extreme_eigenpair
 

@@ -18,19 +18,25 @@ import pytest
 from graph_opt.commands.arguments import at_least, every_option, output_directory, positive_float
 from graph_opt.commands.entry_points import main
 from graph_opt.commands.score import read_candidates
-from graph_opt.core.candidate_model import ExpectedGraphModel
-from graph_opt.core.candidates import (
+from graph_opt.core.base.errors import (
+    GraphError,
+    GraphOptError,
+    LimitError,
+    MessageError,
+    ParseError,
+)
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion
+from graph_opt.core.base.limits import DEFAULT_BOUNDS, Bounds, graph_problem
+from graph_opt.core.graph.io import parse_g2o, read_g2o, split_lines
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
+from graph_opt.core.scoring.candidates import (
     INCREMENTAL_RANGE,
     TRUSTED_RANGE,
     CandidateScorer,
     Scoring,
     Utility,
 )
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion
-from graph_opt.core.errors import GraphError, GraphOptError, LimitError, MessageError, ParseError
-from graph_opt.core.io import parse_g2o, read_g2o, split_lines
-from graph_opt.core.limits import DEFAULT_BOUNDS, Bounds, graph_problem
-from graph_opt.core.pose_graph import Group, PoseGraph
 from graph_opt.ros.conversions import Limits, candidates_message, rosbags_output_types
 from graph_opt.ros.conversions.candidates import candidates_from_markers
 from graph_opt.ros.conversions.serialized import check_serialized, path_pose_count
@@ -134,7 +140,7 @@ def test_chained_poses_beyond_the_bound_are_refused() -> None:
 
 def test_the_bounds_are_parameters() -> None:
     text = two_vertices().replace('1 1 0 0', '1 5e7 0 0')
-    from graph_opt.core.io import parse_g2o_file
+    from graph_opt.core.graph.io import parse_g2o_file
 
     assert parse_g2o_file(text, bounds=Bounds(max_coordinate=1e8)).graph.node_count == 2
     with pytest.raises(GraphError, match='max_coordinate must be positive'):

@@ -90,33 +90,83 @@ def test_no_circle_anywhere_in_the_house() -> None:
     assert _cycles(_graph()) == []
 
 
+#: The floors of the house, bottom first: a module may import its own room and rooms below.
+FLOORS: tuple[tuple[str, ...], ...] = (
+    ('graph_opt.core',),
+    ('graph_opt.ros', 'graph_opt.paper'),
+    ('graph_opt.replay',),
+    ('graph_opt.plots',),
+    ('graph_opt.commands',),
+)
+
+#: The core's rooms, bottom first (rooms on one floor do not import each other).
+CORE_ROOMS: tuple[tuple[str, ...], ...] = (
+    ('base',),
+    ('graph',),
+    ('linalg',),
+    ('information',),
+    ('criteria',),
+    ('scoring', 'growth'),
+    ('loop',),
+)
+
+
+def _level(name: str, floors: tuple[tuple[str, ...], ...], prefix: str = '') -> tuple[int, str]:
+    if name in ('graph_opt', 'graph_opt.__main__'):
+        return len(floors), name
+    for level, rooms in enumerate(floors):
+        for room in rooms:
+            full = prefix + room
+            if name == full or name.startswith(full + '.'):
+                return level, full
+    raise AssertionError(f'{name} is in no room of the house')
+
+
+def _up_arrows(
+    graph: dict[str, set[str]], floors: tuple[tuple[str, ...], ...], prefix: str = ''
+) -> dict[str, list[str]]:
+    """Imports of a module from a room above its own, or from another room of its floor."""
+    wrong: dict[str, list[str]] = {}
+    for name, deps in graph.items():
+        if not name.startswith(prefix) or name == prefix.rstrip('.'):
+            continue
+        level, room = _level(name, floors, prefix)
+        for dep in deps:
+            if not dep.startswith(prefix) or dep == prefix.rstrip('.'):
+                continue
+            dep_level, dep_room = _level(dep, floors, prefix)
+            if dep_level > level or (dep_level == level and dep_room != room):
+                wrong.setdefault(name, []).append(dep)
+    return {name: sorted(deps) for name, deps in wrong.items()}
+
+
+def test_up_arrow_finder_finds_a_planted_arrow() -> None:
+    graph = {'graph_opt.core.base.errors': {'graph_opt.core.loop.backend'}}
+    assert _up_arrows(graph, CORE_ROOMS, 'graph_opt.core.') == {
+        'graph_opt.core.base.errors': ['graph_opt.core.loop.backend']
+    }
+    sideways = {'graph_opt.core.growth.growth': {'graph_opt.core.scoring.candidates'}}
+    assert _up_arrows(sideways, CORE_ROOMS, 'graph_opt.core.') != {}
+
+
 def test_rooms_point_down() -> None:
-    """core <- (ros, replay, paper) <- plots <- commands: no arrow goes up a floor."""
-    above = {
-        'graph_opt.core': (
-            'graph_opt.ros',
-            'graph_opt.replay',
-            'graph_opt.paper',
-            'graph_opt.plots',
-            'graph_opt.commands',
-        ),
-        'graph_opt.ros': ('graph_opt.paper', 'graph_opt.plots', 'graph_opt.commands'),
-        'graph_opt.replay': ('graph_opt.paper', 'graph_opt.plots', 'graph_opt.commands'),
-        'graph_opt.paper': (
-            'graph_opt.ros',
-            'graph_opt.replay',
-            'graph_opt.plots',
-            'graph_opt.commands',
-        ),
-        'graph_opt.plots': ('graph_opt.ros', 'graph_opt.commands'),
-    }
-    wrong = {
-        name: sorted(d for d in deps if d.startswith(above[room]))
-        for name, deps in _graph().items()
-        for room in above
-        if name.startswith(room) and any(d.startswith(above[room]) for d in deps)
-    }
-    assert wrong == {}
+    """core <- (ros, paper) <- replay <- plots <- commands: no arrow goes up a floor."""
+    assert _up_arrows(_graph(), FLOORS) == {}
+
+
+def test_core_rooms_point_down() -> None:
+    """base <- graph <- linalg <- information <- criteria <- (scoring, growth) <- loop."""
+    assert _up_arrows(_graph(), CORE_ROOMS, 'graph_opt.core.') == {}
+
+
+def test_every_core_module_lives_in_a_room() -> None:
+    core = PACKAGE / 'core'
+    assert sorted(p.name for p in core.glob('*.py')) == ['__init__.py']
+    rooms = sorted(p.name for p in core.iterdir() if p.is_dir() and p.name != '__pycache__')
+    assert rooms == sorted(room for floor in CORE_ROOMS for room in floor)
+    for room in rooms:
+        init = core / room / '__init__.py'
+        assert 'May import:' in (ast.get_docstring(ast.parse(init.read_text())) or ''), room
 
 
 def test_no_loose_modules_at_the_package_root() -> None:

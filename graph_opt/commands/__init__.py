@@ -7,5 +7,5 @@ imported) and holds ``main`` and the console scripts; every command module (``cr
 :mod:`~graph_opt.commands.common` (loading a graph, JSON, progress, shared options) and
 :mod:`~graph_opt.commands.arguments` (typed argument parsers). Commands leave BLAS its own
 thread count (all cores unless ``OPENBLAS_NUM_THREADS`` says otherwise); the node runs on one
-(:func:`graph_opt.core.blas.single_threaded_blas`).
+(:func:`graph_opt.core.base.blas.single_threaded_blas`).
 """

@@ -1,6 +1,7 @@
 """``python -m graph_opt agreement FILE.g2o``: candidate batches ranked by ``Y`` and ``L_gamma``.
 
-Thin over :func:`graph_opt.core.agreement.ranking_agreement`: top-1 agreement and Kendall's tau.
+Thin over :func:`graph_opt.core.scoring.agreement.ranking_agreement`: top-1 agreement and Kendall's
+tau.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from graph_opt.commands.common import (
     print_json,
     progress,
 )
-from graph_opt.core.errors import GraphOptError
+from graph_opt.core.base.errors import GraphOptError
 
 if TYPE_CHECKING:
     pass
@@ -37,9 +38,9 @@ def add_agreement_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser
 
 def run_agreement(args: argparse.Namespace) -> int:
     """The ``agreement`` command: do Y and L_gamma rank candidate batches alike?"""
-    from graph_opt.core.agreement import ranking_agreement
-    from graph_opt.core.criteria import ALL_CRITERIA, Spectrum
-    from graph_opt.core.fim import Frame
+    from graph_opt.core.base.kiefer import ALL_CRITERIA, Spectrum
+    from graph_opt.core.information.fim import Frame
+    from graph_opt.core.scoring.agreement import ranking_agreement
 
     graph = load_graph(args.file, args)
     if graph.poses is None:

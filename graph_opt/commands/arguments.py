@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import NoReturn
 
-from graph_opt.core.errors import GraphOptError
+from graph_opt.core.base.errors import GraphOptError
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -1,8 +1,8 @@
 """What every command shares: loading a graph, JSON output, progress, common options.
 
-Known errors (:class:`~graph_opt.core.errors.GraphOptError`) print as one line on stderr and exit
-with :data:`EXIT_INPUT_ERROR` (:func:`graph_opt.commands.entry_points.main`). Everything here is
-light to import: the core is imported inside the helpers that need it.
+Known errors (:class:`~graph_opt.core.base.errors.GraphOptError`) print as one line on stderr and
+exit with :data:`EXIT_INPUT_ERROR` (:func:`graph_opt.commands.entry_points.main`). Everything here
+is light to import: the core is imported inside the helpers that need it.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from graph_opt.core.criteria import Spectrum
-    from graph_opt.core.fim import Frame
-    from graph_opt.core.pose_graph import PoseGraph
+    from graph_opt.core.base.kiefer import Spectrum
+    from graph_opt.core.graph.pose_graph import PoseGraph
+    from graph_opt.core.information.fim import Frame
 
 
 #: Every command and its one-line help (the ``--help`` listing, built without imports).
@@ -58,8 +58,8 @@ def convention_options(
     parser: argparse.ArgumentParser, frame: Frame, spectrum: Spectrum, note: str
 ) -> None:
     """``--frame`` and ``--spectrum`` with their defaults."""
-    from graph_opt.core.criteria import Spectrum
-    from graph_opt.core.fim import Frame
+    from graph_opt.core.base.kiefer import Spectrum
+    from graph_opt.core.information.fim import Frame
 
     parser.add_argument(
         '--frame',
@@ -79,8 +79,8 @@ def convention_options(
 
 
 def graph_options(parser: argparse.ArgumentParser) -> None:
-    from graph_opt.core.criteria import Spectrum
-    from graph_opt.core.fim import Frame
+    from graph_opt.core.base.kiefer import Spectrum
+    from graph_opt.core.information.fim import Frame
 
     parser.add_argument('file', type=Path, help='pose graph in g2o format')
     convention_options(parser, Frame.LOCAL, Spectrum.ANCHORED, '')
@@ -104,7 +104,7 @@ def load_graph(path: Path, args: argparse.Namespace | None = None) -> PoseGraph:
     Repairs are warned about once on stderr and counted in ``args.repaired_edges`` (which
     :func:`print_json` adds to the JSON).
     """
-    from graph_opt.core.io import read_g2o_file
+    from graph_opt.core.graph.io import read_g2o_file
 
     repair = bool(getattr(args, 'repair_information', False))
     read = read_g2o_file(path, repair_information=repair)

@@ -1,6 +1,6 @@
 """``python -m graph_opt criteria FILE.g2o``: all five criteria of ``Y`` and ``L_gamma``.
 
-Thin over :func:`graph_opt.core.analysis.analyse_graph`.
+Thin over :func:`graph_opt.core.criteria.analysis.analyse_graph`.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ if TYPE_CHECKING:
 
 
 def add_criteria_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    from graph_opt.core.gauged import Method
+    from graph_opt.core.linalg.gauged import Method
 
     criteria = sub.add_parser('criteria', help=COMMANDS['criteria'])
     graph_options(criteria)
@@ -31,10 +31,10 @@ def add_criteria_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]
 
 def run_criteria(args: argparse.Namespace) -> int:
     """The ``criteria`` command."""
-    from graph_opt.core.analysis import analyse_graph
-    from graph_opt.core.criteria import ALL_CRITERIA, Spectrum
-    from graph_opt.core.fim import Frame
-    from graph_opt.core.gauged import Method
+    from graph_opt.core.base.kiefer import ALL_CRITERIA, Spectrum
+    from graph_opt.core.criteria.analysis import analyse_graph
+    from graph_opt.core.information.fim import Frame
+    from graph_opt.core.linalg.gauged import Method
 
     graph = load_graph(args.file, args)
     report = analyse_graph(graph, Frame(args.frame), Spectrum(args.spectrum), Method(args.method))

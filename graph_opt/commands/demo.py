@@ -15,8 +15,8 @@ from pathlib import Path
 
 from graph_opt.commands.arguments import positive_float
 from graph_opt.commands.simulate import add_loop_options, print_report, scoring_from_settings
-from graph_opt.core.errors import GraphOptError
-from graph_opt.core.io import read_g2o
+from graph_opt.core.base.errors import GraphOptError
+from graph_opt.core.graph.io import read_g2o
 from graph_opt.paper import DATA_DIR
 
 #: The dataset of ``demo`` when none is given (bundled, 808 places).

@@ -3,8 +3,8 @@
 Each command lives in its own module of :mod:`graph_opt.commands` with an ``add_*_parser``
 function; :func:`build_parser` builds only the chosen command's options, so only its modules are
 imported (``python -m graph_opt --help`` imports neither numpy nor scipy). Known errors
-(:class:`~graph_opt.core.errors.GraphOptError`) print as one line on stderr and exit with code 2;
-anything else keeps its traceback.
+(:class:`~graph_opt.core.base.errors.GraphOptError`) print as one line on stderr and exit with code
+2; anything else keeps its traceback.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from graph_opt.commands.arguments import (
     OneLineParser,
 )
 from graph_opt.commands.common import COMMANDS, EXIT_INPUT_ERROR
-from graph_opt.core.errors import GraphOptError
+from graph_opt.core.base.errors import GraphOptError
 
 if TYPE_CHECKING:
     pass
@@ -80,7 +80,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``python -m graph_opt``: its exit code.
 
     0 on success; 2 for a bad argument (argparse's one line naming the option, raised while
-    parsing, before any work) or a :class:`~graph_opt.core.errors.GraphOptError` (one line
+    parsing, before any work) or a :class:`~graph_opt.core.base.errors.GraphOptError` (one line
     naming the file and line, the option or the parameter). Anything else keeps its traceback.
     """
     words = sys.argv[1:] if argv is None else list(argv)

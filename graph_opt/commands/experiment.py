@@ -1,7 +1,7 @@
 """``python -m graph_opt experiment FILE.g2o``: the paper's growth experiment (Sec. V, Table I).
 
-Thin over :func:`graph_opt.core.experiment.run_experiment`: the table row, every evaluated step's
-values and certificates (``--json``), plots (``--plot``).
+Thin over :func:`graph_opt.core.growth.experiment.run_experiment`: the table row, every evaluated
+step's values and certificates (``--json``), plots (``--plot``).
 """
 
 from __future__ import annotations
@@ -17,11 +17,11 @@ from graph_opt.commands.arguments import (
     positive_int,
 )
 from graph_opt.commands.common import COMMANDS, graph_options, load_graph, print_json, progress
-from graph_opt.core.errors import GraphOptError
+from graph_opt.core.base.errors import GraphOptError
 
 if TYPE_CHECKING:
-    from graph_opt.core.experiment import ExperimentResult
-    from graph_opt.core.pose_graph import PoseGraph
+    from graph_opt.core.graph.pose_graph import PoseGraph
+    from graph_opt.core.growth.experiment import ExperimentResult
 
 
 def add_experiment_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -65,7 +65,7 @@ TABLE_HEADER = (
 
 def format_table_row(name: str, result: ExperimentResult) -> str:
     """The paper's Table I row: n, m, d, median % errors, accumulated seconds, time reduction."""
-    from graph_opt.core.criteria import ALL_CRITERIA
+    from graph_opt.core.base.kiefer import ALL_CRITERIA
 
     errors = result.median_error_pct()
     cells = [f'{errors[c]:.2f}%' if math.isfinite(errors[c]) else '-' for c in ALL_CRITERIA]
@@ -107,8 +107,8 @@ def accuracy_line(result: ExperimentResult) -> str:
 
 def _print_constants(graph: PoseGraph, result: ExperimentResult) -> None:
     """Eq. 34's constants ``||Phi_bar||_p`` and the measured ratios ``X(Y) / X(L)``."""
-    from graph_opt.core.criteria import ALL_CRITERIA, kiefer_matrix_norms
-    from graph_opt.core.fim import constant_information
+    from graph_opt.core.base.kiefer import ALL_CRITERIA, kiefer_matrix_norms
+    from graph_opt.core.information.fim import constant_information
 
     phi = constant_information(graph.group)[None]
     last = result.steps[-1] if result.steps else None
@@ -132,10 +132,10 @@ def _print_constants(graph: PoseGraph, result: ExperimentResult) -> None:
 def run_experiment_command(args: argparse.Namespace) -> int:
     """The ``experiment`` command."""
     output_directory(args.plot, '--plot')
-    from graph_opt.core.criteria import ALL_CRITERIA, Spectrum
-    from graph_opt.core.experiment import run_experiment
-    from graph_opt.core.fim import Frame, Information, with_information
-    from graph_opt.core.growth import Weighting, until_first_loop
+    from graph_opt.core.base.kiefer import ALL_CRITERIA, Spectrum
+    from graph_opt.core.growth.experiment import run_experiment
+    from graph_opt.core.growth.growth import Weighting, until_first_loop
+    from graph_opt.core.information.fim import Frame, Information, with_information
 
     information = Information(args.information)
     if information is Information.CONSTANT and Frame(args.frame) is not Frame.LOCAL:
@@ -161,8 +161,8 @@ def run_experiment_command(args: argparse.Namespace) -> int:
         payload = result.as_json()
         payload['information'] = information.value
         if information is Information.CONSTANT:
-            from graph_opt.core.criteria import kiefer_matrix_norms
-            from graph_opt.core.fim import constant_information
+            from graph_opt.core.base.kiefer import kiefer_matrix_norms
+            from graph_opt.core.information.fim import constant_information
 
             phi = constant_information(graph.group)
             payload['constant_information'] = phi.tolist()

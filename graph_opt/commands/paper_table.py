@@ -16,15 +16,15 @@ from graph_opt.commands.arguments import (
     output_directory,
 )
 from graph_opt.commands.common import COMMANDS, convention_options, json_safe, progress
-from graph_opt.core.errors import GraphOptError
+from graph_opt.core.base.errors import GraphOptError
 
 if TYPE_CHECKING:
     pass
 
 
 def add_paper_table_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    from graph_opt.core.criteria import Spectrum
-    from graph_opt.core.fim import Frame
+    from graph_opt.core.base.kiefer import Spectrum
+    from graph_opt.core.information.fim import Frame
 
     table = sub.add_parser('paper-table', help=COMMANDS['paper-table'])
     table.add_argument(
@@ -49,8 +49,8 @@ def add_paper_table_parser(sub: argparse._SubParsersAction[argparse.ArgumentPars
 
 def run_paper_table(args: argparse.Namespace) -> int:
     """The ``paper-table`` command: Table I of the paper beside its reproduction."""
-    from graph_opt.core.criteria import Spectrum
-    from graph_opt.core.fim import Frame
+    from graph_opt.core.base.kiefer import Spectrum
+    from graph_opt.core.information.fim import Frame
     from graph_opt.paper.table import MARKDOWN_HEADER, PAPER_TABLE, markdown_rows, reproduce
 
     frame, spectrum = Frame(args.frame), Spectrum(args.spectrum)

@@ -17,7 +17,7 @@ from graph_opt.commands.arguments import (
     output_file,
     positive_float,
 )
-from graph_opt.core.errors import GraphOptError
+from graph_opt.core.base.errors import GraphOptError
 
 if TYPE_CHECKING:
     from graph_opt.replay.replay import ReplayResult
@@ -86,13 +86,15 @@ def run_replay(args: argparse.Namespace) -> int:
             from graph_opt.ros.playback import play_bag
         except ImportError as exc:
             raise GraphOptError(f'--publish needs rclpy: {exc}') from None
-        played = play_bag(
-            args.bag,
-            rate=args.rate,
-            topic_remap=remap,
-            wait_for_subscribers=args.wait_for_subscribers,
-            progress=not args.no_progress,
-        )
+        from graph_opt.replay.bag_reader import BagReader
+
+        with BagReader(args.bag, remap, inputs_only=False) as reader:
+            played = play_bag(
+                reader,
+                rate=args.rate,
+                wait_for_subscribers=args.wait_for_subscribers,
+                progress=not args.no_progress,
+            )
         print(
             f'published {played.published} messages on {len(played.topics)} topics',
             file=sys.stderr,

@@ -4,7 +4,7 @@
 [--criteria D,...] [--utility ...] [--params config.yaml] [--json]`` builds the expected graph
 of every candidate with the utility server's model and parameters
 (:mod:`graph_opt.ros.settings`, the defaults or a parameters file) and scores the batch with
-the node's own :class:`~graph_opt.core.candidates.CandidateScorer`. It also times one
+the node's own :class:`~graph_opt.core.scoring.candidates.CandidateScorer`. It also times one
 factorization of the current graph's reduced ``L_gamma``, the yardstick of scoring speed.
 """
 
@@ -21,14 +21,14 @@ from pathlib import Path
 import numpy as np
 
 from graph_opt.commands.arguments import positive_int, seed
-from graph_opt.core.agreement import candidate_batch, typical_spacing
-from graph_opt.core.candidates import CandidateScores, Utility
-from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
-from graph_opt.core.errors import GraphOptError, ParseError
-from graph_opt.core.fim import edge_information
-from graph_opt.core.laplacian import laplacian_matrix
-from graph_opt.core.limits import DEFAULT_BOUNDS, Bounds, coordinate_problem
-from graph_opt.core.pose_graph import FloatArray, PoseGraph
+from graph_opt.core.base.errors import GraphOptError, ParseError
+from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
+from graph_opt.core.base.limits import DEFAULT_BOUNDS, Bounds, coordinate_problem
+from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
+from graph_opt.core.information.fim import edge_information
+from graph_opt.core.information.laplacian import laplacian_matrix
+from graph_opt.core.scoring.agreement import candidate_batch, typical_spacing
+from graph_opt.core.scoring.candidates import CandidateScores, Utility
 from graph_opt.ros.settings import ServerSettings, settings_from_yaml
 
 #: Factorizations timed for ``seconds.factorization`` (their median).
@@ -89,7 +89,7 @@ def read_candidates(
     """
     import io
 
-    from graph_opt.core.io import decode_text
+    from graph_opt.core.graph.io import decode_text
 
     points: dict[str, list[list[float]]] = {}
     source = str(path)
@@ -153,11 +153,12 @@ def timed_cold_score(
     """One cold ``score``: a new scorer for ``graph``, its current criteria, then the batch.
 
     Nothing is kept from an earlier scorer: the edge weights and Laplacians that
-    :mod:`~graph_opt.core.edge_weights` and :mod:`~graph_opt.core.kept_laplacians` keep for a
-    growing graph are dropped first. Returns the batch's scores and the seconds of the two
-    parts (prepare, batch), as the command and the benchmarks time them.
+    :mod:`~graph_opt.core.information.edge_weights` and
+    :mod:`~graph_opt.core.information.kept_laplacians` keep for a growing graph are dropped first.
+    Returns the batch's scores and the seconds of the two parts (prepare, batch), as the command
+    and the benchmarks time them.
     """
-    from graph_opt.core import edge_weights
+    from graph_opt.core.information import edge_weights
 
     edge_weights.forget()
     start = time.perf_counter()
@@ -171,13 +172,13 @@ def timed_cold_score(
 def factorization_seconds(graph: PoseGraph, settings: ServerSettings) -> float:
     """Median time of one factorization of the current reduced ``L_gamma``, as the scorer
     factors it: ``qdldl`` in its AMD order, the ordering included, given the upper triangle
-    the scorer assembles (:class:`~graph_opt.core.block_factor.Factor`,
-    :mod:`~graph_opt.core.ordering`).
+    the scorer assembles (:class:`~graph_opt.core.linalg.block_factor.Factor`,
+    :mod:`~graph_opt.core.linalg.ordering`).
 
     The weights are the first criterion's.
     """
-    from graph_opt.core.block_factor import Factor
-    from graph_opt.core.ordering import Ordering
+    from graph_opt.core.linalg.block_factor import Factor
+    from graph_opt.core.linalg.ordering import Ordering
 
     phi = edge_information(graph, settings.frame)
     upper = laplacian_matrix(graph, kiefer_matrix_norms(phi, settings.criteria[0])).reduced_upper
@@ -209,7 +210,7 @@ def score_graph(
     Raises
     ------
     GraphOptError
-        For a graph without poses or a bad path (:class:`~graph_opt.core.errors.GraphError`).
+        For a graph without poses or a bad path (:class:`~graph_opt.core.base.errors.GraphError`).
     """
     prepare_times, score_times = [], []
     for _ in range(_SCORE_REPEAT):

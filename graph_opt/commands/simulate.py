@@ -1,6 +1,6 @@
 """The ``simulate`` command of ``python -m graph_opt``: closed-loop active SLAM on a dataset.
 
-Thin over :func:`graph_opt.core.simulation.simulate`; candidates are scored with the utility
+Thin over :func:`graph_opt.core.loop.simulation.simulate`; candidates are scored with the utility
 server's settings (its defaults, or a parameters file), read by
 :func:`graph_opt.ros.settings.settings_from_yaml` so that the two never disagree.
 """
@@ -21,9 +21,11 @@ from graph_opt.commands.arguments import (
     positive_int,
     seed,
 )
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion
-from graph_opt.core.errors import GraphOptError
-from graph_opt.core.exploration import (
+from graph_opt.core.base.errors import GraphOptError
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import PoseGraph
+from graph_opt.core.loop.exploration import (
     DEFAULT_FRONTIERS,
     FINAL_CRITERIA,
     ExplorationReport,
@@ -31,10 +33,8 @@ from graph_opt.core.exploration import (
     Task,
     explore,
 )
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import PoseGraph
-from graph_opt.core.simulation import SimulationReport, simulate
-from graph_opt.core.strategies import DecisionScoring, Strategy
+from graph_opt.core.loop.simulation import SimulationReport, simulate
+from graph_opt.core.loop.strategies import DecisionScoring, Strategy
 
 DESCRIPTION = """\
 Close the active-SLAM loop on a recorded pose graph: its vertices are the places, its edges the

@@ -1,9 +1,10 @@
 """The computation core: numpy/scipy only, never ROS.
 
-Rooms: :mod:`~graph_opt.core.lie` (SE(2)/SE(3)), :mod:`~graph_opt.core.pose_graph` (the
-validated graph), :mod:`~graph_opt.core.io` (g2o), :mod:`~graph_opt.core.fim` (``Y``, eq. 29),
-:mod:`~graph_opt.core.laplacian` (``L_gamma``, eq. 11), :mod:`~graph_opt.core.criteria`
-(Kiefer means, eq. 2-7), :mod:`~graph_opt.core.gauged` (sparse and dense criteria of block
-Laplacians), :mod:`~graph_opt.core.spectral` (graph indices), :mod:`~graph_opt.core.analysis`
-(whole-graph reports) and :mod:`~graph_opt.core.growth` (the paper's growth experiment).
+Rooms, each importing only those above it in this list: :mod:`~graph_opt.core.base` (errors,
+limits, Kiefer means), :mod:`~graph_opt.core.graph` (Lie groups, ``PoseGraph``, g2o),
+:mod:`~graph_opt.core.linalg` (factorizations, selected inversion, eigensolvers),
+:mod:`~graph_opt.core.information` (``Y``, eq. 29; ``L_gamma``, eq. 11),
+:mod:`~graph_opt.core.criteria` (whole-graph criteria, graph indices),
+:mod:`~graph_opt.core.scoring` and :mod:`~graph_opt.core.growth` (candidate paths; the
+paper's growth experiment), :mod:`~graph_opt.core.loop` (the closed loop).
 """

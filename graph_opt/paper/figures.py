@@ -10,11 +10,11 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.experiment import ExperimentResult, run_experiment
-from graph_opt.core.fim import Frame, Information, with_information
-from graph_opt.core.growth import Weighting, until_first_loop
-from graph_opt.core.io import read_g2o
+from graph_opt.core.base.kiefer import Criterion, Spectrum
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.growth.experiment import ExperimentResult, run_experiment
+from graph_opt.core.growth.growth import Weighting, until_first_loop
+from graph_opt.core.information.fim import Frame, Information, with_information
 from graph_opt.paper import DATA_DIR
 
 Progress = Callable[[Iterator[int]], Iterator[int]]

@@ -2,10 +2,10 @@
 
 ``PAPER_TABLE`` holds the published rows (median % error of each Laplacian criterion against
 the FIM's over the growth, accumulated minutes) for the datasets graph_opt ships; the
-reproduction runs :func:`graph_opt.core.experiment.run_experiment` with the paper's conventions
-(``--frame local --spectrum nonzero``: edge information as recorded, non-zero eigenvalues of
-the unanchored matrices; measured to reproduce INTEL's row to 0.1 points and MIT's E-opt
-exactly) or any other, so the two can be read side by side.
+reproduction runs :func:`graph_opt.core.growth.experiment.run_experiment` with the paper's
+conventions (``--frame local --spectrum nonzero``: edge information as recorded, non-zero
+eigenvalues of the unanchored matrices; measured to reproduce INTEL's row to 0.1 points and MIT's
+E-opt exactly) or any other, so the two can be read side by side.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import math
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.experiment import ExperimentResult, run_experiment
-from graph_opt.core.fim import Frame
-from graph_opt.core.io import read_g2o
+from graph_opt.core.base.kiefer import Criterion, Spectrum
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.growth.experiment import ExperimentResult, run_experiment
+from graph_opt.core.information.fim import Frame
 from graph_opt.paper import DATA_DIR
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-#: Axis labels of the criteria, by :class:`~graph_opt.core.criteria.Criterion` value.
+#: Axis labels of the criteria, by :class:`~graph_opt.core.base.kiefer.Criterion` value.
 CRITERION_LABELS = {'Etilde': 'Ẽ-opt', 'T': 'T-opt', 'D': 'D-opt', 'A': 'A-opt', 'E': 'E-opt'}
 
 

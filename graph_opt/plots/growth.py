@@ -9,8 +9,8 @@ import matplotlib
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
-from graph_opt.core.criteria import ALL_CRITERIA  # noqa: E402
-from graph_opt.core.experiment import ExperimentResult  # noqa: E402
+from graph_opt.core.base.kiefer import ALL_CRITERIA  # noqa: E402
+from graph_opt.core.growth.experiment import ExperimentResult  # noqa: E402
 from graph_opt.plots import CRITERION_LABELS, saved  # noqa: E402
 
 

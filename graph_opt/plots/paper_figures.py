@@ -1,8 +1,8 @@
 """The paper's figures drawn from growth experiments (Figs. 2a-b, 3a-d, 4a-b).
 
 :func:`plot_figure` draws one :class:`~graph_opt.paper.figures.FigureSpec`'s
-:class:`~graph_opt.core.experiment.ExperimentResult` as the paper does: the criteria of ``Y``
-and of ``L_gamma`` against the vertex count, and the times.
+:class:`~graph_opt.core.growth.experiment.ExperimentResult` as the paper does: the criteria of
+``Y`` and of ``L_gamma`` against the vertex count, and the times.
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from graph_opt.core.experiment import ExperimentResult
-from graph_opt.core.fim import Information
-from graph_opt.core.growth import Weighting
+from graph_opt.core.growth.experiment import ExperimentResult
+from graph_opt.core.growth.growth import Weighting
+from graph_opt.core.information.fim import Information
 from graph_opt.paper.figures import FigureSpec
 from graph_opt.plots import CRITERION_LABELS
 

@@ -14,11 +14,11 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
-from graph_opt.core.criteria import ALL_CRITERIA  # noqa: E402
-from graph_opt.core.exploration import ExplorationReport  # noqa: E402
-from graph_opt.core.pose_graph import PoseGraph  # noqa: E402
-from graph_opt.core.simulation import SimulationReport  # noqa: E402
-from graph_opt.core.strategies import Strategy  # noqa: E402
+from graph_opt.core.base.kiefer import ALL_CRITERIA  # noqa: E402
+from graph_opt.core.graph.pose_graph import PoseGraph  # noqa: E402
+from graph_opt.core.loop.exploration import ExplorationReport  # noqa: E402
+from graph_opt.core.loop.simulation import SimulationReport  # noqa: E402
+from graph_opt.core.loop.strategies import Strategy  # noqa: E402
 from graph_opt.plots import CRITERION_LABELS, saved  # noqa: E402
 
 _COLOURS = {

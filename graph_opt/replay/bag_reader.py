@@ -1,9 +1,10 @@
 """Reading rosbag2 recordings (MCAP or sqlite3) with rosbags, no ROS needed.
 
 Reading yields the messages of the utility server's input topics in timestamp order, decoded
-with the types embedded in the bag. Every failure is a :class:`~graph_opt.core.errors.BagError`
-naming the bag and the problem; a bag that breaks part-way (corrupt chunk, truncated file) is
-read up to the fault, and the error says how far (see :class:`BagFault`). Writing is
+with the types embedded in the bag. Every failure is a
+:class:`~graph_opt.core.base.errors.BagError` naming the bag and the problem; a bag that breaks
+part-way (corrupt chunk, truncated file) is read up to the fault, and the error says how far (see
+:class:`BagFault`). Writing is
 :mod:`graph_opt.replay.bag_writer`.
 """
 
@@ -16,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from graph_opt.core.errors import BagError
+from graph_opt.core.base.errors import BagError
 from graph_opt.replay.mcap_salvage import Salvage
 from graph_opt.ros.engine import INPUTS, InputKind
 

@@ -12,7 +12,7 @@ import enum
 from pathlib import Path
 from typing import Any
 
-from graph_opt.core.errors import BagError
+from graph_opt.core.base.errors import BagError
 
 
 class Storage(enum.Enum):

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.errors import BagError
+from graph_opt.core.base.errors import BagError
 from graph_opt.replay.bag_reader import BagContents, BagFault, BagMessage, BagReader
 from graph_opt.replay.bag_writer import BagRecorder
 from graph_opt.ros import conversions

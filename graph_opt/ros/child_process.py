@@ -7,7 +7,7 @@ import signal
 import subprocess
 from pathlib import Path
 
-from graph_opt.core.errors import GraphOptError
+from graph_opt.core.base.errors import GraphOptError
 
 #: How long a child process gets to end after SIGTERM before it is killed [s].
 STOP_TIMEOUT = 10.0

@@ -10,10 +10,10 @@ Three processes on one ROS domain, started and stopped by :func:`run_demo`:
 * the real ``utility_server`` executable (the venv's, :func:`server_executable`), or the
   user's (``start_server=False``). Its ``candidate_utilities/markers`` are what RViz shows.
 
-The planner keeps its own copy of the simulation (:func:`~graph_opt.core.simulation.run_strategy`
-with the planner as decider), so the report is built exactly as ``simulate``'s; the SLAM
-simulator's copy drives the same paths, so the graph the server scores is the graph the report
-describes.
+The planner keeps its own copy of the simulation
+(:func:`~graph_opt.core.loop.simulation.run_strategy` with the planner as decider), so the report
+is built exactly as ``simulate``'s; the SLAM simulator's copy drives the same paths, so the graph
+the server scores is the graph the report describes.
 """
 
 from __future__ import annotations
@@ -29,11 +29,11 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.errors import GraphOptError
-from graph_opt.core.io import read_g2o
-from graph_opt.core.roadmap import Roadmap
-from graph_opt.core.simulation import SimulationReport, run_strategy
-from graph_opt.core.strategies import DecisionScoring, Strategy
+from graph_opt.core.base.errors import GraphOptError
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.loop.roadmap import Roadmap
+from graph_opt.core.loop.simulation import SimulationReport, run_strategy
+from graph_opt.core.loop.strategies import DecisionScoring, Strategy
 from graph_opt.ros.child_process import ChildProcess
 from graph_opt.ros.demo_planner import DemoPlanner
 from graph_opt.ros.demo_slam import DEFAULT_TIMEOUT, PLANNER_NODE_NAME, DemoWorld
@@ -72,7 +72,7 @@ class DemoResult:
     Attributes
     ----------
     report
-        As :func:`~graph_opt.core.simulation.simulate`'s for ``laplacian`` alone.
+        As :func:`~graph_opt.core.loop.simulation.simulate`'s for ``laplacian`` alone.
     round_trips
         Per decision, seconds from publishing the batch to receiving its answer.
     pids
@@ -112,7 +112,7 @@ def run_demo(
         The server's settings as the simulation scores (``simulate``'s
         ``scoring_from_settings``) and as the server reads them, from the same ``params``.
     decisions, seed, budget, revisits
-        As for :func:`~graph_opt.core.simulation.run_strategy`.
+        As for :func:`~graph_opt.core.loop.simulation.run_strategy`.
     params
         The server's parameters file, given to the server this function starts.
     start_server

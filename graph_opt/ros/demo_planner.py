@@ -3,8 +3,8 @@
 :class:`DemoPlanner` runs in the process of :func:`graph_opt.ros.demo.run_demo`: at each decision
 it publishes the simulation's candidates as one ``candidate_paths`` MarkerArray with a stamp of
 its own, waits for the ``candidate_utilities`` answer carrying that stamp, picks
-:func:`~graph_opt.core.candidates.best_candidate` of its first column and sends that path to the
-SLAM simulator (:mod:`graph_opt.ros.demo_slam`).
+:func:`~graph_opt.core.scoring.candidates.best_candidate` of its first column and sends that path
+to the SLAM simulator (:mod:`graph_opt.ros.demo_slam`).
 """
 
 from __future__ import annotations
@@ -16,10 +16,10 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.candidates import best_candidate
-from graph_opt.core.errors import GraphOptError
-from graph_opt.core.pose_graph import FloatArray, PoseGraph
-from graph_opt.core.roadmap import Candidate
+from graph_opt.core.base.errors import GraphOptError
+from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
+from graph_opt.core.loop.roadmap import Candidate
+from graph_opt.core.scoring.candidates import best_candidate
 from graph_opt.ros import conversions
 from graph_opt.ros.child_process import ChildProcess
 from graph_opt.ros.demo_slam import (
@@ -45,7 +45,7 @@ class _Answer:
 
 
 class DemoPlanner:
-    """The planner: a :class:`~graph_opt.core.strategies.Decider` that asks the live server.
+    """The planner: a :class:`~graph_opt.core.loop.strategies.Decider` that asks the live server.
 
     Parameters
     ----------
@@ -72,7 +72,7 @@ class DemoPlanner:
     published when :meth:`start` asks the SLAM simulator; a batch sent before the server has any
     graph waits for it there.
 
-    :meth:`choose` is timed by :func:`~graph_opt.core.simulation.run_strategy` as "seconds
+    :meth:`choose` is timed by :func:`~graph_opt.core.loop.simulation.run_strategy` as "seconds
     deciding": here it includes waiting for graph ``k`` to reach the server (the simulator
     driving and publishing) besides the batch's round trip. A refusal of a batch (its final
     reply on ``candidate_utilities/status``) or a rejection the server reports on

@@ -1,11 +1,11 @@
 """The demo's SLAM simulator process and the topics the demo's three processes share.
 
 The **SLAM simulator** (:func:`slam_main`, run as ``python -m graph_opt.ros.demo_slam``) is the
-robot in the dataset world (:class:`~graph_opt.core.roadmap.ActiveSlamSimulation`). It publishes
-the graph it has built on ``pose_graph/vertices`` and ``pose_graph/edges`` with default QoS
-(reliable, volatile, depth 10: a plain ``create_publisher(Float64MultiArray, topic, 10)``), and
-drives each path it receives on :data:`DRIVE_TOPIC`, then publishes the new graph. The planner
-is :mod:`graph_opt.ros.demo_planner`; the orchestration :mod:`graph_opt.ros.demo`.
+robot in the dataset world (:class:`~graph_opt.core.loop.roadmap.ActiveSlamSimulation`). It
+publishes the graph it has built on ``pose_graph/vertices`` and ``pose_graph/edges`` with default
+QoS (reliable, volatile, depth 10: a plain ``create_publisher(Float64MultiArray, topic, 10)``), and
+drives each path it receives on :data:`DRIVE_TOPIC`, then publishes the new graph. The planner is
+:mod:`graph_opt.ros.demo_planner`; the orchestration :mod:`graph_opt.ros.demo`.
 """
 
 from __future__ import annotations
@@ -22,13 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.backend import IncrementalBackend
-from graph_opt.core.errors import GraphOptError
-from graph_opt.core.io import read_g2o
-from graph_opt.core.lie import se2_from_matrix, se3_from_matrix
-from graph_opt.core.map_error import absolute_trajectory_error, relative_pose_error
-from graph_opt.core.pose_graph import FloatArray, Group
-from graph_opt.core.roadmap import ActiveSlamSimulation, Candidate, Roadmap
+from graph_opt.core.base.errors import GraphOptError
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.lie import se2_from_matrix, se3_from_matrix
+from graph_opt.core.graph.pose_graph import FloatArray, Group
+from graph_opt.core.loop.backend import IncrementalBackend
+from graph_opt.core.loop.map_error import absolute_trajectory_error, relative_pose_error
+from graph_opt.core.loop.roadmap import ActiveSlamSimulation, Candidate, Roadmap
 from graph_opt.ros import conversions
 from graph_opt.ros.engine import INPUTS, OUTPUTS, InputKind, OutputKind
 
@@ -63,11 +63,11 @@ class DemoWorld:
     file
         The dataset (g2o, with poses).
     budget, revisits, revisit_min_age
-        As for :class:`~graph_opt.core.roadmap.ActiveSlamSimulation`.
+        As for :class:`~graph_opt.core.loop.roadmap.ActiveSlamSimulation`.
     noise_seed
         ``None``: the simulator publishes the true poses of the places visited. A seed: every
         measurement is drawn from its edge's information and the published poses are GTSAM's
-        iSAM2 estimate (:class:`~graph_opt.core.backend.IncrementalBackend`), as a SLAM back
+        iSAM2 estimate (:class:`~graph_opt.core.loop.backend.IncrementalBackend`), as a SLAM back
         end publishes them.
     """
 

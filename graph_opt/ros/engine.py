@@ -3,9 +3,9 @@
 :class:`UtilityEngine` is the whole behaviour of ``utility_server`` apart from the middleware:
 it converts an incoming message (:mod:`graph_opt.ros.conversions`), applies the pairing rule of
 ``pose_graph/vertices`` and ``pose_graph/edges``, keeps the latest graph and candidate batch,
-scores them with a :class:`graph_opt.core.candidates.CandidateScorer` kept per graph (a graph
-update pays the factorization once, each batch only its candidates) and builds the three output
-messages. :meth:`UtilityEngine.handle` does all of it at once (offline replay);
+scores them with a :class:`graph_opt.core.scoring.candidates.CandidateScorer` kept per graph (a
+graph update pays the factorization once, each batch only its candidates) and builds the three
+output messages. :meth:`UtilityEngine.handle` does all of it at once (offline replay);
 :meth:`UtilityEngine.accept` only converts and keeps, returning a :class:`ScoringJob` when a
 scoring is due, which :meth:`UtilityEngine.score` runs later (the live node does that in its
 scoring worker, so heavy scoring never blocks receiving). The live node
@@ -27,17 +27,17 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
-from graph_opt.core.candidates import CandidateScorer, best_candidate
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.errors import GraphOptError, LimitError, MessageError
-from graph_opt.core.limits import graph_problem
-from graph_opt.core.pose_graph import (
+from graph_opt.core.base.errors import GraphOptError, LimitError, MessageError
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.base.limits import graph_problem
+from graph_opt.core.graph.pose_graph import (
     FloatArray,
     IntArray,
     PoseGraph,
     information_problems,
     repair_information,
 )
+from graph_opt.core.scoring.candidates import CandidateScorer, best_candidate
 from graph_opt.ros import conversions
 from graph_opt.ros.conversions.serialized import check_serialized
 from graph_opt.ros.parameters import GraphLayout
@@ -178,7 +178,8 @@ class ScoredBatch:
     #: ``None`` when no candidate has a finite utility.
     best_path_message: Any
     #: What the planner must know of these utilities
-    #: (:attr:`~graph_opt.core.candidates.CandidateScores.notes`; empty when all is certified).
+    # : (:attr:`~graph_opt.core.scoring.candidates.CandidateScores.notes`; empty when all is
+    # certified).
     notes: tuple[str, ...] = ()
 
     @property
@@ -243,9 +244,9 @@ class UtilityEngine:
     batch is scored on the latest graph. The vertices and edges of an update are used when both
     topics have a new message since the last update and the pair is consistent
     (:func:`~graph_opt.ros.conversions.pairing_problem`); otherwise they are held. A message
-    that raises :class:`~graph_opt.core.errors.GraphOptError` is rejected and changes nothing.
+    that raises :class:`~graph_opt.core.base.errors.GraphOptError` is rejected and changes nothing.
 
-    The :class:`~graph_opt.core.candidates.CandidateScorer` of the latest scored graph (and
+    The :class:`~graph_opt.core.scoring.candidates.CandidateScorer` of the latest scored graph (and
     settings) is kept, so a new batch on the same graph costs only its candidates. Thread use:
     :meth:`accept` from one thread, :meth:`score` from one (possibly other) thread.
     """
@@ -515,7 +516,7 @@ class UtilityEngine:
     def score(self, job: ScoringJob) -> ScoredBatch:
         """Score ``job`` and build its output messages.
 
-        The graph's :class:`~graph_opt.core.candidates.CandidateScorer` is reused when the
+        The graph's :class:`~graph_opt.core.scoring.candidates.CandidateScorer` is reused when the
         previous job had the same graph and settings.
 
         Raises

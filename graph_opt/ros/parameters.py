@@ -13,10 +13,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from graph_opt.core.candidates import Utility
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.fim import CONSTANT_INFORMATION_SE2, CONSTANT_INFORMATION_SE3, Frame
-from graph_opt.core.limits import DEFAULT_BOUNDS
+from graph_opt.core.base.kiefer import Criterion, Spectrum
+from graph_opt.core.base.limits import DEFAULT_BOUNDS
+from graph_opt.core.information.fim import (
+    CONSTANT_INFORMATION_SE2,
+    CONSTANT_INFORMATION_SE3,
+    Frame,
+)
+from graph_opt.core.scoring.candidates import Utility
 from graph_opt.ros.conversions import RtabmapProjection
 
 ParameterValue = bool | int | float | str | list[float] | list[str]

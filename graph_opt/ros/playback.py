@@ -12,12 +12,11 @@ from __future__ import annotations
 import importlib
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
-from graph_opt.core.errors import BagError
-from graph_opt.replay.bag_reader import BagReader
+from graph_opt.core.base.errors import BagError
 from graph_opt.ros.engine import INPUTS
 
 NODE_NAME = 'graph_opt_replay'
@@ -61,24 +60,36 @@ def _qos(latched: bool) -> Any:
     )
 
 
+class RecordedBag(Protocol):
+    """What :func:`play_bag` reads of an opened bag
+    (:class:`graph_opt.replay.bag_reader.BagReader`)."""
+
+    contents: Any
+    latched: dict[int, bool]
+
+    def raw_messages(self) -> Iterator[tuple[int, Any, Any, int, Any]]: ...
+
+    def connection_types(self) -> list[tuple[int, str]]: ...
+
+    def topic_of(self, connection_id: int) -> str: ...
+
+
 def play_bag(
-    bag: Path | str,
+    reader: RecordedBag,
     rate: float = 1.0,
-    topic_remap: dict[str, str] | None = None,
     wait_for_subscribers: float = 0.0,
     progress: bool = False,
     ack_timeout: float = 5.0,
 ) -> PlaybackReport:
-    """Publish every message of ``bag`` on its topic at the recorded pace (divided by ``rate``).
+    """Publish every message of an opened bag on its topic at the recorded pace (over ``rate``).
 
     Parameters
     ----------
-    bag
-        A rosbag2 bag (MCAP or sqlite3).
+    reader
+        An opened bag (``BagReader(bag, topic_remap, inputs_only=False)``), its topics
+        already remapped.
     rate
         Speed factor: 2 plays twice as fast.
-    topic_remap
-        ``{bag topic: published topic}`` (normalized names; published absolute).
     wait_for_subscribers
         Before playing, wait up to this long [s] until every publisher has a subscriber.
     progress
@@ -112,59 +123,58 @@ def play_bag(
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     try:
         node = rclpy.create_node(NODE_NAME, context=context)
-        with BagReader(bag, topic_remap, inputs_only=False) as reader:
-            publishers: dict[int, Any] = {}
-            by_topic: dict[str, Any] = {}
-            messages = reader.raw_messages()
-            assert reader.contents is not None
-            total = sum(count for _, count in reader.contents.others.values()) + sum(
-                count for _, _, count in reader.contents.inputs.values()
-            )
-            if progress:
-                from tqdm import tqdm
+        publishers: dict[int, Any] = {}
+        by_topic: dict[str, Any] = {}
+        messages = reader.raw_messages()
+        assert reader.contents is not None
+        total = sum(count for _, count in reader.contents.others.values()) + sum(
+            count for _, _, count in reader.contents.inputs.values()
+        )
+        if progress:
+            from tqdm import tqdm
 
-                messages = iter(
-                    tqdm(
-                        messages,
-                        total=total,
-                        desc='publish',
-                        unit='msg',
-                        file=sys.stderr,
-                        disable=None,
-                    )
+            messages = iter(
+                tqdm(
+                    messages,
+                    total=total,
+                    desc='publish',
+                    unit='msg',
+                    file=sys.stderr,
+                    disable=None,
                 )
-            for connection_id, msgtype in reader.connection_types():
-                topic = reader.topic_of(connection_id)
-                msg_class = message_class(msgtype)
-                if msg_class is None:
-                    report.skipped.append(f'/{topic} ({msgtype})')
-                    continue
-                if topic not in by_topic:
-                    latched = reader.latched.get(connection_id, topic in latched_inputs)
-                    by_topic[topic] = node.create_publisher(msg_class, '/' + topic, _qos(latched))
-                    report.topics.append('/' + topic)
-                publishers[connection_id] = by_topic[topic]
-            deadline = time.monotonic() + wait_for_subscribers
-            while time.monotonic() < deadline and not all(
-                p.get_subscription_count() > 0 for p in by_topic.values()
-            ):
-                time.sleep(0.02)
-            start_wall: float | None = None
-            start_bag = 0
-            for connection_id, _, _, timestamp, rawdata in messages:
-                publisher = publishers.get(connection_id)
-                if publisher is None:
-                    continue
-                if start_wall is None:
-                    start_wall, start_bag = time.monotonic(), timestamp
-                due = start_wall + (timestamp - start_bag) * 1e-9 / rate
-                delay = due - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-                publisher.publish(bytes(rawdata))
-                report.published += 1
-            for publisher in by_topic.values():
-                publisher.wait_for_all_acked(Duration(seconds=ack_timeout))
+            )
+        for connection_id, msgtype in reader.connection_types():
+            topic = reader.topic_of(connection_id)
+            msg_class = message_class(msgtype)
+            if msg_class is None:
+                report.skipped.append(f'/{topic} ({msgtype})')
+                continue
+            if topic not in by_topic:
+                latched = reader.latched.get(connection_id, topic in latched_inputs)
+                by_topic[topic] = node.create_publisher(msg_class, '/' + topic, _qos(latched))
+                report.topics.append('/' + topic)
+            publishers[connection_id] = by_topic[topic]
+        deadline = time.monotonic() + wait_for_subscribers
+        while time.monotonic() < deadline and not all(
+            p.get_subscription_count() > 0 for p in by_topic.values()
+        ):
+            time.sleep(0.02)
+        start_wall: float | None = None
+        start_bag = 0
+        for connection_id, _, _, timestamp, rawdata in messages:
+            publisher = publishers.get(connection_id)
+            if publisher is None:
+                continue
+            if start_wall is None:
+                start_wall, start_bag = time.monotonic(), timestamp
+            due = start_wall + (timestamp - start_bag) * 1e-9 / rate
+            delay = due - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            publisher.publish(bytes(rawdata))
+            report.published += 1
+        for publisher in by_topic.values():
+            publisher.wait_for_all_acked(Duration(seconds=ack_timeout))
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)

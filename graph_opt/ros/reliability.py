@@ -15,23 +15,23 @@ from collections import OrderedDict, deque
 from collections.abc import Hashable, Iterable
 from dataclasses import dataclass, field, replace
 
-from graph_opt.core.errors import FrameMismatchError, GraphOptError, LimitError, MessageError
+from graph_opt.core.base.errors import FrameMismatchError, GraphOptError, LimitError, MessageError
 from graph_opt.ros.engine import EngineResult, ScoringJob, Status
 
 
 class RejectReason(enum.Enum):
     """Why a message was refused, from the type of the error the engine returned."""
 
-    #: :class:`~graph_opt.core.errors.LimitError`: over a ``max_*`` parameter, refused before
+    #: :class:`~graph_opt.core.base.errors.LimitError`: over a ``max_*`` parameter, refused before
     #: its data was read.
     OVER_LIMIT = 'over_limit'
-    #: :class:`~graph_opt.core.errors.FrameMismatchError`: stamped in a frame other than
+    #: :class:`~graph_opt.core.base.errors.FrameMismatchError`: stamped in a frame other than
     #: ``map_frame``.
     WRONG_FRAME = 'wrong_frame'
-    #: :class:`~graph_opt.core.errors.MessageError`: a field is malformed or holds bad values
+    #: :class:`~graph_opt.core.base.errors.MessageError`: a field is malformed or holds bad values
     #: (layout, labels, strides, NaN, ids, information, disconnected graph, short candidate).
     MALFORMED = 'malformed'
-    #: Another :class:`~graph_opt.core.errors.GraphOptError` (from the core).
+    #: Another :class:`~graph_opt.core.base.errors.GraphOptError` (from the core).
     INVALID = 'invalid'
     #: Not a ``GraphOptError``: a bug; logged with its traceback.
     UNEXPECTED = 'unexpected'

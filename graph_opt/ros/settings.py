@@ -16,13 +16,13 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from graph_opt.core.candidate_model import ExpectedGraphModel
-from graph_opt.core.candidates import CandidateScorer, Utility
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.errors import GraphError
-from graph_opt.core.fim import Frame
-from graph_opt.core.limits import Bounds, information_problem
-from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph, information_problems
+from graph_opt.core.base.errors import GraphError
+from graph_opt.core.base.kiefer import Criterion, Spectrum
+from graph_opt.core.base.limits import Bounds, information_problem
+from graph_opt.core.graph.pose_graph import FloatArray, Group, PoseGraph, information_problems
+from graph_opt.core.information.fim import Frame
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
+from graph_opt.core.scoring.candidates import CandidateScorer, Utility
 from graph_opt.ros.conversions import Limits, RtabmapProjection
 from graph_opt.ros.parameters import (
     PARAMETER_NAMES,
@@ -64,7 +64,7 @@ class ServerSettings:
     counters_log_period_sec: float
 
     def scorer(self, graph: PoseGraph) -> CandidateScorer:
-        """The :class:`~graph_opt.core.candidates.CandidateScorer` the server keeps for
+        """The :class:`~graph_opt.core.scoring.candidates.CandidateScorer` the server keeps for
         ``graph``: these settings' criteria, frame and spectrum, and the expected-graph model
         of the graph's group."""
         return CandidateScorer(
@@ -78,7 +78,7 @@ class ServerSettings:
 
     def score(self, graph: PoseGraph, paths: Sequence[ArrayLike]) -> FloatArray:
         """Utilities of ``paths`` on ``graph`` as the server scores them, with these
-        settings' utility (see :func:`~graph_opt.core.candidates.score_candidates`)."""
+        settings' utility (see :func:`~graph_opt.core.scoring.candidates.score_candidates`)."""
         return self.scorer(graph).score(paths, self.utility)
 
 
@@ -323,8 +323,8 @@ def parameters_from_yaml(path: str | Path) -> dict[str, ParameterValue]:
     """
     import yaml
 
-    from graph_opt.core.errors import ParseError
-    from graph_opt.core.io import decode_text
+    from graph_opt.core.base.errors import ParseError
+    from graph_opt.core.graph.io import decode_text
 
     source = str(path)
     try:
@@ -413,7 +413,7 @@ def settings_from_yaml(path: str | Path | None) -> ServerSettings:
     ParseError
         As :func:`parameters_from_yaml`, or an invalid value (naming the parameter).
     """
-    from graph_opt.core.errors import ParseError
+    from graph_opt.core.base.errors import ParseError
 
     values = default_parameters() if path is None else parameters_from_yaml(path)
     try:

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from graph_opt.core.errors import ParseError
+from graph_opt.core.base.errors import ParseError
 from graph_opt.ros.engine import INPUTS, OUTPUTS
 from graph_opt.ros.parameters import PARAMETERS
 

@@ -41,7 +41,7 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Float64MultiArray
 from visualization_msgs.msg import MarkerArray
 
-from graph_opt.core.errors import GraphOptError
+from graph_opt.core.base.errors import GraphOptError
 from graph_opt.ros import conversions, replies, startup
 from graph_opt.ros.engine import (
     INPUTS,
@@ -564,7 +564,7 @@ def main(args: list[str] | None = None) -> int:
         print(f'{NODE_NAME}: invalid parameters: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    from graph_opt.core.blas import single_threaded_blas
+    from graph_opt.core.base.blas import single_threaded_blas
 
     try:
         with single_threaded_blas():

@@ -111,8 +111,8 @@ def test_table_row_text(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_accuracy_line_names_the_uncertified_steps() -> None:
     from graph_opt.commands.experiment import accuracy_line
-    from graph_opt.core.experiment import ExperimentResult, ExperimentStep
-    from graph_opt.core.growth_checks import StepAccuracy
+    from graph_opt.core.growth.experiment import ExperimentResult, ExperimentStep
+    from graph_opt.core.growth.growth_checks import StepAccuracy
 
     good = ExperimentStep(2, 1, None, {}, accuracy=StepAccuracy(rebuilt=['Y: inverse: ...']))
     bad = ExperimentStep(3, 2, None, {}, accuracy=StepAccuracy(['Y: E: did not converge']))

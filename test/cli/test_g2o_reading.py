@@ -10,7 +10,7 @@ import pytest
 
 import graph_opt
 from graph_opt.commands.entry_points import main
-from graph_opt.core.io import read_g2o
+from graph_opt.core.graph.io import read_g2o
 
 DATA = Path(graph_opt.__file__).parent / 'data'
 #: An SE(3) information matrix with eigenvalues from -6e6 to 4e6 (upper triangle, 21 entries).

@@ -11,9 +11,9 @@ import pytest
 import graph_opt
 from graph_opt.commands.entry_points import main
 from graph_opt.commands.score import random_candidates, read_candidates
-from graph_opt.core.candidates import score_candidates
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.io import read_g2o
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.scoring.candidates import score_candidates
 from graph_opt.ros.settings import settings_from_yaml
 
 DATA = Path(graph_opt.__file__).parent / 'data'

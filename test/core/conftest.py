@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from graph_opt.core.blas import single_threaded_blas
+from graph_opt.core.base.blas import single_threaded_blas
 
 _HERE = str(Path(__file__).resolve().parent)
 if _HERE not in sys.path:

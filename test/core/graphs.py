@@ -2,7 +2,7 @@
 
 Everything here is independent of the code under test where it can be: poses are turned into
 homogeneous matrices with scipy's :class:`~scipy.spatial.transform.Rotation`, not with
-:mod:`graph_opt.core.lie`, so a test that compares the two checks something.
+:mod:`graph_opt.core.graph.lie`, so a test that compares the two checks something.
 """
 
 from __future__ import annotations
@@ -21,12 +21,12 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
 import graph_opt
-from graph_opt.core.analysis import fim_criteria
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.fim import Frame
-from graph_opt.core.gauged import Method
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.base.kiefer import Criterion, Spectrum
+from graph_opt.core.criteria.analysis import fim_criteria
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import Frame
+from graph_opt.core.linalg.gauged import Method
 
 FloatArray = NDArray[np.float64]
 
@@ -82,7 +82,7 @@ def assert_at_most(low: float, high: float, rel: float, what: str) -> None:
 
 
 def pose_matrix(group: Group, pose: FloatArray) -> FloatArray:
-    """Homogeneous matrix of one pose row, via scipy (independent of graph_opt.core.lie)."""
+    """Homogeneous matrix of one pose row, via scipy (independent of graph_opt.core.graph.lie)."""
     pose = np.asarray(pose, dtype=float)
     if group is Group.SE2:
         c, s = math.cos(pose[2]), math.sin(pose[2])
@@ -269,11 +269,11 @@ def assert_growth_matches_prefix_criteria(
     """``run_experiment`` on ``graph`` against ``criteria`` of each evaluated prefix graph.
 
     Every evaluated step after the first must be certified and each of ``criteria`` of both
-    sides within ``rel`` of :func:`~graph_opt.core.analysis.fim_criteria` (by ``method``) and
-    ``laplacian_criteria`` of the graph grown so far. Returns the evaluated vertex counts.
+    sides within ``rel`` of :func:`~graph_opt.core.criteria.analysis.fim_criteria` (by ``method``)
+    and ``laplacian_criteria`` of the graph grown so far. Returns the evaluated vertex counts.
     """
-    from graph_opt.core.analysis import laplacian_criteria
-    from graph_opt.core.experiment import run_experiment
+    from graph_opt.core.criteria.analysis import laplacian_criteria
+    from graph_opt.core.growth.experiment import run_experiment
 
     result = run_experiment(graph, every=every)
     for step in result.steps[1:]:

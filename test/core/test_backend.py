@@ -10,17 +10,18 @@ import pytest
 import scipy.sparse as sp
 from graphs import dataset, random_poses, random_spd
 
-from graph_opt.core import backend, lie
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.errors import GraphError
-from graph_opt.core.fim import Frame, fim_matrix
-from graph_opt.core.gauged import BlockLaplacian
-from graph_opt.core.map_error import (
+from graph_opt.core.base.errors import GraphError
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph import lie
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.linalg.gauged import BlockLaplacian
+from graph_opt.core.loop import backend
+from graph_opt.core.loop.map_error import (
     absolute_trajectory_error,
     relative_pose_error,
     umeyama_alignment,
 )
-from graph_opt.core.pose_graph import Group, PoseGraph
 
 
 def test_hand_computed_ate_and_rpe() -> None:

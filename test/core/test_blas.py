@@ -1,4 +1,4 @@
-"""The executables' BLAS policy (:mod:`graph_opt.core.blas`) in a fresh process.
+"""The executables' BLAS policy (:mod:`graph_opt.core.base.blas`) in a fresh process.
 
 threadpoolctl limits only the libraries loaded when it looks, and the command line entered
 the limit before numpy was imported: BLAS then ran on every core. The check runs where no
@@ -15,7 +15,7 @@ import sys
 _PROBE = """
 import json, sys
 assert 'numpy' not in sys.modules
-from graph_opt.core.blas import single_threaded_blas
+from graph_opt.core.base.blas import single_threaded_blas
 with single_threaded_blas():
     import numpy, scipy.linalg, scipy.sparse.linalg
     from threadpoolctl import threadpool_info

@@ -12,9 +12,14 @@ from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 from graph_opt.commands.score import random_candidates
-from graph_opt.core.candidate_geometry import VertexIndex, _nearest, _row_norms, extension_batch
-from graph_opt.core.candidate_model import ExpectedGraphModel
-from graph_opt.core.synthetic import grid_world, random_walk_world
+from graph_opt.core.information.synthetic import grid_world, random_walk_world
+from graph_opt.core.scoring.candidate_geometry import (
+    VertexIndex,
+    _nearest,
+    _row_norms,
+    extension_batch,
+)
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
 
 
 def _nearest_by_lexsort(

@@ -15,10 +15,10 @@ import pytest
 import scipy.linalg as sla
 from graphs import assert_close, random_spd
 
-from graph_opt.core.analysis import analyse_graph
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
-from graph_opt.core.fim import Frame, fim_matrix
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.criteria.analysis import analyse_graph
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import Frame, fim_matrix
 
 
 def _chain(group: Group, n: int, seed: int) -> PoseGraph:

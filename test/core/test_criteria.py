@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from graph_opt.core.criteria import (
+from graph_opt.core.base.kiefer import (
     _LDL_CONDITION,
     ALL_CRITERIA,
     Criterion,

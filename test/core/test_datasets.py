@@ -10,10 +10,10 @@ from __future__ import annotations
 import pytest
 from graphs import assert_close, assert_criteria_close, dataset, dataset_fim_criteria
 
-from graph_opt.core.analysis import laplacian_criteria
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
-from graph_opt.core.fim import Frame, fim_matrix
-from graph_opt.core.gauged import Method
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.criteria.analysis import laplacian_criteria
+from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.linalg.gauged import Method
 
 
 @pytest.mark.parametrize(

@@ -8,15 +8,15 @@ import numpy as np
 import pytest
 
 from graph_opt.commands.score import random_candidates
-from graph_opt.core import edge_weights
-from graph_opt.core.candidate_model import ExpectedGraphModel, extend_graph
-from graph_opt.core.candidates import CandidateScorer, Utility
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, kiefer_matrix_norms
-from graph_opt.core.edge_weights import graph_edge_weights
-from graph_opt.core.fim import Frame, edge_information
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import FloatArray
-from graph_opt.core.synthetic import random_walk_world
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, kiefer_matrix_norms
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import FloatArray
+from graph_opt.core.information import edge_weights
+from graph_opt.core.information.edge_weights import graph_edge_weights
+from graph_opt.core.information.fim import Frame, edge_information
+from graph_opt.core.information.synthetic import random_walk_world
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel, extend_graph
+from graph_opt.core.scoring.candidates import CandidateScorer, Utility
 
 
 @pytest.fixture(autouse=True)

@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 from test_simulation import model, two_laps
 
-from graph_opt.core.candidate_geometry import expected_graph
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.errors import GraphError
-from graph_opt.core.exploration import (
+from graph_opt.core.base.errors import GraphError
+from graph_opt.core.base.kiefer import Criterion, Spectrum
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import Frame
+from graph_opt.core.information.laplacian import edge_weights, weighted_laplacian
+from graph_opt.core.loop.exploration import (
     ExplorationSimulation,
     ExploreUtility,
     explore,
@@ -20,11 +22,9 @@ from graph_opt.core.exploration import (
     normalised_d,
     run_exploration,
 )
-from graph_opt.core.fim import Frame
-from graph_opt.core.laplacian import edge_weights, weighted_laplacian
-from graph_opt.core.pose_graph import Group, PoseGraph
-from graph_opt.core.roadmap import Roadmap
-from graph_opt.core.strategies import DecisionScoring, Strategy
+from graph_opt.core.loop.roadmap import Roadmap
+from graph_opt.core.loop.strategies import DecisionScoring, Strategy
+from graph_opt.core.scoring.candidate_geometry import expected_graph
 
 
 def scoring() -> DecisionScoring:
@@ -172,7 +172,7 @@ def test_explore_report_schema_and_map_error() -> None:
 def test_map_error_falls_with_the_information() -> None:
     world = two_laps()
     run = run_exploration(Roadmap.of(world), Strategy.NEAREST, scoring())
-    from graph_opt.core.exploration import route_map_error
+    from graph_opt.core.loop.exploration import route_map_error
 
     loud = route_map_error(world, run, [0, 1, 2])
     quiet_world = PoseGraph.from_arrays(

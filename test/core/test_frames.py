@@ -21,11 +21,11 @@ from graphs import (
 from hypothesis import given
 from hypothesis import strategies as st
 
-from graph_opt.core import lie
-from graph_opt.core.analysis import fim_criteria, laplacian_bounds, laplacian_criteria
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
-from graph_opt.core.fim import Frame, edge_information
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.criteria.analysis import fim_criteria, laplacian_bounds, laplacian_criteria
+from graph_opt.core.graph import lie
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import Frame, edge_information
 
 # --- the adjoint from its definition -----------------------------------------------------
 
@@ -254,7 +254,7 @@ def test_reversed_parallel_edges_are_transformed_before_they_are_merged(
     group: Group, frame: Frame
 ) -> None:
     """``i -> k`` and ``k -> i`` between one pair: each part in its own frame, then summed."""
-    from graph_opt.core.experiment import run_experiment
+    from graph_opt.core.growth.experiment import run_experiment
 
     rng = np.random.default_rng(31 + group.dof)
     n = 7

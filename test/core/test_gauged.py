@@ -22,11 +22,11 @@ from graphs import (
 from hypothesis import given
 from hypothesis import strategies as st
 
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
-from graph_opt.core.fim import Frame, edge_information, fim_matrix, fisher_information
-from graph_opt.core.gauged import BlockLaplacian, Method
-from graph_opt.core.laplacian import laplacian_of_edges, weighted_laplacian
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import Frame, edge_information, fim_matrix, fisher_information
+from graph_opt.core.information.laplacian import laplacian_of_edges, weighted_laplacian
+from graph_opt.core.linalg.gauged import BlockLaplacian, Method
 
 ZERO_WHEN_DEGENERATE = (Criterion.D, Criterion.A, Criterion.E)
 I3 = np.diag([10.0, 10.0, 100.0])

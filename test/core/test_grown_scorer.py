@@ -6,15 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from graph_opt.core import edge_weights, kept_laplacians
-from graph_opt.core.agreement import candidate_batch, typical_spacing
-from graph_opt.core.candidate_model import ExpectedGraphModel
-from graph_opt.core.candidates import CandidateScorer, Utility
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.grown_scorer import MAX_GROWTH_VERTICES, GrownScorer
-from graph_opt.core.incremental import ExtensionScorer
-from graph_opt.core.pose_graph import FloatArray, PoseGraph
-from graph_opt.core.synthetic import random_walk_world
+from graph_opt.core.base.kiefer import Criterion, Spectrum
+from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
+from graph_opt.core.information import edge_weights, kept_laplacians
+from graph_opt.core.information.synthetic import random_walk_world
+from graph_opt.core.scoring.agreement import candidate_batch, typical_spacing
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
+from graph_opt.core.scoring.candidates import CandidateScorer, Utility
+from graph_opt.core.scoring.grown_scorer import MAX_GROWTH_VERTICES, GrownScorer
+from graph_opt.core.scoring.incremental import ExtensionScorer
 
 MODEL = ExpectedGraphModel()
 

@@ -1,4 +1,4 @@
-"""The growth's band (:mod:`graph_opt.core.growth_band`) against dense matrices.
+"""The growth's band (:mod:`graph_opt.core.growth.growth_band`) against dense matrices.
 
 The band kept vertex by vertex must be the band of the block Laplacian assembled densely
 from the same edges; its solves, shifted solves and Gershgorin bound must be those of the
@@ -13,14 +13,18 @@ import numpy as np
 import pytest
 from graphs import assert_growth_matches_prefix_criteria, dense_block_laplacian
 
-from graph_opt.core import growing_inverse
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.fim import Frame, edge_information
-from graph_opt.core.growing_inverse import GrowingInverse
-from graph_opt.core.growth import fim_growth, growth_order, laplacian_growth
-from graph_opt.core.growth_band import MAX_GROWTH_BAND, GrowthBand
-from graph_opt.core.pose_graph import PoseGraph
-from graph_opt.core.synthetic import chain_graph
+from graph_opt.core.base.kiefer import Criterion, Spectrum
+from graph_opt.core.graph.pose_graph import PoseGraph
+from graph_opt.core.growth.growing_inverse import GrowingInverse
+from graph_opt.core.growth.growth import (
+    fim_growth,
+    growing_inverse,
+    growth_order,
+    laplacian_growth,
+)
+from graph_opt.core.growth.growth_band import MAX_GROWTH_BAND, GrowthBand
+from graph_opt.core.information.fim import Frame, edge_information
+from graph_opt.core.information.synthetic import chain_graph
 
 
 def _random_spd(rng: np.random.Generator, count: int, b: int) -> np.ndarray:
@@ -196,8 +200,8 @@ def test_a_tree_inverse_without_dense_z_equals_the_dense_inverse() -> None:
 def test_a_chain_too_large_for_a_dense_inverse_grows_on_its_tree_and_band() -> None:
     """``N = 3 (n - 1)`` above ``MAX_DENSE_SIZE``: no dense ``Z`` may be formed, and before
     the tree and the band every step went to the rebuilt sparse matrix."""
-    from graph_opt.core.gauged import Method
-    from graph_opt.core.growth import MAX_DENSE_SIZE
+    from graph_opt.core.growth.growth import MAX_DENSE_SIZE
+    from graph_opt.core.linalg.gauged import Method
 
     n = MAX_DENSE_SIZE // 3 + 60
     criteria = [Criterion.D, Criterion.A, Criterion.E, Criterion.ETILDE]

@@ -1,4 +1,5 @@
-"""The growth's log-determinant check (:mod:`graph_opt.core.growth_checks`) against references.
+"""The growth's log-determinant check (:mod:`graph_opt.core.growth.growth_checks`) against
+references.
 
 The kept log-determinant of a Woodbury-updated inverse and the pivots of a fresh factorization
 are compared within what either can be trusted to (``||E||_2 tr(M^-1)``); the slow reference
@@ -12,10 +13,10 @@ import math
 import numpy as np
 from graphs import assert_growth_matches_prefix_criteria, dataset
 
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.fim import Frame
-from graph_opt.core.growth import fim_growth, growth_order
-from graph_opt.core.growth_checks import compare_log_dets, log_det_trust
+from graph_opt.core.base.kiefer import Criterion, Spectrum
+from graph_opt.core.growth.growth import fim_growth, growth_order
+from graph_opt.core.growth.growth_checks import compare_log_dets, log_det_trust
+from graph_opt.core.information.fim import Frame
 
 
 def test_log_det_trust_bounds_a_perturbation_of_a_known_matrix() -> None:
@@ -69,8 +70,8 @@ def test_an_accurate_kept_log_det_is_not_replaced_by_a_less_accurate_factored_on
 def test_etilde_of_a_long_chain_against_the_dense_reference() -> None:
     """A chain's top spectrum is clustered (relative gaps ~ 1 / n^2): Lanczos alone returned
     182 for the growth's E~ of a 1000-vertex chain (999.998); every step must be right."""
-    from graph_opt.core.gauged import Method
-    from graph_opt.core.synthetic import chain_graph
+    from graph_opt.core.information.synthetic import chain_graph
+    from graph_opt.core.linalg.gauged import Method
 
     steps = assert_growth_matches_prefix_criteria(
         chain_graph(1000), 333, Method.DENSE, [Criterion.ETILDE], 1e-8

@@ -28,13 +28,13 @@ from pathlib import Path
 import pytest
 from graphs import dataset
 
-from graph_opt.core.analysis import fim_criteria, laplacian_criteria
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
-from graph_opt.core.experiment import ExperimentResult, run_experiment
-from graph_opt.core.fim import Frame, Information, with_information
-from graph_opt.core.gauged import Method
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import PoseGraph
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.criteria.analysis import fim_criteria, laplacian_criteria
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import PoseGraph
+from graph_opt.core.growth.experiment import ExperimentResult, run_experiment
+from graph_opt.core.information.fim import Frame, Information, with_information
+from graph_opt.core.linalg.gauged import Method
 
 DATASETS = [
     'tinyGrid3D',
@@ -145,8 +145,8 @@ def test_whole_growth_matches_criteria_of_prefix_graphs(
 
 def test_a_corrupted_kept_inverse_is_caught_and_rebuilt() -> None:
     """A perturbation of ``Z`` the growth cannot see itself: the probe finds and repairs it."""
-    from graph_opt.core.fim import Frame as F
-    from graph_opt.core.growth import fim_growth, growth_order
+    from graph_opt.core.growth.growth import fim_growth, growth_order
+    from graph_opt.core.information.fim import Frame as F
 
     graph = dataset('MITb').induced_by_first(120)
     state = fim_growth(growth_order(graph), F.LOCAL, Spectrum.ANCHORED)

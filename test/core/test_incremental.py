@@ -15,19 +15,19 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import graph_opt
-from graph_opt.core import batched_extensions
-from graph_opt.core.analysis import fim_criteria, laplacian_criteria
-from graph_opt.core.candidate_model import ExpectedGraphModel
-from graph_opt.core.candidates import Scoring, Utility, score_candidates
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
-from graph_opt.core.experiment import run_experiment
-from graph_opt.core.fim import Frame
-from graph_opt.core.incremental import ExtensionScorer
-from graph_opt.core.io import read_g2o
-from graph_opt.core.laplacian import laplacian_of_edges
-from graph_opt.core.pose_graph import Group, PoseGraph
-from graph_opt.core.selected_inverse import PartialInverse
-from graph_opt.core.synthetic import grid_world
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.criteria.analysis import fim_criteria, laplacian_criteria
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.growth.experiment import run_experiment
+from graph_opt.core.information.fim import Frame
+from graph_opt.core.information.laplacian import laplacian_of_edges
+from graph_opt.core.information.synthetic import grid_world
+from graph_opt.core.linalg.selected_inverse import PartialInverse
+from graph_opt.core.scoring import batched_extensions
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
+from graph_opt.core.scoring.candidates import Scoring, Utility, score_candidates
+from graph_opt.core.scoring.incremental import ExtensionScorer
 
 DATA = Path(graph_opt.__file__).parent / 'data'
 TOLERANCE = {
@@ -269,7 +269,7 @@ def test_partial_inverse_blocks_equal_the_dense_inverse(seed: int, size: int) ->
 @pytest.mark.parametrize('spectrum', list(Spectrum))
 @pytest.mark.parametrize('name', ['MITb', 'INTEL'])
 def test_a_random_batch_scores_as_the_rebuild(name: str, spectrum: Spectrum) -> None:
-    from graph_opt.core.agreement import candidate_batch, dataset_model, typical_spacing
+    from graph_opt.core.scoring.agreement import candidate_batch, dataset_model, typical_spacing
 
     graph = read_g2o(DATA / f'{name}.g2o').induced_by_first(500)
     spacing = typical_spacing(graph)
@@ -295,14 +295,14 @@ def test_a_random_batch_scores_as_the_rebuild(name: str, spectrum: Spectrum) -> 
     ],
 )
 def test_expected_fim_criteria_equal_rebuild(name: str, frame: Frame, spectrum: Spectrum) -> None:
-    from graph_opt.core.agreement import (
+    from graph_opt.core.scoring.agreement import (
         candidate_batch,
         dataset_model,
         expected_fim_criteria,
         typical_spacing,
     )
-    from graph_opt.core.candidate_model import extend_graph
-    from graph_opt.core.candidates import CandidateScorer
+    from graph_opt.core.scoring.candidate_model import extend_graph
+    from graph_opt.core.scoring.candidates import CandidateScorer
 
     graph = read_g2o(DATA / f'{name}.g2o').induced_by_first(120)
     spacing = typical_spacing(graph)
@@ -332,7 +332,7 @@ def test_a_single_vertex_graph_extends_under_every_criterion() -> None:
 def test_long_batches_are_scored_in_chunks_with_the_same_results(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from graph_opt.core.agreement import candidate_batch, dataset_model, typical_spacing
+    from graph_opt.core.scoring.agreement import candidate_batch, dataset_model, typical_spacing
 
     graph = read_g2o(DATA / 'MITb.g2o').induced_by_first(400)
     spacing = typical_spacing(graph)

@@ -10,8 +10,7 @@ import numpy as np
 import pytest
 from graphs import DATA, dataset, matrix_pose, pose_matrix, random_transform
 
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.errors import (
+from graph_opt.core.base.errors import (
     BagError,
     FrameError,
     GraphError,
@@ -20,9 +19,10 @@ from graph_opt.core.errors import (
     MessageError,
     ParseError,
 )
-from graph_opt.core.fim import Frame, edge_information, fim_matrix
-from graph_opt.core.io import parse_g2o, parse_g2o_file, read_g2o, read_g2o_file
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.io import parse_g2o, parse_g2o_file, read_g2o, read_g2o_file
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import Frame, edge_information, fim_matrix
 
 SE2_INFO = '10 0 0 10 0 100'
 SE3_INFO = ' '.join('100' if r == c else '0' for r in range(6) for c in range(r, 6))
@@ -390,7 +390,7 @@ def _relabelled(text: str, new_id: dict[int, int]) -> str:
 
 
 def test_fix_line_makes_its_vertex_the_anchor() -> None:
-    from graph_opt.core.analysis import analyse_graph
+    from graph_opt.core.criteria.analysis import analyse_graph
 
     free = parse_g2o(LOOP_SE2)
     fixed = parse_g2o_file(LOOP_SE2 + 'FIX 2\n')
@@ -440,7 +440,7 @@ def test_gauge_edges_swap_the_anchor_with_vertex_zero() -> None:
 
 
 def test_fisher_information_keeps_vertex_order_with_a_fixed_vertex() -> None:
-    from graph_opt.core.fim import fisher_information
+    from graph_opt.core.information.fim import fisher_information
 
     fixed = parse_g2o(LOOP_SE2 + 'FIX 2\n')
     free = parse_g2o(LOOP_SE2)
@@ -482,7 +482,7 @@ INDEFINITE_SE2 = '1 5 0 1 0 100'
 
 
 def test_repair_information_projects_onto_the_psd_cone() -> None:
-    from graph_opt.core.pose_graph import information_problems, repair_information
+    from graph_opt.core.graph.pose_graph import information_problems, repair_information
 
     rng = np.random.default_rng(3)
     q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
@@ -512,8 +512,8 @@ def test_repair_information_projects_onto_the_psd_cone() -> None:
 
 
 def test_repair_information_flag_of_the_reader(tmp_path: Path) -> None:
-    from graph_opt.core.analysis import analyse_graph
-    from graph_opt.core.pose_graph import repair_information
+    from graph_opt.core.criteria.analysis import analyse_graph
+    from graph_opt.core.graph.pose_graph import repair_information
 
     text = LOOP_SE2.replace('0 1 1 0 0 10 1 0 20 0 300', f'0 1 1 0 0 {INDEFINITE_SE2}')
     text = text.replace('2 3 -1 0 0.5 10 0 0 10 0 50', f'2 3 -1 0 0.5 {INDEFINITE_SE2}')

@@ -10,16 +10,16 @@ import pytest
 import scipy.sparse as sp
 
 from graph_opt.commands.score import random_candidates
-from graph_opt.core import edge_weights, kept_laplacians
-from graph_opt.core.candidate_model import ExpectedGraphModel
-from graph_opt.core.candidates import CandidateScorer, Utility
-from graph_opt.core.criteria import Criterion, kiefer_matrix_norms
-from graph_opt.core.fim import Frame, edge_information
-from graph_opt.core.gauged import BlockLaplacian, scalar_reduced_upper
-from graph_opt.core.graph_structure import is_connected
-from graph_opt.core.kept_laplacians import connects_appended, kept_laplacian
-from graph_opt.core.pose_graph import FloatArray, IntArray
-from graph_opt.core.synthetic import random_walk_world
+from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
+from graph_opt.core.graph.graph_structure import is_connected
+from graph_opt.core.graph.pose_graph import FloatArray, IntArray
+from graph_opt.core.information import edge_weights, kept_laplacians
+from graph_opt.core.information.fim import Frame, edge_information
+from graph_opt.core.information.kept_laplacians import connects_appended, kept_laplacian
+from graph_opt.core.information.synthetic import random_walk_world
+from graph_opt.core.linalg.gauged import BlockLaplacian, scalar_reduced_upper
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
+from graph_opt.core.scoring.candidates import CandidateScorer, Utility
 
 
 def _growing_walk() -> tuple[IntArray, FloatArray]:
@@ -125,7 +125,7 @@ def test_only_the_last_two_graphs_are_kept() -> None:
 def test_new_weights_on_the_same_edges_refactor_in_the_kept_order() -> None:
     """The kept factor hands its solver over (numeric refactorization only); the result is the
     from-scratch factor bit for bit, and the kept factor still solves, with a solver of its own."""
-    from graph_opt.core.ordering import QdldlLU
+    from graph_opt.core.linalg.ordering import QdldlLU
 
     edges, weights = _growing_walk()
     first = kept_laplacian(900, edges, weights)

@@ -1,7 +1,7 @@
 """D of long extensions (banded Schur complement or sparse refactoring) equals the rebuild.
 
 References: the expected graph's reduced Laplacian rebuilt from its edges
-(:func:`~graph_opt.core.laplacian.laplacian_of_edges`) and, for the small graphs of the
+(:func:`~graph_opt.core.information.laplacian.laplacian_of_edges`) and, for the small graphs of the
 property test, numpy's dense ``slogdet`` of that matrix. Tolerance 1e-9 relative on D.
 """
 
@@ -15,13 +15,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import graph_opt
-import graph_opt.core.long_extensions as long_extensions
-from graph_opt.core.candidates import Scoring, Utility, score_candidates
-from graph_opt.core.criteria import Criterion, Spectrum
-from graph_opt.core.incremental import ExtensionScorer
-from graph_opt.core.io import read_g2o
-from graph_opt.core.laplacian import laplacian_of_edges
-from graph_opt.core.long_extensions import LongRoute, choose_route, long_log_dets
+import graph_opt.core.scoring.long_extensions as long_extensions
+from graph_opt.core.base.kiefer import Criterion, Spectrum
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.information.laplacian import laplacian_of_edges
+from graph_opt.core.scoring.candidates import Scoring, Utility, score_candidates
+from graph_opt.core.scoring.incremental import ExtensionScorer
+from graph_opt.core.scoring.long_extensions import LongRoute, choose_route, long_log_dets
 
 DATA = Path(graph_opt.__file__).parent / 'data'
 
@@ -130,7 +130,7 @@ def test_paths_of_hundreds_of_vertices_along_mitb_score_as_the_rebuild(
     route: LongRoute | None, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Long paths back along the driven roads (many loop closures) and short ones."""
-    from graph_opt.core.agreement import dataset_model, typical_spacing
+    from graph_opt.core.scoring.agreement import dataset_model, typical_spacing
 
     graph = read_g2o(DATA / 'MITb.g2o').induced_by_first(300)
     spacing = typical_spacing(graph)

@@ -16,7 +16,7 @@ CORE = Path(graph_opt.core.__file__).parent
 _PROBE = """
 import importlib, json, pkgutil, sys
 import graph_opt.core as core
-names = sorted(m.name for m in pkgutil.iter_modules(core.__path__, core.__name__ + '.'))
+names = sorted(m.name for m in pkgutil.walk_packages(core.__path__, core.__name__ + '.'))
 for name in names:
     importlib.import_module(name)
 print(json.dumps({'imported': names, 'loaded': sorted(sys.modules)}))
@@ -37,10 +37,16 @@ def test_importing_every_core_module_loads_no_middleware() -> None:
     )
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout.strip().splitlines()[-1])
-    expected = {f'graph_opt.core.{p.stem}' for p in CORE.glob('*.py') if p.stem != '__init__'}
+    expected = {
+        '.'.join(('graph_opt', 'core', *p.relative_to(CORE).with_suffix('').parts)).removesuffix(
+            '.__init__'
+        )
+        for p in CORE.rglob('*.py')
+        if p != CORE / '__init__.py'
+    }
     assert set(report['imported']) == expected
     loaded = report['loaded']
-    assert 'graph_opt.core.gauged' in loaded
+    assert 'graph_opt.core.linalg.gauged' in loaded
     middleware = [m for m in loaded if _is_middleware(m)]
     assert middleware == [], f'the core pulled in {middleware}'
     # The SLAM back end and the trajectory tools load only when a map error is asked for.

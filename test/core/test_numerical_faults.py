@@ -33,17 +33,17 @@ from graphs import (
     random_spd,
 )
 
-from graph_opt.core.analysis import fim_criteria, laplacian_criteria
-from graph_opt.core.candidate_model import ExpectedGraphModel
-from graph_opt.core.candidates import CandidateScorer, Scoring, Utility, score_candidates
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum
-from graph_opt.core.errors import GraphError, ParseError
-from graph_opt.core.experiment import run_experiment
-from graph_opt.core.fim import Frame, fim_matrix
-from graph_opt.core.gauged import Method
-from graph_opt.core.io import parse_g2o
-from graph_opt.core.laplacian import laplacian_of_edges
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.base.errors import GraphError, ParseError
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.criteria.analysis import fim_criteria, laplacian_criteria
+from graph_opt.core.graph.io import parse_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.growth.experiment import run_experiment
+from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.information.laplacian import laplacian_of_edges
+from graph_opt.core.linalg.gauged import Method
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
+from graph_opt.core.scoring.candidates import CandidateScorer, Scoring, Utility, score_candidates
 
 ZERO_WHEN_DEGENERATE = (Criterion.D, Criterion.A, Criterion.E)
 FINITE_ALWAYS = (Criterion.T, Criterion.ETILDE)
@@ -124,7 +124,7 @@ def test_near_singular_edge_fim_sparse_equals_exact_rational_value(seed: int) ->
     """The sparse path's A-opt (refined solves) is within 1e-6 of exact at condition 2.4e11.
 
     1e-6 is the certification level
-    (:data:`~graph_opt.core.gauged_operator.CERTIFIED_RESIDUAL`). The
+    (:data:`~graph_opt.core.linalg.gauged_operator.CERTIFIED_RESIDUAL`). The
     float64 square-root form of an edge of condition 2.4e11 is itself rounded by about
     ``eps cond = 5e-5`` in its weak direction, so the last digits vary with the processor's
     kernels: measured on seeds 0-5, 1e-9 to 4.7e-7 (seed 0: 1.4e-8 on one machine, below 1e-8

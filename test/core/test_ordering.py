@@ -6,12 +6,19 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from graph_opt.core.block_factor import Factor
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.fim import Frame, fim_matrix
-from graph_opt.core.gauged import BlockLaplacian
-from graph_opt.core.laplacian import laplacian_of_edges
-from graph_opt.core.ordering import (
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.pose_graph import PoseGraph
+from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.information.laplacian import laplacian_of_edges
+from graph_opt.core.information.synthetic import (
+    chain_graph,
+    grid_world,
+    random_walk_world,
+    star_graph,
+)
+from graph_opt.core.linalg.block_factor import Factor
+from graph_opt.core.linalg.gauged import BlockLaplacian
+from graph_opt.core.linalg.ordering import (
     Ordering,
     QdldlLU,
     amd_order,
@@ -22,9 +29,7 @@ from graph_opt.core.ordering import (
     pattern_order,
     vertex_order,
 )
-from graph_opt.core.pose_graph import PoseGraph
-from graph_opt.core.selected_inverse import PartialInverse, filled_pattern
-from graph_opt.core.synthetic import chain_graph, grid_world, random_walk_world, star_graph
+from graph_opt.core.linalg.selected_inverse import PartialInverse, filled_pattern
 
 GRAPHS = {
     'walk': lambda: random_walk_world(300, seed=3),

@@ -26,24 +26,24 @@ from graphs import (
 from hypothesis import given
 from hypothesis import strategies as st
 
-from graph_opt.core.analysis import fim_criteria, laplacian_bounds, laplacian_criteria
-from graph_opt.core.criteria import (
+from graph_opt.core.base.kiefer import (
     ALL_CRITERIA,
     Criterion,
     Spectrum,
     kiefer_matrix_norms,
     kiefer_mean,
 )
-from graph_opt.core.fim import Frame, fim_matrix
-from graph_opt.core.gauged import Method
-from graph_opt.core.laplacian import edge_weights, laplacian_of_edges
-from graph_opt.core.pose_graph import Group, PoseGraph
-from graph_opt.core.spectral import (
+from graph_opt.core.criteria.analysis import fim_criteria, laplacian_bounds, laplacian_criteria
+from graph_opt.core.criteria.spectral import (
     algebraic_connectivity,
     average_weighted_degree,
     kirchhoff_index,
     log_spanning_tree_count,
 )
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.information.laplacian import edge_weights, laplacian_of_edges
+from graph_opt.core.linalg.gauged import Method
 
 SE3_PHI = random_spd(np.random.default_rng(46), 6, condition=50.0)
 

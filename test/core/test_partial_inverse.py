@@ -9,10 +9,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from threadpoolctl import threadpool_limits
 
-from graph_opt.core import selected_inverse
-from graph_opt.core.laplacian import laplacian_of_edges
-from graph_opt.core.selected_inverse import PartialInverse, _dense_is_cheaper
-from graph_opt.core.synthetic import random_walk_world
+from graph_opt.core.information.laplacian import laplacian_of_edges
+from graph_opt.core.information.synthetic import random_walk_world
+from graph_opt.core.linalg import selected_inverse
+from graph_opt.core.linalg.selected_inverse import PartialInverse, _dense_is_cheaper
 
 
 def _partial(size: int, seed: int) -> tuple[PartialInverse, np.ndarray]:

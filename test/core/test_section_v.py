@@ -10,22 +10,22 @@ import numpy as np
 import pytest
 from graphs import PHI_BAR, assert_at_most, random_spd
 
-from graph_opt.core.analysis import analyse_graph
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
-from graph_opt.core.errors import GraphError
-from graph_opt.core.experiment import ExperimentResult, ExperimentStep, run_experiment
-from graph_opt.core.fim import (
+from graph_opt.core.base.errors import GraphError
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
+from graph_opt.core.criteria.analysis import analyse_graph
+from graph_opt.core.graph.lie import homogeneous_inverse, se2_adjoint, se2_to_matrix
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.growth.experiment import ExperimentResult, ExperimentStep, run_experiment
+from graph_opt.core.growth.growth import Weighting, first_loop_vertex, until_first_loop
+from graph_opt.core.information.fim import (
     Frame,
     Information,
     constant_information,
     fim_matrix,
     with_information,
 )
-from graph_opt.core.gauged import Method
-from graph_opt.core.growth import Weighting, first_loop_vertex, until_first_loop
-from graph_opt.core.lie import homogeneous_inverse, se2_adjoint, se2_to_matrix
-from graph_opt.core.pose_graph import Group, PoseGraph
-from graph_opt.core.synthetic import stiff_lever_graph
+from graph_opt.core.information.synthetic import stiff_lever_graph
+from graph_opt.core.linalg.gauged import Method
 
 
 def chain_graph(

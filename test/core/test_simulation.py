@@ -7,21 +7,21 @@ from collections.abc import Sequence
 import numpy as np
 import pytest
 
-from graph_opt.core.analysis import fim_criteria
-from graph_opt.core.candidate_model import ExpectedGraphModel
-from graph_opt.core.candidates import Utility, score_candidates
-from graph_opt.core.criteria import ALL_CRITERIA, Criterion
-from graph_opt.core.errors import GraphError
-from graph_opt.core.pose_graph import Group, PoseGraph
-from graph_opt.core.roadmap import ActiveSlamSimulation, Candidate, CandidateKind, Roadmap
-from graph_opt.core.simulation import run_strategy, simulate
-from graph_opt.core.strategies import (
+from graph_opt.core.base.errors import GraphError
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion
+from graph_opt.core.criteria.analysis import fim_criteria
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.loop.roadmap import ActiveSlamSimulation, Candidate, CandidateKind, Roadmap
+from graph_opt.core.loop.simulation import run_strategy, simulate
+from graph_opt.core.loop.strategies import (
     DecisionScoring,
     Strategy,
     decider_for,
     fim_utilities,
     laplacian_utilities,
 )
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
+from graph_opt.core.scoring.candidates import Utility, score_candidates
 
 SIDE = 4
 LAP = 4 * SIDE

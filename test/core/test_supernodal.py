@@ -6,9 +6,16 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from graph_opt.core import supernodal
-from graph_opt.core.fim import Frame, fim_matrix
-from graph_opt.core.ordering import (
+from graph_opt.core.graph.pose_graph import PoseGraph
+from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.information.synthetic import (
+    chain_graph,
+    grid_world,
+    random_walk_world,
+    star_graph,
+)
+from graph_opt.core.linalg import supernodal
+from graph_opt.core.linalg.ordering import (
     EliminationOrder,
     Ordering,
     amd_order,
@@ -16,10 +23,8 @@ from graph_opt.core.ordering import (
     elimination_tree,
     factorize,
 )
-from graph_opt.core.pose_graph import PoseGraph
-from graph_opt.core.selected_inverse import filled_pattern, selected_inverse_diagonal
-from graph_opt.core.supernodal import Supernodes, supernodal_inverse_diagonal
-from graph_opt.core.synthetic import chain_graph, grid_world, random_walk_world, star_graph
+from graph_opt.core.linalg.selected_inverse import filled_pattern, selected_inverse_diagonal
+from graph_opt.core.linalg.supernodal import Supernodes, supernodal_inverse_diagonal
 
 GRAPHS = {
     'walk': lambda: random_walk_world(400, seed=4),
@@ -150,7 +155,7 @@ def test_int32_indices_of_a_large_factor() -> None:
     """A 62,500-vertex grid's scalar ``L_gamma`` (qdldl, int32 indices): products of row
     indices pass 2^31 (main's per-column loop overflowed there, off by 40x on a 100,000-vertex
     walk); the diagonal still equals refined solves."""
-    from graph_opt.core.laplacian import laplacian_of_edges
+    from graph_opt.core.information.laplacian import laplacian_of_edges
 
     graph = grid_world(250, 250, seed=0)
     weights = np.random.default_rng(2).uniform(0.5, 2.0, graph.edge_count)

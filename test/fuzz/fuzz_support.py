@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 
-from graph_opt.core.pose_graph import PoseGraph
+from graph_opt.core.graph.pose_graph import PoseGraph
 
 #: ``target -> outcome -> number of inputs`` (outcome: ``ok`` or the error class's name).
 COUNTS: defaultdict[str, Counter[str]] = defaultdict(Counter)

@@ -29,9 +29,9 @@ from fuzz_support import (  # noqa: F401 (report_counts: autouse fixture)
 from hypothesis import given
 from hypothesis import strategies as st
 
-from graph_opt.core.errors import ParseError
-from graph_opt.core.io import parse_g2o, read_g2o
-from graph_opt.core.pose_graph import Group
+from graph_opt.core.base.errors import ParseError
+from graph_opt.core.graph.io import parse_g2o, read_g2o
+from graph_opt.core.graph.pose_graph import Group
 
 SOURCE = 'fuzz.g2o'
 TAGS = ('VERTEX_SE2', 'EDGE_SE2', 'VERTEX_SE3:QUAT', 'EDGE_SE3:QUAT')

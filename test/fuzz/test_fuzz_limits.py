@@ -14,7 +14,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
-from graph_opt.core.errors import LimitError, MessageError
+from graph_opt.core.base.errors import LimitError, MessageError
 from graph_opt.ros.conversions import Limits, candidates_message, rosbags_output_types
 from graph_opt.ros.conversions.candidates import candidates_from_markers
 from graph_opt.ros.conversions.serialized import check_serialized, path_pose_count

@@ -33,9 +33,9 @@ from fuzz_support import (  # noqa: F401 (report_counts: autouse fixture)
 from hypothesis import given
 from hypothesis import strategies as st
 
-from graph_opt.core.errors import LimitError, MessageError
-from graph_opt.core.fim import CONSTANT_INFORMATION_SE2
-from graph_opt.core.pose_graph import Group
+from graph_opt.core.base.errors import LimitError, MessageError
+from graph_opt.core.graph.pose_graph import Group
+from graph_opt.core.information.fim import CONSTANT_INFORMATION_SE2
 from graph_opt.ros import conversions as cv
 from graph_opt.ros.conversions import Limits, RtabmapProjection
 from graph_opt.ros.message_definitions import jazzy_typestore

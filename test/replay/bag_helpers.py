@@ -4,7 +4,7 @@
 its engine or converters: graphs come from the g2o dataset the bag was made from (a prefix of
 it, as the SLAM run grew), candidates from the recorded markers' points, and scoring from
 :meth:`graph_opt.ros.settings.ServerSettings.score` (the core's
-:func:`~graph_opt.core.candidates.score_candidates` with the server's settings) directly.
+:func:`~graph_opt.core.scoring.candidates.score_candidates` with the server's settings) directly.
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 from rosbags.highlevel import AnyReader
 
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.replay.bag_writer import BagRecorder, Storage
 from graph_opt.ros.message_definitions import jazzy_typestore
 from graph_opt.ros.settings import ServerSettings

@@ -20,7 +20,7 @@ from mcap.writer import CompressionType
 from test_compressed_bags import mcap_copy
 
 from graph_opt.commands.entry_points import main
-from graph_opt.core.errors import BagError
+from graph_opt.core.base.errors import BagError
 from graph_opt.replay.bag_writer import Storage
 from graph_opt.replay.mcap_salvage import salvage_mcap
 from graph_opt.replay.replay import ReplayFault, ReplayResult, replay

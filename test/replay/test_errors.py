@@ -13,7 +13,7 @@ import pytest
 from bag_helpers import BAGS, recorded_messages
 
 from graph_opt.commands.entry_points import main
-from graph_opt.core.errors import BagError
+from graph_opt.core.base.errors import BagError
 from graph_opt.replay.bag_writer import BagRecorder
 from graph_opt.replay.replay import ReplayFault, replay
 from graph_opt.ros.message_definitions import jazzy_typestore

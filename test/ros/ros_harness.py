@@ -45,7 +45,7 @@ def slow_city_batch(count: int = 100) -> tuple[Any, list[Any]]:
     under D, A and E (the slow-scoring tests)."""
     import numpy as np
 
-    from graph_opt.core.io import read_g2o
+    from graph_opt.core.graph.io import read_g2o
 
     city = read_g2o(REPO / 'graph_opt' / 'data' / 'city10000.g2o')
     assert city.poses is not None

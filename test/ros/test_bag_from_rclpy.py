@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from graph_opt.core.io import read_g2o
+from graph_opt.core.graph.io import read_g2o
 from graph_opt.replay.bag_writer import BagRecorder, Storage
 from graph_opt.replay.replay import replay
 from graph_opt.ros import conversions

@@ -13,11 +13,11 @@ from typing import Any
 import numpy as np
 import pytest
 
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.errors import FrameMismatchError, LimitError, MessageError
-from graph_opt.core.fim import CONSTANT_INFORMATION_SE2
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.base.errors import FrameMismatchError, LimitError, MessageError
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.information.fim import CONSTANT_INFORMATION_SE2
 from graph_opt.ros import conversions as cv
 from graph_opt.ros.conversions import Limits, RtabmapProjection
 from graph_opt.ros.message_definitions import jazzy_typestore

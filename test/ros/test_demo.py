@@ -18,14 +18,14 @@ import pytest
 from ros_harness import REPO, Peer, ServerProcess, domain_id, ros_environment
 
 from graph_opt.commands.simulate import scoring_from_settings
-from graph_opt.core.backend import IncrementalBackend
-from graph_opt.core.candidates import best_candidate
-from graph_opt.core.io import read_g2o
-from graph_opt.core.lie import se2_from_matrix
-from graph_opt.core.map_error import absolute_trajectory_error, relative_pose_error
-from graph_opt.core.roadmap import ActiveSlamSimulation, Roadmap
-from graph_opt.core.simulation import simulate
-from graph_opt.core.strategies import Strategy, laplacian_utilities
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.lie import se2_from_matrix
+from graph_opt.core.loop.backend import IncrementalBackend
+from graph_opt.core.loop.map_error import absolute_trajectory_error, relative_pose_error
+from graph_opt.core.loop.roadmap import ActiveSlamSimulation, Roadmap
+from graph_opt.core.loop.simulation import simulate
+from graph_opt.core.loop.strategies import Strategy, laplacian_utilities
+from graph_opt.core.scoring.candidates import best_candidate
 from graph_opt.ros import conversions
 
 pytest.importorskip('rclpy')
@@ -172,8 +172,8 @@ def test_no_answer_is_an_error_naming_the_topic(tmp_path: Path) -> None:
 
 
 def test_the_slam_simulator_drives_only_candidate_paths() -> None:
-    from graph_opt.core.errors import GraphOptError
-    from graph_opt.core.roadmap import ActiveSlamSimulation, Roadmap
+    from graph_opt.core.base.errors import GraphOptError
+    from graph_opt.core.loop.roadmap import ActiveSlamSimulation, Roadmap
     from graph_opt.ros.demo_slam import DRIVE_TOPIC, candidate_through, path_message, path_points
 
     simulation = ActiveSlamSimulation(Roadmap.of(read_g2o(DATASET)))

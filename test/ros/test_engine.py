@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.ros import conversions
 from graph_opt.ros.engine import InputKind, ScoringJob, Status, UtilityEngine
 from graph_opt.ros.reliability import Counters, RejectReason, ScoringQueue
@@ -102,7 +102,7 @@ def test_candidates_in_another_frame_are_rejected_as_wrong_frame() -> None:
 
 
 def test_the_explorb_layout_is_read_when_asked_for() -> None:
-    from graph_opt.core.io import read_g2o
+    from graph_opt.core.graph.io import read_g2o
     from graph_opt.ros.conversions import explorb_graph_messages
 
     graph = read_g2o(conversions.__file__.rsplit('/ros/', 1)[0] + '/data/tinyGrid3D.g2o')

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 from ros_harness import REPO, Peer, ServerProcess
 
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.ros import conversions
 from graph_opt.ros.settings import default_parameters, settings_from_parameters
 

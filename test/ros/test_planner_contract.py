@@ -20,8 +20,8 @@ import pytest
 from ros_harness import REPO, Peer, ServerProcess
 from test_foreign_clients import candidate_markers, expected, labelled_messages, small_graph
 
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
 
 pytest.importorskip('rclpy')
 

@@ -17,8 +17,8 @@ import pytest
 from ros_harness import REPO, Peer, ServerProcess, slow_city_batch
 from test_utility_server import PARAMS_FILE, Channels, expected_utilities
 
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.ros import conversions
 from graph_opt.ros.reliability import RejectReason
 from graph_opt.ros.settings import ServerSettings

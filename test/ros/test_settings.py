@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 import yaml
 
-from graph_opt.core.candidates import Utility
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.fim import CONSTANT_INFORMATION_SE2
-from graph_opt.core.pose_graph import Group
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.pose_graph import Group
+from graph_opt.core.information.fim import CONSTANT_INFORMATION_SE2
+from graph_opt.core.scoring.candidates import Utility
 from graph_opt.ros.parameters import PARAMETER_NAMES, PARAMETERS, GraphDurability
 from graph_opt.ros.settings import default_parameters, settings_from_parameters
 

@@ -13,10 +13,10 @@ import yaml
 from ros_harness import REPO, SERVER_EXECUTABLE, Peer, ServerProcess, ros_environment
 from scipy.spatial import cKDTree
 
-from graph_opt.core.candidate_geometry import candidate_extension
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.io import read_g2o
-from graph_opt.core.pose_graph import Group, PoseGraph
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.io import read_g2o
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
+from graph_opt.core.scoring.candidate_geometry import candidate_extension
 from graph_opt.ros import conversions
 from graph_opt.ros.settings import ServerSettings, settings_from_parameters
 
@@ -427,9 +427,9 @@ def test_a_graph_growing_by_keyframes_scores_as_the_core(
 ) -> None:
     """A SLAM node publishing per keyframe: MITb's first 700 vertices, then 701, 704 and 712
     (its edges in the order they were made). The server scores the grown graphs on the 700
-    vertices' factorization (``graph_opt.core.grown_scorer``); the core here factors each one
-    (nothing kept), and both agree to rounding."""
-    from graph_opt.core import edge_weights
+    vertices' factorization (``graph_opt.core.scoring.grown_scorer``); the core here factors each
+    one (nothing kept), and both agree to rounding."""
+    from graph_opt.core.information import edge_weights
 
     whole = read_g2o(REPO / 'graph_opt' / 'data' / 'MITb.g2o')
     ordered = whole.select_edges(np.argsort(whole.edges.max(axis=1), kind='stable'))

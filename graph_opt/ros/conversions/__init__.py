@@ -14,10 +14,10 @@ One module per message family, the shared checks in :mod:`.validation`:
 * :mod:`.candidates`: candidate batches (MarkerArray, nav_msgs/Path);
 * :mod:`.outputs`: the server's outputs and the messages its peers publish.
 
-Every bad input raises :class:`~graph_opt.core.errors.MessageError` naming the topic and the
-field, :class:`~graph_opt.core.errors.LimitError` when a configured size limit is exceeded, or
-:class:`~graph_opt.core.errors.FrameMismatchError` for a message in another frame. This package
-imports no ROS package until :func:`ros_output_types` is called.
+Every bad input raises :class:`~graph_opt.core.base.errors.MessageError` naming the topic and the
+field, :class:`~graph_opt.core.base.errors.LimitError` when a configured size limit is exceeded, or
+:class:`~graph_opt.core.base.errors.FrameMismatchError` for a message in another frame. This
+package imports no ROS package until :func:`ros_output_types` is called.
 """
 
 from graph_opt.ros.conversions.candidates import (

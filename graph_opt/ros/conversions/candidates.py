@@ -7,10 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core import lie
-from graph_opt.core.errors import LimitError, MessageError
-from graph_opt.core.limits import coordinate_problem
-from graph_opt.core.pose_graph import FloatArray, IntArray
+from graph_opt.core.base.errors import LimitError, MessageError
+from graph_opt.core.base.limits import coordinate_problem
+from graph_opt.core.graph import lie
+from graph_opt.core.graph.pose_graph import FloatArray, IntArray
 from graph_opt.ros.conversions.validation import (
     ADD,
     DELETE,

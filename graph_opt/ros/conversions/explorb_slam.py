@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core import lie
-from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph
+from graph_opt.core.graph import lie
+from graph_opt.core.graph.pose_graph import FloatArray, Group, PoseGraph
 from graph_opt.ros.conversions.labelled import EdgeTable, VertexTable, edge_table, vertex_table
 from graph_opt.ros.conversions.validation import NO_LIMITS, Limits, integer_ids, strided_table
 

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.errors import MessageError
-from graph_opt.core.pose_graph import FloatArray, Group, IntArray, PoseGraph
+from graph_opt.core.base.errors import MessageError
+from graph_opt.core.graph.pose_graph import FloatArray, Group, IntArray, PoseGraph
 from graph_opt.ros.conversions.validation import (
     NO_LIMITS,
     Limits,

@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.candidate_geometry import segment_headings
-from graph_opt.core.criteria import Criterion
-from graph_opt.core.errors import GraphError
-from graph_opt.core.pose_graph import FloatArray, IntArray, PoseGraph
+from graph_opt.core.base.errors import GraphError
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.pose_graph import FloatArray, IntArray, PoseGraph
+from graph_opt.core.scoring.candidate_geometry import segment_headings
 from graph_opt.ros.conversions.candidates import CandidateBatch
 from graph_opt.ros.conversions.explorb_slam import explorb_tables
 from graph_opt.ros.conversions.labelled import (

@@ -7,8 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from graph_opt.core.errors import MessageError
-from graph_opt.core.pose_graph import Group, PoseGraph, information_problems
+from graph_opt.core.base.errors import MessageError
+from graph_opt.core.graph.pose_graph import Group, PoseGraph, information_problems
 from graph_opt.ros.conversions.validation import (
     NO_LIMITS,
     Limits,
@@ -52,13 +52,13 @@ def graph_from_map_graph(
 
     Each link's ``information`` is a ``6 x 6`` row-major FIM over ``x, y, z, roll, pitch, yaw``
     in the frame of ``from_id``. ``SE3`` keeps it whole (for small angles roll, pitch, yaw are
-    the rotation vector of :mod:`graph_opt.core.lie`); ``SE2`` keeps the ``x, y, yaw`` rows and
-    columns, the information conditioned on ``z, roll, pitch`` (exact in rtabmap's 3-DoF mode,
-    where those are not estimated), and the poses' ``x, y, yaw``. Links with
-    ``from_id == to_id`` (priors, gravity) are unary factors, not graph edges, and are skipped.
+    the rotation vector of :mod:`graph_opt.core.graph.lie`); ``SE2`` keeps the ``x, y, yaw`` rows
+    and columns, the information conditioned on ``z, roll, pitch`` (exact in rtabmap's 3-DoF mode,
+    where those are not estimated), and the poses' ``x, y, yaw``. Links with ``from_id == to_id``
+    (priors, gravity) are unary factors, not graph edges, and are skipped.
 
     A message whose ``header.frame_id`` is set and is not ``map_frame`` is refused
-    (:class:`~graph_opt.core.errors.FrameMismatchError`; ``None`` checks nothing).
+    (:class:`~graph_opt.core.base.errors.FrameMismatchError`; ``None`` checks nothing).
 
     Raises
     ------

@@ -11,7 +11,7 @@ aligned to its size relative to the end of the encapsulation header.
 
 from __future__ import annotations
 
-from graph_opt.core.errors import LimitError, MessageError
+from graph_opt.core.base.errors import LimitError, MessageError
 from graph_opt.ros.conversions.validation import Limits, check_limit
 
 

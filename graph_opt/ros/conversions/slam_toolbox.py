@@ -7,8 +7,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from graph_opt.core.errors import MessageError
-from graph_opt.core.pose_graph import FloatArray, Group, PoseGraph, information_problems
+from graph_opt.core.base.errors import MessageError
+from graph_opt.core.graph.pose_graph import FloatArray, Group, PoseGraph, information_problems
 from graph_opt.ros.conversions.validation import (
     ADD,
     DELETE,

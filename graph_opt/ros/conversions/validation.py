@@ -1,7 +1,7 @@
 """Helpers shared by the message families: field access, limits, ids, tables, poses, frames.
 
-Every helper raises :class:`~graph_opt.core.errors.MessageError` (or its subclasses) naming the
-topic and the field, so the converters built on them report bad input the same way.
+Every helper raises :class:`~graph_opt.core.base.errors.MessageError` (or its subclasses) naming
+the topic and the field, so the converters built on them report bad input the same way.
 """
 
 from __future__ import annotations
@@ -12,10 +12,10 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from graph_opt.core import lie
-from graph_opt.core.errors import FrameMismatchError, GraphError, LimitError, MessageError
-from graph_opt.core.graph_structure import is_connected
-from graph_opt.core.pose_graph import FloatArray, Group, IntArray, PoseGraph
+from graph_opt.core.base.errors import FrameMismatchError, GraphError, LimitError, MessageError
+from graph_opt.core.graph import lie
+from graph_opt.core.graph.graph_structure import is_connected
+from graph_opt.core.graph.pose_graph import FloatArray, Group, IntArray, PoseGraph
 
 T = TypeVar('T')
 
@@ -280,7 +280,7 @@ def check_frame(frame_id: str, expected: str | None, topic: str, field_name: str
     >>> check_frame('odom', 'map', 'candidate_path', 'header.frame_id')  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    graph_opt.core.errors.FrameMismatchError: candidate_path: header.frame_id: frame 'odom' ...
+    graph_opt.core.base.errors.FrameMismatchError: candidate_path: header.frame_id: frame 'odom'...
     """
     if expected is not None and frame_id and frame_id != expected:
         raise FrameMismatchError(

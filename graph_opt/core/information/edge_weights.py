@@ -1,0 +1,94 @@
+"""Edge weights of a growing graph, computed only for the edges that changed.
+
+A SLAM graph is republished whole on every update, but it only grows: new vertices and edges
+are appended, the earlier edges' information stays as it was (in the local frame it does not
+depend on the poses). The weights ``gamma_j = ||Phi_j||_p`` (paper eq. 41) of the edges both
+graphs share at the start of their edge lists are therefore taken from the previous update,
+and ``eigvalsh`` runs on the rest only (:func:`graph_edge_weights`).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Sequence
+
+import numpy as np
+
+from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
+from graph_opt.core.graph.pose_graph import FloatArray
+
+#: Updates remembered (the latest graphs of a node, or of a few callers taking turns).
+_KEPT = 2
+#: Edges above which a graph's information is not kept (its copy would cost more memory than
+#: the weights save time: 72 MB for 10^6 edges of 3 x 3 blocks).
+_MOST_EDGES = 500_000
+_lock = threading.Lock()
+_kept: list[tuple[FloatArray, dict[Criterion, FloatArray]]] = []
+
+
+def shared_prefix(previous: FloatArray, information: FloatArray) -> int:
+    """Number of leading edges whose information blocks are bitwise equal in both stacks.
+
+    Examples
+    --------
+    >>> a = np.stack([np.eye(2), 2 * np.eye(2), 3 * np.eye(2)])
+    >>> shared_prefix(a[:2], a), shared_prefix(a, a[[0, 2, 1]])
+    (2, 1)
+    """
+    if previous.shape[1:] != information.shape[1:]:
+        return 0
+    m = min(previous.shape[0], information.shape[0])
+    differ = np.any(previous[:m] != information[:m], axis=tuple(range(1, information.ndim)))
+    first = np.flatnonzero(differ)
+    return int(first[0]) if first.size else m
+
+
+def graph_edge_weights(
+    information: FloatArray, criteria: Sequence[Criterion]
+) -> dict[Criterion, FloatArray]:
+    """``||Phi_j||_p`` of every edge for each criterion, as
+    :func:`~graph_opt.core.base.kiefer.kiefer_matrix_norms`, reusing a recent graph's weights.
+
+    Parameters
+    ----------
+    information
+        ``(m, b, b)``: the edges' information in the frame of the criteria.
+    criteria
+        The criteria ``p`` whose weights are wanted.
+
+    Notes
+    -----
+    The weights of the longest run of leading edges equal to those of a graph seen in one of
+    the last :data:`_KEPT` calls are copied from it; the others are computed. The result is
+    the same array as computed from scratch, bit for bit (the norm of a block depends on that
+    block alone).
+    """
+    information = np.asarray(information, dtype=float)
+    best, reused = 0, {}
+    with _lock:
+        for previous, weights in _kept:
+            shared = shared_prefix(previous, information)
+            if shared > best:
+                best, reused = shared, weights
+    out: dict[Criterion, FloatArray] = {}
+    for c in criteria:
+        old = reused.get(c)
+        if old is None or best == 0:
+            out[c] = kiefer_matrix_norms(information, c)
+        else:
+            out[c] = np.concatenate([old[:best], kiefer_matrix_norms(information[best:], c)])
+    if information.shape[0] <= _MOST_EDGES:
+        with _lock:
+            _kept.insert(0, (information.copy(), {c: w.copy() for c, w in out.items()}))
+            del _kept[_KEPT:]
+    return out
+
+
+def forget() -> None:
+    """Drop the kept weights and Laplacians (:mod:`~graph_opt.core.information.kept_laplacians`):
+    tests, and a caller that wants every weight and factorization computed afresh."""
+    from graph_opt.core.information import kept_laplacians
+
+    with _lock:
+        _kept.clear()
+    kept_laplacians.forget()

@@ -1,0 +1,390 @@
+"""The geometry of candidate paths: new vertices placed along a path, predicted edges found.
+
+:func:`candidate_extension` places the new vertices along a candidate path (spacing and headings
+from the model, :func:`segment_headings`), chains them from the latest vertex by odometry edges
+and predicts loop closures to old vertices nearby (a k-d tree of the graph's positions, built
+once per graph); many candidates share one vectorised pass. :func:`expected_graph` is the
+whole expected :class:`~graph_opt.core.graph.pose_graph.PoseGraph` of one path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
+
+from graph_opt.core.base.errors import GraphError
+from graph_opt.core.base.limits import DEFAULT_BOUNDS, Bounds, coordinate_problem
+from graph_opt.core.graph.pose_graph import FloatArray, Group, IntArray, PoseGraph
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel, GraphExtension, extend_graph
+
+
+@dataclass(frozen=True, eq=False)
+class VertexIndex:
+    """What the geometry needs of a graph, built once per graph and model.
+
+    ``tree`` holds the positions of the old vertices that may close loops: ids at most the
+    latest id minus ``loop_closure_min_id_gap`` (a prefix, vertices being sorted by id).
+    """
+
+    tree: cKDTree | None
+    latest: FloatArray
+
+    @classmethod
+    def of(cls, graph: PoseGraph, model: ExpectedGraphModel) -> VertexIndex:
+        if graph.node_count == 0:
+            raise GraphError('an empty graph has no latest vertex to extend')
+        if graph.poses is None:
+            raise GraphError('expected graphs need vertex poses and this graph has none')
+        width = 2 if graph.group is Group.SE2 else 3
+        positions = np.ascontiguousarray(graph.poses[:, :width])
+        eligible = int(
+            np.searchsorted(graph.ids, int(graph.ids[-1]) - model.loop_closure_min_id_gap, 'right')
+        )
+        tree = None
+        if model.loop_closure_radius > 0.0 and eligible > 0:
+            # Only ever searched within a radius, pair by pair (the same pairs in any tree):
+            # unbalanced and not compacted builds 2.5x faster (10,000 vertices: 0.9 ms).
+            tree = cKDTree(
+                positions[:eligible], leafsize=32, compact_nodes=False, balanced_tree=False
+            )
+        return cls(tree, positions[-1])
+
+
+def _path_points(path: ArrayLike, graph: PoseGraph) -> FloatArray:
+    points = np.asarray(path, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] not in (2, 3):
+        raise GraphError(f'a path must be rows of (x, y) or (x, y, z), not shape {points.shape}')
+    if points.shape[0] < 2:
+        raise GraphError(f'a path needs at least two points, got {points.shape[0]}')
+    if graph.group is Group.SE2:
+        return points[:, :2]
+    if points.shape[1] == 3:
+        return points
+    assert graph.poses is not None
+    z = np.full((points.shape[0], 1), graph.poses[-1, 2])
+    return np.hstack([points, z])
+
+
+def _yaw_pose_rows(group: Group, positions: FloatArray, yaw: FloatArray) -> FloatArray:
+    if group is Group.SE2:
+        return np.column_stack([positions, yaw])
+    zeros = np.zeros_like(yaw)
+    return np.column_stack([positions, zeros, zeros, np.sin(yaw / 2), np.cos(yaw / 2)])
+
+
+def segment_headings(points: ArrayLike) -> FloatArray:
+    """Yaw of each segment of a polyline, ``(k - 1,)`` for ``k`` points.
+
+    A segment with no horizontal extent (repeated or vertically stacked points) keeps the
+    previous segment's yaw, or 0 at the start.
+
+    Examples
+    --------
+    >>> segment_headings([[0, 0], [1, 0], [1, 0], [1, 2]]).round(4).tolist()
+    [0.0, 0.0, 1.5708]
+    """
+    steps = np.diff(np.asarray(points, dtype=np.float64), axis=0)
+    return _headings(steps, np.zeros(steps.shape[0], dtype=np.int64))
+
+
+def _headings(steps: FloatArray, first: IntArray) -> FloatArray:
+    """Yaw of segments ``steps``; ``first[s]`` is the first segment of ``s``'s polyline."""
+    planar = np.hypot(steps[:, 0], steps[:, 1]) > 0.0
+    last_planar = np.maximum.accumulate(np.where(planar, np.arange(planar.size), -1))
+    source = steps[np.maximum(last_planar, 0)]
+    return np.where(last_planar >= first, np.arctan2(source[:, 1], source[:, 0]), 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class ExtensionBatch:
+    """The extensions of a batch of candidates as flat arrays, candidate after candidate.
+
+    ``edges`` are in each candidate's own extended indexing (new vertices ``n .. n+k-1``),
+    ``candidate`` says whose each edge is; each candidate's odometry edges come first, then
+    its loop closures (by new vertex, then old index).
+    """
+
+    node_count: int
+    first_id: int
+    counts: IntArray
+    poses: FloatArray
+    path_lengths: FloatArray
+    edges: IntArray
+    information: FloatArray
+    candidate: IntArray
+    loop_closures: IntArray
+    #: Per edge: whether it is a loop closure, and the factor on the model's matrix.
+    is_loop: IntArray
+    scale: FloatArray
+
+    @cached_property
+    def vertex_offsets(self) -> IntArray:
+        return np.concatenate([[0], np.cumsum(self.counts)]).astype(np.int64)
+
+    @cached_property
+    def edge_offsets(self) -> IntArray:
+        per = np.bincount(self.candidate, minlength=self.counts.size)
+        return np.concatenate([[0], np.cumsum(per)]).astype(np.int64)
+
+    def from_poses(self, graph_poses: FloatArray) -> FloatArray:
+        """Pose of each edge's ``from`` vertex, ``(e, w)``."""
+        start = self.edges[:, 0]
+        new = start >= self.node_count
+        rows = np.where(new, self.vertex_offsets[self.candidate] + start - self.node_count, 0)
+        return np.where(new[:, None], self.poses[rows], graph_poses[np.where(new, 0, start)])
+
+    def extension(self, i: int) -> GraphExtension:
+        """Candidate ``i``'s :class:`GraphExtension`."""
+        v0, v1 = int(self.vertex_offsets[i]), int(self.vertex_offsets[i + 1])
+        e0, e1 = int(self.edge_offsets[i]), int(self.edge_offsets[i + 1])
+        return GraphExtension(
+            ids=self.first_id + np.arange(v1 - v0, dtype=np.int64),
+            poses=self.poses[v0:v1],
+            edges=self.edges[e0:e1],
+            information=self.information[e0:e1],
+            path_length=float(self.path_lengths[i]),
+        )
+
+
+def extension_batch(
+    graph: PoseGraph,
+    paths: Sequence[ArrayLike],
+    model: ExpectedGraphModel,
+    index: VertexIndex,
+    bounds: Bounds = DEFAULT_BOUNDS,
+) -> ExtensionBatch:
+    """The expected extensions of all ``paths`` at once (see :func:`candidate_extension`).
+
+    ``bounds`` are checked before anything the size of the expected graphs is allocated.
+    """
+    if model.group is not graph.group:
+        raise GraphError(
+            f'the model is for {model.group.value} and the graph is {graph.group.value}'
+        )
+    n = graph.node_count
+    dof = graph.dof
+    count = len(paths)
+    if count == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return ExtensionBatch(
+            n,
+            int(graph.ids[-1]) + 1,
+            empty,
+            np.zeros((0, graph.group.pose_width)),
+            np.zeros(0),
+            np.zeros((0, 2), dtype=np.int64),
+            np.zeros((0, dof, dof)),
+            empty,
+            empty,
+            empty.astype(bool),
+            np.zeros(0),
+        )
+    polylines = [_path_points(p, graph) for p in paths]
+    sizes = np.array([p.shape[0] for p in polylines], dtype=np.int64)
+    points = np.concatenate(polylines)
+    finite = np.isfinite(points).all(axis=1)
+    owner = np.repeat(np.arange(count), sizes)
+    if not finite.all():
+        raise GraphError(f'path {int(owner[np.flatnonzero(~finite)[0]])}: a point is not finite')
+    far = coordinate_problem(points, bounds.max_coordinate)
+    if far is not None:
+        raise GraphError(f'path {int(owner[far[0]])}: {far[1]}')
+    steps = np.diff(points, axis=0)
+    lengths = np.linalg.norm(steps, axis=1)
+    # Segments within one path, of non-zero length (repeated points are dropped).
+    keep = (owner[1:] == owner[:-1]) & (lengths > 0.0)
+    seg_path, seg_step, seg_length = owner[1:][keep], steps[keep], lengths[keep]
+    seg_start = points[:-1][keep]
+    totals = np.bincount(seg_path, weights=seg_length, minlength=count).astype(np.float64)
+    if not (totals > 0.0).all():
+        raise GraphError('a path has zero length (all its points coincide)')
+    wanted = np.rint(totals / model.node_spacing)
+    over = np.flatnonzero(wanted > bounds.max_new_vertices_per_candidate)
+    if over.size:
+        i = int(over[0])
+        raise GraphError(
+            f'path {i}: {totals[i]:.6g} m at node_spacing {model.node_spacing:g} m would add '
+            f'{wanted[i]:.0f} vertices, over max_new_vertices_per_candidate '
+            f'{bounds.max_new_vertices_per_candidate}'
+        )
+    seg_count = np.bincount(seg_path, minlength=count)
+    seg_first = np.concatenate([[0], np.cumsum(seg_count)[:-1]])
+    local_seg = np.arange(seg_path.size) - seg_first[seg_path]
+    padded = np.zeros((count, int(seg_count.max())))
+    padded[seg_path, local_seg] = seg_length
+    ends = np.cumsum(padded, axis=1)
+    ends[padded == 0.0] = np.inf
+    vertex_counts = np.maximum(1, np.rint(totals / model.node_spacing)).astype(np.int64)
+    vertex_path = np.repeat(np.arange(count), vertex_counts)
+    offsets = np.concatenate([[0], np.cumsum(vertex_counts)])
+    local = np.arange(vertex_path.size) - offsets[vertex_path]
+    arc = totals[vertex_path] * (local + 1) / vertex_counts[vertex_path]
+    which = np.minimum((ends[vertex_path] < arc[:, None]).sum(axis=1), seg_count[vertex_path] - 1)
+    segment = seg_first[vertex_path] + which
+    along = (arc - (ends[vertex_path, which] - seg_length[segment])) / seg_length[segment]
+    positions = seg_start[segment] + along[:, None] * seg_step[segment]
+    yaw = _headings(seg_step, seg_first[seg_path])[segment]
+
+    odometry_from = np.where(local == 0, n - 1, n + local - 1)
+    odometry = np.column_stack([odometry_from, n + local])
+    step = totals[vertex_path] / vertex_counts[vertex_path]
+    first_points = points[np.concatenate([[0], np.cumsum(sizes)[:-1]])]
+    lead = np.linalg.norm(first_points - index.latest, axis=1)
+    step = step + np.where(local == 0, lead[vertex_path], 0.0)
+    scale = model.node_spacing / step if model.odometry_scale_with_distance else np.ones(step.size)
+    odometry_info = scale[:, None, None] * model.odometry_information
+
+    loop_vertex = np.zeros(0, dtype=np.int64)
+    loop_old = np.zeros(0, dtype=np.int64)
+    if index.tree is not None:
+        # A throwaway tree of the new vertices: unbalanced and not compacted builds 3x faster.
+        new_tree = cKDTree(positions, leafsize=32, compact_nodes=False, balanced_tree=False)
+        near = new_tree.sparse_distance_matrix(
+            index.tree, model.loop_closure_radius, output_type='ndarray'
+        )
+        loop_vertex = near['i'].astype(np.int64)
+        loop_old = near['j'].astype(np.int64)
+        limit = model.loop_closure_max_per_node
+        if limit and loop_vertex.size:
+            distance = _row_norms(index.tree.data[loop_old] - positions[loop_vertex])
+            loop_vertex, loop_old = _nearest(loop_vertex, loop_old, distance, limit)
+        order = np.lexsort((loop_old, loop_vertex))
+        loop_vertex, loop_old = loop_vertex[order], loop_old[order]
+    loop_path = vertex_path[loop_vertex]
+    loop_edges = np.column_stack([n + local[loop_vertex], loop_old])
+    loop_info = np.broadcast_to(model.loop_closure_information, (loop_vertex.size, dof, dof))
+
+    candidate = np.concatenate([vertex_path, loop_path])
+    is_loop = np.concatenate([np.zeros(vertex_path.size, bool), np.ones(loop_path.size, bool)])
+    order = np.argsort(candidate, kind='stable')
+    return ExtensionBatch(
+        n,
+        int(graph.ids[-1]) + 1,
+        vertex_counts,
+        _yaw_pose_rows(graph.group, positions, yaw),
+        totals,
+        np.vstack([odometry, loop_edges]).astype(np.int64)[order],
+        np.concatenate([odometry_info, loop_info])[order],
+        candidate[order],
+        np.bincount(loop_path, minlength=count),
+        is_loop[order],
+        np.concatenate([scale, np.ones(loop_path.size)])[order],
+    )
+
+
+def _row_norms(rows: FloatArray) -> FloatArray:
+    """Euclidean norm of each row of a ``(N, 2)`` or ``(N, 3)`` array.
+
+    The squares added left to right, as ``np.linalg.norm(rows, axis=1)`` adds them along a
+    short row (so the same values bit for bit, ``test_candidate_geometry``), without its
+    per-row reduction: a quarter of its time on 14,000 rows.
+    """
+    total = rows[:, 0] * rows[:, 0]
+    for k in range(1, rows.shape[1]):
+        total = total + rows[:, k] * rows[:, k]
+    return np.sqrt(total)
+
+
+def _nearest(
+    vertex: IntArray, old: IntArray, distance: FloatArray, limit: int
+) -> tuple[IntArray, IntArray]:
+    """The pairs ``(vertex, old)`` that are among the ``limit`` nearest of their ``vertex``:
+    by ``distance``, ties by ``old``; grouped by ``vertex``, nearest first.
+
+    ``limit == 1`` (the default model's) takes each group's minimum by two ``reduceat`` passes
+    over one stable sort by ``vertex``, the same pairs as the general three-key ``lexsort``
+    (a third of its time on 14,000 pairs).
+
+    Examples
+    --------
+    >>> v, o = np.array([1, 0, 1, 0, 1]), np.array([5, 7, 3, 2, 4])
+    >>> d = np.array([0.5, 0.2, 0.5, 0.9, 0.1])
+    >>> [a.tolist() for a in _nearest(v, o, d, 1)], [a.tolist() for a in _nearest(v, o, d, 2)]
+    ([[0, 1], [7, 4]], [[0, 0, 1, 1], [7, 2, 4, 3]])
+    """
+    if limit == 1:
+        order = np.argsort(vertex, kind='stable')
+        vertex, old, distance = vertex[order], old[order], distance[order]
+        starts = np.flatnonzero(np.concatenate([[True], vertex[1:] != vertex[:-1]]))
+        sizes = np.diff(np.concatenate([starts, [vertex.size]]))
+        nearest = np.repeat(np.minimum.reduceat(distance, starts), sizes)
+        tied = np.where(distance == nearest, old, np.iinfo(np.int64).max)
+        return vertex[starts], np.minimum.reduceat(tied, starts)
+    order = np.lexsort((old, distance, vertex))
+    vertex, old = vertex[order], old[order]
+    starts = np.flatnonzero(np.concatenate([[True], vertex[1:] != vertex[:-1]]))
+    group_start = np.repeat(starts, np.diff(np.concatenate([starts, [vertex.size]])))
+    chosen = np.arange(vertex.size) - group_start < limit
+    return vertex[chosen], old[chosen]
+
+
+def candidate_extension(
+    graph: PoseGraph, path: ArrayLike, model: ExpectedGraphModel
+) -> GraphExtension:
+    """The vertices and edges a candidate path is expected to add to ``graph``.
+
+    Parameters
+    ----------
+    graph
+        The current pose graph, with poses; its latest vertex (highest id) is the robot's.
+    path
+        ``(k, 2)`` or ``(k, 3)`` points ``x, y[, z]`` of the candidate polyline, ``k >= 2``,
+        in the graph's frame. For an SE(3) graph and 2-D points, ``z`` is the latest pose's.
+    model
+        The :class:`ExpectedGraphModel`, for the graph's group.
+
+    Returns
+    -------
+    GraphExtension
+        New vertices every ``node_spacing`` along the path (see the model), headed along it
+        (yaw of the path's direction; no roll or pitch for SE(3)), with ids continuing after
+        the highest id; odometry edges chaining them from the latest vertex; and loop closures
+        from each new vertex to old vertices within ``loop_closure_radius`` whose id is at
+        least ``loop_closure_min_id_gap`` below the latest vertex's (the robot's).
+
+    Raises
+    ------
+    GraphError
+        For an empty graph, a graph without poses, a model of the other group, or a path with
+        fewer than two points, non-finite points or zero length.
+
+    Notes
+    -----
+    The first odometry edge's length is the distance from the latest vertex to the path's
+    start plus one step, so a path that starts away from the robot pays for the gap when
+    information scales with distance. Loop closures join only vertices of the current graph,
+    not new vertices of the same candidate.
+
+    Examples
+    --------
+    >>> g = PoseGraph.from_arrays(
+    ...     Group.SE2, [0, 1], [[0, 0, 0], [1, 0, 0]], [[0, 1]], [np.eye(3)])
+    >>> ext = candidate_extension(g, [[1, 0], [1, 3]], ExpectedGraphModel(node_spacing=1.0))
+    >>> ext.ids.tolist(), ext.edges.tolist(), ext.poses[-1].round(4).tolist()
+    ([2, 3, 4], [[1, 2], [2, 3], [3, 4]], [1.0, 3.0, 1.5708])
+    """
+    return extension_batch(graph, [path], model, VertexIndex.of(graph, model)).extension(0)
+
+
+def expected_graph(graph: PoseGraph, path: ArrayLike, model: ExpectedGraphModel) -> PoseGraph:
+    """The pose graph expected after driving ``path`` (see :func:`candidate_extension`).
+
+    Raises
+    ------
+    GraphError
+        As :func:`candidate_extension`.
+
+    Examples
+    --------
+    >>> g = PoseGraph.from_arrays(
+    ...     Group.SE2, [0, 1], [[0, 0, 0], [1, 0, 0]], [[0, 1]], [np.eye(3)])
+    >>> e = expected_graph(g, [[1, 0], [4, 0]], ExpectedGraphModel())
+    >>> e.node_count, e.edge_count, e.ids[-1].item()
+    (5, 4, 4)
+    """
+    return extend_graph(graph, candidate_extension(graph, path, model))
