@@ -15,13 +15,9 @@ from graphs import assert_growth_matches_prefix_criteria, dense_block_laplacian
 
 from graph_opt.core.base.kiefer import Criterion, Spectrum
 from graph_opt.core.graph.pose_graph import PoseGraph
+from graph_opt.core.growth import growing_inverse
 from graph_opt.core.growth.growing_inverse import GrowingInverse
-from graph_opt.core.growth.growth import (
-    fim_growth,
-    growing_inverse,
-    growth_order,
-    laplacian_growth,
-)
+from graph_opt.core.growth.growth import fim_growth, growth_order, laplacian_growth
 from graph_opt.core.growth.growth_band import MAX_GROWTH_BAND, GrowthBand
 from graph_opt.core.information.fim import Frame, edge_information
 from graph_opt.core.information.synthetic import chain_graph
