@@ -102,7 +102,7 @@ FLOORS: tuple[tuple[str, ...], ...] = (
 #: The core's rooms, bottom first (rooms on one floor do not import each other).
 CORE_ROOMS: tuple[tuple[str, ...], ...] = (
     ('base',),
-    ('graph',),
+    ('graph', 'grid'),
     ('linalg',),
     ('information',),
     ('criteria',),
