@@ -1,7 +1,7 @@
 <?xml version="1.0"?>
 <package format="3">
   <name>graph_opt</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>Scores candidate paths for active graph-SLAM with weighted-Laplacian optimality criteria (Placed &amp; Castellanos)</description>
   <maintainer email="graph_opt@example.com">graph_opt maintainers</maintainer>
   <license>Apache-2.0</license>

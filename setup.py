@@ -6,7 +6,7 @@ package_name = 'graph_opt'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=find_packages(exclude=['test', 'test.*']),
     package_data={package_name: ['py.typed', 'data/*.g2o']},
     data_files=[

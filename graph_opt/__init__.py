@@ -1,3 +1,3 @@
 """graph_opt: weighted-Laplacian optimality criteria for active graph-SLAM."""
 
-__version__ = '0.1.0'
+__version__ = '0.2.0'
