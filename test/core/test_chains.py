@@ -57,12 +57,15 @@ def test_extreme_eigenvalues_of_a_long_chain(group: Group) -> None:
         Criterion.E: lam[0],
     }
     certified = not report.accuracy_notes
+    # The reference's own error: LAPACK's eigenvalues are right to a few eps * lambda_max
+    # absolute, whatever the BLAS kernel.
+    slack = 16 * np.finfo(float).eps * lam[-1]
     for c in ALL_CRITERIA:
         value = report.fim[c]
         if certified:
             assert_close(value, expected[c], 1e-6, f'{group.value} chain {c.value}')
         low, high = report.bounds[c]
         # every printed bound holds, certified or not
-        assert low <= expected[c] * (1 + 1e-12), (c, low, expected[c])
-        assert high >= expected[c] * (1 - 1e-12), (c, high, expected[c])
+        assert low <= expected[c] * (1 + 1e-12) + slack, (c, low, expected[c])
+        assert high >= expected[c] * (1 - 1e-12) - slack, (c, high, expected[c])
     assert certified, report.accuracy_notes
