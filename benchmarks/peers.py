@@ -1,37 +1,48 @@
-"""Benchmark: scoring candidates under D, graph_opt against its peers, side by side (issue 10).
+"""Benchmark: graph_opt's D scoring against the strong peer and the rebuild, side by side.
 
-For each dataset, in one process with BLAS on one thread, on the whole graph and one batch of
-random candidates (the ``agreement`` generator, the dataset's median edge FIM, as
-``python -m graph_opt score --random``), every method scores the same expected graphs (the
-geometry of :class:`graph_opt.core.scoring.candidates.CandidateScorer`):
+For each graph (``MITb``, ``M3500``, ``city10000`` from ``graph_opt/data`` and ``walk100k``, a
+100,000-vertex random walk with loop closures, :mod:`graphs`), in one process with BLAS on one
+thread, 100 random candidates as ``python -m graph_opt score --random 100`` draws them (the
+``agreement`` generator, the dataset's model), D gains, medians:
 
-1. the paper authors' method (as in their active_graph_slam exploration node): a networkx
-   copy of the graph per candidate, the new edges weighted by the D-opt of their FIM from a
-   dense eigendecomposition, the anchored Laplacian from networkx and a dense ``slogdet``;
-2. the sparse rebuild: each expected graph's reduced Laplacian assembled (its upper triangle,
-   as graph_opt assembles it) and re-factored by the sparse ``L D L^T`` graph_opt itself uses
-   (``qdldl``, its AMD order included), its log-determinant from the pivots ``D``: the fastest
-   rebuild available here, so the ratios do not flatter graph_opt;
-3. graph_opt, ``cold`` (a new :class:`CandidateScorer`: factorization included),
-   ``prepared`` (the graph state built, a first batch) and ``warm`` (the same batch again).
+- **unit**: the fastest factorization + log det of the graph's ``L_r`` a pip wheel offers, the
+  raw library call (:mod:`yardstick`: raw ``qdldl``, CHOLMOD simplicial and supernodal from
+  ``cvxopt``); every ratio is in it, the method named;
+- **graph_opt prepared**: the batch on a :class:`CandidateScorer` whose ``current()`` ran;
+- **graph_opt cold**: prepare + batch in a fresh process (modules imported, the graph read and
+  the paths drawn before the clock starts), medians over ``--cold-runs`` processes;
+- **graph_opt keyframe**: 30 consecutive keyframe updates of the graph published as a SLAM node
+  publishes it (edges in the order they were made), each 1-5 vertices (seeded) with their
+  odometry and loop closures, ending at the whole graph: each update's scorer prepared and its
+  batch scored (100 random candidates of that update's graph), on what the previous update
+  kept; the median, the worst, how many of the 30 are below one unit, and the batch's cost in
+  the first and last five updates (it must not grow with the accumulated growth);
+- **strong peer** (:mod:`strong_peer`): CHOLMOD simplicial, determinant lemma per candidate,
+  ``(L_r^-1)[U, U]`` from one dense forward solve over the elimination-tree reach; its batch
+  and its prepare + batch. Batch geometry (graph_opt's ``extension_batch``) is charged to both
+  sides;
+- **rebuild peer**: each expected graph's ``L_r`` assembled and factored by the unit's method
+  (``--rebuild-candidates`` of them on graphs above 20,000 vertices, times the batch size).
 
-D of every candidate is checked equal across methods (largest relative difference
-reported). Costs are per candidate, also in units of one factorization of the current
-reduced ``L_gamma`` (``qdldl`` through graph_opt's ``Factor``, as the ``score`` command times
-it) and of one solve with it. Each run of graph_opt starts with nothing kept from an earlier
-scorer (``edge_weights.forget()``).
-The authors' method is dense ``O(n^3)`` per candidate, so it scores only the first
-``--authors-candidates`` candidates on graphs above 2,000 vertices.
+The peer's and the rebuild's D gains are checked against graph_opt's (largest difference
+relative to the largest gain) and the best candidates compared. Targets: prepared batch at
+least 2x faster than the peer's batch, cold at least 1.5x faster than the peer's prepare +
+batch, keyframe update + batch below one unit in at least 27 of 30 updates.
 
-    .venv/bin/python benchmarks/peers.py [--datasets MITb INTEL M3500 city10000]
-        [--candidates 100] [--repeat 3] [--json out/peers.json]
+    .venv/bin/python benchmarks/peers.py [--datasets MITb M3500 city10000 walk100k]
+        [--quick] [--repeat 5] [--cold-runs 3] [--json out/peers.json]
+
+``--quick`` (about 3 minutes on a loaded 2-core machine): 3 repeats, 1 cold process, 2 rebuilt
+candidates per large graph.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -40,12 +51,18 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from live_server import machine  # noqa: E402
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from graphs import WALK, load, reduced_upper_d  # noqa: E402
+from yardstick import cvxopt_lower  # noqa: E402
+from yardstick import measure as yardstick  # noqa: E402
 
-DATASETS = ['MITb', 'INTEL', 'M3500', 'city10000']
-#: Above this many vertices the dense authors' method scores only a few candidates.
-DENSE_ALL_LIMIT = 2000
+DATASETS = ['MITb', 'M3500', 'city10000', WALK]
+#: Above this many vertices the rebuild peer scores only ``--rebuild-candidates``.
+REBUILD_ALL_LIMIT = 20_000
+#: glibc's thresholds fixed as benchmarks/cold_score.py fixes them (read at start-up).
+MALLOC = {'MALLOC_MMAP_THRESHOLD_': str(32 << 20), 'MALLOC_TRIM_THRESHOLD_': str(64 << 20)}
+UPDATES = 30
 
 
 def _median_seconds(run: Callable[[], object], repeat: int) -> float:
@@ -57,39 +74,66 @@ def _median_seconds(run: Callable[[], object], repeat: int) -> float:
     return statistics.median(times)
 
 
-def _factor(upper: Any) -> Any:
-    """graph_opt's factorization of a reduced scalar ``L_r`` given its upper triangle."""
-    from graph_opt.core.linalg.block_factor import Factor
-    from graph_opt.core.linalg.ordering import Ordering
+def setup(name: str, candidates: int) -> tuple[Any, Any, list[Any]]:
+    """The graph, its model and its random candidates (as ``score --random``)."""
+    from graph_opt.commands.score import random_candidates
+    from graph_opt.core.scoring.agreement import dataset_model, typical_spacing
 
-    return Factor(upper, ordering=Ordering.AMD, upper=True)
-
-
-def authors_d(graph: Any, extension: Any, base: Any) -> float:
-    """D of one expected graph the authors' way: networkx copy, dense anchored ``slogdet``."""
-    import networkx as nx
-
-    from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
-
-    copy = nx.Graph(base)
-    n = graph.node_count
-    for k in range(extension.ids.size):
-        copy.add_node(n + k)
-    for (i, j), info in zip(extension.edges, extension.information, strict=True):
-        # One dense eigendecomposition per new edge for its weight (D-opt of its FIM).
-        weight = float(kiefer_matrix_norms(info[None], Criterion.D)[0])
-        copy.add_edge(int(i), int(j), weight=weight)
-    order = sorted(copy.nodes)
-    laplacian = nx.laplacian_matrix(copy, nodelist=order, weight='weight')
-    anchored = laplacian[1:, 1:].toarray()
-    sign, log_det = np.linalg.slogdet(anchored)
-    return float(np.exp(log_det / anchored.shape[0])) if sign > 0 else 0.0
+    graph = load(name)
+    spacing = typical_spacing(graph)
+    return (
+        graph,
+        dataset_model(graph, spacing, 2.0 * spacing),
+        random_candidates(graph, candidates, 0),
+    )
 
 
-def rebuild_d(graph: Any, extension: Any, weights: Any) -> float:
-    """D of one expected graph by a sparse rebuild: assemble the upper triangle of ``L_r``,
-    factor it with ``qdldl`` (AMD), sum the logs of the pivots."""
-    import qdldl
+def scorer(graph: Any, model: Any) -> Any:
+    """graph_opt's scorer of D."""
+    from graph_opt.core.base.kiefer import Criterion
+    from graph_opt.core.scoring.candidates import CandidateScorer
+
+    return CandidateScorer(graph, [Criterion.D], model)
+
+
+def cold_child(name: str, candidates: int) -> None:
+    """One cold prepare + batch in this fresh process; prints its seconds as JSON."""
+    from graph_opt.core.base.blas import single_threaded_blas
+    from graph_opt.core.scoring.candidates import Utility
+
+    graph, model, paths = setup(name, candidates)
+    with single_threaded_blas():
+        start = time.perf_counter()
+        s = scorer(graph, model)
+        s.current()
+        prepared = time.perf_counter()
+        s.score(paths, Utility.GAIN)
+        done = time.perf_counter()
+    print(json.dumps({'prepare': prepared - start, 'batch': done - prepared}))
+
+
+def cold(name: str, candidates: int, runs: int) -> tuple[float, float]:
+    """Medians of prepare and batch over ``runs`` fresh processes."""
+    out = []
+    for _ in range(runs):
+        done = subprocess.run(
+            [sys.executable, __file__, '--cold-child', name, '--candidates', str(candidates)],
+            capture_output=True,
+            text=True,
+            check=True,
+            env={**os.environ, **MALLOC},
+        )
+        out.append(json.loads(done.stdout.strip().splitlines()[-1]))
+    return (
+        statistics.median(r['prepare'] for r in out),
+        statistics.median(r['batch'] for r in out),
+    )
+
+
+def rebuild_gain(graph: Any, extension: Any, weights: Any, current: float, fastest: str) -> float:
+    """D gain of one expected graph rebuilt: ``L_r`` assembled, factored by ``fastest``."""
+    from cvxopt import cholmod
+    from yardstick import cholmod_log_det
 
     from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
     from graph_opt.core.linalg.gauged import scalar_reduced_upper
@@ -98,170 +142,201 @@ def rebuild_d(graph: Any, extension: Any, weights: Any) -> float:
     edges = np.vstack([graph.edges, extension.edges])
     new = kiefer_matrix_norms(extension.information, Criterion.D)
     upper = scalar_reduced_upper(n, edges, np.concatenate([weights, new]))
-    pivots = qdldl.Solver(upper, upper=True).factors()[1]
-    return float(np.exp(np.log(pivots).sum() / (n - 1)))
+    if fastest == 'qdldl':
+        import qdldl
+
+        log_det = float(np.log(qdldl.Solver(upper, upper=True).factors()[1]).sum())
+    else:
+        supernodal = fastest == 'cholmod supernodal'
+        cholmod.options['supernodal'] = 2 if supernodal else 0
+        lower = cvxopt_lower(upper)
+        factor = cholmod.symbolic(lower)
+        cholmod.numeric(lower, factor)
+        log_det = cholmod_log_det(factor, n - 1, supernodal)
+    return float(np.exp(log_det / (n - 1))) - current
 
 
-def measure(name: str, candidates: int, repeat: int, authors_count: int) -> dict[str, Any]:
-    """All timings of one dataset."""
-    import networkx as nx
-
+def keyframes(name: str, candidates: int) -> dict[str, Any]:
+    """:data:`UPDATES` keyframe updates of 1-5 vertices ending at the whole graph."""
     from graph_opt.commands.score import random_candidates
-    from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
-    from graph_opt.core.graph.io import read_g2o
     from graph_opt.core.information import edge_weights
-    from graph_opt.core.information.laplacian import laplacian_matrix
-    from graph_opt.core.scoring.agreement import dataset_model, typical_spacing
-    from graph_opt.core.scoring.candidates import CandidateScorer, Utility
-    from graph_opt.paper import DATA_DIR
+    from graph_opt.core.scoring.candidates import Utility
+    from graph_opt.core.scoring.grown_scorer import GrownScorer
 
-    graph = read_g2o(DATA_DIR / f'{name}.g2o')
-    assert graph.anchor == 0, f'{name}: the rebuilds drop vertex 0, not the anchor'
-    spacing = typical_spacing(graph)
-    model = dataset_model(graph, spacing, 2.0 * spacing)
-    paths = random_candidates(graph, candidates, 0)
-    criteria = [Criterion.D]
-    weights = kiefer_matrix_norms(graph.information, Criterion.D)
-    upper = laplacian_matrix(graph, weights).reduced_upper
-    factorization = _median_seconds(lambda: _factor(upper), 5)
-    lu = _factor(upper).lu
-    rhs = np.random.default_rng(0).standard_normal(upper.shape[0])
-    solve = _median_seconds(lambda: lu.solve(rhs), 21)
+    whole, model, _ = setup(name, candidates)
+    whole = whole.select_edges(np.argsort(whole.edges.max(axis=1), kind='stable'))
+    sizes = np.random.default_rng(0).integers(1, 6, UPDATES)
+    counts = whole.node_count - np.concatenate([np.cumsum(sizes[::-1])[::-1], [0]])
+    graphs = [whole.induced_by_first(int(n)) for n in counts]
+    batches = [random_candidates(g, candidates, 0) for g in graphs]
+    edge_weights.forget()
+    scorer(graphs[0], model).current()  # the update before the first: prepared and kept
+    prepare, batch, grown = [], [], []
+    for g, paths in zip(graphs[1:], batches[1:], strict=True):
+        start = time.perf_counter()
+        s = scorer(g, model)
+        s.current()
+        prepared = time.perf_counter()
+        s.score(paths, Utility.GAIN)
+        batch.append(time.perf_counter() - prepared)
+        prepare.append(prepared - start)
+        grown.append(isinstance(s._extensions, GrownScorer))
+    return {'prepare': prepare, 'batch': batch, 'grown': grown, 'sizes': sizes.tolist()}
 
-    def cold_scorer() -> CandidateScorer:
+
+def measure(name: str, args: argparse.Namespace) -> dict[str, Any]:
+    """Every figure of one graph."""
+    from strong_peer import PeerScorer
+
+    from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
+    from graph_opt.core.information import edge_weights
+    from graph_opt.core.scoring.candidates import Utility, best_candidate
+
+    graph, model, paths = setup(name, args.candidates)
+    unit = yardstick(reduced_upper_d(graph), args.repeat)
+    fastest = unit['fastest']
+
+    def prepared_scorer() -> Any:
         edge_weights.forget()  # nothing kept from an earlier scorer of this graph
-        return CandidateScorer(graph, criteria, model)
+        s = scorer(graph, model)
+        s.current()
+        return s
 
-    def prepared_scorer() -> CandidateScorer:
-        scorer = cold_scorer()
-        scorer.current()
-        return scorer
-
-    extensions = prepared_scorer().extensions(paths)
-    values = prepared_scorer().score(paths, Utility.ABSOLUTE)[:, 0]
-
-    cold = _median_seconds(lambda: cold_scorer().score(paths, Utility.ABSOLUTE), repeat)
-    prepared_times = []
-    for _ in range(repeat):
-        scorer = prepared_scorer()
+    prepare = _median_seconds(prepared_scorer, args.repeat)
+    batch_times = []
+    for _ in range(args.repeat):
+        s = prepared_scorer()
         start = time.perf_counter()
-        scorer.score(paths, Utility.ABSOLUTE)
-        prepared_times.append(time.perf_counter() - start)
-    prepared = statistics.median(prepared_times)
-    warm = _median_seconds(lambda: scorer.score(paths, Utility.ABSOLUTE), repeat)
+        gains = s.score(paths, Utility.GAIN)[:, 0]
+        batch_times.append(time.perf_counter() - start)
+    prepared = statistics.median(batch_times)
+    extensions = s.extensions(paths)
+    cold_prepare, cold_batch = cold(name, args.candidates, args.cold_runs)
 
-    rebuild_times, rebuild_values = [], []
-    for extension in extensions:
-        start = time.perf_counter()
-        rebuild_values.append(rebuild_d(graph, extension, weights))
-        rebuild_times.append(time.perf_counter() - start)
+    peer_prepare = _median_seconds(lambda: PeerScorer(graph, model), args.repeat)
+    peer = PeerScorer(graph, model)
+    peer_gains = peer.gains(paths)
+    peer_batch = _median_seconds(lambda: peer.gains(paths), args.repeat)
 
-    base = nx.Graph()
-    base.add_nodes_from(range(graph.node_count))
-    for (i, j), w in zip(graph.edges, weights, strict=True):
-        base.add_edge(int(i), int(j), weight=float(w))
-    count = len(extensions) if graph.node_count <= DENSE_ALL_LIMIT else authors_count
-    authors_times, authors_values = [], []
+    weights = kiefer_matrix_norms(graph.information, Criterion.D)
+    count = len(extensions) if graph.node_count <= REBUILD_ALL_LIMIT else args.rebuild_candidates
+    rebuild_times, rebuild_gains = [], []
     for extension in extensions[:count]:
         start = time.perf_counter()
-        authors_values.append(authors_d(graph, extension, base))
-        authors_times.append(time.perf_counter() - start)
+        rebuild_gains.append(rebuild_gain(graph, extension, weights, peer.current, fastest))
+        rebuild_times.append(time.perf_counter() - start)
+    keyframe = keyframes(name, args.candidates)
 
-    def rel(a: np.ndarray, b: np.ndarray) -> float:
-        return float(np.max(np.abs(a - b) / np.abs(b)))
+    def rel(a: Any, b: Any) -> float:
+        return float(np.max(np.abs(np.asarray(a) - b)) / np.max(np.abs(b)))
 
-    per = {
-        'authors': statistics.median(authors_times),
-        'rebuild': statistics.median(rebuild_times),
-        'cold': cold / len(paths),
-        'prepared': prepared / len(paths),
-        'warm': warm / len(paths),
-    }
     return {
         'dataset': name,
         'nodes': graph.node_count,
         'edges': graph.edge_count,
         'candidates': len(paths),
-        'authors_candidates': count,
-        'loop_closures': int(sum(e.loop_closure_count for e in extensions)),
-        'factorization_seconds': factorization,
-        'solve_seconds': solve,
-        'batch_seconds': {'cold': cold, 'prepared': prepared, 'warm': warm},
-        'per_candidate_seconds': per,
-        'per_candidate_factorizations': {k: v / factorization for k, v in per.items()},
-        'per_candidate_solves': {k: v / solve for k, v in per.items()},
-        'batch_factorizations': {
-            'cold': cold / factorization,
-            'prepared': prepared / factorization,
-            'warm': warm / factorization,
+        'unit': unit,
+        'seconds': {
+            'prepare': prepare,
+            'prepared_batch': prepared,
+            'cold_prepare': cold_prepare,
+            'cold_batch': cold_batch,
+            'peer_prepare': peer_prepare,
+            'peer_batch': peer_batch,
+            'rebuild_batch': statistics.median(rebuild_times) * len(paths),
         },
-        'd_max_relative_difference': {
-            'rebuild': rel(np.array(rebuild_values), values),
-            'authors': rel(np.array(authors_values), values[:count]),
+        'rebuild_candidates': count,
+        'keyframe': keyframe,
+        'gain_relative_difference': {
+            'peer': rel(peer_gains, gains),
+            'rebuild': rel(rebuild_gains, gains[:count]),
         },
+        'best': {
+            'graph_opt': best_candidate(gains[:, None]),
+            'peer': best_candidate(peer_gains[:, None]),
+        },
+        'load_after': os.getloadavg(),
     }
 
 
-def _ms(seconds: float) -> str:
-    return f'{seconds * 1e3:.3g} ms' if seconds < 1 else f'{seconds:.3g} s'
+def _u(seconds: float, unit: float) -> str:
+    return f'{seconds / unit:.3g} ({seconds * 1e3:.3g} ms)'
 
 
 def table(rows: list[dict[str, Any]]) -> str:
-    """The README's tables: ratios first, then the absolute figures."""
+    """Ratios in units of the fastest factorization, absolute ms beside them."""
     lines = [
-        '| graph | authors / graph_opt (prepared) | rebuild / graph_opt (cold / prepared) '
-        '| graph_opt batch of '
-        f'{rows[0]["candidates"]} (cold / prepared / warm) in factorizations '
-        '| graph_opt per candidate (prepared) in solves | D equal to |',
-        '|---|---|---|---|---|---|',
+        '| graph | n | unit: fastest factorization + log det | graph_opt prepared batch '
+        '| strong peer batch | peer / graph_opt | graph_opt cold (prepare + batch) '
+        '| peer prepare + batch | peer / graph_opt | rebuild peer batch '
+        '| D gains: peer, rebuild vs graph_opt | best equal | load |',
+        '|---|---|---|---|---|---|---|---|---|---|---|---|---|',
     ]
     for r in rows:
-        per, fac = r['per_candidate_seconds'], r['batch_factorizations']
-        sol = r['per_candidate_solves']
-        diff = max(r['d_max_relative_difference'].values())
+        s, unit = r['seconds'], r['unit']['unit_seconds']
+        cold_total = s['cold_prepare'] + s['cold_batch']
+        peer_total = s['peer_prepare'] + s['peer_batch']
+        d = r['gain_relative_difference']
         lines.append(
-            f'| {r["dataset"]} | {per["authors"] / per["prepared"]:,.0f}x '
-            f'| {per["rebuild"] / per["cold"]:,.0f}x / {per["rebuild"] / per["prepared"]:,.0f}x '
-            f'| {fac["cold"]:.2f} / {fac["prepared"]:.2f} / {fac["warm"]:.2f} '
-            f'| {sol["prepared"]:.1f} | {diff:.0e} |'
+            f'| {r["dataset"]} | {r["nodes"]} | {r["unit"]["fastest"]}, {unit * 1e3:.3g} ms '
+            f'| {_u(s["prepared_batch"], unit)} | {_u(s["peer_batch"], unit)} '
+            f'| {s["peer_batch"] / s["prepared_batch"]:.2f}x '
+            f'| {_u(cold_total, unit)} | {_u(peer_total, unit)} '
+            f'| {peer_total / cold_total:.2f}x '
+            f'| {_u(s["rebuild_batch"], unit)} (of {r["rebuild_candidates"]}) '
+            f'| {d["peer"]:.0e}, {d["rebuild"]:.0e} '
+            f'| {r["best"]["graph_opt"] == r["best"]["peer"]} '
+            f'| {r["load_after"][0]:.1f} |'
         )
     lines += [
         '',
-        '| graph | n | one factorization of L_r | one solve | authors per candidate | rebuild per '
-        'candidate | graph_opt per candidate (cold / prepared / warm) |',
-        '|---|---|---|---|---|---|---|',
+        f'| graph | keyframe update + batch ({UPDATES} updates of 1-5 vertices): median, worst '
+        '| under one unit | batch, first 5 / last 5 updates | updates on a kept factorization '
+        '| graph_opt prepare alone |',
+        '|---|---|---|---|---|---|',
     ]
     for r in rows:
-        per = r['per_candidate_seconds']
+        unit, k = r['unit']['unit_seconds'], r['keyframe']
+        total = np.array(k['prepare']) + np.array(k['batch'])
         lines.append(
-            f'| {r["dataset"]} | {r["nodes"]} | {_ms(r["factorization_seconds"])} '
-            f'| {_ms(r["solve_seconds"])} | {_ms(per["authors"])} '
-            f'(of {r["authors_candidates"]}) | {_ms(per["rebuild"])} '
-            f'| {_ms(per["cold"])} / {_ms(per["prepared"])} / {_ms(per["warm"])} |'
+            f'| {r["dataset"]} | {_u(float(np.median(total)), unit)}, {_u(total.max(), unit)} '
+            f'| {int((total < unit).sum())} of {total.size} '
+            f'| {_u(float(np.median(k["batch"][:5])), unit)} / '
+            f'{_u(float(np.median(k["batch"][-5:])), unit)} '
+            f'| {sum(k["grown"])} of {total.size} | {_u(r["seconds"]["prepare"], unit)} |'
         )
     return '\n'.join(lines)
 
 
 def main() -> None:
+    if any(os.environ.get(name) != value for name, value in MALLOC.items()):
+        # glibc reads its thresholds at start-up: run again with them fixed (cold_score.py).
+        os.execve(sys.executable, [sys.executable, *sys.argv], {**os.environ, **MALLOC})
     from graph_opt.core.base.blas import single_threaded_blas
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--datasets', nargs='*', default=DATASETS)
     parser.add_argument('--candidates', type=int, default=100)
-    parser.add_argument('--repeat', type=int, default=3)
-    parser.add_argument(
-        '--authors-candidates',
-        type=int,
-        default=2,
-        help='candidates scored the dense way on graphs above 2,000 vertices',
-    )
+    parser.add_argument('--repeat', type=int, default=5)
+    parser.add_argument('--cold-runs', type=int, default=3)
+    parser.add_argument('--rebuild-candidates', type=int, default=5)
+    parser.add_argument('--quick', action='store_true', help='about 3 minutes (see above)')
     parser.add_argument('--json', type=Path, default=Path('out/peers.json'))
+    parser.add_argument('--cold-child', help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.cold_child:
+        cold_child(args.cold_child, args.candidates)
+        return
+    if args.quick:
+        args.repeat, args.cold_runs, args.rebuild_candidates = 3, 1, 2
+    from live_server import machine
+
+    print(f'load before: {os.getloadavg()}', file=sys.stderr)
     rows = []
     with single_threaded_blas():
         for name in args.datasets:
-            rows.append(measure(name, args.candidates, args.repeat, args.authors_candidates))
-            print(json.dumps(rows[-1]['per_candidate_factorizations']), file=sys.stderr)
+            rows.append(measure(name, args))
+            print(f'{name} done, load {os.getloadavg()}', file=sys.stderr)
     report = {'machine': machine(), 'rows': rows}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(report, indent=1))

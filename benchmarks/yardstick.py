@@ -1,0 +1,168 @@
+"""The yardstick: the fastest factorization + log det of a reduced ``L_r`` a pip wheel offers.
+
+Each method is timed as the raw library call, given the matrix in the library's own format
+(built beforehand and not timed): the factorization and ``log det L_r`` from the factor's
+diagonal, medians of ``repeat`` runs.
+
+- ``qdldl``: ``qdldl.Solver`` of the upper triangle (its own AMD) and ``sum log D`` from
+  ``factors()`` (the pinned ``qdldl`` wheel);
+- ``cholmod simplicial``: ``cvxopt.cholmod.symbolic`` + ``numeric`` with
+  ``options['supernodal'] = 0`` (``L D L^T``, CHOLMOD's default ordering: AMD), ``log det``
+  from ``D`` (``solve`` with ``sys=6`` of ones gives ``1 / d``);
+- ``cholmod supernodal``: the same with ``options['supernodal'] = 2`` (``L L^T``), ``log det``
+  ``2 sum log diag(L)`` (``cholmod.diag``);
+- ``cholmod refactor``: ``numeric`` alone on a kept symbolic analysis (simplicial and
+  supernodal), the numeric-only refactorization of a graph whose pattern did not change.
+
+The log dets are checked equal (largest relative difference reported). The fastest full
+factorization (symbolic + numeric) is the unit of ``benchmarks/peers.py``; a refactorization
+needs the same pattern, so it is reported beside it, not as the unit.
+
+    .venv/bin/python benchmarks/yardstick.py [--datasets MITb M3500 city10000 walk100k]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+
+#: Factorizations that order and analyse the matrix themselves (candidates for the unit).
+FULL = ('qdldl', 'cholmod simplicial', 'cholmod supernodal')
+
+
+def cvxopt_lower(upper: sp.csc_matrix) -> Any:
+    """The lower triangle of a symmetric matrix given by its upper one, as a ``cvxopt``
+    ``spmatrix`` (what ``cholmod`` reads)."""
+    from cvxopt import matrix, spmatrix
+
+    lower = sp.csc_matrix(upper.T)
+    lower.sort_indices()
+    columns = np.repeat(np.arange(lower.shape[1]), np.diff(lower.indptr))
+    return spmatrix(
+        matrix(lower.data.astype(np.float64)),
+        matrix(lower.indices.astype(np.int64)),
+        matrix(columns.astype(np.int64)),
+        lower.shape,
+    )
+
+
+def cholmod_log_det(factor: Any, size: int, supernodal: bool) -> float:
+    """``log det`` from a numeric CHOLMOD factor's diagonal (``L L^T`` or ``L D L^T``)."""
+    from cvxopt import cholmod, matrix
+
+    if supernodal:
+        return 2.0 * float(np.log(np.asarray(cholmod.diag(factor))).sum())
+    inverse_pivots = matrix(1.0, (size, 1))
+    cholmod.solve(factor, inverse_pivots, sys=6)
+    return -float(np.log(np.asarray(inverse_pivots)).sum())
+
+
+def methods(upper: sp.csc_matrix) -> dict[str, Callable[[], float]]:
+    """Each method as a call returning ``log det``, on one matrix."""
+    import qdldl
+    from cvxopt import cholmod
+
+    size = upper.shape[0]
+    lower = cvxopt_lower(upper)
+
+    def raw_qdldl() -> float:
+        return float(np.log(qdldl.Solver(upper, upper=True).factors()[1]).sum())
+
+    def full(supernodal: bool) -> Callable[[], float]:
+        def run() -> float:
+            cholmod.options['supernodal'] = 2 if supernodal else 0
+            factor = cholmod.symbolic(lower)
+            cholmod.numeric(lower, factor)
+            return cholmod_log_det(factor, size, supernodal)
+
+        return run
+
+    def refactor(supernodal: bool) -> Callable[[], float]:
+        cholmod.options['supernodal'] = 2 if supernodal else 0
+        factor = cholmod.symbolic(lower)
+
+        def run() -> float:
+            cholmod.options['supernodal'] = 2 if supernodal else 0
+            cholmod.numeric(lower, factor)
+            return cholmod_log_det(factor, size, supernodal)
+
+        return run
+
+    return {
+        'qdldl': raw_qdldl,
+        'cholmod simplicial': full(False),
+        'cholmod supernodal': full(True),
+        'cholmod refactor simplicial': refactor(False),
+        'cholmod refactor supernodal': refactor(True),
+    }
+
+
+def median_seconds(run: Callable[[], object], repeat: int) -> float:
+    """Median wall time of ``repeat`` calls."""
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        run()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def measure(upper: sp.csc_matrix, repeat: int) -> dict[str, Any]:
+    """Seconds of every method on one upper triangle, the fastest full one named, and the
+    largest relative difference of their log dets."""
+    seconds, log_dets = {}, {}
+    for name, run in methods(upper).items():
+        log_dets[name] = run()
+        seconds[name] = median_seconds(run, repeat)
+    fastest = min(FULL, key=seconds.__getitem__)
+    values = np.array(list(log_dets.values()))
+    return {
+        'size': upper.shape[0],
+        'seconds': seconds,
+        'fastest': fastest,
+        'unit_seconds': seconds[fastest],
+        'log_det_relative_difference': float(np.ptp(values) / abs(values[0])),
+    }
+
+
+def main() -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from graphs import WALK, load, reduced_upper_d
+
+    from graph_opt.core.base.blas import single_threaded_blas
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--datasets', nargs='*', default=['MITb', 'M3500', 'city10000', WALK])
+    parser.add_argument('--repeat', type=int, default=7)
+    args = parser.parse_args()
+    import os
+
+    print(f'load before: {os.getloadavg()}')
+    names = list(methods(sp.csc_matrix(np.eye(2))).keys())
+    print('| graph | N | ' + ' | '.join(names) + ' | fastest | log det equal to |')
+    print('|---|---|' + '---|' * len(names) + '---|---|')
+    with single_threaded_blas():
+        for name in args.datasets:
+            row = measure(reduced_upper_d(load(name)), args.repeat)
+            unit = row['unit_seconds']
+            cells = ' | '.join(
+                f'{row["seconds"][m] * 1e3:.2f} ms ({row["seconds"][m] / unit:.2f})' for m in names
+            )
+            print(
+                f'| {name} | {row["size"]} | {cells} | {row["fastest"]} '
+                f'| {row["log_det_relative_difference"]:.0e} |',
+                flush=True,
+            )
+    print(f'load after: {os.getloadavg()}')
+
+
+if __name__ == '__main__':
+    main()
