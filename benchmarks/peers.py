@@ -30,7 +30,11 @@ least 2x faster than the peer's batch, cold at least 1.5x faster than the peer's
 batch, keyframe update + batch below one unit in at least 27 of 30 updates.
 
     .venv/bin/python benchmarks/peers.py [--datasets MITb M3500 city10000 walk100k]
-        [--quick] [--repeat 5] [--cold-runs 3] [--json out/peers.json]
+        [--quick] [--repeat 5] [--cold-runs 3] [--clock cpu|wall] [--json out/peers.json]
+
+``--clock cpu`` (default): every figure in CPU seconds of the process doing the work (BLAS on
+one thread), so that a machine shared with other work does not count the waits for a core;
+``wall`` for wall time.
 
 ``--quick`` (about 3 minutes on a loaded 2-core machine): 3 repeats, 1 cold process, 2 rebuilt
 candidates per large graph.
@@ -63,14 +67,23 @@ REBUILD_ALL_LIMIT = 20_000
 #: glibc's thresholds fixed as benchmarks/cold_score.py fixes them (read at start-up).
 MALLOC = {'MALLOC_MMAP_THRESHOLD_': str(32 << 20), 'MALLOC_TRIM_THRESHOLD_': str(64 << 20)}
 UPDATES = 30
+#: The clock of every figure (``--clock``): ``process_time`` (CPU seconds of this process; BLAS
+#: on one thread, so the work itself whatever the machine's load) or ``perf_counter`` (wall).
+CLOCKS = {'cpu': time.process_time, 'wall': time.perf_counter}
+_clock = [time.process_time]
+
+
+def clock() -> float:
+    """The chosen clock's reading, in seconds."""
+    return _clock[0]()
 
 
 def _median_seconds(run: Callable[[], object], repeat: int) -> float:
     times = []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start = clock()
         run()
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     return statistics.median(times)
 
 
@@ -103,21 +116,24 @@ def cold_child(name: str, candidates: int) -> None:
 
     graph, model, paths = setup(name, candidates)
     with single_threaded_blas():
-        start = time.perf_counter()
+        start = clock()
         s = scorer(graph, model)
         s.current()
-        prepared = time.perf_counter()
+        prepared = clock()
         s.score(paths, Utility.GAIN)
-        done = time.perf_counter()
+        done = clock()
     print(json.dumps({'prepare': prepared - start, 'batch': done - prepared}))
 
 
-def cold(name: str, candidates: int, runs: int) -> tuple[float, float]:
+def cold(name: str, candidates: int, runs: int, clock_name: str) -> tuple[float, float]:
     """Medians of prepare and batch over ``runs`` fresh processes."""
     out = []
     for _ in range(runs):
         done = subprocess.run(
-            [sys.executable, __file__, '--cold-child', name, '--candidates', str(candidates)],
+            [
+                *(sys.executable, __file__, '--cold-child', name),
+                *('--candidates', str(candidates), '--clock', clock_name),
+            ],
             capture_output=True,
             text=True,
             check=True,
@@ -173,12 +189,12 @@ def keyframes(name: str, candidates: int) -> dict[str, Any]:
     scorer(graphs[0], model).current()  # the update before the first: prepared and kept
     prepare, batch, grown = [], [], []
     for g, paths in zip(graphs[1:], batches[1:], strict=True):
-        start = time.perf_counter()
+        start = clock()
         s = scorer(g, model)
         s.current()
-        prepared = time.perf_counter()
+        prepared = clock()
         s.score(paths, Utility.GAIN)
-        batch.append(time.perf_counter() - prepared)
+        batch.append(clock() - prepared)
         prepare.append(prepared - start)
         grown.append(isinstance(s._extensions, GrownScorer))
     return {'prepare': prepare, 'batch': batch, 'grown': grown, 'sizes': sizes.tolist()}
@@ -193,7 +209,7 @@ def measure(name: str, args: argparse.Namespace) -> dict[str, Any]:
     from graph_opt.core.scoring.candidates import Utility, best_candidate
 
     graph, model, paths = setup(name, args.candidates)
-    unit = yardstick(reduced_upper_d(graph), args.repeat)
+    unit = yardstick(reduced_upper_d(graph), args.repeat, clock)
     fastest = unit['fastest']
 
     def prepared_scorer() -> Any:
@@ -206,12 +222,12 @@ def measure(name: str, args: argparse.Namespace) -> dict[str, Any]:
     batch_times = []
     for _ in range(args.repeat):
         s = prepared_scorer()
-        start = time.perf_counter()
+        start = clock()
         gains = s.score(paths, Utility.GAIN)[:, 0]
-        batch_times.append(time.perf_counter() - start)
+        batch_times.append(clock() - start)
     prepared = statistics.median(batch_times)
     extensions = s.extensions(paths)
-    cold_prepare, cold_batch = cold(name, args.candidates, args.cold_runs)
+    cold_prepare, cold_batch = cold(name, args.candidates, args.cold_runs, args.clock)
 
     peer_prepare = _median_seconds(lambda: PeerScorer(graph, model), args.repeat)
     peer = PeerScorer(graph, model)
@@ -222,9 +238,9 @@ def measure(name: str, args: argparse.Namespace) -> dict[str, Any]:
     count = len(extensions) if graph.node_count <= REBUILD_ALL_LIMIT else args.rebuild_candidates
     rebuild_times, rebuild_gains = [], []
     for extension in extensions[:count]:
-        start = time.perf_counter()
+        start = clock()
         rebuild_gains.append(rebuild_gain(graph, extension, weights, peer.current, fastest))
-        rebuild_times.append(time.perf_counter() - start)
+        rebuild_times.append(clock() - start)
     keyframe = keyframes(name, args.candidates)
 
     def rel(a: Any, b: Any) -> float:
@@ -321,9 +337,11 @@ def main() -> None:
     parser.add_argument('--cold-runs', type=int, default=3)
     parser.add_argument('--rebuild-candidates', type=int, default=5)
     parser.add_argument('--quick', action='store_true', help='about 3 minutes (see above)')
+    parser.add_argument('--clock', choices=sorted(CLOCKS), default='cpu')
     parser.add_argument('--json', type=Path, default=Path('out/peers.json'))
     parser.add_argument('--cold-child', help=argparse.SUPPRESS)
     args = parser.parse_args()
+    _clock[0] = CLOCKS[args.clock]
     if args.cold_child:
         cold_child(args.cold_child, args.candidates)
         return
@@ -337,11 +355,11 @@ def main() -> None:
         for name in args.datasets:
             rows.append(measure(name, args))
             print(f'{name} done, load {os.getloadavg()}', file=sys.stderr)
-    report = {'machine': machine(), 'rows': rows}
+    report = {'machine': machine(), 'clock': args.clock, 'rows': rows}
     args.json.parent.mkdir(parents=True, exist_ok=True)
     args.json.write_text(json.dumps(report, indent=1))
     print(table(rows))
-    print(f'\nmachine: {report["machine"]}')
+    print(f'\nclock: {args.clock}; machine: {report["machine"]}')
 
 
 if __name__ == '__main__':

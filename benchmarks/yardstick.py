@@ -19,6 +19,10 @@ factorization (symbolic + numeric) is the unit of ``benchmarks/peers.py``; a ref
 needs the same pattern, so it is reported beside it, not as the unit.
 
     .venv/bin/python benchmarks/yardstick.py [--datasets MITb M3500 city10000 walk100k]
+        [--repeat 7] [--clock cpu|wall]
+
+``--clock cpu`` (default) times the CPU seconds of this process (BLAS on one thread): on a
+machine shared with other work, wall time also counts the waits for a core.
 """
 
 from __future__ import annotations
@@ -105,23 +109,27 @@ def methods(upper: sp.csc_matrix) -> dict[str, Callable[[], float]]:
     }
 
 
-def median_seconds(run: Callable[[], object], repeat: int) -> float:
-    """Median wall time of ``repeat`` calls."""
+def median_seconds(
+    run: Callable[[], object], repeat: int, clock: Callable[[], float] = time.perf_counter
+) -> float:
+    """Median time of ``repeat`` calls on ``clock`` (wall by default)."""
     times = []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start = clock()
         run()
-        times.append(time.perf_counter() - start)
+        times.append(clock() - start)
     return statistics.median(times)
 
 
-def measure(upper: sp.csc_matrix, repeat: int) -> dict[str, Any]:
+def measure(
+    upper: sp.csc_matrix, repeat: int, clock: Callable[[], float] = time.perf_counter
+) -> dict[str, Any]:
     """Seconds of every method on one upper triangle, the fastest full one named, and the
     largest relative difference of their log dets."""
     seconds, log_dets = {}, {}
     for name, run in methods(upper).items():
         log_dets[name] = run()
-        seconds[name] = median_seconds(run, repeat)
+        seconds[name] = median_seconds(run, repeat, clock)
     fastest = min(FULL, key=seconds.__getitem__)
     values = np.array(list(log_dets.values()))
     return {
@@ -142,7 +150,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--datasets', nargs='*', default=['MITb', 'M3500', 'city10000', WALK])
     parser.add_argument('--repeat', type=int, default=7)
+    parser.add_argument('--clock', choices=['cpu', 'wall'], default='cpu')
     args = parser.parse_args()
+    clock = time.process_time if args.clock == 'cpu' else time.perf_counter
     import os
 
     print(f'load before: {os.getloadavg()}')
@@ -151,7 +161,7 @@ def main() -> None:
     print('|---|---|' + '---|' * len(names) + '---|---|')
     with single_threaded_blas():
         for name in args.datasets:
-            row = measure(reduced_upper_d(load(name)), args.repeat)
+            row = measure(reduced_upper_d(load(name)), args.repeat, clock)
             unit = row['unit_seconds']
             cells = ' | '.join(
                 f'{row["seconds"][m] * 1e3:.2f} ms ({row["seconds"][m] / unit:.2f})' for m in names
@@ -161,7 +171,7 @@ def main() -> None:
                 f'| {row["log_det_relative_difference"]:.0e} |',
                 flush=True,
             )
-    print(f'load after: {os.getloadavg()}')
+    print(f'clock: {args.clock}; load after: {os.getloadavg()}')
 
 
 if __name__ == '__main__':

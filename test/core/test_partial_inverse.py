@@ -193,3 +193,49 @@ def test_a_batch_block_splits_and_matches_the_dense_inverse() -> None:
     assert len(calls) > 1  # split
     want = np.linalg.inv(base.reduced.toarray())[np.ix_(rows, rows)]
     np.testing.assert_allclose(got, want, rtol=1e-8, atol=1e-11 * np.abs(want).max())
+
+
+def test_kept_columns_give_the_blocks_of_one_solve() -> None:
+    """Blocks over overlapping row sets, the later ones from kept forward-solve columns, equal
+    one solve over each set's reach; a set too large to keep beside the kept ones starts the
+    store over, and one too large to keep at all is solved alone."""
+    from graph_opt.core.linalg import kept_columns
+
+    graph = random_walk_world(3000, seed=4)
+    weights = np.random.default_rng(5).uniform(0.5, 2.0, graph.edge_count)
+    base = laplacian_of_edges(graph.node_count, graph.gauge_edges, weights)
+    partial = PartialInverse.of(base.factor.lu)
+    assert partial is not None
+    rng = np.random.default_rng(6)
+    pool = rng.choice(graph.node_count - 1, 400, replace=False)
+    for size in (30, 60, 90, 60, 200, 900):
+        rows = rng.choice(pool if size < 900 else graph.node_count - 1, size, replace=False)
+        got = partial.block(rows)
+        want = partial._block(rows, dense=False)
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-13 * np.abs(want).max())
+    assert partial._kept._count <= kept_columns.MOST_COLUMNS
+    # Asked again: every column is kept, nothing is solved.
+    rows = pool[:50]
+    first = partial.block(rows)
+    assert np.array_equal(partial.block(rows), first)
+
+
+def test_kept_columns_start_over_and_refuse_at_their_bounds(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from graph_opt.core.linalg import kept_columns
+
+    monkeypatch.setattr(kept_columns, 'MOST_COLUMNS', 64)
+    graph = random_walk_world(1500, seed=7)
+    base = laplacian_of_edges(graph.node_count, graph.gauge_edges, np.ones(graph.edge_count))
+    partial = PartialInverse.of(base.factor.lu)
+    assert partial is not None
+    rng = np.random.default_rng(8)
+    for size, kept_after in ((40, 40), (40, None), (100, 0)):
+        rows = rng.choice(graph.node_count - 1, size, replace=False)
+        want = partial._block(rows, dense=False)
+        got = partial.block(rows)
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-13 * np.abs(want).max())
+        if kept_after is not None:
+            assert partial._kept._count == kept_after
+        assert partial._kept._count <= 64

@@ -38,6 +38,7 @@ from graph_opt.core.linalg.ordering import (
     block_tree,
     vertex_order,
 )
+from graph_opt.core.linalg.selected_inverse import PartialInverse
 
 #: Relative change of a refined probe solve below which the factorization counts as accurate.
 _ACCURATE_FACTOR = 1e-7
@@ -396,6 +397,16 @@ class BlockLaplacian(GaugedOperator):
         x = np.asarray(lu.solve(probe))
         dx = np.asarray(lu.solve(probe - self.apply_reduced(x)))
         return float(np.linalg.norm(dx) / np.linalg.norm(x))
+
+    @cached_property
+    def partial_inverse(self) -> PartialInverse | None:
+        """Blocks of ``M_r^-1`` by touched-set solves, kept with this factorization (so a
+        graph growing on it reuses its solves, :class:`PartialInverse`); ``None`` when the
+        factor is singular or needs refined solves (:attr:`factor_is_accurate`)."""
+        lu = self.factor.lu
+        if lu is None or not self.factor_is_accurate:
+            return None
+        return PartialInverse.of(lu)
 
     @cached_property
     def factor_is_accurate(self) -> bool:

@@ -19,7 +19,8 @@ forward solves restricted to ``S``'s ancestors in the elimination tree.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg as la
@@ -28,6 +29,7 @@ import scipy.sparse.linalg as spla
 
 from graph_opt.core.base.blas import one_blas_thread
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray
+from graph_opt.core.linalg.kept_columns import KeptColumns
 from graph_opt.core.linalg.ordering import PermutedLU, QdldlLU, elimination_tree
 
 
@@ -133,6 +135,8 @@ class PartialInverse:
     parent: IntArray
     pivots: FloatArray
     permutation: IntArray
+    _kept: KeptColumns = field(init=False, repr=False)
+    _lock: threading.Lock = field(init=False, repr=False)
 
     @classmethod
     def of(cls, lu: spla.SuperLU | PermutedLU | QdldlLU) -> PartialInverse | None:
@@ -173,7 +177,12 @@ class PartialInverse:
         small and dense enough (:func:`_dense_is_cheaper`), on one BLAS thread
         (:func:`~graph_opt.core.base.blas.one_blas_thread`) so that its last bits are those of
         every process; otherwise by the sparse ``spsolve_triangular``. Then
-        ``(M^-1)[rows, rows] = Y^T D_R^-1 Y``.
+        ``(M^-1)[rows, rows] = Y^T D_R^-1 Y``. The columns of ``Y`` are kept
+        (:class:`~graph_opt.core.linalg.kept_columns.KeptColumns`): a later block solves only
+        for the rows not asked for before, so batches that touch the same old vertices (a
+        graph growing on this factorization, :mod:`~graph_opt.core.scoring.grown_scorer`) pay
+        for each solve once. Equal to one solve over ``rows``' reach (:meth:`_block`) to
+        rounding.
 
         Examples
         --------
@@ -182,14 +191,40 @@ class PartialInverse:
         >>> PartialInverse.of(lu).block(np.array([0, 2])).round(12).tolist()
         [[1.0, 1.0], [1.0, 3.0]]
         """
-        return self._block(rows, dense=None)
-
-    def _block(self, rows: IntArray, dense: bool | None) -> FloatArray:
-        """:meth:`block`, its solve dense, sparse or (``None``) as is cheaper."""
         if rows.size == 0:
             return np.zeros((0, 0))
         columns = self.permutation[rows]
-        reach = self.reach(columns)
+        with self._lock:
+            kept = self._kept
+            missing = kept.missing(columns)
+            if missing.size:
+                reach = self.reach(missing)
+                if not kept.fits(missing.size, reach.size * missing.size):
+                    kept.clear()
+                    missing = np.unique(columns)
+                    reach = self.reach(missing)
+                scaled = self._scaled(missing, None, reach)
+                if not kept.fits(missing.size, scaled.size):
+                    # Too large to keep: this block alone.
+                    at = np.searchsorted(missing, columns)
+                    with one_blas_thread():
+                        return np.asarray((scaled.T @ scaled)[np.ix_(at, at)])
+                kept.add(missing, reach, scaled)
+            return kept.block(columns)
+
+    def _block(self, rows: IntArray, dense: bool | None) -> FloatArray:
+        """:meth:`block` from one solve over the reach of ``rows`` and nothing kept, its solve
+        dense, sparse or (``None``) as is cheaper."""
+        if rows.size == 0:
+            return np.zeros((0, 0))
+        columns = self.permutation[rows]
+        scaled = self._scaled(columns, dense, self.reach(columns))
+        with one_blas_thread():
+            return np.asarray(scaled.T @ scaled)
+
+    def _scaled(self, columns: IntArray, dense: bool | None, reach: IntArray) -> FloatArray:
+        """``D_R^-1/2 L_RR^-1 E`` over ``reach``, the reach ``R`` of ``columns`` (positions in
+        the factored order), columns in the order of ``columns``."""
         size = reach.size
         values, row, column = self._restricted(reach)
         at = np.searchsorted(reach, columns)
@@ -201,15 +236,18 @@ class PartialInverse:
             local_parent = np.where(parent < 0, -1, np.searchsorted(reach, parent))
             with one_blas_thread():
                 solved = _subtree_solve(size, values, row, column, local_parent, at)
-                scaled = solved / root
-                return np.asarray(scaled.T @ scaled)
-        unit = np.zeros((size, rows.size))
-        unit[at, np.arange(rows.size)] = 1.0
+                return np.asarray(solved / root)
+        unit = np.zeros((size, columns.size))
+        unit[at, np.arange(columns.size)] = 1.0
         indptr = np.concatenate([[0], np.cumsum(np.bincount(column, minlength=size))])
         restricted = sp.csc_matrix((values, row, indptr), shape=(size, size))
         solved = spla.spsolve_triangular(restricted, unit, lower=True, unit_diagonal=True)
-        scaled = solved / root
-        return np.asarray(scaled.T @ scaled)
+        return np.asarray(solved / root)
+
+    def __post_init__(self) -> None:
+        # The forward-solve columns of earlier blocks (:mod:`kept_columns`), and their lock.
+        object.__setattr__(self, '_kept', KeptColumns(self.parent.size))
+        object.__setattr__(self, '_lock', threading.Lock())
 
     def _restricted(self, reach: IntArray) -> tuple[FloatArray, IntArray, IntArray]:
         """``L_RR`` as ``(values, rows, columns)`` in ``R``'s positions, column by column.

@@ -41,7 +41,6 @@ from graph_opt.core.base.kiefer import Criterion, Spectrum
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray
 from graph_opt.core.linalg.gauged import BlockLaplacian
 from graph_opt.core.linalg.gauged_operator import GaugedOperator
-from graph_opt.core.linalg.selected_inverse import PartialInverse
 from graph_opt.core.scoring.batched_extensions import (
     batched_traces,
     chunked_log_dets,
@@ -346,7 +345,6 @@ class ExtensionScorer:
     weights: dict[Criterion, FloatArray]
     spectrum: Spectrum = Spectrum.ANCHORED
     bases: dict[Criterion, BlockLaplacian] = field(init=False)
-    _partials: dict[Criterion, PartialInverse] = field(init=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         from graph_opt.core.information.kept_laplacians import kept_laplacian
@@ -370,8 +368,9 @@ class ExtensionScorer:
     def current(self) -> dict[Criterion, float]:
         """The criteria of the current graph (and the eigenvectors that warm-start E, E~).
 
-        Also prepares D's touched-set solves (:class:`PartialInverse`), so that a batch on
-        this graph pays only for its candidates.
+        Also prepares D's touched-set solves
+        (:class:`~graph_opt.core.linalg.selected_inverse.PartialInverse`, kept with the base), so
+        that a batch on this graph pays only for its candidates.
         """
         values = {c: base.criterion(c, self.spectrum) for c, base in self.bases.items()}
         if Criterion.D in self.bases and not self.bases[Criterion.D].degenerate:
@@ -482,11 +481,7 @@ class ExtensionScorer:
     def _partial(self, criterion: Criterion) -> Callable[[IntArray], FloatArray]:
         """``rows -> (L_r^-1)[rows, rows]`` of one criterion's base: touched-set solves."""
         base = self.bases[criterion]
-        partial = self._partials.get(criterion)
-        if partial is None and base.factor.lu is not None and base.factor_is_accurate:
-            partial = PartialInverse.of(base.factor.lu)
-            if partial is not None:
-                self._partials[criterion] = partial
+        partial = base.partial_inverse if base.factor.lu is not None else None
         if partial is None:
             return base.inverse_entries
         return partial.block
