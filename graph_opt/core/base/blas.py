@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Iterator
-from contextlib import AbstractContextManager, contextmanager
+from contextlib import contextmanager
 
 import numpy as np  # noqa: F401 (loads numpy's BLAS before the controller looks)
 import scipy.linalg  # noqa: F401 (and scipy's)
@@ -28,9 +28,12 @@ from threadpoolctl import ThreadpoolController
 
 _lock = threading.Lock()
 _controller = ThreadpoolController()
+#: How many :func:`single_threaded_blas` blocks are open (process-wide).
+_single_threaded = [0]
 
 
-def single_threaded_blas() -> AbstractContextManager[object]:
+@contextmanager
+def single_threaded_blas() -> Iterator[None]:
     """Run BLAS on one thread for the duration of the ``with`` block.
 
     graph_opt's products and solves are small and memory-bound; on a 2-core machine shared
@@ -42,7 +45,14 @@ def single_threaded_blas() -> AbstractContextManager[object]:
     covers the libraries loaded when this module was imported (numpy's and scipy's): entered
     before numpy was imported, as the command line once did, it limited nothing.
     """
-    return _controller.limit(limits=1, user_api='blas')
+    with _controller.limit(limits=1, user_api='blas'):
+        with _lock:
+            _single_threaded[0] += 1
+        try:
+            yield
+        finally:
+            with _lock:
+                _single_threaded[0] -= 1
 
 
 @contextmanager
@@ -50,7 +60,14 @@ def one_blas_thread() -> Iterator[None]:
     """Run the ``with`` block's BLAS calls on one thread, then restore the previous limits.
 
     Blocks of concurrent threads run one after the other (a lock), so that one thread's exit
-    does not restore the limits while another still relies on them.
+    does not restore the limits while another still relies on them. Inside
+    :func:`single_threaded_blas` BLAS is on one thread already and the limits are left alone
+    (setting and restoring them costs 0.1 ms); the lock, held throughout, keeps that block from
+    ending meanwhile.
     """
-    with _lock, _controller.limit(limits=1, user_api='blas'):
-        yield
+    with _lock:
+        if _single_threaded[0]:
+            yield
+            return
+        with _controller.limit(limits=1, user_api='blas'):
+            yield
