@@ -423,10 +423,21 @@ class QdldlLU:
         strict, pivots, order = solver.factors()
         strict = sp.csc_matrix(strict)
         strict.sort_indices()
-        self.parent = _first_below(strict)
         size = matrix.shape[0]
-        self.L = sp.csc_matrix(strict + sp.eye(size, format='csc'))
-        self.L.sort_indices()
+        starts, counts = strict.indptr[:-1], np.diff(strict.indptr)
+        first = strict.indices[np.minimum(starts, max(strict.nnz - 1, 0))] if strict.nnz else 0
+        self.parent = np.where(counts > 0, first, -1).astype(np.int64)
+        # The unit diagonal put first in each column (every row below it is larger), every
+        # stored entry of the symbolic pattern kept, zero or not.
+        self.L = sp.csc_matrix(
+            (
+                np.insert(strict.data, starts, 1.0),
+                np.insert(strict.indices, starts, np.arange(size)),
+                strict.indptr + np.arange(size + 1),
+            ),
+            shape=(size, size),
+        )
+        self.L.has_sorted_indices = True
         self.pivots = np.asarray(pivots, dtype=np.float64)
         self.order = np.asarray(order, dtype=np.int64)
         self.shape = (size, size)
