@@ -36,8 +36,8 @@ batch, keyframe update + batch below one unit in at least 27 of 30 updates.
 one thread), so that a machine shared with other work does not count the waits for a core;
 ``wall`` for wall time.
 
-``--quick`` (about 3 minutes on a loaded 2-core machine): 3 repeats, 1 cold process, 2 rebuilt
-candidates per large graph.
+The whole run took 2.5 minutes of wall time on a 2-core machine at load 15 (37 s of CPU);
+``--quick`` cuts it further: 3 repeats, 1 cold process, 2 rebuilt candidates per large graph.
 """
 
 from __future__ import annotations
@@ -336,7 +336,7 @@ def main() -> None:
     parser.add_argument('--repeat', type=int, default=5)
     parser.add_argument('--cold-runs', type=int, default=3)
     parser.add_argument('--rebuild-candidates', type=int, default=5)
-    parser.add_argument('--quick', action='store_true', help='about 3 minutes (see above)')
+    parser.add_argument('--quick', action='store_true', help='fewer repeats (see above)')
     parser.add_argument('--clock', choices=sorted(CLOCKS), default='cpu')
     parser.add_argument('--json', type=Path, default=Path('out/peers.json'))
     parser.add_argument('--cold-child', help=argparse.SUPPRESS)
