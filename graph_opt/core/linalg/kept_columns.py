@@ -82,14 +82,15 @@ class KeptColumns:
             # Allocated once at its largest; only the pages of the kept part are touched.
             self._gram = np.zeros((MOST_COLUMNS, MOST_COLUMNS))
         gram, new = self._gram, slice(start, start + m)
+        position = np.full(self.size, -1, dtype=np.int64)
+        position[reach] = np.arange(reach.size)
         with one_blas_thread():
             gram[new, new] = scaled.T @ scaled
             for rows, kept, kept_slots in self._chunks:
-                _, here, there = np.intersect1d(
-                    reach, rows, assume_unique=True, return_indices=True
-                )
-                if here.size:
-                    cross = scaled[here].T @ kept[there]
+                at = position[rows]
+                there = np.flatnonzero(at >= 0)
+                if there.size:
+                    cross = scaled[at[there]].T @ kept[there]
                     gram[new, kept_slots] = cross
                     gram[kept_slots, new] = cross.T
         self._chunks.append((reach, scaled, slots))
