@@ -78,9 +78,14 @@ class KeptColumns:
         over their sorted ``reach``) and their products with the kept columns."""
         m, start = columns.size, self._count
         slots = np.arange(start, start + m)
-        if self._gram is None:
-            # Allocated once at its largest; only the pages of the kept part are touched.
-            self._gram = np.zeros((MOST_COLUMNS, MOST_COLUMNS))
+        capacity = 0 if self._gram is None else self._gram.shape[0]
+        if start + m > capacity:
+            # Doubled as it fills (at most MOST_COLUMNS), the kept part copied over: a batch of
+            # a hundred columns neither allocates nor clears the largest store.
+            grown = np.zeros((min(MOST_COLUMNS, max(start + m, 2 * capacity, 256)),) * 2)
+            if self._gram is not None:
+                grown[:start, :start] = self._gram[:start, :start]
+            self._gram = grown
         gram, new = self._gram, slice(start, start + m)
         position = np.full(self.size, -1, dtype=np.int64)
         position[reach] = np.arange(reach.size)
@@ -89,10 +94,9 @@ class KeptColumns:
             for rows, kept, kept_slots in self._chunks:
                 at = position[rows]
                 there = np.flatnonzero(at >= 0)
-                if there.size:
-                    cross = scaled[at[there]].T @ kept[there]
-                    gram[new, kept_slots] = cross
-                    gram[kept_slots, new] = cross.T
+                cross = scaled[at[there]].T @ kept[there]  # zeros when no row is shared
+                gram[new, kept_slots] = cross
+                gram[kept_slots, new] = cross.T
         self._chunks.append((reach, scaled, slots))
         self._slot[columns] = slots
         self._count += m

@@ -19,6 +19,7 @@ import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -315,7 +316,10 @@ class CandidateScorer:
         """
         batch = extension_batch(self.graph, paths, self.model, self._index, self.bounds)
         found: list[str] = []
-        values = self._checked(batch, self._expected_criteria(batch, found), found)
+        incremental = self._extensions is not None and batch.counts.size > 0
+        weights = self._weights(batch) if incremental else {}
+        values = self._expected_criteria(batch, weights, found)
+        values = self._checked(batch, weights, values, found)
         if utility is not Utility.ABSOLUTE:
             values = values - self.current()
             if utility is Utility.GAIN_PER_METRE:
@@ -336,8 +340,15 @@ class CandidateScorer:
         notes.extend(f'path {row}: {note}' for note in found)
         return values
 
-    def _checked(self, batch: ExtensionBatch, values: FloatArray, notes: list[str]) -> FloatArray:
-        """The incremental ``values`` after their accuracy check; the rebuild when it fails.
+    def _checked(
+        self,
+        batch: ExtensionBatch,
+        weights: dict[Criterion, FloatArray],
+        values: FloatArray,
+        notes: list[str],
+    ) -> FloatArray:
+        """The incremental ``values`` after their accuracy check (``weights``: the new edges'
+        per criterion, :meth:`_weights`); the rebuild when it fails.
 
         Notes
         -----
@@ -359,7 +370,7 @@ class CandidateScorer:
             return values
         if self._extensions is not None:
             ratio = 0.0
-            for c, new in self._weights(batch).items():
+            for c, new in weights.items():
                 (low, high), (new_low, new_high) = self._weight_ranges[c], _positive_range(new)
                 ratio = max(ratio, max(high, new_high) / min(low, new_low))
             if ratio > TRUSTED_RANGE:
@@ -383,7 +394,9 @@ class CandidateScorer:
             raise GraphError(f"path {int(bad[0])}: its expected graph's criteria are not finite")
         return values
 
-    def _expected_criteria(self, batch: ExtensionBatch, notes: list[str]) -> FloatArray:
+    def _expected_criteria(
+        self, batch: ExtensionBatch, weights: dict[Criterion, FloatArray], notes: list[str]
+    ) -> FloatArray:
         graph = self.graph
         total = batch.counts.size
         if total == 0:
@@ -392,13 +405,18 @@ class CandidateScorer:
             return np.array([self._rebuilt(batch, i, notes) for i in range(total)])
         if graph.node_count > 1 and _EIGEN_CRITERIA.intersection(self.criteria):
             self.current()  # finds the eigenvectors that warm-start E and E~
-        weights = self._weights(batch)
         edges = self._gauged(batch.edges)
         self._extensions.prefetch(edges)
         values = self._extensions.extended_batch(
             batch.counts, edges, batch.candidate, weights, notes
         )
         return np.column_stack([values[c] for c in self.criteria])
+
+    @cached_property
+    def _model_norms(self) -> dict[Criterion, FloatArray]:
+        """Per criterion, the norms of the model's odometry and loop-closure matrices."""
+        both = np.stack([self.model.odometry_information, self.model.loop_closure_information])
+        return {c: kiefer_matrix_norms(both, c) for c in self.criteria}
 
     def _gauged(self, edges: IntArray) -> IntArray:
         """Extension edges relabelled as :attr:`PoseGraph.gauge_edges` (anchor <-> vertex 0)."""
@@ -414,11 +432,9 @@ class CandidateScorer:
         if self.frame is Frame.LOCAL:
             # Every new edge's information is the model's odometry or loop-closure matrix
             # times a positive factor, and Kiefer norms are homogeneous of degree 1.
-            both = np.stack([self.model.odometry_information, self.model.loop_closure_information])
             return {
                 c: np.where(batch.is_loop, norms[1], norms[0]) * batch.scale
-                for c in self.criteria
-                for norms in [kiefer_matrix_norms(both, c)]
+                for c, norms in self._model_norms.items()
             }
         assert self.graph.poses is not None
         from_poses = batch.from_poses(self.graph.poses)
