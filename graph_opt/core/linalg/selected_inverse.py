@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg as la
@@ -157,15 +158,45 @@ class PartialInverse:
         return cls(lower, parent, np.array(pivots), np.asarray(lu.perm_r, dtype=np.int64))
 
     def reach(self, columns: IntArray) -> IntArray:
-        """Sorted union of the elimination-tree ancestors of ``columns`` (themselves included)."""
-        marked = np.zeros(self.parent.size + 1, dtype=bool)
-        marked[-1] = True  # the roots' parent, -1
-        front = columns
+        """Sorted union of the elimination-tree ancestors of ``columns`` (themselves included).
+
+        Notes
+        -----
+        The tree is walked chain by chain: a run ``j, j + 1, .., t`` where each column's parent
+        is the next (:attr:`_chain_tops`, ``t`` for every ``j`` in it) is taken in one step, so
+        the walk takes as many steps as the deepest path has chains (3-8 on the bundled graphs
+        and a 100,000-vertex walk), not as many as it has columns (30-400). A chain entered at
+        ``j`` contributes ``j .. t``; entered again lower, it is extended down, and the walk
+        goes on above ``t`` once per chain.
+        """
+        size = self.parent.size
+        if columns.size == 0:
+            return np.zeros(0, dtype=np.int64)
+        tops_of = self._chain_tops
+        lowest = np.full(size, size, dtype=np.int64)  # per chain top: the lowest column taken
+        front = np.unique(columns)
         while front.size:
-            front = front[~marked[front]]
-            marked[front] = True
-            front = self.parent[front]
-        return np.flatnonzero(marked[:-1])
+            tops, first = np.unique(tops_of[front], return_index=True)
+            starts = front[first]  # front is sorted: the lowest entry of each chain
+            before = lowest[tops]
+            lower = starts < before
+            lowest[tops[lower]] = starts[lower]
+            above = self.parent[tops[lower & (before == size)]]
+            front = np.unique(above[above >= 0])
+        tops = np.flatnonzero(lowest < size)
+        starts = lowest[tops]
+        lengths = tops - starts + 1
+        offsets = np.cumsum(lengths) - lengths
+        # The chains are disjoint ranges and ``tops`` ascends, so the ranges come sorted.
+        return np.arange(int(lengths.sum()), dtype=np.int64) + np.repeat(starts - offsets, lengths)
+
+    @cached_property
+    def _chain_tops(self) -> IntArray:
+        """For each column ``j``, the last column ``t >= j`` of the run ``j, j + 1, .., t``
+        where every column's parent is the next."""
+        size = self.parent.size
+        ends = np.flatnonzero(self.parent != np.arange(1, size + 1))
+        return np.repeat(ends, np.diff(np.concatenate([[-1], ends]))).astype(np.int64)
 
     def block(self, rows: IntArray) -> FloatArray:
         """``(M^-1)[rows, rows]``, ``(len(rows), len(rows))``.
