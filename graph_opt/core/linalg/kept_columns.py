@@ -78,15 +78,16 @@ class KeptColumns:
         over their sorted ``reach``) and their products with the kept columns."""
         m, start = columns.size, self._count
         slots = np.arange(start, start + m)
-        capacity = 0 if self._gram is None else self._gram.shape[0]
-        if start + m > capacity:
+        gram = self._gram
+        capacity = 0 if gram is None else gram.shape[0]
+        if gram is None or start + m > capacity:
             # Doubled as it fills (at most MOST_COLUMNS), the kept part copied over: a batch of
             # a hundred columns neither allocates nor clears the largest store.
             grown = np.zeros((min(MOST_COLUMNS, max(start + m, 2 * capacity, 256)),) * 2)
-            if self._gram is not None:
-                grown[:start, :start] = self._gram[:start, :start]
-            self._gram = grown
-        gram, new = self._gram, slice(start, start + m)
+            if gram is not None:
+                grown[:start, :start] = gram[:start, :start]
+            self._gram = gram = grown
+        new = slice(start, start + m)
         position = np.full(self.size, -1, dtype=np.int64)
         position[reach] = np.arange(reach.size)
         with one_blas_thread():
