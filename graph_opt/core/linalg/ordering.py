@@ -42,6 +42,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import qdldl
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
@@ -178,8 +179,6 @@ def amd_order(pattern: sp.spmatrix) -> EliminationOrder:
     structure (QDLDL stores every entry of the symbolic pattern, zero or not) gives the
     elimination tree, and its values are discarded.
     """
-    import qdldl
-
     off = sp.csc_matrix(pattern, dtype=float, copy=True)
     off.setdiag(0.0)
     off.eliminate_zeros()
@@ -410,8 +409,6 @@ class QdldlLU:
         depends on the pattern alone). The donor makes itself a new solver from its matrix
         if it solves again (:meth:`_live_solver`).
         """
-        import qdldl
-
         triangle = matrix if upper else sp.triu(matrix, format='csc')
         self._triangle = triangle
         solver = donor._hand_over(triangle) if donor is not None else None
@@ -487,8 +484,6 @@ class QdldlLU:
         """The solver, made again from this factor's matrix if it was handed over."""
         with _hand_over_lock:
             if self._solver is None:
-                import qdldl
-
                 self._solver = qdldl.Solver(self._triangle, upper=True)
             return self._solver
 
