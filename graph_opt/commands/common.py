@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from graph_opt.core.base.kiefer import Spectrum
+    from graph_opt.core.base.limits import Bounds
     from graph_opt.core.graph.pose_graph import PoseGraph
     from graph_opt.core.information.fim import Frame
 
@@ -98,16 +99,20 @@ def add_repair_information_option(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def load_graph(path: Path, args: argparse.Namespace | None = None) -> PoseGraph:
-    """Read a g2o file, repairing its information if ``args.repair_information``.
+def load_graph(
+    path: Path, args: argparse.Namespace | None = None, bounds: Bounds | None = None
+) -> PoseGraph:
+    """Read a g2o file within ``bounds`` (default: the defaults), repairing its information
+    if ``args.repair_information``.
 
     Repairs are warned about once on stderr and counted in ``args.repaired_edges`` (which
     :func:`print_json` adds to the JSON).
     """
+    from graph_opt.core.base.limits import DEFAULT_BOUNDS
     from graph_opt.core.graph.io import read_g2o_file
 
     repair = bool(getattr(args, 'repair_information', False))
-    read = read_g2o_file(path, repair_information=repair)
+    read = read_g2o_file(path, repair_information=repair, bounds=bounds or DEFAULT_BOUNDS)
     if args is not None:
         args.repaired_edges = read.repaired_edges
     if read.repaired_edges:

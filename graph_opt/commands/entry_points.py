@@ -10,7 +10,9 @@ imported (``python -m graph_opt --help`` imports neither numpy nor scipy). Known
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -85,14 +87,60 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     words = sys.argv[1:] if argv is None else list(argv)
     try:
-        args = build_parser(_chosen_command(words)).parse_args(words)
-    except SystemExit as exc:  # argparse: --help (0) or a bad argument (2), already printed
-        return exc.code if isinstance(exc.code, int) else EXIT_INPUT_ERROR
-    try:
-        return int(args.run(args))
-    except GraphOptError as exc:
-        print(f'graph_opt {args.command}: error: {exc}', file=sys.stderr)
+        try:
+            args = build_parser(_chosen_command(words)).parse_args(words)
+        except SystemExit as exc:  # argparse: --help (0) or a bad argument (2), already printed
+            _flush_stdout()
+            return exc.code if isinstance(exc.code, int) else EXIT_INPUT_ERROR
+        command = f'graph_opt {args.command}'
+        if sys.stdout is None:  # started with its standard output closed (`>&-`)
+            print(f'{command}: error: cannot write the output: stdout is closed', file=sys.stderr)
+            return EXIT_INPUT_ERROR
+        try:
+            code = int(args.run(args))
+            _flush_stdout()
+            return code
+        except GraphOptError as exc:
+            print(f'{command}: error: {one_line(str(exc))}', file=sys.stderr)
+            return EXIT_INPUT_ERROR
+    except BrokenPipeError:
+        # The reader went away (`| head`, `| true`): stop quietly, as Python's documentation
+        # of SIGPIPE recommends; later writes (the interpreter's last flush) go nowhere.
+        _discard_stdout()
         return EXIT_INPUT_ERROR
+    except OSError as exc:
+        if exc.errno not in _FULL:
+            raise
+        _discard_stdout()
+        print(f'graph_opt: error: cannot write the output: {exc.strerror or exc}', file=sys.stderr)
+        return EXIT_INPUT_ERROR
+
+
+#: ``errno`` values of an output that cannot take more (``> /dev/full``, a full disk, a
+#: quota, a file-size limit).
+_FULL = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+
+
+def _flush_stdout() -> None:
+    """Flush stdout now, where a full or closed output is caught (not at the exit)."""
+    if sys.stdout is not None:
+        sys.stdout.flush()
+
+
+def _discard_stdout() -> None:
+    """Point stdout at ``/dev/null``: what is still buffered is dropped without a word."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no file descriptor behind it
+        pass
+
+
+def one_line(text: str, limit: int = 300) -> str:
+    """The first line of ``text``, cut to ``limit`` characters."""
+    line = text.strip().splitlines()[0] if text.strip() else text
+    return line if len(line) <= limit else line[: limit - 3] + '...'
 
 
 def _main_with(command: str) -> int:

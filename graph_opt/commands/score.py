@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import re
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,6 +30,7 @@ from graph_opt.core.information.fim import edge_information
 from graph_opt.core.information.laplacian import laplacian_matrix
 from graph_opt.core.scoring.agreement import candidate_batch, typical_spacing
 from graph_opt.core.scoring.candidates import CandidateScores, Utility
+from graph_opt.ros.conversions import Limits
 from graph_opt.ros.settings import ServerSettings, settings_from_yaml
 
 #: Factorizations timed for ``seconds.factorization`` (their median).
@@ -71,26 +73,55 @@ def _json_id(name: str) -> int | str:
         return name
 
 
+#: A coordinate: an ASCII decimal number (``inf`` and ``nan`` are read, then refused as not
+#: finite); ``float`` alone would take other scripts' digits and underscores too.
+_NUMBER = re.compile(
+    r'[+-]?(?:(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|inf(?:inity)?|nan)',
+    re.ASCII | re.IGNORECASE,
+)
+#: A column name of a header row: ASCII letters first, then letters, digits, ``_ -.``.
+_NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_ .-]*', re.ASCII)
+#: The longest offending text an error message quotes (characters).
+QUOTED = 80
+
+
+def quoted(text: str, limit: int = QUOTED) -> str:
+    """``repr(text)``, cut to about ``limit`` characters (``...`` where cut)."""
+    shown = repr(text)
+    return shown if len(shown) <= limit else shown[: limit - 4] + "...'"
+
+
+def _is_header(cells: list[str]) -> bool:
+    """Whether a row is a row of column names: every cell a name, none a number."""
+    return all(_NAME.fullmatch(c) and not _NUMBER.fullmatch(c) for c in cells)
+
+
 def read_candidates(
-    path: Path, bounds: Bounds = DEFAULT_BOUNDS
+    path: Path, bounds: Bounds = DEFAULT_BOUNDS, limits: Limits | None = None
 ) -> tuple[list[str], list[FloatArray]]:
-    """Candidate polylines from a CSV of rows ``id,x,y[,z]`` (a header row is allowed).
+    """Candidate polylines from a CSV of rows ``id,x,y[,z]``; the first row may be a header.
 
     Rows of one id are that candidate's points in order; candidates keep the order of their
-    first row. The file is UTF-8; coordinates are decimal numbers within
-    ``bounds.max_coordinate``.
+    first row. The file is UTF-8; coordinates are ASCII decimal numbers within
+    ``bounds.max_coordinate``. Only the first row can be a header, and only if every cell is a
+    name (letters first, no number): any other row that does not read is refused. ``limits``
+    (the node's ``max_candidates`` and ``max_points_per_candidate``) are checked row by row,
+    before the points are kept.
 
     Raises
     ------
     ParseError
         For an unreadable or non-UTF-8 file, a row of the wrong width, a field over 131,072
-        characters (the csv module's limit), a coordinate that is not a finite number or is
-        beyond ``bounds``, naming the file and line; for a file with no candidates.
+        characters (the csv module's limit), a coordinate that is not an ASCII decimal number,
+        not finite or beyond ``bounds``, a candidate mixing 2-D and 3-D points, more candidates
+        or points than ``limits``, naming the file, the line and the candidate; for a file with
+        no candidates.
     """
     import io
 
     from graph_opt.core.graph.io import decode_text
 
+    limits = limits if limits is not None else Limits()
     points: dict[str, list[list[float]]] = {}
     source = str(path)
     try:
@@ -98,6 +129,7 @@ def read_candidates(
     except OSError as exc:
         raise ParseError(source, None, f'cannot read: {exc.strerror or exc}') from None
     reader = csv.reader(io.StringIO(text, newline=''))
+    first = True
     while True:
         try:
             row = next(reader)
@@ -109,34 +141,43 @@ def read_candidates(
         cells = [cell.strip() for cell in row]
         if not cells or not any(cells) or cells[0].startswith('#'):
             continue
+        header, first = first and _is_header(cells), False
+        if header:
+            continue
+        name = cells[0]
+        who = f'candidate {quoted(name, 40)}'
         if len(cells) not in (3, 4):
-            raise ParseError(source, line, f'expected id,x,y[,z], got {len(cells)} fields')
-        try:
-            coordinates = [float(cell) for cell in cells[1:]]
-        except ValueError:
-            if not points:
-                continue  # a header row
-            raise ParseError(source, line, f'not a number in {_shown(cells[1:])}') from None
+            raise ParseError(source, line, f'{who}: expected id,x,y[,z], got {len(cells)} fields')
+        bad = next((c for c in cells[1:] if not _NUMBER.fullmatch(c)), None)
+        if bad is not None:
+            raise ParseError(source, line, f'{who}: not an ASCII decimal number: {quoted(bad)}')
+        coordinates = [float(cell) for cell in cells[1:]]
         if not all(math.isfinite(v) for v in coordinates):
-            raise ParseError(source, line, f'not finite: {_shown(cells[1:])}')
+            raise ParseError(source, line, f'{who}: not finite: {_shown(cells[1:])}')
         far = coordinate_problem([coordinates], bounds.max_coordinate)
         if far is not None:
-            raise ParseError(source, line, far[1])
-        points.setdefault(cells[0], []).append(coordinates)
+            raise ParseError(source, line, f'{who}: {far[1]}')
+        rows = points.get(name)
+        if rows is None:
+            if limits.max_candidates is not None and len(points) >= limits.max_candidates:
+                raise ParseError(
+                    source, line, f'{who}: more than max_candidates {limits.max_candidates}'
+                )
+            rows = points[name] = []
+        elif len(rows[0]) != len(coordinates):
+            raise ParseError(source, line, f'{who} mixes 2-D and 3-D points')
+        most = limits.max_points_per_candidate
+        if most is not None and len(rows) >= most:
+            raise ParseError(source, line, f'{who}: more than max_points_per_candidate {most}')
+        rows.append(coordinates)
     if not points:
         raise ParseError(source, None, 'no candidates')
-    paths = []
-    for name, rows in points.items():
-        width = {len(r) for r in rows}
-        if len(width) > 1:
-            raise ParseError(source, None, f'candidate {name[:40]!r} mixes 2-D and 3-D points')
-        paths.append(np.array(rows, dtype=np.float64))
-    return list(points), paths
+    return list(points), [np.array(rows, dtype=np.float64) for rows in points.values()]
 
 
 def _shown(cells: list[str]) -> str:
     """Cells for an error message, each cut to 40 characters."""
-    return '[' + ', '.join(repr(c[:40]) for c in cells) + ']'
+    return '[' + ', '.join(quoted(c, 40) for c in cells) + ']'
 
 
 def random_candidates(graph: PoseGraph, count: int, seed: int) -> list[FloatArray]:
@@ -225,6 +266,19 @@ def score_graph(
     return ScoreReport(list(ids), settings.criteria, scores, seconds)
 
 
+def graph_over_limits(graph: PoseGraph, settings: ServerSettings) -> str | None:
+    """Why ``graph`` is beyond the node's limits in ``settings`` (``max_nodes``,
+    ``max_edges``, the bounds), quoting the limits in force; ``None`` when within."""
+    from graph_opt.core.base.limits import graph_problem
+
+    limits = settings.limits
+    if limits.max_nodes is not None and graph.node_count > limits.max_nodes:
+        return f'{graph.node_count} vertices, over max_nodes {limits.max_nodes}'
+    if limits.max_edges is not None and graph.edge_count > limits.max_edges:
+        return f'{graph.edge_count} edges, over max_edges {limits.max_edges}'
+    return graph_problem(graph, settings.bounds)
+
+
 def _settings(args: argparse.Namespace) -> ServerSettings:
     import dataclasses
 
@@ -252,11 +306,14 @@ def run_score(args: argparse.Namespace) -> int:
     from graph_opt.commands.common import load_graph, print_json
 
     settings = _settings(args)
-    graph = load_graph(args.file, args)
+    graph = load_graph(args.file, args, settings.bounds)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: scoring candidates needs vertex poses')
+    over = graph_over_limits(graph, settings)
+    if over is not None:
+        raise GraphOptError(f'{args.file}: {over}')
     if args.candidates is not None:
-        ids, paths = read_candidates(args.candidates, settings.bounds)
+        ids, paths = read_candidates(args.candidates, settings.bounds, settings.limits)
     else:
         paths = random_candidates(graph, args.random, args.seed)
         ids = [str(i) for i in range(len(paths))]

@@ -121,6 +121,8 @@ class ScoringCounters:
     last_reply_reason: str = ''
     #: Seconds since the node started (filled in by the node when it reports).
     uptime_seconds: float = 0.0
+    #: ``use_sim_time`` is on and no ``/clock`` has come yet (filled in by the node).
+    waiting_for_clock: bool = False
 
 
 class Counters:
@@ -253,7 +255,8 @@ class HealthThresholds:
 def scoring_health(scoring: ScoringCounters, thresholds: HealthThresholds) -> tuple[Level, str]:
     """The level of the scoring report and why ('' when OK).
 
-    ERROR while the latest scoring failed; WARN while no graph has arrived
+    ERROR while the latest scoring failed; WARN while ``use_sim_time`` has no ``/clock`` yet,
+    while no graph has arrived
     ``no_graph_seconds`` after start, while ``pending_batches`` or more wait, or while the
     latest batch's final reply was a refusal; else OK. Every condition that holds is named.
 
@@ -268,6 +271,8 @@ def scoring_health(scoring: ScoringCounters, thresholds: HealthThresholds) -> tu
     reasons: list[tuple[Level, str]] = []
     if s.failing:
         reasons.append((Level.ERROR, f'scoring failed: {s.last_failure}'))
+    if s.waiting_for_clock:
+        reasons.append((Level.WARN, 'use_sim_time: no /clock yet (node clock at 0)'))
     if s.graph_updates == 0 and s.uptime_seconds >= thresholds.no_graph_seconds:
         reasons.append((Level.WARN, f'no graph {s.uptime_seconds:.0f} s after start'))
     if s.pending >= thresholds.pending_batches:
@@ -339,6 +344,7 @@ def diagnostic_reports(
         ('last_reply', s.last_reply),
         ('last_reply_stamp', repr(s.last_reply_stamp)),
         ('last_reply_reason', s.last_reply_reason),
+        ('waiting_for_clock', str(s.waiting_for_clock).lower()),
     ]
     message = (
         f'{s.scored} scored, {s.dropped_stale} dropped as stale, {s.failed} failed '

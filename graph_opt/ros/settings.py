@@ -22,7 +22,7 @@ from graph_opt.core.base.limits import Bounds, information_problem
 from graph_opt.core.graph.pose_graph import FloatArray, Group, PoseGraph, information_problems
 from graph_opt.core.information.fim import Frame
 from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
-from graph_opt.core.scoring.candidates import CandidateScorer, Utility
+from graph_opt.core.scoring.candidates import CandidateScorer, Utility, model_weight_problem
 from graph_opt.ros.conversions import Limits, RtabmapProjection
 from graph_opt.ros.parameters import (
     PARAMETER_NAMES,
@@ -76,10 +76,42 @@ class ServerSettings:
             bounds=self.bounds,
         )
 
+    def scoring_problem(self, graph: PoseGraph | None = None) -> str | None:
+        """Why these settings would make scoring fail on ``graph``, naming the parameter
+        (``None``: they would not).
+
+        The check scoring applies to a batch's edge weights
+        (:func:`~graph_opt.core.scoring.candidates.model_weight_problem`), on ``graph``, or
+        without one on a :func:`reference_graph` of each group (the paper's constant FIM,
+        eq. 47), so that a value inside its range that scoring would refuse anyway (expected
+        information of 1e15 or 1e-15 beside a graph of information near 1) is refused when it
+        is set.
+        """
+        graphs = [graph] if graph is not None else [reference_graph(g) for g in Group]
+        for each in graphs:
+            found = model_weight_problem(each, self.models[each.group], self.criteria, self.frame)
+            if found is not None:
+                name, reason = found
+                on = 'the current graph' if graph is not None else "a graph of the paper's FIM"
+                return f'{name}_{each.group.value.lower()}: {reason} (on {on})'
+        return None
+
     def score(self, graph: PoseGraph, paths: Sequence[ArrayLike]) -> FloatArray:
         """Utilities of ``paths`` on ``graph`` as the server scores them, with these
         settings' utility (see :func:`~graph_opt.core.scoring.candidates.score_candidates`)."""
         return self.scorer(graph).score(paths, self.utility)
+
+
+def reference_graph(group: Group) -> PoseGraph:
+    """Two vertices 1 m apart joined by an edge of the paper's constant FIM (eq. 47): what
+    settings are checked on before the first graph (:meth:`ServerSettings.scoring_problem`)."""
+    from graph_opt.core.information.fim import constant_information
+
+    pose = [1.0, 0.0, 0.0] if group is Group.SE2 else [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+    start = [0.0] * (len(pose) - 1) + [1.0 if group is Group.SE3 else 0.0]
+    return PoseGraph.from_arrays(
+        group, [0, 1], [start, pose], [[0, 1]], [constant_information(group)]
+    )
 
 
 def information_from_values(values: Sequence[float], group: Group, name: str) -> FloatArray:

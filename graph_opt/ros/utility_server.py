@@ -26,12 +26,8 @@ import rclpy
 import rclpy.logging
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Path
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -43,6 +39,7 @@ from visualization_msgs.msg import MarkerArray
 
 from graph_opt.core.base.errors import GraphOptError
 from graph_opt.ros import conversions, replies, startup
+from graph_opt.ros.descriptors import descriptor
 from graph_opt.ros.engine import (
     INPUTS,
     OUTPUTS,
@@ -54,7 +51,7 @@ from graph_opt.ros.engine import (
 )
 from graph_opt.ros.graph_inputs import InputSubscriptions
 from graph_opt.ros.graph_inputs import qos as _qos
-from graph_opt.ros.parameters import PARAMETER_NAMES, PARAMETERS, GraphDurability, ParameterSpec
+from graph_opt.ros.parameters import PARAMETER_NAMES, PARAMETERS, GraphDurability
 from graph_opt.ros.reliability import (
     Counters,
     DeliveryFilter,
@@ -88,11 +85,13 @@ BURST_DELAY = 0.1
 #: waited for (its result would not be published): the worker is abandoned (a daemon thread).
 WORKER_JOIN_TIMEOUT = 0.2
 
-#: Queue depth of the candidate subscriptions (batches sent back to back are all received) and
-#: of ``candidate_utilities`` (answers published back to back all reach a planner).
-REQUEST_DEPTH = 10
-#: Depth of ``candidate_utilities/status`` (a burst of refusals all reaches a planner).
-STATUS_DEPTH = 100
+#: The longest burst of candidate batches sent back to back that is received whole: the depth
+#: of the candidate subscriptions, so that no batch is replaced in DDS's history before the
+#: executor takes it (each is then answered or refused, see ``max_pending_batches``), and of
+#: ``candidate_utilities/status`` (a burst's replies all reach a planner of that depth).
+BURST_LIMIT = 1000
+#: Depth of ``candidate_utilities`` (answers published back to back all reach a planner).
+ANSWER_DEPTH = 100
 
 #: How often the graph subscriptions are matched again to the publishers discovered, and the
 #: input topics checked for publishers of another type [s].
@@ -106,28 +105,6 @@ _DURABILITY = {
     GraphDurability.VOLATILE: DurabilityPolicy.VOLATILE,
     GraphDurability.BEST_AVAILABLE: DurabilityPolicy.BEST_AVAILABLE,
 }
-
-
-def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    """The ROS parameter descriptor of a :class:`~graph_opt.ros.settings.ParameterSpec`."""
-    result = ParameterDescriptor(
-        name=spec.name,
-        description=spec.description,
-        additional_constraints=spec.constraints,
-        read_only=spec.read_only,
-        # A double (or double array) given as an integer (node_spacing:=2) is accepted: the
-        # type is checked, and ints converted, by settings_from_parameters.
-        dynamic_typing=spec.is_floating,
-    )
-    if spec.limits is not None:
-        low, high = spec.limits
-        if isinstance(spec.default, int) and not isinstance(spec.default, bool):
-            result.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
-        else:
-            result.floating_point_range = [
-                FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)
-            ]
-    return result
 
 
 def _optional_message_type(module: str, name: str) -> Any | None:
@@ -153,6 +130,9 @@ class UtilityServer(Node):
         for spec in PARAMETERS:
             self.declare_parameter(spec.name, spec.default, descriptor(spec))
         self._settings: ServerSettings = settings_from_parameters(self._parameter_values())
+        problem = self._settings.scoring_problem()
+        if problem is not None:
+            raise ValueError(problem)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._engine = UtilityEngine(self._settings, conversions.ros_output_types())
         self._topic_loggers: dict[str, Any] = {}
@@ -168,7 +148,7 @@ class UtilityServer(Node):
         graph_qos = (
             None if durability is GraphDurability.AUTOMATIC else _qos(_DURABILITY[durability])
         )
-        request_qos = _qos(DurabilityPolicy.VOLATILE, REQUEST_DEPTH)
+        request_qos = _qos(DurabilityPolicy.VOLATILE, BURST_LIMIT)
         self._inputs = InputSubscriptions(self)
         self._subscribe(Float64MultiArray, InputKind.VERTICES, graph_qos)
         self._subscribe(Float64MultiArray, InputKind.EDGES, graph_qos)
@@ -192,25 +172,32 @@ class UtilityServer(Node):
             OutputKind.UTILITIES: self.create_publisher(
                 Float64MultiArray,
                 UTILITIES_TOPIC,
-                _qos(DurabilityPolicy.TRANSIENT_LOCAL, REQUEST_DEPTH),
+                _qos(DurabilityPolicy.TRANSIENT_LOCAL, ANSWER_DEPTH),
             ),
             OutputKind.MARKERS: self.create_publisher(MarkerArray, MARKERS_TOPIC, latched),
             OutputKind.BEST_PATH: self.create_publisher(Path, BEST_PATH_TOPIC, latched),
         }
         self._status = self.create_publisher(
-            DiagnosticArray, STATUS_TOPIC, _qos(DurabilityPolicy.TRANSIENT_LOCAL, STATUS_DEPTH)
+            DiagnosticArray, STATUS_TOPIC, _qos(DurabilityPolicy.TRANSIENT_LOCAL, BURST_LIMIT)
         )
         self._diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._reported: Any = None
         self._logged_version = 0
         self._logged_at = time.monotonic()
         period = self._settings.diagnostics_period_sec
-        self._diagnostics_timer = self.create_timer(period, self._publish_diagnostics)
-        self._burst_timer = self.create_timer(min(BURST_DELAY, period), self._on_burst)
+        # Timers on the steady clock: with use_sim_time they run before /clock does.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._clock_warned = False
+        self._diagnostics_timer = self.create_timer(
+            period, self._publish_diagnostics, clock=steady
+        )
+        self._burst_timer = self.create_timer(
+            min(BURST_DELAY, period), self._on_burst, clock=steady
+        )
         self._burst_timer.cancel()
-        self._adapt_timer = self.create_timer(ADAPT_PERIOD, self._inputs.check)
+        self._adapt_timer = self.create_timer(ADAPT_PERIOD, self._inputs.check, clock=steady)
         self._inputs.check()
-        self._expiry_timer = self.create_timer(EXPIRY_PERIOD, self._expire_waiting)
+        self._expiry_timer = self.create_timer(EXPIRY_PERIOD, self._expire_waiting, clock=steady)
         self._worker = threading.Thread(target=self._work, name='scoring', daemon=True)
         self._worker.start()
         utilities_topic = self._publishers_by_output[OutputKind.UTILITIES].topic_name
@@ -252,6 +239,9 @@ class UtilityServer(Node):
             settings = settings_from_parameters(values)
         except ValueError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        problem = settings.scoring_problem(self._engine.graph)
+        if problem is not None:  # inside its range, but every batch would fail to score
+            return SetParametersResult(successful=False, reason=problem)
         self._settings = settings
         self._engine.settings = settings
         self.get_logger().info(
@@ -462,6 +452,7 @@ class UtilityServer(Node):
         topics, scoring = self._counters.snapshot()
         scoring.pending = self._queue.pending
         scoring.uptime_seconds = time.monotonic() - self._started_at
+        scoring.waiting_for_clock = self._waiting_for_clock()
         settings = self._settings
         thresholds = HealthThresholds(
             settings.first_graph_timeout_sec, settings.pending_warn_batches
@@ -471,6 +462,21 @@ class UtilityServer(Node):
         )
         self._reported = (topics, scoring)
         return reports
+
+    def _waiting_for_clock(self) -> bool:
+        """Whether ``use_sim_time`` is on and no ``/clock`` has come yet (logged once each)."""
+        clock = self.get_clock()
+        waiting = bool(clock.ros_time_is_active) and clock.now().nanoseconds == 0
+        if waiting != self._clock_warned:
+            self._clock_warned = waiting
+            if waiting:
+                self.get_logger().warning(
+                    'use_sim_time is true and no /clock has arrived: the node clock is at 0 '
+                    '(graph stamps of messages without a header are 0 until it runs)'
+                )
+            else:
+                self.get_logger().info('/clock arrived: the node clock runs')
+        return waiting
 
     def _publish_diagnostics(self) -> None:
         """Publish the counters on ``diagnostics``; log them at INFO when due and changed."""

@@ -214,19 +214,14 @@ def extension_batch(
         )
     seg_count = np.bincount(seg_path, minlength=count)
     seg_first = np.concatenate([[0], np.cumsum(seg_count)[:-1]])
-    local_seg = np.arange(seg_path.size) - seg_first[seg_path]
-    padded = np.zeros((count, int(seg_count.max())))
-    padded[seg_path, local_seg] = seg_length
-    ends = np.cumsum(padded, axis=1)
-    ends[padded == 0.0] = np.inf
     vertex_counts = np.maximum(1, np.rint(totals / model.node_spacing)).astype(np.int64)
     vertex_path = np.repeat(np.arange(count), vertex_counts)
     offsets = np.concatenate([[0], np.cumsum(vertex_counts)])
     local = np.arange(vertex_path.size) - offsets[vertex_path]
     arc = totals[vertex_path] * (local + 1) / vertex_counts[vertex_path]
-    which = np.minimum((ends[vertex_path] < arc[:, None]).sum(axis=1), seg_count[vertex_path] - 1)
+    which, end = _segments_at(seg_length, seg_count, seg_first, vertex_path, arc)
     segment = seg_first[vertex_path] + which
-    along = (arc - (ends[vertex_path, which] - seg_length[segment])) / seg_length[segment]
+    along = (arc - (end - seg_length[segment])) / seg_length[segment]
     positions = seg_start[segment] + along[:, None] * seg_step[segment]
     yaw = _headings(seg_step, seg_first[seg_path])[segment]
 
@@ -275,6 +270,54 @@ def extension_batch(
         is_loop[order],
         np.concatenate([scale, np.ones(loop_path.size)])[order],
     )
+
+
+#: Most entries of the ``(vertices, segments)`` table that places a batch's new vertices on
+#: their segments in one vectorised pass (32 MB of float64); a larger batch is placed path by
+#: path, in memory of the order of its points and new vertices.
+PLACEMENT_BUDGET = 1 << 22
+
+
+def _segments_at(
+    seg_length: FloatArray,
+    seg_count: IntArray,
+    seg_first: IntArray,
+    vertex_path: IntArray,
+    arc: FloatArray,
+) -> tuple[IntArray, FloatArray]:
+    """For each new vertex (of path ``vertex_path`` at arc length ``arc`` along it): the index
+    of its segment within its path and the arc length at that segment's end.
+
+    The segment is the first whose cumulative end is not below ``arc`` (the last one when
+    rounding puts ``arc`` past every end). Within :data:`PLACEMENT_BUDGET` one padded table
+    of every path's cumulative ends serves the whole batch; beyond, each path's ends are
+    searched on their own (the same cumulative sums, so the same values bit for bit), so that
+    memory never grows with (new vertices) x (segments of the longest path).
+    """
+    count = seg_count.size
+    longest = int(seg_count.max())
+    if max(count, vertex_path.size) * longest <= PLACEMENT_BUDGET:
+        seg_path = np.repeat(np.arange(count), seg_count)
+        local_seg = np.arange(seg_path.size) - seg_first[seg_path]
+        padded = np.zeros((count, longest))
+        padded[seg_path, local_seg] = seg_length
+        ends = np.cumsum(padded, axis=1)
+        ends[padded == 0.0] = np.inf
+        which = np.minimum(
+            (ends[vertex_path] < arc[:, None]).sum(axis=1), seg_count[vertex_path] - 1
+        )
+        return which, ends[vertex_path, which]
+    which = np.empty(vertex_path.size, dtype=np.int64)
+    end = np.empty(vertex_path.size)
+    starts = np.concatenate([[0], np.cumsum(np.bincount(vertex_path, minlength=count))])
+    for p in range(count):
+        v0, v1 = int(starts[p]), int(starts[p + 1])
+        s0 = int(seg_first[p])
+        ends = np.cumsum(seg_length[s0 : s0 + int(seg_count[p])])
+        found = np.minimum(np.searchsorted(ends, arc[v0:v1], 'left'), ends.size - 1)
+        which[v0:v1] = found
+        end[v0:v1] = ends[found]
+    return which, end
 
 
 def _row_norms(rows: FloatArray) -> FloatArray:

@@ -152,8 +152,8 @@ def score_candidates(
     ...                            loop_closure_min_id_gap=2, loop_closure_information=np.eye(3))
     >>> away, back = [[2, 0], [4, 0]], [[2, 0], [2, 1], [0, 1], [0, 0]]
     >>> gains = score_candidates(g, [away, back], [Criterion.D], Utility.GAIN, model)
-    >>> gains[0, 0].round(12).item(), bool(gains[1, 0] > 0.1)
-    (0.0, True)
+    >>> bool(abs(gains[0, 0]) < 1e-12), bool(gains[1, 0] > 0.1)
+    (True, True)
     """
     scorer = CandidateScorer(graph, criteria, model, frame, spectrum, scoring)
     return scorer.score(paths, utility)
@@ -316,6 +316,7 @@ class CandidateScorer:
         batch = extension_batch(self.graph, paths, self.model, self._index, self.bounds)
         found: list[str] = []
         values = self._checked(batch, self._expected_criteria(batch, found), found)
+        found.extend(self._cut_off(batch))
         if utility is not Utility.ABSOLUTE:
             values = values - self.current()
             if utility is Utility.GAIN_PER_METRE:
@@ -400,6 +401,29 @@ class CandidateScorer:
         )
         return np.column_stack([values[c] for c in self.criteria])
 
+    def _cut_off(self, batch: ExtensionBatch) -> list[str]:
+        """Notes on the candidates whose expected graph a criterion's weights leave in pieces
+        (a new vertex joined to the rest only by edges of zero weight: singular expected
+        odometry information and no loop closure to make up for it), whose criterion is then
+        0 (:data:`_ZERO_WHEN_SINGULAR`) and whose gain is minus the current graph's."""
+        total = batch.counts.size
+        if total == 0 or self.graph.node_count == 0:
+            return []
+        notes = []
+        for c, weights in self._weights(batch).items():
+            if c not in _ZERO_WHEN_SINGULAR or bool(np.all(weights > 0.0)):
+                continue
+            cut = np.flatnonzero(~_extensions_connected(batch, weights > 0.0))
+            if cut.size == 0:
+                continue
+            shown = ', '.join(str(int(i)) for i in cut[:10]) + (', ...' if cut.size > 10 else '')
+            notes.append(
+                f'{cut.size} of {total} candidates (path {shown}) leave a new vertex joined only '
+                f'by edges of zero {c.value} weight (singular expected odometry information, no '
+                f'loop closure to it): {c.value} of their expected graph is 0, not a gain'
+            )
+        return notes
+
     def _gauged(self, edges: IntArray) -> IntArray:
         """Extension edges relabelled as :attr:`PoseGraph.gauge_edges` (anchor <-> vertex 0)."""
         anchor = self.graph.anchor
@@ -437,6 +461,73 @@ TRUSTED_RANGE = 1e12
 
 #: Criteria that are 0 on a graph that their weights leave disconnected (``L_r`` singular).
 _ZERO_WHEN_SINGULAR = frozenset({Criterion.D, Criterion.A, Criterion.E})
+
+
+def _extensions_connected(batch: ExtensionBatch, positive: np.ndarray) -> np.ndarray:
+    """Per candidate of ``batch``: whether its new vertices reach the current graph by edges
+    where ``positive`` (per edge of the batch) holds, the current graph taken as connected.
+
+    Each candidate's old vertices become one node of its own, so the candidates are one
+    graph of ``new vertices + candidates`` nodes, labelled once.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n, count = batch.node_count, batch.counts.size
+    base = batch.vertex_offsets[:-1] + np.arange(count)  # each candidate's old-graph node
+    own = base[batch.candidate]
+    ends = np.where(batch.edges >= n, own[:, None] + 1 + batch.edges - n, own[:, None])
+    ends = ends[positive]
+    size = int(batch.vertex_offsets[-1]) + count
+    adjacency = coo_matrix((np.ones(ends.shape[0]), (ends[:, 0], ends[:, 1])), shape=(size, size))
+    _, labels = connected_components(adjacency, directed=False)
+    node_candidate = np.repeat(np.arange(count), batch.counts + 1)
+    apart = labels != labels[base][node_candidate]
+    return np.bincount(node_candidate, weights=apart, minlength=count) == 0
+
+
+def model_weight_problem(
+    graph: PoseGraph,
+    model: ExpectedGraphModel,
+    criteria: Sequence[Criterion],
+    frame: Frame = Frame.LOCAL,
+) -> tuple[str, str] | None:
+    """Whether scoring candidates on ``graph`` with ``model`` would be refused for the range
+    of its edge weights, as :meth:`CandidateScorer.evaluate` refuses a batch: ``(name,
+    reason)``, ``name`` the model's information that goes beyond, else ``None``.
+
+    The weights ``gamma_j = ||Phi_j||_p`` (paper eq. 41) of the graph's edges and of the
+    model's expected odometry edge (and loop-closure edge, when ``loop_closure_radius > 0``)
+    must span at most :data:`TRUSTED_RANGE` under every criterion; odometry edges are taken at
+    ``node_spacing`` (their factor under ``odometry_scale_with_distance`` is about 1).
+
+    Examples
+    --------
+    >>> from graph_opt.core.graph.pose_graph import Group
+    >>> g = PoseGraph.from_arrays(Group.SE2, [0, 1], [[0, 0, 0], [1, 0, 0]], [[0, 1]],
+    ...                           [np.eye(3)])
+    >>> model_weight_problem(g, ExpectedGraphModel(), [Criterion.D]) is None
+    True
+    >>> stiff = ExpectedGraphModel(odometry_information=1e15 * np.eye(3))
+    >>> model_weight_problem(g, stiff, [Criterion.D])[0]
+    'odometry_information'
+    """
+    weights = graph_edge_weights(edge_information(graph, frame), criteria)
+    names = ['odometry_information']
+    if model.loop_closure_radius > 0.0:
+        names.append('loop_closure_information')
+    for name in names:
+        matrix = getattr(model, name)[None]
+        for c in criteria:
+            expected = kiefer_matrix_norms(matrix, c)
+            low, high = _positive_range(np.concatenate([weights[c], expected]))
+            if high > TRUSTED_RANGE * low:
+                return name, (
+                    f"with the graph's edges, {c.value} edge weights gamma_j would span a ratio "
+                    f'of {high / low:.3g} (over {TRUSTED_RANGE:g}): criteria of the expected '
+                    'graphs could not be computed accurately'
+                )
+    return None
 
 
 def _disconnected_note(criterion: Criterion, components: int) -> str:
