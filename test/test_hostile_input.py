@@ -279,9 +279,12 @@ def test_1e_minus_3_is_a_number_as_in_ros_parameter_files(tmp_path: Path) -> Non
     [
         (b'0,1,2\n0,3,\xff\n', 'c.csv:2: not UTF-8 text'),
         (b'0,1,' + b'9' * 200_000 + b'\n', 'c.csv:1: not CSV: field larger than field limit'),
-        (b'id,x,y\n0,1,2\n0,1e300,2\n', 'c.csv:3: coordinate 1e+300 exceeds max_coordinate'),
-        (b'0,1,2\n0,nan,2\n', "c.csv:2: not finite: ['nan', '2']"),
-        (b'0,1,2\n0,x,2\n', "c.csv:2: not a number in ['x', '2']"),
+        (
+            b'id,x,y\n0,1,2\n0,1e300,2\n',
+            "c.csv:3: candidate '0': coordinate 1e+300 exceeds max_coordinate",
+        ),
+        (b'0,1,2\n0,nan,2\n', "c.csv:2: candidate '0': not finite: ['nan', '2']"),
+        (b'0,1,2\n0,x,2\n', "c.csv:2: candidate '0': not an ASCII decimal number: 'x'"),
     ],
     ids=['not-utf8', 'long-field', 'huge', 'nan', 'text'],
 )

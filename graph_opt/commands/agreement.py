@@ -9,10 +9,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from graph_opt.commands.arguments import (
-    positive_int,
-    seed,
-)
+from graph_opt.commands.arguments import seed
 from graph_opt.commands.common import (
     COMMANDS,
     fixed_digits,
@@ -30,8 +27,16 @@ if TYPE_CHECKING:
 def add_agreement_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     agreement = sub.add_parser('agreement', help=COMMANDS['agreement'])
     graph_options(agreement)
-    agreement.add_argument('--batches', type=positive_int, default=8, help='growth steps sampled')
-    agreement.add_argument('--candidates', type=positive_int, default=20, help='paths per batch')
+    from graph_opt.commands.arguments import at_least
+
+    # The caps of graph_opt.core.scoring.agreement (MAX_BATCHES, MAX_CANDIDATES), literal
+    # here so that --help imports no numpy.
+    agreement.add_argument(
+        '--batches', type=at_least(1, 50), default=8, help='growth steps sampled (at most 50)'
+    )
+    agreement.add_argument(
+        '--candidates', type=at_least(1, 100), default=20, help='paths per batch (at most 100)'
+    )
     agreement.add_argument('--seed', type=seed, default=0, help='seed of the path generator')
     agreement.set_defaults(run=run_agreement)
 

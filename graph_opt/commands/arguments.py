@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from graph_opt.core.base.errors import GraphOptError
+from graph_opt.core.base.text import quoted
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -29,10 +30,19 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
 
 
+#: Most digits of an integer argument (far beyond every bound; int64 has 19).
+_MAX_DIGITS = 30
+
+
 def _integer(text: str) -> int:
     stripped = text.strip()
-    if not stripped.lstrip('-').isascii() or not stripped.lstrip('-').isdigit():
-        raise argparse.ArgumentTypeError(f'{text!r} is not an integer')
+    digits = stripped.removeprefix('-')
+    if not digits.isascii() or not digits.isdigit():
+        raise argparse.ArgumentTypeError(f'{quoted(text)} is not an integer')
+    if len(digits.lstrip('0')) > _MAX_DIGITS:
+        raise argparse.ArgumentTypeError(
+            f'{quoted(text)} has more than {_MAX_DIGITS} digits (out of range)'
+        )
     return int(stripped)
 
 
@@ -90,9 +100,9 @@ def positive_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+        raise argparse.ArgumentTypeError(f'{quoted(text)} is not a number') from None
     if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f'{text!r} is not a positive finite number')
+        raise argparse.ArgumentTypeError(f'{quoted(text)} is not a positive finite number')
     return value
 
 
@@ -103,9 +113,9 @@ def non_negative_float(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+        raise argparse.ArgumentTypeError(f'{quoted(text)} is not a number') from None
     if not (math.isfinite(value) and value >= 0.0):
-        raise argparse.ArgumentTypeError(f'{text!r} is not a finite number >= 0')
+        raise argparse.ArgumentTypeError(f'{quoted(text)} is not a finite number >= 0')
     return value
 
 
@@ -125,7 +135,7 @@ def every_option(text: str) -> int | dict[str, int]:
             continue
         name, sep, k = item.partition('=')
         if not sep or not name.strip():
-            raise argparse.ArgumentTypeError(f'{item!r} is not NAME=K')
+            raise argparse.ArgumentTypeError(f'{quoted(item)} is not NAME=K')
         every[name.strip()] = positive_int(k)
     return every
 

@@ -83,9 +83,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     0 on success; 2 for a bad argument (argparse's one line naming the option, raised while
     parsing, before any work) or a :class:`~graph_opt.core.base.errors.GraphOptError` (one line
-    naming the file and line, the option or the parameter). Anything else keeps its traceback.
+    naming the file and line, the option or the parameter), or when the output cannot be
+    written: silently when its reader went away (``| head``, ``| true``: EPIPE), else one line
+    (``> /dev/full``: ENOSPC; stdout closed). Anything else keeps its traceback.
     """
     words = sys.argv[1:] if argv is None else list(argv)
+    command = 'graph_opt'
     try:
         try:
             args = build_parser(_chosen_command(words)).parse_args(words)
@@ -112,7 +115,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if exc.errno not in _FULL:
             raise
         _discard_stdout()
-        print(f'graph_opt: error: cannot write the output: {exc.strerror or exc}', file=sys.stderr)
+        print(f'{command}: error: cannot write the output: {exc.strerror}', file=sys.stderr)
         return EXIT_INPUT_ERROR
 
 

@@ -25,6 +25,7 @@ from graph_opt.commands.arguments import positive_int, seed
 from graph_opt.core.base.errors import GraphOptError, ParseError
 from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
 from graph_opt.core.base.limits import DEFAULT_BOUNDS, Bounds, coordinate_problem
+from graph_opt.core.base.text import quoted
 from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
 from graph_opt.core.information.fim import edge_information
 from graph_opt.core.information.laplacian import laplacian_matrix
@@ -81,14 +82,6 @@ _NUMBER = re.compile(
 )
 #: A column name of a header row: ASCII letters first, then letters, digits, ``_ -.``.
 _NAME = re.compile(r'[A-Za-z_][A-Za-z0-9_ .-]*', re.ASCII)
-#: The longest offending text an error message quotes (characters).
-QUOTED = 80
-
-
-def quoted(text: str, limit: int = QUOTED) -> str:
-    """``repr(text)``, cut to about ``limit`` characters (``...`` where cut)."""
-    shown = repr(text)
-    return shown if len(shown) <= limit else shown[: limit - 4] + "...'"
 
 
 def _is_header(cells: list[str]) -> bool:

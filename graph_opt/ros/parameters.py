@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graph_opt.core.base.kiefer import Criterion, Spectrum
-from graph_opt.core.base.limits import DEFAULT_BOUNDS
+from graph_opt.core.base.limits import DEFAULT_BOUNDS, MAX_NEW_VERTICES_PER_CANDIDATE
 from graph_opt.core.information.fim import (
     CONSTANT_INFORMATION_SE2,
     CONSTANT_INFORMATION_SE3,
@@ -211,7 +211,7 @@ PARAMETERS: tuple[ParameterSpec, ...] = (
         DEFAULT_BOUNDS.max_new_vertices_per_candidate,
         'Candidates whose expected graph adds more vertices (path length / node_spacing) are '
         'refused',
-        limits=(1, 100_000_000),
+        limits=(1, MAX_NEW_VERTICES_PER_CANDIDATE),
     ),
     ParameterSpec(
         'max_coordinate',

@@ -107,8 +107,8 @@ def test_score_random_candidates_and_parameters(
 @pytest.mark.parametrize(
     ('content', 'message'),
     [
-        ('id,x,y\n1,0,0\n1,zero,1\n', 'candidates.csv:3: not a number'),
-        ('1,0\n', 'candidates.csv:1: expected id,x,y'),
+        ('id,x,y\n1,0,0\n1,zero,1\n', "candidates.csv:3: candidate '1': not an ASCII decimal"),
+        ('1,0\n', "candidates.csv:1: candidate '1': expected id,x,y"),
         ('id,x,y\n', 'no candidates'),
         ('1,0,0\n', 'at least two points'),
     ],

@@ -120,9 +120,7 @@ def test_a_parameter_that_would_fail_scoring_is_refused_and_the_old_kept(
         planner.settle(0.3)
         first = planner.send(PATHS, 1)
         planner.wait_for_finals([first])
-        result = _set(
-            peer, f'{namespace}/utility_server', 'odometry_information_se2', [scale] * 3
-        )
+        result = _set(peer, f'{namespace}/utility_server', 'odometry_information_se2', [scale] * 3)
         assert not result.successful
         assert 'odometry_information_se2' in result.reason and 'ratio' in result.reason
         later = planner.send(PATHS, 2)

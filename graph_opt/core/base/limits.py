@@ -15,7 +15,9 @@ Why each bound exists:
   rounding grows with the weights' range);
 * ``max_new_vertices_per_candidate``: a candidate's expected graph has ``round(s /
   node_spacing)`` new vertices for a path of length ``s``; a 10 km path at 1 m spacing would be
-  10,000 and its scoring time and memory grow with that count, whatever its few points.
+  10,000 and its scoring time and memory grow with that count, whatever its few points. A, E
+  and E~ handle a candidate's new vertices as one dense block (memory and time of the order of
+  its square), so the bound itself is at most :data:`MAX_NEW_VERTICES_PER_CANDIDATE`.
 """
 
 from __future__ import annotations
@@ -27,6 +29,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from graph_opt.core.base.errors import GraphError
+
+#: The largest ``max_new_vertices_per_candidate`` there is: one candidate of this many new
+#: vertices under D, A and E peaks at 0.4 GB (measured on MITb; 10,000 took 3.2 GB).
+MAX_NEW_VERTICES_PER_CANDIDATE = 3000
 
 
 @dataclass(frozen=True)
@@ -41,7 +47,7 @@ class Bounds:
         Largest ``|entry|`` of an information matrix (recorded edges and the model's).
     max_new_vertices_per_candidate
         Most new vertices one candidate's expected graph may add (path length over
-        ``node_spacing``).
+        ``node_spacing``), at most :data:`MAX_NEW_VERTICES_PER_CANDIDATE`.
     """
 
     max_coordinate: float = 1e7
@@ -53,9 +59,10 @@ class Bounds:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise GraphError(f'{name} must be positive and finite, not {value}')
-        if self.max_new_vertices_per_candidate < 1:
+        most = MAX_NEW_VERTICES_PER_CANDIDATE
+        if not 1 <= self.max_new_vertices_per_candidate <= most:
             raise GraphError(
-                'max_new_vertices_per_candidate must be >= 1, not '
+                f'max_new_vertices_per_candidate must be in [1, {most}], not '
                 f'{self.max_new_vertices_per_candidate}'
             )
 

@@ -377,6 +377,10 @@ class BlockLaplacian(GaugedOperator):
             for k, r in enumerate(missing):
                 cache[r] = solved[:, k]
 
+    def forget_inverse_columns(self) -> None:
+        """Drop the cached columns (their memory is ``N`` floats each)."""
+        self._inverse_columns.clear()
+
     @cached_property
     def _inverse_columns(self) -> dict[int, FloatArray]:
         return {}
@@ -395,7 +399,12 @@ class BlockLaplacian(GaugedOperator):
         probe = np.random.default_rng(0).standard_normal(self.size)
         x = np.asarray(lu.solve(probe))
         dx = np.asarray(lu.solve(probe - self.apply_reduced(x)))
-        return float(np.linalg.norm(dx) / np.linalg.norm(x))
+        # Norms of x and dx scaled by x's largest entry: a matrix of tiny information (1e-300)
+        # has solves near 1e300, whose squares would overflow.
+        scale = float(np.max(np.abs(x)))
+        if not (math.isfinite(scale) and scale > 0.0):
+            return math.inf
+        return float(np.linalg.norm(dx / scale) / np.linalg.norm(x / scale))
 
     @cached_property
     def factor_is_accurate(self) -> bool:

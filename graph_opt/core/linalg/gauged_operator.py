@@ -26,6 +26,25 @@ from graph_opt.core.linalg.eigensolvers import extreme_eigenpair
 CERTIFIED_RESIDUAL = 1e-6
 
 
+def scaled_norm(vector: FloatArray) -> float:
+    """``||vector||``, computed on ``vector / max|vector|`` so that entries near 1e300 (solves
+    with tiny information) do not overflow in the squares; ``inf`` when one is not finite.
+
+    Examples
+    --------
+    >>> scaled_norm(np.array([3e300, 4e300]))
+    5e+300
+    """
+    if vector.size == 0:
+        return 0.0
+    scale = float(np.max(np.abs(vector)))
+    if not math.isfinite(scale):
+        return math.inf
+    if scale == 0.0:
+        return 0.0
+    return scale * float(np.linalg.norm(vector / scale))
+
+
 class GaugedOperator(ABC):
     """A symmetric PSD matrix of ``n`` blocks of size ``b`` whose kernel holds ``1 (x) I_b``.
 
@@ -160,12 +179,15 @@ class GaugedOperator(ABC):
         eigenvalue of the operator within ``||r||`` of ``value``. A failure is noted when
         ``record``.
         """
-        norm = float(np.linalg.norm(vector))
-        if norm == 0.0 or not math.isfinite(value) or value <= 0.0:
+        # Norms scaled (scaled_norm): entries near 1e300 (the inverse of tiny information)
+        # have a norm, but their squares overflow.
+        norm = scaled_norm(vector)
+        if not math.isfinite(norm) or norm == 0.0 or not math.isfinite(value) or value <= 0.0:
             return True
-        v = vector / norm
+        v = vector / float(np.max(np.abs(vector)))
+        v = v / float(np.linalg.norm(v))
         apply = self.apply_reduced if product is None else product
-        residual = float(np.linalg.norm(apply(v) - value * v))
+        residual = scaled_norm(apply(v) - value * v)
         if residual > CERTIFIED_RESIDUAL * value:
             if record:
                 self.notes().append(

@@ -30,6 +30,12 @@ from graph_opt.core.scoring.incremental import BorderedLaplacian
 
 #: Relative tolerance within which two candidates' values count as a tie.
 _TIE = 1e-9
+#: Most entries of the current ``Y_r^-1`` columns a batch keeps (256 MB of float64).
+COLUMN_BUDGET = 1 << 25
+#: Most batches and candidates per batch :func:`ranking_agreement` takes (its time grows with
+#: their product, one expected graph on ``Y`` and on ``L_gamma`` each).
+MAX_BATCHES = 50
+MAX_CANDIDATES = 100
 
 
 class PathKind(enum.Enum):
@@ -148,13 +154,19 @@ def expected_fim_criteria(
     b = base.block
     old = np.concatenate([e.edges[e.edges < graph.node_count] for e in extensions])
     touched = np.unique(old[old != 0]) - 1
-    base.cache_inverse_columns((touched[:, None] * b + np.arange(b)).reshape(-1))
+    # One multi-column solve for every column the batch needs, when they fit in
+    # COLUMN_BUDGET; else each extension's own, forgotten after it (memory stays bounded).
+    shared = base.size * touched.size * b <= COLUMN_BUDGET
+    if shared:
+        base.cache_inverse_columns((touched[:, None] * b + np.arange(b)).reshape(-1))
     rows = []
     for extension in extensions:
         poses = np.vstack([graph.poses, extension.poses])[extension.edges[:, 0]]
         info = information_in_frame(graph.group, poses, extension.information, frame)
         bordered = BorderedLaplacian(base, extension.ids.size, extension.edges, info)
         rows.append([bordered.criterion(c, spectrum) for c in ALL_CRITERIA])
+        if not shared:
+            base.forget_inverse_columns()
     return np.array(rows).reshape(len(extensions), len(ALL_CRITERIA))
 
 
@@ -208,6 +220,12 @@ def ranking_agreement(
     seed
         Seed of the path generator.
 
+    Raises
+    ------
+    GraphError
+        ``batches`` over :data:`MAX_BATCHES`, ``candidates`` over :data:`MAX_CANDIDATES`, or a
+        graph without edges.
+
     Returns
     -------
     AgreementResult
@@ -221,6 +239,12 @@ def ranking_agreement(
 
     if graph.poses is None:
         raise ValueError('agreement needs vertex poses')
+    for name, value, most in (
+        ('batches', batches, MAX_BATCHES),
+        ('candidates', candidates, MAX_CANDIDATES),
+    ):
+        if not 1 <= value <= most:
+            raise GraphError(f'--{name} {value} is outside [1, {most}]')
     if graph.edge_count == 0:
         raise GraphError('agreement needs edges (their median information is the model)')
     rng = np.random.default_rng(seed)

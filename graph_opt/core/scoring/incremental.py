@@ -175,7 +175,10 @@ class BorderedLaplacian(GaugedOperator):
         p = self._pieces
         assert p is not None
         x = self._columns
-        old = self.base.reduced_trace_of_inverse() - float(np.sum(p.w * (x.T @ x)))
+        # Columns of an inverse of tiny information (1e-300) overflow in X^T X: the trace is
+        # then not finite, and the batch is rebuilt or refused for it (CandidateScorer).
+        with np.errstate(over='ignore', invalid='ignore'):
+            old = self.base.reduced_trace_of_inverse() - float(np.sum(p.w * (x.T @ x)))
         m_tt = p.z_tt - p.z_tt @ p.w @ p.z_tt
         assert p.c_factor is not None
         size = p.c.shape[0]

@@ -71,7 +71,9 @@ def integer_ids(values: FloatArray, topic: str, field_name: str, what: str) -> I
     bad = np.flatnonzero((values != np.rint(values)) | (np.abs(values) > MAX_EXACT_ID))
     if bad.size:
         raise MessageError(
-            topic, field_name, f'row {int(bad[0])}: {what} {values[bad[0]]!r} is not an integer'
+            topic,
+            field_name,
+            f'row {int(bad[0])}: {what} {float(values[bad[0]])!r} is not an integer',
         )
     return values.astype(np.int64)
 
