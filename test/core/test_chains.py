@@ -62,7 +62,10 @@ def test_extreme_eigenvalues_of_a_long_chain(group: Group) -> None:
         if certified:
             assert_close(value, expected[c], 1e-6, f'{group.value} chain {c.value}')
         low, high = report.bounds[c]
-        # every printed bound holds, certified or not
-        assert low <= expected[c] * (1 + 1e-12), (c, low, expected[c])
-        assert high >= expected[c] * (1 - 1e-12), (c, high, expected[c])
+        # Every printed bound holds, certified or not, up to the reference's own accuracy:
+        # a backward-stable eigensolver is exact to a few eps * ||Y_r|| absolutely (E here
+        # is 3e-5 of lambda_max; its last digits follow the BLAS kernel).
+        slack = 1e-12 * expected[c] + 64 * np.finfo(float).eps * lam[-1]
+        assert low <= expected[c] + slack, (c, low, expected[c])
+        assert high >= expected[c] - slack, (c, high, expected[c])
     assert certified, report.accuracy_notes
