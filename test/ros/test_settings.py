@@ -117,3 +117,22 @@ def test_the_settings_module_imports_no_rclpy() -> None:
 
     code = 'import sys, graph_opt.ros.settings; sys.exit("rclpy" in sys.modules)'
     assert subprocess.run([sys.executable, '-c', code], check=False).returncode == 0
+
+
+@pytest.mark.parametrize('scale', [1e15, 1e-15])
+def test_a_model_scoring_would_refuse_is_found_at_set_time(scale: float) -> None:
+    """Inside every range, but its weights span over TRUSTED_RANGE with a graph of the
+    paper's FIM: named before the first graph, and on a graph of the same scale it is fine."""
+    from graph_opt.core.graph.pose_graph import PoseGraph
+
+    values = {**default_parameters(), 'odometry_information_se2': [scale] * 3}
+    settings = settings_from_parameters(values)
+    problem = settings.scoring_problem()
+    assert problem is not None and problem.startswith('odometry_information_se2: ')
+    assert "(on a graph of the paper's FIM)" in problem
+    assert settings_from_parameters(default_parameters()).scoring_problem() is None
+    same_scale = PoseGraph.from_arrays(
+        Group.SE2, [0, 1], [[0, 0, 0], [1, 0, 0]], [[0, 1]], [scale * np.eye(3)]
+    )
+    loop = {**values, 'loop_closure_information_se2': [scale] * 3}
+    assert settings_from_parameters(loop).scoring_problem(same_scale) is None
