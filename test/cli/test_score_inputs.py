@@ -170,3 +170,17 @@ def test_a_closed_output_is_one_line(tmp_path: Path) -> None:
     )  # fmt: skip
     err = done.stderr.decode().strip()
     assert done.returncode == 2 and err.endswith('cannot write the output: stdout is closed'), err
+
+
+def test_a_degenerate_model_is_noted_in_score(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    graph = write_row_graph(tmp_path / 'row.g2o')
+    csv = tmp_path / 'c.csv'
+    csv.write_text('0,4,0\n0,4,3\n')
+    params = tmp_path / 'p.yaml'
+    params.write_text('odometry_information_se2: [0.0, 0.0, 0.0]\nloop_closure_radius: 0.0\n')
+    argv = ['score', str(graph), '--candidates', str(csv), '--params', str(params), '--json']
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert len(report['notes']) == 1 and 'zero D weight' in report['notes'][0], report['notes']
