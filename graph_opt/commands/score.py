@@ -308,6 +308,9 @@ def run_score(args: argparse.Namespace) -> int:
     if args.candidates is not None:
         ids, paths = read_candidates(args.candidates, settings.bounds, settings.limits)
     else:
+        most = settings.limits.max_candidates
+        if most is not None and args.random > most:
+            raise GraphOptError(f'--random {args.random}: over max_candidates {most}')
         paths = random_candidates(graph, args.random, args.seed)
         ids = [str(i) for i in range(len(paths))]
     report = score_graph(graph, paths, ids, settings)

@@ -184,3 +184,11 @@ def test_a_degenerate_model_is_noted_in_score(
     assert main(argv) == 0
     report = json.loads(capsys.readouterr().out)
     assert len(report['notes']) == 1 and 'zero D weight' in report['notes'][0], report['notes']
+
+
+def test_random_candidates_keep_to_max_candidates(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    graph = write_row_graph(tmp_path / 'row.g2o')
+    assert main(['score', str(graph), '--random', '101']) == 2
+    assert capsys.readouterr().err.strip().endswith('--random 101: over max_candidates 100')
