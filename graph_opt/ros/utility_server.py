@@ -88,8 +88,9 @@ WORKER_JOIN_TIMEOUT = 0.2
 #: The longest burst of candidate batches sent back to back that is received whole: the depth
 #: of the candidate subscriptions, so that no batch is replaced in DDS's history before the
 #: executor takes it (each is then answered or refused, see ``max_pending_batches``), and of
-#: ``candidate_utilities/status`` (a burst's replies all reach a planner of that depth).
-BURST_LIMIT = 1000
+#: ``candidate_utilities/status`` (a burst's replies all reach a planner of that depth). What
+#: DDS may hold for the candidate topics is bounded by ``BURST_LIMIT * max_message_bytes``.
+BURST_LIMIT = 256
 #: Depth of ``candidate_utilities`` (answers published back to back all reach a planner).
 ANSWER_DEPTH = 100
 
