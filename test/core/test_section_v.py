@@ -157,12 +157,12 @@ def test_a_from_an_inaccurate_factor_is_reported_uncertified() -> None:
     assert not y.factor_is_accurate
     assert math.isfinite(a) and a > 0.0
     assert any(
-        note.startswith('A: trace of the inverse by selected inversion') for note in y.notes()
+        note.startswith('A of Y: trace of the inverse by selected inversion') for note in y.notes()
     )
     small = fim_matrix(stiff_lever_graph(), Frame.ADJOINT)
     small.criterion(Criterion.A)
     assert small.factor_is_accurate
-    assert not any(note.startswith('A:') for note in small.notes())
+    assert not any(note.startswith('A of Y:') for note in small.notes())
 
 
 def test_paper_figure_is_a_small_png_with_readable_axes(tmp_path: Path) -> None:

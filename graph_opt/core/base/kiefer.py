@@ -134,8 +134,9 @@ def kiefer_matrix_norms(matrices: FloatArray, criterion: Criterion) -> FloatArra
     bound ``kappa = g tr(Phi^-1)`` (``g`` the largest absolute row sum, ``>= lambda_max``) is
     at most :data:`_LDL_CONDITION`, where both ways agree to a few ``1e-15`` (both are
     backward stable, so they differ by about ``kappa`` units of round-off); ``eigvalsh``
-    (clipped at 0) decides the other blocks, as it always did, so a nearly singular block
-    still weighs 0.
+    (clipped at 0) decides the other blocks. Weights accurate relative to themselves
+    whatever the block's condition, with error bounds, are
+    :func:`~graph_opt.core.information.laplacian.accurate_edge_weights`.
 
     Examples
     --------
@@ -219,3 +220,38 @@ def _eigen_norms(matrices: FloatArray, criterion: Criterion) -> FloatArray:
     else:
         value = 1.0 / np.mean(1.0 / safe, axis=1)
     return np.where(positive, value, 0.0)
+
+
+def kiefer_norm_errors(matrices: FloatArray, criterion: Criterion) -> FloatArray:
+    """Bounds on the relative errors of ``||Phi_j||_p`` found from Cholesky, shape ``(m,)``.
+
+    Notes
+    -----
+    T and E~ are accurate to ``4 b eps`` (a trace; the largest eigenvalue, whose absolute
+    error is ``eps lambda_max``). D, A and E, found from the Cholesky factor ``R`` of
+    ``Phi`` (``det``, ``||R^-1||_F``, ``||R^-1||_2``), to ``4 b eps kappa_s`` with ``kappa_s``
+    the condition number of the diagonally scaled ``S Phi S`` (``S = diag(Phi)^-1/2``):
+    Cholesky's componentwise backward error makes it, not ``Phi``'s own condition, what moves
+    them (a block whose axes differ by 1e10 in scale is still resolved to round-off).
+    Infinite for a block that is not positive definite.
+
+    Examples
+    --------
+    >>> phi = np.array([[[1e10, 0.0], [0.0, 1.0]]])
+    >>> bool(kiefer_norm_errors(phi, Criterion.E)[0] < 1e-14)
+    True
+    """
+    matrices = np.asarray(matrices, dtype=float)
+    b = matrices.shape[-1]
+    eps = float(np.finfo(float).eps)
+    if criterion in (Criterion.T, Criterion.ETILDE) or matrices.shape[0] == 0:
+        return np.full(matrices.shape[0], 4.0 * b * eps)
+    diagonal = np.diagonal(matrices, axis1=1, axis2=2)
+    positive = np.all(diagonal > 0.0, axis=1)
+    scale = 1.0 / np.sqrt(np.where(diagonal > 0.0, diagonal, 1.0))
+    scaled = matrices * scale[:, :, None] * scale[:, None, :]
+    lam = np.linalg.eigvalsh(scaled)
+    definite = positive & (lam[:, 0] > 0.0)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        kappa = np.where(definite, lam[:, -1] / np.where(definite, lam[:, 0], 1.0), np.inf)
+    return np.asarray(4.0 * b * eps * kappa)

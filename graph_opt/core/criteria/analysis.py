@@ -7,14 +7,16 @@ import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+import numpy as np
 import scipy.sparse as sp
 
-from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
-from graph_opt.core.graph.pose_graph import PoseGraph
-from graph_opt.core.information.fim import Frame, edge_information, fim_matrix
-from graph_opt.core.information.laplacian import laplacian_matrix
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
+from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.information.laplacian import accurate_edge_weights, laplacian_matrix
 from graph_opt.core.linalg.block_factor import Factor
 from graph_opt.core.linalg.gauged import BlockLaplacian, Method
+from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL
 
 Values = dict[Criterion, float]
 
@@ -43,16 +45,35 @@ def laplacian_criteria(
     """Each criterion of ``L_gamma`` weighted with ``gamma_j = ||Phi_j||_p`` (paper eq. 41-45).
 
     What keeps a value from being certified is appended to ``notes``
-    (:meth:`~graph_opt.core.linalg.gauged_operator.GaugedOperator.notes`).
+    (:meth:`~graph_opt.core.linalg.gauged_operator.GaugedOperator.notes`), as are the edge
+    blocks whose weight double precision does not resolve to 1e-6
+    (:func:`~graph_opt.core.information.laplacian.accurate_edge_weights`).
     """
-    phi = edge_information(graph, frame)
     values = {}
     for c in which:
-        operator = laplacian_matrix(graph, kiefer_matrix_norms(phi, c))
+        weights, errors = accurate_edge_weights(graph, c, frame)
+        operator = laplacian_matrix(graph, weights)
         values[c] = operator.criterion(c, spectrum)
         if notes is not None:
-            notes.extend(operator.notes())
+            notes.extend(f'{note} (weights for {c.value})' for note in operator.notes())
+            note = weight_note(f'L_gamma for {c.value}', errors)
+            if note:
+                notes.append(note)
     return values
+
+
+def weight_note(name: str, errors: FloatArray) -> str:
+    """A note naming the edge blocks whose weight error bound passes 1e-6 ('' if none)."""
+    beyond = np.flatnonzero(errors > CERTIFIED_RESIDUAL)
+    if beyond.size == 0:
+        return ''
+    worst = float(errors[beyond].max())
+    shown = ', '.join(str(int(j)) for j in beyond[:5]) + (', ...' if beyond.size > 5 else '')
+    return (
+        f'{name}: {beyond.size} edge blocks beyond what double precision resolves (edges '
+        f'{shown}; weight error bound up to {worst:.1e} relative, certified below '
+        f'{CERTIFIED_RESIDUAL:.0e})'
+    )
 
 
 def laplacian_bounds(
@@ -81,10 +102,11 @@ def laplacian_bounds(
     For the nonzero spectrum the lower bound of E is ``lambda_min(L_min,r)``, which is at most
     the smallest nonzero eigenvalue of ``L_min`` by Cauchy interlacing.
     """
-    phi = edge_information(graph, frame)
-    low = laplacian_matrix(graph, kiefer_matrix_norms(phi, Criterion.E))
-    high = laplacian_matrix(graph, kiefer_matrix_norms(phi, Criterion.ETILDE))
-    bounds = {c: (low.criterion(c, spectrum), high.criterion(c, spectrum)) for c in which}
+    low_weights, low_errors = accurate_edge_weights(graph, Criterion.E, frame)
+    high_weights, high_errors = accurate_edge_weights(graph, Criterion.ETILDE, frame)
+    low = laplacian_matrix(graph, low_weights * np.maximum(1.0 - low_errors, 0.0))
+    high = laplacian_matrix(graph, high_weights * (1.0 + high_errors))
+    bounds = {c: _safe_bounds(low, high, c, spectrum) for c in which}
     if Criterion.ETILDE in bounds:
         lo, hi = bounds[Criterion.ETILDE]
         bounds[Criterion.ETILDE] = (lo, _proved_largest_bound(high, spectrum, hi))
@@ -94,6 +116,34 @@ def laplacian_bounds(
             lo = low.criterion(Criterion.E, Spectrum.ANCHORED)
         bounds[Criterion.E] = (_proved_smallest_bound(low, lo), hi)
     return bounds
+
+
+def _safe_bounds(
+    low: BlockLaplacian, high: BlockLaplacian, c: Criterion, spectrum: Spectrum
+) -> tuple[float, float]:
+    """``(X(L_min), X(L_max))`` moved outward by what they are not certified to.
+
+    A value the sparse path could not find (NaN) gives the bound that always holds: 0 below,
+    T of ``L_max`` above (every p-mean is at most the arithmetic mean, and T is exact); D's
+    bounds move by their log-determinant's error bound (``exp(-/+ u / N)``); an A or E whose
+    matrix has notes gives 0 below and T of ``L_max`` above.
+    """
+    lo, hi = low.criterion(c, spectrum), high.criterion(c, spectrum)
+    if c is Criterion.D:
+        if not low.degenerate:
+            lo *= math.exp(-low.log_det_estimate[1] / max(low.size, 1))
+        if not high.degenerate:
+            hi *= math.exp(high.log_det_estimate[1] / max(high.size, 1))
+    elif c in (Criterion.A, Criterion.E):
+        if low.notes():
+            lo = 0.0
+        if high.notes():
+            hi = math.nan
+    if not math.isfinite(lo):
+        lo = 0.0
+    if not math.isfinite(hi) or hi < 0.0:
+        hi = high.criterion(Criterion.T, spectrum)
+    return lo, hi
 
 
 #: Relative margins by which a computed extreme eigenvalue is moved, in turn, before its
@@ -179,7 +229,12 @@ def analyse_graph(
     with a note (``BlockLaplacian.reduced_trace_of_inverse``). On the synthetic stiff graph with
     1e4 m lever arms (:func:`~graph_opt.core.information.synthetic.stiff_lever_graph`, condition
     2.5e17) it agrees with the dense reference to 1.5e-8. D comes from the factorization's pivots
-    and T is exact.
+    and T is exact; D is certified when the factorization's backward error times
+    ``tr(M_r^-1)`` bounds its log-determinant's error below 1e-6 per eigenvalue, else summed
+    over the pieces left by the graph's bridges, else from the dense square root
+    (:func:`~graph_opt.core.linalg.checked_log_det.log_det_estimate`). Before anything is
+    reported certified the p-mean order ``E <= A <= D <= T <= E~`` of ``Y`` and the bounds
+    around each value are checked (:func:`order_notes`, :func:`bound_notes`).
     """
     start = time.perf_counter()
     y = fim_matrix(graph, frame)
@@ -187,11 +242,15 @@ def analyse_graph(
         fim = y.criteria(ALL_CRITERIA, spectrum)
     else:
         fim = y.dense_criteria(ALL_CRITERIA, spectrum, method)
-    notes = list(dict.fromkeys(y.notes()))
+    notes = list(y.notes())
     middle = time.perf_counter()
-    lap = laplacian_criteria(graph, frame, spectrum)
+    lap = laplacian_criteria(graph, frame, spectrum, notes=notes)
     end = time.perf_counter()
     bounds = laplacian_bounds(graph, frame, spectrum)
+    notes.extend(order_notes('Y', fim))
+    if not any(note.startswith(('A of Y', 'E of Y', 'D of Y', 'A and E of Y')) for note in notes):
+        notes.extend(bound_notes(fim, bounds))
+    notes = list(dict.fromkeys(notes))
     return GraphReport(
         graph,
         frame,
@@ -202,3 +261,35 @@ def analyse_graph(
         {'fim': middle - start, 'laplacian': end - middle},
         notes,
     )
+
+
+def order_notes(name: str, values: Values) -> list[str]:
+    """Notes for any break of the p-mean order ``E <= A <= D <= T <= E~`` (Kiefer means are
+    monotone in ``p``), beyond 1e-6 relative."""
+    found = []
+    chain = [Criterion.E, Criterion.A, Criterion.D, Criterion.T, Criterion.ETILDE]
+    present = [c for c in chain if c in values and math.isfinite(values[c])]
+    for below, above in zip(present, present[1:], strict=False):
+        if values[below] > values[above] * (1.0 + CERTIFIED_RESIDUAL):
+            found.append(
+                f'{below.value} and {above.value} of {name}: {below.value} = '
+                f'{values[below]:.6g} above {above.value} = {values[above]:.6g}, against the '
+                'p-mean order E <= A <= D <= T <= Etilde (neither certified)'
+            )
+    return found
+
+
+def bound_notes(values: Values, bounds: dict[Criterion, tuple[float, float]]) -> list[str]:
+    """Notes for a value of ``Y`` outside its bounds beyond 1e-6 relative."""
+    found = []
+    for c, (lo, hi) in bounds.items():
+        value = values.get(c, math.nan)
+        if not math.isfinite(value):
+            continue
+        slack = CERTIFIED_RESIDUAL * abs(value)
+        if lo > value + slack or (math.isfinite(hi) and hi < value - slack):
+            found.append(
+                f'{c.value} of Y: {value:.6g} outside its bounds [{lo:.6g}, {hi:.6g}] '
+                '(value or bound not certified)'
+            )
+    return found

@@ -135,6 +135,20 @@ def information_in_frame(
     return np.swapaxes(ad, 1, 2) @ information @ ad
 
 
+def frame_adjoints(graph: PoseGraph, frame: Frame) -> FloatArray | None:
+    """``Ad(X_i)`` of every edge's ``from`` vertex for ``frame`` (``X_i = T_wi`` or its
+    rotation), so ``Phi_j^-1 = Ad(X_i) Phi'_j^-1 Ad(X_i)^T``; None for ``LOCAL``, a graph
+    without poses, or merged edges recorded both ways (no single ``X_i``)."""
+    if frame is Frame.LOCAL or graph.poses is None or graph.reversed_information is not None:
+        return None
+    rows = graph.poses[graph.edges[:, 0]]
+    t = lie.se2_to_matrix(rows) if graph.group is Group.SE2 else lie.se3_to_matrix(rows)
+    if frame is Frame.ROTATED:
+        d = t.shape[-1] - 1
+        t[..., :d, d] = 0.0
+    return _adjoint(graph.group, t)
+
+
 def edge_information(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> FloatArray:
     """The graph's edge information matrices ``Phi_j`` in ``frame``, ``(m, l, l)``.
 
@@ -164,6 +178,7 @@ def fim_matrix(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> BlockLaplacian:
         graph.gauge_edges,
         edge_information(graph, frame),
         is_connected(graph.node_count, graph.edges),
+        label='Y',
     )
 
 

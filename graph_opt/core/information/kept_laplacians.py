@@ -160,7 +160,9 @@ def kept_laplacian(node_count: int, edges: IntArray, weights: FloatArray) -> Blo
         connected = is_connected(node_count, edges, w)
     same_graph = [x for x in kept if _same_graph(x, node_count, edges)]
     own_edges = same_graph[0].edges if same_graph else edges.copy()
-    made = BlockLaplacian(node_count, own_edges, w.reshape(-1, 1, 1).copy(), connected)
+    made = BlockLaplacian(
+        node_count, own_edges, w.reshape(-1, 1, 1).copy(), connected, label='L_gamma'
+    )
     made.__dict__['reduced_upper'] = (
         upper if upper is not None else scalar_reduced_upper(node_count, edges, w)
     )

@@ -28,8 +28,48 @@ from graph_opt.core.linalg.ordering import (
 from graph_opt.core.linalg.selected_inverse import filled_pattern
 from graph_opt.core.linalg.supernodal import supernodal_inverse_diagonal
 
-#: A pivot of ``L D L^T`` below this fraction of its diagonal entry counts as zero.
+#: A pivot of ``L D L^T`` below this fraction of its diagonal entry counts as zero, for a
+#: matrix whose structure does not prove it positive definite (:func:`singular_by_pivots`).
 _SINGULAR_PIVOT = 1e-13
+
+
+def singular_by_pivots(pivots: FloatArray, diagonal: FloatArray, definite: bool) -> bool:
+    """Whether a factored ``L D L^T`` leaves its matrix singular, from what the pivots vouch for.
+
+    Parameters
+    ----------
+    pivots
+        ``D``'s entries, in elimination order.
+    diagonal
+        The matrix's diagonal entries in the same order.
+    definite
+        The matrix is positive definite by its structure (a block Laplacian whose edges with
+        positive-definite blocks connect every vertex, reduced at one of them).
+
+    Notes
+    -----
+    A non-positive or non-finite pivot always fails: the factor cannot vouch for the matrix,
+    and its callers fall back or mark the values that depend on it. A structurally definite
+    matrix is positive definite in exact arithmetic, so a small positive pivot is a true one
+    (two maps joined by one edge of 1e-12 of the others' information have pivots of 1e-14 of
+    their diagonal), whose accuracy the log-determinant's backward-error check measures
+    (:meth:`~graph_opt.core.linalg.gauged.BlockLaplacian.log_det_uncertainty`). Otherwise a
+    pivot below ``1e-13`` of its diagonal entry counts as zero (rank-deficient information
+    leaves round-off pivots of 2e-14 relative and less; the worst well-posed bundled FIM,
+    INTEL's, has 3e-11).
+
+    Examples
+    --------
+    >>> singular_by_pivots(np.array([1.0, 1e-15]), np.array([1.0, 1.0]), definite=True)
+    False
+    >>> singular_by_pivots(np.array([1.0, 1e-15]), np.array([1.0, 1.0]), definite=False)
+    True
+    """
+    if not (np.all(np.isfinite(pivots)) and np.all(pivots > 0.0)):
+        return True
+    if definite:
+        return False
+    return not bool(np.all(pivots > _SINGULAR_PIVOT * np.maximum(diagonal, 1e-300)))
 
 
 def block_diagonal(blocks: FloatArray) -> sp.csr_matrix:
@@ -78,10 +118,10 @@ class Factor:
     SuperLU in symmetric mode in ``order`` (a scalar order and its elimination tree, as
     :func:`~graph_opt.core.linalg.ordering.block_tree` makes for a block Laplacian) when given, or
     in its own ``COLAMD``/``MMD``; otherwise (``AUTO``, ``AMD``) ``qdldl`` in its AMD order
-    (:class:`~graph_opt.core.linalg.ordering.QdldlLU`). ``U``'s diagonal holds the pivots. A
-    pivot below ``1e-13`` of its own diagonal entry marks the matrix singular
-    (rank-deficient information leaves round-off pivots of 2e-14 relative and less; the
-    worst well-posed bundled FIM, INTEL's, has 3e-11), as does an exactly singular matrix.
+    (:class:`~graph_opt.core.linalg.ordering.QdldlLU`). ``U``'s diagonal holds the pivots;
+    :func:`singular_by_pivots` decides from them, the diagonal and ``definite`` (the matrix
+    is positive definite by its structure) whether the matrix counts as singular, as does an
+    exactly singular matrix.
     ``upper`` says that ``matrix`` holds only its upper triangle (diagonal included), as
     ``qdldl`` reads it; the other factorizations are given the whole matrix made from it.
     ``donor``, a ``qdldl`` factor of a matrix with the same pattern, gives its order and
@@ -93,6 +133,7 @@ class Factor:
     ordering: Ordering = Ordering.AUTO
     upper: bool = False
     donor: QdldlLU | None = field(default=None, repr=False)
+    definite: bool = False
     lu: PermutedLU | QdldlLU | None = field(init=False, default=None)
     log_det: float = field(init=False, default=-math.inf)
 
@@ -119,7 +160,7 @@ class Factor:
             return
         pivots = lu.U.diagonal()
         diagonal = self.matrix.diagonal()[lu.order]
-        if not np.all(pivots > _SINGULAR_PIVOT * np.maximum(diagonal, 1e-300)):
+        if singular_by_pivots(pivots, diagonal, self.definite):
             return
         self.lu = lu
         self.log_det = float(np.log(pivots).sum())

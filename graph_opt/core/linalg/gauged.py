@@ -28,10 +28,18 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
+from graph_opt.core.graph.graph_structure import is_connected
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray
 from graph_opt.core.linalg.block_factor import Factor, block_diagonal, symmetric_sqrt_factors
+from graph_opt.core.linalg.checked_log_det import (
+    D_CERTIFIED,
+    DENSE_FALLBACK_SIZE,
+    dense_relative_errors,
+    log_det_estimate,
+    positive_definite_blocks,
+)
 from graph_opt.core.linalg.eigensolvers import SHIFT_ABOVE_GERSHGORIN, shifted_inverse_top
-from graph_opt.core.linalg.gauged_operator import GaugedOperator
+from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL, GaugedOperator
 from graph_opt.core.linalg.ordering import (
     Ordering,
     QdldlLU,
@@ -148,6 +156,8 @@ class BlockLaplacian(GaugedOperator):
     pattern_donor: BlockLaplacian | None = field(
         default=None, init=False, repr=False, compare=False
     )
+    #: The matrix's name in notes (``Y``, ``L_gamma``).
+    label: str = field(default='M', compare=False)
 
     @property
     def block(self) -> int:
@@ -234,15 +244,39 @@ class BlockLaplacian(GaugedOperator):
         (:func:`~graph_opt.core.linalg.ordering.vertex_order`, shared by Laplacians of one
         graph)."""
         if self.ordering in (Ordering.COLAMD, Ordering.MMD):
-            return Factor(self.reduced, ordering=self.ordering)
+            return Factor(self.reduced, ordering=self.ordering, definite=self.definite)
         if self.block == 1 and self.ordering is not Ordering.NATURAL:
             # qdldl orders (AMD), factors and solves a scalar matrix faster than SuperLU
             # factors it in any order, even where the natural order has no fill.
             return Factor(
-                self.reduced_upper, ordering=Ordering.AMD, upper=True, donor=self._qdldl_donor()
+                self.reduced_upper,
+                ordering=Ordering.AMD,
+                upper=True,
+                donor=self._qdldl_donor(),
+                definite=self.definite,
             )
         order = vertex_order(self.node_count, self.edges, self.ordering)
-        return Factor(self.reduced, block_tree(order, self.block), self.ordering)
+        return Factor(
+            self.reduced, block_tree(order, self.block), self.ordering, definite=self.definite
+        )
+
+    @cached_property
+    def definite(self) -> bool:
+        """Whether ``M_r`` is positive definite by structure: the edges whose blocks are
+        positive definite connect every vertex (then ``M_r`` dominates a spanning tree's)."""
+        if not self.connected or self.node_count <= 1:
+            return self.connected
+        if self.block == 1:
+            positive = self.blocks[:, 0, 0] > 0.0
+        else:
+            positive = positive_definite_blocks(self.blocks)
+        return is_connected(self.node_count, self.edges, positive.astype(float))
+
+    @property
+    def unresolved(self) -> bool:
+        """True when ``M_r`` is positive definite by structure but its factorization has a
+        pivot it cannot vouch for (not positive): its values need another way."""
+        return self.definite and self.factor.singular
 
     def _qdldl_donor(self) -> QdldlLU | None:
         """The :attr:`pattern_donor`'s ``qdldl`` factor if it made one (the link is dropped)."""
@@ -255,7 +289,7 @@ class BlockLaplacian(GaugedOperator):
     @property
     def degenerate(self) -> bool:
         """True when ``M_r`` is singular: a disconnected graph or rank-deficient information."""
-        return not self.connected or self.factor.singular
+        return not self.connected or (self.factor.singular and not self.definite)
 
     def solve(self, rhs: FloatArray) -> FloatArray:
         """``M_r^-1 rhs`` (vector or columns), refined against :meth:`apply_reduced`.
@@ -278,7 +312,8 @@ class BlockLaplacian(GaugedOperator):
         if change > _ACCURATE_FACTOR and not self._noted_refinement:
             self._noted_refinement = True
             self.accuracy_notes.append(
-                f'solves: refinement stopped after {_MAX_REFINEMENTS} steps with a last '
+                f'A and E of {self.label}: solves: refinement stopped after '
+                f'{_MAX_REFINEMENTS} steps with a last '
                 f'relative change of {change:.1e} (A and E not certified)'
             )
         return x
@@ -327,8 +362,55 @@ class BlockLaplacian(GaugedOperator):
         return np.asarray(incidence.T @ (weight @ (incidence @ v)))
 
     def reduced_log_det(self) -> float:
-        """``log det M_r`` from the factorization's pivots."""
-        return self.factor.log_det
+        """``log det M_r``, checked: from the pivots when their backward error vouches for it.
+
+        Notes
+        -----
+        A factorization is exact for ``M_r + E``, and ``|log det(M_r + E) - log det M_r|`` is
+        at most ``||E||_2 tr(M_r^-1)`` to first order (:meth:`log_det_estimate`). When that
+        exceeds :data:`D_CERTIFIED` per eigenvalue, the log-determinant is summed over the
+        pieces the bridges leave (:func:`~graph_opt.core.linalg.pieces.piece_decomposition`),
+        each checked the same way, or taken from the dense square root's singular values
+        (``N`` up to :data:`DENSE_FALLBACK_SIZE`); if none vouches for it a note says so
+        (NaN when no way had a value).
+        """
+        value, uncertainty, how = self.log_det_estimate
+        if uncertainty > D_CERTIFIED * max(self.size, 1):
+            self.accuracy_notes.append(
+                f'D of {self.label}: log det uncertain by {uncertainty / self.size:.1e} per '
+                f'eigenvalue ({how}; certified below {D_CERTIFIED:.0e})'
+            )
+        return value
+
+    @cached_property
+    def log_det_estimate(self) -> tuple[float, float, str]:
+        """The best ``log det M_r`` found, a bound on its error, and how it was found
+        (:func:`~graph_opt.core.linalg.checked_log_det.log_det_estimate`)."""
+        return log_det_estimate(self)
+
+    def criterion(self, criterion: Criterion, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """One criterion, as :meth:`GaugedOperator.criterion`; A and E of a matrix the
+        factorization cannot resolve (:attr:`unresolved`) from the dense square root when
+        ``N`` is at most :data:`DENSE_FALLBACK_SIZE`, else NaN with a note."""
+        if criterion in (Criterion.A, Criterion.E) and self.size > 0 and self.unresolved:
+            if self.size > DENSE_FALLBACK_SIZE:
+                self.accuracy_notes.append(
+                    f'{criterion.value} of {self.label}: a pivot of its factorization is not '
+                    f'positive although the matrix is positive definite by its structure, and '
+                    f'N = {self.size} is beyond the dense fallback ({DENSE_FALLBACK_SIZE})'
+                )
+                return math.nan
+            lam = self.eigenvalues(spectrum, Method.DENSE)
+            value = kiefer_mean(lam, criterion)
+            error = float(dense_relative_errors(lam)[0])
+            if error > CERTIFIED_RESIDUAL:
+                self.accuracy_notes.append(
+                    f'{criterion.value} of {self.label}: dense square root resolves its '
+                    f'smallest eigenvalue to {error:.1e} only (certified below '
+                    f'{CERTIFIED_RESIDUAL:.0e})'
+                )
+            return value
+        return super().criterion(criterion, spectrum)
 
     def reduced_trace_of_inverse(self) -> float:
         """``tr(M_r^-1)``, computed once.
@@ -415,7 +497,8 @@ class BlockLaplacian(GaugedOperator):
             total = float(self.factor.inverse_diagonal().sum())
             if not selected_is_accurate:
                 self.accuracy_notes.append(
-                    f'A: trace of the inverse by selected inversion of a factor whose probe '
+                    f'A of {self.label}: trace of the inverse by selected inversion of a factor '
+                    f'whose probe '
                     f'solve changes by {self.probe_change:.1e} under refinement (certified '
                     f'below {_SELECTED_INVERSION_PROBE:.0e}; refined solves of all {size} '
                     f'columns would cost {work:.1e} > {EXACT_TRACE_WORK:.0e})'
@@ -440,6 +523,18 @@ class BlockLaplacian(GaugedOperator):
     def eigenvalues(
         self, spectrum: Spectrum = Spectrum.ANCHORED, method: Method = Method.DENSE
     ) -> FloatArray:
+        """All ``N`` eigenvalues, ascending, by a dense ``O(N^3)`` method, computed once."""
+        key = (spectrum, method)
+        found = self._eigenvalues.get(key)
+        if found is None:
+            found = self._eigenvalues[key] = self._dense_eigenvalues(spectrum, method)
+        return found
+
+    @cached_property
+    def _eigenvalues(self) -> dict[tuple[Spectrum, Method], FloatArray]:
+        return {}
+
+    def _dense_eigenvalues(self, spectrum: Spectrum, method: Method) -> FloatArray:
         """All ``N`` eigenvalues, ascending, by a dense ``O(N^3)`` method (the references).
 
         ``DENSE`` takes squared singular values of the square root ``W^(1/2) B_r``, accurate

@@ -37,6 +37,8 @@ class GaugedOperator(ABC):
     """
 
     node_count: int
+    #: The matrix's name in notes (``Y``, ``L_gamma``).
+    label: str = 'M'
     #: Eigenvectors found by :meth:`smallest_eigenvalue` / :meth:`largest_eigenvalue`, kept to
     #: warm-start the eigensolvers of matrices derived from this one.
     eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray]
@@ -122,8 +124,10 @@ class GaugedOperator(ABC):
         if self.degenerate:
             return 0.0
         start = self.eigenvector_guess(Criterion.E, spectrum)
+        tried: list[str] = []
         if spectrum is Spectrum.ANCHORED:
-            value, vector = extreme_eigenpair(self.solve, self.size, start, self.notes())
+            value, vector = extreme_eigenpair(self.solve, self.size, start, tried)
+            self._add_notes('E', tried)
             self.eigenvectors[Criterion.E, spectrum] = vector
             self._certify_eigenpair('E', value, vector, self.solve)
             return 1.0 / value
@@ -136,10 +140,15 @@ class GaugedOperator(ABC):
             x[b:] = self.solve(v[b:])
             return x - kernel @ (kernel.T @ x)
 
-        value, vector = extreme_eigenpair(pseudo_inverse, n * b, start, self.notes())
+        value, vector = extreme_eigenpair(pseudo_inverse, n * b, start, tried)
+        self._add_notes('E', tried)
         self.eigenvectors[Criterion.E, spectrum] = vector
         self._certify_eigenpair('E', value, vector, pseudo_inverse)
         return 1.0 / value
+
+    def _add_notes(self, name: str, found: list[str]) -> None:
+        """Append ``found`` to the notes, each naming criterion ``name`` and the matrix."""
+        self.notes().extend(f'{name} of {self.label}: {note}' for note in found)
 
     def apply_full_accurately(self, v: FloatArray) -> FloatArray:
         """``M v`` as accurately as the operator can (default :meth:`apply_full`)."""
@@ -169,7 +178,8 @@ class GaugedOperator(ABC):
         if residual > CERTIFIED_RESIDUAL * value:
             if record:
                 self.notes().append(
-                    f'{name}: eigenpair residual {residual / value:.1e} of the eigenvalue '
+                    f'{name} of {self.label}: eigenpair residual {residual / value:.1e} of the '
+                    f'eigenvalue '
                     f'(certified below {CERTIFIED_RESIDUAL:.0e})'
                 )
             return False
@@ -201,7 +211,7 @@ class GaugedOperator(ABC):
             ):
                 value, vector = found
                 tried = []
-        self.notes().extend(tried)
+        self._add_notes('Etilde', tried)
         self.eigenvectors[Criterion.ETILDE, spectrum] = vector
         self._certify_eigenpair('Etilde', value, vector, accurate)
         return value
