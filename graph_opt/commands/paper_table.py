@@ -49,6 +49,7 @@ def add_paper_table_parser(sub: argparse._SubParsersAction[argparse.ArgumentPars
 
 def run_paper_table(args: argparse.Namespace) -> int:
     """The ``paper-table`` command: Table I of the paper beside its reproduction."""
+    from graph_opt.commands.experiment import accuracy_line
     from graph_opt.core.base.kiefer import Spectrum
     from graph_opt.core.information.fim import Frame
     from graph_opt.paper.table import MARKDOWN_HEADER, PAPER_TABLE, markdown_rows, reproduce
@@ -58,6 +59,7 @@ def run_paper_table(args: argparse.Namespace) -> int:
     output_directory(args.json_dir, '--json-dir')
     lines = list(MARKDOWN_HEADER)
     payload: dict[str, object] = {}
+    accuracy: list[str] = []
     for dataset in args.datasets:
         if dataset not in PAPER_TABLE:
             raise GraphOptError(f'no published row for {dataset!r} (have {sorted(PAPER_TABLE)})')
@@ -65,9 +67,11 @@ def run_paper_table(args: argparse.Namespace) -> int:
         result = reproduce(dataset, every, frame, spectrum, progress(None, dataset))
         lines += markdown_rows(dataset, result, label + (f', every {every}' if every > 1 else ''))
         payload[dataset] = {**result.as_json(), 'every': every}
+        accuracy.append(f'{dataset}: {accuracy_line(result)}')
         if args.json_dir is not None:
             with open(args.json_dir / f'{dataset}.json', 'w', encoding='utf-8') as out:
                 json.dump(json_safe(payload[dataset]), out, indent=1, allow_nan=False)
         print(lines[-2], lines[-1], sep='\n', file=sys.stderr)
     print('\n'.join(lines))
+    print('\n'.join(accuracy))
     return 0

@@ -72,11 +72,18 @@ def scoring_from_settings(graph: PoseGraph, params: Path | None) -> DecisionScor
     )
 
 
+#: ``--decisions`` when not given.
+DEFAULT_DECISIONS = 30
+
+
 def add_loop_options(parser: argparse.ArgumentParser, budget_help: str | None = None) -> None:
     """``--decisions``, ``--seed``, ``--budget`` and ``--revisits``: the loop's options, shared
     by ``simulate`` and ``demo`` so that the same values give the same run."""
     parser.add_argument(
-        '--decisions', type=non_negative_int, default=30, help='decisions per strategy'
+        '--decisions',
+        type=non_negative_int,
+        default=DEFAULT_DECISIONS,
+        help=f'decisions per strategy (default {DEFAULT_DECISIONS})',
     )
     parser.add_argument('--seed', type=seed, default=0, help='seed of the random strategy')
     parser.add_argument(
@@ -163,7 +170,8 @@ def add_simulate_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]
     )
     parser.add_argument('--json', action='store_true', help='print JSON')
     parser.add_argument('--plot', type=Path, default=None, metavar='DIR', help='write PNGs')
-    parser.set_defaults(run=run_simulate)
+    # None tells an explicit --decisions apart from the default (refused with --task explore).
+    parser.set_defaults(run=run_simulate, decisions=None)
 
 
 def _format(value: float) -> str:
@@ -282,7 +290,14 @@ def run_simulate(args: argparse.Namespace) -> int:
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: simulate needs vertex poses')
     if explore_task:
+        if args.decisions is not None:
+            raise GraphOptError(
+                '--decisions applies to --task revisit; --task explore decides until full '
+                'coverage (cap it with --budget METRES)'
+            )
         return run_explore(args, graph)
+    if args.decisions is None:
+        args.decisions = DEFAULT_DECISIONS
     strategies = list(Strategy) if args.strategy == ALL else [Strategy(args.strategy)]
     report = simulate(
         graph,

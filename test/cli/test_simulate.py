@@ -178,6 +178,7 @@ def test_text_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         (['--frontiers', '-1'], 'argument --frontiers: -1 is below 0'),
         (['--noise', '--seeds', '0'], 'argument --seeds: 0 is below 1'),
         (['--final-criteria', 'D,Q'], "--final-criteria: unknown criterion 'Q'"),
+        (['--decisions', '20'], '--decisions applies to --task revisit; --task explore decides'),
         (['--params', 'missing.yaml'], 'missing.yaml: cannot read'),
     ],
 )

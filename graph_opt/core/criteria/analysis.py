@@ -56,7 +56,7 @@ def laplacian_criteria(
         values[c] = operator.criterion(c, spectrum)
         if notes is not None:
             notes.extend(f'{note} (weights for {c.value})' for note in operator.notes())
-            note = weight_note(f'L_gamma for {c.value}', errors)
+            note = weight_note(f'{c.value} of L_gamma', errors)
             if note:
                 notes.append(note)
     return values

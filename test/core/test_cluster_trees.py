@@ -1,0 +1,159 @@
+"""Every criterion right to 1e-6 or marked, on cluster trees with an exact reference.
+
+Clusters joined in a tree by bridges of scale 1e-2 down to 1e-16 and a chain whose edge
+information spans up to 15 decades (:mod:`cluster_trees`), SE(2) and SE(3), all three frames:
+``analyse_graph`` (what ``criteria`` prints) must give each criterion of ``Y`` and ``L_gamma``
+within 1e-6 of the extended-precision reference or name it in a note, every bound must hold,
+and no criterion of these connected graphs with positive-definite information may be 0.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from graph_opt.commands.entry_points import main
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.criteria.analysis import GraphReport, analyse_graph
+from graph_opt.core.graph.pose_graph import Group
+from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.linalg.pieces import bridge_edges, piece_decomposition
+
+sys.path.insert(0, str(Path(__file__).parent))
+from cluster_trees import ClusterTree, cluster_tree, exact_reference, write_g2o  # noqa: E402
+
+TOLERANCE = 1e-6
+
+
+def marked(notes: list[str], criterion: Criterion, matrix: str) -> bool:
+    """Whether a note's head (``'A and E of Y: ...'``) names ``criterion`` and ``matrix``."""
+    for note in notes:
+        head = note.split(':', 1)[0]
+        names, _, of = head.partition(' of ')
+        if of == matrix and criterion.value in names.split(' and '):
+            return True
+    return False
+
+
+def check(tree: ClusterTree, frame: Frame, report: GraphReport) -> list[str]:
+    """What the report gets wrong against the exact reference, unmarked."""
+    fim, laplacian, bounds = exact_reference(tree, frame)
+    wrong = []
+    for c in Criterion:
+        for matrix, got, ref in (('Y', report.fim, fim), ('L_gamma', report.laplacian, laplacian)):
+            error = abs(got[c] - ref[c]) / abs(ref[c])
+            if not error <= TOLERANCE and not marked(report.accuracy_notes, c, matrix):
+                wrong.append(f'{c.value} of {matrix}: {got[c]!r} vs {ref[c]!r} ({error:.1e})')
+            if got[c] == 0.0:
+                wrong.append(f'{c.value} of {matrix} is 0 (exact {ref[c]!r})')
+        lo, hi = report.bounds[c]
+        exact_lo, exact_hi = bounds[c]
+        if lo > fim[c] * (1 + 1e-12) or hi < fim[c] * (1 - 1e-12):
+            wrong.append(f'bounds of {c.value} [{lo!r}, {hi!r}] exclude {fim[c]!r}')
+        if lo > exact_lo * (1 + TOLERANCE) or hi < exact_hi * (1 - TOLERANCE):
+            wrong.append(f'bounds of {c.value} [{lo!r}, {hi!r}] past [{exact_lo!r}, {exact_hi!r}]')
+    return wrong
+
+
+CASES = [
+    (Group.SE2, 1e-2, 0.0, Frame.LOCAL),
+    (Group.SE2, 1e-8, 15.0, Frame.ADJOINT),
+    (Group.SE2, 1e-13, 0.0, Frame.ROTATED),
+    (Group.SE2, 1e-16, 15.0, Frame.LOCAL),
+    (Group.SE3, 1e-2, 15.0, Frame.ROTATED),
+    (Group.SE3, 1e-13, 0.0, Frame.LOCAL),
+    (Group.SE3, 1e-16, 15.0, Frame.ADJOINT),
+]
+
+
+@pytest.mark.parametrize(('group', 'scale', 'spread', 'frame'), CASES)
+def test_cluster_trees_right_or_marked(
+    group: Group, scale: float, spread: float, frame: Frame
+) -> None:
+    tree = cluster_tree(group, bridge_scale=scale, spread=spread, seed=1)
+    report = analyse_graph(tree.graph, frame)
+    assert check(tree, frame, report) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('group', [Group.SE2, Group.SE3])
+@pytest.mark.parametrize('frame', list(Frame))
+@pytest.mark.parametrize('seed', [2, 3])
+def test_cluster_tree_sweep(group: Group, frame: Frame, seed: int) -> None:
+    """Bridge scales 1e-2 ... 1e-16 and chain spreads 0, 8, 15 decades, larger graphs."""
+    wrong = []
+    for scale in (1e-2, 1e-5, 1e-8, 1e-11, 1e-13, 1e-14, 1e-16):
+        for spread in (0.0, 8.0, 15.0):
+            tree = cluster_tree(
+                group,
+                clusters=6,
+                cluster_size=8,
+                chain=12,
+                bridge_scale=scale,
+                spread=spread,
+                seed=seed,
+            )
+            found = check(tree, frame, analyse_graph(tree.graph, frame))
+            wrong += [f'scale {scale:.0e} spread {spread}: {w}' for w in found]
+    assert wrong == []
+
+
+def test_far_from_the_origin_in_the_adjoint_frame() -> None:
+    """1000 m from the origin the adjoint blocks are ill-conditioned (lever arms); L_gamma's
+    D weight is frame-invariant, so D of L_gamma stays exact and unmarked."""
+    tree = cluster_tree(Group.SE2, bridge_scale=1e-3, offset=1000.0, seed=4)
+    report = analyse_graph(tree.graph, Frame.ADJOINT)
+    assert check(tree, Frame.ADJOINT, report) == []
+    _, laplacian, _ = exact_reference(tree, Frame.ADJOINT)
+    d = report.laplacian[Criterion.D]
+    assert abs(d - laplacian[Criterion.D]) <= 1e-9 * laplacian[Criterion.D]
+    assert not marked(report.accuracy_notes, Criterion.D, 'L_gamma')
+
+
+def test_a_chain_spanning_fifteen_decades_has_its_exact_d() -> None:
+    """A chain's determinant is the product of its edges' (all bridges): the factorization's
+    pivots cannot resolve it, the sum over pieces does."""
+    tree = cluster_tree(Group.SE2, clusters=1, cluster_size=3, chain=200, spread=15.0, seed=5)
+    y = fim_matrix(tree.graph)
+    fim, _, _ = exact_reference(tree, Frame.LOCAL)
+    d = y.criterion(Criterion.D)
+    assert abs(d - fim[Criterion.D]) <= 1e-9 * fim[Criterion.D]
+    assert not marked(y.notes(), Criterion.D, 'Y')
+
+
+def test_bridges_and_pieces() -> None:
+    tree = cluster_tree(Group.SE2, clusters=3, cluster_size=5, chain=2, seed=0)
+    edges = tree.graph.edges
+    expected = np.zeros(edges.shape[0], dtype=bool)
+    expected[[e for e, _, _ in tree.bridges]] = True
+    assert np.array_equal(bridge_edges(tree.graph.node_count, edges), expected)
+    pieces = piece_decomposition(tree.graph.node_count, edges)
+    assert pieces.count == len(tree.pieces)
+    for vertices in tree.pieces:
+        assert len(set(pieces.labels[vertices].tolist())) == 1
+
+
+def test_criteria_command_on_two_maps_joined_by_a_weak_edge(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """As a user runs it: the JSON's every criterion right or named in a note, D never 0."""
+    tree = cluster_tree(Group.SE2, clusters=2, cluster_size=30, chain=0, bridge_scale=1e-12)
+    path = write_g2o(tree.graph, tmp_path / 'joined.g2o')
+    assert main(['criteria', str(path), '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    fim, laplacian, bounds = exact_reference(tree, Frame.LOCAL)
+    notes = out['accuracy']['notes']
+    assert out['accuracy']['certified'] == (notes == [])
+    for c in Criterion:
+        for matrix, key, ref in (('Y', 'fim', fim), ('L_gamma', 'laplacian', laplacian)):
+            got = out[key][c.value]
+            assert got is not None and got != 0.0
+            assert abs(got - ref[c]) <= TOLERANCE * ref[c] or marked(notes, c, matrix)
+        lo, hi = out['bounds'][c.value]
+        assert lo <= fim[c] * (1 + 1e-12) and hi >= fim[c] * (1 - 1e-12)
+    assert math.isclose(out['fim']['D'], fim[Criterion.D], rel_tol=1e-9)
