@@ -12,12 +12,15 @@ bound, which D (eq. 4) is certified or marked by.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from graph_opt.core.base.kiefer import Spectrum
-from graph_opt.core.graph.pose_graph import FloatArray
+from graph_opt.core.base.kiefer import Criterion, Spectrum, kiefer_mean
+from graph_opt.core.graph.pose_graph import FloatArray, IntArray
+from graph_opt.core.linalg.eigensolvers import extreme_eigenpair
 from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL
 from graph_opt.core.linalg.pieces import block_log_dets, piece_decomposition, piece_members
 
@@ -155,3 +158,238 @@ def piecewise_log_det(matrix: BlockLaplacian) -> Estimate | None:
     bridges = int(pieces.bridges.sum())
     how = f'sum over {pieces.count} pieces joined by {bridges} bridges'
     return float(math.fsum(terms)), uncertainty, how
+
+
+@dataclass
+class PieceTree:
+    """A block Laplacian cut at its bridges, the pieces in a tree rooted at the anchor's.
+
+    ``order`` lists the pieces root first, each after its parent; ``parts[k]`` is piece
+    ``order[k]``'s own Laplacian (vertices ``vertices[k]``, the one its parent bridge reaches
+    first); ``bridges[k]`` (``k >= 1``) is ``(edge, vertex on the parent's side)``.
+    """
+
+    order: list[int]
+    vertices: list[IntArray]
+    parts: list[BlockLaplacian | None]
+    bridges: list[tuple[int, int]]
+    subtree: FloatArray
+    labels: IntArray
+
+
+def piece_tree(matrix: BlockLaplacian) -> PieceTree | None:
+    """The :class:`PieceTree` of ``matrix`` (None without a bridge or when not definite)."""
+    if not matrix.definite or matrix.edges.shape[0] == 0 or matrix.node_count <= 1:
+        return None
+    n, edges = matrix.node_count, matrix.edges
+    pieces = piece_decomposition(n, edges)
+    if not pieces.bridges.any():
+        return None
+    labels = pieces.labels
+    hanging: dict[int, list[tuple[int, int, int]]] = {}
+    for e in np.flatnonzero(pieces.bridges).tolist():
+        i, k = int(edges[e, 0]), int(edges[e, 1])
+        hanging.setdefault(int(labels[i]), []).append((e, i, k))
+        hanging.setdefault(int(labels[k]), []).append((e, k, i))
+    root = int(labels[0])
+    attach, parent = {root: 0}, {root: (-1, -1)}
+    order = [root]
+    for piece in order:
+        for e, here, there in hanging.get(piece, []):
+            child = int(labels[there])
+            if child not in attach:
+                attach[child], parent[child] = there, (e, here)
+                order.append(child)
+    subtree = np.bincount(labels, minlength=pieces.count).astype(float)
+    for child in reversed(order[1:]):
+        subtree[labels[parent[child][1]]] += subtree[child]
+    members = {
+        int(labels[v[0]]): (v, ids, local) for v, ids, local in piece_members(pieces, edges)
+    }
+    vertices: list[IntArray] = []
+    parts: list[BlockLaplacian | None] = []
+    for piece in order:
+        if piece not in members:
+            vertices.append(np.array([attach[piece]]))
+            parts.append(None)
+            continue
+        found, ids, local = members[piece]
+        first = int(np.flatnonzero(found == attach[piece])[0])
+        swapped = local.copy()
+        swapped[local == 0], swapped[local == first] = first, 0
+        found = found.copy()
+        found[[0, first]] = found[[first, 0]]
+        vertices.append(found)
+        parts.append(
+            type(matrix)(
+                found.size, swapped, matrix.blocks[ids], True, matrix.ordering, label=matrix.label
+            )
+        )
+    bridges = [parent[piece] for piece in order]
+    return PieceTree(order, vertices, parts, bridges, subtree, labels)
+
+
+def piecewise_trace_of_inverse(matrix: BlockLaplacian) -> tuple[float, str] | None:
+    """``tr(M_r^-1)`` assembled over the pieces and bridges; None when there is no bridge or
+    a piece's inverse diagonal cannot be certified.
+
+    Notes
+    -----
+    Along the tree of pieces rooted at the anchor's, ``x_w`` is the sum of independent
+    increments (:func:`~graph_opt.core.linalg.pieces.piece_decomposition`): each piece's
+    anchored variable at the vertex the path leaves it by (``w`` itself in ``w``'s piece),
+    and ``z_e ~ N(0, B_e^-1)`` for each bridge crossed. So ``tr(M_r^-1) = sum_e s_e
+    tr(B_e^-1) + sum_P sum_u h_u tr(C^P_uu)``, with ``s_e`` the vertices beyond bridge ``e``,
+    ``C^P`` piece ``P``'s reduced inverse anchored at the vertex its parent bridge reaches,
+    and ``h_u`` one plus the vertices hanging off ``u`` through bridges. Each piece's diagonal
+    comes from refined solves of its unit columns (work up to
+    :data:`~graph_opt.core.linalg.gauged.EXACT_TRACE_WORK`) or from selected inversion of an
+    accurate factor, and must leave no note.
+    """
+    tree = matrix.piece_tree
+    if tree is None:
+        return None
+    weight = np.ones(matrix.node_count)
+    blocks, beyond = [], []
+    for k in range(1, len(tree.order)):
+        e, here = tree.bridges[k]
+        weight[here] += tree.subtree[tree.order[k]]
+        blocks.append(matrix.blocks[e])
+        beyond.append(tree.subtree[tree.order[k]])
+    inverses = np.linalg.inv(np.array(blocks))
+    terms = (np.trace(inverses, axis1=1, axis2=2) * np.array(beyond)).tolist()
+    for vertices, part in zip(tree.vertices, tree.parts, strict=True):
+        if part is None:
+            continue
+        diagonal = _certified_inverse_diagonal(part)
+        if diagonal is None:
+            return None
+        per_vertex = diagonal.reshape(-1, matrix.block).sum(axis=1)
+        terms.extend((per_vertex * weight[vertices[1:]]).tolist())
+    return float(math.fsum(terms)), f'sum over {len(tree.order)} pieces'
+
+
+def piecewise_inverse(matrix: BlockLaplacian) -> Callable[[FloatArray], FloatArray] | None:
+    """``v -> M_r^-1 v`` assembled over the pieces (None without a piece tree, or when a
+    piece has no factorization).
+
+    ``M_r^-1 = T C T^T`` with ``C`` block-diagonal (each piece's reduced inverse, each
+    bridge's ``B_e^-1``) and ``T`` the 0/1 map from increments to vertices
+    (:func:`piecewise_trace_of_inverse`): ``T^T v`` sums ``v`` over subtrees, ``T z``
+    accumulates increments from the root down. Each piece's solves are its refined ones.
+    """
+    tree = matrix.piece_tree
+    if tree is None or any(p is not None and p.factor.lu is None for p in tree.parts):
+        return None
+    b, n = matrix.block, matrix.node_count
+    depth_first = tree.order
+    bridge_inverse = {
+        k: np.linalg.inv(matrix.blocks[tree.bridges[k][0]]) for k in range(1, len(depth_first))
+    }
+
+    def apply(v: FloatArray) -> FloatArray:
+        full = np.zeros((n, b))
+        full[1:] = np.asarray(v).reshape(n - 1, b)
+        sums = full.copy()  # subtree sums through each vertex, bottom up
+        for k in range(len(depth_first) - 1, 0, -1):
+            vertices = tree.vertices[k]
+            sums[tree.bridges[k][1]] += sums[vertices].sum(axis=0)
+        out = np.zeros((n, b))
+        for k in range(len(depth_first)):
+            vertices, part = tree.vertices[k], tree.parts[k]
+            base = np.zeros(b)
+            if k > 0:
+                here = tree.bridges[k][1]
+                subtotal = sums[vertices].sum(axis=0)
+                base = out[here] + bridge_inverse[k] @ subtotal
+            out[vertices] = base
+            if part is not None:
+                local = part.solve(sums[vertices[1:]].reshape(-1))
+                out[vertices[1:]] += np.asarray(local).reshape(-1, b)
+        return out[1:].reshape(-1)
+
+    return apply
+
+
+def _certified_inverse_diagonal(part: BlockLaplacian) -> FloatArray | None:
+    """The diagonal of a piece's reduced inverse, or None when it cannot be certified."""
+    from graph_opt.core.linalg.gauged import EXACT_TRACE_WORK
+
+    lu = part.factor.lu
+    if lu is None:
+        return None
+    size = part.size
+    if float(size) * lu.L.nnz <= EXACT_TRACE_WORK:
+        diagonal = np.empty(size)
+        for start in range(0, size, 256):
+            stop = min(size, start + 256)
+            cols = np.arange(stop - start)
+            rhs = np.zeros((size, stop - start))
+            rhs[start + cols, cols] = 1.0
+            diagonal[start:stop] = part.solve(rhs)[start + cols, cols]
+    elif part.probe_change <= 1e-6:
+        diagonal = part.factor.inverse_diagonal()
+    else:
+        return None
+    if part.notes() or not np.all(diagonal > 0.0):
+        return None
+    return diagonal
+
+
+def fallback_criterion(
+    matrix: BlockLaplacian, criterion: Criterion, spectrum: Spectrum
+) -> float | None:
+    """A, E of a matrix the sparse path cannot vouch for, another way (None: the usual way).
+
+    Anchored A from :func:`piecewise_trace_of_inverse` and anchored E by Lanczos on
+    :func:`piecewise_inverse` (certified by its residual) when the factorization cannot
+    resolve the matrix or its solves need refinement; A and E of an unresolved matrix from
+    the dense square root (``N`` up to :data:`DENSE_FALLBACK_SIZE`, a note when it does not
+    resolve the smallest eigenvalue to 1e-6), else NaN with a note.
+    """
+    if (
+        criterion is Criterion.A
+        and spectrum is Spectrum.ANCHORED
+        and matrix.size > 0
+        and (matrix.unresolved or (not matrix.degenerate and not matrix.factor_is_accurate))
+    ):
+        found = piecewise_trace_of_inverse(matrix)
+        if found is not None:
+            return matrix.size / found[0]
+    if (
+        criterion is Criterion.E
+        and spectrum is Spectrum.ANCHORED
+        and matrix.size > 0
+        and (matrix.unresolved or (not matrix.degenerate and not matrix.factor_is_accurate))
+    ):
+        inverse = piecewise_inverse(matrix)
+        if inverse is not None:
+            tried: list[str] = []
+            start = matrix.eigenvector_guess(Criterion.E, spectrum)
+            value, vector = extreme_eigenpair(inverse, matrix.size, start, tried)
+            tree = matrix.piece_tree
+            assert tree is not None
+            parts = [p for p in tree.parts if p is not None]
+            if not tried and not any(p.notes() for p in parts):
+                if matrix._certify_eigenpair('E', value, vector, inverse, record=False):
+                    matrix.eigenvectors[Criterion.E, spectrum] = vector
+                    return 1.0 / value
+    if criterion in (Criterion.A, Criterion.E) and matrix.size > 0 and matrix.unresolved:
+        if matrix.size > DENSE_FALLBACK_SIZE:
+            matrix.accuracy_notes.append(
+                f'{criterion.value} of {matrix.label}: a pivot of its factorization is not '
+                f'positive although the matrix is positive definite by its structure, and '
+                f'N = {matrix.size} is beyond the dense fallback ({DENSE_FALLBACK_SIZE})'
+            )
+            return math.nan
+        lam = matrix.eigenvalues(spectrum)
+        value = kiefer_mean(lam, criterion)
+        error = float(dense_relative_errors(lam)[0])
+        if error > CERTIFIED_RESIDUAL:
+            matrix.accuracy_notes.append(
+                f'{criterion.value} of {matrix.label}: dense square root resolves its '
+                f'smallest eigenvalue to {error:.1e} only (certified below '
+                f'{CERTIFIED_RESIDUAL:.0e})'
+            )
+        return value
+    return None

@@ -33,13 +33,14 @@ from graph_opt.core.graph.pose_graph import FloatArray, IntArray
 from graph_opt.core.linalg.block_factor import Factor, block_diagonal, symmetric_sqrt_factors
 from graph_opt.core.linalg.checked_log_det import (
     D_CERTIFIED,
-    DENSE_FALLBACK_SIZE,
-    dense_relative_errors,
+    PieceTree,
+    fallback_criterion,
     log_det_estimate,
+    piece_tree,
     positive_definite_blocks,
 )
 from graph_opt.core.linalg.eigensolvers import SHIFT_ABOVE_GERSHGORIN, shifted_inverse_top
-from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL, GaugedOperator
+from graph_opt.core.linalg.gauged_operator import GaugedOperator
 from graph_opt.core.linalg.ordering import (
     Ordering,
     QdldlLU,
@@ -261,6 +262,12 @@ class BlockLaplacian(GaugedOperator):
         )
 
     @cached_property
+    def piece_tree(self) -> PieceTree | None:
+        """The pieces its bridges leave, in a tree
+        (:func:`~graph_opt.core.linalg.checked_log_det.piece_tree`)."""
+        return piece_tree(self)
+
+    @cached_property
     def definite(self) -> bool:
         """Whether ``M_r`` is positive definite by structure: the edges whose blocks are
         positive definite connect every vertex (then ``M_r`` dominates a spanning tree's)."""
@@ -309,16 +316,18 @@ class BlockLaplacian(GaugedOperator):
             change = float(np.abs(dx).max() / scale) if scale > 0 else 0.0
             if change <= 1e-15:
                 break
-        if change > _ACCURATE_FACTOR and not self._noted_refinement:
-            self._noted_refinement = True
+        if change > _ACCURATE_FACTOR and self._solving_for not in self._noted_refinement:
+            self._noted_refinement.add(self._solving_for)
             self.accuracy_notes.append(
-                f'A and E of {self.label}: solves: refinement stopped after '
-                f'{_MAX_REFINEMENTS} steps with a last '
-                f'relative change of {change:.1e} (A and E not certified)'
+                f'{self._solving_for} of {self.label}: solves: refinement stopped after '
+                f'{_MAX_REFINEMENTS} steps with a last relative change of {change:.1e} (not '
+                'certified)'
             )
         return x
 
-    _noted_refinement: bool = field(default=False, init=False, repr=False)
+    #: The criteria the solves are for, named in their notes (set by :meth:`criterion`).
+    _solving_for: str = field(default='A and E', init=False, repr=False, compare=False)
+    _noted_refinement: set[str] = field(default_factory=set, init=False, repr=False)
 
     def gershgorin_bound(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
         """``nu >= lambda_max``: the largest absolute row sum of ``M_r`` (or ``M``)."""
@@ -389,27 +398,25 @@ class BlockLaplacian(GaugedOperator):
         return log_det_estimate(self)
 
     def criterion(self, criterion: Criterion, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
-        """One criterion, as :meth:`GaugedOperator.criterion`; A and E of a matrix the
-        factorization cannot resolve (:attr:`unresolved`) from the dense square root when
-        ``N`` is at most :data:`DENSE_FALLBACK_SIZE`, else NaN with a note."""
-        if criterion in (Criterion.A, Criterion.E) and self.size > 0 and self.unresolved:
-            if self.size > DENSE_FALLBACK_SIZE:
-                self.accuracy_notes.append(
-                    f'{criterion.value} of {self.label}: a pivot of its factorization is not '
-                    f'positive although the matrix is positive definite by its structure, and '
-                    f'N = {self.size} is beyond the dense fallback ({DENSE_FALLBACK_SIZE})'
-                )
-                return math.nan
-            lam = self.eigenvalues(spectrum, Method.DENSE)
-            value = kiefer_mean(lam, criterion)
-            error = float(dense_relative_errors(lam)[0])
-            if error > CERTIFIED_RESIDUAL:
-                self.accuracy_notes.append(
-                    f'{criterion.value} of {self.label}: dense square root resolves its '
-                    f'smallest eigenvalue to {error:.1e} only (certified below '
-                    f'{CERTIFIED_RESIDUAL:.0e})'
-                )
-            return value
+        """One criterion, as :meth:`GaugedOperator.criterion`, its notes naming it.
+
+        Anchored A of a matrix whose factorization cannot resolve it (:attr:`unresolved`, or
+        solves that need refinement) from the trace of the inverse assembled over the pieces
+        its bridges leave, when each piece's is certified
+        (:func:`~graph_opt.core.linalg.checked_log_det.piecewise_trace_of_inverse`). A and E
+        of an unresolved matrix from the dense square root when ``N`` is at most
+        :data:`DENSE_FALLBACK_SIZE`, else NaN with a note.
+        """
+        self._solving_for = criterion.value
+        try:
+            return self._criterion(criterion, spectrum)
+        finally:
+            self._solving_for = 'A and E'
+
+    def _criterion(self, criterion: Criterion, spectrum: Spectrum) -> float:
+        found = fallback_criterion(self, criterion, spectrum)
+        if found is not None:
+            return found
         return super().criterion(criterion, spectrum)
 
     def reduced_trace_of_inverse(self) -> float:
