@@ -302,7 +302,9 @@ class GrowthState:
                 'sparse path from here'
             )
             return
-        inverse.log_det_uncertainty = self._factor_error(fresh) * inverse.trace()
+        inverse.log_det_uncertainty = min(
+            self._factor_error(fresh) * inverse.trace(), fresh.log_det_estimate[1]
+        )
         self.accuracy.rebuilt.append(f'{label}: {why}; rebuilt from a fresh factorization')
 
     def _check_log_det(self, criterion: Criterion, inverse: GrowingInverse) -> None:
@@ -318,7 +320,9 @@ class GrowthState:
             why = f'kept log det {inverse.log_det:.12g}, the prefix matrix is singular'
             self._rebuild(criterion, inverse, f'{why} at n={self.nodes}')
             return
-        factored = fresh.reduced_log_det()
+        # The fresh matrix's best log det and its bound: the pivots', or the sum over the
+        # pieces its bridges leave (a chain's covariance inflates the pivots' bound).
+        factored, trust, _ = fresh.log_det_estimate
         outcome: LogDetCheck = compare_log_dets(
             inverse.log_det,
             factored,
@@ -326,6 +330,7 @@ class GrowthState:
             inverse.trace(),
             inverse.probe * self._norm_bound(criterion),
             self._factor_error(fresh),
+            factored_trust=trust,
         )
         if not outcome.agree:
             label = f'{criterion.value} log det' if self.block == 1 else 'log det'
