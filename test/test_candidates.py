@@ -397,6 +397,9 @@ def test_an_uncertified_eigenvalue_is_noted_for_the_graph_and_each_path(
         scorer = CandidateScorer(graph, [Criterion.E], unit_model(), scoring=scoring)
         notes = scorer.evaluate(paths, Utility.GAIN).notes
         made = 'eigenvalue: ARPACK did not converge in 0 restarts (made to fail)'
-        assert made in notes
-        assert {f'path {i}: {made}' for i in range(2)} <= set(notes), scoring
+        # each note names the criterion and the matrix: L_gamma, the expected graphs' L_gamma
+        assert f'E of L_gamma: {made}' in notes
+        expected = {f'path {i}: E of expected L_gamma: {made}' for i in range(2)}
+        rebuilt = {f'path {i}: E of L_gamma: {made}' for i in range(2)}
+        assert expected <= set(notes) or rebuilt <= set(notes), (scoring, notes)
         assert len(notes) == len(set(notes))

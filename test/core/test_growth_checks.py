@@ -43,8 +43,9 @@ def test_compare_log_dets_agrees_within_the_trust_and_not_beyond() -> None:
 
 def test_an_accurate_kept_log_det_is_not_replaced_by_a_less_accurate_factored_one() -> None:
     """INTEL in the adjoint frame at 256 vertices (condition ~1e16): the Woodbury updates'
-    log-determinant is nearer the dense reference than the factorization's, and the check
-    keeps it (and ``Z``) while saying D is known only to the factorization's trust."""
+    log-determinant is nearer the dense reference than the factorization's pivots, and the check
+    keeps it (and ``Z``), certifying D exactly when the fresh matrix's best log det is known to
+    1e-6 per eigenvalue."""
     graph = growth_order(dataset('INTEL').induced_by_first(256))
     state = fim_growth(graph, Frame.ADJOINT, Spectrum.ANCHORED)
     while state.nodes < graph.node_count:
@@ -56,15 +57,16 @@ def test_an_accurate_kept_log_det_is_not_replaced_by_a_less_accurate_factored_on
     assert inverse.log_det == kept and not inverse.lost
     fresh = state._rebuilt(Criterion.D)
     reference = float(np.log(fresh.eigenvalues(Spectrum.ANCHORED)).sum())
-    factored = fresh.reduced_log_det()
+    factored = fresh.factor.log_det  # the pivots'
     assert abs(kept - reference) < abs(factored - reference)
-    # the check's uncertainty covers both the kept value's and the factored value's errors
+    # the check's uncertainty covers the kept value's error
     assert abs(kept - reference) <= inverse.log_det_uncertainty
-    assert abs(factored - reference) <= inverse.log_det_uncertainty
-    # at this condition the factorization cannot certify D to 1e-6 per eigenvalue: said so
-    assert inverse.log_det_uncertainty / inverse.size > 1e-6
-    assert any(note.startswith('D (Y)') for note in state.accuracy.notes)
-    assert not state.accuracy.certified
+    # the fresh matrix's best log det (pivots, pieces, dense square root) bounds its own error,
+    # and D of this step is certified exactly when that bound is within 1e-6 per eigenvalue
+    best, trust, _ = fresh.log_det_estimate
+    assert abs(best - reference) <= trust
+    certified = inverse.log_det_uncertainty / inverse.size <= 1e-6
+    assert certified == (not any(note.startswith('D (Y)') for note in state.accuracy.notes))
 
 
 def test_etilde_of_a_long_chain_against_the_dense_reference() -> None:

@@ -55,7 +55,7 @@ def laplacian_criteria(
         operator = laplacian_matrix(graph, weights)
         values[c] = operator.criterion(c, spectrum)
         if notes is not None:
-            notes.extend(f'{note} (weights for {c.value})' for note in operator.notes())
+            notes.extend(operator.notes())
             note = weight_note(f'{c.value} of L_gamma', errors)
             if note:
                 notes.append(note)
@@ -248,6 +248,7 @@ def analyse_graph(
     end = time.perf_counter()
     bounds = laplacian_bounds(graph, frame, spectrum)
     notes.extend(order_notes('Y', fim))
+    notes.extend(order_notes('L_gamma', lap))
     if not any(note.startswith(('A of Y', 'E of Y', 'D of Y', 'A and E of Y')) for note in notes):
         notes.extend(bound_notes(fim, bounds))
     notes = list(dict.fromkeys(notes))
@@ -265,7 +266,11 @@ def analyse_graph(
 
 def order_notes(name: str, values: Values) -> list[str]:
     """Notes for any break of the p-mean order ``E <= A <= D <= T <= E~`` (Kiefer means are
-    monotone in ``p``), beyond 1e-6 relative."""
+    monotone in ``p``), beyond 1e-6 relative.
+
+    It holds for ``Y`` and for ``L_gamma`` with each criterion's own weights: the weights
+    ``||Phi_j||_p`` grow with ``p`` too, so each Laplacian dominates the previous one.
+    """
     found = []
     chain = [Criterion.E, Criterion.A, Criterion.D, Criterion.T, Criterion.ETILDE]
     present = [c for c in chain if c in values and math.isfinite(values[c])]

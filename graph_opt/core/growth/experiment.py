@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.criteria.analysis import order_notes
 from graph_opt.core.graph.pose_graph import PoseGraph
 from graph_opt.core.growth.growth import (
     Weighting,
@@ -274,6 +275,10 @@ def run_experiment(
             accuracy = _labelled(lap.accuracy, 'L_gamma')
             if fim is not None:
                 accuracy = _labelled(fim.accuracy, 'Y').merged(accuracy)
+            # Kiefer means grow with p, and so do the weights ||Phi_j||_p: both rows are ordered.
+            accuracy.notes.extend(order_notes('L_gamma', lap_values))
+            if fim_values is not None:
+                accuracy.notes.extend(order_notes('Y', fim_values))
             steps.append(
                 ExperimentStep(
                     count, m, fim_values, lap_values, fim_seconds, since['laplacian'], accuracy

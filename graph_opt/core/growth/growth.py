@@ -23,7 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from graph_opt.core.base.errors import GraphError
-from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
 from graph_opt.core.graph.graph_structure import is_connected
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray, PoseGraph
 from graph_opt.core.growth.growing_inverse import GrowingInverse
@@ -41,6 +41,7 @@ from graph_opt.core.growth.growth_checks import (
     solve_backward_error,
 )
 from graph_opt.core.information.fim import Frame, edge_information
+from graph_opt.core.information.laplacian import accurate_edge_weights
 from graph_opt.core.linalg.eigensolvers import (
     SHIFT_ABOVE_GERSHGORIN,
     extreme_eigenpair,
@@ -302,9 +303,7 @@ class GrowthState:
                 'sparse path from here'
             )
             return
-        inverse.log_det_uncertainty = min(
-            self._factor_error(fresh) * inverse.trace(), fresh.log_det_estimate[1]
-        )
+        inverse.log_det_uncertainty = self._factor_error(fresh) * inverse.trace()
         self.accuracy.rebuilt.append(f'{label}: {why}; rebuilt from a fresh factorization')
 
     def _check_log_det(self, criterion: Criterion, inverse: GrowingInverse) -> None:
@@ -320,17 +319,14 @@ class GrowthState:
             why = f'kept log det {inverse.log_det:.12g}, the prefix matrix is singular'
             self._rebuild(criterion, inverse, f'{why} at n={self.nodes}')
             return
-        # The fresh matrix's best log det and its bound: the pivots', or the sum over the
-        # pieces its bridges leave (a chain's covariance inflates the pivots' bound).
-        factored, trust, _ = fresh.log_det_estimate
+        factored, trust, _ = fresh.log_det_estimate  # pivots', or summed over pieces
         outcome: LogDetCheck = compare_log_dets(
             inverse.log_det,
             factored,
             inverse.size,
             inverse.trace(),
             inverse.probe * self._norm_bound(criterion),
-            self._factor_error(fresh),
-            factored_trust=trust,
+            min(self._factor_error(fresh), trust / inverse.trace()),
         )
         if not outcome.agree:
             label = f'{criterion.value} log det' if self.block == 1 else 'log det'
@@ -526,12 +522,11 @@ def laplacian_growth(
 
     With :attr:`Weighting.INF` every criterion shares one Laplacian (and one inverse).
     """
-    phi = edge_information(graph, frame)
     if weighting is Weighting.INF:
-        upper = kiefer_matrix_norms(phi, Criterion.ETILDE).reshape(-1, 1, 1)
+        upper = accurate_edge_weights(graph, Criterion.ETILDE, frame)[0].reshape(-1, 1, 1)
         weights = dict.fromkeys(ALL_CRITERIA, upper)
     else:
-        weights = {c: kiefer_matrix_norms(phi, c).reshape(-1, 1, 1) for c in ALL_CRITERIA}
+        weights = {c: accurate_edge_weights(graph, c, frame)[0][:, None, None] for c in Criterion}
     return GrowthState(graph.node_count, graph.edges, weights, spectrum, dense)
 
 

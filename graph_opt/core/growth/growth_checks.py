@@ -248,21 +248,16 @@ def compare_log_dets(
     inverse_trace: float,
     kept_error: float,
     factored_error: float,
-    factored_trust: float | None = None,
 ) -> LogDetCheck:
     """Compare a kept and a factored ``log det M_r`` within what either can be trusted to.
 
     ``kept_error`` and ``factored_error`` estimate ``||E||_2`` of the kept inverse and of the
     factorization (:func:`log_det_trust`); a floor of ``16 eps (N + |log det|)`` covers the
-    rounding of summing ``N`` logarithms. ``factored_trust``, when given and smaller, is a
-    bound on the factored value's error found another way (the sum over a graph's pieces,
-    :func:`~graph_opt.core.linalg.checked_log_det.log_det_estimate`). Not finite numbers never
-    agree.
+    rounding of summing ``N`` logarithms. Not finite numbers never agree.
     """
     if not (math.isfinite(kept) and math.isfinite(factored)):
         return LogDetCheck(False, math.inf, math.inf, math.inf)
-    trust = log_det_trust(factored_error, inverse_trace)
-    factored_trust = trust if factored_trust is None else min(trust, factored_trust)
+    factored_trust = log_det_trust(factored_error, inverse_trace)
     kept_trust = log_det_trust(kept_error, inverse_trace)
     rounding = 16.0 * np.finfo(float).eps * (size + abs(factored))
     difference = abs(kept - factored)

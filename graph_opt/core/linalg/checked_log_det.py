@@ -14,22 +14,70 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from graph_opt.core.base.kiefer import Criterion, Spectrum, kiefer_mean
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray
+from graph_opt.core.linalg.block_factor import Factor
 from graph_opt.core.linalg.eigensolvers import extreme_eigenpair
 from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL
 from graph_opt.core.linalg.pieces import block_log_dets, piece_decomposition, piece_members
 
-if TYPE_CHECKING:
-    from graph_opt.core.linalg.gauged import BlockLaplacian
+
+class BlockLaplacian(Protocol):
+    """What these checks read of a :class:`~graph_opt.core.linalg.gauged.BlockLaplacian`
+    (a protocol, so that module can import this one)."""
+
+    node_count: int
+    edges: IntArray
+    blocks: FloatArray
+    label: str
+    accuracy_notes: list[str]
+    eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray]
+
+    @property
+    def size(self) -> int: ...
+    @property
+    def block(self) -> int: ...
+    @property
+    def factor(self) -> Factor: ...
+    @property
+    def definite(self) -> bool: ...
+    @property
+    def degenerate(self) -> bool: ...
+    @property
+    def unresolved(self) -> bool: ...
+    @property
+    def factor_is_accurate(self) -> bool: ...
+    @property
+    def probe_change(self) -> float: ...
+    @property
+    def log_det_estimate(self) -> tuple[float, float, str]: ...
+    @property
+    def piece_tree(self) -> PieceTree | None: ...
+    def part(self, node_count: int, edges: IntArray, blocks: FloatArray) -> BlockLaplacian: ...
+    def notes(self) -> list[str]: ...
+    def solve(self, rhs: FloatArray) -> FloatArray: ...
+    def apply_reduced(self, v: FloatArray) -> FloatArray: ...
+    def eigenvalues(self, spectrum: Spectrum = ...) -> FloatArray: ...
+    def eigenvector_guess(self, which: Criterion, spectrum: Spectrum) -> FloatArray | None: ...
+    def certify_eigenpair(
+        self,
+        name: str,
+        value: float,
+        vector: FloatArray,
+        product: Callable[[FloatArray], FloatArray],
+    ) -> bool: ...
+
 
 #: Largest ``N`` whose criteria fall back to the dense square root's singular values when
 #: the sparse path cannot vouch for them (a few seconds at this size).
 DENSE_FALLBACK_SIZE = 1500
+#: Most work ``N nnz(L)`` spent on refined solves of every unit column for an exact trace of
+#: the inverse when the factor is not accurate enough for selected inversion (1-5 s here).
+EXACT_TRACE_WORK = 2e8
 #: Largest relative error of D (uncertainty of ``log det M_r`` per eigenvalue) certified.
 D_CERTIFIED = CERTIFIED_RESIDUAL
 
@@ -149,9 +197,7 @@ def piecewise_log_det(matrix: BlockLaplacian) -> Estimate | None:
         return None
     terms, uncertainty = logs.tolist(), float(errors.sum())
     for vertices, ids, local in piece_members(pieces, matrix.edges):
-        part = type(matrix)(
-            vertices.size, local, matrix.blocks[ids], True, matrix.ordering, label=matrix.label
-        )
+        part = matrix.part(vertices.size, local, matrix.blocks[ids])
         value, error, _ = part.log_det_estimate
         terms.append(value)
         uncertainty += error
@@ -220,11 +266,7 @@ def piece_tree(matrix: BlockLaplacian) -> PieceTree | None:
         found = found.copy()
         found[[0, first]] = found[[first, 0]]
         vertices.append(found)
-        parts.append(
-            type(matrix)(
-                found.size, swapped, matrix.blocks[ids], True, matrix.ordering, label=matrix.label
-            )
-        )
+        parts.append(matrix.part(found.size, swapped, matrix.blocks[ids]))
     bridges = [parent[piece] for piece in order]
     return PieceTree(order, vertices, parts, bridges, subtree, labels)
 
@@ -243,7 +285,7 @@ def piecewise_trace_of_inverse(matrix: BlockLaplacian) -> tuple[float, str] | No
     ``C^P`` piece ``P``'s reduced inverse anchored at the vertex its parent bridge reaches,
     and ``h_u`` one plus the vertices hanging off ``u`` through bridges. Each piece's diagonal
     comes from refined solves of its unit columns (work up to
-    :data:`~graph_opt.core.linalg.gauged.EXACT_TRACE_WORK`) or from selected inversion of an
+    :data:`EXACT_TRACE_WORK`) or from selected inversion of an
     accurate factor, and must leave no note.
     """
     tree = matrix.piece_tree
@@ -313,8 +355,6 @@ def piecewise_inverse(matrix: BlockLaplacian) -> Callable[[FloatArray], FloatArr
 
 def _certified_inverse_diagonal(part: BlockLaplacian) -> FloatArray | None:
     """The diagonal of a piece's reduced inverse, or None when it cannot be certified."""
-    from graph_opt.core.linalg.gauged import EXACT_TRACE_WORK
-
     lu = part.factor.lu
     if lu is None:
         return None
@@ -371,7 +411,7 @@ def fallback_criterion(
             assert tree is not None
             parts = [p for p in tree.parts if p is not None]
             if not tried and not any(p.notes() for p in parts):
-                if matrix._certify_eigenpair('E', value, vector, inverse, record=False):
+                if matrix.certify_eigenpair('E', value, vector, inverse):
                     matrix.eigenvectors[Criterion.E, spectrum] = vector
                     return 1.0 / value
     if criterion in (Criterion.A, Criterion.E) and matrix.size > 0 and matrix.unresolved:

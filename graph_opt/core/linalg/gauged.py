@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import enum
 import math
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -33,6 +33,7 @@ from graph_opt.core.graph.pose_graph import FloatArray, IntArray
 from graph_opt.core.linalg.block_factor import Factor, block_diagonal, symmetric_sqrt_factors
 from graph_opt.core.linalg.checked_log_det import (
     D_CERTIFIED,
+    EXACT_TRACE_WORK,
     PieceTree,
     fallback_criterion,
     log_det_estimate,
@@ -61,9 +62,6 @@ _SELECTED_INVERSION_PROBE = 1e-6
 #: Work ``N nnz(L)`` below which the trace of the inverse always comes from refined solves
 #: (milliseconds: exact to working precision whatever the factor's accuracy).
 _CHEAP_TRACE_WORK = 1e6
-#: Most work ``N nnz(L)`` spent on refined solves of every unit column for an exact trace of
-#: the inverse when the factor is not accurate enough for selected inversion (1-5 s here).
-EXACT_TRACE_WORK = 2e8
 #: Columns solved at once when forming the trace of an inverse.
 _TRACE_BLOCK = 256
 
@@ -260,6 +258,20 @@ class BlockLaplacian(GaugedOperator):
         return Factor(
             self.reduced, block_tree(order, self.block), self.ordering, definite=self.definite
         )
+
+    def part(self, node_count: int, edges: IntArray, blocks: FloatArray) -> BlockLaplacian:
+        """A block Laplacian of a connected part of this one, same ordering and label."""
+        return BlockLaplacian(node_count, edges, blocks, True, self.ordering, label=self.label)
+
+    def certify_eigenpair(
+        self,
+        name: str,
+        value: float,
+        vector: FloatArray,
+        product: Callable[[FloatArray], FloatArray],
+    ) -> bool:
+        """Whether ``(value, vector)`` is an eigenpair of ``product`` to the certified residual."""
+        return self._certify_eigenpair(name, value, vector, product, record=False)
 
     @cached_property
     def piece_tree(self) -> PieceTree | None:

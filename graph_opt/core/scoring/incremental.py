@@ -96,6 +96,7 @@ class BorderedLaplacian(GaugedOperator):
             raise ValueError(f'new blocks are {blocks.shape[1:]}, the base has block {b}')
         self._blocks = blocks
         self.node_count = self.base.node_count + self.new_count
+        self.label = f'expected {self.base.label}'
 
     @property
     def block(self) -> int:
