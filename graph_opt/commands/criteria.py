@@ -58,5 +58,8 @@ def run_criteria(args: argparse.Namespace) -> int:
     if report.accuracy_notes:
         print('accuracy NOT certified: ' + '; '.join(report.accuracy_notes))
     else:
-        print('accuracy: certified (converged solves, eigenpair residuals below 1e-6)')
+        print(
+            'accuracy: certified (converged solves, eigenpair residuals below 1e-6, log det '
+            'bounded to 1e-6 per eigenvalue, p-mean order and bounds checked)'
+        )
     return 0

@@ -179,7 +179,28 @@ def fim_matrix(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> BlockLaplacian:
         edge_information(graph, frame),
         is_connected(graph.node_count, graph.edges),
         label='Y',
+        roots=frame_square_roots(graph, frame),
     )
+
+
+def frame_square_roots(graph: PoseGraph, frame: Frame) -> FloatArray | None:
+    """``S_j = C_j^T Ad(X_i^-1)`` with ``Phi'_j = C_j C_j^T`` (Cholesky of the recorded block),
+    so ``S_j^T S_j = Phi_j`` in ``frame`` without factoring the frame's block.
+
+    In the adjoint frame far from the origin ``Phi_j`` has condition ~1e12 and more from its
+    lever arms alone; its own Cholesky (or ``eigh``) loses the weak directions, the recorded
+    block's does not. None in the local frame, without poses, for merged edges recorded both
+    ways, or when a recorded block is not positive definite (the caller's own roots then).
+    """
+    adjoints = frame_adjoints(graph, frame)
+    if adjoints is None or graph.edge_count == 0:
+        return None
+    try:
+        lower = np.linalg.cholesky(graph.information)
+    except np.linalg.LinAlgError:
+        return None
+    inverse_adjoints = np.linalg.inv(adjoints)
+    return np.asarray(np.swapaxes(lower, 1, 2) @ inverse_adjoints)
 
 
 def fisher_information(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> sp.csr_matrix:

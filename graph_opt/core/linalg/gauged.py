@@ -157,6 +157,8 @@ class BlockLaplacian(GaugedOperator):
     )
     #: The matrix's name in notes (``Y``, ``L_gamma``).
     label: str = field(default='M', compare=False)
+    #: ``S_j`` with ``S_j^T S_j = B_j`` formed accurately by the caller (``None``: Cholesky).
+    roots: FloatArray | None = field(default=None, compare=False, repr=False)
 
     @property
     def block(self) -> int:
@@ -566,7 +568,8 @@ class BlockLaplacian(GaugedOperator):
             lam = np.linalg.eigvalsh(self.matrix[first:, first:].toarray())
         else:
             incidence, _ = self.square_root_parts
-            roots = block_diagonal(symmetric_sqrt_factors(self.blocks))
+            own = self.roots if self.roots is not None else symmetric_sqrt_factors(self.blocks)
+            roots = block_diagonal(own)
             root = (roots @ incidence[:, first:]).toarray()
             if root.shape[0] < root.shape[1]:
                 root = np.vstack([root, np.zeros((root.shape[1] - root.shape[0], root.shape[1]))])

@@ -130,7 +130,7 @@ class GrownScorer:
     def is_connected(self) -> bool:
         """Whether the grown matrices are non-singular (the graph is connected: checked when
         it was made)."""
-        return not any(g.degenerate for g in self.grown.values())
+        return not any(g.base.unresolved or g.degenerate for g in self.grown.values())
 
     def current(self) -> dict[Criterion, float]:
         """D and T of the grown graph."""

@@ -357,8 +357,11 @@ class ExtensionScorer:
         }
 
     def is_connected(self) -> bool:
-        """Whether the graph is connected under the first criterion's weights."""
-        return next(iter(self.bases.values())).connected
+        """Whether the graph is connected under the first criterion's weights, and every base
+        factorization vouches for its matrix (else the rebuild path scores the candidates)."""
+        if not next(iter(self.bases.values())).connected:
+            return False
+        return not any(base.unresolved for base in self.bases.values())
 
     def notes(self) -> list[str]:
         """What keeps a criterion of the current graph from being certified, so far."""
