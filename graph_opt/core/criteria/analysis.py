@@ -56,15 +56,17 @@ def laplacian_criteria(
         values[c] = operator.criterion(c, spectrum)
         if notes is not None:
             notes.extend(operator.notes())
-            note = weight_note(f'{c.value} of L_gamma', errors)
+            note = weight_note(f'{c.value} of L_gamma', weights, errors)
             if note:
                 notes.append(note)
     return values
 
 
-def weight_note(name: str, errors: FloatArray) -> str:
-    """A note naming the edge blocks whose weight error bound passes 1e-6 ('' if none)."""
-    beyond = np.flatnonzero(errors > CERTIFIED_RESIDUAL)
+def weight_note(name: str, weights: FloatArray, errors: FloatArray) -> str:
+    """A note naming the edge blocks of positive weight whose weight error bound passes 1e-6
+    ('' if none; a weight of 0, a singular block, leaves its edge out, as the notes on
+    connectivity say)."""
+    beyond = np.flatnonzero((errors > CERTIFIED_RESIDUAL) & (weights > 0.0))
     if beyond.size == 0:
         return ''
     worst = float(errors[beyond].max())
