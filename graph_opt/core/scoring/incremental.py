@@ -95,6 +95,7 @@ class BorderedLaplacian(GaugedOperator):
             raise ValueError(f'new blocks are {blocks.shape[1:]}, the base has block {b}')
         self._blocks = blocks
         self.node_count = self.base.node_count + self.new_count
+        self.label = f'expected {self.base.label}'
 
     @property
     def block(self) -> int:
@@ -357,8 +358,11 @@ class ExtensionScorer:
         }
 
     def is_connected(self) -> bool:
-        """Whether the graph is connected under the first criterion's weights."""
-        return next(iter(self.bases.values())).connected
+        """Whether the graph is connected under the first criterion's weights, and every base
+        factorization vouches for its matrix (else the rebuild path scores the candidates)."""
+        if not next(iter(self.bases.values())).connected:
+            return False
+        return not any(base.unresolved for base in self.bases.values())
 
     def notes(self) -> list[str]:
         """What keeps a criterion of the current graph from being certified, so far."""
