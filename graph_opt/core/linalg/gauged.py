@@ -2,9 +2,7 @@
 
 Both matrices of the paper are block Laplacians: the FIM ``Y`` (blocks ``Phi_j``, eq. 29) and
 the weighted Laplacian ``L_gamma`` (blocks ``gamma_j``, eq. 11). Their kernel holds
-``1 (x) I_b``; fixing the gauge removes the first block (the anchor, the vertex with the lowest
-id), giving the reduced matrix ``M_r``
-(:class:`~graph_opt.core.linalg.gauged_operator.GaugedOperator`).
+``1 (x) I_b``; removing the anchor's block gives ``M_r`` (:mod:`~.gauged_operator`).
 
 Numerics: ``M`` is kept in square-root form ``M = B^T W B`` (``B`` the incidence matrix (x)
 ``I_b``, ``W`` block-diagonal), so products ``M v`` are formed from edge differences
@@ -42,19 +40,13 @@ from graph_opt.core.linalg.checked_log_det import (
 )
 from graph_opt.core.linalg.eigensolvers import SHIFT_ABOVE_GERSHGORIN, shifted_inverse_top
 from graph_opt.core.linalg.gauged_operator import GaugedOperator
-from graph_opt.core.linalg.ordering import (
-    Ordering,
-    QdldlLU,
-    block_tree,
-    vertex_order,
-)
+from graph_opt.core.linalg.ordering import Ordering, QdldlLU, block_tree, vertex_order
 from graph_opt.core.linalg.selected_inverse import PartialInverse
 
 #: Relative change of a refined probe solve below which the factorization counts as accurate.
 _ACCURATE_FACTOR = 1e-7
 #: Most refinement steps per solve; each costs one solve and one product.
 _MAX_REFINEMENTS = 4
-
 
 #: Largest :attr:`BlockLaplacian.probe_change` at which the trace of the inverse comes from
 #: selected inversion and is still certified: its relative error follows the probe change
@@ -494,9 +486,7 @@ class BlockLaplacian(GaugedOperator):
         """Relative change of a random probe solve under one refinement step.
 
         About the relative error of the factor's unrefined solves against the square-root
-        product: 1e-13 to 3e-8 on the bundled datasets in the local frame, 1e-4 on INTEL's
-        adjoint-frame FIM, 1e-7 to 3e-6 on
-        :func:`~graph_opt.core.information.synthetic.stiff_lever_graph` of 600 to 2000 vertices.
+        product (1e-13 to 3e-8 on the bundled datasets, local frame; 1e-4 on INTEL's adjoint).
         """
         lu = self.factor.lu
         assert lu is not None

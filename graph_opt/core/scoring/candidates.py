@@ -419,9 +419,7 @@ class CandidateScorer:
         both = np.stack([self.model.odometry_information, self.model.loop_closure_information])
         return {c: kiefer_matrix_norms(both, c) for c in self.criteria}
 
-    def _cut_off(
-        self, batch: ExtensionBatch, weights: dict[Criterion, FloatArray]
-    ) -> list[str]:
+    def _cut_off(self, batch: ExtensionBatch, weights: dict[Criterion, FloatArray]) -> list[str]:
         """Notes on the candidates whose expected graph a criterion's weights leave in pieces
         (a new vertex joined to the rest only by edges of zero weight: singular expected
         odometry information and no loop closure to make up for it), whose criterion is then
