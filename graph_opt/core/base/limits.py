@@ -16,6 +16,13 @@ Why each bound exists:
 * ``max_new_vertices_per_candidate``: a candidate's expected graph has ``round(s /
   node_spacing)`` new vertices for a path of length ``s``; a 10 km path at 1 m spacing would be
   10,000 and its scoring time and memory grow with that count, whatever its few points.
+
+Fixed limits (not parameters):
+
+* :data:`MAX_LINE_BYTES`: the longest line a g2o file may have. The longest g2o line a pose
+  graph needs is an ``EDGE_SE3:QUAT`` of 31 numbers (under 1 KB even at 25 characters a
+  number) or a ``FIX`` line of many ids; a longer line is refused, naming it, before it is
+  split into fields (a 200 MB line of 10^8 tokens would need GBs of token strings).
 """
 
 from __future__ import annotations
@@ -58,6 +65,11 @@ class Bounds:
                 'max_new_vertices_per_candidate must be >= 1, not '
                 f'{self.max_new_vertices_per_candidate}'
             )
+
+
+#: Longest line of a g2o file [bytes; characters for text given as a string]: 1 MiB, room
+#: for a ``FIX`` line of about 100,000 ids.
+MAX_LINE_BYTES = 1 << 20
 
 
 #: The defaults, as ``config/utility_server.yaml`` has them.

@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 import re
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,47 +26,27 @@ import numpy as np
 from graph_opt.core.base.errors import GraphError, ParseError
 from graph_opt.core.base.limits import (
     DEFAULT_BOUNDS,
+    MAX_LINE_BYTES,
     Bounds,
     coordinate_problem,
     information_problem,
 )
 from graph_opt.core.graph import lie
+from graph_opt.core.graph.g2o_fast import (
+    TAGS,
+    Collected,
+    collect_fast,
+    long_line,
+    newline_positions,
+)
 from graph_opt.core.graph.pose_graph import (
     FloatArray,
     Group,
+    IntArray,
     PoseGraph,
     information_problems,
 )
 from graph_opt.core.graph.pose_graph import repair_information as repair_information_matrices
-
-
-@dataclass(frozen=True)
-class _Tag:
-    group: Group
-    is_edge: bool
-    tokens: int
-
-
-_TAGS = {
-    'VERTEX_SE2': _Tag(Group.SE2, False, 5),
-    'EDGE_SE2': _Tag(Group.SE2, True, 12),
-    'VERTEX_SE3:QUAT': _Tag(Group.SE3, False, 9),
-    'EDGE_SE3:QUAT': _Tag(Group.SE3, True, 31),
-}
-
-
-@dataclass
-class _Collected:
-    group: Group | None = None
-    vertex_ids: list[int] = field(default_factory=list)
-    vertex_lines: list[int] = field(default_factory=list)
-    poses: list[list[float]] = field(default_factory=list)
-    edge_ids: list[tuple[int, int]] = field(default_factory=list)
-    edge_lines: list[int] = field(default_factory=list)
-    measurements: list[list[float]] = field(default_factory=list)
-    upper: list[list[float]] = field(default_factory=list)
-    fixed_ids: list[int] = field(default_factory=list)
-    fixed_lines: list[int] = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -119,12 +99,34 @@ _NUMBER = re.compile(
 _FIELD_SEPARATOR = re.compile(r'[ \t\r\f\v]+')
 
 
+#: Longest quote of an offending token in a message, in characters.
+_QUOTE = 60
+
+
+def quote(token: str) -> str:
+    """``repr(token)``, its middle cut out when long (a message quotes about 80 characters).
+
+    Examples
+    --------
+    >>> quote('12')
+    "'12'"
+    >>> quote('7' * 100_000)
+    "'77777777777777777777777777777777777777777777...7777777777' (100000 characters)"
+    """
+    if len(token) <= _QUOTE:
+        return repr(token)
+    return f'{token[:44] + "..." + token[-10:]!r} ({len(token)} characters)'
+
+
 def _parse_int(token: str, source: str, line: int, what: str) -> int:
     if _INTEGER.fullmatch(token) is None:
-        raise ParseError(source, line, f'{what} {token!r} is not an integer')
+        raise ParseError(source, line, f'{what} {quote(token)} is not an integer')
+    # Decided on the digits: int() refuses strings of more than 4300 digits by itself.
+    if len(token.lstrip('-').lstrip('0')) > 19:
+        raise ParseError(source, line, f'{what} {quote(token)} is out of the int64 range')
     value = int(token)
     if not _ID_RANGE[0] <= value <= _ID_RANGE[1]:
-        raise ParseError(source, line, f'{what} {token!r} is out of the int64 range')
+        raise ParseError(source, line, f'{what} {quote(token)} is out of the int64 range')
     return value
 
 
@@ -132,10 +134,10 @@ def _parse_floats(tokens: list[str], source: str, line: int) -> list[float]:
     values = []
     for token in tokens:
         if _NUMBER.fullmatch(token) is None:
-            raise ParseError(source, line, f'{token!r} is not a number')
+            raise ParseError(source, line, f'{quote(token)} is not a number')
         value = float(token)
         if not math.isfinite(value):
-            raise ParseError(source, line, f'{token!r} is not finite')
+            raise ParseError(source, line, f'{quote(token)} is not finite')
         values.append(value)
     return values
 
@@ -157,9 +159,16 @@ def split_lines(text: str) -> list[str]:
     return [line.removesuffix('\r') for line in lines]
 
 
-def _collect(text: str, source: str, bounds: Bounds) -> _Collected:
-    out = _Collected()
+def _collect(text: str, source: str, bounds: Bounds) -> Collected:
+    """The lines of ``text`` one by one: the reference reader, which names the bad line."""
+    vertex_ids: list[int] = []
+    poses: list[list[float]] = []
+    edge_ids: list[tuple[int, int]] = []
+    values: list[list[float]] = []
+    out = Collected()
     for number, raw in enumerate(split_lines(text.removeprefix('\ufeff')), start=1):
+        if len(raw) > MAX_LINE_BYTES:
+            raise ParseError(source, number, _long_line_reason(len(raw), 'characters'))
         tokens = [t for t in _FIELD_SEPARATOR.split(raw.split('#', 1)[0]) if t]
         if not tokens:
             continue
@@ -170,9 +179,9 @@ def _collect(text: str, source: str, bounds: Bounds) -> _Collected:
                 out.fixed_ids.append(_parse_int(token, source, number, 'vertex id'))
                 out.fixed_lines.append(number)
             continue
-        tag = _TAGS.get(tokens[0])
+        tag = TAGS.get(tokens[0])
         if tag is None:
-            raise ParseError(source, number, f'unknown tag {tokens[0]!r}')
+            raise ParseError(source, number, f'unknown tag {quote(tokens[0])}')
         if len(tokens) != tag.tokens:
             raise ParseError(
                 source, number, f'{tokens[0]} needs {tag.tokens - 1} fields, got {len(tokens) - 1}'
@@ -185,19 +194,32 @@ def _collect(text: str, source: str, bounds: Bounds) -> _Collected:
             i = _parse_int(tokens[1], source, number, 'vertex id')
             k = _parse_int(tokens[2], source, number, 'vertex id')
             width = tag.group.pose_width
-            values = _parse_floats(tokens[3:], source, number)
-            _check_bounds(values[:width], values[width:], bounds, source, number)
-            out.edge_ids.append((i, k))
+            numbers = _parse_floats(tokens[3:], source, number)
+            _check_bounds(numbers[:width], numbers[width:], bounds, source, number)
+            edge_ids.append((i, k))
             out.edge_lines.append(number)
-            out.measurements.append(values[:width])
-            out.upper.append(values[width:])
+            values.append(numbers)
         else:
-            out.vertex_ids.append(_parse_int(tokens[1], source, number, 'vertex id'))
+            vertex_ids.append(_parse_int(tokens[1], source, number, 'vertex id'))
             out.vertex_lines.append(number)
             pose = _parse_floats(tokens[2:], source, number)
             _check_bounds(pose, [], bounds, source, number)
-            out.poses.append(pose)
+            poses.append(pose)
+    if out.group is not None:
+        width, dof = out.group.pose_width, out.group.dof
+        out.vertex_ids = np.asarray(vertex_ids, dtype=np.int64).reshape(-1)
+        out.poses = np.asarray(poses, dtype=np.float64).reshape(-1, width)
+        out.edge_ids = np.asarray(edge_ids, dtype=np.int64).reshape(-1, 2)
+        table = np.asarray(values, dtype=np.float64).reshape(-1, width + dof * (dof + 1) // 2)
+        out.measurements, out.upper = table[:, :width], table[:, width:]
     return out
+
+
+def _long_line_reason(length: int, unit: str) -> str:
+    return (
+        f'line of {length} {unit} is longer than the limit of {MAX_LINE_BYTES} '
+        '(MAX_LINE_BYTES: no g2o line needs more)'
+    )
 
 
 def _check_bounds(
@@ -332,13 +354,50 @@ def parse_g2o_file(
     >>> got.anchor_id, got.fixed_ids, got.repaired_lines, got.smallest_eigenvalue
     (9, (9,), (4,), -2.0)
     """
-    got = _collect(text, source, bounds)
+    got = None
+    if text.isascii():
+        got = _collect_bytes(text.encode('ascii'), source, bounds)
+    if got is None:
+        got = _collect(text, source, bounds)
+    return _assemble(got, source, repair_information, bounds)
+
+
+def _collect_bytes(
+    data: bytes, source: str, bounds: Bounds, *, checked: bool = False
+) -> Collected | None:
+    """The fast path on ASCII ``data`` after the line-length bound; ``None``: line by line."""
+    newlines = newline_positions(data)
+    if not checked:
+        _check_line_lengths(data, newlines, source)
+    return collect_fast(data, bounds, newlines)
+
+
+def _check_line_lengths(data: bytes, newlines: IntArray, source: str) -> None:
+    """ParseError naming the first line longer than :data:`MAX_LINE_BYTES` bytes."""
+    found = long_line(newlines, len(data), MAX_LINE_BYTES)
+    if found is not None:
+        raise ParseError(source, found[0], _long_line_reason(found[1], 'bytes'))
+
+
+def _first_bad_edge(got: Collected) -> int | None:
+    """Index of the first edge that is a self-loop or names an unknown vertex, else ``None``."""
+    edges = got.edge_ids
+    bad = edges[:, 0] == edges[:, 1]
+    if got.vertex_ids.size:
+        known = np.sort(got.vertex_ids)
+        index = np.minimum(np.searchsorted(known, edges), known.size - 1)
+        bad |= (known[index] != edges).any(axis=1)
+    found = np.flatnonzero(bad)
+    return int(found[0]) if found.size else None
+
+
+def _assemble(got: Collected, source: str, repair_information: bool, bounds: Bounds) -> G2oFile:
+    """The graph of the collected lines, after the checks that need the whole file."""
     if got.group is None:
         raise ParseError(source, None, 'no vertices and no edges')
     group = got.group
     dof = group.dof
-    upper = np.asarray(got.upper, dtype=np.float64).reshape(-1, dof * (dof + 1) // 2)
-    info = _information_from_upper(upper, dof)
+    info = _information_from_upper(got.upper, dof)
     repaired_lines: tuple[int, ...] = ()
     smallest = 0.0
     if repair_information and info.shape[0]:
@@ -350,55 +409,69 @@ def parse_g2o_file(
     if problems:
         j, reason = problems[0]
         raise ParseError(source, got.edge_lines[j], reason)
-    line_of_vertex: dict[int, int] = {}
-    for vid, number in zip(got.vertex_ids, got.vertex_lines, strict=True):
-        if vid in line_of_vertex:
-            raise ParseError(
-                source, number, f'vertex {vid} already defined on line {line_of_vertex[vid]}'
-            )
-        line_of_vertex[vid] = number
-    for (i, k), number in zip(got.edge_ids, got.edge_lines, strict=True):
+    vertex_ids = got.vertex_ids
+    if np.unique(vertex_ids).size != vertex_ids.size:
+        line_of_vertex: dict[int, int] = {}
+        for vid, number in zip(vertex_ids.tolist(), got.vertex_lines, strict=True):
+            if vid in line_of_vertex:
+                raise ParseError(
+                    source, number, f'vertex {vid} already defined on line {line_of_vertex[vid]}'
+                )
+            line_of_vertex[vid] = number
+    bad = _first_bad_edge(got)
+    if bad is not None:
+        i, k = (int(v) for v in got.edge_ids[bad])
+        number = got.edge_lines[bad]
         if i == k:
             raise ParseError(source, number, f'edge joins vertex {i} to itself')
-        if got.vertex_ids:
-            for vid in (i, k):
-                if vid not in line_of_vertex:
-                    raise ParseError(source, number, f'edge refers to unknown vertex {vid}')
-    measurements = np.asarray(got.measurements, dtype=np.float64).reshape(-1, group.pose_width)
+        unknown = k if (vertex_ids == i).any() else i
+        raise ParseError(source, number, f'edge refers to unknown vertex {unknown}')
+    measurements = got.measurements
     if group is Group.SE3 and measurements.size:
-        bad = np.flatnonzero(np.linalg.norm(measurements[:, 3:7], axis=1) < 1e-12)
-        if bad.size:
-            raise ParseError(source, got.edge_lines[int(bad[0])], 'measurement quaternion is zero')
-    if got.vertex_ids:
-        ids: list[int] = got.vertex_ids
-        poses: FloatArray | None = np.asarray(got.poses, dtype=np.float64)
+        bad_rows = np.flatnonzero(np.linalg.norm(measurements[:, 3:7], axis=1) < 1e-12)
+        if bad_rows.size:
+            raise ParseError(
+                source, got.edge_lines[int(bad_rows[0])], 'measurement quaternion is zero'
+            )
+    edge_pairs: list[tuple[int, int]] = []
+    if vertex_ids.size:
+        ids: IntArray = vertex_ids
+        poses: FloatArray | None = got.poses
         if group is Group.SE3:
             assert poses is not None
-            bad = np.flatnonzero(np.linalg.norm(poses[:, 3:7], axis=1) < 1e-12)
-            if bad.size:
-                raise ParseError(source, got.vertex_lines[int(bad[0])], 'quaternion is zero')
+            bad_rows = np.flatnonzero(np.linalg.norm(poses[:, 3:7], axis=1) < 1e-12)
+            if bad_rows.size:
+                raise ParseError(source, got.vertex_lines[int(bad_rows[0])], 'quaternion is zero')
     else:
-        ids = sorted({v for pair in got.edge_ids for v in pair})
+        edge_pairs = [(int(i), int(k)) for i, k in got.edge_ids.tolist()]
+        id_list = sorted({v for pair in edge_pairs for v in pair})
+        ids = np.asarray(id_list, dtype=np.int64)
         with np.errstate(over='ignore', invalid='ignore'):
-            poses = chain_poses(group, ids, got.edge_ids, measurements)
+            poses = chain_poses(group, id_list, edge_pairs, measurements)
         if poses is not None and not np.isfinite(poses).all():
-            vid = ids[int(np.flatnonzero(~np.isfinite(poses).all(axis=1))[0])]
+            vid = id_list[int(np.flatnonzero(~np.isfinite(poses).all(axis=1))[0])]
             raise ParseError(
                 source, None, f'pose of vertex {vid} chained from the edges overflows'
             )
         far = None if poses is None else coordinate_problem(poses, bounds.max_coordinate)
         if far is not None:
             raise ParseError(
-                source, None, f'pose of vertex {ids[far[0]]} chained from the edges: {far[1]}'
+                source, None, f'pose of vertex {id_list[far[0]]} chained from the edges: {far[1]}'
             )
-    known = set(ids)
-    for vid, number in zip(got.fixed_ids, got.fixed_lines, strict=True):
-        if vid not in known:
+    known = np.isin(np.asarray(got.fixed_ids, dtype=np.int64), ids)
+    for vid, number, ok in zip(got.fixed_ids, got.fixed_lines, known.tolist(), strict=True):
+        if not ok:
             raise ParseError(source, number, f'FIX of unknown vertex {vid}')
     fixed = tuple(dict.fromkeys(got.fixed_ids))
     try:
         graph = PoseGraph.from_arrays(
-            group, ids, poses, got.edge_ids, info, min(fixed) if fixed else None
+            group,
+            ids,
+            poses,
+            got.edge_ids,
+            info,
+            min(fixed) if fixed else None,
+            information_checked=True,
         )
     except GraphError as exc:
         raise ParseError(source, None, str(exc)) from None
@@ -426,12 +499,15 @@ def read_g2o_file(
         data = path.read_bytes()
     except OSError as exc:
         raise ParseError(str(path), None, f'cannot read: {exc}') from None
-    return parse_g2o_file(
-        decode_text(data, str(path)),
-        str(path),
-        repair_information=repair_information,
-        bounds=bounds,
-    )
+    source = str(path)
+    data = data.removeprefix(b'\xef\xbb\xbf')
+    # Bounded before a line is split or the bytes are decoded (a 200 MB line is refused here).
+    newlines = newline_positions(data)
+    _check_line_lengths(data, newlines, source)
+    got = collect_fast(data, bounds, newlines) if data.isascii() else None
+    if got is None:
+        got = _collect(decode_text(data, source), source, bounds)
+    return _assemble(got, source, repair_information, bounds)
 
 
 def decode_text(data: bytes, source: str) -> str:

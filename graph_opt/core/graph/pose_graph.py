@@ -96,7 +96,8 @@ class _InformationChecks:
     finite: NDArray[np.bool_]
     symmetric: NDArray[np.bool_]
     psd: NDArray[np.bool_]
-    #: Smallest eigenvalue of each matrix's symmetric part (0 where not finite).
+    #: Smallest eigenvalue of each matrix's symmetric part (0 where not finite; where its
+    #: Gershgorin discs certify it PSD, their lower bound instead, which is not above it).
     smallest: FloatArray
 
 
@@ -108,12 +109,23 @@ def _check_information(information: FloatArray) -> _InformationChecks:
     unit = safe / scale[:, None, None]
     asym = np.abs(unit - np.swapaxes(unit, 1, 2)).max(axis=(1, 2))
     symmetric = finite & (asym <= PSD_TOLERANCE)
-    eig = np.linalg.eigvalsh(0.5 * (unit + np.swapaxes(unit, 1, 2)))
+    sym = 0.5 * (unit + np.swapaxes(unit, 1, 2))
+    # Gershgorin: a diagonal entry at least its row's off-diagonal sum in every row is PSD;
+    # eigenvalues are computed only for the others (most information matrices are certified).
+    diagonal = np.diagonal(sym, axis1=1, axis2=2)
+    lower = (2.0 * diagonal - np.abs(sym).sum(axis=2)).min(axis=1)
+    psd = lower >= 0.0
+    low = lower.copy()
+    rest = np.flatnonzero(~psd)
+    if rest.size:
+        eig = np.linalg.eigvalsh(sym[rest])
+        with np.errstate(over='ignore'):
+            floor = np.maximum(1.0 / scale[rest], eig[:, -1])
+        psd[rest] = eig[:, 0] >= -PSD_TOLERANCE * floor
+        low[rest] = eig[:, 0]
+    psd &= symmetric
     with np.errstate(over='ignore'):
-        floor = np.maximum(1.0 / scale, eig[:, -1])
-    psd = symmetric & (eig[:, 0] >= -PSD_TOLERANCE * floor)
-    with np.errstate(over='ignore'):
-        smallest: FloatArray = np.asarray(eig[:, 0] * scale, dtype=np.float64)
+        smallest: FloatArray = np.asarray(low * scale, dtype=np.float64)
     return _InformationChecks(finite, symmetric, psd, smallest)
 
 
@@ -280,6 +292,8 @@ class PoseGraph:
         edge_ids: ArrayLike,
         information: ArrayLike,
         anchor_id: int | None = None,
+        *,
+        information_checked: bool = False,
     ) -> PoseGraph:
         """Validate arrays that refer to vertices by id and build a graph.
 
@@ -297,6 +311,9 @@ class PoseGraph:
             ``(m, l, l)`` information matrices.
         anchor_id
             Id of the vertex held fixed (the gauge anchor); ``None``: the lowest id.
+        information_checked
+            The caller has checked ``information`` with :func:`information_problems` and
+            found none (a reader that names the line of a bad one); it is not checked again.
 
         Returns
         -------
@@ -367,7 +384,7 @@ class PoseGraph:
         if loops.size:
             j = int(loops[0])
             raise GraphError(f'edge {j} joins vertex {int(edge_arr[j, 0])} to itself')
-        problems = information_problems(info)
+        problems = [] if information_checked else information_problems(info)
         if problems:
             j, reason = problems[0]
             pair = f'{int(edge_arr[j, 0])} -> {int(edge_arr[j, 1])}'
