@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import io
 import re
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -248,7 +249,9 @@ def collect_fast(
             [('ids', np.int64, (count,)), ('values', np.float64, (tag.tokens - 1 - count,))]
         )
         try:
-            table = np.loadtxt(io.StringIO(text), dtype=dtype, comments='#', ndmin=1)
+            with warnings.catch_warnings():
+                warnings.simplefilter('ignore', UserWarning)  # a block of comments only
+                table = np.loadtxt(io.StringIO(text), dtype=dtype, comments='#', ndmin=1)
         except ValueError:
             return None
         if table.shape[0] != rows.size:

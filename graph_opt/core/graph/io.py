@@ -91,8 +91,11 @@ _ID_RANGE = (-(2**63), 2**63 - 1)
 _INTEGER = re.compile(r'-?[0-9]+')
 #: A decimal number in ASCII (``strtod``'s form without hexadecimal); ``nan`` and ``inf`` are
 #: matched to be refused as not finite.
+#: Written without nested choices over digits, so that a refused token of 10^5 digits costs
+#: linear time (``[0-9]+\.?[0-9]*`` backtracks quadratically: 190 s on such a token).
 _NUMBER = re.compile(
-    r'[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)', re.IGNORECASE
+    r'[+-]?(?:(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|nan|inf|infinity)',
+    re.IGNORECASE,
 )
 #: Fields are separated by ASCII whitespace only (``str.split()`` would also split on U+0085,
 #: U+00A0, U+2028 and the other Unicode spaces).

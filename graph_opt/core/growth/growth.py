@@ -6,8 +6,8 @@ at any step, from a :class:`~graph_opt.core.growth.growing_inverse.GrowingInvers
 affordable and from the sparse matrix otherwise, and checks itself (:mod:`growth_checks`).
 T is a running sum and E~ is Lanczos on the sparse matrix; while the graph is narrow in growth
 order (before its first loop closure) E and E~ iterate on banded factorizations instead
-(:mod:`growth_band`). :func:`until_first_loop` is the paper's reduced FRH; the experiment
-that drives two states side by side is :mod:`graph_opt.core.growth.experiment`.
+(:mod:`growth_band`). :func:`until_first_loop` (:mod:`growth_order`) is the paper's reduced
+FRH; the experiment that drives two states side by side is :mod:`graph_opt.core.growth.experiment`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from typing import TypeVar
 import numpy as np
 import scipy.sparse as sp
 
-from graph_opt.core.base.errors import GraphError
 from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum, kiefer_matrix_norms
 from graph_opt.core.graph.graph_structure import is_connected
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray, PoseGraph
@@ -40,6 +39,10 @@ from graph_opt.core.growth.growth_checks import (
     probe_backward_error,
     solve_backward_error,
 )
+from graph_opt.core.growth.growth_order import LOOP_GAP as LOOP_GAP
+from graph_opt.core.growth.growth_order import first_loop_vertex as first_loop_vertex
+from graph_opt.core.growth.growth_order import growth_order as growth_order
+from graph_opt.core.growth.growth_order import until_first_loop as until_first_loop
 from graph_opt.core.information.fim import Frame, edge_information
 from graph_opt.core.linalg.eigensolvers import (
     SHIFT_ABOVE_GERSHGORIN,
@@ -63,10 +66,9 @@ MAX_DENSE_SIZE = 10_000
 MAX_WOODBURY_WORK = 1e12
 #: ARPACK restarts for E~ before shift-invert takes over (:meth:`GrowthState._largest`).
 _ETILDE_RESTARTS = 10
-
-
-#: Vertices further apart than this in growth order are joined by a loop-closing edge.
-LOOP_GAP = 10
+#: Products with ``M`` beyond which E~'s Lanczos is costlier than shift-invert on the band
+#: (a warm start converges in one or two rounds of 12; ARPACK takes hundreds).
+_COSTLY_PRODUCTS = 30
 
 
 class Weighting(enum.Enum):
@@ -121,7 +123,8 @@ class GrowthState:
     _top: dict[Criterion, FloatArray] = field(default_factory=dict, init=False, repr=False)
     _norms: dict[int, FloatArray] = field(default_factory=dict, init=False, repr=False)
     _next_log_det_check: int = field(init=False, default=FIRST_LOG_DET_CHECK, repr=False)
-    #: Criteria whose E~ needed shift-invert at the last evaluation (:meth:`_largest`).
+    #: Criteria whose E~ needed shift-invert at the last evaluation, or whose Lanczos there
+    #: cost more than :data:`_COSTLY_PRODUCTS` products while the band held (:meth:`_largest`).
     _clustered: set[Criterion] = field(default_factory=set, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -386,7 +389,9 @@ class GrowthState:
         above ``CERTIFIED_RESIDUAL`` is recomputed by Lanczos on ``(sigma I - M)^-1``
         (one factorization of ``sigma I - M``: banded while :attr:`bands` holds, else
         :meth:`~graph_opt.core.linalg.gauged.BlockLaplacian.largest_by_shift_invert`'s sparse one),
-        and so is the next step's first; a pair neither certifies is noted.
+        and so is the next step's first (also after a certified Lanczos that cost more than
+        :data:`_COSTLY_PRODUCTS` products, while the band holds); a pair neither certifies is
+        noted.
         """
         size = self.block * (self.nodes - 1)
         full = size if self.spectrum is Spectrum.ANCHORED else size + self.block
@@ -411,8 +416,19 @@ class GrowthState:
                 return found[0]
             self._clustered.discard(criterion)
         tried: list[str] = []
-        value, vector = extreme_eigenpair(product, full, start, tried, _ETILDE_RESTARTS)
+        products = 0
+
+        def counted(v: FloatArray) -> FloatArray:
+            nonlocal products
+            products += 1
+            return product(v)
+
+        value, vector = extreme_eigenpair(counted, full, start, tried, _ETILDE_RESTARTS)
         residual = eigenpair_residual(product, value, vector)
+        if residual <= CERTIFIED_RESIDUAL and products > _COSTLY_PRODUCTS and not band.exceeded:
+            # Certified, but slowly (a top spectrum that is clustered without failing Lanczos,
+            # as when the edges' information varies): the next step goes to the band first.
+            self._clustered.add(criterion)
         if residual > CERTIFIED_RESIDUAL:
             found, shifted = shift_invert(vector)
             if found is not None and shifted <= CERTIFIED_RESIDUAL:
@@ -528,73 +544,3 @@ def laplacian_growth(
     else:
         weights = {c: kiefer_matrix_norms(phi, c).reshape(-1, 1, 1) for c in ALL_CRITERIA}
     return GrowthState(graph.node_count, graph.edges, weights, spectrum, dense)
-
-
-def growth_order(graph: PoseGraph) -> PoseGraph:
-    """The graph with edges sorted by their later endpoint (the order growth adds them)."""
-    return graph.select_edges(np.argsort(graph.edges.max(axis=1), kind='stable'))
-
-
-def first_loop_vertex(graph: PoseGraph, gap: int = LOOP_GAP) -> int | None:
-    """Vertex count at which the growth adds its first loop-closing edge (``None``: never).
-
-    A loop-closing edge joins vertices more than ``gap`` apart in growth order (vertex index):
-    the robot returning to a place it saw long before. Edges between near neighbours in the
-    sequence are local constraints (FRH records an ``i -> i+2`` edge beside each odometry
-    edge), not loop closures, although they close short cycles. The returned ``k`` is the
-    later endpoint of the first such edge; the graph grown to ``k`` vertices has none.
-    """
-    edges = graph.edges
-    closing = np.abs(edges[:, 0] - edges[:, 1]) > gap
-    if not closing.any():
-        return None
-    return int(edges[closing].max(axis=1).min())
-
-
-def until_first_loop(graph: PoseGraph, gap: int = LOOP_GAP) -> PoseGraph:
-    """The path before the first loop closure, purely exploratory: the paper's "reduced FRH".
-
-    Parameters
-    ----------
-    graph
-        A pose graph grown in vertex id order.
-    gap
-        An edge joining vertices more than ``gap`` apart in growth order closes a loop.
-
-    Returns
-    -------
-    PoseGraph
-        The ``k`` vertices grown before the first loop-closing edge
-        (:func:`first_loop_vertex`; all vertices when there is none) and, among them, only the
-        odometry edges ``(i, i+1)``: a chain, a tree.
-
-    Raises
-    ------
-    GraphError
-        When a vertex of the path has no odometry edge to its predecessor (the chain would
-        fall apart).
-
-    Notes
-    -----
-    The paper (Sec. V-A, Fig. 2) uses "a reduced trajectory of the FRH 2D dataset that
-    contains the path before the first loop closure occurs (purely exploratory)"; its edges
-    are odometry or loop closures (Fig. 1: ``Y_1`` odometry, ``Y_10`` loop closure), and its
-    FRH has ``m = 1485 = (n - 1) + 170`` edges (Table I). The bundled FRH (2820 edges) also
-    records an ``i -> i+2`` scan match beside every odometry edge, which the paper's file
-    does not have; dropping them leaves the paper's purely exploratory graph: on FRH the first
-    loop closure joins vertex 428 to vertex 39, so the reduced FRH has 428 vertices and 427
-    edges. Vertex poses are kept; the anchor is kept if it is on the path, else vertex 0.
-    """
-    k = first_loop_vertex(graph, gap)
-    prefix = graph if k is None else graph.induced_by_first(k)
-    odometry = np.abs(prefix.edges[:, 0] - prefix.edges[:, 1]) == 1
-    linked = np.zeros(prefix.node_count, dtype=bool)
-    linked[prefix.edges[odometry].max(axis=1)] = True
-    missing = np.flatnonzero(~linked[1:])
-    if missing.size:
-        vertex = int(prefix.ids[missing[0] + 1])
-        raise GraphError(
-            f'vertex {vertex} has no odometry edge to vertex {int(prefix.ids[missing[0]])}: '
-            'the path before the first loop closure is not a chain'
-        )
-    return prefix.select_edges(odometry)

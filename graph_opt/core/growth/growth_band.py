@@ -24,8 +24,8 @@ from graph_opt.core.graph.pose_graph import FloatArray, IntArray
 from graph_opt.core.linalg.block_factor import _SINGULAR_PIVOT as SINGULAR_PIVOT
 
 #: Widest edge, in vertices of growth order, for which the growth stays banded: a local scan
-#: match a few poses back keeps it; a loop closure (:data:`~graph_opt.core.growth.growth.LOOP_GAP`
-#: vertices back or more) ends it.
+#: match a few poses back keeps it; a loop closure
+#: (:data:`~graph_opt.core.growth.growth_order.LOOP_GAP` vertices back or more) ends it.
 MAX_GROWTH_BAND = 8
 
 Solve = Callable[[FloatArray], FloatArray]

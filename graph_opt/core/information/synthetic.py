@@ -174,20 +174,28 @@ def random_walk_world(
     return PoseGraph.from_arrays(Group.SE2, ids, poses, edges, information)
 
 
-def chain_graph(n: int) -> PoseGraph:
+def chain_graph(n: int, varying: bool = False, seed: int = 0) -> PoseGraph:
     """``n`` SE(2) vertices 1 m apart on a line, odometry only (:data:`GRID_INFORMATION`).
+
+    With ``varying``, each edge's information is :data:`GRID_INFORMATION` times a factor drawn
+    uniformly in ``[0.5, 2]`` (seeded by ``seed``), as :func:`random_walk_world` draws them.
 
     Examples
     --------
     >>> chain_graph(5).edge_count
     4
+    >>> scale = chain_graph(5, varying=True).information[:, 0, 0] / GRID_INFORMATION[0, 0]
+    >>> bool(((0.5 <= scale) & (scale <= 2.0)).all()), len(set(scale.tolist()))
+    (True, 4)
     """
     ids = np.arange(n)
     poses = np.column_stack([ids.astype(float), np.zeros(n), np.zeros(n)])
     edges = np.column_stack([ids[:-1], ids[1:]])
-    return PoseGraph.from_arrays(
-        Group.SE2, ids, poses, edges, np.broadcast_to(GRID_INFORMATION, (n - 1, 3, 3))
-    )
+    information: FloatArray = np.broadcast_to(GRID_INFORMATION, (n - 1, 3, 3))
+    if varying:
+        scale = np.random.default_rng(seed).uniform(0.5, 2.0, n - 1)
+        information = scale[:, None, None] * GRID_INFORMATION
+    return PoseGraph.from_arrays(Group.SE2, ids, poses, edges, information)
 
 
 def star_graph(n: int, hub_last: bool = False) -> PoseGraph:
