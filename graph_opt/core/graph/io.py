@@ -413,7 +413,7 @@ def _assemble(got: Collected, source: str, repair_information: bool, bounds: Bou
         j, reason = problems[0]
         raise ParseError(source, got.edge_lines[j], reason)
     vertex_ids = got.vertex_ids
-    if np.unique(vertex_ids).size != vertex_ids.size:
+    if (np.diff(np.sort(vertex_ids)) == 0).any():
         line_of_vertex: dict[int, int] = {}
         for vid, number in zip(vertex_ids.tolist(), got.vertex_lines, strict=True):
             if vid in line_of_vertex:
