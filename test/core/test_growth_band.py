@@ -118,7 +118,7 @@ def _narrow_pose_graph(n: int) -> PoseGraph:
 
 
 @pytest.mark.parametrize('spectrum', [Spectrum.ANCHORED, Spectrum.NONZERO])
-@pytest.mark.parametrize('graph_kind', ['chain', 'narrow'])
+@pytest.mark.parametrize('graph_kind', ['chain', 'varying chain', 'narrow'])
 def test_growth_e_and_etilde_through_the_band_match_dense_eigenvalues(
     spectrum: Spectrum, graph_kind: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -126,7 +126,13 @@ def test_growth_e_and_etilde_through_the_band_match_dense_eigenvalues(
         raise AssertionError('E came from the kept inverse, not the band')
 
     monkeypatch.setattr(growing_inverse, '_dominant_eigenpair', no_dense_power_iteration)
-    graph = chain_graph(150) if graph_kind == 'chain' else _narrow_pose_graph(150)
+    graph = {
+        'chain': lambda: chain_graph(150),
+        # information 0.5-2x from edge to edge: E~ certified by Lanczos at a cost that sends
+        # the next steps to shift-invert on the band
+        'varying chain': lambda: chain_graph(150, varying=True),
+        'narrow': lambda: _narrow_pose_graph(150),
+    }[graph_kind]()
     phi = edge_information(graph, Frame.LOCAL)
     for make in (fim_growth, laplacian_growth):
         state = make(graph, Frame.LOCAL, spectrum)
