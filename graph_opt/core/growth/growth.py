@@ -69,6 +69,11 @@ _ETILDE_RESTARTS = 10
 #: Products with ``M`` beyond which E~'s Lanczos is costlier than shift-invert on the band
 #: (a warm start converges in one or two rounds of 12; ARPACK takes hundreds).
 _COSTLY_PRODUCTS = 30
+#: Shift-invert for E~ first tries ``sigma`` this factor above the last step's E~ (a banded
+#: Cholesky of ``sigma I - M`` that fails says it is not above, and the Gershgorin shift is
+#: taken): the top then stands out in ``(sigma I - M)^-1`` even where Gershgorin's bound is
+#: loose, as when the edges' information varies.
+_TIGHT_SHIFT = 1.0 + 1e-3
 
 
 class Weighting(enum.Enum):
@@ -121,6 +126,7 @@ class GrowthState:
     _weights: dict[int, sp.bsr_matrix] = field(default_factory=dict, init=False, repr=False)
     _trace: dict[Criterion, float] = field(init=False, repr=False)
     _top: dict[Criterion, FloatArray] = field(default_factory=dict, init=False, repr=False)
+    _top_value: dict[Criterion, float] = field(default_factory=dict, init=False, repr=False)
     _norms: dict[int, FloatArray] = field(default_factory=dict, init=False, repr=False)
     _next_log_det_check: int = field(init=False, default=FIRST_LOG_DET_CHECK, repr=False)
     #: Criteria whose E~ needed shift-invert at the last evaluation, or whose Lanczos there
@@ -404,7 +410,13 @@ class GrowthState:
                 found = self._rebuilt(criterion).largest_by_shift_invert(self.spectrum, vector)
             else:
                 sigma = SHIFT_ABOVE_GERSHGORIN * band.gershgorin_bound(self.nodes, self.spectrum)
-                solve = band.solver(self.nodes, self.spectrum, sigma)
+                solve = None
+                last = self._top_value.get(criterion)
+                if last is not None and 0.0 < _TIGHT_SHIFT * last < sigma:
+                    solve = band.solver(self.nodes, self.spectrum, _TIGHT_SHIFT * last)
+                    sigma = _TIGHT_SHIFT * last if solve is not None else sigma
+                if solve is None:
+                    solve = band.solver(self.nodes, self.spectrum, sigma)
                 found = None if solve is None else shifted_inverse_top(solve, sigma, full, vector)
             return found, (math.inf if found is None else eigenpair_residual(product, *found))
 
@@ -413,6 +425,7 @@ class GrowthState:
             found, shifted = shift_invert(start)
             if found is not None and shifted <= CERTIFIED_RESIDUAL:
                 self._top[criterion] = found[1]
+                self._top_value[criterion] = found[0]
                 return found[0]
             self._clustered.discard(criterion)
         tried: list[str] = []
@@ -441,6 +454,7 @@ class GrowthState:
                 )
         notes.extend(tried)
         self._top[criterion] = vector
+        self._top_value[criterion] = value
         return value
 
     def _smallest(self, inverse: GrowingInverse, notes: list[str]) -> float:
