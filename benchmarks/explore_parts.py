@@ -1,6 +1,6 @@
 """``simulate --task explore --noise`` one strategy per process, then one report and its plots.
 
-The explore table of docs/paper.md needs every strategy of a dataset; on the larger datasets
+The explore table of docs/closed_loop.md needs every strategy of a dataset; on the larger datasets
 ``fim`` (the exact ``Y`` of every expected graph) dominates and ``laplacian`` carries the same
 cost again for its decision agreement, so running the strategies as separate processes lets
 two cores work at once. Each ``run`` writes ``DIR/NAME.STRATEGY.pkl`` (the

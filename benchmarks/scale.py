@@ -20,7 +20,7 @@ its peak resident memory is its own; the cases are:
 
     .venv/bin/python benchmarks/scale.py [--quick] [--json out/scale.json]
 
-prints the Markdown tables of docs/performance.md. ``--quick`` stops at 10,000 vertices.
+prints the Markdown tables of docs/scale.md. ``--quick`` stops at 10,000 vertices.
 """
 
 from __future__ import annotations

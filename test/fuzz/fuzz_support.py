@@ -3,7 +3,7 @@
 Every fuzz target counts the inputs it was given in :data:`COUNTS` (``target -> outcome ->
 count``); each fuzz module's autouse fixture :func:`report_counts` writes them to
 ``out/fuzz_counts.json`` when the module ends (targets of this run replace those of earlier
-runs), the figures the README reports.
+runs), the figures docs/reliability.md reports.
 
 Budgets: ``GRAPH_OPT_FUZZ_EXAMPLES`` (default 500) examples per property in the default run;
 the ``slow``-marked variants run ``GRAPH_OPT_FUZZ_SLOW_EXAMPLES`` (default 5000). Under

@@ -46,7 +46,7 @@ def expected(graph: PoseGraph, paths: list[np.ndarray], **changes: Any) -> np.nd
 
 
 def table_message(row_label: str, columns: list[str], rows: np.ndarray) -> Any:
-    """A 2-D Float64MultiArray exactly as docs/utility_server.md describes it."""
+    """A 2-D Float64MultiArray exactly as docs/input_formats.md describes it."""
     from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
     rows = np.asarray(rows, dtype=np.float64)

@@ -12,8 +12,8 @@ vertex's ``b`` rows are kept together. The rule (:func:`choose_ordering`):
   ``qdldl`` wheel (SuiteSparse's AMD, run by ``qdldl.Solver`` on a diagonally dominant
   matrix of the vertex graph's pattern; its factor of that scalar matrix is discarded).
 
-Measured on 100,000-vertex graphs (``benchmarks/scale.py``, ``docs/performance.md``), AMD's
-factor is as sparse as SuperLU's ``MMD_AT_PLUS_A`` (within 2%, sparser on walks) and half as
+Measured on 100,000-vertex graphs (``benchmarks/scale.py``, ``docs/scale.md``), AMD's
+factor is as sparse as SuperLU's ``MMD_AT_PLUS_A`` (within 1%, sparser on walks) and half as
 dense as ``COLAMD``'s, while MMD itself took 45 s on a random walk and 6.8 s on a star whose
 hub is the last vertex. ``COLAMD`` and ``MMD`` stay available (SuperLU's own, for
 comparisons).
@@ -27,7 +27,7 @@ order. Both offer the ``solve``, ``L``, ``U``, ``perm_r`` and ``perm_c`` of a pl
 inversion and the elimination-tree solves see one ``P M P^T = L D L^T``.
 
 A growing graph's order is not kept between updates: each update orders afresh, which costs
-less than one numeric factorization (the table in ``docs/performance.md``), while a kept
+less than one numeric factorization (the table in ``docs/growing_graphs.md``), while a kept
 order degrades as vertices are appended. Laplacians of one graph (one per criterion) share
 one vertex order (:func:`vertex_order` keeps the last few).
 """
@@ -386,8 +386,7 @@ class QdldlLU:
     of :attr:`L` is the filled pattern itself (:attr:`symbolic`).
 
     On the scalar Laplacians of the bundled graphs it factors, orders included, about as
-    fast as SuperLU takes for the factorization alone, and solves 2-3 times faster
-    (``docs/performance.md``).
+    fast as SuperLU takes for the factorization alone, and solves faster (``docs/scale.md``).
 
     Raises
     ------

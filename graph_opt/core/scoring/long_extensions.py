@@ -42,8 +42,7 @@ from graph_opt.core.linalg.ordering import Ordering
 #: Extensions with more new vertices than this are *long*: scored here, not in the padded
 #: dense stack of :func:`graph_opt.core.scoring.batched_extensions.stacked_log_dets` (whose
 #: ``(k + t)^3`` is below either route's per-candidate overhead of about 1 ms for short ones;
-#: with 24 M3500's median decision was 5 ms slower than the dense stack's, with 64 it is the
-#: same, docs/performance.md).
+#: at 64 the two routes cost the same on M3500, ``benchmarks/long_extensions.py``).
 LONG_NEW_VERTICES = 64
 #: Largest half-bandwidth ``w = max |a - b|`` over the edges among new vertices for which the
 #: ``BANDED`` route is considered (a chain has 1).
