@@ -1,4 +1,4 @@
-"""The explore-task table of docs/closed_loop.md from ``simulate --task explore --noise --json`` runs.
+"""The explore-task table of docs/closed_loop.md, from `simulate --task explore --noise --json`.
 
 Each dataset's JSON is made by (default options: node utility, 8 frontiers, 3 noise seeds)
 
