@@ -125,6 +125,8 @@ def run_replay(args: argparse.Namespace) -> int:
     if args.out is None:
         print_summary(result)
     else:
+        for note in result.contents.notes:
+            print(f'note: {note}', file=sys.stderr)
         print(f'wrote {len(result.outputs)} scorings to {args.out}', file=sys.stderr)
     return 0
 

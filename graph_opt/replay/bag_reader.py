@@ -76,6 +76,9 @@ class BagContents:
     inputs: dict[str, tuple[str, str, int]] = field(default_factory=dict)
     #: ``bag topic -> (msgtype, count)`` of every other topic.
     others: dict[str, tuple[str, int]] = field(default_factory=dict)
+    #: What the reading noticed and worked around, one line each (QoS in ``metadata.yaml``
+    #: that differs from the storage's, messages of undefined channels).
+    notes: list[str] = field(default_factory=list)
 
     @property
     def input_message_count(self) -> int:
@@ -109,6 +112,54 @@ class BagFault(BagError):
             else (f'after {read} input messages (last at {last_timestamp_ns} ns)')
         )
         super().__init__(f'{path}: corrupt or truncated, {where}: {reason}')
+
+
+def _qos_text(profiles: list[Any]) -> str:
+    """QoS profiles as ``depth 1, transient_local, reliable, keep_last`` (``none`` if empty)."""
+    if not profiles:
+        return 'none recorded'
+    return '; '.join(
+        f'depth {p.depth}, {p.durability.name.lower()}, {p.reliability.name.lower()}, '
+        f'{p.history.name.lower()}'
+        for p in profiles
+    )
+
+
+def storage_differences(reader: Any) -> list[str]:
+    """How the connections of a rosbag2 directory's ``metadata.yaml`` differ from those of its
+    storage files (rosbags matches them by topic, type, serialization and QoS, and reads no
+    message of a storage connection without its equal in the metadata), one line each;
+    empty when every storage connection has its equal (or the bag is a single file)."""
+    notes: list[str] = []
+    for bag in getattr(reader, 'readers', []):
+        directory = getattr(bag, 'storage', None)  # rosbags' DirectoryReader of a bag directory
+        described = list(getattr(directory, 'connections', []))
+        for storage in getattr(directory, 'storages', None) or []:
+            for x in storage.connections:
+                if any(
+                    y.topic == x.topic and y.msgtype == x.msgtype and y.ext == x.ext
+                    for y in described
+                ):
+                    continue
+                same_topic = [y for y in described if y.topic == x.topic]
+                if not same_topic:
+                    notes.append(f'{bag.path}: topic {x.topic} is not in metadata.yaml; read')
+                    continue
+                y = same_topic[0]
+                if y.msgtype != x.msgtype:
+                    what = f'type {y.msgtype} in metadata.yaml, {x.msgtype} in the storage'
+                elif y.ext.serialization_format != x.ext.serialization_format:
+                    what = (
+                        f'serialization {y.ext.serialization_format} in metadata.yaml, '
+                        f'{x.ext.serialization_format} in the storage'
+                    )
+                else:
+                    what = (
+                        f'QoS in metadata.yaml ({_qos_text(y.ext.offered_qos_profiles)}) '
+                        f'differs from the storage\'s ({_qos_text(x.ext.offered_qos_profiles)})'
+                    )
+                notes.append(f'{bag.path}: topic {x.topic}: {what}; read by topic')
+    return notes
 
 
 class _Salvaged(Exception):
@@ -234,6 +285,7 @@ class BagReader:
             MemoryError,  # a damaged length in a summary the salvage did not catch
             sqlite3.Error,
         )
+        notes: list[str] = []
         self._check_metadata()
         self._check_mcap()
         try:
@@ -258,6 +310,10 @@ class BagReader:
                         p.durability.name == 'TRANSIENT_LOCAL' for p in profiles
                     )
             start, end = (reader.start_time, reader.end_time) if reader.message_count else (0, 0)
+            differences = storage_differences(reader)
+            if differences:
+                self._read_storage_instead(reader, errors)
+                notes.extend(differences)
         if self._salvage is not None:
             topics = self._salvaged_topics()
             stamps = [t for _, t, _ in self._salvage.messages] or [0]
@@ -267,7 +323,42 @@ class BagReader:
         except BagError:
             self.close()
             raise
+        self.contents.notes.extend(notes)
+        if self._salvage is not None:
+            undefined = sum(1 for m in self._salvage.messages if m[0] not in self._salvage.channels)
+            if undefined:
+                self.contents.notes.append(
+                    f'{self.path}: {undefined} messages of undefined channels not read'
+                )
         return self.contents
+
+    def _read_storage_instead(self, reader: Any, errors: tuple[type[BaseException], ...]) -> None:
+        """Read the storage file record by record (:attr:`_salvage`) instead of with rosbags,
+        whose rosbag2 reader drops the messages of a connection whose QoS or type in
+        ``metadata.yaml`` differs from the storage's; connections are then matched by topic."""
+        from graph_opt.replay.sqlite_salvage import salvage_sqlite3
+
+        qos_by_topic = {
+            c.topic: getattr(c.ext, 'offered_qos_profiles', None) or [] for c in reader.connections
+        }
+        if self._checked is None:
+            database = self._sqlite3_file()
+            if database is None:
+                return
+            try:
+                self._checked = salvage_sqlite3(database)
+            except errors as exc:
+                raise BagError(f'{self.path}: cannot open the bag: {_first_line(exc)}') from None
+        self.close()
+        self._salvage = self._checked
+        self._salvage_typestore = None
+        self.latched = {
+            channel.id: any(
+                p.durability.name == 'TRANSIENT_LOCAL' for p in qos_by_topic.get(channel.topic, [])
+            )
+            for channel in self._salvage.channels.values()
+            if qos_by_topic.get(channel.topic)
+        }
 
     def _mcap_file(self) -> Path | None:
         if self.path.is_file():

@@ -295,6 +295,7 @@ def summary_lines(result: ReplayResult) -> list[str]:
         f'{"time [s]":>9}  {"after":<34} {"vertices":>8} {"edges":>7} {"candidates":>10}  '
         f'{"best":>5} {"max " + criterion:>12} {"min " + criterion:>12}',
     ]
+    lines[1:1] = [f'note: {note}' for note in contents.notes]
     for output in result.outputs:
         scored = output.scored
         column = scored.utilities[:, 0]
