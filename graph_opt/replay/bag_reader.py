@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from graph_opt.core.base.errors import BagError
+from graph_opt.replay.limits import BagLimitError
 from graph_opt.replay.mcap_salvage import Salvage
 from graph_opt.ros.engine import INPUTS, InputKind
 
@@ -204,15 +205,16 @@ def compression_mode(path: Path) -> str | None:
     Read from ``metadata.yaml``; a single storage file, a bag without metadata or with mode
     ``none`` gives ``None``.
     """
-    import yaml
+    from graph_opt.core.base.errors import ParseError
+    from graph_opt.ros.safe_yaml import load_yaml
 
     metadata = path / 'metadata.yaml'
     if not metadata.is_file():
         return None
     try:
-        info = yaml.safe_load(metadata.read_text(encoding='utf-8'))['rosbag2_bagfile_information']
+        info = load_yaml(metadata)['rosbag2_bagfile_information']
         mode = str(info.get('compression_mode') or '').lower()
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+    except (ParseError, KeyError, TypeError, AttributeError):
         return None
     return mode if mode in ('file', 'message') else None
 
@@ -288,6 +290,7 @@ class BagReader:
         notes: list[str] = []
         self._check_metadata()
         self._check_mcap()
+        self._check_definitions()
         try:
             if self._salvage is not None:
                 raise _Salvaged
@@ -295,6 +298,10 @@ class BagReader:
             reader.open()
         except _Salvaged:
             pass
+        except RecursionError:
+            raise BagError(
+                f'{self.path}: a message definition contains itself or nests too deeply; refused'
+            ) from None
         except errors as exc:
             self._salvage_or_raise(f'cannot open the bag: {_first_line(exc)}')
         else:
@@ -369,22 +376,43 @@ class BagReader:
     def _check_metadata(self) -> None:
         """One line naming ``metadata.yaml`` when it is not UTF-8 YAML (rosbags' error spans
         several lines or is a UnicodeDecodeError)."""
-        import yaml
+        from graph_opt.core.base.errors import ParseError
+        from graph_opt.ros.safe_yaml import load_yaml
 
         metadata = self.path / 'metadata.yaml'
         if not metadata.is_file():
             return
         try:
-            document = yaml.safe_load(metadata.read_bytes().decode('utf-8'))
-        except (UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
-            reason = 'not UTF-8' if isinstance(exc, UnicodeDecodeError) else 'not YAML'
+            document = load_yaml(metadata)
+        except ParseError as exc:
+            problem = str(exc)
         else:
             if isinstance(document, dict) and 'rosbag2_bagfile_information' in document:
                 return
-            reason = 'no rosbag2_bagfile_information'
+            problem = f'{metadata}: no rosbag2_bagfile_information'
         storage = sorted(p.name for p in self.path.iterdir() if p.suffix in ('.mcap', '.db3'))
         hint = f'; replay the storage file itself ({storage[0]})' if storage else ''
-        raise BagError(f'{metadata}: {reason}{hint}')
+        raise BagError(f'{problem}{hint}')
+
+    def _check_definitions(self) -> None:
+        """Refuse a bag whose embedded message definitions contain themselves (or nest beyond
+        :data:`~graph_opt.ros.message_definitions.MAX_DEFINITION_DEPTH`): rosbags would
+        recurse without end building their types."""
+        from graph_opt.ros.message_definitions import definition_problem
+
+        if self._checked is None:
+            return
+        seen: set[tuple[str, str]] = set()
+        for channel in self._checked.channels.values():
+            if not channel.msgdef or (channel.msgtype, channel.msgdef) in seen:
+                continue
+            seen.add((channel.msgtype, channel.msgdef))
+            problem = definition_problem(channel.msgdef, channel.msgtype)
+            if problem is not None:
+                raise BagError(
+                    f'{self.path}: topic {channel.topic}: the definition of {channel.msgtype} '
+                    f'recorded in the bag: {problem}; refused'
+                )
 
     def _check_mcap(self) -> None:
         """Read an MCAP storage record by record, checking its CRCs (rosbags checks none);
@@ -394,8 +422,12 @@ class BagReader:
             return
         if self._mcap_file() is None:
             return
-        with contextlib.suppress(BagError):
+        try:
             self._salvage_or_raise('')
+        except BagLimitError:
+            raise
+        except BagError:
+            pass
         if self._salvage is None and self._checked is not None:
             if self._checked.summary_problem is not None:
                 # The data section is whole; rosbags would read the damaged summary (and may

@@ -13,7 +13,10 @@ why it stopped:
   offset);
 * a truncated chunk is read record by record: an uncompressed one up to the cut, a zstd or lz4
   one as far as its compressed bytes decompress;
-* a message that does not decompress (rosbag2's per-message compression) stops the reading.
+* a message that does not decompress (rosbag2's per-message compression) stops the reading;
+* decompression keeps to :class:`~graph_opt.replay.limits.ReadLimits` whatever the headers
+  say: a chunk, message or file beyond them raises
+  :class:`~graph_opt.replay.limits.BagLimitError` naming the file and the chunk or message.
 """
 
 from __future__ import annotations
@@ -22,6 +25,15 @@ import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from graph_opt.replay.limits import (
+    DEFAULT_READ_LIMITS,
+    BagLimitError,
+    OverBound,
+    ReadLimits,
+    lz4_bounded,
+    zstd_bounded,
+)
 
 #: The 8 bytes every MCAP file starts with.
 MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -54,32 +66,45 @@ class Salvage:
     #: What is wrong after the data section (summary records, footer, closing magic), which
     #: rosbags reads to open the file; ``None`` when it is sound.
     summary_problem: str | None = None
+    #: Bytes decompressed while reading (chunks, messages, a compressed file).
+    decompressed: int = 0
 
 
-def zstd_prefix(data: bytes) -> bytes:
+def zstd_prefix(data: bytes, bound: int = DEFAULT_READ_LIMITS.max_total_bytes) -> bytes:
     """What a zstd stream decompresses to up to where it breaks off (all of it when intact).
 
     rosbag2's file compression (``compression_mode: file``) stores ``NAME.mcap.zstd``; a cut
     file still decompresses to the start of its MCAP data.
+
+    Raises
+    ------
+    OverBound
+        It decompresses to more than ``bound`` bytes.
     """
     import zstandard
 
     decompressor = zstandard.ZstdDecompressor().decompressobj()
     out = bytearray()
-    step = 1 << 16
+    step = 1 << 8  # zstd inflates at most ~32,768-fold: at most 8 MiB out per step
     for start in range(0, len(data), step):
         try:
             out += decompressor.decompress(data[start : start + step])
         except zstandard.ZstdError:
             break
+        if len(out) > bound:
+            raise OverBound(bound)
     return bytes(out)
 
 
-def zstd_message(data: bytes) -> bytes:
-    """One message of rosbag2's per-message compression (``compression_mode: message``)."""
-    import zstandard
+def zstd_message(data: bytes, bound: int = DEFAULT_READ_LIMITS.max_chunk_bytes) -> bytes:
+    """One message of rosbag2's per-message compression (``compression_mode: message``).
 
-    return bytes(zstandard.ZstdDecompressor().decompressobj().decompress(data))
+    Raises
+    ------
+    OverBound
+        It decompresses to more than ``bound`` bytes.
+    """
+    return zstd_bounded(data, bound)
 
 
 class _Incomplete(Exception):
@@ -126,46 +151,64 @@ def _channel(body: _Fields) -> tuple[int, int, str]:
     return channel_id, schema_id, topic
 
 
-def _chunk_records(body: _Fields, number: int, at: int) -> tuple[bytes, bool]:
+class _OverLimit(Exception):
+    """A chunk or message is beyond a :class:`ReadLimits` bound (``args[0]``: why)."""
+
+
+def _chunk_records(
+    body: _Fields, number: int, at: int, limits: ReadLimits = DEFAULT_READ_LIMITS
+) -> tuple[bytes, bool]:
     """The records of a chunk and whether they are whole (``False``: the chunk is cut short).
 
     Raises
     ------
     _Damaged
         A CRC mismatch or an unknown or failing compression, naming the chunk.
+    _OverLimit
+        Its recorded or actual uncompressed size is beyond ``limits.max_chunk_bytes``.
     """
     where = f'chunk {number} at byte {at}'
     body.take(16)  # message start and end times
     size, crc = body.uint(8), body.uint(4)
     compression = body.text()
     length = body.uint(8)
-    stored = bytes(body.data[body.offset : min(body.offset + length, body.end)])
+    stored = body.data[body.offset : min(body.offset + length, body.end)]
     whole = len(stored) == length
-    if compression == '':
-        records = stored
-    elif compression == 'zstd':
-        import zstandard
+    over = f'{where}: {compression or "uncompressed"} chunk of'
+    if size > limits.max_chunk_bytes:
+        raise _OverLimit(
+            f'{over} {size} bytes uncompressed, more than max_chunk_bytes '
+            f'{limits.max_chunk_bytes}'
+        )
+    # Decompress at most the recorded size (and one byte more, to see a lie).
+    bound = size + 1
+    try:
+        if compression == '':
+            records = bytes(stored)
+        elif compression == 'zstd':
+            import zstandard
 
-        try:
-            if whole:
-                records = zstandard.ZstdDecompressor().decompress(stored, max_output_size=size)
-            else:
-                records = zstandard.ZstdDecompressor().decompressobj().decompress(stored)
-        except zstandard.ZstdError as exc:
-            if whole:
-                raise _Damaged(f'{where}: zstd data does not decompress: {exc}') from None
-            records = b''
-    elif compression == 'lz4':
-        import lz4.frame
-
-        try:
-            records = lz4.frame.LZ4FrameDecompressor().decompress(stored)
-        except RuntimeError as exc:
-            if whole:
-                raise _Damaged(f'{where}: lz4 data does not decompress: {exc}') from None
-            records = b''
-    else:
-        raise _Damaged(f'{where}: unknown compression {compression!r}')
+            try:
+                records = zstd_bounded(stored, bound)
+            except zstandard.ZstdError as exc:
+                if whole:
+                    raise _Damaged(f'{where}: zstd data does not decompress: {exc}') from None
+                records = b''
+        elif compression == 'lz4':
+            try:
+                records = lz4_bounded(stored, bound)
+            except RuntimeError as exc:
+                if whole:
+                    raise _Damaged(f'{where}: lz4 data does not decompress: {exc}') from None
+                records = b''
+        else:
+            raise _Damaged(f'{where}: unknown compression {compression[:40]!r}')
+    except OverBound:
+        # rosbags would trust the frame's own size: refused, not read around
+        raise _OverLimit(
+            f'{where}: {compression} data decompresses to more than the {size} bytes its '
+            'record names'
+        ) from None
     if whole:
         if len(records) != size:
             raise _Damaged(f'{where}: {len(records)} bytes uncompressed, {size} recorded')
@@ -202,7 +245,9 @@ def _summary_problem(data: bytes, start: int) -> str | None:
 
 
 def salvage_mcap(
-    path: Path, decompress_message: Callable[[bytes], bytes] | None = None
+    path: Path,
+    decompress_message: Callable[[bytes, int], bytes] | None = None,
+    limits: ReadLimits = DEFAULT_READ_LIMITS,
 ) -> Salvage:
     """Every schema, channel and message of an MCAP file up to where it breaks off.
 
@@ -212,8 +257,11 @@ def salvage_mcap(
         The ``.mcap`` file, or a ``.mcap.zstd`` one (rosbag2's file compression: read as far as
         it decompresses, :func:`zstd_prefix`).
     decompress_message
-        Applied to each message's data (rosbag2's per-message compression, ``compression_mode:
-        message`` in ``metadata.yaml``); ``None`` keeps the data as stored.
+        Applied to each message's data and ``limits.max_chunk_bytes`` (rosbag2's per-message
+        compression, ``compression_mode: message`` in ``metadata.yaml``, :func:`zstd_message`);
+        ``None`` keeps the data as stored.
+    limits
+        The bounds of decompression.
 
     Returns
     -------
@@ -230,6 +278,9 @@ def salvage_mcap(
         The file does not start like an MCAP file.
     OSError
         It cannot be read.
+    BagLimitError
+        A chunk, message or the compressed file decompresses beyond ``limits`` (naming the file
+        and the chunk's number and byte offset, or the message's log time).
 
     Examples
     --------
@@ -255,12 +306,27 @@ def salvage_mcap(
     True
     """
     data = path.read_bytes()
+    salvage = Salvage()
     if path.suffix == '.zstd':
-        data = zstd_prefix(data)
+        try:
+            data = zstd_prefix(data, limits.max_total_bytes)
+        except OverBound:
+            raise BagLimitError(
+                f'{path}: decompresses to more than max_total_bytes {limits.max_total_bytes}; refused'
+            ) from None
+        salvage.decompressed = len(data)
     if not data.startswith(MCAP_MAGIC):
         raise ValueError('not an MCAP file (bad magic)')
-    salvage = Salvage()
     schemas: dict[int, tuple[str, str]] = {}
+
+    def count(block: bytes, where: str) -> None:
+        """Add a decompressed block to the bag's total; past ``max_total_bytes``: refused."""
+        salvage.decompressed += len(block)
+        if salvage.decompressed > limits.max_total_bytes:
+            raise _OverLimit(
+                f'{where}: the bag decompresses to more than max_total_bytes '
+                f'{limits.max_total_bytes}'
+            )
 
     def records(block: bytes | memoryview, offset: int, in_chunk: bool) -> int:
         """Read the records of ``block`` from ``offset``; the offset after the last whole one.
@@ -277,7 +343,8 @@ def salvage_mcap(
                     body = _Fields(block, view.offset, view.end)
                     salvage.chunks += 1
                     try:
-                        inner, _ = _chunk_records(body, salvage.chunks, at)
+                        inner, _ = _chunk_records(body, salvage.chunks, at, limits)
+                        count(inner, f'chunk {salvage.chunks} at byte {at}')
                     except _Incomplete:
                         raise _Incomplete(at) from None
                     try:
@@ -310,17 +377,24 @@ def salvage_mcap(
             payload = body.take(body.end - body.offset)
             if decompress_message is not None:
                 try:
-                    payload = decompress_message(payload)
+                    payload = decompress_message(payload, limits.max_chunk_bytes)
+                except OverBound:
+                    raise _OverLimit(
+                        f'the message at byte {at} (log time {log_time} ns) decompresses to '
+                        f'more than max_chunk_bytes {limits.max_chunk_bytes}'
+                    ) from None
                 except Exception as exc:  # whatever the codec raises on damaged data
                     raise _Damaged(
                         f'message at log time {log_time} ns does not decompress: {exc}'
                     ) from None
+                count(payload, f'the message at byte {at}')
             salvage.messages.append((channel_id, log_time, payload))
         elif opcode == _CHUNK and not in_chunk:
             salvage.chunks += 1
             kept = len(salvage.messages)
             try:
-                inner, _ = _chunk_records(body, salvage.chunks, at)
+                inner, _ = _chunk_records(body, salvage.chunks, at, limits)
+                count(inner, f'chunk {salvage.chunks} at byte {at}')
                 records(inner, 0, True)
             except _Damaged:
                 del salvage.messages[kept:]
@@ -344,6 +418,8 @@ def salvage_mcap(
 
     try:
         records(memoryview(data), len(MCAP_MAGIC), False)
+    except _OverLimit as exc:
+        raise BagLimitError(f'{path}: {exc.args[0]}; refused') from None
     except StopIteration as end:
         at = int(end.args[0])
         salvage.summary_problem = _summary_problem(

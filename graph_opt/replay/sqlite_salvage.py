@@ -11,6 +11,7 @@ salvage_mcap` does for MCAP, so that replay treats both alike.
 
 from __future__ import annotations
 
+import shutil
 import sqlite3
 from pathlib import Path
 
@@ -66,17 +67,25 @@ def _padded(path: Path, tmp: Path) -> Path:
     sqlite refuses a whole file shorter than the database size in its header ("database disk
     image is malformed" on the first query); padded, the pages before the cut read as before
     and a query stops only where it reaches a missing (zero) page.
+
+    The padding is not held in memory: the copy is extended with :meth:`~io.IOBase.truncate`
+    (a sparse file on most file systems), and only to 64 times the file's size at most (a header
+    that claims more is damaged: the file is read as it is).
     """
-    data = path.read_bytes()
-    if len(data) < 100 or not data.startswith(b'SQLite format 3\x00'):
+    size = path.stat().st_size
+    with path.open('rb') as stream:
+        header = stream.read(100)
+    if len(header) < 100 or not header.startswith(b'SQLite format 3\x00'):
         return path
-    page_size = int.from_bytes(data[16:18], 'big')
+    page_size = int.from_bytes(header[16:18], 'big')
     page_size = 65536 if page_size == 1 else page_size
-    recorded = page_size * int.from_bytes(data[28:32], 'big')
-    if len(data) >= recorded or recorded > 64 * len(data):
+    recorded = page_size * int.from_bytes(header[28:32], 'big')
+    if size >= recorded or recorded > 64 * size:
         return path
     copy = tmp / path.name
-    copy.write_bytes(data + bytes(recorded - len(data)))
+    shutil.copyfile(path, copy)
+    with copy.open('r+b') as stream:
+        stream.truncate(recorded)
     return copy
 
 

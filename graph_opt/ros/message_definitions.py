@@ -60,3 +60,75 @@ def jazzy_typestore() -> Any:
     for msgtype, text in EXTRA_MESSAGE_DEFINITIONS.items():
         typestore.register(get_types_from_msg(text, msgtype))
     return typestore
+
+
+#: Deepest chain of embedded message types accepted in a recorded definition (Jazzy's deepest
+#: standard messages nest about six).
+MAX_DEFINITION_DEPTH = 64
+
+
+def definition_problem(text: str, msgtype: str) -> str | None:
+    """Why the ``ros2msg`` definition ``text`` of ``msgtype`` (as a bag embeds it, the
+    dependencies after ``MSG:`` lines) cannot be used, else ``None``: a type that contains
+    itself (directly or through others), or a chain of embedded types deeper than
+    :data:`MAX_DEFINITION_DEPTH`. rosbags would recurse without end building either.
+
+    Text that does not parse gives ``None`` (rosbags' own error says why).
+
+    Examples
+    --------
+    >>> sep = '\\n' + '=' * 80 + '\\nMSG: '
+    >>> definition_problem('pkg/B b' + sep + 'pkg/B\\npkg/C c' + sep + 'pkg/C\\npkg/B b', 'pkg/msg/A')
+    'pkg/msg/B contains itself (pkg/msg/B -> pkg/msg/C -> pkg/msg/B)'
+    >>> definition_problem('float64 x', 'pkg/msg/A') is None
+    True
+    """
+    from rosbags.typesys import get_types_from_msg
+
+    try:
+        types = get_types_from_msg(text, msgtype)
+    except Exception:  # whatever the parser raises on bad text: rosbags reports it
+        return None
+
+    def named(node: Any) -> list[str]:
+        kind, rest = node
+        if kind.name == 'NAME':
+            return [str(rest)]
+        if kind.name in ('ARRAY', 'SEQUENCE'):
+            return named(rest[0])
+        return []
+
+    children = {
+        name: [ref for _, node in fields for ref in named(node)]
+        for name, (_, fields) in types.items()
+    }
+    state: dict[str, int] = {}  # 1: on the path being walked, 2: done
+    depth: dict[str, int] = {}  # the longest chain of embedded types from a type done
+    for root in children:
+        if root in state:
+            continue
+        state[root] = 1
+        path = [root]
+        stack = [iter(children[root])]
+        while stack:
+            child = next(stack[-1], None)
+            if child is None:
+                name = path.pop()
+                stack.pop()
+                state[name] = 2
+                depth[name] = 1 + max((depth.get(c, 0) for c in children[name]), default=0)
+                if depth[name] > MAX_DEFINITION_DEPTH:
+                    return (
+                        f'embedded types nest more than {MAX_DEFINITION_DEPTH} deep (from {name})'
+                    )
+                continue
+            if child not in children or state.get(child) == 2:
+                continue
+            if state.get(child) == 1:
+                cycle = ' -> '.join([*path[path.index(child) :], child])
+                cycle = cycle if len(cycle) <= 100 else cycle[:97] + '...'
+                return f'{child} contains itself ({cycle})'
+            state[child] = 1
+            path.append(child)
+            stack.append(iter(children[child]))
+    return None

@@ -136,6 +136,11 @@ def loads_yaml(text: str, source: str) -> Any:
     """
     import yaml
 
+    depth = nesting_depth(text)
+    if depth > MAX_YAML_DEPTH:
+        raise ParseError(
+            source, None, f'not YAML: nested {depth} levels deep (at most {MAX_YAML_DEPTH})'
+        )
     global _LOADER
     if _LOADER is None:
         _LOADER = _loader_class()
@@ -164,6 +169,8 @@ def load_yaml(path: str | Path) -> Any:
         It cannot be read, is larger than :data:`MAX_YAML_BYTES`, is not UTF-8, or as
         :func:`loads_yaml`.
     """
+    from graph_opt.core.graph.io import decode_text
+
     source = str(path)
     try:
         with Path(path).open('rb') as stream:
@@ -172,8 +179,24 @@ def load_yaml(path: str | Path) -> Any:
         raise ParseError(source, None, f'cannot read: {exc.strerror or exc}') from None
     if len(data) > MAX_YAML_BYTES:
         raise ParseError(source, None, f'larger than {MAX_YAML_BYTES} bytes')
-    try:
-        text = data.decode('utf-8')
-    except UnicodeDecodeError as exc:
-        raise ParseError(source, None, f'not UTF-8 ({exc.reason} at byte {exc.start})') from None
-    return loads_yaml(text, source)
+    return loads_yaml(decode_text(data, source), source)
+
+
+def nesting_depth(text: str) -> int:
+    """Deepest flow nesting (``[`` / ``{``) or count of indentation levels of ``text``, counted
+    without parsing, so that a hostile file cannot drive the parser deep.
+
+    Examples
+    --------
+    >>> nesting_depth('a: [[1], {b: [2]}]')
+    3
+    """
+    depth = deepest = 0
+    for char in text:
+        if char in '[{':
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in ']}':
+            depth = max(0, depth - 1)
+    indents = {len(line) - len(line.lstrip(' ')) for line in text.split('\n') if line.strip()}
+    return max(deepest, len(indents))

@@ -187,7 +187,7 @@ def _enum_parser(enum_type: type[E]) -> Callable[[str], E]:
         for member in enum_type:
             if str(member.value).lower() == key:
                 return member
-        raise ValueError(f'{text!r} is not {choices_text(enum_type)}')
+        raise ValueError(f'{_shown(text)} is not {choices_text(enum_type)}')
 
     return parse
 
@@ -201,7 +201,7 @@ def _check_limits(read: _Values) -> None:
         value = read.number(spec.name)
         low, high = spec.limits
         if not low <= value <= high:
-            raise ValueError(f'{spec.name}: {value!r} is outside [{low:g}, {high:g}]')
+            raise ValueError(f'{spec.name}: {_shown(value)} is outside [{low:g}, {high:g}]')
 
 
 def _map_frame(read: _Values) -> str:
@@ -212,8 +212,8 @@ def _map_frame(read: _Values) -> str:
     default = 'map'
     if alias != default and map_frame != default and alias != map_frame:
         raise ValueError(
-            f'frame_id (deprecated alias of map_frame) is {alias!r} but map_frame is '
-            f'{map_frame!r}: set map_frame only'
+            f'frame_id (deprecated alias of map_frame) is {_shown(alias)} but map_frame is '
+            f'{_shown(map_frame)}: set map_frame only'
         )
     return map_frame if map_frame != default else alias
 
@@ -321,28 +321,11 @@ def parameters_from_yaml(path: str | Path) -> dict[str, ParameterValue]:
         The file cannot be read or is not YAML, has no entry for this node, or names a parameter
         the server does not have.
     """
-    import yaml
-
     from graph_opt.core.base.errors import ParseError
-    from graph_opt.core.graph.io import decode_text
+    from graph_opt.ros.safe_yaml import load_yaml
 
     source = str(path)
-    try:
-        text = decode_text(Path(path).read_bytes(), source)
-    except OSError as exc:
-        raise ParseError(source, None, f'cannot read: {exc.strerror or exc}') from None
-    depth = _nesting_depth(text)
-    if depth > MAX_YAML_DEPTH:
-        raise ParseError(source, None, f'nested {depth} levels deep (at most {MAX_YAML_DEPTH})')
-    try:
-        document = yaml.load(text, Loader=_ParametersLoader)  # noqa: S506 (a safe loader)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        line = None if mark is None else int(mark.line) + 1
-        problem = getattr(exc, 'problem', None) or str(exc).splitlines()[0]
-        raise ParseError(source, line, f'not YAML: {problem}') from None
-    except RecursionError:
-        raise ParseError(source, None, 'not YAML: nested too deeply') from None
+    document = load_yaml(path)
     if not isinstance(document, dict):
         raise ParseError(source, None, 'expected a mapping of node names to ros__parameters')
     values: object = None
@@ -363,46 +346,6 @@ def parameters_from_yaml(path: str | Path) -> dict[str, ParameterValue]:
     if unknown:
         raise ParseError(source, None, f'unknown parameters: {", ".join(unknown[:10])}')
     return {**default_parameters(), **values}
-
-
-#: Deepest nesting of brackets or indentation read from a parameters file (ROS 2 parameter
-#: files nest three levels: node, ``ros__parameters``, value).
-MAX_YAML_DEPTH = 32
-
-
-def _nesting_depth(text: str) -> int:
-    """Deepest flow nesting (``[`` / ``{``) of ``text``, counted without parsing, so that a
-    hostile file cannot drive the YAML parser into a :class:`RecursionError`."""
-    depth = deepest = 0
-    for char in text:
-        if char in '[{':
-            depth += 1
-            deepest = max(deepest, depth)
-        elif char in ']}':
-            depth = max(0, depth - 1)
-    indents = {len(line) - len(line.lstrip(' ')) for line in text.split('\n') if line.strip()}
-    return max(deepest, len(indents))
-
-
-def _parameters_loader() -> type:
-    """A safe YAML loader that reads floats as ROS 2 parameter files do (YAML 1.2's core
-    schema: ``1e-3`` and ``1E5`` are numbers, where PyYAML's YAML 1.1 wants ``1.0e-3``)."""
-    import re
-
-    import yaml
-
-    class Loader(yaml.SafeLoader):
-        pass
-
-    Loader.add_implicit_resolver(
-        'tag:yaml.org,2002:float',
-        re.compile(r'^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$'),
-        list('-+0123456789.'),
-    )
-    return Loader
-
-
-_ParametersLoader = _parameters_loader()
 
 
 def settings_from_yaml(path: str | Path | None) -> ServerSettings:

@@ -121,22 +121,9 @@ def check_params_file(path: str) -> None:
         It cannot be read, is not UTF-8 or YAML, or is not a mapping (naming the file, and
         the line when YAML says which).
     """
-    import yaml
+    from graph_opt.ros.safe_yaml import load_yaml
 
-    try:
-        text = Path(path).read_text(encoding='utf-8')
-    except OSError as exc:
-        raise ParseError(path, None, f'cannot read: {exc.strerror or exc}') from None
-    except UnicodeDecodeError as exc:
-        raise ParseError(path, None, f'not UTF-8 ({exc.reason} at byte {exc.start})') from None
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        line = None if mark is None else int(mark.line) + 1
-        raise ParseError(path, line, f'not YAML: {getattr(exc, "problem", exc)}') from None
-    except RecursionError:
-        raise ParseError(path, None, 'not YAML: nested too deeply') from None
+    document = load_yaml(path)
     if not isinstance(document, dict):
         raise ParseError(path, None, 'expected a mapping of node names to ros__parameters')
     _check_entries(path, document, [])
