@@ -157,7 +157,7 @@ def storage_differences(reader: Any) -> list[str]:
                 else:
                     what = (
                         f'QoS in metadata.yaml ({_qos_text(y.ext.offered_qos_profiles)}) '
-                        f'differs from the storage\'s ({_qos_text(x.ext.offered_qos_profiles)})'
+                        f"differs from the storage's ({_qos_text(x.ext.offered_qos_profiles)})"
                     )
                 notes.append(f'{bag.path}: topic {x.topic}: {what}; read by topic')
     return notes
@@ -332,7 +332,8 @@ class BagReader:
             raise
         self.contents.notes.extend(notes)
         if self._salvage is not None:
-            undefined = sum(1 for m in self._salvage.messages if m[0] not in self._salvage.channels)
+            channels = self._salvage.channels
+            undefined = sum(1 for m in self._salvage.messages if m[0] not in channels)
             if undefined:
                 self.contents.notes.append(
                     f'{self.path}: {undefined} messages of undefined channels not read'

@@ -177,8 +177,7 @@ def _chunk_records(
     over = f'{where}: {compression or "uncompressed"} chunk of'
     if size > limits.max_chunk_bytes:
         raise _OverLimit(
-            f'{over} {size} bytes uncompressed, more than max_chunk_bytes '
-            f'{limits.max_chunk_bytes}'
+            f'{over} {size} bytes uncompressed, more than max_chunk_bytes {limits.max_chunk_bytes}'
         )
     # Decompress at most the recorded size (and one byte more, to see a lie).
     bound = size + 1
@@ -312,7 +311,8 @@ def salvage_mcap(
             data = zstd_prefix(data, limits.max_total_bytes)
         except OverBound:
             raise BagLimitError(
-                f'{path}: decompresses to more than max_total_bytes {limits.max_total_bytes}; refused'
+                f'{path}: decompresses to more than max_total_bytes '
+                f'{limits.max_total_bytes}; refused'
             ) from None
         salvage.decompressed = len(data)
     if not data.startswith(MCAP_MAGIC):

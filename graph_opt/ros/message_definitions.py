@@ -78,7 +78,8 @@ def definition_problem(text: str, msgtype: str) -> str | None:
     Examples
     --------
     >>> sep = '\\n' + '=' * 80 + '\\nMSG: '
-    >>> definition_problem('pkg/B b' + sep + 'pkg/B\\npkg/C c' + sep + 'pkg/C\\npkg/B b', 'pkg/msg/A')
+    >>> text = 'pkg/B b' + sep + 'pkg/B\\npkg/C c' + sep + 'pkg/C\\npkg/B b'
+    >>> definition_problem(text, 'pkg/msg/A')
     'pkg/msg/B contains itself (pkg/msg/B -> pkg/msg/C -> pkg/msg/B)'
     >>> definition_problem('float64 x', 'pkg/msg/A') is None
     True
