@@ -18,9 +18,25 @@ from pathlib import Path
 from typing import Any
 
 from graph_opt.core.base.errors import BagError
+from graph_opt.replay.bag_checks import (
+    check_definitions,
+    check_metadata,
+    compression_mode,
+    storage_differences,
+)
 from graph_opt.replay.limits import BagLimitError
 from graph_opt.replay.mcap_salvage import Salvage
 from graph_opt.ros.engine import INPUTS, InputKind
+
+__all__ = [
+    'BagContents',
+    'BagFault',
+    'BagMessage',
+    'BagReader',
+    'compression_mode',
+    'normalized_topic',
+    'parse_remap',
+]
 
 
 def normalized_topic(name: str) -> str:
@@ -115,54 +131,6 @@ class BagFault(BagError):
         super().__init__(f'{path}: corrupt or truncated, {where}: {reason}')
 
 
-def _qos_text(profiles: list[Any]) -> str:
-    """QoS profiles as ``depth 1, transient_local, reliable, keep_last`` (``none`` if empty)."""
-    if not profiles:
-        return 'none recorded'
-    return '; '.join(
-        f'depth {p.depth}, {p.durability.name.lower()}, {p.reliability.name.lower()}, '
-        f'{p.history.name.lower()}'
-        for p in profiles
-    )
-
-
-def storage_differences(reader: Any) -> list[str]:
-    """How the connections of a rosbag2 directory's ``metadata.yaml`` differ from those of its
-    storage files (rosbags matches them by topic, type, serialization and QoS, and reads no
-    message of a storage connection without its equal in the metadata), one line each;
-    empty when every storage connection has its equal (or the bag is a single file)."""
-    notes: list[str] = []
-    for bag in getattr(reader, 'readers', []):
-        directory = getattr(bag, 'storage', None)  # rosbags' DirectoryReader of a bag directory
-        described = list(getattr(directory, 'connections', []))
-        for storage in getattr(directory, 'storages', None) or []:
-            for x in storage.connections:
-                if any(
-                    y.topic == x.topic and y.msgtype == x.msgtype and y.ext == x.ext
-                    for y in described
-                ):
-                    continue
-                same_topic = [y for y in described if y.topic == x.topic]
-                if not same_topic:
-                    notes.append(f'{bag.path}: topic {x.topic} is not in metadata.yaml; read')
-                    continue
-                y = same_topic[0]
-                if y.msgtype != x.msgtype:
-                    what = f'type {y.msgtype} in metadata.yaml, {x.msgtype} in the storage'
-                elif y.ext.serialization_format != x.ext.serialization_format:
-                    what = (
-                        f'serialization {y.ext.serialization_format} in metadata.yaml, '
-                        f'{x.ext.serialization_format} in the storage'
-                    )
-                else:
-                    what = (
-                        f'QoS in metadata.yaml ({_qos_text(y.ext.offered_qos_profiles)}) '
-                        f"differs from the storage's ({_qos_text(x.ext.offered_qos_profiles)})"
-                    )
-                notes.append(f'{bag.path}: topic {x.topic}: {what}; read by topic')
-    return notes
-
-
 class _Salvaged(Exception):
     """The storage was damaged: read from what the salvage found, not with rosbags."""
 
@@ -197,26 +165,6 @@ def _storage_of(path: Path) -> str:
         )
         return _STORAGE_SUFFIXES[files[0]] if files else '?'
     return _STORAGE_SUFFIXES.get(_storage_suffix(path), '?')
-
-
-def compression_mode(path: Path) -> str | None:
-    """rosbag2's ``compression_mode`` of a bag directory (``file`` or ``message``), or ``None``.
-
-    Read from ``metadata.yaml``; a single storage file, a bag without metadata or with mode
-    ``none`` gives ``None``.
-    """
-    from graph_opt.core.base.errors import ParseError
-    from graph_opt.ros.safe_yaml import load_yaml
-
-    metadata = path / 'metadata.yaml'
-    if not metadata.is_file():
-        return None
-    try:
-        info = load_yaml(metadata)['rosbag2_bagfile_information']
-        mode = str(info.get('compression_mode') or '').lower()
-    except (ParseError, KeyError, TypeError, AttributeError):
-        return None
-    return mode if mode in ('file', 'message') else None
 
 
 class BagReader:
@@ -288,9 +236,10 @@ class BagReader:
             sqlite3.Error,
         )
         notes: list[str] = []
-        self._check_metadata()
+        check_metadata(self.path)
         self._check_mcap()
-        self._check_definitions()
+        if self._checked is not None:
+            check_definitions(self.path, self._checked.channels.values())
         try:
             if self._salvage is not None:
                 raise _Salvaged
@@ -373,47 +322,6 @@ class BagReader:
             return self.path if _storage_suffix(self.path) == '.mcap' else None
         files = sorted(p for p in self.path.iterdir() if _storage_suffix(p) == '.mcap')
         return files[0] if len(files) == 1 else None
-
-    def _check_metadata(self) -> None:
-        """One line naming ``metadata.yaml`` when it is not UTF-8 YAML (rosbags' error spans
-        several lines or is a UnicodeDecodeError)."""
-        from graph_opt.core.base.errors import ParseError
-        from graph_opt.ros.safe_yaml import load_yaml
-
-        metadata = self.path / 'metadata.yaml'
-        if not metadata.is_file():
-            return
-        try:
-            document = load_yaml(metadata)
-        except ParseError as exc:
-            problem = str(exc)
-        else:
-            if isinstance(document, dict) and 'rosbag2_bagfile_information' in document:
-                return
-            problem = f'{metadata}: no rosbag2_bagfile_information'
-        storage = sorted(p.name for p in self.path.iterdir() if p.suffix in ('.mcap', '.db3'))
-        hint = f'; replay the storage file itself ({storage[0]})' if storage else ''
-        raise BagError(f'{problem}{hint}')
-
-    def _check_definitions(self) -> None:
-        """Refuse a bag whose embedded message definitions contain themselves (or nest beyond
-        :data:`~graph_opt.ros.message_definitions.MAX_DEFINITION_DEPTH`): rosbags would
-        recurse without end building their types."""
-        from graph_opt.ros.message_definitions import definition_problem
-
-        if self._checked is None:
-            return
-        seen: set[tuple[str, str]] = set()
-        for channel in self._checked.channels.values():
-            if not channel.msgdef or (channel.msgtype, channel.msgdef) in seen:
-                continue
-            seen.add((channel.msgtype, channel.msgdef))
-            problem = definition_problem(channel.msgdef, channel.msgtype)
-            if problem is not None:
-                raise BagError(
-                    f'{self.path}: topic {channel.topic}: the definition of {channel.msgtype} '
-                    f'recorded in the bag: {problem}; refused'
-                )
 
     def _check_mcap(self) -> None:
         """Read an MCAP storage record by record, checking its CRCs (rosbags checks none);
