@@ -12,6 +12,14 @@ from pathlib import Path
 from typing import Any
 
 from graph_opt.core.base.errors import BagError, ParseError
+from graph_opt.replay.limits import (
+    DEFAULT_READ_LIMITS,
+    STEP,
+    BagLimitError,
+    OverBound,
+    ReadLimits,
+    zstd_bounded,
+)
 from graph_opt.replay.mcap_salvage import SalvagedChannel
 from graph_opt.ros.safe_yaml import load_yaml
 
@@ -125,3 +133,74 @@ def storage_differences(reader: Any) -> list[str]:
                     )
                 notes.append(f'{bag.path}: topic {x.topic}: {what}; read by topic')
     return notes
+
+
+def check_compressed_sqlite3(
+    path: Path, mode: str | None, limits: ReadLimits = DEFAULT_READ_LIMITS
+) -> None:
+    """Refuse a compressed sqlite3 bag (rosbag2's ``compression_mode`` ``file`` or ``message``)
+    that decompresses beyond ``limits`` before rosbags inflates it (a file to a temporary copy,
+    each message in memory, trusting what the zstd frames say).
+
+    The storage is decompressed once, streamed and counted, the output dropped. (An MCAP bag
+    is checked while it is read: :func:`~graph_opt.replay.mcap_salvage.salvage_mcap`.)
+
+    Raises
+    ------
+    BagLimitError
+        Naming the file, and the message (row id) of per-message compression.
+    """
+    import sqlite3
+
+    import zstandard
+
+    if mode == 'file':
+        for storage in sorted(path.glob('*.db3.zstd')):
+            with storage.open('rb') as raw:
+                reader = zstandard.ZstdDecompressor().stream_reader(raw, read_across_frames=True)
+                total = 0
+                try:
+                    while piece := reader.read(STEP):
+                        total += len(piece)
+                        if total > limits.max_total_bytes:
+                            raise BagLimitError(
+                                f'{storage}: decompresses to more than max_total_bytes '
+                                f'{limits.max_total_bytes}; refused'
+                            )
+                except zstandard.ZstdError:
+                    return  # damaged: rosbags' error (or the salvage) says so
+    if mode != 'message':
+        return
+    total = 0
+    for storage in sorted(path.glob('*.db3')):
+        try:
+            db = sqlite3.connect(f'file:{storage}?mode=ro', uri=True)
+        except sqlite3.Error:
+            return
+        try:
+            last_id = 0
+            while True:
+                row = db.execute(
+                    'SELECT id, data FROM messages WHERE id > ? ORDER BY id LIMIT 1', (last_id,)
+                ).fetchone()
+                if row is None:
+                    break
+                last_id = int(row[0])
+                try:
+                    total += len(zstd_bounded(bytes(row[1]), limits.max_chunk_bytes))
+                except OverBound:
+                    raise BagLimitError(
+                        f'{storage}: message row {last_id} decompresses to more than '
+                        f'max_chunk_bytes {limits.max_chunk_bytes}; refused'
+                    ) from None
+                except zstandard.ZstdError:
+                    continue  # damaged: the reading reports it
+                if total > limits.max_total_bytes:
+                    raise BagLimitError(
+                        f'{storage}: message row {last_id}: the bag decompresses to more than '
+                        f'max_total_bytes {limits.max_total_bytes}; refused'
+                    )
+        except sqlite3.Error:
+            pass  # damaged: the reading reports it
+        finally:
+            db.close()

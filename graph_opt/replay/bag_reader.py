@@ -19,12 +19,13 @@ from typing import Any
 
 from graph_opt.core.base.errors import BagError
 from graph_opt.replay.bag_checks import (
+    check_compressed_sqlite3,
     check_definitions,
     check_metadata,
     compression_mode,
     storage_differences,
 )
-from graph_opt.replay.limits import BagLimitError
+from graph_opt.replay.limits import DEFAULT_READ_LIMITS, BagLimitError, ReadLimits
 from graph_opt.replay.mcap_salvage import Salvage
 from graph_opt.ros.engine import INPUTS, InputKind
 
@@ -180,19 +181,28 @@ class BagReader:
     inputs_only
         Read only the server's input topics, and require a graph and a candidate topic (the
         default, for replay). ``False`` reads every topic (for playback) and checks nothing.
+    limits
+        The bounds of decompression (:mod:`graph_opt.replay.limits`).
 
     Raises
     ------
     BagError
         On :meth:`open`: the bag does not exist or cannot be opened, a remapped topic is not in
         it, an input topic has another message type than the server's, the bag has no graph
-        topic or no candidate topic.
+        topic or no candidate topic, its ``metadata.yaml`` is refused
+        (:mod:`graph_opt.ros.safe_yaml`), an embedded message definition contains itself;
+        :class:`~graph_opt.replay.limits.BagLimitError`: it decompresses beyond ``limits``.
     """
 
     def __init__(
-        self, path: Path | str, remap: Mapping[str, str] | None = None, inputs_only: bool = True
+        self,
+        path: Path | str,
+        remap: Mapping[str, str] | None = None,
+        inputs_only: bool = True,
+        limits: ReadLimits = DEFAULT_READ_LIMITS,
     ) -> None:
         self.path = Path(path)
+        self.limits = limits
         self.remap = dict(remap or {})
         self.inputs_only = inputs_only
         #: Connection id -> whether the recorder offered transient local (if it recorded QoS).
@@ -237,6 +247,8 @@ class BagReader:
         )
         notes: list[str] = []
         check_metadata(self.path)
+        if self.path.is_dir() and _storage_of(self.path) == 'sqlite3':
+            check_compressed_sqlite3(self.path, compression_mode(self.path), self.limits)
         self._check_mcap()
         if self._checked is not None:
             check_definitions(self.path, self._checked.channels.values())
@@ -356,7 +368,7 @@ class BagReader:
         else:
             per_message = self.path.is_dir() and compression_mode(self.path) == 'message'
             try:
-                salvage = salvage_mcap(mcap, zstd_message if per_message else None)
+                salvage = salvage_mcap(mcap, zstd_message if per_message else None, self.limits)
             except (OSError, ValueError):
                 raise BagError(f'{self.path}: {reason}') from None
         self._checked = salvage
@@ -495,7 +507,8 @@ class BagReader:
             yield channel_id, channel.topic, channel.msgtype, timestamp, rawdata
             read += 1
             last = timestamp
-        raise BagFault(self.path, read, last, str(self._salvage.stop_reason))
+        if self._salvage.stop_reason is not None:  # else read in full (metadata differences)
+            raise BagFault(self.path, read, last, self._salvage.stop_reason)
 
     def _deserialize(self, rawdata: bytes, msgtype: str) -> Any:
         if self._salvage is None:

@@ -62,15 +62,15 @@ def salvage_sqlite3(path: Path) -> Salvage:
 
 
 def _padded(path: Path, tmp: Path) -> Path:
-    """``path``, or a copy of it padded with zero bytes to the size its header records.
+    """``path``, or a copy of it that sqlite reads up to the cut, when it is shorter than the
+    database size its header records.
 
-    sqlite refuses a whole file shorter than the database size in its header ("database disk
-    image is malformed" on the first query); padded, the pages before the cut read as before
-    and a query stops only where it reaches a missing (zero) page.
-
-    The padding is not held in memory: the copy is extended with :meth:`~io.IOBase.truncate`
-    (a sparse file on most file systems), and only to 64 times the file's size at most (a header
-    that claims more is damaged: the file is read as it is).
+    sqlite trusts a header's page count when it is valid, and a file shorter than that reads
+    as "database disk image is malformed" on the first query. The copy, cut to whole pages,
+    has that count marked invalid (its "version-valid-for" number no longer equals the change
+    counter), so sqlite takes the page count from the file's size: the pages before the cut
+    read as before, and a row that reaches a page past the cut is an error, not zeros. Nothing
+    is padded: memory and disk stay within the file's size.
     """
     size = path.stat().st_size
     with path.open('rb') as stream:
@@ -79,13 +79,18 @@ def _padded(path: Path, tmp: Path) -> Path:
         return path
     page_size = int.from_bytes(header[16:18], 'big')
     page_size = 65536 if page_size == 1 else page_size
+    if page_size < 512 or page_size & (page_size - 1):
+        return path
     recorded = page_size * int.from_bytes(header[28:32], 'big')
-    if size >= recorded or recorded > 64 * size:
+    if size >= recorded:
         return path
     copy = tmp / path.name
     shutil.copyfile(path, copy)
+    counter = int.from_bytes(header[24:28], 'big')
     with copy.open('r+b') as stream:
-        stream.truncate(recorded)
+        stream.truncate(size - size % page_size)
+        stream.seek(92)
+        stream.write(((counter + 1) % (1 << 32)).to_bytes(4, 'big'))
     return copy
 
 
