@@ -278,7 +278,7 @@ class BagReader:
                         p.durability.name == 'TRANSIENT_LOCAL' for p in profiles
                     )
             start, end = (reader.start_time, reader.end_time) if reader.message_count else (0, 0)
-            differences = storage_differences(reader)
+            differences = storage_differences(reader) or self._count_differences(topics)
             if differences:
                 self._read_storage_instead(reader, errors)
                 notes.extend(differences)
@@ -300,6 +300,26 @@ class BagReader:
                     f'{self.path}: {undefined} messages of undefined channels not read'
                 )
         return self.contents
+
+    def _count_differences(self, topics: dict[str, tuple[str, int, list[int]]]) -> list[str]:
+        """Topics whose message count rosbags reports (from ``metadata.yaml`` in a bag
+        directory) is not the count the MCAP storage holds (read by :meth:`_check_mcap`), one
+        line each."""
+        checked = self._checked
+        if checked is None or checked.stop_reason is not None:
+            return []
+        by_channel: dict[int, int] = {}
+        for channel_id, _, _ in checked.messages:
+            by_channel[channel_id] = by_channel.get(channel_id, 0) + 1
+        held: dict[str, int] = {}
+        for channel in checked.channels.values():
+            held[channel.topic] = held.get(channel.topic, 0) + by_channel.get(channel.id, 0)
+        return [
+            f"{self.path}: topic {name}: {said} messages in the bag's index, {held.get(name, 0)} "
+            'in the storage; read from the storage'
+            for name, (_, said, _) in sorted(topics.items())
+            if said != held.get(name, 0)
+        ]
 
     def _read_storage_instead(self, reader: Any, errors: tuple[type[BaseException], ...]) -> None:
         """Read the storage file record by record (:attr:`_salvage`) instead of with rosbags,

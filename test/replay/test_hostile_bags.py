@@ -86,17 +86,18 @@ def edited(tmp_path: Path, old: str, new: str) -> Path:
 @pytest.mark.parametrize(
     ('old', 'new', 'difference'),
     [
-        ('depth: 1', 'depth: 10', 'depth 10'),
-        ('durability: volatile', 'durability: transient_local', 'volatile'),
+        ('depth: 1', 'depth: 10', 'QoS in metadata.yaml (depth 10,'),
+        ('durability: volatile', 'durability: transient_local', "storage's (depth 1, volatile"),
+        ('message_count: 17', 'message_count: 12', "12 messages in the bag's index, 17 in the"),
     ],
 )
-def test_qos_edited_in_metadata_drops_nothing_and_is_noted(
+def test_metadata_edited_drops_nothing_and_is_noted(
     tmp_path: Path, plain: ReplayResult, old: str, new: str, difference: str
 ) -> None:
     got = replay(edited(tmp_path, old, new))
     assert_same_replay(got, plain)
     (note,) = got.contents.notes
-    assert 'QoS in metadata.yaml' in note and difference in note
+    assert difference in note, note
 
 
 def test_an_mcap_library_file_without_qos_metadata_replays_whole(
