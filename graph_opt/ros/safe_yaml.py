@@ -129,6 +129,10 @@ def loads_yaml(text: str, source: str) -> Any:
     Traceback (most recent call last):
     ...
     graph_opt.core.base.errors.ParseError: p.yaml:2: YAML alias *x refused (no aliases)
+    >>> loads_yaml('a: 1\\nb: "\\x00"', 'p.yaml')  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    graph_opt.core.base.errors.ParseError: p.yaml:2: not YAML: unacceptable character #x0000...
     >>> loads_yaml('a: 1\\na: 2', 'p.yaml')
     Traceback (most recent call last):
     ...
@@ -144,20 +148,26 @@ def loads_yaml(text: str, source: str) -> Any:
     global _LOADER
     if _LOADER is None:
         _LOADER = _loader_class()
-    loader = _LOADER(text)
+    loader = None
     try:
+        loader = _LOADER(text)  # checks the characters: a ReaderError
         return loader.get_single_data()
     except _LOADER.refused as exc:  # type: ignore[attr-defined]
         raise ParseError(source, exc.line, exc.reason) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
         line = None if mark is None else int(mark.line) + 1
+        if isinstance(exc, yaml.reader.ReaderError):
+            line = text.count('\n', 0, exc.position) + 1
         problem = getattr(exc, 'problem', None) or (str(exc).splitlines() or ['?'])[0]
         raise ParseError(source, line, f'not YAML: {str(problem)[:QUOTE_CHARS]}') from None
     except RecursionError:
         raise ParseError(source, None, 'not YAML: nested too deeply') from None
+    except (ValueError, OverflowError) as exc:  # a scalar out of range (a date, a huge int)
+        raise ParseError(source, None, f'not YAML: {str(exc)[:QUOTE_CHARS]}') from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def load_yaml(path: str | Path) -> Any:
