@@ -20,7 +20,7 @@ from graph_opt.replay.limits import (
     ReadLimits,
     zstd_bounded,
 )
-from graph_opt.replay.mcap_salvage import SalvagedChannel
+from graph_opt.replay.mcap_salvage import Salvage, SalvagedChannel
 from graph_opt.ros.safe_yaml import load_yaml
 
 
@@ -204,3 +204,25 @@ def check_compressed_sqlite3(
             pass  # damaged: the reading reports it
         finally:
             db.close()
+
+
+def count_differences(
+    path: Path, topics: dict[str, tuple[str, int, list[int]]], checked: Salvage | None
+) -> list[str]:
+    """Topics whose message count rosbags reports (``topics``: from ``metadata.yaml`` in a bag
+    directory) is not the count the MCAP storage holds (``checked``: the whole storage read
+    record by record), one line each; empty without a clean ``checked``."""
+    if checked is None or checked.stop_reason is not None:
+        return []
+    by_channel: dict[int, int] = {}
+    for channel_id, _, _ in checked.messages:
+        by_channel[channel_id] = by_channel.get(channel_id, 0) + 1
+    held: dict[str, int] = {}
+    for channel in checked.channels.values():
+        held[channel.topic] = held.get(channel.topic, 0) + by_channel.get(channel.id, 0)
+    return [
+        f"{path}: topic {name}: {said} messages in the bag's index, {held.get(name, 0)} "
+        'in the storage; read from the storage'
+        for name, (_, said, _) in sorted(topics.items())
+        if said != held.get(name, 0)
+    ]

@@ -23,11 +23,13 @@ from graph_opt.replay.bag_checks import (
     check_definitions,
     check_metadata,
     compression_mode,
+    count_differences,
     storage_differences,
 )
 from graph_opt.replay.limits import DEFAULT_READ_LIMITS, BagLimitError, ReadLimits
 from graph_opt.replay.mcap_salvage import Salvage
 from graph_opt.ros.engine import INPUTS, InputKind
+from graph_opt.ros.message_definitions import complete_types
 
 __all__ = [
     'BagContents',
@@ -130,6 +132,11 @@ class BagFault(BagError):
             else (f'after {read} input messages (last at {last_timestamp_ns} ns)')
         )
         super().__init__(f'{path}: corrupt or truncated, {where}: {reason}')
+
+
+def _completed_note(path: Path, added: list[str]) -> str:
+    shown = ', '.join(added[:5]) + (f' and {len(added) - 5} more' if len(added) > 5 else '')
+    return f'{path}: the message definitions recorded lack {shown}; taken from ROS 2 Jazzy'
 
 
 class _Salvaged(Exception):
@@ -263,10 +270,21 @@ class BagReader:
             raise BagError(
                 f'{self.path}: a message definition contains itself or nests too deeply; refused'
             ) from None
+        except KeyError as exc:  # rosbags: a recorded definition uses a type it does not define
+            if self._checked is None or self._checked.stop_reason is not None:
+                raise BagError(
+                    f'{self.path}: cannot open the bag: the message definitions recorded lack '
+                    f'{_first_line(exc)[:80]}'
+                ) from None
+            self._salvage = self._checked
+            self._salvage_typestore = None
         except errors as exc:
             self._salvage_or_raise(f'cannot open the bag: {_first_line(exc)}')
         else:
             self._reader = reader
+            added = complete_types(reader.typestore)
+            if added:
+                notes.append(_completed_note(self.path, added))
             topics = {
                 name: (str(info.msgtype), info.msgcount, [c.id for c in info.connections])
                 for name, info in reader.topics.items()
@@ -278,11 +296,19 @@ class BagReader:
                         p.durability.name == 'TRANSIENT_LOCAL' for p in profiles
                     )
             start, end = (reader.start_time, reader.end_time) if reader.message_count else (0, 0)
-            differences = storage_differences(reader) or self._count_differences(topics)
+            differences = storage_differences(reader)
+            differences = differences or count_differences(self.path, topics, self._checked)
             if differences:
                 self._read_storage_instead(reader, errors)
                 notes.extend(differences)
         if self._salvage is not None:
+            try:
+                self._salvage_typestore, added = self._salvaged_typestore()
+            except Exception:  # a definition that does not parse: said when a message is decoded
+                self._salvage_typestore = None
+            else:
+                if added:
+                    notes.append(_completed_note(self.path, added))
             topics = self._salvaged_topics()
             stamps = [t for _, t, _ in self._salvage.messages] or [0]
             start, end = min(stamps), max(stamps) + 1
@@ -300,26 +326,6 @@ class BagReader:
                     f'{self.path}: {undefined} messages of undefined channels not read'
                 )
         return self.contents
-
-    def _count_differences(self, topics: dict[str, tuple[str, int, list[int]]]) -> list[str]:
-        """Topics whose message count rosbags reports (from ``metadata.yaml`` in a bag
-        directory) is not the count the MCAP storage holds (read by :meth:`_check_mcap`), one
-        line each."""
-        checked = self._checked
-        if checked is None or checked.stop_reason is not None:
-            return []
-        by_channel: dict[int, int] = {}
-        for channel_id, _, _ in checked.messages:
-            by_channel[channel_id] = by_channel.get(channel_id, 0) + 1
-        held: dict[str, int] = {}
-        for channel in checked.channels.values():
-            held[channel.topic] = held.get(channel.topic, 0) + by_channel.get(channel.id, 0)
-        return [
-            f"{self.path}: topic {name}: {said} messages in the bag's index, {held.get(name, 0)} "
-            'in the storage; read from the storage'
-            for name, (_, said, _) in sorted(topics.items())
-            if said != held.get(name, 0)
-        ]
 
     def _read_storage_instead(self, reader: Any, errors: tuple[type[BaseException], ...]) -> None:
         """Read the storage file record by record (:attr:`_salvage`) instead of with rosbags,
@@ -530,23 +536,29 @@ class BagReader:
         if self._salvage.stop_reason is not None:  # else read in full (metadata differences)
             raise BagFault(self.path, read, last, self._salvage.stop_reason)
 
+    def _salvaged_typestore(self) -> tuple[Any, list[str]]:
+        """The types of the salvaged channels' definitions (the Jazzy types for a sqlite3 bag
+        without them), completed from Jazzy; and the names so added."""
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+        from graph_opt.ros.message_definitions import jazzy_typestore
+
+        assert self._salvage is not None
+        channels = self._salvage.channels.values()
+        if all(c.msgdef for c in channels):
+            typestore = get_typestore(Stores.EMPTY)
+        else:  # a sqlite3 bag without message definitions: the Jazzy types
+            typestore = jazzy_typestore()
+        for channel in channels:
+            if channel.msgdef:
+                typestore.register(get_types_from_msg(channel.msgdef, channel.msgtype))
+        return typestore, complete_types(typestore)
+
     def _deserialize(self, rawdata: bytes, msgtype: str) -> Any:
         if self._salvage is None:
             return self._reader.deserialize(rawdata, msgtype)
         if self._salvage_typestore is None:
-            from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-            from graph_opt.ros.message_definitions import jazzy_typestore
-
-            channels = self._salvage.channels.values()
-            if all(c.msgdef for c in channels):
-                typestore = get_typestore(Stores.EMPTY)
-            else:  # a sqlite3 bag without message definitions: the Jazzy types
-                typestore = jazzy_typestore()
-            for channel in channels:
-                if channel.msgdef:
-                    typestore.register(get_types_from_msg(channel.msgdef, channel.msgtype))
-            self._salvage_typestore = typestore
+            self._salvage_typestore, _ = self._salvaged_typestore()
         return self._salvage_typestore.deserialize_cdr(rawdata, msgtype)
 
     def messages(self) -> Iterator[BagMessage]:

@@ -133,3 +133,46 @@ def definition_problem(text: str, msgtype: str) -> str | None:
             path.append(child)
             stack.append(iter(children[child]))
     return None
+
+
+def complete_types(typestore: Any) -> list[str]:
+    """Register in ``typestore`` the types of :func:`jazzy_typestore` its types refer to but it
+    lacks (a bag written by the mcap library may embed a definition without those it uses);
+    the names added, sorted (empty: it was complete).
+
+    Examples
+    --------
+    >>> from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    >>> store = get_typestore(Stores.EMPTY)
+    >>> text = 'std_msgs/MultiArrayLayout layout\\nfloat64[] data'
+    >>> store.register(get_types_from_msg(text, 'std_msgs/msg/Float64MultiArray'))
+    >>> complete_types(store)
+    ['std_msgs/msg/MultiArrayDimension', 'std_msgs/msg/MultiArrayLayout']
+    """
+
+    def names(node: Any) -> list[str]:
+        kind, rest = node
+        if kind.name == 'NAME':
+            return [str(rest)]
+        if kind.name in ('ARRAY', 'SEQUENCE'):
+            return names(rest[0])
+        return []
+
+    def referenced(among: Any) -> set[str]:
+        return {ref for _, fields in among for _, node in fields for ref in names(node)}
+
+    have = typestore.fielddefs
+    wanted = {name for name in referenced(have.values()) if name not in have}
+    if not wanted:
+        return []
+    jazzy = jazzy_typestore().fielddefs
+    added: dict[str, Any] = {}
+    while wanted:
+        name = wanted.pop()
+        if name in added or name in have or name not in jazzy:
+            continue
+        added[name] = jazzy[name]
+        wanted |= referenced([jazzy[name]])
+    if added:
+        typestore.register(added)
+    return sorted(added)

@@ -100,25 +100,26 @@ def test_metadata_edited_drops_nothing_and_is_noted(
     assert difference in note, note
 
 
+@pytest.mark.parametrize('definitions', ['whole', 'top level only'])
 def test_an_mcap_library_file_without_qos_metadata_replays_whole(
-    tmp_path: Path, plain: ReplayResult
+    tmp_path: Path, plain: ReplayResult, definitions: str
 ) -> None:
     bag = tmp_path / 'mcap_lib'
     bag.mkdir()
     shutil.copy(BAGS / BAG / 'metadata.yaml', bag / 'metadata.yaml')
-    with (
-        (BAGS / BAG / f'{BAG}.mcap').open('rb') as source,
-        (bag / f'{BAG}.mcap').open('wb') as out,
-    ):
+    source_path, out_path = BAGS / BAG / f'{BAG}.mcap', bag / f'{BAG}.mcap'
+    with source_path.open('rb') as source, out_path.open('wb') as out:
         reader = make_reader(source)
         summary = reader.get_summary()
         assert summary is not None
         writer = Writer(out)
         writer.start('ros2', 'mcap library')
-        schemas = {
-            i: writer.register_schema(s.name, s.encoding, s.data)
-            for i, s in summary.schemas.items()
-        }
+        schemas = {}
+        for i, schema in summary.schemas.items():
+            data = schema.data
+            if definitions != 'whole':  # without the types it uses (rosbags then fails)
+                data = data.split(b'=' * 80)[0].strip()
+            schemas[i] = writer.register_schema(schema.name, schema.encoding, data)
         channels = {  # no metadata: no offered_qos_profiles
             i: writer.register_channel(c.topic, c.message_encoding, schemas[c.schema_id])
             for i, c in summary.channels.items()
@@ -126,10 +127,13 @@ def test_an_mcap_library_file_without_qos_metadata_replays_whole(
         for _, channel, message in reader.iter_messages():
             writer.add_message(channels[channel.id], message.log_time, message.data, 0)
         writer.finish()
-    got = replay(bag)
-    assert_same_replay(got, plain)
-    assert len(got.contents.notes) == 3
-    assert all('none recorded' in note for note in got.contents.notes)
+    for path in (bag, bag / f'{BAG}.mcap'):
+        got = replay(path)
+        assert_same_replay(got, plain)
+        qos = [note for note in got.contents.notes if 'none recorded' in note]
+        assert len(qos) == (3 if path == bag and definitions == 'whole' else 0)
+        taken = [note for note in got.contents.notes if 'taken from ROS 2 Jazzy' in note]
+        assert len(taken) == (definitions != 'whole')
 
 
 def test_qos_edited_in_a_sqlite3_bag_drops_nothing(tmp_path: Path, plain: ReplayResult) -> None:
