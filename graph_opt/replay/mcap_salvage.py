@@ -157,8 +157,9 @@ class _OverLimit(Exception):
 
 def _chunk_records(
     body: _Fields, number: int, at: int, limits: ReadLimits = DEFAULT_READ_LIMITS
-) -> tuple[bytes, bool]:
-    """The records of a chunk and whether they are whole (``False``: the chunk is cut short).
+) -> tuple[bytes, bool, bool]:
+    """The records of a chunk, whether they are whole (``False``: the chunk is cut short) and
+    whether they were compressed.
 
     Raises
     ------
@@ -216,7 +217,7 @@ def _chunk_records(
                 f'{where}: CRC mismatch (recorded 0x{crc:08x}, '
                 f'computed 0x{zlib.crc32(records):08x})'
             )
-    return records, whole
+    return records, whole, compression != ''
 
 
 def _summary_problem(data: bytes, start: int) -> str | None:
@@ -319,8 +320,12 @@ def salvage_mcap(
         raise ValueError('not an MCAP file (bad magic)')
     schemas: dict[int, tuple[str, str]] = {}
 
-    def count(block: bytes, where: str) -> None:
-        """Add a decompressed block to the bag's total; past ``max_total_bytes``: refused."""
+    def count(packed: bool, block: bytes, where: str) -> None:
+        """Add a decompressed block (``packed``: it was compressed) to the bag's total; past
+        ``max_total_bytes``: refused. Uncompressed records are not counted: they are the
+        file's own bytes."""
+        if not packed:
+            return
         salvage.decompressed += len(block)
         if salvage.decompressed > limits.max_total_bytes:
             raise _OverLimit(
@@ -343,8 +348,8 @@ def salvage_mcap(
                     body = _Fields(block, view.offset, view.end)
                     salvage.chunks += 1
                     try:
-                        inner, _ = _chunk_records(body, salvage.chunks, at, limits)
-                        count(inner, f'chunk {salvage.chunks} at byte {at}')
+                        inner, _, packed = _chunk_records(body, salvage.chunks, at, limits)
+                        count(packed, inner, f'chunk {salvage.chunks} at byte {at}')
                     except _Incomplete:
                         raise _Incomplete(at) from None
                     try:
@@ -387,14 +392,14 @@ def salvage_mcap(
                     raise _Damaged(
                         f'message at log time {log_time} ns does not decompress: {exc}'
                     ) from None
-                count(payload, f'the message at byte {at}')
+                count(True, payload, f'the message at byte {at}')
             salvage.messages.append((channel_id, log_time, payload))
         elif opcode == _CHUNK and not in_chunk:
             salvage.chunks += 1
             kept = len(salvage.messages)
             try:
-                inner, _ = _chunk_records(body, salvage.chunks, at, limits)
-                count(inner, f'chunk {salvage.chunks} at byte {at}')
+                inner, _, packed = _chunk_records(body, salvage.chunks, at, limits)
+                count(packed, inner, f'chunk {salvage.chunks} at byte {at}')
                 records(inner, 0, True)
             except _Damaged:
                 del salvage.messages[kept:]

@@ -27,7 +27,7 @@ import pytest
 import zstandard
 from bag_helpers import BAGS, copy_bag, recorded_messages
 from mcap.reader import make_reader
-from mcap.writer import Writer
+from mcap.writer import CompressionType, Writer
 
 from graph_opt.commands.entry_points import main
 from graph_opt.core.base.errors import BagError, ParseError
@@ -215,6 +215,24 @@ def test_a_chunk_bomb_is_refused_naming_the_file_and_chunk(
         salvage_mcap(path, limits=SMALL)
     with pytest.raises(BagLimitError, match=re.escape(str(path))):
         BagReader(path, limits=SMALL).open()
+
+
+def test_chunks_each_within_bounds_but_too_many_in_all_are_refused(tmp_path: Path) -> None:
+    path = tmp_path / 'many.mcap'
+    with path.open('wb') as stream:
+        writer = Writer(stream, chunk_size=MiB, compression=CompressionType.ZSTD)
+        writer.start('ros2', 'many')
+        schema = writer.register_schema('std_msgs/msg/String', 'ros2msg', b'string data')
+        channel = writer.register_channel('/chatter', 'cdr', schema)
+        for time in range(10):
+            writer.add_message(channel, time, bytes(MiB // 2), time)
+        writer.finish()
+    limits = ReadLimits(max_chunk_bytes=2 * MiB, max_total_bytes=4 * MiB)
+    with pytest.raises(
+        BagLimitError, match=r'chunk \d+ at byte \d+: the bag decompresses to more'
+    ):
+        salvage_mcap(path, limits=limits)
+    assert len(salvage_mcap(path, limits=ReadLimits(2 * MiB, 6 * MiB)).messages) == 10
 
 
 def test_file_and_message_compressed_bombs_are_refused(tmp_path: Path) -> None:
