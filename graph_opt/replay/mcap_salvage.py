@@ -39,7 +39,7 @@ from graph_opt.replay.limits import (
 MCAP_MAGIC = b'\x89MCAP0\r\n'
 
 _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-_DATA_END = 0x0F
+_CHUNK_INDEX, _DATA_END = 0x08, 0x0F
 
 
 @dataclass(frozen=True)
@@ -220,10 +220,12 @@ def _chunk_records(
     return records, whole, compression != ''
 
 
-def _summary_problem(data: bytes, start: int) -> str | None:
+def _summary_problem(data: bytes, start: int, chunk_offsets: set[int]) -> str | None:
     """What is wrong with the records after the data section (from byte ``start``), else
-    ``None``: each must fit in the file, the last be the footer followed by the magic, and the
-    footer's ``summary_crc`` (when set) match."""
+    ``None``: each must fit in the file, the last be the footer followed by the magic, the
+    footer's ``summary_start`` be ``start`` (or 0) and its ``summary_crc`` (when set) match, and
+    every chunk index name a chunk of the data section (``chunk_offsets``): rosbags reads the
+    chunks the summary names, which must be those checked."""
     at = start
     footer = len(data) - len(MCAP_MAGIC) - 29
     if footer < start or not data.endswith(MCAP_MAGIC) or data[footer] != _FOOTER:
@@ -231,16 +233,20 @@ def _summary_problem(data: bytes, start: int) -> str | None:
     while at < footer:
         if at + 9 > footer:
             return f'the summary record at byte {at} is cut short'
-        at += 9 + int.from_bytes(data[at + 1 : at + 9], 'little')
+        length = int.from_bytes(data[at + 1 : at + 9], 'little')
+        if data[at] == _CHUNK_INDEX and at + 9 + 24 <= footer:
+            offset = int.from_bytes(data[at + 9 + 16 : at + 9 + 24], 'little')
+            if offset not in chunk_offsets:
+                return f'the chunk index at byte {at} names no chunk (byte {offset})'
+        at += 9 + length
     if at != footer:
         return f'the summary records overrun the footer (byte {at}, footer at {footer})'
     summary_start = int.from_bytes(data[footer + 9 : footer + 17], 'little')
     crc = int.from_bytes(data[footer + 25 : footer + 29], 'little')
-    if summary_start and crc:
-        if not start <= summary_start <= footer:
-            return f'the footer names a summary at byte {summary_start}, outside the file'
-        if zlib.crc32(data[summary_start : footer + 25]) != crc:
-            return 'summary CRC mismatch'
+    if summary_start not in (0, start):
+        return f'the footer names a summary at byte {summary_start}, not {start}'
+    if summary_start and crc and zlib.crc32(data[summary_start : footer + 25]) != crc:
+        return 'summary CRC mismatch'
     return None
 
 
@@ -319,6 +325,7 @@ def salvage_mcap(
     if not data.startswith(MCAP_MAGIC):
         raise ValueError('not an MCAP file (bad magic)')
     schemas: dict[int, tuple[str, str]] = {}
+    chunk_offsets: set[int] = set()
 
     def count(packed: bool, block: bytes, where: str) -> None:
         """Add a decompressed block (``packed``: it was compressed) to the bag's total; past
@@ -396,6 +403,7 @@ def salvage_mcap(
             salvage.messages.append((channel_id, log_time, payload))
         elif opcode == _CHUNK and not in_chunk:
             salvage.chunks += 1
+            chunk_offsets.add(at)
             kept = len(salvage.messages)
             try:
                 inner, _, packed = _chunk_records(body, salvage.chunks, at, limits)
@@ -428,7 +436,7 @@ def salvage_mcap(
     except StopIteration as end:
         at = int(end.args[0])
         salvage.summary_problem = _summary_problem(
-            data, at + 9 + int.from_bytes(data[at + 1 : at + 9], 'little')
+            data, at + 9 + int.from_bytes(data[at + 1 : at + 9], 'little'), chunk_offsets
         )
         return salvage
     except _Incomplete as cut:

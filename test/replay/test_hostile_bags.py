@@ -441,3 +441,24 @@ def test_a_recursive_embedded_definition_is_refused_naming_the_topic(
         'std_msgs/msg/MultiArrayLayout); refused'
     )
     assert f'{bag}: topic /pose_graph/' in line
+
+
+def test_a_chunk_index_naming_no_chunk_is_not_followed(
+    tmp_path: Path, plain: ReplayResult
+) -> None:
+    bag = tmp_path / 'index'
+    shutil.copytree(BAGS / BAG, bag)
+    mcap = bag / f'{BAG}.mcap'
+    data = bytearray(mcap.read_bytes())
+    footer = len(data) - len(MCAP_MAGIC) - 29
+    summary_start = int.from_bytes(data[footer + 9 : footer + 17], 'little')
+    at = summary_start
+    while data[at] != 0x08:  # the first chunk index record
+        at += 9 + int.from_bytes(data[at + 1 : at + 9], 'little')
+    offset = int.from_bytes(data[at + 25 : at + 33], 'little')
+    data[at + 25 : at + 33] = (offset + 100).to_bytes(8, 'little')  # into the chunk's data
+    data[footer + 25 : footer + 29] = bytes(4)  # no summary CRC to give it away
+    mcap.write_bytes(data)
+    problem = salvage_mcap(mcap).summary_problem
+    assert problem == f'the chunk index at byte {at} names no chunk (byte {offset + 100})'
+    assert_same_replay(replay(bag), plain)
