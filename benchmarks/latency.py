@@ -135,11 +135,9 @@ def measure(
     received = [e[0] - p for e, p in zip(events, bench.published[-repeat:], strict=True)]
     server_scoring = [e[1] for e in events]
 
-    import yaml
+    from graph_opt.ros.safe_yaml import load_yaml
 
-    settings = settings_from_parameters(
-        yaml.safe_load(PARAMS_FILE.read_text())['/**']['ros__parameters']
-    )
+    settings = settings_from_parameters(load_yaml(PARAMS_FILE)['/**']['ros__parameters'])
     scoring = []
     for _ in range(min(repeat, 5)):
         start = time.perf_counter()
