@@ -13,7 +13,9 @@ The bounds (:class:`ReadLimits`):
   (rosbag2 writes chunks of 768 KiB, the mcap library of 1 MiB; a message larger than a chunk
   has one of its own);
 * ``max_total_bytes`` (1 GiB): everything decompressed while reading one bag (the reading holds
-  a bag's messages in memory).
+  a bag's messages in memory);
+* ``max_records`` (2,000,000): MCAP records read in one bag, those inside chunks too (a few KB of
+  zstd inflate to millions of 9-byte records, each a Python object and a few microseconds).
 """
 
 from __future__ import annotations
@@ -37,10 +39,13 @@ class ReadLimits:
         One MCAP chunk, or one message of rosbag2's per-message compression, uncompressed.
     max_total_bytes
         Everything decompressed while reading one bag (chunks, messages, a compressed file).
+    max_records
+        MCAP records read in one bag (inside chunks too).
     """
 
     max_chunk_bytes: int = 256 * 1024 * 1024
     max_total_bytes: int = 1024 * 1024 * 1024
+    max_records: int = 2_000_000
 
 
 #: The defaults.

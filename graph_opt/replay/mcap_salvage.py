@@ -68,6 +68,8 @@ class Salvage:
     summary_problem: str | None = None
     #: Bytes decompressed while reading (chunks, messages, a compressed file).
     decompressed: int = 0
+    #: Records read (those inside chunks too).
+    records: int = 0
 
 
 def zstd_prefix(data: bytes, bound: int = DEFAULT_READ_LIMITS.max_total_bytes) -> bytes:
@@ -349,6 +351,13 @@ def salvage_mcap(
         view = _Fields(block, offset)
         while view.offset < view.end:
             at = view.offset
+            salvage.records += 1
+            if salvage.records > limits.max_records:
+                where = f'chunk {salvage.chunks}' if in_chunk else f'byte {at}'
+                raise _OverLimit(
+                    f'{where}: more than max_records {limits.max_records} records (the reading '
+                    'holds them in memory)'
+                )
             opcode, length = view.uint(1), view.uint(8)
             if view.offset + length > view.end:
                 if opcode == _CHUNK and not in_chunk:

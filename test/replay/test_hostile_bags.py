@@ -462,3 +462,12 @@ def test_a_chunk_index_naming_no_chunk_is_not_followed(
     problem = salvage_mcap(mcap).summary_problem
     assert problem == f'the chunk index at byte {at} names no chunk (byte {offset + 100})'
     assert_same_replay(replay(bag), plain)
+
+
+def test_a_chunk_of_millions_of_tiny_records_is_refused(tmp_path: Path) -> None:
+    inner = (bytes([0x80]) + bytes(8)) * 100_000  # unknown opcode, empty: 9 bytes each
+    stored = zstandard.ZstdCompressor().compress(inner)
+    path = one_chunk_mcap(tmp_path / 'tiny.mcap', stored, len(inner), 'zstd')
+    with pytest.raises(BagLimitError, match='chunk 1: more than max_records 50000 records'):
+        salvage_mcap(path, limits=ReadLimits(max_records=50_000))
+    assert salvage_mcap(path, limits=ReadLimits(max_records=200_000)).stop_reason is None
