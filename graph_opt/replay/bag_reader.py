@@ -250,6 +250,7 @@ class BagReader:
             EOFError,
             UnicodeError,
             MemoryError,  # a damaged length in a summary the salvage did not catch
+            OverflowError,  # the same, beyond an index-sized integer
             sqlite3.Error,
         )
         notes: list[str] = []
