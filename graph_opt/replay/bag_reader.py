@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import sqlite3
+import struct
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -251,6 +252,7 @@ class BagReader:
             UnicodeError,
             MemoryError,  # a damaged length in a summary the salvage did not catch
             OverflowError,  # the same, beyond an index-sized integer
+            struct.error,  # a summary record too short for its fields
             sqlite3.Error,
         )
         notes: list[str] = []
