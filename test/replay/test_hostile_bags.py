@@ -471,3 +471,25 @@ def test_a_chunk_of_millions_of_tiny_records_is_refused(tmp_path: Path) -> None:
     with pytest.raises(BagLimitError, match='chunk 1: more than max_records 50000 records'):
         salvage_mcap(path, limits=ReadLimits(max_records=50_000))
     assert salvage_mcap(path, limits=ReadLimits(max_records=200_000)).stop_reason is None
+
+
+def test_a_changed_byte_in_the_summary_is_read_around_or_one_line(tmp_path: Path) -> None:
+    source = copy_bag(BAGS / BAG, tmp_path / 'source')
+    (mcap,) = source.glob('*.mcap')
+    data = mcap.read_bytes()
+    bag = tmp_path / 'damaged'
+    outcomes = {'read': 0, 'refused': 0}
+    for at in range(len(data) - 210, len(data) - len(MCAP_MAGIC) - 29, 5):  # summary records
+        shutil.rmtree(bag, ignore_errors=True)
+        shutil.copytree(source, bag)
+        damaged = bytearray(data)
+        damaged[at] ^= 0xFF
+        (bag / mcap.name).write_bytes(damaged)
+        try:
+            with BagReader(bag) as reader:
+                assert sum(1 for _ in reader.messages()) == 43
+            outcomes['read'] += 1
+        except BagError as exc:  # anything else fails the test
+            assert '\n' not in str(exc)
+            outcomes['refused'] += 1
+    assert outcomes['read'] > 0
