@@ -12,14 +12,35 @@ from __future__ import annotations
 
 import contextlib
 import sqlite3
+import struct
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from graph_opt.core.base.errors import BagError
+from graph_opt.replay.bag_checks import (
+    check_compressed_sqlite3,
+    check_definitions,
+    check_metadata,
+    compression_mode,
+    count_differences,
+    storage_differences,
+)
+from graph_opt.replay.limits import DEFAULT_READ_LIMITS, BagLimitError, ReadLimits
 from graph_opt.replay.mcap_salvage import Salvage
 from graph_opt.ros.engine import INPUTS, InputKind
+from graph_opt.ros.message_definitions import complete_types
+
+__all__ = [
+    'BagContents',
+    'BagFault',
+    'BagMessage',
+    'BagReader',
+    'compression_mode',
+    'normalized_topic',
+    'parse_remap',
+]
 
 
 def normalized_topic(name: str) -> str:
@@ -76,6 +97,9 @@ class BagContents:
     inputs: dict[str, tuple[str, str, int]] = field(default_factory=dict)
     #: ``bag topic -> (msgtype, count)`` of every other topic.
     others: dict[str, tuple[str, int]] = field(default_factory=dict)
+    #: What the reading noticed and worked around, one line each (QoS in ``metadata.yaml``
+    #: that differs from the storage's, messages of undefined channels).
+    notes: list[str] = field(default_factory=list)
 
     @property
     def input_message_count(self) -> int:
@@ -109,6 +133,11 @@ class BagFault(BagError):
             else (f'after {read} input messages (last at {last_timestamp_ns} ns)')
         )
         super().__init__(f'{path}: corrupt or truncated, {where}: {reason}')
+
+
+def _completed_note(path: Path, added: list[str]) -> str:
+    shown = ', '.join(added[:5]) + (f' and {len(added) - 5} more' if len(added) > 5 else '')
+    return f'{path}: the message definitions recorded lack {shown}; taken from ROS 2 Jazzy'
 
 
 class _Salvaged(Exception):
@@ -147,25 +176,6 @@ def _storage_of(path: Path) -> str:
     return _STORAGE_SUFFIXES.get(_storage_suffix(path), '?')
 
 
-def compression_mode(path: Path) -> str | None:
-    """rosbag2's ``compression_mode`` of a bag directory (``file`` or ``message``), or ``None``.
-
-    Read from ``metadata.yaml``; a single storage file, a bag without metadata or with mode
-    ``none`` gives ``None``.
-    """
-    import yaml
-
-    metadata = path / 'metadata.yaml'
-    if not metadata.is_file():
-        return None
-    try:
-        info = yaml.safe_load(metadata.read_text(encoding='utf-8'))['rosbag2_bagfile_information']
-        mode = str(info.get('compression_mode') or '').lower()
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError, AttributeError):
-        return None
-    return mode if mode in ('file', 'message') else None
-
-
 class BagReader:
     """The input messages of a rosbag2 bag (directory, ``.mcap`` or ``.db3``).
 
@@ -179,19 +189,28 @@ class BagReader:
     inputs_only
         Read only the server's input topics, and require a graph and a candidate topic (the
         default, for replay). ``False`` reads every topic (for playback) and checks nothing.
+    limits
+        The bounds of decompression (:mod:`graph_opt.replay.limits`).
 
     Raises
     ------
     BagError
         On :meth:`open`: the bag does not exist or cannot be opened, a remapped topic is not in
         it, an input topic has another message type than the server's, the bag has no graph
-        topic or no candidate topic.
+        topic or no candidate topic, its ``metadata.yaml`` is refused
+        (:mod:`graph_opt.ros.safe_yaml`), an embedded message definition contains itself;
+        :class:`~graph_opt.replay.limits.BagLimitError`: it decompresses beyond ``limits``.
     """
 
     def __init__(
-        self, path: Path | str, remap: Mapping[str, str] | None = None, inputs_only: bool = True
+        self,
+        path: Path | str,
+        remap: Mapping[str, str] | None = None,
+        inputs_only: bool = True,
+        limits: ReadLimits = DEFAULT_READ_LIMITS,
     ) -> None:
         self.path = Path(path)
+        self.limits = limits
         self.remap = dict(remap or {})
         self.inputs_only = inputs_only
         #: Connection id -> whether the recorder offered transient local (if it recorded QoS).
@@ -232,10 +251,17 @@ class BagReader:
             EOFError,
             UnicodeError,
             MemoryError,  # a damaged length in a summary the salvage did not catch
+            OverflowError,  # the same, beyond an index-sized integer
+            struct.error,  # a summary record too short for its fields
             sqlite3.Error,
         )
-        self._check_metadata()
+        notes: list[str] = []
+        check_metadata(self.path)
+        if self.path.is_dir() and _storage_of(self.path) == 'sqlite3':
+            check_compressed_sqlite3(self.path, compression_mode(self.path), self.limits)
         self._check_mcap()
+        if self._checked is not None:
+            check_definitions(self.path, self._checked.channels.values())
         try:
             if self._salvage is not None:
                 raise _Salvaged
@@ -243,10 +269,25 @@ class BagReader:
             reader.open()
         except _Salvaged:
             pass
+        except RecursionError:
+            raise BagError(
+                f'{self.path}: a message definition contains itself or nests too deeply; refused'
+            ) from None
+        except KeyError as exc:  # rosbags: a recorded definition uses a type it does not define
+            if self._checked is None or self._checked.stop_reason is not None:
+                raise BagError(
+                    f'{self.path}: cannot open the bag: the message definitions recorded lack '
+                    f'{_first_line(exc)[:80]}'
+                ) from None
+            self._salvage = self._checked
+            self._salvage_typestore = None
         except errors as exc:
             self._salvage_or_raise(f'cannot open the bag: {_first_line(exc)}')
         else:
             self._reader = reader
+            added = complete_types(reader.typestore)
+            if added:
+                notes.append(_completed_note(self.path, added))
             topics = {
                 name: (str(info.msgtype), info.msgcount, [c.id for c in info.connections])
                 for name, info in reader.topics.items()
@@ -258,7 +299,19 @@ class BagReader:
                         p.durability.name == 'TRANSIENT_LOCAL' for p in profiles
                     )
             start, end = (reader.start_time, reader.end_time) if reader.message_count else (0, 0)
+            differences = storage_differences(reader)
+            differences = differences or count_differences(self.path, topics, self._checked)
+            if differences:
+                self._read_storage_instead(reader, errors)
+                notes.extend(differences)
         if self._salvage is not None:
+            try:
+                self._salvage_typestore, added = self._salvaged_typestore()
+            except Exception:  # a definition that does not parse: said when a message is decoded
+                self._salvage_typestore = None
+            else:
+                if added:
+                    notes.append(_completed_note(self.path, added))
             topics = self._salvaged_topics()
             stamps = [t for _, t, _ in self._salvage.messages] or [0]
             start, end = min(stamps), max(stamps) + 1
@@ -267,33 +320,49 @@ class BagReader:
         except BagError:
             self.close()
             raise
+        self.contents.notes.extend(notes)
+        if self._salvage is not None:
+            channels = self._salvage.channels
+            undefined = sum(1 for m in self._salvage.messages if m[0] not in channels)
+            if undefined:
+                self.contents.notes.append(
+                    f'{self.path}: {undefined} messages of undefined channels not read'
+                )
         return self.contents
+
+    def _read_storage_instead(self, reader: Any, errors: tuple[type[BaseException], ...]) -> None:
+        """Read the storage file record by record (:attr:`_salvage`) instead of with rosbags,
+        whose rosbag2 reader drops the messages of a connection whose QoS or type in
+        ``metadata.yaml`` differs from the storage's; connections are then matched by topic."""
+        from graph_opt.replay.sqlite_salvage import salvage_sqlite3
+
+        qos_by_topic = {
+            c.topic: getattr(c.ext, 'offered_qos_profiles', None) or [] for c in reader.connections
+        }
+        if self._checked is None:
+            database = self._sqlite3_file()
+            if database is None:
+                return
+            try:
+                self._checked = salvage_sqlite3(database)
+            except errors as exc:
+                raise BagError(f'{self.path}: cannot open the bag: {_first_line(exc)}') from None
+        self.close()
+        self._salvage = self._checked
+        self._salvage_typestore = None
+        self.latched = {
+            channel.id: any(
+                p.durability.name == 'TRANSIENT_LOCAL' for p in qos_by_topic.get(channel.topic, [])
+            )
+            for channel in self._salvage.channels.values()
+            if qos_by_topic.get(channel.topic)
+        }
 
     def _mcap_file(self) -> Path | None:
         if self.path.is_file():
             return self.path if _storage_suffix(self.path) == '.mcap' else None
         files = sorted(p for p in self.path.iterdir() if _storage_suffix(p) == '.mcap')
         return files[0] if len(files) == 1 else None
-
-    def _check_metadata(self) -> None:
-        """One line naming ``metadata.yaml`` when it is not UTF-8 YAML (rosbags' error spans
-        several lines or is a UnicodeDecodeError)."""
-        import yaml
-
-        metadata = self.path / 'metadata.yaml'
-        if not metadata.is_file():
-            return
-        try:
-            document = yaml.safe_load(metadata.read_bytes().decode('utf-8'))
-        except (UnicodeDecodeError, yaml.YAMLError, RecursionError) as exc:
-            reason = 'not UTF-8' if isinstance(exc, UnicodeDecodeError) else 'not YAML'
-        else:
-            if isinstance(document, dict) and 'rosbag2_bagfile_information' in document:
-                return
-            reason = 'no rosbag2_bagfile_information'
-        storage = sorted(p.name for p in self.path.iterdir() if p.suffix in ('.mcap', '.db3'))
-        hint = f'; replay the storage file itself ({storage[0]})' if storage else ''
-        raise BagError(f'{metadata}: {reason}{hint}')
 
     def _check_mcap(self) -> None:
         """Read an MCAP storage record by record, checking its CRCs (rosbags checks none);
@@ -303,8 +372,12 @@ class BagReader:
             return
         if self._mcap_file() is None:
             return
-        with contextlib.suppress(BagError):
+        try:
             self._salvage_or_raise('')
+        except BagLimitError:
+            raise
+        except BagError:
+            pass
         if self._salvage is None and self._checked is not None:
             if self._checked.summary_problem is not None:
                 # The data section is whole; rosbags would read the damaged summary (and may
@@ -324,7 +397,7 @@ class BagReader:
         else:
             per_message = self.path.is_dir() and compression_mode(self.path) == 'message'
             try:
-                salvage = salvage_mcap(mcap, zstd_message if per_message else None)
+                salvage = salvage_mcap(mcap, zstd_message if per_message else None, self.limits)
             except (OSError, ValueError):
                 raise BagError(f'{self.path}: {reason}') from None
         self._checked = salvage
@@ -463,25 +536,32 @@ class BagReader:
             yield channel_id, channel.topic, channel.msgtype, timestamp, rawdata
             read += 1
             last = timestamp
-        raise BagFault(self.path, read, last, str(self._salvage.stop_reason))
+        if self._salvage.stop_reason is not None:  # else read in full (metadata differences)
+            raise BagFault(self.path, read, last, self._salvage.stop_reason)
+
+    def _salvaged_typestore(self) -> tuple[Any, list[str]]:
+        """The types of the salvaged channels' definitions (the Jazzy types for a sqlite3 bag
+        without them), completed from Jazzy; and the names so added."""
+        from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+        from graph_opt.ros.message_definitions import jazzy_typestore
+
+        assert self._salvage is not None
+        channels = self._salvage.channels.values()
+        if all(c.msgdef for c in channels):
+            typestore = get_typestore(Stores.EMPTY)
+        else:  # a sqlite3 bag without message definitions: the Jazzy types
+            typestore = jazzy_typestore()
+        for channel in channels:
+            if channel.msgdef:
+                typestore.register(get_types_from_msg(channel.msgdef, channel.msgtype))
+        return typestore, complete_types(typestore)
 
     def _deserialize(self, rawdata: bytes, msgtype: str) -> Any:
         if self._salvage is None:
             return self._reader.deserialize(rawdata, msgtype)
         if self._salvage_typestore is None:
-            from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-            from graph_opt.ros.message_definitions import jazzy_typestore
-
-            channels = self._salvage.channels.values()
-            if all(c.msgdef for c in channels):
-                typestore = get_typestore(Stores.EMPTY)
-            else:  # a sqlite3 bag without message definitions: the Jazzy types
-                typestore = jazzy_typestore()
-            for channel in channels:
-                if channel.msgdef:
-                    typestore.register(get_types_from_msg(channel.msgdef, channel.msgtype))
-            self._salvage_typestore = typestore
+            self._salvage_typestore, _ = self._salvaged_typestore()
         return self._salvage_typestore.deserialize_cdr(rawdata, msgtype)
 
     def messages(self) -> Iterator[BagMessage]:
