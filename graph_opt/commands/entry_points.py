@@ -140,10 +140,21 @@ def _discard_stdout() -> None:
         pass
 
 
-def one_line(text: str, limit: int = 300) -> str:
-    """The first line of ``text``, cut to ``limit`` characters."""
+def one_line(text: str, limit: int = 400) -> str:
+    """The first line of ``text``, cut to ``limit`` characters in its middle.
+
+    A message names where first (file, topic) and what last (the reason): both are kept.
+
+    Examples
+    --------
+    >>> one_line('a.g2o:3: ' + 'x' * 500 + ': refused', limit=40)
+    'a.g2o:3: xxxxxxxx ... xxxxxxxxx: refused'
+    """
     line = text.strip().splitlines()[0] if text.strip() else text
-    return line if len(line) <= limit else line[: limit - 3] + '...'
+    if len(line) <= limit:
+        return line
+    head = (limit - 5) // 2
+    return line[:head] + ' ... ' + line[len(line) - (limit - 5 - head) :]
 
 
 def _main_with(command: str) -> int:
