@@ -8,7 +8,9 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*']),
-    package_data={package_name: ['py.typed', 'data/*.g2o']},
+    package_data={
+        package_name: ['py.typed', 'data/*.g2o', 'data/maps/*.yaml', 'data/maps/*.pgm']
+    },
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

@@ -1,0 +1,107 @@
+"""Make the bundled floor plans of graph_opt/data/maps/ (map_server YAML + binary PGM).
+
+Each plan is solid rock with free rectangles carved out (rooms, corridors, doors), so walls are
+what is left between them (at least 0.2 m thick). Deterministic: running it again writes the
+same bytes.
+
+    .venv/bin/python scripts/make_maps.py [--out graph_opt/data/maps]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from graph_opt.core.grid.world import write_map
+
+RESOLUTION = 0.1
+Rect = tuple[float, float, float, float]
+
+
+def carve(size: tuple[float, float], rects: list[Rect]) -> np.ndarray:
+    """Occupied cells of a ``size`` (metres) plan whose free space is ``rects``."""
+    w, h = (int(round(v / RESOLUTION)) for v in size)
+    occupied = np.ones((h, w), dtype=bool)
+    for x0, y0, x1, y1 in rects:
+        c0, c1 = int(round(x0 / RESOLUTION)), int(round(x1 / RESOLUTION))
+        r0, r1 = int(round(y0 / RESOLUTION)), int(round(y1 / RESOLUTION))
+        occupied[r0:r1, c0:c1] = False
+    return occupied
+
+
+def rooms_20m() -> tuple[tuple[float, float], list[Rect]]:
+    """20 x 14 m: a corridor, three rooms on each side, two of them joined (one loop)."""
+    rects: list[Rect] = [(0.5, 6.0, 19.5, 8.0)]  # corridor
+    for i in range(3):
+        x0 = 0.5 + i * 6.4
+        rects.append((x0, 0.5, x0 + 6.0, 5.8))  # south rooms
+        rects.append((x0, 8.2, x0 + 6.0, 13.5))  # north rooms
+        rects.append((x0 + 2.5, 5.7, x0 + 3.5, 6.1))  # south doors
+        rects.append((x0 + 2.5, 7.9, x0 + 3.5, 8.3))  # north doors
+    rects.append((6.4, 10.0, 6.98, 11.0))  # north rooms 0-1 joined: a loop
+    return (20.0, 14.0), rects
+
+
+def office_40m() -> tuple[tuple[float, float], list[Rect]]:
+    """40 x 30 m: a ring corridor round a central block of two rooms, offices outside it."""
+    rects: list[Rect] = [
+        (6.0, 6.0, 34.0, 8.0),
+        (6.0, 22.0, 34.0, 24.0),  # ring: south and north
+        (6.0, 6.0, 8.0, 24.0),
+        (32.0, 6.0, 34.0, 24.0),  # ring: west and east
+        (8.3, 8.3, 19.8, 21.7),
+        (20.2, 8.3, 31.7, 21.7),  # central rooms
+        (13.0, 7.9, 14.2, 8.4),
+        (26.0, 21.6, 27.2, 22.1),  # their doors to the ring
+        (19.7, 14.0, 20.3, 15.2),  # and to each other
+    ]
+    for i in range(4):  # south and north offices
+        x0 = 6.0 + i * 7.0
+        rects += [(x0, 0.5, x0 + 6.8, 5.7), (x0 + 3.0, 5.6, x0 + 4.0, 6.1)]
+        rects += [(x0, 24.3, x0 + 6.8, 29.5), (x0 + 3.0, 23.9, x0 + 4.0, 24.4)]
+    rects += [(0.5, 0.5, 5.7, 24.0), (5.6, 14.0, 6.1, 15.2)]  # west hall, door to the ring
+    rects += [(5.6, 2.0, 6.1, 3.2)]  # and to the first south office: a second loop
+    rects += [(34.3, 6.0, 39.5, 29.5), (33.9, 14.0, 34.4, 15.2)]  # east hall
+    rects += [(33.9, 26.0, 34.4, 27.2)]  # and to the last north office: a third loop
+    return (40.0, 30.0), rects
+
+
+def wing_56m() -> tuple[tuple[float, float], list[Rect]]:
+    """56 x 20 m: two parallel corridors joined at both ends and the middle (two loops)."""
+    rects: list[Rect] = [
+        (1.0, 4.0, 55.0, 6.0),
+        (1.0, 14.0, 55.0, 16.0),  # corridors
+        (1.0, 6.0, 3.0, 14.0),
+        (53.0, 6.0, 55.0, 14.0),
+        (27.0, 6.0, 29.0, 14.0),  # links
+    ]
+    for i in range(6):
+        x0 = 3.3 + i * 7.9 if i < 3 else 29.3 + (i - 3) * 8.0
+        rects += [(x0, 6.3, x0 + 7.4, 13.7)]  # rooms between the corridors
+        door_y = (5.9, 6.4) if i % 2 == 0 else (13.6, 14.1)
+        rects += [(x0 + 3.0, door_y[0], x0 + 4.2, door_y[1])]
+    for i in range(5):  # rooms south of the south corridor and north of the north one
+        x0 = 2.0 + i * 10.8
+        rects += [(x0, 0.5, x0 + 10.4, 3.7), (x0 + 4.5, 3.6, x0 + 5.7, 4.1)]
+        rects += [(x0, 16.3, x0 + 10.4, 19.5), (x0 + 4.5, 15.9, x0 + 5.7, 16.4)]
+    return (56.0, 20.0), rects
+
+
+PLANS = {'rooms_20m': rooms_20m, 'office_40m': office_40m, 'wing_56m': wing_56m}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--out', type=Path, default=Path('graph_opt/data/maps'))
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    for name, plan in PLANS.items():
+        size, rects = plan()
+        path = write_map(args.out / f'{name}.yaml', carve(size, rects), RESOLUTION)
+        print(f'{path}: {size[0]:g} x {size[1]:g} m, {len(rects)} free rectangles')
+
+
+if __name__ == '__main__':
+    main()
