@@ -80,6 +80,10 @@ class RuleWeights:
                 raise GraphOptError(f'{name} must be finite and >= 0, got {value!r}')
 
 
+#: The default weights (explore_lite's scales, ``utility_scale`` 10).
+DEFAULT_WEIGHTS = RuleWeights()
+
+
 @dataclass(frozen=True)
 class GoalChoice:
     """A decision: the index picked, every candidate's cost, and the rule that decided.
@@ -114,7 +118,7 @@ def _vector(name: str, values: npt.ArrayLike) -> FloatArray:
 
 
 def baseline_costs(
-    distances: npt.ArrayLike, sizes: npt.ArrayLike, weights: RuleWeights = RuleWeights()
+    distances: npt.ArrayLike, sizes: npt.ArrayLike, weights: RuleWeights = DEFAULT_WEIGHTS
 ) -> FloatArray:
     """explore_lite's ``potential_scale * distance - gain_scale * size`` per candidate.
 
@@ -164,7 +168,7 @@ def goal_costs(
     distances: npt.ArrayLike,
     sizes: npt.ArrayLike,
     utilities: npt.ArrayLike | None = None,
-    weights: RuleWeights = RuleWeights(),
+    weights: RuleWeights = DEFAULT_WEIGHTS,
 ) -> tuple[FloatArray, FloatArray]:
     """The costs of the candidates under ``rule``, and the normalised utilities used.
 
@@ -190,7 +194,7 @@ def choose_goal(
     distances: npt.ArrayLike,
     sizes: npt.ArrayLike,
     utilities: npt.ArrayLike | None = None,
-    weights: RuleWeights = RuleWeights(),
+    weights: RuleWeights = DEFAULT_WEIGHTS,
 ) -> GoalChoice:
     """Pick the candidate of lowest cost under ``rule`` (the first of equal ones).
 
