@@ -37,6 +37,7 @@ setup(
             'experiment = graph_opt.commands.entry_points:experiment_main',
             'replay = graph_opt.commands.entry_points:replay_main',
             'utility_server = graph_opt.ros.utility_server:main',
+            'explorer = graph_opt.ros.explorer:main',
         ],
     },
 )

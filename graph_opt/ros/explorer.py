@@ -1,0 +1,630 @@
+"""``explorer``: frontier exploration for a ROS 2 stack (slam_toolbox + nav2), goals by graph_opt.
+
+A drop-in for explore_lite (m-explore-ros2) that asks ``utility_server`` how each frontier's path
+would make the pose graph more certain. On ``map`` (nav_msgs/OccupancyGrid, transient local, as
+slam_toolbox publishes it) it finds the frontiers and plans a path to each over free space
+inflated by the robot radius (:func:`graph_opt.core.loop.frontier_goals.plan_candidates`),
+sends the paths as one batch on ``candidate_paths``, takes the answer with the batch's stamp
+(``candidate_utilities`` and ``candidate_utilities/status``, see docs/utility_server.md),
+picks the goal by the rule (:mod:`graph_opt.core.loop.goal_rule`) and publishes it on
+``goal_pose`` (what nav2's bt_navigator takes) with the chosen path on ``explore/path``. A goal
+it makes no progress to for ``progress_timeout`` is blacklisted; ``explore/resume`` (Bool)
+pauses and resumes; without an answer within ``server_timeout`` it decides by the baseline rule
+and says so; with no reachable frontier left it stops and says so on ``explore/status`` and
+``/diagnostics``. See docs/explorer.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import OccupancyGrid, Path
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool, ColorRGBA, Float64MultiArray, String
+from visualization_msgs.msg import Marker, MarkerArray
+
+from graph_opt.core.base.errors import GraphOptError
+from graph_opt.core.grid.planning import GridError
+from graph_opt.core.loop.frontier_goals import (
+    CandidatePlan,
+    ProgressMonitor,
+    goal_on_frontier,
+    plan_candidates,
+)
+from graph_opt.core.loop.goal_rule import GoalRule, choose_goal
+from graph_opt.ros import conversions, startup
+from graph_opt.ros.conversions.grids import (
+    OccupancyGridData,
+    grid_from_occupancy,
+    latest_marker_vertex,
+    latest_vertex_pose,
+    pose_from_pose_message,
+)
+from graph_opt.ros.explorer_parameters import (
+    EXPLORER_PARAMETER_NAMES,
+    EXPLORER_PARAMETERS,
+    ExplorerSettings,
+    PoseSource,
+    explorer_settings,
+)
+from graph_opt.ros.utility_server import descriptor
+
+NODE_NAME = 'explorer'
+#: [s] of the node clock (simulated under use_sim_time) between checks of progress and plans.
+TICK = 0.1
+#: [s] of wall time between checks of the server's answer time (scoring takes wall time).
+SERVER_CHECK = 0.05
+#: Topics: name, type, direction.
+TOPICS = (
+    ('map', 'nav_msgs/msg/OccupancyGrid', 'in'),
+    ('pose', 'geometry_msgs/msg/PoseWithCovarianceStamped', 'in'),
+    ('pose_graph/vertices', 'std_msgs/msg/Float64MultiArray', 'in'),
+    ('slam_toolbox/graph_visualization', 'visualization_msgs/msg/MarkerArray', 'in'),
+    ('candidate_utilities', 'std_msgs/msg/Float64MultiArray', 'in'),
+    ('candidate_utilities/status', 'diagnostic_msgs/msg/DiagnosticArray', 'in'),
+    ('explore/resume', 'std_msgs/msg/Bool', 'in'),
+    ('candidate_paths', 'visualization_msgs/msg/MarkerArray', 'out'),
+    ('goal_pose', 'geometry_msgs/msg/PoseStamped', 'out'),
+    ('explore/path', 'nav_msgs/msg/Path', 'out'),
+    ('explore/frontiers', 'visualization_msgs/msg/MarkerArray', 'out'),
+    ('explore/status', 'std_msgs/msg/String', 'out'),
+    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'out'),
+)
+_POINTS = 8
+
+
+def _qos(depth: int, latched: bool = False) -> QoSProfile:
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+@dataclass
+class _Pending:
+    """A batch sent to the server and not answered yet."""
+
+    sec: int
+    nanosec: int
+    sent_wall: float
+    plan: CandidatePlan
+
+    @property
+    def stamp(self) -> float:
+        return self.sec + 1e-9 * self.nanosec
+
+
+def usage(program: str = NODE_NAME) -> str:
+    """The text of ``explorer --help``."""
+    lines = [
+        f'usage: {program} [-h] [--ros-args [-p NAME:=VALUE] [--params-file FILE] ...]',
+        '',
+        'Frontier exploration: frontiers of the map, a path to each, scored by utility_server,',
+        'the goal on goal_pose (nav2). Ctrl-C or SIGTERM: exit 0; invalid parameters: exit 2.',
+        '',
+        'topics (relative to the node namespace):',
+    ]
+    lines += [f'  {d:<4} {name:<34} {msgtype}' for name, msgtype, d in TOPICS]
+    lines += ['', 'parameters (name, default, meaning):']
+    for spec in EXPLORER_PARAMETERS:
+        notes = [spec.constraints] if spec.constraints else []
+        if spec.limits is not None:
+            notes.append(f'{spec.limits[0]:g} to {spec.limits[1]:g}')
+        if spec.read_only:
+            notes.append('read-only')
+        note = f' ({"; ".join(notes)})' if notes else ''
+        lines += [f'  {spec.name:<34} {spec.default!r}', f'      {spec.description}{note}']
+    lines += ['', 'documentation: docs/explorer.md']
+    return '\n'.join(lines)
+
+
+class Explorer(Node):
+    """The explorer node (module docstring). Raises ``ValueError`` on invalid parameters."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **kwargs)
+        for spec in EXPLORER_PARAMETERS:
+            self.declare_parameter(spec.name, spec.default, descriptor(spec))
+        self._settings: ExplorerSettings = explorer_settings(self._values())
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        unknown = startup.unknown_parameters(
+            getattr(self, '_parameter_overrides', {}), EXPLORER_PARAMETER_NAMES
+        )
+        if unknown:
+            self.get_logger().warning(f'unknown parameters ignored: {", ".join(unknown)}')
+        self._types = conversions.ros_output_types()
+        self._grid: OccupancyGridData | None = None
+        self._map_changed = False
+        self._pose: tuple[float, float, float] | None = None
+        self._graph_pose: tuple[float, float, float] | None = None
+        self._state = 'waiting'
+        self._reason = 'waiting for map and pose'
+        self._pending: _Pending | None = None
+        self._probe: tuple[int, int] | None = None
+        self._server = 'unknown'
+        self._monitor = ProgressMonitor(
+            self._settings.progress_timeout,
+            self._settings.progress_min_distance,
+            self._settings.goal_tolerance,
+        )
+        self._blacklist: list[tuple[float, float]] = []
+        self._last_plan = -math.inf
+        self._replan_now = True
+        self._last_stamp = (0, 0)
+        self._counts = {'decisions': 0, 'goals': 0, 'fallbacks': 0, 'batches': 0}
+        self._last = {'decided_by': '', 'frontiers': 0, 'candidates': 0, 'fallback_reason': ''}
+        self._warned: dict[str, float] = {}
+
+        self.create_subscription(OccupancyGrid, 'map', self._on_map, _qos(1, latched=True))
+        self.create_subscription(PoseWithCovarianceStamped, 'pose', self._on_pose, 10)
+        self.create_subscription(Float64MultiArray, 'pose_graph/vertices', self._on_vertices, 1)
+        self.create_subscription(
+            MarkerArray, 'slam_toolbox/graph_visualization', self._on_graph_markers, 1
+        )
+        self.create_subscription(
+            Float64MultiArray, 'candidate_utilities', self._on_utilities, _qos(10)
+        )
+        self.create_subscription(
+            DiagnosticArray, 'candidate_utilities/status', self._on_replies, _qos(100)
+        )
+        self.create_subscription(Bool, 'explore/resume', self._on_resume, 10)
+        self._candidates_pub = self.create_publisher(MarkerArray, 'candidate_paths', _qos(10))
+        self._goal_pub = self.create_publisher(PoseStamped, 'goal_pose', _qos(1, latched=True))
+        self._path_pub = self.create_publisher(Path, 'explore/path', _qos(1, latched=True))
+        self._markers_pub = self.create_publisher(
+            MarkerArray, 'explore/frontiers', _qos(1, latched=True)
+        )
+        self._status_pub = self.create_publisher(String, 'explore/status', _qos(1, latched=True))
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_timer(TICK, self._tick)
+        self.create_timer(
+            SERVER_CHECK, self._check_server, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+        self.create_timer(self._settings.diagnostics_period, self._publish_diagnostics)
+        self.get_logger().info(
+            f'ready: rule {self._settings.rule.value}, pose from '
+            f'{self._settings.pose_source.value}, map frame {self._settings.map_frame!r}'
+        )
+
+    # ------------------------------------------------------------------ parameters
+
+    def _values(self) -> dict[str, Any]:
+        return {name: self.get_parameter(name).value for name in EXPLORER_PARAMETER_NAMES}
+
+    def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        values = self._values()
+        values.update({p.name: p.value for p in parameters if p.name in values})
+        try:
+            settings = explorer_settings(values)
+        except (ValueError, GraphOptError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._settings = settings
+        self._monitor.timeout = settings.progress_timeout
+        self._monitor.min_progress = settings.progress_min_distance
+        self._monitor.tolerance = settings.goal_tolerance
+        self._replan_now = True
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ inputs
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _warn(self, key: str, text: str, period: float = 5.0) -> None:
+        now = time.monotonic()
+        if now - self._warned.get(key, -math.inf) >= period:
+            self._warned[key] = now
+            self.get_logger().warning(text)
+
+    def _on_map(self, msg: Any) -> None:
+        try:
+            self._grid = grid_from_occupancy(msg, 'map', self._settings.map_frame)
+            self._map_changed = True
+        except GraphOptError as exc:
+            self._warn('map', f'rejected: {exc}')
+
+    def _on_pose(self, msg: Any) -> None:
+        try:
+            self._pose = pose_from_pose_message(msg, 'pose', self._settings.map_frame)
+        except GraphOptError as exc:
+            self._warn('pose', f'rejected: {exc}')
+
+    def _on_vertices(self, msg: Any) -> None:
+        try:
+            latest = latest_vertex_pose(conversions.vertices_from_multiarray(msg))
+        except GraphOptError as exc:
+            self._warn('vertices', f'rejected: {exc}')
+            return
+        if latest is not None:
+            self._graph_pose = latest[1:]
+
+    def _on_graph_markers(self, msg: Any) -> None:
+        try:
+            latest = latest_marker_vertex(msg, map_frame=self._settings.map_frame)
+        except GraphOptError as exc:
+            self._warn('markers', f'rejected: {exc}')
+            return
+        if latest is not None:
+            self._graph_pose = latest[1:]
+
+    def _robot(self) -> tuple[float, float, float] | None:
+        if self._settings.pose_source is PoseSource.POSE:
+            return self._pose
+        return self._graph_pose
+
+    def _on_resume(self, msg: Any) -> None:
+        if bool(msg.data):
+            if self._state in ('paused', 'done'):
+                self.get_logger().info('exploration resumed')
+                self._state, self._reason = 'exploring', 'resumed'
+                self._replan_now = True
+                self._monitor.pause(self._now())
+                self._publish_status()
+            return
+        if self._state == 'paused':
+            return
+        self.get_logger().info('exploration paused (explore/resume false)')
+        self._state, self._reason = 'paused', 'paused on explore/resume'
+        self._pending = None
+        robot = self._robot()
+        if self._settings.stop_on_pause and robot is not None:
+            self._send_goal(np.array([[robot[0], robot[1]]]), robot[2])
+        self._monitor.clear()
+        self._publish_status()
+
+    # ------------------------------------------------------------------ the loop
+
+    def _tick(self) -> None:
+        if self._state in ('paused', 'done') or self._pending is not None:
+            return
+        robot = self._robot()
+        if self._grid is None or robot is None:
+            self._state = 'waiting'
+            self._reason = 'waiting for ' + ' and '.join(
+                n for n, v in (('map', self._grid), ('pose', robot)) if v is None
+            )
+            return
+        self._state = 'exploring'
+        now = self._now()
+        status = self._monitor.update(robot[:2], now)
+        goal = self._monitor.goal
+        reason = ''
+        if status == ProgressMonitor.STALLED and goal is not None:
+            self._blacklist_goal(goal, f'no progress for {self._settings.progress_timeout:g} s')
+            reason = 'no progress'
+        elif status == ProgressMonitor.REACHED:
+            self._monitor.clear()
+            reason = 'goal reached'
+        elif goal is None or self._replan_now:
+            reason = 'no goal' if goal is None else 'asked'
+        elif self._map_changed and not goal_on_frontier(
+            self._grid.data,
+            self._grid.geometry,
+            goal,
+            self._settings.plan.goal_radius + self._grid.geometry.resolution,
+            self._settings.plan.occupied_threshold,
+        ):
+            reason = 'the goal left the frontier'
+        elif now - self._last_plan >= 1.0 / self._settings.planner_frequency:
+            reason = 'periodic'
+        self._map_changed = False
+        if reason:
+            self._plan(now, robot)
+
+    def _blacklist_goal(self, goal: Sequence[float], why: str) -> None:
+        self._blacklist.append((float(goal[0]), float(goal[1])))
+        self._monitor.clear()
+        self.get_logger().warning(
+            f'goal ({goal[0]:.2f}, {goal[1]:.2f}) blacklisted: {why} '
+            f'({len(self._blacklist)} blacklisted)'
+        )
+
+    def _plan(self, now: float, robot: tuple[float, float, float]) -> None:
+        assert self._grid is not None
+        self._replan_now = False
+        self._last_plan = now
+        settings = self._settings
+        try:
+            plan = plan_candidates(
+                self._grid.data,
+                self._grid.geometry,
+                robot[:2],
+                settings.plan,
+                self._blacklist,
+                settings.weights,
+            )
+        except GridError as exc:
+            self._warn('plan', f'cannot plan: {exc}')
+            return
+        for goal in plan.at_robot:
+            self._blacklist_goal(goal, 'reached, and still on the frontier')
+        self._last['frontiers'] = len(plan.frontiers)
+        self._last['candidates'] = len(plan.candidates)
+        self._publish_frontiers(plan)
+        if not plan.candidates:
+            if plan.at_robot:
+                self._replan_now = True
+                return
+            unreachable = sum(1 for f in plan.frontiers if not f.reachable)
+            self._finish(
+                f'no reachable frontier left ({len(plan.frontiers)} frontiers: {unreachable} '
+                f'unreachable, {len(plan.blacklisted)} blacklisted)'
+            )
+            return
+        if settings.rule is GoalRule.BASELINE:
+            self._decide(plan, None)
+            return
+        sec, nanosec = self._batch_stamp()
+        paths = [c.path for c in plan.candidates]
+        self._candidates_pub.publish(
+            conversions.candidates_message(
+                self._types, paths, list(range(len(paths))), settings.map_frame, (sec, nanosec)
+            )
+        )
+        self._counts['batches'] += 1
+        if self._server == 'silent':
+            self._probe = (sec, nanosec)
+            self._decide(plan, None, f'no answer within {settings.server_timeout:g} s')
+        else:
+            self._pending = _Pending(sec, nanosec, time.monotonic(), plan)
+
+    def _batch_stamp(self) -> tuple[int, int]:
+        ns = self.get_clock().now().nanoseconds
+        last = self._last_stamp[0] * 1_000_000_000 + self._last_stamp[1]
+        ns = max(ns, last + 1)
+        self._last_stamp = (ns // 1_000_000_000, ns % 1_000_000_000)
+        return self._last_stamp
+
+    def _check_server(self) -> None:
+        pending = self._pending
+        if pending is None:
+            return
+        if time.monotonic() - pending.sent_wall >= self._settings.server_timeout:
+            self._pending = None
+            self._server = 'silent'
+            self._probe = (pending.sec, pending.nanosec)
+            self._decide(
+                pending.plan, None, f'no answer within {self._settings.server_timeout:g} s'
+            )
+
+    def _on_utilities(self, msg: Any) -> None:
+        try:
+            table = conversions.utilities_from_multiarray(msg)
+        except GraphOptError as exc:
+            self._warn('utilities', f'rejected: {exc}')
+            return
+        pending = self._pending
+        if self._probe is not None and table.stamp == self._probe[0] + 1e-9 * self._probe[1]:
+            self._server, self._probe = 'answering', None
+            self.get_logger().info('utility_server answers again: graph_opt rule in use')
+        if pending is None or table.stamp != pending.stamp:
+            return
+        self._pending = None
+        self._server = 'answering'
+        criterion = self._settings.utility_criterion
+        if criterion is not None and criterion not in table.criteria:
+            self._decide(pending.plan, None, f'the answer has no {criterion.value} column')
+            return
+        column = 0 if criterion is None else table.criteria.index(criterion)
+        utilities = np.full(len(pending.plan.candidates), np.nan)
+        inside = (table.ids >= 0) & (table.ids < len(utilities))
+        utilities[table.ids[inside]] = table.utilities[inside, column]
+        self._decide(pending.plan, utilities)
+
+    def _on_replies(self, msg: Any) -> None:
+        pending = self._pending
+        if pending is None:
+            return
+        stamp = msg.header.stamp
+        if (int(stamp.sec), int(stamp.nanosec)) != (pending.sec, pending.nanosec):
+            return
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if values.get('final') == 'true' and values.get('code') != 'answered':
+                self._pending = None
+                self._server = 'answering'
+                self._decide(
+                    pending.plan,
+                    None,
+                    f'the batch was refused: {values.get("code")}: {status.message}',
+                )
+                return
+
+    def _decide(self, plan: CandidatePlan, utilities: Any, why: str = '') -> None:
+        if self._state in ('paused', 'done'):
+            return
+        settings = self._settings
+        choice = choose_goal(
+            settings.rule,
+            [c.distance for c in plan.candidates],
+            [c.size for c in plan.candidates],
+            utilities,
+            settings.weights,
+        )
+        self._counts['decisions'] += 1
+        self._last['decided_by'] = choice.rule.value
+        if choice.fallback:
+            self._counts['fallbacks'] += 1
+            self._last['fallback_reason'] = why
+            self._warn('fallback', f'graph_opt rule: {why}; deciding by the baseline rule')
+        else:
+            self._last['fallback_reason'] = ''
+        if choice.index is None:
+            return
+        chosen = plan.candidates[choice.index]
+        goal = self._monitor.goal
+        if goal is not None and float(np.hypot(*(chosen.goal - goal))) <= settings.goal_tolerance:
+            self._publish_status()
+            return
+        path = chosen.path
+        heading = math.atan2(path[-1, 1] - path[-2, 1], path[-1, 0] - path[-2, 0])
+        self._send_goal(path, heading)
+        self._monitor.start(chosen.goal, self._now())
+        self._counts['goals'] += 1
+        self._reason = (
+            f'goal ({chosen.goal[0]:.2f}, {chosen.goal[1]:.2f}): frontier of {chosen.size:.2f} m '
+            f'at {chosen.distance:.2f} m, by the {choice.rule.value} rule'
+        )
+        self.get_logger().info(self._reason)
+        self._publish_status()
+
+    def _finish(self, why: str) -> None:
+        self._state, self._reason = 'done', why
+        self._monitor.clear()
+        self.get_logger().info(f'exploration done: {why}')
+        self._publish_status()
+        self._publish_diagnostics()
+
+    # ------------------------------------------------------------------ outputs
+
+    def _header(self, msg: Any) -> None:
+        msg.header.frame_id = self._settings.map_frame
+        msg.header.stamp = self.get_clock().now().to_msg()
+
+    def _send_goal(self, path: np.ndarray, heading: float) -> None:
+        """Publish ``explore/path`` (orientations along it), then ``goal_pose`` at its end."""
+        out = Path()
+        self._header(out)
+        poses = []
+        for k, (x, y) in enumerate(path):
+            j = min(k, len(path) - 2)
+            yaw = (
+                heading
+                if len(path) < 2
+                else math.atan2(path[j + 1, 1] - path[j, 1], path[j + 1, 0] - path[j, 0])
+            )
+            pose = PoseStamped()
+            pose.header = out.header
+            pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+            pose.pose.orientation.z, pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+            poses.append(pose)
+        poses[-1].pose.orientation.z = math.sin(heading / 2)
+        poses[-1].pose.orientation.w = math.cos(heading / 2)
+        out.poses = poses
+        self._path_pub.publish(out)
+        self._goal_pub.publish(poses[-1])
+
+    def _publish_frontiers(self, plan: CandidatePlan) -> None:
+        if not self._settings.visualize:
+            return
+        assert self._grid is not None
+        geometry = self._grid.geometry
+        clear = Marker()
+        clear.action = Marker.DELETEALL
+        markers = [clear]
+        kinds = [(f, 'unreachable') for f in plan.frontiers if not f.reachable]
+        kinds += [(f, 'blacklisted') for f in plan.blacklisted]
+        kinds += [(c.frontier, 'candidate') for c in plan.candidates]
+        colours = {'candidate': (0.1, 0.8, 0.1), 'blacklisted': (0.9, 0.1, 0.1),
+                   'unreachable': (0.5, 0.5, 0.5)}  # fmt: skip
+        for k, (frontier, kind) in enumerate(kinds):
+            marker = Marker()
+            self._header(marker)
+            marker.ns, marker.id, marker.type = f'frontiers_{kind}', k, _POINTS
+            marker.pose.orientation.w = 1.0
+            marker.scale.x = marker.scale.y = geometry.resolution
+            r, g, b = colours[kind]
+            marker.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
+            marker.points = [
+                Point(x=float(x), y=float(y)) for x, y in geometry.cell_to_world(frontier.cells)
+            ]
+            markers.append(marker)
+        self._markers_pub.publish(MarkerArray(markers=markers))
+
+    def _summary(self) -> dict[str, Any]:
+        goal = self._monitor.goal
+        return {
+            'state': self._state,
+            'rule': self._settings.rule.value,
+            'decided_by': self._last['decided_by'],
+            'server': self._server if self._settings.rule is GoalRule.GRAPH_OPT else 'unused',
+            **self._counts,
+            'blacklisted': len(self._blacklist),
+            'frontiers': self._last['frontiers'],
+            'candidates': self._last['candidates'],
+            'goal': None if goal is None else [float(goal[0]), float(goal[1])],
+            'fallback_reason': self._last['fallback_reason'],
+            'reason': self._reason,
+        }
+
+    def _publish_status(self) -> None:
+        self._status_pub.publish(String(data=json.dumps(self._summary())))
+
+    def _publish_diagnostics(self) -> None:
+        summary = self._summary()
+        level = DiagnosticStatus.OK
+        message = f'{self._state}: {self._reason}'
+        if self._last['fallback_reason']:
+            level = DiagnosticStatus.WARN
+            message = f'baseline rule in use: {self._last["fallback_reason"]}'
+        elif self._state == 'waiting':
+            level = DiagnosticStatus.WARN
+        status = DiagnosticStatus(
+            level=level,
+            name=f'{self.get_fully_qualified_name()}: exploration',
+            message=message,
+            hardware_id=self.get_fully_qualified_name(),
+            values=[KeyValue(key=k, value=str(v)) for k, v in summary.items()],
+        )
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(array)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the explorer until Ctrl-C or shutdown; 2 on invalid parameters."""
+    argv = list(sys.argv if args is None else args)
+    if startup.help_requested(argv):
+        try:
+            print(usage(os.path.basename(argv[0]) if argv else NODE_NAME), flush=True)
+        except BrokenPipeError:  # `explorer --help | head`: the reader has had enough
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    try:
+        startup.check_params_files(argv)
+    except GraphOptError as exc:
+        print(f'{NODE_NAME}: --params-file {exc}', file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rcl refuses the command line: one line, not a trace
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f'{NODE_NAME}: invalid arguments: {first}', file=sys.stderr)
+        return 2
+    try:
+        node = Explorer()
+    except (ValueError, ParameterException, GraphOptError) as exc:
+        print(f'{NODE_NAME}: invalid parameters: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
