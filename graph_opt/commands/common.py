@@ -32,6 +32,7 @@ COMMANDS = {
     'score': "score candidate paths on a graph with the utility server's model and engine",
     'simulate': 'closed-loop active SLAM on a dataset: fim, laplacian, nearest, random',
     'demo': 'the simulate loop over DDS: SLAM simulator, planner and utility_server',
+    'explore-demo': 'explore a floor plan over DDS: grid SLAM simulator, explorer, utility_server',
 }
 EXIT_INPUT_ERROR = 2
 

@@ -36,6 +36,7 @@ _PARSERS = {
     'score': ('score', 'add_score_parser'),
     'simulate': ('simulate', 'add_simulate_parser'),
     'demo': ('demo', 'add_demo_parser'),
+    'explore-demo': ('explore_demo', 'add_explore_demo_parser'),
 }
 
 
