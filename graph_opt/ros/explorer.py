@@ -620,6 +620,11 @@ def main(args: list[str] | None = None) -> int:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # A signal that shuts the context down during a callback makes a publisher raise
+        # RCLError (publisher's context is invalid), or the executor its internal error.
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
