@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -37,8 +37,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import Bool, ColorRGBA, Float64MultiArray, String
-from visualization_msgs.msg import Marker, MarkerArray
+from std_msgs.msg import Bool, Float64MultiArray, String
+from visualization_msgs.msg import MarkerArray
 
 from graph_opt.core.base.errors import GraphOptError
 from graph_opt.core.grid.planning import GridError
@@ -52,6 +52,7 @@ from graph_opt.core.loop.goal_rule import GoalRule, choose_goal
 from graph_opt.ros import conversions, startup
 from graph_opt.ros.conversions.grids import (
     OccupancyGridData,
+    frontier_markers,
     grid_from_occupancy,
     latest_marker_vertex,
     latest_vertex_pose,
@@ -60,34 +61,18 @@ from graph_opt.ros.conversions.grids import (
 from graph_opt.ros.explorer_parameters import (
     EXPLORER_PARAMETER_NAMES,
     EXPLORER_PARAMETERS,
+    NODE_NAME,
     ExplorerSettings,
     PoseSource,
     explorer_settings,
+    usage,
 )
 from graph_opt.ros.utility_server import descriptor
 
-NODE_NAME = 'explorer'
 #: [s] of the node clock (simulated under use_sim_time) between checks of progress and plans.
 TICK = 0.1
 #: [s] of wall time between checks of the server's answer time (scoring takes wall time).
 SERVER_CHECK = 0.05
-#: Topics: name, type, direction.
-TOPICS = (
-    ('map', 'nav_msgs/msg/OccupancyGrid', 'in'),
-    ('pose', 'geometry_msgs/msg/PoseWithCovarianceStamped', 'in'),
-    ('pose_graph/vertices', 'std_msgs/msg/Float64MultiArray', 'in'),
-    ('slam_toolbox/graph_visualization', 'visualization_msgs/msg/MarkerArray', 'in'),
-    ('candidate_utilities', 'std_msgs/msg/Float64MultiArray', 'in'),
-    ('candidate_utilities/status', 'diagnostic_msgs/msg/DiagnosticArray', 'in'),
-    ('explore/resume', 'std_msgs/msg/Bool', 'in'),
-    ('candidate_paths', 'visualization_msgs/msg/MarkerArray', 'out'),
-    ('goal_pose', 'geometry_msgs/msg/PoseStamped', 'out'),
-    ('explore/path', 'nav_msgs/msg/Path', 'out'),
-    ('explore/frontiers', 'visualization_msgs/msg/MarkerArray', 'out'),
-    ('explore/status', 'std_msgs/msg/String', 'out'),
-    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'out'),
-)
-_POINTS = 8
 
 
 def _qos(depth: int, latched: bool = False) -> QoSProfile:
@@ -111,30 +96,6 @@ class _Pending:
     @property
     def stamp(self) -> float:
         return self.sec + 1e-9 * self.nanosec
-
-
-def usage(program: str = NODE_NAME) -> str:
-    """The text of ``explorer --help``."""
-    lines = [
-        f'usage: {program} [-h] [--ros-args [-p NAME:=VALUE] [--params-file FILE] ...]',
-        '',
-        'Frontier exploration: frontiers of the map, a path to each, scored by utility_server,',
-        'the goal on goal_pose (nav2). Ctrl-C or SIGTERM: exit 0; invalid parameters: exit 2.',
-        '',
-        'topics (relative to the node namespace):',
-    ]
-    lines += [f'  {d:<4} {name:<34} {msgtype}' for name, msgtype, d in TOPICS]
-    lines += ['', 'parameters (name, default, meaning):']
-    for spec in EXPLORER_PARAMETERS:
-        notes = [spec.constraints] if spec.constraints else []
-        if spec.limits is not None:
-            notes.append(f'{spec.limits[0]:g} to {spec.limits[1]:g}')
-        if spec.read_only:
-            notes.append('read-only')
-        note = f' ({"; ".join(notes)})' if notes else ''
-        lines += [f'  {spec.name:<34} {spec.default!r}', f'      {spec.description}{note}']
-    lines += ['', 'documentation: docs/explorer.md']
-    return '\n'.join(lines)
 
 
 class Explorer(Node):
@@ -527,28 +488,16 @@ class Explorer(Node):
         if not self._settings.visualize:
             return
         assert self._grid is not None
-        geometry = self._grid.geometry
-        clear = Marker()
-        clear.action = Marker.DELETEALL
-        markers = [clear]
-        kinds = [(f, 'unreachable') for f in plan.frontiers if not f.reachable]
-        kinds += [(f, 'blacklisted') for f in plan.blacklisted]
-        kinds += [(c.frontier, 'candidate') for c in plan.candidates]
-        colours = {'candidate': (0.1, 0.8, 0.1), 'blacklisted': (0.9, 0.1, 0.1),
-                   'unreachable': (0.5, 0.5, 0.5)}  # fmt: skip
-        for k, (frontier, kind) in enumerate(kinds):
-            marker = Marker()
-            self._header(marker)
-            marker.ns, marker.id, marker.type = f'frontiers_{kind}', k, _POINTS
-            marker.pose.orientation.w = 1.0
-            marker.scale.x = marker.scale.y = geometry.resolution
-            r, g, b = colours[kind]
-            marker.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
-            marker.points = [
-                Point(x=float(x), y=float(y)) for x, y in geometry.cell_to_world(frontier.cells)
-            ]
-            markers.append(marker)
-        self._markers_pub.publish(MarkerArray(markers=markers))
+        stamp = self.get_clock().now().to_msg()
+        self._markers_pub.publish(
+            frontier_markers(
+                self._types,
+                plan,
+                self._grid.geometry,
+                self._settings.map_frame,
+                (stamp.sec, stamp.nanosec),
+            )
+        )
 
     def _summary(self) -> dict[str, Any]:
         goal = self._monitor.goal

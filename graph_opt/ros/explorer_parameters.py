@@ -154,6 +154,48 @@ EXPLORER_PARAMETERS: tuple[ParameterSpec, ...] = (
 
 EXPLORER_PARAMETER_NAMES: tuple[str, ...] = tuple(spec.name for spec in EXPLORER_PARAMETERS)
 
+NODE_NAME = 'explorer'
+#: Topics: name, type, direction.
+TOPICS = (
+    ('map', 'nav_msgs/msg/OccupancyGrid', 'in'),
+    ('pose', 'geometry_msgs/msg/PoseWithCovarianceStamped', 'in'),
+    ('pose_graph/vertices', 'std_msgs/msg/Float64MultiArray', 'in'),
+    ('slam_toolbox/graph_visualization', 'visualization_msgs/msg/MarkerArray', 'in'),
+    ('candidate_utilities', 'std_msgs/msg/Float64MultiArray', 'in'),
+    ('candidate_utilities/status', 'diagnostic_msgs/msg/DiagnosticArray', 'in'),
+    ('explore/resume', 'std_msgs/msg/Bool', 'in'),
+    ('candidate_paths', 'visualization_msgs/msg/MarkerArray', 'out'),
+    ('goal_pose', 'geometry_msgs/msg/PoseStamped', 'out'),
+    ('explore/path', 'nav_msgs/msg/Path', 'out'),
+    ('explore/frontiers', 'visualization_msgs/msg/MarkerArray', 'out'),
+    ('explore/status', 'std_msgs/msg/String', 'out'),
+    ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'out'),
+)
+
+
+def usage(program: str = NODE_NAME) -> str:
+    """The text of ``explorer --help``."""
+    lines = [
+        f'usage: {program} [-h] [--ros-args [-p NAME:=VALUE] [--params-file FILE] ...]',
+        '',
+        'Frontier exploration: frontiers of the map, a path to each, scored by utility_server,',
+        'the goal on goal_pose (nav2). Ctrl-C or SIGTERM: exit 0; invalid parameters: exit 2.',
+        '',
+        'topics (relative to the node namespace):',
+    ]
+    lines += [f'  {d:<4} {name:<34} {msgtype}' for name, msgtype, d in TOPICS]
+    lines += ['', 'parameters (name, default, meaning):']
+    for spec in EXPLORER_PARAMETERS:
+        notes = [spec.constraints] if spec.constraints else []
+        if spec.limits is not None:
+            notes.append(f'{spec.limits[0]:g} to {spec.limits[1]:g}')
+        if spec.read_only:
+            notes.append('read-only')
+        note = f' ({"; ".join(notes)})' if notes else ''
+        lines += [f'  {spec.name:<34} {spec.default!r}', f'      {spec.description}{note}']
+    lines += ['', 'documentation: docs/explorer.md']
+    return '\n'.join(lines)
+
 
 @dataclass(frozen=True)
 class ExplorerSettings:

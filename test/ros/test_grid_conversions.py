@@ -16,6 +16,7 @@ from graph_opt.core.graph.pose_graph import Group
 from graph_opt.core.grid.planning import GridGeometry
 from graph_opt.ros.conversions import rosbags_output_types, vertices_from_multiarray
 from graph_opt.ros.conversions.grids import (
+    frontier_markers,
     grid_from_occupancy,
     latest_marker_vertex,
     latest_vertex_pose,
@@ -151,3 +152,20 @@ def test_parameters_table_matches_the_config_file_and_validates() -> None:
     ]:
         with pytest.raises(ValueError, match=match):
             explorer_settings({**default_values(), name: value})
+
+
+def test_frontier_markers_colour_each_kind(store: Any) -> None:
+    from graph_opt.core.loop.frontier_goals import PlanSettings, plan_candidates
+
+    grid = np.full((20, 30), -1, dtype=np.int8)
+    grid[:, :10] = 0
+    grid[5:8, 20] = 0  # seen through a gap: unreachable
+    geometry = GridGeometry(0.1, 0.0, 0.0, grid.shape)
+    plan = plan_candidates(grid, geometry, (0.3, 1.0), PlanSettings(0.1, 65, 0.2))
+    array = frontier_markers(rosbags_output_types(store), plan, geometry, 'map', (3, 0))
+    assert array.markers[0].action == 3
+    kinds = sorted(m.ns for m in array.markers[1:])
+    assert kinds == ['frontiers_candidate', 'frontiers_unreachable']
+    candidate = next(m for m in array.markers if m.ns == 'frontiers_candidate')
+    assert len(candidate.points) == 20 and candidate.color.g == pytest.approx(0.8)
+    store.serialize_cdr(array, 'visualization_msgs/msg/MarkerArray')

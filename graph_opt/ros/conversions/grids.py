@@ -234,3 +234,45 @@ def latest_marker_vertex(
     zero = float(o.x) == float(o.y) == float(o.z) == float(o.w) == 0.0
     yaw = 0.0 if zero else _yaw(o, topic, 'markers.pose.orientation')
     return vertex_id, x, y, yaw
+
+
+#: Colours of :func:`frontier_markers` by kind (r, g, b).
+FRONTIER_COLOURS = {
+    'candidate': (0.1, 0.8, 0.1),
+    'blacklisted': (0.9, 0.1, 0.1),
+    'unreachable': (0.5, 0.5, 0.5),
+}
+_POINTS = 8
+
+
+def frontier_markers(
+    types: Any, plan: Any, geometry: GridGeometry, frame_id: str, stamp: tuple[int, int]
+) -> Any:
+    """``explore/frontiers``: a DELETEALL, then one POINTS marker per frontier of a
+    :class:`~graph_opt.core.loop.frontier_goals.CandidatePlan`, in namespace
+    ``frontiers_<kind>`` (``candidate`` green, ``blacklisted`` red, ``unreachable`` grey)."""
+    clear = types.marker()
+    clear.action = DELETEALL
+    markers = [clear]
+    kinds = [(f, 'unreachable') for f in plan.frontiers if not f.reachable]
+    kinds += [(f, 'blacklisted') for f in plan.blacklisted]
+    kinds += [(c.frontier, 'candidate') for c in plan.candidates]
+    for k, (frontier, kind) in enumerate(kinds):
+        marker = types.marker()
+        marker.header.frame_id = frame_id
+        marker.header.stamp.sec, marker.header.stamp.nanosec = int(stamp[0]), int(stamp[1])
+        marker.ns, marker.id, marker.type = f'frontiers_{kind}', k, _POINTS
+        marker.pose.orientation.w = 1.0
+        marker.scale.x = marker.scale.y = float(geometry.resolution)
+        marker.color.r, marker.color.g, marker.color.b = FRONTIER_COLOURS[kind]
+        marker.color.a = 1.0
+        points = []
+        for x, y in geometry.cell_to_world(frontier.cells):
+            point = types.point()
+            point.x, point.y = float(x), float(y)
+            points.append(point)
+        marker.points = points
+        markers.append(marker)
+    array = types.marker_array()
+    array.markers = markers
+    return array
