@@ -328,7 +328,8 @@ class Explorer(Node):
             unreachable = sum(1 for f in plan.frontiers if not f.reachable)
             self._finish(
                 f'no reachable frontier left ({len(plan.frontiers)} frontiers: {unreachable} '
-                f'unreachable, {len(plan.blacklisted)} blacklisted)'
+                f'unreachable, {len(plan.blacklisted)} blacklisted; {len(self._blacklist)} '
+                'goals blacklisted in all)'
             )
             return
         if settings.rule is GoalRule.BASELINE:
