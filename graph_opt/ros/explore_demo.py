@@ -5,8 +5,9 @@
 
 * the simulator (:mod:`graph_opt.ros.grid_slam_sim`, ``python -m graph_opt.ros.grid_slam_sim``):
   the robot, its navigation and its SLAM, and the ``/clock`` every node runs on;
-* the ``explorer`` executable (the venv's) with ``rule:=<rule>``, ``pose_source:=pose`` and
-  ``use_sim_time:=true``;
+* the ``explorer`` executable (the venv's) with ``rule:=<rule>``, ``pose_source:=pose``,
+  ``server_timeout:=`` :data:`SERVER_TIMEOUT` and ``use_sim_time:=true`` (then any
+  ``explorer_parameters``);
 * the real ``utility_server`` executable (:func:`graph_opt.ros.demo.server_executable`) with
   ``use_sim_time:=true``.
 
@@ -41,6 +42,8 @@ from graph_opt.ros.demo import server_executable
 RULES = ('graph_opt', 'baseline')
 #: Seconds between looks at the simulator's result file.
 POLL_PERIOD = 0.5
+#: The explorer's wait for utility_server's answer [simulated s]: at 10x, 3 wall seconds.
+SERVER_TIMEOUT = 30.0
 #: Coverage milestones of the explored-area table.
 MILESTONES = (0.5, 0.75, 0.9, 0.95)
 
@@ -238,7 +241,7 @@ def run_one(
             )
         )
         explorer = [str(explorer_executable()), *sim_time, '-p', f'rule:={rule}']
-        explorer += ['-p', 'pose_source:=pose']
+        explorer += ['-p', 'pose_source:=pose', '-p', f'server_timeout:={SERVER_TIMEOUT!r}']
         for parameter in explorer_parameters:
             explorer += ['-p', parameter]
         children.append(ChildProcess('explorer', explorer, logs / 'explorer.log'))

@@ -2,8 +2,11 @@
 
 Run as ``python -m graph_opt.ros.grid_slam_sim MAP.yaml --start X Y [options]`` (node
 ``grid_slam_sim``). It is the clock of the run: each step advances the simulated time by
-``--step`` seconds and is paced to ``--step / --time-scale`` wall seconds, published on
-``/clock`` (rosgraph_msgs/Clock) for every other node to run with ``use_sim_time:=true``.
+``--step`` seconds, and steps are run as the wall clock times ``--time-scale`` owes them (at
+most :data:`MAX_CATCH_UP` between looks at the subscriptions: a loaded machine slows the
+simulated clock instead of skipping decisions); the time goes out on ``/clock``
+(rosgraph_msgs/Clock) for every other node to run with ``use_sim_time:=true``. The explorer's
+and the server's thinking time therefore counts, times the scale, in the simulated time.
 
 Takes (as nav2's bt_navigator): ``goal_pose`` (geometry_msgs/PoseStamped, map frame); a new goal
 preempts the old. When the latest ``explore/path`` (nav_msgs/Path) ends within
@@ -23,12 +26,14 @@ Publishes (stamped with the simulated time, frame ``map``):
   :func:`graph_opt.ros.conversions.graph_messages`) at every keyframe;
 * :data:`STATUS_TOPIC` std_msgs/String, JSON (transient local): the run so far (see
   :meth:`GridSlamSim.status`); the same JSON goes to ``--result`` (written atomically) at every
-  status and at exit, with the explorer's last ``explore/status``.
+  status and at exit, with the explorer's last ``explore/status``; at exit the final map's
+  values go beside it (``<result>.grid.npy``).
 """
 
 from __future__ import annotations
 
 import argparse
+import array
 import json
 import math
 import os
@@ -61,6 +66,8 @@ PATH_GOAL_TOLERANCE = 0.3
 WAYPOINT_TOLERANCE = 0.05
 #: Simulated seconds between statuses.
 STATUS_PERIOD = 2.0
+#: Most simulation steps run between two looks at the subscriptions.
+MAX_CATCH_UP = 5
 
 
 class GridSlamSim:
@@ -304,7 +311,7 @@ class _Node:
         msg.info.height, msg.info.width = sim.world.shape
         msg.info.origin.position.x, msg.info.origin.position.y = sim.world.origin
         msg.info.origin.orientation.w = 1.0
-        msg.data = sim.values().reshape(-1).tolist()
+        msg.data = array.array('b', sim.values().reshape(-1).tobytes())
         self.map.publish(msg)
 
     def publish_status(self, result: Path | None) -> None:
@@ -369,16 +376,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     executor.add_node(node)
     ros = _Node(node, sim)
     print(f'ready: {args.map}, start {start[0]:.2f} {start[1]:.2f}', flush=True)
-    period = args.step / args.time_scale
     next_map = next_status = 0.0
     changed = True
     try:
         ros.publish_graph()
-        wall = time.monotonic()
+        began, steps = time.monotonic(), 0
         while rclpy.ok():
-            if sim.step(args.step):
-                ros.publish_graph()
-                changed = True
+            # Steps owed at this wall time; a loaded machine slows the clock rather than
+            # bursting (at most MAX_CATCH_UP steps between looks at the subscriptions).
+            owed = int((time.monotonic() - began) * args.time_scale / args.step) - steps
+            if owed <= 0:
+                wait = (steps + 1) * args.step / args.time_scale - (time.monotonic() - began)
+                executor.spin_once(timeout_sec=max(0.0, wait))
+                continue
+            if owed > MAX_CATCH_UP:
+                began += (owed - MAX_CATCH_UP) * args.step / args.time_scale
+                owed = MAX_CATCH_UP
+            for _ in range(owed):
+                steps += 1
+                if sim.step(args.step):
+                    ros.publish_graph()
+                    changed = True
             ros.publish_clock()
             ros.publish_pose()
             if sim.time >= next_map and changed:
@@ -388,17 +406,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             if sim.time >= next_status:
                 ros.publish_status(args.result)
                 next_status = sim.time + STATUS_PERIOD
-            wall += period
-            executor.spin_once(timeout_sec=max(0.0, wall - time.monotonic()))
-            while (left := wall - time.monotonic()) > 0:
-                executor.spin_once(timeout_sec=left)
-            wall = max(wall, time.monotonic() - period)
+            executor.spin_once(timeout_sec=0.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if args.result is not None:
             sim.refresh_map()
             write_result(args.result, sim.status())
+            np.save(args.result.with_suffix('.grid.npy'), sim.values())
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()

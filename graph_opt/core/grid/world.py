@@ -384,16 +384,18 @@ class ScanGrid:
         py = y + np.sin(heading)[:, None] * distances[None, :]
         cells = self._frame.cell_of(np.stack([px[keep], py[keep]], axis=-1))
         cells = cells[self._frame.inside(cells)]
-        flat = np.unique(cells[:, 0] * self.shape[1] + cells[:, 1])
-        self.passes.reshape(-1)[flat] += weight
+        size = self.shape[0] * self.shape[1]
+        # Each cell counts once per scan, however many samples fall in it.
+        seen = np.bincount(cells[:, 0] * self.shape[1] + cells[:, 1], minlength=size) > 0
+        self.passes += weight * seen.reshape(self.shape)
         ends = np.stack(
             [x + np.cos(heading[hit]) * ranges[hit], y + np.sin(heading[hit]) * ranges[hit]],
             axis=-1,
         )
         end_cells = self._frame.cell_of(ends)
         end_cells = end_cells[self._frame.inside(end_cells)]
-        flat_ends = np.unique(end_cells[:, 0] * self.shape[1] + end_cells[:, 1])
-        self.hits.reshape(-1)[flat_ends] += weight
+        struck = np.bincount(end_cells[:, 0] * self.shape[1] + end_cells[:, 1], minlength=size)
+        self.hits += weight * (struck > 0).reshape(self.shape)
 
     def values(self) -> NDArray[np.int8]:
         """``(h, w)`` OccupancyGrid values: -1 unknown, 0 free, 100 occupied."""

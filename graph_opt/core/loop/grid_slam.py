@@ -41,7 +41,7 @@ from graph_opt.core.loop.map_error import absolute_trajectory_error, relative_po
 
 #: Cells a keyframe's estimate may move before :meth:`GridSlam.grid_values` places its scan
 #: again.
-REINTEGRATE_SHIFT = 0.5
+REINTEGRATE_SHIFT = 1.0
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,9 @@ class SlamSettings:
         drives on before it searches again).
     odometry_sigma, loop_sigma
         ``(sigma_xy [m], sigma_theta [rad])`` of an odometry edge and of a loop closure; the
-        edges' information is ``diag(1/sx^2, 1/sx^2, 1/st^2)``.
+        edges' information is ``diag(1/sx^2, 1/sx^2, 1/st^2)``. The defaults, 1 cm and
+        0.11 degrees per keyframe, are a scan-matching front end's (slam_toolbox matches each
+        scan to the map; wheel odometry alone drifts far more).
     noise
         Draw the measurements' noise (``False``: every measurement exact).
     """
@@ -72,8 +74,8 @@ class SlamSettings:
     loop_range: float = 3.0
     loop_min_gap: int = 10
     loop_every: int = 4
-    odometry_sigma: tuple[float, float] = (0.03, 0.01)
-    loop_sigma: tuple[float, float] = (0.05, 0.02)
+    odometry_sigma: tuple[float, float] = (0.01, 0.002)
+    loop_sigma: tuple[float, float] = (0.02, 0.005)
     noise: bool = True
 
     def __post_init__(self) -> None:
