@@ -49,7 +49,10 @@ explorer:
     max_candidates: 100
     # On explore/resume false, send the robot's current position as goal_pose (stops it)
     stop_on_pause: true
+    # nav2's NavigateToPose status (action_msgs/GoalStatusArray): an aborted goal is
+    # blacklisted, a succeeded one replans; empty: not watched (read-only)
+    navigation_status_topic: 'navigate_to_pose/_action/status'
     # Publish explore/frontiers markers
     visualize: true
-    # Status on /diagnostics this often [s]
+    # Status on /diagnostics this often [s] (read-only)
     diagnostics_period: 1.0

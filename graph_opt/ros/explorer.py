@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from action_msgs.msg import GoalStatus, GoalStatusArray
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Path
@@ -53,6 +54,7 @@ from graph_opt.ros import conversions, startup
 from graph_opt.ros.conversions.grids import (
     OccupancyGridData,
     frontier_markers,
+    goal_path_message,
     grid_from_occupancy,
     latest_marker_vertex,
     latest_vertex_pose,
@@ -73,6 +75,8 @@ from graph_opt.ros.utility_server import descriptor
 TICK = 0.1
 #: [s] of wall time between checks of the server's answer time (scoring takes wall time).
 SERVER_CHECK = 0.05
+#: [s] a nav2 goal accepted up to this long before ours was sent is still taken to be ours.
+NAVIGATION_CLOCK_SLACK = 0.5
 
 
 def _qos(depth: int, latched: bool = False) -> QoSProfile:
@@ -148,6 +152,14 @@ class Explorer(Node):
             DiagnosticArray, 'candidate_utilities/status', self._on_replies, _qos(100)
         )
         self.create_subscription(Bool, 'explore/resume', self._on_resume, 10)
+        self._goal_sent = -math.inf
+        if self._settings.navigation_status_topic:
+            self.create_subscription(
+                GoalStatusArray,
+                self._settings.navigation_status_topic,
+                self._on_navigation_status,
+                _qos(10),
+            )
         self._candidates_pub = self.create_publisher(MarkerArray, 'candidate_paths', _qos(10))
         self._goal_pub = self.create_publisher(PoseStamped, 'goal_pose', _qos(1, latched=True))
         self._path_pub = self.create_publisher(Path, 'explore/path', _qos(1, latched=True))
@@ -226,6 +238,26 @@ class Explorer(Node):
             return
         if latest is not None:
             self._graph_pose = latest[1:]
+
+    def _on_navigation_status(self, msg: Any) -> None:
+        """nav2's NavigateToPose goals: ABORTED blacklists the goal, SUCCEEDED replans, as
+        explore_lite's result callback (the newest goal accepted since ours was sent only)."""
+        goal = self._monitor.goal
+        if goal is None or self._state != 'exploring' or not msg.status_list:
+            return
+        newest = max(
+            msg.status_list,
+            key=lambda s: (s.goal_info.stamp.sec, s.goal_info.stamp.nanosec),
+        )
+        accepted = newest.goal_info.stamp.sec + 1e-9 * newest.goal_info.stamp.nanosec
+        if accepted < self._goal_sent - NAVIGATION_CLOCK_SLACK:
+            return
+        if newest.status == GoalStatus.STATUS_ABORTED:
+            self._blacklist_goal(goal, 'nav2 aborted the goal')
+            self._replan_now = True
+        elif newest.status == GoalStatus.STATUS_SUCCEEDED:
+            self._monitor.clear()
+            self._replan_now = True
 
     def _robot(self) -> tuple[float, float, float] | None:
         if self._settings.pose_source is PoseSource.POSE:
@@ -458,32 +490,15 @@ class Explorer(Node):
 
     # ------------------------------------------------------------------ outputs
 
-    def _header(self, msg: Any) -> None:
-        msg.header.frame_id = self._settings.map_frame
-        msg.header.stamp = self.get_clock().now().to_msg()
-
     def _send_goal(self, path: np.ndarray, heading: float) -> None:
         """Publish ``explore/path`` (orientations along it), then ``goal_pose`` at its end."""
-        out = Path()
-        self._header(out)
-        poses = []
-        for k, (x, y) in enumerate(path):
-            j = min(k, len(path) - 2)
-            yaw = (
-                heading
-                if len(path) < 2
-                else math.atan2(path[j + 1, 1] - path[j, 1], path[j + 1, 0] - path[j, 0])
-            )
-            pose = PoseStamped()
-            pose.header = out.header
-            pose.pose.position.x, pose.pose.position.y = float(x), float(y)
-            pose.pose.orientation.z, pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-            poses.append(pose)
-        poses[-1].pose.orientation.z = math.sin(heading / 2)
-        poses[-1].pose.orientation.w = math.cos(heading / 2)
-        out.poses = poses
-        self._path_pub.publish(out)
-        self._goal_pub.publish(poses[-1])
+        stamp = self.get_clock().now()
+        message = goal_path_message(
+            self._types, path, heading, self._settings.map_frame, stamp.seconds_nanoseconds()
+        )
+        self._goal_sent = stamp.nanoseconds * 1e-9
+        self._path_pub.publish(message)
+        self._goal_pub.publish(message.poses[-1])
 
     def _publish_frontiers(self, plan: CandidatePlan) -> None:
         if not self._settings.visualize:

@@ -142,6 +142,13 @@ EXPLORER_PARAMETERS: tuple[ParameterSpec, ...] = (
         True,
         "On explore/resume false, send the robot's current position as goal_pose (stops it)",
     ),
+    ParameterSpec(
+        'navigation_status_topic',
+        'navigate_to_pose/_action/status',
+        "nav2's NavigateToPose status (action_msgs/GoalStatusArray): an aborted goal is "
+        'blacklisted, a succeeded one replans; empty: not watched',
+        read_only=True,
+    ),
     ParameterSpec('visualize', True, 'Publish explore/frontiers markers'),
     ParameterSpec(
         'diagnostics_period',
@@ -164,6 +171,7 @@ TOPICS = (
     ('candidate_utilities', 'std_msgs/msg/Float64MultiArray', 'in'),
     ('candidate_utilities/status', 'diagnostic_msgs/msg/DiagnosticArray', 'in'),
     ('explore/resume', 'std_msgs/msg/Bool', 'in'),
+    ('navigate_to_pose/_action/status', 'action_msgs/msg/GoalStatusArray', 'in'),
     ('candidate_paths', 'visualization_msgs/msg/MarkerArray', 'out'),
     ('goal_pose', 'geometry_msgs/msg/PoseStamped', 'out'),
     ('explore/path', 'nav_msgs/msg/Path', 'out'),
@@ -213,6 +221,7 @@ class ExplorerSettings:
     pose_source: PoseSource
     map_frame: str
     stop_on_pause: bool
+    navigation_status_topic: str
     visualize: bool
     diagnostics_period: float
 
@@ -289,6 +298,7 @@ def explorer_settings(values: Mapping[str, ParameterValue]) -> ExplorerSettings:
         pose_source=source,
         map_frame=frame,
         stop_on_pause=bool(values['stop_on_pause']),
+        navigation_status_topic=str(values['navigation_status_topic']).strip(),
         visualize=bool(values['visualize']),
         diagnostics_period=_number(values, 'diagnostics_period'),
     )

@@ -332,3 +332,36 @@ def test_a_slam_toolbox_bag_drives_the_explorer(
     assert world.spin_until(lambda: bool(world.statuses))
     assert world.statuses[-1]['decided_by'] == 'baseline'
     assert world.statuses[-1]['fallbacks'] == 0
+
+
+def test_a_goal_nav2_aborts_is_blacklisted(
+    explorer: Callable[..., ServerProcess], world_of: Callable[[bool], World]
+) -> None:
+    from action_msgs.msg import GoalStatus, GoalStatusArray
+
+    world = world_of(False)
+    status = world.peer.node.create_publisher(
+        GoalStatusArray, 'navigate_to_pose/_action/status', 10
+    )
+    world.publishers.append(status)
+    process = explorer('-p', 'rule:=baseline', '-p', 'planner_frequency:=0.05')
+    world.publish_map(two_door_room())
+    assert world.spin_until(lambda: world.publish_pose() or bool(world.goals), 20.0), process.log()
+    assert np.linalg.norm(world.last_goal() - EAST) < 0.6
+
+    def report(code: int, seconds_ago: float) -> None:
+        now = world.peer.node.get_clock().now().nanoseconds - int(seconds_ago * 1e9)
+        old, new = GoalStatus(), GoalStatus()
+        old.goal_info.stamp.sec, old.status = now // 10**9 - 60, GoalStatus.STATUS_ABORTED
+        new.goal_info.stamp.sec, new.goal_info.stamp.nanosec = now // 10**9, now % 10**9
+        new.status = code
+        status.publish(GoalStatusArray(status_list=[old, new]))
+
+    # A goal accepted long before ours is another's: ignored.
+    report(GoalStatus.STATUS_ABORTED, 30.0)
+    world.spin_until(lambda: False, 1.0)
+    assert 'nav2 aborted' not in process.log()
+    report(GoalStatus.STATUS_EXECUTING, 0.0)
+    report(GoalStatus.STATUS_ABORTED, 0.0)
+    assert world.spin_until(lambda: np.linalg.norm(world.last_goal() - NORTH) < 0.6), process.log()
+    assert 'blacklisted: nav2 aborted the goal' in process.log()

@@ -169,3 +169,20 @@ def test_frontier_markers_colour_each_kind(store: Any) -> None:
     candidate = next(m for m in array.markers if m.ns == 'frontiers_candidate')
     assert len(candidate.points) == 20 and candidate.color.g == pytest.approx(0.8)
     store.serialize_cdr(array, 'visualization_msgs/msg/MarkerArray')
+
+
+def test_goal_path_message_heads_each_pose_to_the_next(store: Any) -> None:
+    from graph_opt.ros.conversions.grids import goal_path_message
+
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]])
+    msg = goal_path_message(rosbags_output_types(store), path, 0.3, 'map', (2, 5))
+    yaws = [2 * math.atan2(p.pose.orientation.z, p.pose.orientation.w) for p in msg.poses]
+    np.testing.assert_allclose(yaws, [0.0, math.pi / 2, 0.3], atol=1e-12)
+    assert [p.pose.position.y for p in msg.poses] == [0.0, 0.0, 1.0]
+    assert msg.header.frame_id == 'map' and msg.poses[-1].header.stamp.nanosec == 5
+    single = goal_path_message(rosbags_output_types(store), path[:1], -0.5, 'map', (0, 0))
+    assert len(single.poses) == 1
+    assert 2 * math.atan2(
+        single.poses[0].pose.orientation.z, single.poses[0].pose.orientation.w
+    ) == (pytest.approx(-0.5))
+    store.serialize_cdr(msg, 'nav_msgs/msg/Path')

@@ -276,3 +276,30 @@ def frontier_markers(
     array = types.marker_array()
     array.markers = markers
     return array
+
+
+def goal_path_message(
+    types: Any, path: Any, heading: float, frame_id: str, stamp: tuple[int, int]
+) -> Any:
+    """A nav_msgs/Path of the ``(M, 2)`` points, each pose headed to the next point, the last
+    one ``heading`` [rad] (the goal: ``message.poses[-1]`` is the ``goal_pose``)."""
+    points = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    if len(points) >= 2:
+        steps = np.diff(points, axis=0)
+        yaws = np.append(np.arctan2(steps[:, 1], steps[:, 0]), heading)
+    else:
+        yaws = np.full(len(points), heading)
+    message = types.path()
+    message.header.frame_id = frame_id
+    message.header.stamp.sec, message.header.stamp.nanosec = int(stamp[0]), int(stamp[1])
+    poses = []
+    for (x, y), yaw in zip(points, yaws, strict=True):
+        pose = types.pose_stamped()
+        pose.header.frame_id = frame_id
+        pose.header.stamp.sec, pose.header.stamp.nanosec = int(stamp[0]), int(stamp[1])
+        pose.pose.position.x, pose.pose.position.y = float(x), float(y)
+        pose.pose.orientation.z = math.sin(float(yaw) / 2.0)
+        pose.pose.orientation.w = math.cos(float(yaw) / 2.0)
+        poses.append(pose)
+    message.poses = poses
+    return message
