@@ -174,3 +174,32 @@ def test_progress_monitor_follows_explore_lite_progress_timeout() -> None:
     assert monitor.update((2.0, 0.0), 43.9) == ProgressMonitor.PROGRESS
     assert monitor.update((2.0, 0.0), 44.1) == ProgressMonitor.STALLED
     assert monitor.update((4.6, 0.0), 44.2) == ProgressMonitor.REACHED
+
+
+@pytest.mark.parametrize('yaw', [0.0, 0.7])
+def test_the_known_window_gives_the_whole_grids_answer(yaw: float) -> None:
+    grid = np.full((90, 100), -1, dtype=np.int8)
+    grid[20:70, 30:90] = two_doors()
+    grid[80, 10:14] = 0  # a second known patch far away: the window spans both
+    geometry = GridGeometry(0.1, -2.0, 1.0, grid.shape, origin_yaw=yaw)
+    robot = geometry.cell_to_world([[30, 50]])[0]
+    frontiers, field = find_frontiers(grid, geometry, robot, 0.15, min_size=0.3)
+    # The whole grid, step by step (no window).
+    whole = plan_from(inflate(grid, geometry, 0.15), geometry, robot)
+    want, labels = detect_frontiers(grid, geometry, min_size=0.3)
+    want = assign_goals(want, labels, whole, 0.15 + 0.2)
+    assert len(frontiers) == len(want) == 3
+    for got, ref in zip(frontiers, want, strict=True):
+        np.testing.assert_array_equal(got.cells, ref.cells)
+        np.testing.assert_allclose(got.centroid, ref.centroid, atol=1e-9)
+        assert got.goal_cell == ref.goal_cell and got.reachable == ref.reachable
+        if got.reachable:
+            assert got.distance == pytest.approx(ref.distance, rel=1e-12)
+            assert got.goal_cell is not None
+            np.testing.assert_array_equal(
+                field.path_cells(got.goal_cell), whole.path_cells(got.goal_cell)
+            )
+    np.testing.assert_array_equal(np.isfinite(field.costs), np.isfinite(whole.costs))
+    finite = np.isfinite(whole.costs)
+    np.testing.assert_allclose(field.costs[finite], whole.costs[finite], rtol=1e-12)
+    assert field.start == whole.start

@@ -294,10 +294,13 @@ def _bag_world(path: Path) -> Path:
             default_message(store, 'nav_msgs/msg/OccupancyGrid'), two_door_room(), GEOMETRY,
             'map', (1, 0),
         )  # fmt: skip
-        vertices = [(0, 1.0, 1.0), (1, 1.5, 1.0), (2, ROBOT[0], ROBOT[1])]
-        for k in range(3):
+        # Republished as slam_toolbox does (every map update): ten messages over 2 s, each
+        # with one vertex more, the newest always at the robot, so that the messages sent
+        # after DDS matched the explorer's (volatile) subscription give it its pose.
+        for k in range(10):
+            vertices = [(i, 0.1 * i, 1.0) for i in range(k)] + [(k, ROBOT[0], ROBOT[1])]
             markers = []
-            for vid, x, y in vertices[: k + 1]:
+            for vid, x, y in vertices:
                 marker = types.marker()
                 marker.header.frame_id = 'map'
                 marker.ns, marker.id, marker.type = 'slam_toolbox', vid, 2
@@ -306,8 +309,10 @@ def _bag_world(path: Path) -> Path:
                 markers.append(marker)
             array = types.marker_array()
             array.markers = markers
-            recorder.write('/map', (k + 1) * 100_000_000, grid)
-            recorder.write('/slam_toolbox/graph_visualization', (k + 1) * 100_000_000 + 1, array)
+            stamp = (k + 1) * 200_000_000
+            if k % 5 == 0:
+                recorder.write('/map', stamp, grid)
+            recorder.write('/slam_toolbox/graph_visualization', stamp + 1, array)
     return bag
 
 
@@ -321,7 +326,7 @@ def test_a_slam_toolbox_bag_drives_the_explorer(
     process = explorer('-p', 'rule:=baseline', '-p', 'pose_source:=graph')
     with BagReader(_bag_world(tmp_path), inputs_only=False) as reader:
         report = play_bag(reader, wait_for_subscribers=10.0)
-    assert report.published == 6 and not report.skipped, report
+    assert report.published == 12 and not report.skipped, report
     assert world.spin_until(lambda: bool(world.goals), 20.0), process.log()
     # From the latest vertex (2.0, 1.0) the baseline picks the east door, no batch sent.
     assert np.linalg.norm(world.last_goal() - EAST) < 0.6, world.last_goal()

@@ -187,7 +187,10 @@ def assign_goals(
         centroids[f.label] = f.centroid
     centres = geometry.cell_to_world(candidates)
     off = np.hypot(*(centres - centroids[cand_owner]).T)
-    order = np.lexsort((off, cand_owner))
+    # Equally near cells (to 1e-6 cells) are taken in row, then column order, so that the
+    # choice does not depend on rounding in the map frame (or on the window planned in).
+    near_first = np.round(off / geometry.resolution, 6)
+    order = np.lexsort((candidates[:, 1], candidates[:, 0], near_first, cand_owner))
     first = order[np.concatenate(([True], np.diff(cand_owner[order]) != 0))]
     best = {int(cand_owner[i]): i for i in first}
     out = []
@@ -213,7 +216,8 @@ def find_frontiers(
 ) -> tuple[list[Frontier], PathField]:
     """Frontiers with goals and the paths to them, in one call.
 
-    Inflates the grid by ``robot_radius``, plans from ``robot_xy`` to every cell at once
+    Works on the :func:`known_window` of the grid (the same answer, sooner while little is
+    known). Inflates the grid by ``robot_radius``, plans from ``robot_xy`` to every cell at once
     (:func:`~graph_opt.core.grid.planning.plan_from`), detects the frontiers and assigns their
     goals. ``goal_radius`` defaults to ``robot_radius + 2 * resolution``: a frontier along a
     wall, whose own cells all lie in the inflation, still gets a goal just beside it.
@@ -226,11 +230,43 @@ def find_frontiers(
         The paths from the robot, for :meth:`~graph_opt.core.grid.planning.PathField.path_cells`.
     """
     array = check_grid(grid, geometry)
-    traversable = inflate(array, geometry, robot_radius, occupied_threshold)
-    field = plan_from(traversable, geometry, robot_xy, start_tolerance)
-    frontiers, labels = detect_frontiers(array, geometry, occupied_threshold, min_size)
+    r0, r1, c0, c1 = known_window(array)
+    window = geometry.window(r0, c0, (r1 - r0, c1 - c0))
+    sub = array[r0:r1, c0:c1]
+    traversable = inflate(sub, window, robot_radius, occupied_threshold)
+    field = plan_from(traversable, window, robot_xy, start_tolerance)
+    frontiers, labels = detect_frontiers(sub, window, occupied_threshold, min_size)
     radius = robot_radius + 2.0 * geometry.resolution if goal_radius is None else goal_radius
-    return assign_goals(frontiers, labels, field, radius), field
+    offset = np.array([r0, c0])
+    placed = [
+        replace(
+            f,
+            cells=f.cells + offset,
+            goal_cell=None if f.goal_cell is None else (f.goal_cell[0] + r0, f.goal_cell[1] + c0),
+        )
+        for f in assign_goals(frontiers, labels, field, radius)
+    ]
+    return placed, field.embedded(geometry, r0, c0)
+
+
+def known_window(grid: npt.NDArray[np.int8]) -> tuple[int, int, int, int]:
+    """``(r0, r1, c0, c1)``: the known cells' bounding box and one cell around it, in the grid.
+
+    Frontiers, inflation and paths computed on this window equal those of the whole grid:
+    every obstacle and free cell is inside it, and the ring around it is unknown or the grid's
+    edge. A grid with no known cell gives the whole grid.
+    """
+    known = grid >= 0
+    rows = np.flatnonzero(known.any(axis=1))
+    cols = np.flatnonzero(known.any(axis=0))
+    if rows.size == 0:
+        return 0, grid.shape[0], 0, grid.shape[1]
+    return (
+        max(int(rows[0]) - 1, 0),
+        min(int(rows[-1]) + 2, grid.shape[0]),
+        max(int(cols[0]) - 1, 0),
+        min(int(cols[-1]) + 2, grid.shape[1]),
+    )
 
 
 def near_any(points: FloatArray, blacklist: Sequence[Sequence[float]], radius: float) -> BoolArray:

@@ -101,6 +101,18 @@ class GridGeometry:
         row = np.floor((-s * dx + c * dy) / self.resolution)
         return np.column_stack((row, col)).astype(np.int64)
 
+    def window(self, row: int, col: int, shape: tuple[int, int]) -> GridGeometry:
+        """The geometry of the sub-grid of ``shape`` whose cell ``(0, 0)`` is ``(row, col)``."""
+        c, s = math.cos(self.origin_yaw), math.sin(self.origin_yaw)
+        dx, dy = col * self.resolution, row * self.resolution
+        return GridGeometry(
+            self.resolution,
+            self.origin_x + c * dx - s * dy,
+            self.origin_y + s * dx + c * dy,
+            shape,
+            self.origin_yaw,
+        )
+
     def contains(self, cells: npt.ArrayLike) -> BoolArray:
         """Whether each cell ``(N, 2)`` lies inside the grid."""
         rc = np.asarray(cells, dtype=np.int64).reshape(-1, 2)
@@ -210,6 +222,18 @@ class PathField:
     costs: FloatArray
     start_offset: float
     _mcp: object = field(repr=False)
+    #: ``(row, col)`` of the planned window's first cell in the grid (see :meth:`embedded`).
+    _window: tuple[int, int] = (0, 0)
+
+    def embedded(self, geometry: GridGeometry, row: int, col: int) -> PathField:
+        """This field, planned on the window of ``geometry`` starting at ``(row, col)``, as a
+        field of the whole grid (cells outside the window unreachable)."""
+        costs = np.full(geometry.shape, np.inf)
+        rows, cols = self.costs.shape
+        costs[row : row + rows, col : col + cols] = self.costs
+        start = (self.start[0] + row, self.start[1] + col)
+        window = (self._window[0] + row, self._window[1] + col)
+        return PathField(geometry, start, costs, self.start_offset, self._mcp, window)
 
     def reachable(self, cells: npt.ArrayLike) -> BoolArray:
         """Whether each cell ``(N, 2)`` is inside the grid and reachable from the start."""
@@ -237,8 +261,9 @@ class PathField:
         goal = (int(cell[0]), int(cell[1]))
         if not math.isfinite(self.distance(goal)):
             raise GridError(f'cell {goal} is not reachable from {self.start}')
-        steps = self._mcp.traceback(goal)  # type: ignore[attr-defined]
-        return np.asarray(steps, dtype=np.int64).reshape(-1, 2)
+        local = (goal[0] - self._window[0], goal[1] - self._window[1])
+        steps = self._mcp.traceback(local)  # type: ignore[attr-defined]
+        return np.asarray(steps, dtype=np.int64).reshape(-1, 2) + np.asarray(self._window)
 
 
 def nearest_traversable(
