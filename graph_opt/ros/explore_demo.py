@@ -133,6 +133,7 @@ class ExploreRun:
             'keyframes': r['keyframes'],
             'loop_closures': r['loop_closures'],
             'wall_seconds': self.wall_seconds,
+            'pids': self.pids,
             'explorer': r.get('explorer'),
             'milestones': {
                 f'{level:g}': None if v is None else {'distance': v[0], 'time': v[1]}

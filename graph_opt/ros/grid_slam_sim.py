@@ -5,8 +5,9 @@ Run as ``python -m graph_opt.ros.grid_slam_sim MAP.yaml --start X Y [options]`` 
 ``--step`` seconds, and steps are run as the wall clock times ``--time-scale`` owes them (at
 most :data:`MAX_CATCH_UP` between looks at the subscriptions: a loaded machine slows the
 simulated clock instead of skipping decisions); the time goes out on ``/clock``
-(rosgraph_msgs/Clock) for every other node to run with ``use_sim_time:=true``. The explorer's
-and the server's thinking time therefore counts, times the scale, in the simulated time.
+(rosgraph_msgs/Clock) for every other node to run with ``use_sim_time:=true``. The clock stays
+at 0 until an explorer and a graph consumer are up (``--wait``). The explorer's and the
+server's thinking time counts, times the scale, in the simulated time.
 
 Takes (as nav2's bt_navigator): ``goal_pose`` (geometry_msgs/PoseStamped, map frame); a new goal
 preempts the old. When the latest ``explore/path`` (nav_msgs/Path) ends within
@@ -327,6 +328,24 @@ class _Node:
             write_result(result, status)
 
 
+def _wait_for_peers(node: Any, executor: Any, timeout: float) -> None:
+    """Hold the clock at 0 until an explorer (a publisher of ``goal_pose`` and a subscriber of
+    ``map``) and a graph consumer (a subscriber of ``pose_graph/vertices``) are up, or for
+    ``timeout`` wall seconds, so the processes' start-up is not simulated time."""
+    import rclpy
+
+    deadline = time.monotonic() + timeout
+    while rclpy.ok() and time.monotonic() < deadline:
+        if (
+            node.count_publishers('goal_pose') > 0
+            and node.count_subscribers('map') > 0
+            and node.count_subscribers('pose_graph/vertices') > 0
+        ):
+            return
+        executor.spin_once(timeout_sec=0.1)
+    print(f'no explorer and graph consumer within {timeout:g} s: the clock starts', flush=True)
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog='graph_opt.ros.grid_slam_sim',
@@ -348,6 +367,12 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--robot-radius', type=float, default=0.2, help='m (default 0.2)')
     parser.add_argument('--max-range', type=float, default=8.0, help='lidar range, m')
     parser.add_argument('--result', type=Path, default=None, help='JSON status file')
+    parser.add_argument(
+        '--wait',
+        type=float,
+        default=60.0,
+        help='most wall seconds to hold the clock at 0 for the explorer and server (default 60)',
+    )
     return parser
 
 
@@ -380,6 +405,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     changed = True
     try:
         ros.publish_graph()
+        sim.refresh_map()
+        ros.publish_map()
+        ros.publish_clock()
+        _wait_for_peers(node, executor, args.wait)
+        ros.publish_graph()  # again: a volatile subscriber that came up late missed the first
         began, steps = time.monotonic(), 0
         while rclpy.ok():
             # Steps owed at this wall time; a loaded machine slows the clock rather than
@@ -409,6 +439,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             executor.spin_once(timeout_sec=0.0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGTERM shuts the context down under a spinning executor, which then fails to wait.
+        if rclpy.ok():
+            raise
     finally:
         if args.result is not None:
             sim.refresh_map()
