@@ -15,6 +15,9 @@ from pathlib import Path
 
 from graph_opt.commands.arguments import at_least, positive_float
 
+#: The simulated robot's radius [m] (the simulator's and the explorer's default).
+ROBOT_RADIUS = 0.2
+
 DESCRIPTION = """\
 Explore a floor plan (map_server YAML + PGM) over DDS: a simulated robot with a 2-D lidar,
 nav2-like path following and a slam_toolbox-like SLAM (keyframes every 0.5 m, noisy odometry,
@@ -137,19 +140,26 @@ def print_explore_report(payload: dict[str, object]) -> None:
 
 def run_explore_demo_command(args: argparse.Namespace) -> int:
     """The ``explore-demo`` command."""
+    import numpy as np
+
     from graph_opt.commands.common import json_safe, print_json
-    from graph_opt.core.grid.world import load_map, pick_start
+    from graph_opt.core.base.errors import GraphOptError
+    from graph_opt.core.grid.world import load_map, pick_start, reachable_free
     from graph_opt.ros.explore_demo import RULES, run_explore_demo
 
     world = load_map(args.map)
     if args.start is None:
-        start = tuple(float(v) for v in pick_start(world, 0.3))
+        start = tuple(float(v) for v in pick_start(world, ROBOT_RADIUS))
         print(
             f'start: {start[0]:.2f} {start[1]:.2f} (the free cell farthest from a wall)',
             file=sys.stderr,
         )
     else:
         start = (float(args.start[0]), float(args.start[1]))
+        try:
+            reachable_free(world, np.array(start), ROBOT_RADIUS)
+        except GraphOptError as exc:
+            raise GraphOptError(f'--start: {exc}') from None
     rules = RULES if args.rule == 'both' else (args.rule,)
 
     def progress(run: object) -> None:

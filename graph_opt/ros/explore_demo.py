@@ -42,7 +42,8 @@ from graph_opt.ros.demo import server_executable
 RULES = ('graph_opt', 'baseline')
 #: Seconds between looks at the simulator's result file.
 POLL_PERIOD = 0.5
-#: The explorer's wait for utility_server's answer [simulated s]: at 10x, 3 wall seconds.
+#: The explorer's wait for utility_server's answer before its baseline fallback [wall s]: long,
+#: so that the demo measures the rule rather than the server's latency on a loaded machine.
 SERVER_TIMEOUT = 30.0
 #: Coverage milestones of the explored-area table.
 MILESTONES = (0.5, 0.75, 0.9, 0.95)
@@ -144,8 +145,13 @@ class ExploreRun:
         }
 
 
-def _summary(values: Sequence[float]) -> dict[str, float]:
-    array = np.array([math.nan if v is None else v for v in values], dtype=np.float64)
+def _number(value: object) -> float:
+    """A JSON number, NaN for ``null`` (how the result file writes NaN)."""
+    return math.nan if value is None else float(value)  # type: ignore[arg-type]
+
+
+def _summary(values: Sequence[object]) -> dict[str, float]:
+    array = np.array([_number(v) for v in values], dtype=np.float64)
     std = float(np.std(array, ddof=1)) if array.size > 1 else 0.0
     return {
         'mean': float(np.mean(array)),
@@ -172,8 +178,8 @@ class ExploreReport:
         for rule, runs in self.runs.items():
             area = float(runs[0].result['reachable_area'])
             error = MapError(
-                [float(r.result['ate_rmse'] or math.nan) for r in runs],
-                [float(r.result['rpe_rmse'] or math.nan) for r in runs],
+                [_number(r.result['ate_rmse']) for r in runs],
+                [_number(r.result['rpe_rmse']) for r in runs],
             )
             rules[rule] = {
                 'coverage': _summary([r.result['coverage'] for r in runs]),
