@@ -90,6 +90,14 @@ def add_explore_demo_parser(sub: argparse._SubParsersAction[argparse.ArgumentPar
     )
     parser.add_argument('--no-noise', action='store_true', help='exact odometry and loop closures')
     parser.add_argument(
+        '--odometry-sigma',
+        type=float,
+        nargs=2,
+        metavar=('XY', 'THETA'),
+        default=None,
+        help='odometry noise per keyframe [m, rad] (default 0.01 0.002: scan matching)',
+    )
+    parser.add_argument(
         '--log-dir', type=Path, default=None, help="keep every run's process logs here"
     )
     parser.add_argument('--json', action='store_true', help='print JSON')
@@ -187,6 +195,9 @@ def run_explore_demo_command(args: argparse.Namespace) -> int:
         args.explorer_param,
         not args.no_noise,
         progress,
+        []
+        if args.odometry_sigma is None
+        else ['--odometry-sigma', *map(repr, args.odometry_sigma)],
     )
     payload = report.as_json()
     if args.plot is not None:

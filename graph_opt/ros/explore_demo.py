@@ -224,6 +224,7 @@ def run_one(
     wall_timeout: float = 900.0,
     explorer_parameters: Sequence[str] = (),
     noise: bool = True,
+    simulator_arguments: Sequence[str] = (),
 ) -> ExploreRun:
     """One run of the three processes; see the module's docstring.
 
@@ -257,6 +258,7 @@ def run_one(
         sim += ['--time-scale', repr(time_scale), '--result', str(result_path)]
         if not noise:
             sim.append('--no-noise')
+        sim += list(simulator_arguments)
         children.append(ChildProcess('the grid SLAM simulator', sim, logs / 'sim.log'))
         while time.monotonic() - began < wall_timeout:
             for child in children:
@@ -303,6 +305,7 @@ def run_explore_demo(
     explorer_parameters: Sequence[str] = (),
     noise: bool = True,
     on_run: Any = None,
+    simulator_arguments: Sequence[str] = (),
 ) -> ExploreReport:
     """Explore ``map_path`` from ``start`` with each rule and noise seeds ``0 .. seeds-1``.
 
@@ -328,6 +331,8 @@ def run_explore_demo(
         ``False``: exact odometry and loop closures.
     on_run
         Called with each :class:`ExploreRun` as it ends (progress).
+    simulator_arguments
+        More command-line arguments of :mod:`graph_opt.ros.grid_slam_sim`.
 
     Raises
     ------
@@ -360,6 +365,7 @@ def run_explore_demo(
                     wall_timeout,
                     explorer_parameters,
                     noise,
+                    simulator_arguments,
                 )
                 runs[rule].append(run)
                 if on_run is not None:

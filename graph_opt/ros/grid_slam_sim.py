@@ -41,6 +41,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -366,6 +367,14 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument('--map-period', type=float, default=1.0, help='simulated s')
     parser.add_argument('--robot-radius', type=float, default=0.2, help='m (default 0.2)')
     parser.add_argument('--max-range', type=float, default=8.0, help='lidar range, m')
+    parser.add_argument(
+        '--odometry-sigma',
+        type=float,
+        nargs=2,
+        metavar=('XY', 'THETA'),
+        default=None,
+        help='odometry noise per keyframe [m, rad] (default: SlamSettings)',
+    )
     parser.add_argument('--result', type=Path, default=None, help='JSON status file')
     parser.add_argument(
         '--wait',
@@ -390,6 +399,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         world = load_map(args.map)
         start = np.array(args.start, dtype=np.float64)
         settings = SlamSettings(max_range=args.max_range, noise=not args.no_noise)
+        if args.odometry_sigma is not None:
+            settings = replace(settings, odometry_sigma=tuple(args.odometry_sigma))
         slam = GridSlam(world, start, settings, args.seed)
         sim = GridSlamSim(world, start, slam, args.speed, args.robot_radius)
     except GraphOptError as exc:
