@@ -95,7 +95,7 @@ def add_explore_demo_parser(sub: argparse._SubParsersAction[argparse.ArgumentPar
         nargs=2,
         metavar=('XY', 'THETA'),
         default=None,
-        help='odometry noise per keyframe [m, rad] (default 0.01 0.002: scan matching)',
+        help='odometry noise per keyframe [m, rad] (default 0.01 0.001: scan matching)',
     )
     parser.add_argument(
         '--log-dir', type=Path, default=None, help="keep every run's process logs here"

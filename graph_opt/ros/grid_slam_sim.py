@@ -15,7 +15,9 @@ preempts the old. When the latest ``explore/path`` (nav_msgs/Path) ends within
 the robot; otherwise it plans one over the map it has built with
 :func:`graph_opt.core.grid.planning.plan_path`, as nav2's planner would. It drives the path at
 ``--speed`` in the map frame (its SLAM estimate, as nav2 localised by slam_toolbox does); a step
-whose true position is not free in the true map stops it (``blocked``).
+whose true position is not free in the true map slides along the wall (the step's move along
+one axis of the true frame, when that one is free), and stops it (``blocked``) when no slide
+moves it.
 
 Publishes (stamped with the simulated time, frame ``map``):
 
@@ -68,6 +70,8 @@ PATH_GOAL_TOLERANCE = 0.3
 WAYPOINT_TOLERANCE = 0.05
 #: Simulated seconds between statuses.
 STATUS_PERIOD = 2.0
+#: A slide along a wall shorter than this [m] counts as blocked.
+MIN_SLIDE = 1e-3
 #: Most simulation steps run between two looks at the subscriptions.
 MAX_CATCH_UP = 5
 
@@ -185,15 +189,32 @@ class GridSlamSim:
             budget -= move
         target = self.slam.true_pose_of(np.array([position[0], position[1], heading]))
         if not bool(self.world.is_free(target[:2])):
-            self.state, self.path = 'blocked', None
-            self.last_error = f'({target[0]:.2f}, {target[1]:.2f}) is not free in the true map'
-            return False
+            slid = self._slide(target)
+            if slid is None:
+                self.state, self.path = 'blocked', None
+                self.last_error = f'({target[0]:.2f}, {target[1]:.2f}) is not free in the true map'
+                return False
+            target = slid
         self.distance += float(np.hypot(*(target[:2] - self.true_pose[:2])))
         self.true_pose = target
         self.route.append((float(target[0]), float(target[1])))
         if self.waypoint >= self.path.shape[0]:
             self.state, self.path = 'arrived', None
         return self.slam.move(self.true_pose)
+
+    def _slide(self, target: np.ndarray) -> np.ndarray | None:
+        """The move along one axis of the true frame towards ``target`` that stays in free
+        space (a controller keeping off a wall its lidar sees, as nav2's local costmap does),
+        the longer if both do; ``None`` if neither moves the robot by :data:`MIN_SLIDE`."""
+        here = self.true_pose
+        slides = []
+        for axis in (0, 1):
+            moved = here.copy()
+            moved[axis], moved[2] = target[axis], target[2]
+            length = abs(float(target[axis] - here[axis]))
+            if length >= MIN_SLIDE and bool(self.world.is_free(moved[:2])):
+                slides.append((length, axis, moved))
+        return max(slides, key=lambda slide: slide[0])[2] if slides else None
 
     def status(self) -> dict[str, Any]:
         """The run so far: state, time [s], distance [m], goals, keyframes, loop closures,

@@ -82,3 +82,14 @@ def test_status_round_trips_through_json(tmp_path: Path) -> None:
     assert back['ate_rmse'] is None  # one keyframe: NaN, written as null
     assert back['coverage'] == pytest.approx(status['coverage'])
     assert back['start'] == [1.0, 1.0]
+
+
+def test_a_step_into_a_wall_slides_along_it(tmp_path: Path) -> None:
+    sim = _sim(tmp_path)
+    sim.explorer_path = np.array([[1.0, 1.0], [3.0, 0.0]])
+    sim.set_goal(np.array([3.0, 0.0]))
+    _run(sim, 10.0)
+    # Down to the south wall, then along it to below the waypoint, which is in the wall.
+    assert sim.state == 'blocked'
+    assert sim.true_pose[0] == pytest.approx(3.0, abs=0.06)
+    assert 0.2 <= sim.true_pose[1] < 0.3

@@ -62,7 +62,7 @@ class SlamSettings:
     odometry_sigma, loop_sigma
         ``(sigma_xy [m], sigma_theta [rad])`` of an odometry edge and of a loop closure; the
         edges' information is ``diag(1/sx^2, 1/sx^2, 1/st^2)``. The defaults, 1 cm and
-        0.11 degrees per keyframe, are a scan-matching front end's (slam_toolbox matches each
+        0.06 degrees per keyframe, are a scan-matching front end's (slam_toolbox matches each
         scan to the map; wheel odometry alone drifts far more).
     noise
         Draw the measurements' noise (``False``: every measurement exact).
@@ -74,7 +74,7 @@ class SlamSettings:
     loop_range: float = 3.0
     loop_min_gap: int = 10
     loop_every: int = 4
-    odometry_sigma: tuple[float, float] = (0.01, 0.002)
+    odometry_sigma: tuple[float, float] = (0.01, 0.001)
     loop_sigma: tuple[float, float] = (0.02, 0.005)
     noise: bool = True
 
