@@ -8,7 +8,9 @@ setup(
     name=package_name,
     version='0.2.0',
     packages=find_packages(exclude=['test', 'test.*']),
-    package_data={package_name: ['py.typed', 'data/*.g2o']},
+    package_data={
+        package_name: ['py.typed', 'data/*.g2o', 'data/maps/*.yaml', 'data/maps/*.pgm']
+    },
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -35,6 +37,7 @@ setup(
             'experiment = graph_opt.commands.entry_points:experiment_main',
             'replay = graph_opt.commands.entry_points:replay_main',
             'utility_server = graph_opt.ros.utility_server:main',
+            'explorer = graph_opt.ros.explorer:main',
         ],
     },
 )
