@@ -1,10 +1,10 @@
 """Benchmark: would a grown graph's factorization be cheaper with the previous update's order?
 
 The scorer factors the scalar ``L_r`` with ``qdldl``, which computes its own AMD order inside
-the factorization and takes none (issue 18 asks to keep the order across a growing graph's
-updates where that is cheaper). A registry wheel for this Python whose factorization takes a
+the factorization and takes none; this measures whether keeping the order across a growing
+graph's updates would be cheaper. A registry wheel for this Python whose factorization takes a
 permutation and is not slower than ``qdldl`` in its own order is CHOLMOD's, through ``cvxopt``
-(not a dependency of graph_opt: ``.venv/bin/pip install cvxopt==1.3.3`` to run this).
+(pinned in requirements.txt).
 For a graph grown from ``n - k`` to ``n`` vertices (its edges in the order they were made) this
 times, medians of ``--runs`` (15) in one process, BLAS on one thread:
 

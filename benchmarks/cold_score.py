@@ -1,4 +1,4 @@
-"""Benchmark: cold ``score`` in factorizations of ``L_r``, medians of 9 runs (issue 18).
+"""Benchmark: cold ``score`` in factorizations of ``L_r``, medians of 9 runs.
 
 One cold run is a new ``CandidateScorer`` for the node's default settings
 (``settings_from_yaml(None)``), its ``current()`` criteria and one batch of 100 random

@@ -1,4 +1,4 @@
-"""Benchmark: `criteria --frame adjoint` against `--frame local` (issue 10 item 4).
+"""Benchmark: `criteria --frame adjoint` against `--frame local`.
 
 The adjoint frame (paper eq. 28) turns long lever arms into FIMs of condition beyond 1e15.
 This measures, side by side in one process, the whole ``criteria`` computation

@@ -1,4 +1,4 @@
-"""Benchmark: the whole growth experiment on the Laplacian side (issue 2's speed target).
+"""Benchmark: the whole growth experiment on the Laplacian side.
 
 Runs ``experiment --laplacian-only`` on a bundled dataset (every step, all five criteria) the
 given number of times in one process and prints the median wall time, next to the paper's

@@ -1,4 +1,4 @@
-"""Benchmark: which of graph_opt's FIMs is the one a real back end linearises (issue 19 item 3).
+"""Benchmark: which of graph_opt's FIMs is the one a real back end linearises.
 
 For each bundled dataset, GTSAM linearises the dataset's own graph (``BetweenFactor`` s with
 the recorded information) at two points:

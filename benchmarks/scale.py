@@ -1,4 +1,4 @@
-"""Benchmark: graph_opt at scale, 1,000 to 1,000,000 vertices, side by side in one run (issue 18).
+"""Benchmark: graph_opt at scale, 1,000 to 1,000,000 vertices, side by side in one run.
 
 Graphs come from the generators of :mod:`graph_opt.core.information.synthetic`: lawnmower grids
 (``grid_world``), random walks with loop closures (``random_walk_world``: 1 m steps in a

@@ -1,4 +1,4 @@
-"""Benchmark: the paper's way against graph_opt's, side by side in one run (issue 4).
+"""Benchmark: the paper's way against graph_opt's, side by side in one run.
 
 For each dataset, in its own process (so peak memory is its own), at the whole graph:
 

@@ -99,7 +99,7 @@ class GrowingInverse:
     pseudo-inverse of the unreduced matrix, ``tr(M^+) = tr Z - tr(K^T Z K) / n`` (``K`` the
     stacked identities) are read off ``Z`` when asked for.
 
-    **The drift this class once had** (issue 15): ``G`` is symmetric in exact arithmetic
+    **Drift**: ``G`` is symmetric in exact arithmetic
     (``(I + B S)^-1 B = B (I + S B)^-1``), but ``solve(I + B S, B)`` returns it with a
     rounding-level antisymmetric part when ``b > 1``. ``Z - U G U^T`` then is not symmetric,
     and the next update, which reads ``U = Z Q`` from columns of ``Z`` and uses ``U^T`` for its
