@@ -347,6 +347,8 @@ def main_child() -> int:
                 'simulate',
                 str(graph),
                 *strategy,
+                '--task',
+                'revisit',
                 '--decisions',
                 draw(
                     st.sampled_from(['-1', '0', '1', '2', 'x'])
