@@ -172,15 +172,86 @@ def factored_uncertainty(matrix: BlockLaplacian) -> float:
     if not math.isfinite(norm) or norm == 0.0:
         return math.inf
     backward = float(np.linalg.norm(probe - matrix.apply_reduced(x))) / norm
+    rounding = 16.0 * float(np.finfo(float).eps) * (size + abs(factor.log_det))
     known = matrix.__dict__.get('_reduced_trace_of_inverse')
     if known is not None:
         trace = float(known)
     else:
-        trace = float(np.abs(factor.inverse_diagonal()).sum())
+        trace = tree_trace_bound(matrix.node_count, matrix.edges, matrix.blocks)
+        if not backward * trace + rounding <= D_CERTIFIED * size:
+            trace = float(np.abs(factor.inverse_diagonal()).sum())
     if not math.isfinite(trace):
         return math.inf
-    rounding = 16.0 * float(np.finfo(float).eps) * (size + abs(factor.log_det))
     return backward * trace + rounding
+
+
+def tree_trace_bound(node_count: int, edges: IntArray, blocks: FloatArray) -> float:
+    """An upper bound on ``tr(M_r^-1)`` from the shortest-path tree of the edges' resistances.
+
+    Parameters
+    ----------
+    node_count, edges, blocks
+        The block Laplacian ``M = sum_j E_j (x) B_j`` (``B_j`` positive semi-definite), reduced
+        at vertex 0.
+
+    Returns
+    -------
+    float
+        ``sum_i d(i)``, ``d`` the shortest-path distances from vertex 0 under edge lengths
+        ``r_j = tr(B_j^-1)`` (edges whose block is not safely definite are left out);
+        ``inf`` when those edges do not connect every vertex to vertex 0.
+
+    Notes
+    -----
+    The edges of any spanning tree ``T`` give ``M_T <= M`` (the others add positive
+    semi-definite terms), so ``M_r^-1 <= M_T,r^-1`` in Loewner order; on a tree the block of
+    vertex ``i`` in ``M_T,r^-1`` is the sum of ``B_j^-1`` along its path to vertex 0, whose
+    trace is ``d(i)`` on the shortest-path tree (Rayleigh monotonicity: an effective resistance
+    is at most that of any path). It costs one Dijkstra run, against a selected inversion for
+    the exact trace.
+
+    Examples
+    --------
+    A path 0 - 1 - 2 of unit scalar weights: ``L_r^-1 = [[1, 1], [1, 2]]`` has trace 3, which
+    the tree (the graph itself) gives exactly; a third edge 0 - 2 lowers the trace, not the
+    bound's validity.
+
+    >>> path = np.array([[0, 1], [1, 2]])
+    >>> tree_trace_bound(3, path, np.ones((2, 1, 1)))
+    3.0
+    >>> tree_trace_bound(3, np.vstack([path, [[0, 2]]]), np.ones((3, 1, 1)))
+    2.0
+    >>> tree_trace_bound(3, path[:1], np.ones((1, 1, 1)))
+    inf
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    if node_count <= 1:
+        return 0.0
+    if blocks.shape[-1] == 1:
+        weight = blocks[:, 0, 0]
+        with np.errstate(divide='ignore'):
+            resistance = np.where(weight > 0.0, 1.0 / np.where(weight > 0.0, weight, 1.0), np.inf)
+    else:
+        lam = np.linalg.eigvalsh(blocks)
+        # eigvalsh is exact to eps * lambda_max: trust lambda_min to 1e-8 relative, with room
+        safe = lam[:, 0] > 1e-8 * np.maximum(lam[:, -1], 0.0)
+        with np.errstate(divide='ignore'):
+            resistance = np.where(
+                safe, np.sum(1.0 / np.where(safe[:, None], lam, 1.0), axis=1), np.inf
+            )
+        resistance *= 1.0 + 1e-6
+    keep = np.isfinite(resistance) & (resistance > 0.0) & (edges[:, 0] != edges[:, 1])
+    low = np.minimum(edges[keep, 0], edges[keep, 1])
+    high = np.maximum(edges[keep, 0], edges[keep, 1])
+    r = resistance[keep]
+    order = np.lexsort((r, low * node_count + high))
+    _, first = np.unique((low * node_count + high)[order], return_index=True)
+    take = order[first]
+    graph = csr_matrix((r[take], (low[take], high[take])), shape=(node_count, node_count))
+    distance = dijkstra(graph, directed=False, indices=0)
+    return float(math.fsum(distance.tolist())) if np.all(np.isfinite(distance)) else math.inf
 
 
 def piecewise_log_det(matrix: BlockLaplacian) -> Estimate | None:
