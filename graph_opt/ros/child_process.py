@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
+import sys
 from pathlib import Path
 
 from graph_opt.core.base.errors import GraphOptError
@@ -60,3 +62,27 @@ class ChildProcess:
                 self.process.wait(STOP_TIMEOUT)
         self._log.close()
         return self.process.returncode
+
+
+def installed_executable(name: str, hint: str) -> Path:
+    """graph_opt's executable ``name`` next to this Python (the venv's ``bin``), else where
+    ``ros2 run`` finds it (``<prefix>/lib/graph_opt`` of ``AMENT_PREFIX_PATH``), else on
+    ``PATH``.
+
+    Raises
+    ------
+    GraphOptError
+        None of them exists (the message ends with ``hint``).
+    """
+    places = [Path(sys.executable).parent / name]
+    for prefix in filter(None, os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)):
+        places.append(Path(prefix) / 'lib' / 'graph_opt' / name)
+    on_path = shutil.which(name)
+    if on_path is not None:
+        places.append(Path(on_path))
+    for place in places:
+        if place.is_file() and os.access(place, os.X_OK):
+            return place
+    raise GraphOptError(
+        f'no {name} executable ({places[0]}, <AMENT_PREFIX_PATH>/lib/graph_opt, PATH): {hint}'
+    )

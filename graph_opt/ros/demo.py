@@ -34,7 +34,7 @@ from graph_opt.core.graph.io import read_g2o
 from graph_opt.core.loop.roadmap import Roadmap
 from graph_opt.core.loop.simulation import SimulationReport, run_strategy
 from graph_opt.core.loop.strategies import DecisionScoring, Strategy
-from graph_opt.ros.child_process import ChildProcess
+from graph_opt.ros.child_process import ChildProcess, installed_executable
 from graph_opt.ros.demo_planner import DemoPlanner
 from graph_opt.ros.demo_slam import DEFAULT_TIMEOUT, PLANNER_NODE_NAME, DemoWorld
 from graph_opt.ros.settings import ServerSettings
@@ -49,19 +49,8 @@ def server_executable() -> Path:
     GraphOptError
         None of them exists.
     """
-    venv = Path(sys.executable).parent / 'utility_server'
-    places = [venv]
-    for prefix in filter(None, os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)):
-        places.append(Path(prefix) / 'lib' / 'graph_opt' / 'utility_server')
-    on_path = shutil.which('utility_server')
-    if on_path is not None:
-        places.append(Path(on_path))
-    for place in places:
-        if place.is_file() and os.access(place, os.X_OK):
-            return place
-    raise GraphOptError(
-        f'no utility_server executable ({venv}, <AMENT_PREFIX_PATH>/lib/graph_opt, PATH): '
-        'run scripts/setup.sh, or start one yourself and pass --no-server'
+    return installed_executable(
+        'utility_server', 'run scripts/setup.sh, or start one yourself and pass --no-server'
     )
 
 

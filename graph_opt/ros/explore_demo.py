@@ -35,7 +35,7 @@ import numpy as np
 
 from graph_opt.core.base.errors import GraphOptError
 from graph_opt.core.loop.map_error import MapError
-from graph_opt.ros.child_process import ChildProcess
+from graph_opt.ros.child_process import ChildProcess, installed_executable
 from graph_opt.ros.demo import server_executable
 
 #: The explorer's rules, as its ``rule`` parameter names them.
@@ -58,19 +58,7 @@ def explorer_executable() -> Path:
     GraphOptError
         None of them exists.
     """
-    places = [Path(sys.executable).parent / 'explorer']
-    for prefix in filter(None, os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)):
-        places.append(Path(prefix) / 'lib' / 'graph_opt' / 'explorer')
-    on_path = shutil.which('explorer')
-    if on_path is not None:
-        places.append(Path(on_path))
-    for place in places:
-        if place.is_file() and os.access(place, os.X_OK):
-            return place
-    raise GraphOptError(
-        f'no explorer executable ({places[0]}, <AMENT_PREFIX_PATH>/lib/graph_opt, PATH): '
-        'run scripts/setup.sh'
-    )
+    return installed_executable('explorer', 'run scripts/setup.sh')
 
 
 @dataclass
