@@ -74,15 +74,22 @@ def chunked_log_dets(
     out = np.empty(total)
     if total == 0:
         return out
-    long = (counts > LONG_NEW_VERTICES) & (
-        half_bandwidths(base.node_count, counts, edges, candidate) <= MAX_HALF_BANDWIDTH
+    chain = pendant_chains(base.node_count, counts, edges, candidate)
+    if chain.any():
+        with np.errstate(divide='ignore'):  # a zero weight: a singular L'_r, -inf
+            sums = np.bincount(candidate, weights=np.log(weights), minlength=total)
+        out[chain] = base.reduced_log_det() + sums[chain]
+    long = (
+        ~chain
+        & (counts > LONG_NEW_VERTICES)
+        & (half_bandwidths(base.node_count, counts, edges, candidate) <= MAX_HALF_BANDWIDTH)
     )
     if long.any():
         members = np.flatnonzero(long)
         out[members] = long_log_dets(
             inverse_block, base, *batch_subset(members, counts, edges, candidate, weights)
         )
-    rest = np.flatnonzero(~long)
+    rest = np.flatnonzero(~long & ~chain)
     order = rest[np.argsort(counts[rest], kind='stable')]
     start = 0
     while start < order.size:
@@ -98,6 +105,32 @@ def chunked_log_dets(
         )
         start = stop
     return out
+
+
+def pendant_chains(
+    node_count: int, counts: IntArray, edges: IntArray, candidate: IntArray
+) -> np.ndarray:
+    """Which extensions are a path of new vertices hung from one old vertex by one edge.
+
+    Their ``log det L'_r`` is ``log det L_r`` plus the sum of their edges' ``log gamma_j``:
+    the new vertices' block is the reduced Laplacian of a tree grounded at that old vertex,
+    whose determinant is the product of the tree's weights (matrix-tree theorem), and the
+    Schur complement of a tree onto its one old vertex is zero, so ``L_r`` is unchanged. No
+    inverse entry is needed (an odometry chain without loop closures).
+    """
+    total = counts.size
+    new_end = edges >= node_count
+    inner = new_end.all(axis=1)
+    per = np.bincount(candidate, minlength=total)
+    mixed = np.bincount(candidate[~inner], minlength=total)
+    a, b = edges[inner, 0], edges[inner, 1]
+    steps = np.abs(a - b) == 1
+    stepped = np.bincount(candidate[inner][steps], minlength=total)
+    tops = np.unique(
+        candidate[inner][steps] * (int(counts.max()) + node_count + 1) + np.maximum(a, b)[steps]
+    )
+    distinct = np.bincount(tops // (int(counts.max()) + node_count + 1), minlength=total)
+    return (per == counts) & (mixed == 1) & (stepped == counts - 1) & (distinct == counts - 1)
 
 
 def batch_subset(

@@ -237,17 +237,22 @@ def extension_batch(
     loop_vertex = np.zeros(0, dtype=np.int64)
     loop_old = np.zeros(0, dtype=np.int64)
     if index.tree is not None:
-        # A throwaway tree of the new vertices: unbalanced and not compacted builds 3x faster.
-        new_tree = cKDTree(positions, leafsize=32, compact_nodes=False, balanced_tree=False)
-        near = new_tree.sparse_distance_matrix(
-            index.tree, model.loop_closure_radius, output_type='ndarray'
-        )
-        loop_vertex = near['i'].astype(np.int64)
-        loop_old = near['j'].astype(np.int64)
         limit = model.loop_closure_max_per_node
-        if limit and loop_vertex.size:
-            distance = _row_norms(index.tree.data[loop_old] - positions[loop_vertex])
-            loop_vertex, loop_old = _nearest(loop_vertex, loop_old, distance, limit)
+        found = _nearest_queried(index.tree, positions, model.loop_closure_radius, limit)
+        if found is None:
+            # A throwaway tree of the new vertices: unbalanced and not compacted builds 3x
+            # faster.
+            new_tree = cKDTree(positions, leafsize=32, compact_nodes=False, balanced_tree=False)
+            near = new_tree.sparse_distance_matrix(
+                index.tree, model.loop_closure_radius, output_type='ndarray'
+            )
+            loop_vertex = near['i'].astype(np.int64)
+            loop_old = near['j'].astype(np.int64)
+            if limit and loop_vertex.size:
+                distance = _row_norms(index.tree.data[loop_old] - positions[loop_vertex])
+                loop_vertex, loop_old = _nearest(loop_vertex, loop_old, distance, limit)
+        else:
+            loop_vertex, loop_old = found
         order = np.lexsort((loop_old, loop_vertex))
         loop_vertex, loop_old = loop_vertex[order], loop_old[order]
     loop_path = vertex_path[loop_vertex]
@@ -318,6 +323,35 @@ def _segments_at(
         which[v0:v1] = found
         end[v0:v1] = ends[found]
     return which, end
+
+
+#: Relative gap below which two distances from one new vertex count as tied
+#: (:func:`_nearest_queried`): far above the rounding of a k-d tree's distances.
+_TIE = 1e-9
+
+
+def _nearest_queried(
+    tree: cKDTree, positions: FloatArray, radius: float, limit: int
+) -> tuple[IntArray, IntArray] | None:
+    """The pairs ``(new vertex, old vertex)`` of :func:`_nearest` (the ``limit`` nearest old
+    vertices within ``radius`` of each new one) from one k-nearest query of the old tree, or
+    ``None`` when that query cannot decide them: no limit (every old vertex within the radius
+    is wanted), a limit beyond 8, or a tie (to :data:`_TIE`) between the ``limit``-th and the
+    next nearest, or a distance within :data:`_TIE` of the radius, where the order among
+    equals is by old index and the radius inclusive.
+    """
+    if limit == 0 or limit > 8 or positions.shape[0] == 0:
+        return None
+    distance, old = tree.query(positions, k=limit + 1, distance_upper_bound=radius * (1 + _TIE))
+    near_radius = np.abs(distance - radius) <= _TIE * radius
+    kept, next_one = distance[:, limit - 1], distance[:, limit]
+    with np.errstate(invalid='ignore'):  # inf - inf where fewer than limit + 1 are near
+        tied = np.isfinite(next_one) & (next_one - kept <= _TIE * radius)
+    if near_radius.any() or tied.any():
+        return None
+    within = np.isfinite(distance[:, :limit])
+    vertex = np.repeat(np.arange(positions.shape[0], dtype=np.int64), limit).reshape(-1, limit)
+    return vertex[within], old[:, :limit][within].astype(np.int64)
 
 
 def _row_norms(rows: FloatArray) -> FloatArray:

@@ -1,0 +1,83 @@
+"""The batch's shortcuts against its general path: pendant chains in closed form, and the
+nearest old vertices from one k-nearest query."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from graph_opt.commands.score import random_candidates
+from graph_opt.core.information.laplacian import laplacian_of_edges
+from graph_opt.core.information.synthetic import grid_world, random_walk_world
+from graph_opt.core.scoring import candidate_geometry
+from graph_opt.core.scoring.batched_extensions import (
+    chunked_log_dets,
+    pendant_chains,
+    stacked_log_dets,
+)
+from graph_opt.core.scoring.candidate_geometry import VertexIndex, extension_batch
+from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
+
+
+def _chain(n: int, k: int, at: int) -> np.ndarray:
+    """``k`` new vertices ``n .. n + k - 1`` in a path, the first joined to old vertex ``at``."""
+    return np.array([[at, n]] + [[n + j - 1, n + j] for j in range(1, k)])
+
+
+def test_pendant_chains_are_the_general_determinant() -> None:
+    rng = np.random.default_rng(3)
+    n = 60
+    tree = [(int(rng.integers(0, i)), i) for i in range(1, n)]
+    extra = [tuple(int(v) for v in rng.choice(n, 2, replace=False)) for _ in range(30)]
+    edges = np.array(tree + extra)
+    base = laplacian_of_edges(n, edges, rng.uniform(0.1, 10.0, len(edges)))
+    assert base.partial_inverse is not None
+    block = base.partial_inverse.block
+    pieces = [
+        (_chain(n, 5, 7), True),  # hung from an old vertex
+        (_chain(n, 3, 0), True),  # hung from the anchor
+        (_chain(n, 1, 12), True),  # one vertex, one edge
+        (np.vstack([_chain(n, 4, 7), [[n + 3, 20]]]), False),  # a loop closure
+        (np.vstack([_chain(n, 4, 7), [[n, 7]]]), False),  # two edges to one old vertex
+        (np.array([[7, n], [n, n + 1], [n, n + 1], [n + 2, n + 3]]), False),  # cut in two
+        (np.array([[7, n], [n, n + 2], [n + 2, n + 1]]), False),  # not in id order
+    ]
+    counts = np.array([int(e.max()) - n + 1 for e, _ in pieces])
+    new_edges = np.vstack([e for e, _ in pieces])
+    owner = np.concatenate([np.full(len(e), i) for i, (e, _) in enumerate(pieces)])
+    weights = rng.uniform(0.1, 10.0, len(new_edges))
+    chain = pendant_chains(n, counts, new_edges, owner)
+    assert chain.tolist() == [hung for _, hung in pieces]
+    got = chunked_log_dets(block, base, counts, new_edges, owner, weights)
+    want = stacked_log_dets(block, base, counts, new_edges, owner, weights)
+    finite = np.isfinite(want)
+    assert not finite[5]  # the cut one is singular on both paths
+    assert np.array_equal(np.isfinite(got), finite)
+    np.testing.assert_allclose(got[finite], want[finite], rtol=1e-12)
+    weights[0] = 0.0  # a zero weight leaves the chain's expected graph singular
+    assert chunked_log_dets(block, base, counts, new_edges, owner, weights)[0] == -np.inf
+
+
+@pytest.mark.parametrize(
+    'graph', [random_walk_world(3000, seed=4), grid_world(40, 40, seed=1)], ids=['walk', 'grid']
+)
+@pytest.mark.parametrize('limit', [1, 2, 3])
+@pytest.mark.parametrize('radius', [1.0, 1.5, 2.5])
+def test_queried_nearest_are_the_pairs_of_the_radius_search(
+    graph: object, limit: int, radius: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The grid's distances tie exactly (and equal the radius): those batches take the
+    radius search, and both give the same edges either way."""
+    model = dataclasses.replace(
+        ExpectedGraphModel(), loop_closure_max_per_node=limit, loop_closure_radius=radius
+    )
+    paths = random_candidates(graph, 60, 3)
+    index = VertexIndex.of(graph, model)
+    fast = extension_batch(graph, paths, model, index)
+    monkeypatch.setattr(candidate_geometry, '_nearest_queried', lambda *_: None)
+    slow = extension_batch(graph, paths, model, index)
+    assert slow.loop_closures.sum() > 0
+    for name in ('edges', 'candidate', 'information', 'scale', 'is_loop', 'loop_closures'):
+        assert np.array_equal(getattr(fast, name), getattr(slow, name)), name
