@@ -81,3 +81,31 @@ def test_queried_nearest_are_the_pairs_of_the_radius_search(
     assert slow.loop_closures.sum() > 0
     for name in ('edges', 'candidate', 'information', 'scale', 'is_loop', 'loop_closures'):
         assert np.array_equal(getattr(fast, name), getattr(slow, name)), name
+
+
+@pytest.mark.parametrize('limit', [0, 1, 2])
+def test_a_grown_graph_reuses_the_tree_and_scores_the_same(limit: int) -> None:
+    """Keyframes grow the graph: each reuses the first graph's tree (its new eligible vertices
+    in the tail) and gives the batch a tree of its own would; a moved pose gets a new tree."""
+    whole = random_walk_world(3000, seed=4)
+    model = dataclasses.replace(ExpectedGraphModel(), loop_closure_max_per_node=limit)
+    first = VertexIndex.of(whole.induced_by_first(2900), model)
+    for count in (2901, 2930, 2960):
+        graph = whole.induced_by_first(count)
+        index = VertexIndex.of(graph, model)
+        assert index.tree is first.tree and index.tail.shape[0] == count - 2900
+        own = index.whole_tree
+        assert own is not None
+        fresh = VertexIndex(own, index.latest, index.tail[:0])
+        paths = random_candidates(graph, 60, count)
+        grown, alone = (extension_batch(graph, paths, model, i) for i in (index, fresh))
+        assert grown.loop_closures.sum() > 0
+        for name in ('edges', 'candidate', 'information', 'is_loop', 'loop_closures'):
+            assert np.array_equal(getattr(grown, name), getattr(alone, name)), name
+    assert VertexIndex.of(whole, model).tree is not first.tree  # 100 behind: a tree of its own
+    moved = whole.induced_by_first(2950)
+    assert moved.poses is not None
+    poses = moved.poses.copy()
+    poses[5, 0] += 1e-9
+    shifted = dataclasses.replace(moved, poses=poses)
+    assert VertexIndex.of(shifted, model).tree.data[5, 0] == poses[5, 0]

@@ -57,7 +57,9 @@ def test_batch_is_the_same_with_a_balanced_index_tree(graph: object, limit: int)
     paths = random_candidates(graph, 60, 3)
     index = VertexIndex.of(graph, model)
     assert index.tree is not None
-    balanced = VertexIndex(cKDTree(index.tree.data), index.latest)
+    whole = index.whole_tree
+    assert whole is not None
+    balanced = VertexIndex(cKDTree(whole.data), index.latest, index.tail[:0])
     fast = extension_batch(graph, paths, model, index)
     slow = extension_batch(graph, paths, model, balanced)
     assert fast.loop_closures.sum() > 0

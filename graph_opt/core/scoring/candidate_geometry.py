@@ -9,6 +9,7 @@ whole expected :class:`~graph_opt.core.graph.pose_graph.PoseGraph` of one path.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
@@ -27,12 +28,17 @@ from graph_opt.core.scoring.candidate_model import ExpectedGraphModel, GraphExte
 class VertexIndex:
     """What the geometry needs of a graph, built once per graph and model.
 
-    ``tree`` holds the positions of the old vertices that may close loops: ids at most the
-    latest id minus ``loop_closure_min_id_gap`` (a prefix, vertices being sorted by id).
+    The old vertices that may close loops are those of ids at most the latest id minus
+    ``loop_closure_min_id_gap`` (a prefix, vertices being sorted by id): ``tree`` holds the
+    first of them and ``tail`` the positions of the rest, searched by brute force. A graph
+    that grew from the last one indexed (its eligible positions start with the tree's, bit
+    for bit: a keyframe added and no pose moved) reuses that tree, at most :data:`MOST_TAIL`
+    vertices behind; any other graph gets a tree of its own.
     """
 
     tree: cKDTree | None
     latest: FloatArray
+    tail: FloatArray
 
     @classmethod
     def of(cls, graph: PoseGraph, model: ExpectedGraphModel) -> VertexIndex:
@@ -45,14 +51,38 @@ class VertexIndex:
         eligible = int(
             np.searchsorted(graph.ids, int(graph.ids[-1]) - model.loop_closure_min_id_gap, 'right')
         )
-        tree = None
-        if model.loop_closure_radius > 0.0 and eligible > 0:
-            # Only ever searched within a radius, pair by pair (the same pairs in any tree):
-            # unbalanced and not compacted builds 2.5x faster (10,000 vertices: 0.9 ms).
-            tree = cKDTree(
-                positions[:eligible], leafsize=32, compact_nodes=False, balanced_tree=False
-            )
-        return cls(tree, positions[-1])
+        if model.loop_closure_radius <= 0.0 or eligible == 0:
+            return cls(None, positions[-1], positions[:0])
+        with _kept_lock:
+            tree = _kept_tree[0]
+            if (
+                tree is None
+                or not tree.n <= eligible <= tree.n + MOST_TAIL
+                or tree.m != width
+                or not np.array_equal(tree.data, positions[: tree.n])
+            ):
+                tree = _kept_tree[0] = _tree_of(positions[:eligible])
+        return cls(tree, positions[-1], positions[tree.n : eligible])
+
+    @cached_property
+    def whole_tree(self) -> cKDTree | None:
+        """One tree of every eligible position (``tree``'s and ``tail``'s)."""
+        if self.tree is None or self.tail.shape[0] == 0:
+            return self.tree
+        return _tree_of(np.concatenate([self.tree.data, self.tail]))
+
+
+#: Most eligible vertices a reused tree leaves to the brute-force tail (:class:`VertexIndex`).
+MOST_TAIL = 64
+#: The tree of the last graph indexed, reused by the graphs grown from it.
+_kept_tree: list[cKDTree | None] = [None]
+_kept_lock = threading.Lock()
+
+
+def _tree_of(positions: FloatArray) -> cKDTree:
+    # Only ever searched within a radius or for a few nearest (the same pairs in any tree):
+    # unbalanced and not compacted builds 2.5x faster (10,000 vertices: 0.9 ms).
+    return cKDTree(positions, leafsize=32, compact_nodes=False, balanced_tree=False)
 
 
 def _path_points(path: ArrayLike, graph: PoseGraph) -> FloatArray:
@@ -238,18 +268,18 @@ def extension_batch(
     loop_old = np.zeros(0, dtype=np.int64)
     if index.tree is not None:
         limit = model.loop_closure_max_per_node
-        found = _nearest_queried(index.tree, positions, model.loop_closure_radius, limit)
+        found = _nearest_queried(index, positions, model.loop_closure_radius, limit)
         if found is None:
-            # A throwaway tree of the new vertices: unbalanced and not compacted builds 3x
-            # faster.
-            new_tree = cKDTree(positions, leafsize=32, compact_nodes=False, balanced_tree=False)
-            near = new_tree.sparse_distance_matrix(
-                index.tree, model.loop_closure_radius, output_type='ndarray'
+            whole = index.whole_tree
+            assert whole is not None
+            # A throwaway tree of the new vertices (unbalanced, not compacted: 3x faster).
+            near = _tree_of(positions).sparse_distance_matrix(
+                whole, model.loop_closure_radius, output_type='ndarray'
             )
             loop_vertex = near['i'].astype(np.int64)
             loop_old = near['j'].astype(np.int64)
             if limit and loop_vertex.size:
-                distance = _row_norms(index.tree.data[loop_old] - positions[loop_vertex])
+                distance = _row_norms(whole.data[loop_old] - positions[loop_vertex])
                 loop_vertex, loop_old = _nearest(loop_vertex, loop_old, distance, limit)
         else:
             loop_vertex, loop_old = found
@@ -331,18 +361,29 @@ _TIE = 1e-9
 
 
 def _nearest_queried(
-    tree: cKDTree, positions: FloatArray, radius: float, limit: int
+    index: VertexIndex, positions: FloatArray, radius: float, limit: int
 ) -> tuple[IntArray, IntArray] | None:
     """The pairs ``(new vertex, old vertex)`` of :func:`_nearest` (the ``limit`` nearest old
-    vertices within ``radius`` of each new one) from one k-nearest query of the old tree, or
-    ``None`` when that query cannot decide them: no limit (every old vertex within the radius
-    is wanted), a limit beyond 8, or a tie (to :data:`_TIE`) between the ``limit``-th and the
-    next nearest, or a distance within :data:`_TIE` of the radius, where the order among
-    equals is by old index and the radius inclusive.
+    vertices within ``radius`` of each new one) from one k-nearest query of the index's tree
+    and the distances to its tail, or ``None`` when that cannot decide them: no limit (every
+    old vertex within the radius is wanted), a limit beyond 8, or a tie (to :data:`_TIE`)
+    between the ``limit``-th and the next nearest, or a distance within :data:`_TIE` of the
+    radius, where the order among equals is by old index and the radius inclusive.
     """
-    if limit == 0 or limit > 8 or positions.shape[0] == 0:
+    tree = index.tree
+    if tree is None or limit == 0 or limit > 8 or positions.shape[0] == 0:
         return None
     distance, old = tree.query(positions, k=limit + 1, distance_upper_bound=radius * (1 + _TIE))
+    if index.tail.shape[0]:
+        gaps = positions[:, None, :] - index.tail[None, :, :]
+        to_tail = np.sqrt(np.einsum('ijk,ijk->ij', gaps, gaps))
+        to_tail[to_tail > radius * (1 + _TIE)] = np.inf
+        tail_ids = np.broadcast_to(tree.n + np.arange(index.tail.shape[0]), to_tail.shape)
+        distance = np.concatenate([distance, to_tail], axis=1)
+        old = np.concatenate([old, tail_ids], axis=1)
+        nearest = np.argsort(distance, axis=1, kind='stable')[:, : limit + 1]
+        distance = np.take_along_axis(distance, nearest, axis=1)
+        old = np.take_along_axis(old, nearest, axis=1)
     near_radius = np.abs(distance - radius) <= _TIE * radius
     kept, next_one = distance[:, limit - 1], distance[:, limit]
     with np.errstate(invalid='ignore'):  # inf - inf where fewer than limit + 1 are near
