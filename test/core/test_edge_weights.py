@@ -2,21 +2,26 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import dataclasses
+from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from graph_opt.commands.score import random_candidates
-from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, kiefer_matrix_norms
+from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion
 from graph_opt.core.graph.io import read_g2o
-from graph_opt.core.graph.pose_graph import FloatArray
+from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
 from graph_opt.core.information import edge_weights
 from graph_opt.core.information.edge_weights import graph_edge_weights
-from graph_opt.core.information.fim import Frame, edge_information
+from graph_opt.core.information.fim import Frame
+from graph_opt.core.information.laplacian import accurate_norms, weight_sources
 from graph_opt.core.information.synthetic import random_walk_world
 from graph_opt.core.scoring.candidate_model import ExpectedGraphModel, extend_graph
-from graph_opt.core.scoring.candidates import CandidateScorer, Utility
+from graph_opt.core.scoring.candidates import CandidateScorer, Scoring, Utility
+
+DATA = Path(__file__).resolve().parents[2] / 'graph_opt' / 'data'
 
 
 @pytest.fixture(autouse=True)
@@ -28,64 +33,100 @@ def _fresh() -> Iterator[None]:
 
 @pytest.fixture
 def computed(monkeypatch: pytest.MonkeyPatch) -> list[int]:
-    """Number of blocks whose norm is computed, per call of the norm."""
+    """Number of blocks whose norms are computed, per call of the norms."""
     counts: list[int] = []
 
-    def counting(matrices: FloatArray, criterion: Criterion) -> FloatArray:
-        counts.append(len(matrices))
-        return kiefer_matrix_norms(matrices, criterion)
+    def counting(
+        criteria: Sequence[Criterion],
+        source: FloatArray,
+        in_frame: FloatArray,
+        adjoints: FloatArray | None = None,
+    ) -> dict[Criterion, FloatArray]:
+        counts.append(len(source))
+        return accurate_norms(criteria, source, in_frame, adjoints)
 
-    monkeypatch.setattr(edge_weights, 'kiefer_matrix_norms', counting)
+    monkeypatch.setattr(edge_weights, 'accurate_norms', counting)
     return counts
 
 
-def _scratch(information: FloatArray) -> dict[Criterion, FloatArray]:
-    return {c: kiefer_matrix_norms(information, c) for c in ALL_CRITERIA}
+def _first_edges(graph: PoseGraph, m: int) -> PoseGraph:
+    return dataclasses.replace(graph, edges=graph.edges[:m], information=graph.information[:m])
 
 
-def test_appended_edges_are_the_only_ones_computed(computed: list[int]) -> None:
-    information = edge_information(random_walk_world(600, seed=2), Frame.LOCAL)
-    first = graph_edge_weights(information[:500], ALL_CRITERIA)
-    grown = graph_edge_weights(information, ALL_CRITERIA)
-    assert computed == [500] * 5 + [information.shape[0] - 500] * 5
-    for c, expected in _scratch(information).items():
+def _scratch(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> dict[Criterion, FloatArray]:
+    source, adjoints, in_frame = weight_sources(graph, frame)
+    return accurate_norms(ALL_CRITERIA, source, in_frame, adjoints)
+
+
+@pytest.mark.parametrize('frame', [Frame.LOCAL, Frame.ADJOINT])
+def test_appended_edges_are_the_only_ones_computed(computed: list[int], frame: Frame) -> None:
+    graph = random_walk_world(600, seed=2)
+    first = graph_edge_weights(_first_edges(graph, 500), frame, ALL_CRITERIA)
+    grown = graph_edge_weights(graph, frame, ALL_CRITERIA)
+    assert computed == [500, graph.edge_count - 500]
+    for c, expected in _scratch(graph, frame).items():
         np.testing.assert_array_equal(grown[c], expected)  # bit for bit
         np.testing.assert_array_equal(first[c], expected[:500])
 
 
 def test_a_changed_edge_is_recomputed_from_there_on(computed: list[int]) -> None:
-    information = edge_information(random_walk_world(300, seed=5), Frame.LOCAL)
-    graph_edge_weights(information, [Criterion.D])
-    changed = information.copy()
-    changed[120] *= 3.0
-    again = graph_edge_weights(changed, [Criterion.D, Criterion.A])
-    # D from edge 120 on; A was never kept, so all of it.
-    assert computed[1:] == [changed.shape[0] - 120, changed.shape[0]]
+    graph = random_walk_world(300, seed=5)
+    graph_edge_weights(graph, Frame.LOCAL, [Criterion.D])
+    information = graph.information.copy()
+    information[120] *= 3.0
+    changed = dataclasses.replace(graph, information=information)
+    again = graph_edge_weights(changed, Frame.LOCAL, [Criterion.D, Criterion.A])
+    # A was never kept, so all of it; D from edge 120 on.
+    assert computed[1:] == [changed.edge_count, changed.edge_count - 120]
     for c in (Criterion.D, Criterion.A):
-        np.testing.assert_array_equal(again[c], kiefer_matrix_norms(changed, c))
-    # A different block size shares nothing.
-    other = np.stack([np.eye(2)] * 4)
-    np.testing.assert_array_equal(graph_edge_weights(other, [Criterion.D])[Criterion.D], 1.0)
-    assert computed[-1] == 4
+        np.testing.assert_array_equal(again[c], _scratch(changed)[c])
+    # Another frame's weights share nothing.
+    graph_edge_weights(changed, Frame.ROTATED, [Criterion.D])
+    assert computed[-1] == changed.edge_count
 
 
 def test_returned_weights_do_not_alias_the_kept_ones() -> None:
-    information = edge_information(random_walk_world(100, seed=1), Frame.LOCAL)
-    graph_edge_weights(information, [Criterion.T])[Criterion.T][:] = -1.0
+    graph = random_walk_world(100, seed=1)
+    graph_edge_weights(graph, Frame.LOCAL, [Criterion.T])[Criterion.T][:] = -1.0
     np.testing.assert_array_equal(
-        graph_edge_weights(information, [Criterion.T])[Criterion.T],
-        kiefer_matrix_norms(information, Criterion.T),
+        graph_edge_weights(graph, Frame.LOCAL, [Criterion.T])[Criterion.T],
+        _scratch(graph)[Criterion.T],
     )
+
+
+@pytest.mark.parametrize('frame', list(Frame))
+@pytest.mark.parametrize('stiff', [False, True])
+def test_incremental_utilities_equal_the_accurate_rebuild(frame: Frame, stiff: bool) -> None:
+    """Every weight of the expected graph, the current edges' and the new ones', is the
+    accurate routine's: the incremental utilities equal those of each expected graph rebuilt
+    from scratch, 1000 m from the origin, with expected odometry of condition 1e10 (whose
+    eigenvalues in the rotated frame ``eigvalsh`` finds 6e-7 off, and in the adjoint frame
+    not at all)."""
+    graph = read_g2o(DATA / 'MITb.g2o').induced_by_first(300)
+    poses = graph.poses.copy()
+    poses[:, :2] += 1000.0
+    graph = dataclasses.replace(graph, poses=poses)
+    model = (
+        ExpectedGraphModel(odometry_information=np.diag([1e6, 1e-4, 1.0]))
+        if stiff
+        else ExpectedGraphModel()
+    )
+    paths = random_candidates(graph, 12, 3)
+    criteria = list(ALL_CRITERIA)
+    found = CandidateScorer(graph, criteria, model, frame).evaluate(paths, Utility.ABSOLUTE)
+    rebuilt = CandidateScorer(graph, criteria, model, frame, scoring=Scoring.REBUILD).evaluate(
+        paths, Utility.ABSOLUTE
+    )
+    assert found.notes == ()
+    assert np.all(rebuilt.utilities > 0.0)
+    np.testing.assert_allclose(found.utilities, rebuilt.utilities, rtol=1e-9, atol=0.0)
 
 
 def test_a_growing_graph_scores_as_from_scratch(computed: list[int]) -> None:
     """The node's path: a scorer per update of a graph grown by a candidate's vertices and
     edges scores a batch as a scorer built with no kept weights, and computes only the new
     edges' weights."""
-    from pathlib import Path
-
-    data = Path(__file__).resolve().parents[2] / 'graph_opt' / 'data'
-    graph = read_g2o(data / 'MITb.g2o').induced_by_first(400)
+    graph = read_g2o(DATA / 'MITb.g2o').induced_by_first(400)
     model = ExpectedGraphModel()
     criteria = [Criterion.D, Criterion.A]
     scorer = CandidateScorer(graph, criteria, model)
@@ -95,7 +136,7 @@ def test_a_growing_graph_scores_as_from_scratch(computed: list[int]) -> None:
     paths = random_candidates(grown, 20, 7)
     before = len(computed)
     kept = CandidateScorer(grown, criteria, model).evaluate(paths, Utility.GAIN).utilities
-    assert computed[before : before + 2] == [grown.edge_count - graph.edge_count] * 2
+    assert computed[before : before + 1] == [grown.edge_count - graph.edge_count]
     edge_weights.forget()
     scratch = CandidateScorer(grown, criteria, model).evaluate(paths, Utility.GAIN).utilities
     np.testing.assert_array_equal(kept, scratch)

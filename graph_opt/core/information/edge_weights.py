@@ -4,7 +4,7 @@ A SLAM graph is republished whole on every update, but it only grows: new vertic
 are appended, the earlier edges' information stays as it was (in the local frame it does not
 depend on the poses). The weights ``gamma_j = ||Phi_j||_p`` (paper eq. 41) of the edges both
 graphs share at the start of their edge lists are therefore taken from the previous update,
-and ``eigvalsh`` runs on the rest only (:func:`graph_edge_weights`).
+and the rest only are computed (:func:`graph_edge_weights`).
 """
 
 from __future__ import annotations
@@ -14,8 +14,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
-from graph_opt.core.graph.pose_graph import FloatArray
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
+from graph_opt.core.information.fim import Frame
+from graph_opt.core.information.laplacian import accurate_norms, weight_sources
 
 #: Updates remembered (the latest graphs of a node, or of a few callers taking turns).
 _KEPT = 2
@@ -50,44 +52,58 @@ def shared_prefix(previous: FloatArray, information: FloatArray) -> int:
 
 
 def graph_edge_weights(
-    information: FloatArray, criteria: Sequence[Criterion]
+    graph: PoseGraph, frame: Frame, criteria: Sequence[Criterion]
 ) -> dict[Criterion, FloatArray]:
-    """``||Phi_j||_p`` of every edge for each criterion, as
-    :func:`~graph_opt.core.base.kiefer.kiefer_matrix_norms`, reusing a recent graph's weights.
+    """``||Phi_j||_p`` of every edge of ``graph`` in ``frame`` for each criterion, as
+    :func:`~graph_opt.core.information.laplacian.accurate_norms` (the weights every
+    ``L_gamma`` is built with), reusing a recent graph's weights.
 
     Parameters
     ----------
-    information
-        ``(m, b, b)``: the edges' information in the frame of the criteria.
+    graph
+        The pose graph (with poses, unless ``frame`` is local).
+    frame
+        The frame of the criteria.
     criteria
         The criteria ``p`` whose weights are wanted.
 
     Notes
     -----
-    The weights of the longest run of leading edges equal to those of a graph seen in one of
-    the last :data:`_KEPT` calls are copied from it; the others are computed. The result is
-    the same array as computed from scratch, bit for bit (the norm of a block depends on that
-    block alone).
+    An edge's weight depends on its recorded block and, outside the local frame, on the
+    adjoint of its ``from`` vertex (:func:`~graph_opt.core.information.laplacian.
+    weight_sources`). The weights of the longest run of leading edges whose blocks and
+    adjoints equal those of a graph seen in one of the last :data:`_KEPT` calls are copied
+    from it; the others are computed. The result is the same array as computed from scratch,
+    bit for bit (the norm of a block depends on that block alone).
     """
-    information = np.asarray(information, dtype=float)
+    source, adjoints, in_frame = weight_sources(graph, frame)
+    m = source.shape[0]
+    key = (
+        source
+        if adjoints is None
+        else np.concatenate([source.reshape(m, -1), adjoints.reshape(m, -1)], axis=1)
+    )
     best, reused = 0, {}
     with _lock:
         for previous, weights in _kept:
-            shared = shared_prefix(previous, information)
+            shared = shared_prefix(previous, key)
             if shared > best:
                 best, reused = shared, weights
     out: dict[Criterion, FloatArray] = {}
-    for c in criteria:
-        old = reused.get(c)
-        if old is None or best == 0:
-            out[c] = kiefer_matrix_norms(information, c)
-        else:
-            out[c] = np.concatenate([old[:best], kiefer_matrix_norms(information[best:], c)])
-    if information.shape[0] <= _MOST_EDGES:
+    fresh = [c for c in criteria if best == 0 or c not in reused]
+    if fresh:
+        out.update(accurate_norms(fresh, source, in_frame, adjoints))
+    grown = [c for c in criteria if c not in fresh]
+    if grown:
+        tail = None if adjoints is None else adjoints[best:]
+        found = accurate_norms(grown, source[best:], in_frame[best:], tail)
+        for c in grown:
+            out[c] = np.concatenate([reused[c][:best], found[c]])
+    if m <= _MOST_EDGES:
         with _lock:
-            _kept.insert(0, (information.copy(), {c: w.copy() for c, w in out.items()}))
+            _kept.insert(0, (key.copy(), {c: w.copy() for c, w in out.items()}))
             del _kept[_KEPT:]
-    return out
+    return {c: out[c] for c in criteria}
 
 
 def forget() -> None:

@@ -141,12 +141,17 @@ def frame_adjoints(graph: PoseGraph, frame: Frame) -> FloatArray | None:
     without poses, or merged edges recorded both ways (no single ``X_i``)."""
     if frame is Frame.LOCAL or graph.poses is None or graph.reversed_information is not None:
         return None
-    rows = graph.poses[graph.edges[:, 0]]
-    t = lie.se2_to_matrix(rows) if graph.group is Group.SE2 else lie.se3_to_matrix(rows)
+    return pose_adjoints(graph.group, graph.poses[graph.edges[:, 0]], frame)
+
+
+def pose_adjoints(group: Group, from_poses: FloatArray, frame: Frame) -> FloatArray:
+    """``Ad(X_i)`` of pose rows ``(m, 3)`` or ``(m, 7)`` for ``frame`` (``ROTATED``: of the
+    rotation only), ``(m, l, l)``: ``Phi_j = Ad(X_i)^-T Phi'_j Ad(X_i)^-1`` (eq. 28)."""
+    t = lie.se2_to_matrix(from_poses) if group is Group.SE2 else lie.se3_to_matrix(from_poses)
     if frame is Frame.ROTATED:
         d = t.shape[-1] - 1
         t[..., :d, d] = 0.0
-    return _adjoint(graph.group, t)
+    return _adjoint(group, t)
 
 
 def edge_information(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> FloatArray:

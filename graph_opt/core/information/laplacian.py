@@ -7,6 +7,8 @@ two Laplacians bound it (Loewner order, eq. 31-32): ``L_min (x) I <= Y <= L_max 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
@@ -14,7 +16,7 @@ from numpy.typing import NDArray
 from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms, kiefer_norm_errors
 from graph_opt.core.graph.graph_structure import is_connected
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray, PoseGraph
-from graph_opt.core.information.fim import Frame, edge_information, frame_adjoints
+from graph_opt.core.information.fim import Frame, edge_information, pose_adjoints
 from graph_opt.core.linalg.gauged import BlockLaplacian
 
 
@@ -59,52 +61,136 @@ def accurate_edge_weights(
     Returns
     -------
     weights, errors
-        ``(m,)`` each: the weights and bounds on their relative errors.
+        ``(m,)`` each: the weights (:func:`accurate_norms` of :func:`weight_sources`) and
+        bounds on their relative errors.
 
     Notes
     -----
-    In the rotated and adjoint frames ``Phi_j = Ad^T Phi'_j Ad`` with ``det Ad = 1``, so D's
-    weight ``det(Phi_j)^(1/l) = det(Phi'_j)^(1/l)`` is frame-invariant and is taken from the
-    recorded ``Phi'_j``; A's and E's come from ``Phi_j^-1 = G G^T`` with ``G = Ad(X_i) R^-T``
-    (``Phi'_j = R R^T``): ``b / ||G||_F^2`` and ``1 / lambda_max(G G^T)``, so they depend on the
-    recorded block's condition, not on the frame's (a block 1000 m from the origin has
-    condition ~1e12 in the adjoint frame, and ``eigvalsh``'s smallest eigenvalue of it is wrong
-    in every digit). The Cholesky factor, its inverse and ``G`` are formed in extended
-    precision (``numpy.longdouble``); the bound is ``4 b (eps_x kappa_s + eps)`` with
-    ``kappa_s`` the condition of the diagonally scaled block
-    (:func:`~graph_opt.core.base.kiefer.kiefer_norm_errors`, ``eps_x`` the extended
-    precision's). T's and E~'s are accurate in any frame (``4 b eps``). Merged edges recorded
-    in both directions, and the local frame, take ``G = R^-T`` of the block in ``frame``;
-    blocks that are not positive definite take ``eigvalsh`` (clipped at 0) with an infinite
-    bound.
+    The bound is ``4 b (eps_x kappa_s + eps)`` with ``kappa_s`` the condition of the
+    diagonally scaled block that is factored (the recorded one, or the frame's where
+    :func:`weight_sources` takes it; :func:`~graph_opt.core.base.kiefer.kiefer_norm_errors`,
+    ``eps_x`` the extended precision's); T's and E~'s are ``4 b eps`` in any frame; blocks
+    that are not positive definite have an infinite bound.
     """
-    adjoints = frame_adjoints(graph, frame)
-    source = graph.information if adjoints is not None else edge_information(graph, frame)
+    source, adjoints, in_frame = weight_sources(graph, frame)
     if criterion in (Criterion.T, Criterion.ETILDE) or source.shape[0] == 0:
-        phi = edge_information(graph, frame)
-        return kiefer_matrix_norms(phi, criterion), kiefer_norm_errors(phi, criterion)
+        return kiefer_matrix_norms(in_frame, criterion), kiefer_norm_errors(in_frame, criterion)
     b = source.shape[-1]
     eps = float(np.finfo(float).eps)
     extended = float(np.finfo(np.longdouble).eps)
     errors = kiefer_norm_errors(source, criterion) * (extended / eps) + 4.0 * b * eps
-    log_det, inverse_root, definite = _extended_cholesky(source)
+    weights, definite = _accurate_norms([criterion], source, in_frame, adjoints)
     errors[~definite] = np.inf
-    weights = np.zeros(source.shape[0])
-    if criterion is Criterion.D:
-        weights[definite] = np.exp(log_det[definite] / b).astype(float)
-    else:
-        g = inverse_root[definite]
-        if adjoints is not None:
-            g = adjoints[definite].astype(np.longdouble) @ g
-        if criterion is Criterion.A:
-            weights[definite] = (b / np.einsum('mij,mij->m', g, g)).astype(float)
-        else:
-            covariance = (g @ np.swapaxes(g, 1, 2)).astype(float)
-            weights[definite] = 1.0 / np.linalg.eigvalsh(covariance)[:, -1]
+    return weights[criterion], errors
+
+
+def weight_sources(
+    graph: PoseGraph, frame: Frame
+) -> tuple[FloatArray, FloatArray | None, FloatArray]:
+    """What :func:`accurate_norms` takes for ``graph``'s edges: ``(source, adjoints,
+    in_frame)``.
+
+    ``in_frame`` is ``Phi_j`` in ``frame`` (:func:`~graph_opt.core.information.fim.
+    edge_information`); in the local frame, or without poses, ``source`` is it and
+    ``adjoints`` is None; otherwise ``source`` is the recorded ``Phi'_j`` and ``adjoints``
+    ``Ad(X_i)`` of the ``from`` vertex, except for merged edges with a part recorded in the
+    other direction (no single ``X_i``), which take their block in ``frame`` and ``I``.
+    """
+    in_frame = edge_information(graph, frame)
+    if frame is Frame.LOCAL or graph.poses is None or graph.edge_count == 0:
+        return in_frame, None, in_frame
+    adjoints = pose_adjoints(graph.group, graph.poses[graph.edges[:, 0]], frame)
+    source = graph.information
+    against = graph.reversed_information
+    if against is not None:
+        both = np.any(against != 0.0, axis=(1, 2))
+        if both.any():
+            source = source.copy()
+            source[both] = in_frame[both]
+            adjoints[both] = np.eye(source.shape[-1])
+    return source, adjoints, in_frame
+
+
+def accurate_norms(
+    criteria: Sequence[Criterion],
+    source: FloatArray,
+    in_frame: FloatArray,
+    adjoints: FloatArray | None = None,
+) -> dict[Criterion, FloatArray]:
+    """``||Phi_j||_p`` of a stack of edge blocks for each criterion, accurate relative to
+    themselves whatever the frame: the weights of every ``L_gamma`` (paper eq. 41).
+
+    Parameters
+    ----------
+    criteria
+        The criteria ``p``.
+    source
+        ``(m, b, b)``: ``Phi'_j`` as recorded when ``adjoints`` is given, else ``Phi_j``.
+    in_frame
+        ``(m, b, b)``: ``Phi_j = Ad^-T Phi'_j Ad^-1`` in the frame of the criteria.
+    adjoints
+        ``(m, b, b)`` ``Ad(X_i)`` of each edge's ``from`` vertex, or None (``source`` is
+        ``in_frame``).
+
+    Notes
+    -----
+    ``det Ad = 1``, so D's weight ``det(Phi_j)^(1/b) = det(Phi'_j)^(1/b)`` is frame-invariant
+    and is taken from ``source``; A's and E's come from ``Phi_j^-1 = G G^T`` with
+    ``G = Ad R^-T`` (``Phi'_j = R R^T``): ``b / ||G||_F^2`` and ``1 / lambda_max(G G^T)``, so
+    they depend on the recorded block's condition, not on the frame's (a block 1000 m from the
+    origin has condition ~1e12 in the adjoint frame, and ``eigvalsh``'s smallest eigenvalue of
+    it is wrong in every digit). The Cholesky factor, its inverse and ``G`` are formed in
+    extended precision (``numpy.longdouble``), one factorization shared by D, A and E. T's and
+    E~'s come from ``in_frame`` (accurate in any frame). Blocks that are not positive definite
+    take :func:`~graph_opt.core.base.kiefer.kiefer_matrix_norms` of ``in_frame``.
+
+    Examples
+    --------
+    >>> phi = np.array([[[4.0, 0.0], [0.0, 1.0]]])
+    >>> w = accurate_norms([Criterion.D, Criterion.A, Criterion.E], phi, phi)
+    >>> [round(float(w[c][0]), 12) for c in (Criterion.D, Criterion.A, Criterion.E)]
+    [2.0, 1.6, 1.0]
+    """
+    return _accurate_norms(criteria, source, in_frame, adjoints)[0]
+
+
+def _accurate_norms(
+    criteria: Sequence[Criterion],
+    source: FloatArray,
+    in_frame: FloatArray,
+    adjoints: FloatArray | None,
+) -> tuple[dict[Criterion, FloatArray], NDArray[np.bool_]]:
+    """:func:`accurate_norms` and which ``source`` blocks are positive definite."""
+    m, b = source.shape[0], source.shape[-1]
+    out: dict[Criterion, FloatArray] = {}
+    factored = [c for c in criteria if c in (Criterion.D, Criterion.A, Criterion.E)]
+    definite = np.ones(m, dtype=bool)
+    for c in criteria:
+        if c not in factored or m == 0:
+            out[c] = kiefer_matrix_norms(in_frame, c)
+    if not factored or m == 0:
+        return out, definite
+    log_det, inverse_root, definite = _extended_cholesky(source)
     rest = ~definite
-    if rest.any():
-        weights[rest] = kiefer_matrix_norms(edge_information(graph, frame)[rest], criterion)
-    return weights, errors
+    g: NDArray[np.longdouble] | None = None
+    for c in factored:
+        weights = np.zeros(m)
+        if c is Criterion.D:
+            weights[definite] = np.exp(log_det[definite] / b).astype(float)
+        else:
+            if g is None:
+                g = inverse_root[definite]
+                if adjoints is not None:
+                    g = adjoints[definite].astype(np.longdouble) @ g
+            if c is Criterion.A:
+                weights[definite] = (b / np.einsum('mij,mij->m', g, g)).astype(float)
+            else:
+                covariance = (g @ np.swapaxes(g, 1, 2)).astype(float)
+                weights[definite] = 1.0 / np.linalg.eigvalsh(covariance)[:, -1]
+        if rest.any():
+            weights[rest] = kiefer_matrix_norms(in_frame[rest], c)
+        out[c] = weights
+    return out, definite
 
 
 def _extended_cholesky(

@@ -25,13 +25,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from graph_opt.core.base.errors import GraphError
-from graph_opt.core.base.kiefer import Criterion, Spectrum, kiefer_matrix_norms
+from graph_opt.core.base.kiefer import Criterion, Spectrum
 from graph_opt.core.base.limits import DEFAULT_BOUNDS, Bounds, information_problem
 from graph_opt.core.criteria.analysis import laplacian_criteria
 from graph_opt.core.graph.graph_structure import component_count
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray, PoseGraph
 from graph_opt.core.information.edge_weights import graph_edge_weights
-from graph_opt.core.information.fim import Frame, edge_information, information_in_frame
+from graph_opt.core.information.fim import Frame, information_in_frame, pose_adjoints
+from graph_opt.core.information.laplacian import accurate_norms
 from graph_opt.core.scoring.candidate_geometry import (
     ExtensionBatch,
     VertexIndex,
@@ -233,7 +234,7 @@ class CandidateScorer:
         weights: dict[Criterion, FloatArray] = {}
         if scoring is Scoring.INCREMENTAL:
             # Weights of the edges a previous update shared are reused (growing graphs).
-            weights = graph_edge_weights(edge_information(graph, frame), self.criteria)
+            weights = graph_edge_weights(graph, frame, self.criteria)
             extensions: BatchScorer | None = None
             ranges = {c: _positive_range(w) for c, w in weights.items()}
             if graph.node_count > 1:
@@ -256,7 +257,7 @@ class CandidateScorer:
         if graph.node_count > 1:
             zeroed = [c for c in self.criteria if c in _ZERO_WHEN_SINGULAR]
             if not weights and zeroed:
-                weights = graph_edge_weights(edge_information(graph, frame), zeroed)
+                weights = graph_edge_weights(graph, frame, zeroed)
             for c in zeroed:
                 # Connected under the first criterion's weights and every weight positive:
                 # connected under these weights too.
@@ -417,7 +418,7 @@ class CandidateScorer:
     def _model_norms(self) -> dict[Criterion, FloatArray]:
         """Per criterion, the norms of the model's odometry and loop-closure matrices."""
         both = np.stack([self.model.odometry_information, self.model.loop_closure_information])
-        return {c: kiefer_matrix_norms(both, c) for c in self.criteria}
+        return accurate_norms(self.criteria, both, both)
 
     def _cut_off(self, batch: ExtensionBatch, weights: dict[Criterion, FloatArray]) -> list[str]:
         """Notes on the candidates whose expected graph a criterion's weights leave in pieces
@@ -452,7 +453,9 @@ class CandidateScorer:
         return swapped
 
     def _weights(self, batch: ExtensionBatch) -> dict[Criterion, FloatArray]:
-        """The new edges' weights ``gamma_j = ||Phi_j||_p`` per criterion (paper eq. 41)."""
+        """The new edges' weights ``gamma_j = ||Phi_j||_p`` per criterion (paper eq. 41), by
+        the routine that weighs the current graph's edges and the rebuilt expected graph's
+        (:func:`~graph_opt.core.information.laplacian.accurate_norms`), the batch at once."""
         if self.frame is Frame.LOCAL:
             # Every new edge's information is the model's odometry or loop-closure matrix
             # times a positive factor, and Kiefer norms are homogeneous of degree 1.
@@ -461,9 +464,10 @@ class CandidateScorer:
                 for c, norms in self._model_norms.items()
             }
         assert self.graph.poses is not None
-        from_poses = batch.from_poses(self.graph.poses)
-        info = information_in_frame(self.graph.group, from_poses, batch.information, self.frame)
-        return {c: kiefer_matrix_norms(info, c) for c in self.criteria}
+        group, from_poses = self.graph.group, batch.from_poses(self.graph.poses)
+        info = information_in_frame(group, from_poses, batch.information, self.frame)
+        adjoints = pose_adjoints(group, from_poses, self.frame)
+        return accurate_norms(self.criteria, batch.information, info, adjoints)
 
 
 #: Ratio of the largest to the smallest positive edge weight beyond which an incremental batch
@@ -528,14 +532,14 @@ def model_weight_problem(
     >>> model_weight_problem(g, stiff, [Criterion.D])[0]
     'odometry_information'
     """
-    weights = graph_edge_weights(edge_information(graph, frame), criteria)
+    weights = graph_edge_weights(graph, frame, criteria)
     names = ['odometry_information']
     if model.loop_closure_radius > 0.0:
         names.append('loop_closure_information')
     for name in names:
         matrix = getattr(model, name)[None]
         for c in criteria:
-            expected = kiefer_matrix_norms(matrix, c)
+            expected = accurate_norms([c], matrix, matrix)[c]
             low, high = _positive_range(np.concatenate([weights[c], expected]))
             if high > TRUSTED_RANGE * low:
                 return name, (
