@@ -35,7 +35,7 @@ from graphs import (
 
 from graph_opt.core.base.errors import GraphError, ParseError
 from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
-from graph_opt.core.criteria.analysis import fim_criteria, laplacian_criteria
+from graph_opt.core.criteria.analysis import analyse_graph, fim_criteria, laplacian_criteria
 from graph_opt.core.graph.io import parse_g2o
 from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.core.growth.experiment import run_experiment
@@ -374,3 +374,87 @@ def test_ids_with_gaps_anchor_the_lowest_and_equal_the_relabelled_graph(ids: lis
     )
     assert other.anchor_id == 0
     assert fim_criteria(other)[Criterion.A] != pytest.approx(fim_criteria(relabelled)[Criterion.A])
+
+
+# --- edge blocks beyond double precision -------------------------------------------------
+
+
+def exact_anchored_log_det(graph: PoseGraph) -> float:
+    """``log det Y_r`` in rational arithmetic, the stored float blocks taken as exact."""
+    b, n = graph.dof, graph.node_count
+    size = b * (n - 1)
+    y = [[Fraction(0)] * size for _ in range(size)]
+    for (i, k), phi in zip(graph.edges, graph.information, strict=True):
+        for p, q, sign in ((i, i, 1), (k, k, 1), (i, k, -1), (k, i, -1)):
+            if p and q:
+                for r in range(b):
+                    for c in range(b):
+                        y[(p - 1) * b + r][(q - 1) * b + c] += sign * Fraction(float(phi[r, c]))
+    total = 0.0
+    for col in range(size):
+        pivot = y[col][col]
+        total += math.log(pivot)
+        for r in range(col + 1, size):
+            if y[r][col]:
+                f = y[r][col] / pivot
+                y[r] = [a - f * c for a, c in zip(y[r], y[col], strict=True)]
+    return total
+
+
+def bridged_by_a_near_singular_block() -> PoseGraph:
+    """Two 4-vertex loops joined by one edge (3-4) whose information has condition 3e15 along
+    axes that are not the coordinate axes."""
+    rng = np.random.default_rng(1)
+    edges = [(i, i + 1) for i in range(7)] + [(0, 2), (1, 3), (4, 6), (5, 7)]
+    info = [random_spd(rng, 3) for _ in edges]
+    info[3] = conditioned(rng, [1e-6, 1.0, 4.5e9])
+    poses = random_poses(rng, Group.SE2, 8, 3.0)
+    return PoseGraph.from_arrays(Group.SE2, list(range(8)), poses, edges, info)
+
+
+def named(notes: list[str], criterion: Criterion, matrix: str) -> bool:
+    """Whether a note names ``criterion`` of ``matrix`` (``'D, A and E of Y: ...'``)."""
+    for note in notes:
+        head = note.split(':')[0]
+        names, _, of = head.rpartition(' of ')
+        if of == matrix and criterion.value in names.replace(' and ', ', ').split(', '):
+            return True
+    return False
+
+
+@pytest.mark.parametrize('method', list(Method))
+def test_near_singular_edge_block_of_y_is_right_or_marked(method: Method) -> None:
+    """An edge block of condition 3e15 is beyond what double precision resolves: Y's dense
+    square root (and eigvalsh) put D 9e-4 and A 2% off the exact values. Every method gives
+    D and A of Y right to 1e-6 or names them in a note, and the dense ones name the block."""
+    graph = bridged_by_a_near_singular_block()
+    report = analyse_graph(graph, method=method)
+    size = graph.dof * (graph.node_count - 1)
+    exact = {
+        Criterion.D: math.exp(exact_anchored_log_det(graph) / size),
+        Criterion.A: exact_anchored_a(graph),
+    }
+    for c, value in exact.items():
+        right = abs(report.fim[c] - value) <= 1e-6 * value
+        assert right or named(report.accuracy_notes, c, 'Y'), (method, c, report.fim[c], value)
+    assert not report.as_json()['accuracy']['certified']  # type: ignore[index]
+    if method is not Method.SPARSE:
+        assert any(
+            note.startswith('D, A and E of Y: 1 edge blocks beyond what double precision')
+            and '(edges 3;' in note
+            for note in report.accuracy_notes
+        ), report.accuracy_notes
+
+
+def test_resolved_edge_blocks_leave_y_dense_certified() -> None:
+    """The same graph with the bridge's condition at 1e6: no note, dense = sparse."""
+    graph = bridged_by_a_near_singular_block()
+    information = graph.information.copy()
+    information[3] = conditioned(np.random.default_rng(2), [1.0, 30.0, 1e6])
+    graph = PoseGraph.from_arrays(
+        graph.group, graph.ids, graph.poses, graph.edges, list(information)
+    )
+    dense = analyse_graph(graph, method=Method.DENSE)
+    sparse = analyse_graph(graph, method=Method.SPARSE)
+    assert dense.accuracy_notes == [] and sparse.accuracy_notes == []
+    assert_criteria_close(dense.fim, sparse.fim, 1e-9, 'resolved blocks')

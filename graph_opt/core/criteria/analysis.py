@@ -16,7 +16,7 @@ from graph_opt.core.information.fim import Frame, fim_matrix
 from graph_opt.core.information.laplacian import accurate_edge_weights, laplacian_matrix
 from graph_opt.core.linalg.block_factor import Factor
 from graph_opt.core.linalg.gauged import BlockLaplacian, Method
-from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL
+from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL, unresolved_blocks_note
 
 Values = dict[Criterion, float]
 
@@ -66,16 +66,7 @@ def weight_note(name: str, weights: FloatArray, errors: FloatArray) -> str:
     """A note naming the edge blocks of positive weight whose weight error bound passes 1e-6
     ('' if none; a weight of 0, a singular block, leaves its edge out, as the notes on
     connectivity say)."""
-    beyond = np.flatnonzero((errors > CERTIFIED_RESIDUAL) & (weights > 0.0))
-    if beyond.size == 0:
-        return ''
-    worst = float(errors[beyond].max())
-    shown = ', '.join(str(int(j)) for j in beyond[:5]) + (', ...' if beyond.size > 5 else '')
-    return (
-        f'{name}: {beyond.size} edge blocks beyond what double precision resolves (edges '
-        f'{shown}; weight error bound up to {worst:.1e} relative, certified below '
-        f'{CERTIFIED_RESIDUAL:.0e})'
-    )
+    return unresolved_blocks_note(name, errors, weights > 0.0, 'weight')
 
 
 def laplacian_bounds(

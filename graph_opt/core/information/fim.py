@@ -178,13 +178,15 @@ def edge_information(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> FloatArray
 
 def fim_matrix(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> BlockLaplacian:
     """The FIM ``Y = sum_j E_j (x) Phi_j`` (paper eq. 29) as a :class:`BlockLaplacian`."""
+    roots = frame_square_roots(graph, frame)
     return BlockLaplacian(
         graph.node_count,
         graph.gauge_edges,
         edge_information(graph, frame),
         is_connected(graph.node_count, graph.edges),
         label='Y',
-        roots=frame_square_roots(graph, frame),
+        roots=roots,
+        root_blocks=None if roots is None else graph.information,
     )
 
 

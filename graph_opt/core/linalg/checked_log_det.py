@@ -18,11 +18,11 @@ from typing import Protocol
 
 import numpy as np
 
-from graph_opt.core.base.kiefer import Criterion, Spectrum, kiefer_mean
+from graph_opt.core.base.kiefer import Criterion, Spectrum, kiefer_mean, kiefer_norm_errors
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray
 from graph_opt.core.linalg.block_factor import Factor
 from graph_opt.core.linalg.eigensolvers import extreme_eigenpair
-from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL
+from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL, unresolved_blocks_note
 from graph_opt.core.linalg.pieces import block_log_dets, piece_decomposition, piece_members
 
 
@@ -35,6 +35,7 @@ class BlockLaplacian(Protocol):
     blocks: FloatArray
     label: str
     accuracy_notes: list[str]
+    root_blocks: FloatArray | None
     eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray]
 
     @property
@@ -123,13 +124,60 @@ def dense_relative_errors(lam: FloatArray) -> FloatArray:
         return np.asarray(factor * np.sqrt(lam[-1] / np.maximum(lam, 0.0)))
 
 
+def square_root_errors(matrix: BlockLaplacian) -> FloatArray:
+    """Per edge, a bound ``d_j`` on the relative error of the block that double precision
+    stands for: ``(1 - d_j) B_j <= B'_j <= (1 + d_j) B_j`` in Loewner order, computed once.
+
+    Notes
+    -----
+    The dense square root is made of Cholesky factors of the blocks (of
+    :attr:`~graph_opt.core.linalg.gauged.BlockLaplacian.root_blocks`, the recorded ones, when
+    the caller formed the roots from them), exact for blocks perturbed componentwise by a few
+    ``eps`` of their entries, which is at most ``4 b eps kappa_s`` of the block in Loewner
+    order, ``kappa_s`` the condition of the diagonally scaled block
+    (:func:`~graph_opt.core.base.kiefer.kiefer_norm_errors`); assembling the matrix rounds
+    the blocks' entries alike. A block of condition 1e15 whose axes are not the coordinate
+    axes is not resolved at all (``d_j ~ 1``). Infinite for the blocks that are not positive
+    definite (their root is ``eigh``'s, left out).
+    """
+    found = matrix.__dict__.get('_square_root_errors')
+    if found is None:
+        source = matrix.root_blocks if matrix.root_blocks is not None else matrix.blocks
+        found = matrix.__dict__['_square_root_errors'] = kiefer_norm_errors(source, Criterion.D)
+    return np.asarray(found)
+
+
+def square_root_error(matrix: BlockLaplacian) -> float:
+    """The largest finite :func:`square_root_errors` (0 when none): every eigenvalue of the
+    matrix the dense square root stands for is within that relative distance of ``M_r``'s
+    (the Loewner bounds sum over the edges, and eigenvalues are monotone in that order)."""
+    errors = square_root_errors(matrix)
+    finite = errors[np.isfinite(errors)]
+    return float(finite.max()) if finite.size else 0.0
+
+
+def square_root_notes(matrix: BlockLaplacian, which: tuple[Criterion, ...]) -> list[str]:
+    """A note naming D, A and E (those in ``which``) of ``matrix`` and the edge blocks whose
+    :func:`square_root_errors` pass 1e-6, for the dense methods (``[]``: none)."""
+    names = [c.value for c in (Criterion.D, Criterion.A, Criterion.E) if c in which]
+    if not names:
+        return []
+    joined = ', '.join(names[:-1]) + (' and ' if len(names) > 1 else '') + names[-1]
+    errors = square_root_errors(matrix)
+    note = unresolved_blocks_note(
+        f'{joined} of {matrix.label}', errors, np.isfinite(errors), 'block'
+    )
+    return [note] if note else []
+
+
 def log_det_estimate(matrix: BlockLaplacian) -> Estimate:
     """The best ``log det M_r`` of ``matrix``, a bound on its error, and how it was found.
 
     In turn, stopping at the first whose bound is at most :data:`D_CERTIFIED` per eigenvalue:
     the factorization's pivots (:func:`factored_uncertainty`), the sum over pieces and
     bridges (:func:`piecewise_log_det`), the dense square root (``N`` up to
-    :data:`DENSE_FALLBACK_SIZE`, :func:`dense_relative_errors`). Otherwise the one with the
+    :data:`DENSE_FALLBACK_SIZE`, :func:`dense_relative_errors` and the blocks'
+    :func:`square_root_error`). Otherwise the one with the
     smallest bound; NaN with an infinite bound when none had a value.
     """
     if matrix.size == 0:
@@ -148,8 +196,9 @@ def log_det_estimate(matrix: BlockLaplacian) -> Estimate:
             return best
     if matrix.size <= DENSE_FALLBACK_SIZE:
         lam = matrix.eigenvalues(Spectrum.ANCHORED)
-        if lam.size and lam[0] > 0.0:
-            error = float(dense_relative_errors(lam).sum())
+        drift = square_root_error(matrix)
+        if lam.size and lam[0] > 0.0 and drift < 1.0:
+            error = float(dense_relative_errors(lam).sum()) - lam.size * math.log1p(-drift)
             if error < best[1]:
                 best = (float(math.fsum(np.log(lam))), error, 'dense square root')
     return best
@@ -495,7 +544,7 @@ def fallback_criterion(
             return math.nan
         lam = matrix.eigenvalues(spectrum)
         value = kiefer_mean(lam, criterion)
-        error = float(dense_relative_errors(lam)[0])
+        error = float(dense_relative_errors(lam)[0]) + square_root_error(matrix)
         if error > CERTIFIED_RESIDUAL:
             matrix.accuracy_notes.append(
                 f'{criterion.value} of {matrix.label}: dense square root resolves its '

@@ -37,6 +37,7 @@ from graph_opt.core.linalg.checked_log_det import (
     log_det_estimate,
     piece_tree,
     positive_definite_blocks,
+    square_root_notes,
 )
 from graph_opt.core.linalg.eigensolvers import SHIFT_ABOVE_GERSHGORIN, shifted_inverse_top
 from graph_opt.core.linalg.gauged_operator import GaugedOperator
@@ -85,14 +86,13 @@ def scalar_reduced_upper(node_count: int, edges: IntArray, weights: FloatArray) 
     low, high = np.minimum(i, k), np.maximum(i, k)
     off = low > 0
     steps = np.arange(size)
-    upper = sp.csc_matrix(
+    return sp.csc_matrix(
         (
             np.concatenate([-w[off], diagonal[1:]]),
             (np.concatenate([low[off] - 1, steps]), np.concatenate([high[off] - 1, steps])),
         ),
         shape=(size, size),
     )
-    return upper
 
 
 class Method(enum.Enum):
@@ -150,8 +150,9 @@ class BlockLaplacian(GaugedOperator):
     )
     #: The matrix's name in notes (``Y``, ``L_gamma``).
     label: str = field(default='M', compare=False)
-    #: ``S_j`` with ``S_j^T S_j = B_j`` formed accurately by the caller (``None``: Cholesky).
+    #: ``S_j^T S_j = B_j`` formed by the caller (None: Cholesky), and the blocks factored.
     roots: FloatArray | None = field(default=None, compare=False, repr=False)
+    root_blocks: FloatArray | None = field(default=None, compare=False, repr=False)
 
     @property
     def block(self) -> int:
@@ -382,13 +383,10 @@ class BlockLaplacian(GaugedOperator):
 
         Notes
         -----
-        A factorization is exact for ``M_r + E``, and ``|log det(M_r + E) - log det M_r|`` is
-        at most ``||E||_2 tr(M_r^-1)`` to first order (:meth:`log_det_estimate`). When that
-        exceeds :data:`D_CERTIFIED` per eigenvalue, the log-determinant is summed over the
-        pieces the bridges leave (:func:`~graph_opt.core.linalg.pieces.piece_decomposition`),
-        each checked the same way, or taken from the dense square root's singular values
-        (``N`` up to :data:`DENSE_FALLBACK_SIZE`); if none vouches for it a note says so
-        (NaN when no way had a value).
+        A factorization is exact for ``M_r + E``, so its log det is off by at most ``||E||_2
+        tr(M_r^-1)`` to first order; beyond :data:`D_CERTIFIED` per eigenvalue the fallbacks
+        are :meth:`log_det_estimate`'s (pieces, dense square root); if none vouches for it a
+        note says so (NaN when no way had a value).
         """
         value, uncertainty, how = self.log_det_estimate
         if uncertainty > D_CERTIFIED * max(self.size, 1):
@@ -595,6 +593,8 @@ class BlockLaplacian(GaugedOperator):
         spectrum: Spectrum = Spectrum.ANCHORED,
         method: Method = Method.DENSE,
     ) -> dict[Criterion, float]:
-        """Criteria from all eigenvalues by :meth:`eigenvalues`."""
-        lam = self.eigenvalues(spectrum, method)
+        """Criteria from all eigenvalues by :meth:`eigenvalues`; D, A and E noted when edge
+        blocks are beyond what double precision resolves (:func:`square_root_notes`)."""
+        lam, which = self.eigenvalues(spectrum, method), tuple(which)
+        self.accuracy_notes.extend(square_root_notes(self, which))
         return {c: kiefer_mean(lam, c) for c in which}

@@ -26,6 +26,33 @@ from graph_opt.core.linalg.eigensolvers import extreme_eigenpair
 CERTIFIED_RESIDUAL = 1e-6
 
 
+def unresolved_blocks_note(
+    name: str, errors: FloatArray, considered: np.ndarray, what: str
+) -> str:
+    """A note naming the edge blocks (of those ``considered``) whose error bound ``errors``
+    (relative) passes :data:`CERTIFIED_RESIDUAL`, for ``name`` (``'D of L_gamma'``); ``what``
+    says what the bound is of. ``''`` when there are none.
+
+    Examples
+    --------
+    >>> note = unresolved_blocks_note('A of Y', np.array([1e-9, 2e-3]), np.ones(2, bool), 'root')
+    >>> note.split(' (')[0]
+    'A of Y: 1 edge blocks beyond what double precision resolves'
+    >>> note.split('; ')[1]
+    'root error bound up to 2.0e-03 relative, certified below 1e-06)'
+    """
+    beyond = np.flatnonzero((errors > CERTIFIED_RESIDUAL) & considered)
+    if beyond.size == 0:
+        return ''
+    worst = float(errors[beyond].max())
+    shown = ', '.join(str(int(j)) for j in beyond[:5]) + (', ...' if beyond.size > 5 else '')
+    return (
+        f'{name}: {beyond.size} edge blocks beyond what double precision resolves (edges '
+        f'{shown}; {what} error bound up to {worst:.1e} relative, certified below '
+        f'{CERTIFIED_RESIDUAL:.0e})'
+    )
+
+
 def scaled_norm(vector: FloatArray) -> float:
     """``||vector||``, computed on ``vector / max|vector|`` so that entries near 1e300 (solves
     with tiny information) do not overflow in the squares; ``inf`` when one is not finite.
