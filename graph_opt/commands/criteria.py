@@ -55,11 +55,16 @@ def run_criteria(args: argparse.Namespace) -> int:
             f'{format_value(hi):>14}'
         )
     print(f'seconds: FIM {report.seconds["fim"]:.3f}, Laplacian {report.seconds["laplacian"]:.3f}')
+    for note in report.graph_notes:
+        print(f'note: {note}')
+    # The zeros of a graph in pieces are exact: said so on the accuracy line, not certified
+    # without a word.
+    zeros = ''.join(f'; {mark}' for mark in report.zero_marks)
     if report.accuracy_notes:
-        print('accuracy NOT certified: ' + '; '.join(report.accuracy_notes))
+        print('accuracy NOT certified: ' + '; '.join(report.accuracy_notes) + zeros)
     else:
         print(
             'accuracy: certified (converged solves, eigenpair residuals below 1e-6, log det '
-            'bounded to 1e-6 per eigenvalue, p-mean order and bounds checked)'
+            'bounded to 1e-6 per eigenvalue, p-mean order and bounds checked)' + zeros
         )
     return 0

@@ -204,3 +204,79 @@ def test_experiment_inf_weights_table_has_trend_column(capsys: pytest.CaptureFix
     assert main(['experiment', str(DATA / 'tinyGrid3D.g2o'), '--weights', 'inf']) == 0
     header, row = capsys.readouterr().out.splitlines()[:2]
     assert header.endswith('trend Ẽ/T/D/A/E') and len(row.split(' | ')) == 13
+
+
+TWO_PARTS = (
+    'VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nVERTEX_SE2 2 5 0 0\nVERTEX_SE2 3 6 0 0\n'
+    'VERTEX_SE2 4 9 0 0\n'
+    'EDGE_SE2 0 1 1 0 0 10 0 0 10 0 100\nEDGE_SE2 2 3 1 0 0 10 0 0 10 0 100\n'
+    'EDGE_SE2 3 4 1 0 0 10 0 0 10 0 100\n'
+)
+
+
+@pytest.mark.parametrize('spectrum', ['anchored', 'nonzero'])
+@pytest.mark.parametrize('method', ['sparse', 'dense'])
+def test_criteria_of_a_disconnected_graph_say_why_they_are_zero(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], spectrum: str, method: str
+) -> None:
+    """Two parts, no edge between them: D, A and E of Y and L_gamma are 0, and both the note
+    (worded as ``score`` words it, one function) and the accuracy line say why."""
+    from graph_opt.core.base.kiefer import Criterion
+    from graph_opt.core.criteria.analysis import ZERO_WHEN_DISCONNECTED, disconnected_note
+
+    path = tmp_path / 'two_parts.g2o'
+    path.write_text(TWO_PARTS, encoding='utf-8')
+    argv = ['criteria', str(path), '--spectrum', spectrum, '--method', method]
+    out = run_json(capsys, *argv)
+    expected = disconnected_note(2, ZERO_WHEN_DISCONNECTED, ['Y', 'L_gamma'])
+    assert out['notes'] == [expected]
+    assert out['zero'] == ['D, A and E of Y and L_gamma: 0: the graph is disconnected']
+    for matrix in ('fim', 'laplacian'):
+        values = out[matrix]
+        assert isinstance(values, dict)
+        assert [values[c.value] for c in ZERO_WHEN_DISCONNECTED] == [0.0, 0.0, 0.0]
+        assert values[Criterion.T.value] > 0.0
+    assert main(argv) == 0
+    text = capsys.readouterr().out.splitlines()
+    assert f'note: {expected}' in text
+    assert 'leave 2 components' in expected
+    accuracy = [line for line in text if line.startswith('accuracy')]
+    assert len(accuracy) == 1
+    assert accuracy[0].endswith('; D, A and E of Y and L_gamma: 0: the graph is disconnected')
+
+
+def test_score_words_a_disconnected_graph_as_criteria_does(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from graph_opt.core.base.kiefer import Criterion
+    from graph_opt.core.criteria.analysis import disconnected_note
+
+    path = tmp_path / 'two_parts.g2o'
+    path.write_text(TWO_PARTS, encoding='utf-8')
+    out = run_json(capsys, 'score', str(path), '--random', '3', '--criteria', 'D')
+    notes = out['notes']
+    assert isinstance(notes, list)
+    shared = disconnected_note(2, [Criterion.D], ['L_gamma'], [Criterion.D])
+    assert any(note.startswith(shared) for note in notes), notes
+
+
+def test_a_connected_graph_with_a_zero_weight_edge_says_which_criteria_are_zero(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The second edge observes no rotation: Y is singular (vertex 2's heading unobserved)
+    and the D, A and E weights of that edge are 0; each zero is named, none certified
+    silently."""
+    path = tmp_path / 'no_rotation.g2o'
+    path.write_text(
+        'VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\nVERTEX_SE2 2 2 0 0\n'
+        'EDGE_SE2 0 1 1 0 0 10 0 0 10 0 100\nEDGE_SE2 1 2 1 0 0 10 0 0 10 0 0\n',
+        encoding='utf-8',
+    )
+    out = run_json(capsys, 'criteria', str(path))
+    assert out['zero'] == [
+        'D, A and E of Y: 0: Y is singular (edge blocks not definite)',
+        'D, A and E of L_gamma: 0: the graph is disconnected under its D, A and E weights',
+    ]
+    notes = out['notes']
+    assert isinstance(notes, list) and len(notes) == 2
+    assert 'leave 2 components' in notes[1]

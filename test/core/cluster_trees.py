@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.base.kiefer import Criterion, Spectrum
 from graph_opt.core.graph.pose_graph import FloatArray, Group, PoseGraph
 from graph_opt.core.information.fim import Frame, edge_information
 
@@ -160,16 +160,23 @@ def _reduced(n: int, edges: np.ndarray, blocks: np.ndarray, anchor: int) -> np.n
         full[si, sk] -= block
         full[sk, si] -= block
     keep = np.ones(n * b, dtype=bool)
-    keep[anchor * b : anchor * b + b] = False
+    if anchor >= 0:  # else the unreduced matrix
+        keep[anchor * b : anchor * b + b] = False
     return full[np.ix_(keep, keep)]
 
 
-def exact_criteria(tree: ClusterTree, blocks: np.ndarray) -> dict[Criterion, float]:
-    """Every criterion of the anchored block Laplacian with ``blocks`` on the tree's edges.
+def exact_criteria(
+    tree: ClusterTree, blocks: np.ndarray, spectrum: Spectrum = Spectrum.ANCHORED
+) -> dict[Criterion, float]:
+    """Every criterion of the block Laplacian with ``blocks`` on the tree's edges, anchored
+    or of its nonzero spectrum.
 
     D from the pieces' and bridges' log-determinants; A and E from the covariance assembled
     along the tree; T from the diagonal; E~ from ``eigvalsh`` of the assembled ``M_r`` (its
-    largest eigenvalue is accurate to round-off relative to itself).
+    largest eigenvalue is accurate to round-off relative to itself). The nonzero spectrum's
+    from the pseudo-determinant ``n^b det M_r`` and the pseudo-inverse ``P X P`` (``X`` the
+    zero-padded ``M_r^-1``, ``P = I - K K^T``, ``K = 1 (x) I_b / sqrt(n)``), in extended
+    precision.
     """
     graph = tree.graph
     n, b = graph.node_count, blocks.shape[-1]
@@ -209,8 +216,20 @@ def exact_criteria(tree: ClusterTree, blocks: np.ndarray) -> dict[Criterion, flo
         else:
             assert root == 0
             cov[np.ix_(rows, rows)] = part_inverse
-    cov = cov[b:, b:]
     size = (n - 1) * b
+    if spectrum is Spectrum.NONZERO:
+        kernel = np.tile(np.eye(b, dtype=LD), (n, 1)) / np.sqrt(LD(n))
+        side = cov @ kernel
+        pseudo = cov - side @ kernel.T - kernel @ side.T + kernel @ (kernel.T @ side) @ kernel.T
+        full = _reduced(n, edges, blocks, -1).astype(float)
+        return {
+            Criterion.ETILDE: float(np.linalg.eigvalsh(full)[-1]),
+            Criterion.T: float(np.trace(full) / size),
+            Criterion.D: float(np.exp((log_det + b * np.log(LD(n))) / size)),
+            Criterion.A: float(size / np.trace(pseudo)),
+            Criterion.E: float(1.0 / np.linalg.eigvalsh(pseudo.astype(float))[-1]),
+        }
+    cov = cov[b:, b:]
     reduced_all = _reduced(n, edges, blocks, 0).astype(float)
     return {
         Criterion.ETILDE: float(np.linalg.eigvalsh(reduced_all)[-1]),
@@ -242,18 +261,18 @@ def exact_weights(blocks: np.ndarray, criterion: Criterion) -> np.ndarray:
 
 
 def exact_reference(
-    tree: ClusterTree, frame: Frame
+    tree: ClusterTree, frame: Frame, spectrum: Spectrum = Spectrum.ANCHORED
 ) -> tuple[dict[Criterion, float], dict[Criterion, float], dict[Criterion, tuple[float, float]]]:
     """Exact criteria of ``Y`` and of ``L_gamma`` (each criterion's weights), and the exact
-    Loewner bounds ``X(L_min), X(L_max)``, in ``frame``."""
+    Loewner bounds ``X(L_min), X(L_max)``, in ``frame`` and ``spectrum``."""
     phi = edge_information(tree.graph, frame)
-    fim = exact_criteria(tree, phi)
+    fim = exact_criteria(tree, phi, spectrum)
     laplacian = {}
     for c in Criterion:
         weights = exact_weights(phi, c)[:, None, None]
-        laplacian[c] = exact_criteria(tree, weights)[c]
-    low = exact_criteria(tree, exact_weights(phi, Criterion.E)[:, None, None])
-    high = exact_criteria(tree, exact_weights(phi, Criterion.ETILDE)[:, None, None])
+        laplacian[c] = exact_criteria(tree, weights, spectrum)[c]
+    low = exact_criteria(tree, exact_weights(phi, Criterion.E)[:, None, None], spectrum)
+    high = exact_criteria(tree, exact_weights(phi, Criterion.ETILDE)[:, None, None], spectrum)
     bounds = {c: (low[c], high[c]) for c in Criterion}
     return fim, laplacian, bounds
 

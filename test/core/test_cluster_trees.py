@@ -41,8 +41,9 @@ def marked(notes: list[str], criterion: Criterion, matrix: str) -> bool:
 
 
 def check(tree: ClusterTree, frame: Frame, report: GraphReport) -> list[str]:
-    """What the report gets wrong against the exact reference, unmarked."""
-    fim, laplacian, bounds = exact_reference(tree, frame)
+    """What the report gets wrong against the exact reference (in the report's spectrum),
+    unmarked."""
+    fim, laplacian, bounds = exact_reference(tree, frame, report.spectrum)
     wrong = []
     for c in Criterion:
         for matrix, got, ref in (('Y', report.fim, fim), ('L_gamma', report.laplacian, laplacian)):

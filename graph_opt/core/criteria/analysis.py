@@ -4,17 +4,19 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
 
 from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum
+from graph_opt.core.graph.graph_structure import component_count, is_connected
 from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
 from graph_opt.core.information.fim import Frame, fim_matrix
 from graph_opt.core.information.laplacian import accurate_edge_weights, laplacian_matrix
 from graph_opt.core.linalg.block_factor import Factor
+from graph_opt.core.linalg.checked_log_det import positive_definite_blocks
 from graph_opt.core.linalg.gauged import BlockLaplacian, Method
 from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL, unresolved_blocks_note
 
@@ -41,15 +43,22 @@ def laplacian_criteria(
     spectrum: Spectrum = Spectrum.ANCHORED,
     which: Iterable[Criterion] = ALL_CRITERIA,
     notes: list[str] | None = None,
+    graph_notes: list[str] | None = None,
+    zero_marks: list[str] | None = None,
 ) -> Values:
     """Each criterion of ``L_gamma`` weighted with ``gamma_j = ||Phi_j||_p`` (paper eq. 41-45).
 
     What keeps a value from being certified is appended to ``notes``
     (:meth:`~graph_opt.core.linalg.gauged_operator.GaugedOperator.notes`), as are the edge
     blocks whose weight double precision does not resolve to 1e-6
-    (:func:`~graph_opt.core.information.laplacian.accurate_edge_weights`).
+    (:func:`~graph_opt.core.information.laplacian.accurate_edge_weights`). A connected graph
+    that a criterion's weights leave in pieces (edges of zero weight), whose D, A or E is then
+    0, is noted in ``graph_notes`` (:func:`disconnected_note`) and ``zero_marks``
+    (:func:`disconnected_mark`).
     """
     values = {}
+    connected = graph_notes is not None and is_connected(graph.node_count, graph.edges)
+    apart: dict[int, list[Criterion]] = {}  # criteria by the components their weights leave
     for c in which:
         weights, errors = accurate_edge_weights(graph, c, frame)
         operator = laplacian_matrix(graph, weights)
@@ -59,7 +68,73 @@ def laplacian_criteria(
             note = weight_note(f'{c.value} of L_gamma', weights, errors)
             if note:
                 notes.append(note)
+        if graph_notes is not None and connected and c in ZERO_WHEN_DISCONNECTED:
+            components = component_count(graph.node_count, graph.edges, weights)
+            if components > 1:
+                apart.setdefault(components, []).append(c)
+    for components, zeroed in apart.items():
+        assert graph_notes is not None
+        graph_notes.append(disconnected_note(components, zeroed, ['L_gamma'], zeroed))
+        if zero_marks is not None:
+            zero_marks.append(disconnected_mark(zeroed, ['L_gamma'], zeroed))
     return values
+
+
+#: Criteria that are 0 on a graph its edges (or a criterion's weights) leave in pieces:
+#: ``M_r`` is singular, and ``M`` has more zero eigenvalues than its gauge's ``b``.
+ZERO_WHEN_DISCONNECTED = (Criterion.D, Criterion.A, Criterion.E)
+
+
+def disconnected_note(
+    components: int,
+    criteria: Sequence[Criterion],
+    matrices: Sequence[str],
+    weights: Sequence[Criterion] = (),
+) -> str:
+    """How a graph in pieces is worded wherever its criteria are shown (``criteria``,
+    ``score``, the node): its edges (of positive ``weights``, if given) leave ``components``
+    components, so ``criteria`` of ``matrices`` are 0, exactly (anchored and nonzero spectra).
+
+    Examples
+    --------
+    >>> for part in disconnected_note(2, ZERO_WHEN_DISCONNECTED, ['Y', 'L_gamma']).split(', so '):
+    ...     print(part)
+    the graph is not connected: its edges leave 2 components
+    D, A and E of Y and L_gamma are 0 (singular beyond the gauge)
+    >>> print(disconnected_note(3, [Criterion.D], ['L_gamma'], [Criterion.D]).split(', so ')[1])
+    D of L_gamma is 0 (singular beyond the gauge)
+    """
+    names = _joined([c.value for c in criteria])
+    by = _joined([c.value for c in weights]) if weights else ''
+    edges = f'its edges of positive {by} weight' if by else 'its edges'
+    verb = 'is' if len(criteria) == 1 and len(matrices) == 1 else 'are'
+    return (
+        f'the graph is not connected: {edges} leave {components} components, so {names} of '
+        f'{_joined(list(matrices))} {verb} 0 (singular beyond the gauge)'
+    )
+
+
+def disconnected_mark(
+    criteria: Sequence[Criterion], matrices: Sequence[str], weights: Sequence[Criterion] = ()
+) -> str:
+    """The zeros of :func:`disconnected_note` named, for an accuracy line.
+
+    Examples
+    --------
+    >>> disconnected_mark(ZERO_WHEN_DISCONNECTED, ['Y', 'L_gamma'])
+    'D, A and E of Y and L_gamma: 0: the graph is disconnected'
+    >>> disconnected_mark([Criterion.E], ['L_gamma'], [Criterion.E])
+    'E of L_gamma: 0: the graph is disconnected under its E weights'
+    """
+    names = f'{_joined([c.value for c in criteria])} of {_joined(list(matrices))}'
+    by = _joined([c.value for c in weights]) if weights else ''
+    under = f' under its {by} weights' if by else ''
+    return f'{names}: 0: the graph is disconnected{under}'
+
+
+def _joined(names: list[str]) -> str:
+    """``'D'``, ``'D and A'``, ``'D, A and E'``."""
+    return ', '.join(names[:-1]) + (' and ' if len(names) > 1 else '') + names[-1]
 
 
 def weight_note(name: str, weights: FloatArray, errors: FloatArray) -> str:
@@ -182,6 +257,10 @@ class GraphReport:
     seconds: dict[str, float] = field(default_factory=dict)
     #: Why the FIM's criteria could not be certified accurate (empty: all checks passed).
     accuracy_notes: list[str] = field(default_factory=list)
+    #: What a reader of the values must know of the graph: it is not connected, so D, A and
+    #: E are 0 (:func:`disconnected_note`), and those zeros named (:func:`disconnected_mark`).
+    graph_notes: list[str] = field(default_factory=list)
+    zero_marks: list[str] = field(default_factory=list)
 
     def as_json(self) -> dict[str, object]:
         """The command's JSON contract (keys ``nodes, edges, dim, anchor, frame, ...``)."""
@@ -197,6 +276,8 @@ class GraphReport:
             'bounds': {c.value: [lo, hi] for c, (lo, hi) in self.bounds.items()},
             'seconds': self.seconds,
             'accuracy': {'certified': not self.accuracy_notes, 'notes': self.accuracy_notes},
+            'notes': self.graph_notes,
+            'zero': self.zero_marks,
         }
 
 
@@ -237,7 +318,25 @@ def analyse_graph(
         fim = y.dense_criteria(ALL_CRITERIA, spectrum, method)
     notes = list(y.notes())
     middle = time.perf_counter()
-    lap = laplacian_criteria(graph, frame, spectrum, notes=notes)
+    graph_notes: list[str] = []
+    zero_marks: list[str] = []
+    components = component_count(graph.node_count, graph.edges)
+    if components > 1:
+        both = ['Y', 'L_gamma']
+        graph_notes.append(disconnected_note(components, ZERO_WHEN_DISCONNECTED, both))
+        zero_marks.append(disconnected_mark(ZERO_WHEN_DISCONNECTED, both))
+    elif fim.get(Criterion.D) == 0.0 and graph.node_count > 1 and not y.definite:
+        definite = positive_definite_blocks(y.blocks).astype(float)
+        pieces = component_count(graph.node_count, graph.edges, definite)
+        graph_notes.append(
+            f'Y is singular beyond its gauge although the graph is connected: its edges with '
+            f'positive-definite information leave {pieces} components and the others leave a '
+            'direction unobserved (to working precision), so D, A and E of Y are 0'
+        )
+        zero_marks.append('D, A and E of Y: 0: Y is singular (edge blocks not definite)')
+    lap = laplacian_criteria(
+        graph, frame, spectrum, notes=notes, graph_notes=graph_notes, zero_marks=zero_marks
+    )
     end = time.perf_counter()
     bounds = laplacian_bounds(graph, frame, spectrum)
     notes.extend(order_notes('Y', fim))
@@ -254,6 +353,8 @@ def analyse_graph(
         bounds,
         {'fim': middle - start, 'laplacian': end - middle},
         notes,
+        graph_notes,
+        zero_marks,
     )
 
 

@@ -27,7 +27,7 @@ from numpy.typing import ArrayLike
 from graph_opt.core.base.errors import GraphError
 from graph_opt.core.base.kiefer import Criterion, Spectrum
 from graph_opt.core.base.limits import DEFAULT_BOUNDS, Bounds, information_problem
-from graph_opt.core.criteria.analysis import laplacian_criteria
+from graph_opt.core.criteria.analysis import disconnected_note, laplacian_criteria
 from graph_opt.core.graph.graph_structure import component_count
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray, PoseGraph
 from graph_opt.core.information.edge_weights import graph_edge_weights
@@ -554,9 +554,8 @@ def _disconnected_note(criterion: Criterion, components: int) -> str:
     """What ``criterion``'s utilities mean on a graph that its weights leave in pieces."""
     c = criterion.value
     return (
-        f'the graph is not connected: its edges of positive {c} weight leave {components} '
-        f'components, so its reduced L_gamma for {c} is singular and {c} of it is 0; a '
-        f'candidate raises {c} only if its expected graph is connected'
+        disconnected_note(components, [criterion], ['L_gamma'], [criterion])
+        + f'; a candidate raises {c} only if its expected graph is connected'
     )
 
 
