@@ -165,6 +165,23 @@ def kiefer_matrix_norms(matrices: FloatArray, criterion: Criterion) -> FloatArra
 _LDL_CONDITION = 100.0
 
 
+def well_conditioned(matrices: FloatArray) -> NDArray[np.bool_]:
+    """Which ``(m, b, b)`` blocks have the condition bound ``g tr(Phi^-1)`` of
+    :func:`_ldl_norms` at most :data:`_LDL_CONDITION` (positive definite, condition number at
+    most 100): their :func:`kiefer_matrix_norms` are accurate to ``4 b eps 100 < 3e-13``
+    relative for every criterion (``eigvalsh``'s absolute error is ``eps lambda_max``).
+
+    Examples
+    --------
+    >>> well_conditioned(np.stack([np.diag([1.0, 50.0]), np.diag([1.0, 1e3])])).tolist()
+    [True, False]
+    """
+    matrices = np.asarray(matrices, dtype=float)
+    if matrices.shape[0] == 0 or matrices.shape[-1] == 0:
+        return np.zeros(matrices.shape[0], dtype=bool)
+    return _ldl_norms(matrices, Criterion.A)[1]
+
+
 def _ldl_norms(matrices: FloatArray, criterion: Criterion) -> tuple[FloatArray, NDArray[np.bool_]]:
     """D or A norms of ``(m, b, b)`` blocks from ``L D L^T``, and where they are trusted.
 

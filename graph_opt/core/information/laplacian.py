@@ -13,7 +13,12 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms, kiefer_norm_errors
+from graph_opt.core.base.kiefer import (
+    Criterion,
+    kiefer_matrix_norms,
+    kiefer_norm_errors,
+    well_conditioned,
+)
 from graph_opt.core.graph.graph_structure import is_connected
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray, PoseGraph
 from graph_opt.core.information.fim import Frame, edge_information, pose_adjoints
@@ -78,8 +83,9 @@ def accurate_edge_weights(
     b = source.shape[-1]
     eps = float(np.finfo(float).eps)
     extended = float(np.finfo(np.longdouble).eps)
+    weights, definite, plain = _accurate_norms([criterion], source, in_frame, adjoints)
     errors = kiefer_norm_errors(source, criterion) * (extended / eps) + 4.0 * b * eps
-    weights, definite = _accurate_norms([criterion], source, in_frame, adjoints)
+    errors[plain] = kiefer_norm_errors(in_frame[plain], criterion)
     errors[~definite] = np.inf
     return weights[criterion], errors
 
@@ -159,8 +165,9 @@ def _accurate_norms(
     source: FloatArray,
     in_frame: FloatArray,
     adjoints: FloatArray | None,
-) -> tuple[dict[Criterion, FloatArray], NDArray[np.bool_]]:
-    """:func:`accurate_norms` and which ``source`` blocks are positive definite."""
+) -> tuple[dict[Criterion, FloatArray], NDArray[np.bool_], NDArray[np.bool_]]:
+    """:func:`accurate_norms`, which ``source`` blocks are positive definite, and which blocks
+    were taken in double precision (well conditioned in ``frame``)."""
     m, b = source.shape[0], source.shape[-1]
     out: dict[Criterion, FloatArray] = {}
     factored = [c for c in criteria if c in (Criterion.D, Criterion.A, Criterion.E)]
@@ -169,54 +176,67 @@ def _accurate_norms(
         if c not in factored or m == 0:
             out[c] = kiefer_matrix_norms(in_frame, c)
     if not factored or m == 0:
-        return out, definite
-    log_det, inverse_root, definite = _extended_cholesky(source)
-    rest = ~definite
+        return out, definite, np.ones(m, dtype=bool)
+    # Blocks of condition at most 100 in the frame: double precision resolves them to 3e-13.
+    plain = well_conditioned(in_frame)
+    hard = np.flatnonzero(~plain)
+    for c in factored:
+        out[c] = np.zeros(m)
+        out[c][plain] = kiefer_matrix_norms(in_frame[plain], c)
+    if hard.size == 0:
+        return out, definite, plain
+    lower, hard_definite = _extended_cholesky(source[hard])
+    definite[hard] = hard_definite
+    kept = hard[hard_definite]
     g: NDArray[np.longdouble] | None = None
     for c in factored:
-        weights = np.zeros(m)
         if c is Criterion.D:
-            weights[definite] = np.exp(log_det[definite] / b).astype(float)
+            # log det = 2 sum log R_kk (the pivots of blocks not definite are 1: left out)
+            log_det = 2.0 * np.log(np.diagonal(lower, axis1=0, axis2=1)).sum(axis=1)
+            out[c][kept] = np.exp(log_det[hard_definite] / b).astype(float)
         else:
             if g is None:
-                g = inverse_root[definite]
+                g = _inverse_transpose(lower[:, :, hard_definite])
                 if adjoints is not None:
-                    g = adjoints[definite].astype(np.longdouble) @ g
+                    ad = np.moveaxis(adjoints[kept], 0, -1).astype(np.longdouble)
+                    g = np.einsum('ikm,kjm->ijm', ad, g)
             if c is Criterion.A:
-                weights[definite] = (b / np.einsum('mij,mij->m', g, g)).astype(float)
+                out[c][kept] = (b / (g * g).sum(axis=(0, 1))).astype(float)
             else:
-                covariance = (g @ np.swapaxes(g, 1, 2)).astype(float)
-                weights[definite] = 1.0 / np.linalg.eigvalsh(covariance)[:, -1]
-        if rest.any():
-            weights[rest] = kiefer_matrix_norms(in_frame[rest], c)
-        out[c] = weights
-    return out, definite
+                covariance = np.einsum('ikm,jkm->mij', g, g).astype(float)
+                out[c][kept] = 1.0 / np.linalg.eigvalsh(covariance)[:, -1]
+        rest = hard[~hard_definite]
+        if rest.size:
+            out[c][rest] = kiefer_matrix_norms(in_frame[rest], c)
+    return out, definite, plain
 
 
-def _extended_cholesky(
-    blocks: FloatArray,
-) -> tuple[NDArray[np.longdouble], NDArray[np.longdouble], NDArray[np.bool_]]:
-    """``log det B_j``, ``R^-T`` (``B_j = R R^T``, ``R`` lower) and which blocks are positive
-    definite, by Cholesky in ``numpy.longdouble`` across the stack."""
-    x = blocks.astype(np.longdouble)
-    m, b = x.shape[0], x.shape[-1]
+def _extended_cholesky(blocks: FloatArray) -> tuple[NDArray[np.longdouble], NDArray[np.bool_]]:
+    """Lower Cholesky factors ``R`` (``B_j = R R^T``) laid out ``(b, b, m)`` and which blocks
+    are positive definite, in ``numpy.longdouble`` across the stack (a block that is not has
+    pivots of 1 where its own are not positive)."""
+    x = np.moveaxis(blocks, 0, -1).astype(np.longdouble)
+    b, m = x.shape[0], x.shape[-1]
     lower = np.zeros_like(x)
     definite = np.ones(m, dtype=bool)
     for j in range(b):
-        pivot = x[:, j, j] - np.sum(lower[:, j, :j] ** 2, axis=1)
-        definite &= pivot > 0.0
-        root = np.sqrt(np.where(pivot > 0.0, pivot, 1.0))
-        lower[:, j, j] = root
-        for i in range(j + 1, b):
-            lower[:, i, j] = (
-                x[:, i, j] - np.sum(lower[:, i, :j] * lower[:, j, :j], axis=1)
-            ) / root
-    log_det = 2.0 * np.sum(np.log(np.diagonal(lower, axis1=1, axis2=2)), axis=1)
-    inverse = np.zeros_like(x)
+        pivot = x[j, j] - (lower[j, :j] ** 2).sum(axis=0)
+        positive = pivot > 0.0
+        definite &= positive
+        root = np.sqrt(np.where(positive, pivot, 1.0))
+        lower[j, j] = root
+        if j + 1 < b:
+            inner = (lower[j + 1 :, :j] * lower[j, :j][None]).sum(axis=1)
+            lower[j + 1 :, j] = (x[j + 1 :, j] - inner) / root
+    return lower, definite
+
+
+def _inverse_transpose(lower: NDArray[np.longdouble]) -> NDArray[np.longdouble]:
+    """``R^-T`` of lower triangular ``(b, b, m)`` factors, the same layout."""
+    b = lower.shape[0]
+    inverse = np.zeros_like(lower)
     for i in range(b):
-        inverse[:, i, i] = 1.0 / lower[:, i, i]
+        inverse[i, i] = 1.0 / lower[i, i]
         for j in range(i):
-            inverse[:, i, j] = (
-                -np.einsum('mk,mk->m', lower[:, i, j:i], inverse[:, j:i, j]) / lower[:, i, i]
-            )
-    return log_det, np.swapaxes(inverse, 1, 2), definite
+            inverse[i, j] = -(lower[i, j:i] * inverse[j:i, j]).sum(axis=0) / lower[i, i]
+    return np.swapaxes(inverse, 0, 1)
