@@ -18,10 +18,11 @@ import numpy as np
 import pytest
 
 from graph_opt.commands.entry_points import main
-from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.base.kiefer import Criterion, Spectrum
 from graph_opt.core.criteria.analysis import GraphReport, analyse_graph
 from graph_opt.core.graph.pose_graph import Group
 from graph_opt.core.information.fim import Frame, fim_matrix
+from graph_opt.core.linalg import checked_log_det
 from graph_opt.core.linalg.pieces import bridge_edges, piece_decomposition
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -79,6 +80,33 @@ def test_cluster_trees_right_or_marked(
     tree = cluster_tree(group, bridge_scale=scale, spread=spread, seed=1)
     report = analyse_graph(tree.graph, frame)
     assert check(tree, frame, report) == []
+
+
+@pytest.mark.parametrize(('group', 'scale', 'spread', 'frame'), CASES)
+def test_cluster_trees_right_or_marked_in_the_nonzero_spectrum(
+    group: Group, scale: float, spread: float, frame: Frame
+) -> None:
+    tree = cluster_tree(group, bridge_scale=scale, spread=spread, seed=1)
+    report = analyse_graph(tree.graph, frame, Spectrum.NONZERO)
+    assert check(tree, frame, report) == []
+
+
+@pytest.mark.parametrize('spectrum', list(Spectrum))
+def test_beyond_the_dense_fallback_a_and_e_come_from_the_pieces_in_both_spectra(
+    monkeypatch: pytest.MonkeyPatch, spectrum: Spectrum
+) -> None:
+    """Bridges of 1e-16: the factorization cannot resolve Y or L_gamma. Without the dense
+    fallback (as for graphs of N above it) A and E of both come from the pieces and bridges,
+    in the nonzero spectrum too (through the pseudo-inverse ``P X P``), right to 1e-6 and
+    unmarked."""
+    monkeypatch.setattr(checked_log_det, 'DENSE_FALLBACK_SIZE', 0)
+    tree = cluster_tree(Group.SE2, bridge_scale=1e-16, spread=15.0, seed=1)
+    report = analyse_graph(tree.graph, Frame.LOCAL, spectrum)
+    fim, laplacian, _ = exact_reference(tree, Frame.LOCAL, spectrum)
+    for c in (Criterion.A, Criterion.E):
+        for matrix, got, ref in (('Y', report.fim, fim), ('L_gamma', report.laplacian, laplacian)):
+            assert abs(got[c] - ref[c]) <= TOLERANCE * ref[c], (c, matrix, got[c], ref[c])
+            assert not marked(report.accuracy_notes, c, matrix), report.accuracy_notes
 
 
 @pytest.mark.slow

@@ -473,6 +473,62 @@ def piecewise_inverse(matrix: BlockLaplacian) -> Callable[[FloatArray], FloatArr
     return apply
 
 
+def piecewise_criterion(
+    matrix: BlockLaplacian, criterion: Criterion, spectrum: Spectrum
+) -> float | None:
+    """A or E of ``matrix`` from its pieces and bridges, or None when they cannot vouch for it.
+
+    Notes
+    -----
+    Anchored: ``A = N / tr(M_r^-1)`` (:func:`piecewise_trace_of_inverse`) and ``E = 1 /
+    lambda_max(M_r^-1)`` by Lanczos on :func:`piecewise_inverse`. The nonzero spectrum's
+    from the pseudo-inverse ``M^+ = P X P`` (``X`` the zero-padded ``M_r^-1``, ``P = I - K
+    K^T``, ``K = 1 (x) I_b / sqrt(n)``): ``tr(M^+) = tr(M_r^-1) - tr(U^T M_r^-1 U) / n``
+    (``U`` the ``b`` indicator columns of the non-anchor vertices) and ``1 / E`` the largest
+    eigenvalue of ``M^+``. A value counts when no piece's solves leave a note and, for E,
+    the eigenpair's residual against the operator is below 1e-6 of it.
+    """
+    inverse = piecewise_inverse(matrix)
+    tree = matrix.piece_tree
+    if inverse is None or tree is None:
+        return None
+    parts = [p for p in tree.parts if p is not None]
+    b, n = matrix.block, matrix.node_count
+    kernel = np.zeros((matrix.size, b))
+    for c in range(b):
+        kernel[c::b, c] = 1.0
+    if criterion is Criterion.A:
+        found = piecewise_trace_of_inverse(matrix)
+        if found is None:
+            return None
+        total = found[0]
+        if spectrum is Spectrum.NONZERO:
+            total -= math.fsum(float(kernel[:, c] @ inverse(kernel[:, c])) for c in range(b)) / n
+        if any(p.notes() for p in parts) or not total > 0.0:
+            return None
+        return matrix.size / total
+    operator, size = inverse, matrix.size
+    if spectrum is Spectrum.NONZERO:
+        basis = np.vstack([np.eye(b), kernel]) / math.sqrt(n)
+
+        def pseudo_inverse(v: FloatArray) -> FloatArray:
+            v = v - basis @ (basis.T @ v)
+            x = np.zeros_like(v)
+            x[b:] = inverse(v[b:])
+            return x - basis @ (basis.T @ x)
+
+        operator, size = pseudo_inverse, n * b
+    tried: list[str] = []
+    start = matrix.eigenvector_guess(Criterion.E, spectrum)
+    value, vector = extreme_eigenpair(operator, size, start, tried)
+    if tried or any(p.notes() for p in parts):
+        return None
+    if not matrix.certify_eigenpair('E', value, vector, operator):
+        return None
+    matrix.eigenvectors[Criterion.E, spectrum] = vector
+    return 1.0 / value
+
+
 def _certified_inverse_diagonal(part: BlockLaplacian) -> FloatArray | None:
     """The diagonal of a piece's reduced inverse, or None when it cannot be certified."""
     lu = part.factor.lu
@@ -501,39 +557,20 @@ def fallback_criterion(
 ) -> float | None:
     """A, E of a matrix the sparse path cannot vouch for, another way (None: the usual way).
 
-    Anchored A from :func:`piecewise_trace_of_inverse` and anchored E by Lanczos on
-    :func:`piecewise_inverse` (certified by its residual) when the factorization cannot
-    resolve the matrix or its solves need refinement; A and E of an unresolved matrix from
-    the dense square root (``N`` up to :data:`DENSE_FALLBACK_SIZE`, a note when it does not
-    resolve the smallest eigenvalue to 1e-6), else NaN with a note.
+    A from :func:`piecewise_trace_of_inverse` and E by Lanczos on :func:`piecewise_inverse`
+    (certified by its residual) when the factorization cannot resolve the matrix or its
+    solves need refinement, in either spectrum (:func:`piecewise_criterion`); A and E of an
+    unresolved matrix from the dense square root (``N`` up to :data:`DENSE_FALLBACK_SIZE`, a
+    note when it does not resolve the smallest eigenvalue to 1e-6), else NaN with a note.
     """
     if (
-        criterion is Criterion.A
-        and spectrum is Spectrum.ANCHORED
+        criterion in (Criterion.A, Criterion.E)
         and matrix.size > 0
         and (matrix.unresolved or (not matrix.degenerate and not matrix.factor_is_accurate))
     ):
-        found = piecewise_trace_of_inverse(matrix)
+        found = piecewise_criterion(matrix, criterion, spectrum)
         if found is not None:
-            return matrix.size / found[0]
-    if (
-        criterion is Criterion.E
-        and spectrum is Spectrum.ANCHORED
-        and matrix.size > 0
-        and (matrix.unresolved or (not matrix.degenerate and not matrix.factor_is_accurate))
-    ):
-        inverse = piecewise_inverse(matrix)
-        if inverse is not None:
-            tried: list[str] = []
-            start = matrix.eigenvector_guess(Criterion.E, spectrum)
-            value, vector = extreme_eigenpair(inverse, matrix.size, start, tried)
-            tree = matrix.piece_tree
-            assert tree is not None
-            parts = [p for p in tree.parts if p is not None]
-            if not tried and not any(p.notes() for p in parts):
-                if matrix.certify_eigenpair('E', value, vector, inverse):
-                    matrix.eigenvectors[Criterion.E, spectrum] = vector
-                    return 1.0 / value
+            return found
     if criterion in (Criterion.A, Criterion.E) and matrix.size > 0 and matrix.unresolved:
         if matrix.size > DENSE_FALLBACK_SIZE:
             matrix.accuracy_notes.append(
