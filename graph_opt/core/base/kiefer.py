@@ -176,10 +176,25 @@ def well_conditioned(matrices: FloatArray) -> NDArray[np.bool_]:
     >>> well_conditioned(np.stack([np.diag([1.0, 50.0]), np.diag([1.0, 1e3])])).tolist()
     [True, False]
     """
+    return conditioned_norms(matrices, Criterion.A)[1]
+
+
+def conditioned_norms(
+    matrices: FloatArray, criterion: Criterion
+) -> tuple[FloatArray, NDArray[np.bool_]]:
+    """:func:`kiefer_matrix_norms` of the :func:`well_conditioned` blocks (0 for the others)
+    and which those are, sharing D's and A's ``L D L^T``."""
     matrices = np.asarray(matrices, dtype=float)
-    if matrices.shape[0] == 0 or matrices.shape[-1] == 0:
-        return np.zeros(matrices.shape[0], dtype=bool)
-    return _ldl_norms(matrices, Criterion.A)[1]
+    m = matrices.shape[0]
+    if m == 0 or matrices.shape[-1] == 0:
+        return np.zeros(m), np.zeros(m, dtype=bool)
+    values, trusted = _ldl_norms(
+        matrices, Criterion.D if criterion is Criterion.D else Criterion.A
+    )
+    if criterion not in (Criterion.D, Criterion.A):
+        values = np.zeros(m)
+        values[trusted] = kiefer_matrix_norms(matrices[trusted], criterion)
+    return values, trusted
 
 
 def _ldl_norms(matrices: FloatArray, criterion: Criterion) -> tuple[FloatArray, NDArray[np.bool_]]:

@@ -7,7 +7,7 @@ two Laplacians bound it (Loewner order, eq. 31-32): ``L_min (x) I <= Y <= L_max 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -15,9 +15,9 @@ from numpy.typing import NDArray
 
 from graph_opt.core.base.kiefer import (
     Criterion,
+    conditioned_norms,
     kiefer_matrix_norms,
     kiefer_norm_errors,
-    well_conditioned,
 )
 from graph_opt.core.graph.graph_structure import is_connected
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray, PoseGraph
@@ -121,7 +121,7 @@ def accurate_norms(
     criteria: Sequence[Criterion],
     source: FloatArray,
     in_frame: FloatArray,
-    adjoints: FloatArray | None = None,
+    adjoints: FloatArray | Callable[[], FloatArray] | None = None,
 ) -> dict[Criterion, FloatArray]:
     """``||Phi_j||_p`` of a stack of edge blocks for each criterion, accurate relative to
     themselves whatever the frame: the weights of every ``L_gamma`` (paper eq. 41).
@@ -135,8 +135,8 @@ def accurate_norms(
     in_frame
         ``(m, b, b)``: ``Phi_j = Ad^-T Phi'_j Ad^-1`` in the frame of the criteria.
     adjoints
-        ``(m, b, b)`` ``Ad(X_i)`` of each edge's ``from`` vertex, or None (``source`` is
-        ``in_frame``).
+        ``(m, b, b)`` ``Ad(X_i)`` of each edge's ``from`` vertex (or a function that makes
+        them, called only when a block needs them), or None (``source`` is ``in_frame``).
 
     Notes
     -----
@@ -164,7 +164,7 @@ def _accurate_norms(
     criteria: Sequence[Criterion],
     source: FloatArray,
     in_frame: FloatArray,
-    adjoints: FloatArray | None,
+    adjoints: FloatArray | Callable[[], FloatArray] | None,
 ) -> tuple[dict[Criterion, FloatArray], NDArray[np.bool_], NDArray[np.bool_]]:
     """:func:`accurate_norms`, which ``source`` blocks are positive definite, and which blocks
     were taken in double precision (well conditioned in ``frame``)."""
@@ -178,13 +178,16 @@ def _accurate_norms(
     if not factored or m == 0:
         return out, definite, np.ones(m, dtype=bool)
     # Blocks of condition at most 100 in the frame: double precision resolves them to 3e-13.
-    plain = well_conditioned(in_frame)
+    first, plain = conditioned_norms(in_frame, factored[0])
     hard = np.flatnonzero(~plain)
     for c in factored:
-        out[c] = np.zeros(m)
-        out[c][plain] = kiefer_matrix_norms(in_frame[plain], c)
+        out[c] = first if c is factored[0] else np.zeros(m)
+        if c is not factored[0]:
+            out[c][plain] = kiefer_matrix_norms(in_frame[plain], c)
     if hard.size == 0:
         return out, definite, plain
+    if callable(adjoints):
+        adjoints = adjoints()
     lower, hard_definite = _extended_cholesky(source[hard])
     definite[hard] = hard_definite
     kept = hard[hard_definite]

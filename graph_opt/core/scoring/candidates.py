@@ -466,8 +466,10 @@ class CandidateScorer:
         assert self.graph.poses is not None
         group, from_poses = self.graph.group, batch.from_poses(self.graph.poses)
         info = information_in_frame(group, from_poses, batch.information, self.frame)
-        adjoints = pose_adjoints(group, from_poses, self.frame)
-        return accurate_norms(self.criteria, batch.information, info, adjoints)
+        frame = self.frame
+        return accurate_norms(
+            self.criteria, batch.information, info, lambda: pose_adjoints(group, from_poses, frame)
+        )
 
 
 #: Ratio of the largest to the smallest positive edge weight beyond which an incremental batch
