@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +13,7 @@ from graph_opt.commands.score import random_candidates
 from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion
 from graph_opt.core.graph.io import read_g2o
 from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
-from graph_opt.core.information import edge_weights
+from graph_opt.core.information import edge_weights, laplacian
 from graph_opt.core.information.edge_weights import graph_edge_weights
 from graph_opt.core.information.fim import Frame
 from graph_opt.core.information.laplacian import accurate_norms, weight_sources
@@ -40,12 +40,12 @@ def computed(monkeypatch: pytest.MonkeyPatch) -> list[int]:
         criteria: Sequence[Criterion],
         source: FloatArray,
         in_frame: FloatArray,
-        adjoints: FloatArray | None = None,
+        adjoints: FloatArray | Callable[[], FloatArray] | None = None,
     ) -> dict[Criterion, FloatArray]:
         counts.append(len(source))
         return accurate_norms(criteria, source, in_frame, adjoints)
 
-    monkeypatch.setattr(edge_weights, 'accurate_norms', counting)
+    monkeypatch.setattr(laplacian, 'accurate_norms', counting)
     return counts
 
 
@@ -54,8 +54,9 @@ def _first_edges(graph: PoseGraph, m: int) -> PoseGraph:
 
 
 def _scratch(graph: PoseGraph, frame: Frame = Frame.LOCAL) -> dict[Criterion, FloatArray]:
-    source, adjoints, in_frame = weight_sources(graph, frame)
-    return accurate_norms(ALL_CRITERIA, source, in_frame, adjoints)
+    sources = weight_sources(graph, frame)
+    adjoints = None if sources.from_poses is None else sources.adjoints()
+    return accurate_norms(ALL_CRITERIA, sources.source, sources.in_frame, adjoints)
 
 
 @pytest.mark.parametrize('frame', [Frame.LOCAL, Frame.ADJOINT])

@@ -17,7 +17,7 @@ import numpy as np
 from graph_opt.core.base.kiefer import Criterion
 from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
 from graph_opt.core.information.fim import Frame
-from graph_opt.core.information.laplacian import accurate_norms, weight_sources
+from graph_opt.core.information.laplacian import weight_sources
 
 #: Updates remembered (the latest graphs of a node, or of a few callers taking turns).
 _KEPT = 2
@@ -25,7 +25,7 @@ _KEPT = 2
 #: the weights save time: 72 MB for 10^6 edges of 3 x 3 blocks).
 _MOST_EDGES = 500_000
 _lock = threading.Lock()
-_kept: list[tuple[FloatArray, dict[Criterion, FloatArray]]] = []
+_kept: list[tuple[Frame, FloatArray, dict[Criterion, FloatArray]]] = []
 
 
 def shared_prefix(previous: FloatArray, information: FloatArray) -> int:
@@ -69,39 +69,35 @@ def graph_edge_weights(
 
     Notes
     -----
-    An edge's weight depends on its recorded block and, outside the local frame, on the
-    adjoint of its ``from`` vertex (:func:`~graph_opt.core.information.laplacian.
-    weight_sources`). The weights of the longest run of leading edges whose blocks and
-    adjoints equal those of a graph seen in one of the last :data:`_KEPT` calls are copied
+    An edge's weight depends on its recorded block and, outside the local frame, on the pose
+    of its ``from`` vertex (:func:`~graph_opt.core.information.laplacian.weight_sources`).
+    The weights of the longest run of leading edges whose blocks and poses equal those of a
+    graph seen in the same frame in one of the last :data:`_KEPT` calls are copied
     from it; the others are computed. The result is the same array as computed from scratch,
     bit for bit (the norm of a block depends on that block alone).
     """
-    source, adjoints, in_frame = weight_sources(graph, frame)
+    sources = weight_sources(graph, frame)
+    source, rows = sources.source, sources.from_poses
     m = source.shape[0]
-    key = (
-        source
-        if adjoints is None
-        else np.concatenate([source.reshape(m, -1), adjoints.reshape(m, -1)], axis=1)
-    )
+    key = source if rows is None else np.concatenate([source.reshape(m, -1), rows], axis=1)
     best, reused = 0, {}
     with _lock:
-        for previous, weights in _kept:
-            shared = shared_prefix(previous, key)
+        for kept_frame, previous, weights in _kept:
+            shared = shared_prefix(previous, key) if kept_frame is frame else 0
             if shared > best:
                 best, reused = shared, weights
     out: dict[Criterion, FloatArray] = {}
     fresh = [c for c in criteria if best == 0 or c not in reused]
     if fresh:
-        out.update(accurate_norms(fresh, source, in_frame, adjoints))
+        out.update(sources.norms(fresh))
     grown = [c for c in criteria if c not in fresh]
     if grown:
-        tail = None if adjoints is None else adjoints[best:]
-        found = accurate_norms(grown, source[best:], in_frame[best:], tail)
+        found = sources.norms(grown, best)
         for c in grown:
             out[c] = np.concatenate([reused[c][:best], found[c]])
     if m <= _MOST_EDGES:
         with _lock:
-            _kept.insert(0, (key.copy(), {c: w.copy() for c, w in out.items()}))
+            _kept.insert(0, (frame, key.copy(), {c: w.copy() for c, w in out.items()}))
             del _kept[_KEPT:]
     return {c: out[c] for c in criteria}
 

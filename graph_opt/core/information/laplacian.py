@@ -8,6 +8,7 @@ two Laplacians bound it (Loewner order, eq. 31-32): ``L_min (x) I <= Y <= L_max 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -20,7 +21,7 @@ from graph_opt.core.base.kiefer import (
     kiefer_norm_errors,
 )
 from graph_opt.core.graph.graph_structure import is_connected
-from graph_opt.core.graph.pose_graph import FloatArray, IntArray, PoseGraph
+from graph_opt.core.graph.pose_graph import FloatArray, Group, IntArray, PoseGraph
 from graph_opt.core.information.fim import Frame, edge_information, pose_adjoints
 from graph_opt.core.linalg.gauged import BlockLaplacian
 
@@ -77,7 +78,9 @@ def accurate_edge_weights(
     ``eps_x`` the extended precision's); T's and E~'s are ``4 b eps`` in any frame; blocks
     that are not positive definite have an infinite bound.
     """
-    source, adjoints, in_frame = weight_sources(graph, frame)
+    sources = weight_sources(graph, frame)
+    source, in_frame = sources.source, sources.in_frame
+    adjoints = None if sources.from_poses is None else sources.adjoints
     if criterion in (Criterion.T, Criterion.ETILDE) or source.shape[0] == 0:
         return kiefer_matrix_norms(in_frame, criterion), kiefer_norm_errors(in_frame, criterion)
     b = source.shape[-1]
@@ -90,31 +93,64 @@ def accurate_edge_weights(
     return weights[criterion], errors
 
 
-def weight_sources(
-    graph: PoseGraph, frame: Frame
-) -> tuple[FloatArray, FloatArray | None, FloatArray]:
-    """What :func:`accurate_norms` takes for ``graph``'s edges: ``(source, adjoints,
-    in_frame)``.
+@dataclass(frozen=True)
+class WeightSources:
+    """What :func:`accurate_norms` takes for a graph's edges (:func:`weight_sources`).
 
-    ``in_frame`` is ``Phi_j`` in ``frame`` (:func:`~graph_opt.core.information.fim.
-    edge_information`); in the local frame, or without poses, ``source`` is it and
-    ``adjoints`` is None; otherwise ``source`` is the recorded ``Phi'_j`` and ``adjoints``
-    ``Ad(X_i)`` of the ``from`` vertex, except for merged edges with a part recorded in the
-    other direction (no single ``X_i``), which take their block in ``frame`` and ``I``.
+    ``in_frame`` is ``Phi_j`` in ``frame``; ``source`` the block to factor: the recorded
+    ``Phi'_j`` where :meth:`adjoints` gives ``Ad(X_i)`` of the ``from`` vertex (rows
+    ``from_poses``), else ``in_frame`` (the local frame, no poses: ``from_poses`` None).
     """
+
+    source: FloatArray
+    in_frame: FloatArray
+    group: Group
+    frame: Frame
+    from_poses: FloatArray | None = None
+    #: Merged edges with a part recorded in the other direction (no single ``X_i``): their
+    #: block in ``frame`` is factored, with ``Ad = I``.
+    merged: NDArray[np.bool_] | None = None
+
+    def adjoints(self) -> FloatArray:
+        """``(m, b, b)`` ``Ad(X_i)`` per edge (``I`` for :attr:`merged` edges)."""
+        assert self.from_poses is not None
+        found = pose_adjoints(self.group, self.from_poses, self.frame)
+        if self.merged is not None:
+            found[self.merged] = np.eye(self.source.shape[-1])
+        return found
+
+    def norms(self, criteria: Sequence[Criterion], start: int = 0) -> dict[Criterion, FloatArray]:
+        """:func:`accurate_norms` of the edges from ``start`` on."""
+        if self.from_poses is None:
+            return accurate_norms(criteria, self.source[start:], self.in_frame[start:])
+        tail = WeightSources(
+            self.source[start:],
+            self.in_frame[start:],
+            self.group,
+            self.frame,
+            self.from_poses[start:],
+            None if self.merged is None else self.merged[start:],
+        )
+        return accurate_norms(criteria, tail.source, tail.in_frame, tail.adjoints)
+
+
+def weight_sources(graph: PoseGraph, frame: Frame) -> WeightSources:
+    """The :class:`WeightSources` of ``graph``'s edges in ``frame``: ``in_frame`` as
+    :func:`~graph_opt.core.information.fim.edge_information`; in the local frame, or without
+    poses, ``source`` is it; otherwise the recorded blocks, but for merged edges with a part
+    recorded in the other direction, which take their block in ``frame``."""
     in_frame = edge_information(graph, frame)
     if frame is Frame.LOCAL or graph.poses is None or graph.edge_count == 0:
-        return in_frame, None, in_frame
-    adjoints = pose_adjoints(graph.group, graph.poses[graph.edges[:, 0]], frame)
-    source = graph.information
+        return WeightSources(in_frame, in_frame, graph.group, frame)
+    source, merged = graph.information, None
     against = graph.reversed_information
     if against is not None:
         both = np.any(against != 0.0, axis=(1, 2))
         if both.any():
-            source = source.copy()
+            source, merged = source.copy(), both
             source[both] = in_frame[both]
-            adjoints[both] = np.eye(source.shape[-1])
-    return source, adjoints, in_frame
+    rows = graph.poses[graph.edges[:, 0]]
+    return WeightSources(source, in_frame, graph.group, frame, rows, merged)
 
 
 def accurate_norms(
