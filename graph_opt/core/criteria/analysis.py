@@ -18,7 +18,11 @@ from graph_opt.core.information.laplacian import accurate_edge_weights, laplacia
 from graph_opt.core.linalg.block_factor import Factor
 from graph_opt.core.linalg.checked_log_det import positive_definite_blocks
 from graph_opt.core.linalg.gauged import BlockLaplacian, Method
-from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL, unresolved_blocks_note
+from graph_opt.core.linalg.gauged_operator import (
+    CERTIFIED_RESIDUAL,
+    joined_names,
+    unresolved_blocks_note,
+)
 
 Values = dict[Criterion, float]
 
@@ -104,13 +108,13 @@ def disconnected_note(
     >>> print(disconnected_note(3, [Criterion.D], ['L_gamma'], [Criterion.D]).split(', so ')[1])
     D of L_gamma is 0 (singular beyond the gauge)
     """
-    names = _joined([c.value for c in criteria])
-    by = _joined([c.value for c in weights]) if weights else ''
+    names = joined_names([c.value for c in criteria])
+    by = joined_names([c.value for c in weights]) if weights else ''
     edges = f'its edges of positive {by} weight' if by else 'its edges'
     verb = 'is' if len(criteria) == 1 and len(matrices) == 1 else 'are'
     return (
         f'the graph is not connected: {edges} leave {components} components, so {names} of '
-        f'{_joined(list(matrices))} {verb} 0 (singular beyond the gauge)'
+        f'{joined_names(list(matrices))} {verb} 0 (singular beyond the gauge)'
     )
 
 
@@ -126,15 +130,10 @@ def disconnected_mark(
     >>> disconnected_mark([Criterion.E], ['L_gamma'], [Criterion.E])
     'E of L_gamma: 0: the graph is disconnected under its E weights'
     """
-    names = f'{_joined([c.value for c in criteria])} of {_joined(list(matrices))}'
-    by = _joined([c.value for c in weights]) if weights else ''
+    names = f'{joined_names([c.value for c in criteria])} of {joined_names(list(matrices))}'
+    by = joined_names([c.value for c in weights]) if weights else ''
     under = f' under its {by} weights' if by else ''
     return f'{names}: 0: the graph is disconnected{under}'
-
-
-def _joined(names: list[str]) -> str:
-    """``'D'``, ``'D and A'``, ``'D, A and E'``."""
-    return ', '.join(names[:-1]) + (' and ' if len(names) > 1 else '') + names[-1]
 
 
 def weight_note(name: str, weights: FloatArray, errors: FloatArray) -> str:

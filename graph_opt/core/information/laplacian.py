@@ -182,7 +182,10 @@ def accurate_norms(
     they depend on the recorded block's condition, not on the frame's (a block 1000 m from the
     origin has condition ~1e12 in the adjoint frame, and ``eigvalsh``'s smallest eigenvalue of
     it is wrong in every digit). The Cholesky factor, its inverse and ``G`` are formed in
-    extended precision (``numpy.longdouble``), one factorization shared by D, A and E. T's and
+    extended precision (``numpy.longdouble``), one factorization shared by D, A and E. Blocks
+    of condition at most 100 in the frame (:func:`~graph_opt.core.base.kiefer.
+    conditioned_norms`, most of a SLAM graph's in the local frame) need none of it: their
+    :func:`~graph_opt.core.base.kiefer.kiefer_matrix_norms` are accurate to 3e-13. T's and
     E~'s come from ``in_frame`` (accurate in any frame). Blocks that are not positive definite
     take :func:`~graph_opt.core.base.kiefer.kiefer_matrix_norms` of ``in_frame``.
 

@@ -22,7 +22,11 @@ from graph_opt.core.base.kiefer import Criterion, Spectrum, kiefer_mean, kiefer_
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray
 from graph_opt.core.linalg.block_factor import Factor
 from graph_opt.core.linalg.eigensolvers import extreme_eigenpair
-from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL, unresolved_blocks_note
+from graph_opt.core.linalg.gauged_operator import (
+    CERTIFIED_RESIDUAL,
+    joined_names,
+    unresolved_blocks_note,
+)
 from graph_opt.core.linalg.pieces import block_log_dets, piece_decomposition, piece_members
 
 
@@ -162,11 +166,9 @@ def square_root_notes(matrix: BlockLaplacian, which: tuple[Criterion, ...]) -> l
     names = [c.value for c in (Criterion.D, Criterion.A, Criterion.E) if c in which]
     if not names:
         return []
-    joined = ', '.join(names[:-1]) + (' and ' if len(names) > 1 else '') + names[-1]
     errors = square_root_errors(matrix)
-    note = unresolved_blocks_note(
-        f'{joined} of {matrix.label}', errors, np.isfinite(errors), 'block'
-    )
+    name = f'{joined_names(names)} of {matrix.label}'
+    note = unresolved_blocks_note(name, errors, np.isfinite(errors), 'block')
     return [note] if note else []
 
 

@@ -26,6 +26,17 @@ from graph_opt.core.linalg.eigensolvers import extreme_eigenpair
 CERTIFIED_RESIDUAL = 1e-6
 
 
+def joined_names(names: list[str]) -> str:
+    """Names as a note's head lists them: ``'D'``, ``'D and A'``, ``'D, A and E'``.
+
+    Examples
+    --------
+    >>> joined_names(['D', 'A', 'E'])
+    'D, A and E'
+    """
+    return ', '.join(names[:-1]) + (' and ' if len(names) > 1 else '') + names[-1]
+
+
 def unresolved_blocks_note(
     name: str, errors: FloatArray, considered: np.ndarray, what: str
 ) -> str:

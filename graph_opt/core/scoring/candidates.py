@@ -554,11 +554,8 @@ def model_weight_problem(
 
 def _disconnected_note(criterion: Criterion, components: int) -> str:
     """What ``criterion``'s utilities mean on a graph that its weights leave in pieces."""
-    c = criterion.value
-    return (
-        disconnected_note(components, [criterion], ['L_gamma'], [criterion])
-        + f'; a candidate raises {c} only if its expected graph is connected'
-    )
+    found = disconnected_note(components, [criterion], ['L_gamma'], [criterion])
+    return f'{found}; a candidate raises {criterion.value} only if its expected graph is connected'
 
 
 def _positive_range(weights: FloatArray) -> tuple[float, float]:
