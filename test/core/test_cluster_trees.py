@@ -113,8 +113,10 @@ def test_beyond_the_dense_fallback_a_and_e_come_from_the_pieces_in_both_spectra(
 @pytest.mark.parametrize('group', [Group.SE2, Group.SE3])
 @pytest.mark.parametrize('frame', list(Frame))
 @pytest.mark.parametrize('seed', [2, 3])
-def test_cluster_tree_sweep(group: Group, frame: Frame, seed: int) -> None:
-    """Bridge scales 1e-2 ... 1e-16 and chain spreads 0, 8, 15 decades, larger graphs."""
+@pytest.mark.parametrize('spectrum', list(Spectrum))
+def test_cluster_tree_sweep(group: Group, frame: Frame, seed: int, spectrum: Spectrum) -> None:
+    """Bridge scales 1e-2 ... 1e-16 and chain spreads 0, 8, 15 decades, larger graphs, both
+    spectra."""
     wrong = []
     for scale in (1e-2, 1e-5, 1e-8, 1e-11, 1e-13, 1e-14, 1e-16):
         for spread in (0.0, 8.0, 15.0):
@@ -127,7 +129,7 @@ def test_cluster_tree_sweep(group: Group, frame: Frame, seed: int) -> None:
                 spread=spread,
                 seed=seed,
             )
-            found = check(tree, frame, analyse_graph(tree.graph, frame))
+            found = check(tree, frame, analyse_graph(tree.graph, frame, spectrum))
             wrong += [f'scale {scale:.0e} spread {spread}: {w}' for w in found]
     assert wrong == []
 
