@@ -4,7 +4,7 @@ A SLAM graph is republished whole on every update, but it only grows: new vertic
 are appended, the earlier edges' information stays as it was (in the local frame it does not
 depend on the poses). The weights ``gamma_j = ||Phi_j||_p`` (paper eq. 41) of the edges both
 graphs share at the start of their edge lists are therefore taken from the previous update,
-and ``eigvalsh`` runs on the rest only (:func:`graph_edge_weights`).
+and the rest only are computed (:func:`graph_edge_weights`).
 """
 
 from __future__ import annotations
@@ -14,8 +14,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
-from graph_opt.core.graph.pose_graph import FloatArray
+from graph_opt.core.base.kiefer import Criterion
+from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
+from graph_opt.core.information.fim import Frame
+from graph_opt.core.information.laplacian import weight_sources
 
 #: Updates remembered (the latest graphs of a node, or of a few callers taking turns).
 _KEPT = 2
@@ -23,7 +25,7 @@ _KEPT = 2
 #: the weights save time: 72 MB for 10^6 edges of 3 x 3 blocks).
 _MOST_EDGES = 500_000
 _lock = threading.Lock()
-_kept: list[tuple[FloatArray, dict[Criterion, FloatArray]]] = []
+_kept: list[tuple[Frame, FloatArray, dict[Criterion, FloatArray]]] = []
 
 
 def shared_prefix(previous: FloatArray, information: FloatArray) -> int:
@@ -50,44 +52,54 @@ def shared_prefix(previous: FloatArray, information: FloatArray) -> int:
 
 
 def graph_edge_weights(
-    information: FloatArray, criteria: Sequence[Criterion]
+    graph: PoseGraph, frame: Frame, criteria: Sequence[Criterion]
 ) -> dict[Criterion, FloatArray]:
-    """``||Phi_j||_p`` of every edge for each criterion, as
-    :func:`~graph_opt.core.base.kiefer.kiefer_matrix_norms`, reusing a recent graph's weights.
+    """``||Phi_j||_p`` of every edge of ``graph`` in ``frame`` for each criterion, as
+    :func:`~graph_opt.core.information.laplacian.accurate_norms` (the weights every
+    ``L_gamma`` is built with), reusing a recent graph's weights.
 
     Parameters
     ----------
-    information
-        ``(m, b, b)``: the edges' information in the frame of the criteria.
+    graph
+        The pose graph (with poses, unless ``frame`` is local).
+    frame
+        The frame of the criteria.
     criteria
         The criteria ``p`` whose weights are wanted.
 
     Notes
     -----
-    The weights of the longest run of leading edges equal to those of a graph seen in one of
-    the last :data:`_KEPT` calls are copied from it; the others are computed. The result is
-    the same array as computed from scratch, bit for bit (the norm of a block depends on that
-    block alone).
+    An edge's weight depends on its recorded block and, outside the local frame, on the pose
+    of its ``from`` vertex (:func:`~graph_opt.core.information.laplacian.weight_sources`).
+    The weights of the longest run of leading edges whose blocks and poses equal those of a
+    graph seen in the same frame in one of the last :data:`_KEPT` calls are copied
+    from it; the others are computed. The result is the same array as computed from scratch,
+    bit for bit (the norm of a block depends on that block alone).
     """
-    information = np.asarray(information, dtype=float)
+    sources = weight_sources(graph, frame)
+    source, rows = sources.source, sources.from_poses
+    m = source.shape[0]
+    key = source if rows is None else np.concatenate([source.reshape(m, -1), rows], axis=1)
     best, reused = 0, {}
     with _lock:
-        for previous, weights in _kept:
-            shared = shared_prefix(previous, information)
+        for kept_frame, previous, weights in _kept:
+            shared = shared_prefix(previous, key) if kept_frame is frame else 0
             if shared > best:
                 best, reused = shared, weights
     out: dict[Criterion, FloatArray] = {}
-    for c in criteria:
-        old = reused.get(c)
-        if old is None or best == 0:
-            out[c] = kiefer_matrix_norms(information, c)
-        else:
-            out[c] = np.concatenate([old[:best], kiefer_matrix_norms(information[best:], c)])
-    if information.shape[0] <= _MOST_EDGES:
+    fresh = [c for c in criteria if best == 0 or c not in reused]
+    if fresh:
+        out.update(sources.norms(fresh))
+    grown = [c for c in criteria if c not in fresh]
+    if grown:
+        found = sources.norms(grown, best)
+        for c in grown:
+            out[c] = np.concatenate([reused[c][:best], found[c]])
+    if m <= _MOST_EDGES:
         with _lock:
-            _kept.insert(0, (information.copy(), {c: w.copy() for c, w in out.items()}))
+            _kept.insert(0, (frame, key.copy(), {c: w.copy() for c, w in out.items()}))
             del _kept[_KEPT:]
-    return out
+    return {c: out[c] for c in criteria}
 
 
 def forget() -> None:

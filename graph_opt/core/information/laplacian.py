@@ -7,14 +7,22 @@ two Laplacians bound it (Loewner order, eq. 31-32): ``L_min (x) I <= Y <= L_max 
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms, kiefer_norm_errors
+from graph_opt.core.base.kiefer import (
+    Criterion,
+    conditioned_norms,
+    kiefer_matrix_norms,
+    kiefer_norm_errors,
+)
 from graph_opt.core.graph.graph_structure import is_connected
-from graph_opt.core.graph.pose_graph import FloatArray, IntArray, PoseGraph
-from graph_opt.core.information.fim import Frame, edge_information, frame_adjoints
+from graph_opt.core.graph.pose_graph import FloatArray, Group, IntArray, PoseGraph
+from graph_opt.core.information.fim import Frame, edge_information, pose_adjoints
 from graph_opt.core.linalg.gauged import BlockLaplacian
 
 
@@ -59,78 +67,218 @@ def accurate_edge_weights(
     Returns
     -------
     weights, errors
-        ``(m,)`` each: the weights and bounds on their relative errors.
+        ``(m,)`` each: the weights (:func:`accurate_norms` of :func:`weight_sources`) and
+        bounds on their relative errors.
 
     Notes
     -----
-    In the rotated and adjoint frames ``Phi_j = Ad^T Phi'_j Ad`` with ``det Ad = 1``, so D's
-    weight ``det(Phi_j)^(1/l) = det(Phi'_j)^(1/l)`` is frame-invariant and is taken from the
-    recorded ``Phi'_j``; A's and E's come from ``Phi_j^-1 = G G^T`` with ``G = Ad(X_i) R^-T``
-    (``Phi'_j = R R^T``): ``b / ||G||_F^2`` and ``1 / lambda_max(G G^T)``, so they depend on the
-    recorded block's condition, not on the frame's (a block 1000 m from the origin has
-    condition ~1e12 in the adjoint frame, and ``eigvalsh``'s smallest eigenvalue of it is wrong
-    in every digit). The Cholesky factor, its inverse and ``G`` are formed in extended
-    precision (``numpy.longdouble``); the bound is ``4 b (eps_x kappa_s + eps)`` with
-    ``kappa_s`` the condition of the diagonally scaled block
-    (:func:`~graph_opt.core.base.kiefer.kiefer_norm_errors`, ``eps_x`` the extended
-    precision's). T's and E~'s are accurate in any frame (``4 b eps``). Merged edges recorded
-    in both directions, and the local frame, take ``G = R^-T`` of the block in ``frame``;
-    blocks that are not positive definite take ``eigvalsh`` (clipped at 0) with an infinite
-    bound.
+    The bound is ``4 b (eps_x kappa_s + eps)`` with ``kappa_s`` the condition of the
+    diagonally scaled block that is factored (the recorded one, or the frame's where
+    :func:`weight_sources` takes it; :func:`~graph_opt.core.base.kiefer.kiefer_norm_errors`,
+    ``eps_x`` the extended precision's); T's and E~'s are ``4 b eps`` in any frame; blocks
+    that are not positive definite have an infinite bound.
     """
-    adjoints = frame_adjoints(graph, frame)
-    source = graph.information if adjoints is not None else edge_information(graph, frame)
+    sources = weight_sources(graph, frame)
+    source, in_frame = sources.source, sources.in_frame
+    adjoints = None if sources.from_poses is None else sources.adjoints
     if criterion in (Criterion.T, Criterion.ETILDE) or source.shape[0] == 0:
-        phi = edge_information(graph, frame)
-        return kiefer_matrix_norms(phi, criterion), kiefer_norm_errors(phi, criterion)
+        return kiefer_matrix_norms(in_frame, criterion), kiefer_norm_errors(in_frame, criterion)
     b = source.shape[-1]
     eps = float(np.finfo(float).eps)
     extended = float(np.finfo(np.longdouble).eps)
+    weights, definite, plain = _accurate_norms([criterion], source, in_frame, adjoints)
     errors = kiefer_norm_errors(source, criterion) * (extended / eps) + 4.0 * b * eps
-    log_det, inverse_root, definite = _extended_cholesky(source)
+    errors[plain] = kiefer_norm_errors(in_frame[plain], criterion)
     errors[~definite] = np.inf
-    weights = np.zeros(source.shape[0])
-    if criterion is Criterion.D:
-        weights[definite] = np.exp(log_det[definite] / b).astype(float)
-    else:
-        g = inverse_root[definite]
-        if adjoints is not None:
-            g = adjoints[definite].astype(np.longdouble) @ g
-        if criterion is Criterion.A:
-            weights[definite] = (b / np.einsum('mij,mij->m', g, g)).astype(float)
+    return weights[criterion], errors
+
+
+@dataclass(frozen=True)
+class WeightSources:
+    """What :func:`accurate_norms` takes for a graph's edges (:func:`weight_sources`).
+
+    ``in_frame`` is ``Phi_j`` in ``frame``; ``source`` the block to factor: the recorded
+    ``Phi'_j`` where :meth:`adjoints` gives ``Ad(X_i)`` of the ``from`` vertex (rows
+    ``from_poses``), else ``in_frame`` (the local frame, no poses: ``from_poses`` None).
+    """
+
+    source: FloatArray
+    in_frame: FloatArray
+    group: Group
+    frame: Frame
+    from_poses: FloatArray | None = None
+    #: Merged edges with a part recorded in the other direction (no single ``X_i``): their
+    #: block in ``frame`` is factored, with ``Ad = I``.
+    merged: NDArray[np.bool_] | None = None
+
+    def adjoints(self) -> FloatArray:
+        """``(m, b, b)`` ``Ad(X_i)`` per edge (``I`` for :attr:`merged` edges)."""
+        assert self.from_poses is not None
+        found = pose_adjoints(self.group, self.from_poses, self.frame)
+        if self.merged is not None:
+            found[self.merged] = np.eye(self.source.shape[-1])
+        return found
+
+    def norms(self, criteria: Sequence[Criterion], start: int = 0) -> dict[Criterion, FloatArray]:
+        """:func:`accurate_norms` of the edges from ``start`` on."""
+        if self.from_poses is None:
+            return accurate_norms(criteria, self.source[start:], self.in_frame[start:])
+        tail = WeightSources(
+            self.source[start:],
+            self.in_frame[start:],
+            self.group,
+            self.frame,
+            self.from_poses[start:],
+            None if self.merged is None else self.merged[start:],
+        )
+        return accurate_norms(criteria, tail.source, tail.in_frame, tail.adjoints)
+
+
+def weight_sources(graph: PoseGraph, frame: Frame) -> WeightSources:
+    """The :class:`WeightSources` of ``graph``'s edges in ``frame``: ``in_frame`` as
+    :func:`~graph_opt.core.information.fim.edge_information`; in the local frame, or without
+    poses, ``source`` is it; otherwise the recorded blocks, but for merged edges with a part
+    recorded in the other direction, which take their block in ``frame``."""
+    in_frame = edge_information(graph, frame)
+    if frame is Frame.LOCAL or graph.poses is None or graph.edge_count == 0:
+        return WeightSources(in_frame, in_frame, graph.group, frame)
+    source, merged = graph.information, None
+    against = graph.reversed_information
+    if against is not None:
+        both = np.any(against != 0.0, axis=(1, 2))
+        if both.any():
+            source, merged = source.copy(), both
+            source[both] = in_frame[both]
+    rows = graph.poses[graph.edges[:, 0]]
+    return WeightSources(source, in_frame, graph.group, frame, rows, merged)
+
+
+def accurate_norms(
+    criteria: Sequence[Criterion],
+    source: FloatArray,
+    in_frame: FloatArray,
+    adjoints: FloatArray | Callable[[], FloatArray] | None = None,
+) -> dict[Criterion, FloatArray]:
+    """``||Phi_j||_p`` of a stack of edge blocks for each criterion, accurate relative to
+    themselves whatever the frame: the weights of every ``L_gamma`` (paper eq. 41).
+
+    Parameters
+    ----------
+    criteria
+        The criteria ``p``.
+    source
+        ``(m, b, b)``: ``Phi'_j`` as recorded when ``adjoints`` is given, else ``Phi_j``.
+    in_frame
+        ``(m, b, b)``: ``Phi_j = Ad^-T Phi'_j Ad^-1`` in the frame of the criteria.
+    adjoints
+        ``(m, b, b)`` ``Ad(X_i)`` of each edge's ``from`` vertex (or a function that makes
+        them, called only when a block needs them), or None (``source`` is ``in_frame``).
+
+    Notes
+    -----
+    ``det Ad = 1``, so D's weight ``det(Phi_j)^(1/b) = det(Phi'_j)^(1/b)`` is frame-invariant
+    and is taken from ``source``; A's and E's come from ``Phi_j^-1 = G G^T`` with
+    ``G = Ad R^-T`` (``Phi'_j = R R^T``): ``b / ||G||_F^2`` and ``1 / lambda_max(G G^T)``, so
+    they depend on the recorded block's condition, not on the frame's (a block 1000 m from the
+    origin has condition ~1e12 in the adjoint frame, and ``eigvalsh``'s smallest eigenvalue of
+    it is wrong in every digit). The Cholesky factor, its inverse and ``G`` are formed in
+    extended precision (``numpy.longdouble``), one factorization shared by D, A and E. Blocks
+    of condition at most 100 in the frame (:func:`~graph_opt.core.base.kiefer.
+    conditioned_norms`, most of a SLAM graph's in the local frame) need none of it: their
+    :func:`~graph_opt.core.base.kiefer.kiefer_matrix_norms` are accurate to 3e-13. T's and
+    E~'s come from ``in_frame`` (accurate in any frame). Blocks that are not positive definite
+    take :func:`~graph_opt.core.base.kiefer.kiefer_matrix_norms` of ``in_frame``.
+
+    Examples
+    --------
+    >>> phi = np.array([[[4.0, 0.0], [0.0, 1.0]]])
+    >>> w = accurate_norms([Criterion.D, Criterion.A, Criterion.E], phi, phi)
+    >>> [round(float(w[c][0]), 12) for c in (Criterion.D, Criterion.A, Criterion.E)]
+    [2.0, 1.6, 1.0]
+    """
+    return _accurate_norms(criteria, source, in_frame, adjoints)[0]
+
+
+def _accurate_norms(
+    criteria: Sequence[Criterion],
+    source: FloatArray,
+    in_frame: FloatArray,
+    adjoints: FloatArray | Callable[[], FloatArray] | None,
+) -> tuple[dict[Criterion, FloatArray], NDArray[np.bool_], NDArray[np.bool_]]:
+    """:func:`accurate_norms`, which ``source`` blocks are positive definite, and which blocks
+    were taken in double precision (well conditioned in ``frame``)."""
+    m, b = source.shape[0], source.shape[-1]
+    out: dict[Criterion, FloatArray] = {}
+    factored = [c for c in criteria if c in (Criterion.D, Criterion.A, Criterion.E)]
+    definite = np.ones(m, dtype=bool)
+    for c in criteria:
+        if c not in factored or m == 0:
+            out[c] = kiefer_matrix_norms(in_frame, c)
+    if not factored or m == 0:
+        return out, definite, np.ones(m, dtype=bool)
+    # Blocks of condition at most 100 in the frame: double precision resolves them to 3e-13.
+    first, plain = conditioned_norms(in_frame, factored[0])
+    hard = np.flatnonzero(~plain)
+    for c in factored:
+        out[c] = first if c is factored[0] else np.zeros(m)
+        if c is not factored[0]:
+            out[c][plain] = kiefer_matrix_norms(in_frame[plain], c)
+    if hard.size == 0:
+        return out, definite, plain
+    if callable(adjoints):
+        adjoints = adjoints()
+    lower, hard_definite = _extended_cholesky(source[hard])
+    definite[hard] = hard_definite
+    kept = hard[hard_definite]
+    g: NDArray[np.longdouble] | None = None
+    for c in factored:
+        if c is Criterion.D:
+            # log det = 2 sum log R_kk (the pivots of blocks not definite are 1: left out)
+            log_det = 2.0 * np.log(np.diagonal(lower, axis1=0, axis2=1)).sum(axis=1)
+            out[c][kept] = np.exp(log_det[hard_definite] / b).astype(float)
         else:
-            covariance = (g @ np.swapaxes(g, 1, 2)).astype(float)
-            weights[definite] = 1.0 / np.linalg.eigvalsh(covariance)[:, -1]
-    rest = ~definite
-    if rest.any():
-        weights[rest] = kiefer_matrix_norms(edge_information(graph, frame)[rest], criterion)
-    return weights, errors
+            if g is None:
+                g = _inverse_transpose(lower[:, :, hard_definite])
+                if adjoints is not None:
+                    ad = np.moveaxis(adjoints[kept], 0, -1).astype(np.longdouble)
+                    g = np.einsum('ikm,kjm->ijm', ad, g)
+            if c is Criterion.A:
+                out[c][kept] = (b / (g * g).sum(axis=(0, 1))).astype(float)
+            else:
+                covariance = np.einsum('ikm,jkm->mij', g, g).astype(float)
+                out[c][kept] = 1.0 / np.linalg.eigvalsh(covariance)[:, -1]
+        rest = hard[~hard_definite]
+        if rest.size:
+            out[c][rest] = kiefer_matrix_norms(in_frame[rest], c)
+    return out, definite, plain
 
 
-def _extended_cholesky(
-    blocks: FloatArray,
-) -> tuple[NDArray[np.longdouble], NDArray[np.longdouble], NDArray[np.bool_]]:
-    """``log det B_j``, ``R^-T`` (``B_j = R R^T``, ``R`` lower) and which blocks are positive
-    definite, by Cholesky in ``numpy.longdouble`` across the stack."""
-    x = blocks.astype(np.longdouble)
-    m, b = x.shape[0], x.shape[-1]
+def _extended_cholesky(blocks: FloatArray) -> tuple[NDArray[np.longdouble], NDArray[np.bool_]]:
+    """Lower Cholesky factors ``R`` (``B_j = R R^T``) laid out ``(b, b, m)`` and which blocks
+    are positive definite, in ``numpy.longdouble`` across the stack (a block that is not has
+    pivots of 1 where its own are not positive)."""
+    x = np.moveaxis(blocks, 0, -1).astype(np.longdouble)
+    b, m = x.shape[0], x.shape[-1]
     lower = np.zeros_like(x)
     definite = np.ones(m, dtype=bool)
     for j in range(b):
-        pivot = x[:, j, j] - np.sum(lower[:, j, :j] ** 2, axis=1)
-        definite &= pivot > 0.0
-        root = np.sqrt(np.where(pivot > 0.0, pivot, 1.0))
-        lower[:, j, j] = root
-        for i in range(j + 1, b):
-            lower[:, i, j] = (
-                x[:, i, j] - np.sum(lower[:, i, :j] * lower[:, j, :j], axis=1)
-            ) / root
-    log_det = 2.0 * np.sum(np.log(np.diagonal(lower, axis1=1, axis2=2)), axis=1)
-    inverse = np.zeros_like(x)
+        pivot = x[j, j] - (lower[j, :j] ** 2).sum(axis=0)
+        positive = pivot > 0.0
+        definite &= positive
+        root = np.sqrt(np.where(positive, pivot, 1.0))
+        lower[j, j] = root
+        if j + 1 < b:
+            inner = (lower[j + 1 :, :j] * lower[j, :j][None]).sum(axis=1)
+            lower[j + 1 :, j] = (x[j + 1 :, j] - inner) / root
+    return lower, definite
+
+
+def _inverse_transpose(lower: NDArray[np.longdouble]) -> NDArray[np.longdouble]:
+    """``R^-T`` of lower triangular ``(b, b, m)`` factors, the same layout."""
+    b = lower.shape[0]
+    inverse = np.zeros_like(lower)
     for i in range(b):
-        inverse[:, i, i] = 1.0 / lower[:, i, i]
+        inverse[i, i] = 1.0 / lower[i, i]
         for j in range(i):
-            inverse[:, i, j] = (
-                -np.einsum('mk,mk->m', lower[:, i, j:i], inverse[:, j:i, j]) / lower[:, i, i]
-            )
-    return log_det, np.swapaxes(inverse, 1, 2), definite
+            inverse[i, j] = -(lower[i, j:i] * inverse[j:i, j]).sum(axis=0) / lower[i, i]
+    return np.swapaxes(inverse, 0, 1)

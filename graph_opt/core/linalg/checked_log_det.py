@@ -18,11 +18,15 @@ from typing import Protocol
 
 import numpy as np
 
-from graph_opt.core.base.kiefer import Criterion, Spectrum, kiefer_mean
+from graph_opt.core.base.kiefer import Criterion, Spectrum, kiefer_mean, kiefer_norm_errors
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray
 from graph_opt.core.linalg.block_factor import Factor
 from graph_opt.core.linalg.eigensolvers import extreme_eigenpair
-from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL
+from graph_opt.core.linalg.gauged_operator import (
+    CERTIFIED_RESIDUAL,
+    joined_names,
+    unresolved_blocks_note,
+)
 from graph_opt.core.linalg.pieces import block_log_dets, piece_decomposition, piece_members
 
 
@@ -35,6 +39,7 @@ class BlockLaplacian(Protocol):
     blocks: FloatArray
     label: str
     accuracy_notes: list[str]
+    root_blocks: FloatArray | None
     eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray]
 
     @property
@@ -123,13 +128,58 @@ def dense_relative_errors(lam: FloatArray) -> FloatArray:
         return np.asarray(factor * np.sqrt(lam[-1] / np.maximum(lam, 0.0)))
 
 
+def square_root_errors(matrix: BlockLaplacian) -> FloatArray:
+    """Per edge, a bound ``d_j`` on the relative error of the block that double precision
+    stands for: ``(1 - d_j) B_j <= B'_j <= (1 + d_j) B_j`` in Loewner order, computed once.
+
+    Notes
+    -----
+    The dense square root is made of Cholesky factors of the blocks (of
+    :attr:`~graph_opt.core.linalg.gauged.BlockLaplacian.root_blocks`, the recorded ones, when
+    the caller formed the roots from them), exact for blocks perturbed componentwise by a few
+    ``eps`` of their entries, which is at most ``4 b eps kappa_s`` of the block in Loewner
+    order, ``kappa_s`` the condition of the diagonally scaled block
+    (:func:`~graph_opt.core.base.kiefer.kiefer_norm_errors`); assembling the matrix rounds
+    the blocks' entries alike. A block of condition 1e15 whose axes are not the coordinate
+    axes is not resolved at all (``d_j ~ 1``). Infinite for the blocks that are not positive
+    definite (their root is ``eigh``'s, left out).
+    """
+    found = matrix.__dict__.get('_square_root_errors')
+    if found is None:
+        source = matrix.root_blocks if matrix.root_blocks is not None else matrix.blocks
+        found = matrix.__dict__['_square_root_errors'] = kiefer_norm_errors(source, Criterion.D)
+    return np.asarray(found)
+
+
+def square_root_error(matrix: BlockLaplacian) -> float:
+    """The largest finite :func:`square_root_errors` (0 when none): every eigenvalue of the
+    matrix the dense square root stands for is within that relative distance of ``M_r``'s
+    (the Loewner bounds sum over the edges, and eigenvalues are monotone in that order)."""
+    errors = square_root_errors(matrix)
+    finite = errors[np.isfinite(errors)]
+    return float(finite.max()) if finite.size else 0.0
+
+
+def square_root_notes(matrix: BlockLaplacian, which: tuple[Criterion, ...]) -> list[str]:
+    """A note naming D, A and E (those in ``which``) of ``matrix`` and the edge blocks whose
+    :func:`square_root_errors` pass 1e-6, for the dense methods (``[]``: none)."""
+    names = [c.value for c in (Criterion.D, Criterion.A, Criterion.E) if c in which]
+    if not names:
+        return []
+    errors = square_root_errors(matrix)
+    name = f'{joined_names(names)} of {matrix.label}'
+    note = unresolved_blocks_note(name, errors, np.isfinite(errors), 'block')
+    return [note] if note else []
+
+
 def log_det_estimate(matrix: BlockLaplacian) -> Estimate:
     """The best ``log det M_r`` of ``matrix``, a bound on its error, and how it was found.
 
     In turn, stopping at the first whose bound is at most :data:`D_CERTIFIED` per eigenvalue:
     the factorization's pivots (:func:`factored_uncertainty`), the sum over pieces and
     bridges (:func:`piecewise_log_det`), the dense square root (``N`` up to
-    :data:`DENSE_FALLBACK_SIZE`, :func:`dense_relative_errors`). Otherwise the one with the
+    :data:`DENSE_FALLBACK_SIZE`, :func:`dense_relative_errors` and the blocks'
+    :func:`square_root_error`). Otherwise the one with the
     smallest bound; NaN with an infinite bound when none had a value.
     """
     if matrix.size == 0:
@@ -148,8 +198,9 @@ def log_det_estimate(matrix: BlockLaplacian) -> Estimate:
             return best
     if matrix.size <= DENSE_FALLBACK_SIZE:
         lam = matrix.eigenvalues(Spectrum.ANCHORED)
-        if lam.size and lam[0] > 0.0:
-            error = float(dense_relative_errors(lam).sum())
+        drift = square_root_error(matrix)
+        if lam.size and lam[0] > 0.0 and drift < 1.0:
+            error = float(dense_relative_errors(lam).sum()) - lam.size * math.log1p(-drift)
             if error < best[1]:
                 best = (float(math.fsum(np.log(lam))), error, 'dense square root')
     return best
@@ -424,6 +475,62 @@ def piecewise_inverse(matrix: BlockLaplacian) -> Callable[[FloatArray], FloatArr
     return apply
 
 
+def piecewise_criterion(
+    matrix: BlockLaplacian, criterion: Criterion, spectrum: Spectrum
+) -> float | None:
+    """A or E of ``matrix`` from its pieces and bridges, or None when they cannot vouch for it.
+
+    Notes
+    -----
+    Anchored: ``A = N / tr(M_r^-1)`` (:func:`piecewise_trace_of_inverse`) and ``E = 1 /
+    lambda_max(M_r^-1)`` by Lanczos on :func:`piecewise_inverse`. The nonzero spectrum's
+    from the pseudo-inverse ``M^+ = P X P`` (``X`` the zero-padded ``M_r^-1``, ``P = I - K
+    K^T``, ``K = 1 (x) I_b / sqrt(n)``): ``tr(M^+) = tr(M_r^-1) - tr(U^T M_r^-1 U) / n``
+    (``U`` the ``b`` indicator columns of the non-anchor vertices) and ``1 / E`` the largest
+    eigenvalue of ``M^+``. A value counts when no piece's solves leave a note and, for E,
+    the eigenpair's residual against the operator is below 1e-6 of it.
+    """
+    inverse = piecewise_inverse(matrix)
+    tree = matrix.piece_tree
+    if inverse is None or tree is None:
+        return None
+    parts = [p for p in tree.parts if p is not None]
+    b, n = matrix.block, matrix.node_count
+    kernel = np.zeros((matrix.size, b))
+    for c in range(b):
+        kernel[c::b, c] = 1.0
+    if criterion is Criterion.A:
+        found = piecewise_trace_of_inverse(matrix)
+        if found is None:
+            return None
+        total = found[0]
+        if spectrum is Spectrum.NONZERO:
+            total -= math.fsum(float(kernel[:, c] @ inverse(kernel[:, c])) for c in range(b)) / n
+        if any(p.notes() for p in parts) or not total > 0.0:
+            return None
+        return matrix.size / total
+    operator, size = inverse, matrix.size
+    if spectrum is Spectrum.NONZERO:
+        basis = np.vstack([np.eye(b), kernel]) / math.sqrt(n)
+
+        def pseudo_inverse(v: FloatArray) -> FloatArray:
+            v = v - basis @ (basis.T @ v)
+            x = np.zeros_like(v)
+            x[b:] = inverse(v[b:])
+            return x - basis @ (basis.T @ x)
+
+        operator, size = pseudo_inverse, n * b
+    tried: list[str] = []
+    start = matrix.eigenvector_guess(Criterion.E, spectrum)
+    value, vector = extreme_eigenpair(operator, size, start, tried)
+    if tried or any(p.notes() for p in parts):
+        return None
+    if not matrix.certify_eigenpair('E', value, vector, operator):
+        return None
+    matrix.eigenvectors[Criterion.E, spectrum] = vector
+    return 1.0 / value
+
+
 def _certified_inverse_diagonal(part: BlockLaplacian) -> FloatArray | None:
     """The diagonal of a piece's reduced inverse, or None when it cannot be certified."""
     lu = part.factor.lu
@@ -452,39 +559,20 @@ def fallback_criterion(
 ) -> float | None:
     """A, E of a matrix the sparse path cannot vouch for, another way (None: the usual way).
 
-    Anchored A from :func:`piecewise_trace_of_inverse` and anchored E by Lanczos on
-    :func:`piecewise_inverse` (certified by its residual) when the factorization cannot
-    resolve the matrix or its solves need refinement; A and E of an unresolved matrix from
-    the dense square root (``N`` up to :data:`DENSE_FALLBACK_SIZE`, a note when it does not
-    resolve the smallest eigenvalue to 1e-6), else NaN with a note.
+    A from :func:`piecewise_trace_of_inverse` and E by Lanczos on :func:`piecewise_inverse`
+    (certified by its residual) when the factorization cannot resolve the matrix or its
+    solves need refinement, in either spectrum (:func:`piecewise_criterion`); A and E of an
+    unresolved matrix from the dense square root (``N`` up to :data:`DENSE_FALLBACK_SIZE`, a
+    note when it does not resolve the smallest eigenvalue to 1e-6), else NaN with a note.
     """
     if (
-        criterion is Criterion.A
-        and spectrum is Spectrum.ANCHORED
+        criterion in (Criterion.A, Criterion.E)
         and matrix.size > 0
         and (matrix.unresolved or (not matrix.degenerate and not matrix.factor_is_accurate))
     ):
-        found = piecewise_trace_of_inverse(matrix)
+        found = piecewise_criterion(matrix, criterion, spectrum)
         if found is not None:
-            return matrix.size / found[0]
-    if (
-        criterion is Criterion.E
-        and spectrum is Spectrum.ANCHORED
-        and matrix.size > 0
-        and (matrix.unresolved or (not matrix.degenerate and not matrix.factor_is_accurate))
-    ):
-        inverse = piecewise_inverse(matrix)
-        if inverse is not None:
-            tried: list[str] = []
-            start = matrix.eigenvector_guess(Criterion.E, spectrum)
-            value, vector = extreme_eigenpair(inverse, matrix.size, start, tried)
-            tree = matrix.piece_tree
-            assert tree is not None
-            parts = [p for p in tree.parts if p is not None]
-            if not tried and not any(p.notes() for p in parts):
-                if matrix.certify_eigenpair('E', value, vector, inverse):
-                    matrix.eigenvectors[Criterion.E, spectrum] = vector
-                    return 1.0 / value
+            return found
     if criterion in (Criterion.A, Criterion.E) and matrix.size > 0 and matrix.unresolved:
         if matrix.size > DENSE_FALLBACK_SIZE:
             matrix.accuracy_notes.append(
@@ -495,7 +583,7 @@ def fallback_criterion(
             return math.nan
         lam = matrix.eigenvalues(spectrum)
         value = kiefer_mean(lam, criterion)
-        error = float(dense_relative_errors(lam)[0])
+        error = float(dense_relative_errors(lam)[0]) + square_root_error(matrix)
         if error > CERTIFIED_RESIDUAL:
             matrix.accuracy_notes.append(
                 f'{criterion.value} of {matrix.label}: dense square root resolves its '
