@@ -38,6 +38,9 @@ explorer:
     goal_tolerance: 0.5
     # A frontier whose goal lies within this of a blacklisted goal is skipped [m]
     blacklist_radius: 0.5
+    # When only blacklisted frontiers are left, a goal blacklisted on an older map is tried
+    # again, at most this many times (0: never)
+    blacklist_retries: 1
     # Wait this long for utility_server to answer a batch, then decide by the baseline rule
     # (graph_opt rule) [s]
     server_timeout: 5.0

@@ -2,16 +2,16 @@
 
 A drop-in for explore_lite (m-explore-ros2) that asks ``utility_server`` how each frontier's path
 would make the pose graph more certain. On ``map`` (nav_msgs/OccupancyGrid, transient local, as
-slam_toolbox publishes it) it finds the frontiers and plans a path to each over free space
-inflated by the robot radius (:func:`graph_opt.core.loop.frontier_goals.plan_candidates`),
-sends the paths as one batch on ``candidate_paths``, takes the answer with the batch's stamp
-(``candidate_utilities`` and ``candidate_utilities/status``, see docs/utility_server.md),
-picks the goal by the rule (:mod:`graph_opt.core.loop.goal_rule`) and publishes it on
-``goal_pose`` (what nav2's bt_navigator takes) with the chosen path on ``explore/path``. A goal
-it makes no progress to for ``progress_timeout`` is blacklisted; ``explore/resume`` (Bool)
-pauses and resumes; without an answer within ``server_timeout`` it decides by the baseline rule
-and says so; with no reachable frontier left it stops and says so on ``explore/status`` and
-``/diagnostics``. See docs/explorer.md.
+slam_toolbox publishes it) it finds the frontiers and plans a path to each over free space inflated
+by the robot radius (:func:`graph_opt.core.loop.frontier_goals.plan_candidates`), sends the paths
+as one batch on ``candidate_paths``, takes the answer with the batch's stamp
+(``candidate_utilities`` and ``candidate_utilities/status``, see docs/utility_server.md), picks the
+goal by the rule (:mod:`graph_opt.core.loop.goal_rule`) and publishes it on ``goal_pose`` (what
+nav2's bt_navigator takes) with the chosen path on ``explore/path``. A goal it makes no progress to
+for ``progress_timeout`` is blacklisted (and tried again, ``blacklist_retries``, when nothing else
+is left); ``explore/resume`` (Bool) pauses and resumes; without an answer within ``server_timeout``
+it decides by the baseline rule and says so; with no reachable frontier left it stops and says so
+on ``explore/status`` and ``/diagnostics``. See docs/explorer.md.
 """
 
 from __future__ import annotations
@@ -37,13 +37,14 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile
 from std_msgs.msg import Bool, Float64MultiArray, String
 from visualization_msgs.msg import MarkerArray
 
 from graph_opt.core.base.errors import GraphOptError
 from graph_opt.core.grid.planning import GridError
 from graph_opt.core.loop.frontier_goals import (
+    Blacklist,
     CandidatePlan,
     ProgressMonitor,
     goal_on_frontier,
@@ -69,6 +70,7 @@ from graph_opt.ros.explorer_parameters import (
     explorer_settings,
     usage,
 )
+from graph_opt.ros.graph_inputs import qos
 from graph_opt.ros.utility_server import descriptor
 
 #: [s] of the node clock (simulated under use_sim_time) between checks of progress and plans.
@@ -80,12 +82,7 @@ NAVIGATION_CLOCK_SLACK = 0.5
 
 
 def _qos(depth: int, latched: bool = False) -> QoSProfile:
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
+    return qos(DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE, depth)
 
 
 @dataclass
@@ -126,12 +123,12 @@ class Explorer(Node):
         self._pending: _Pending | None = None
         self._probe: tuple[int, int] | None = None
         self._server = 'unknown'
+        s = self._settings
         self._monitor = ProgressMonitor(
-            self._settings.progress_timeout,
-            self._settings.progress_min_distance,
-            self._settings.goal_tolerance,
+            s.progress_timeout, s.progress_min_distance, s.goal_tolerance
         )
-        self._blacklist: list[tuple[float, float]] = []
+        self._blacklist = Blacklist(s.blacklist_retries, s.plan.blacklist_radius)
+        self._maps = 0  # maps received: the version a goal is blacklisted on
         self._last_plan = -math.inf
         self._replan_now = True
         self._last_stamp = (0, 0)
@@ -153,12 +150,9 @@ class Explorer(Node):
         )
         self.create_subscription(Bool, 'explore/resume', self._on_resume, 10)
         self._goal_sent = -math.inf
-        if self._settings.navigation_status_topic:
+        if s.navigation_status_topic:
             self.create_subscription(
-                GoalStatusArray,
-                self._settings.navigation_status_topic,
-                self._on_navigation_status,
-                _qos(10),
+                GoalStatusArray, s.navigation_status_topic, self._on_navigation_status, _qos(10)
             )
         self._candidates_pub = self.create_publisher(MarkerArray, 'candidate_paths', _qos(10))
         self._goal_pub = self.create_publisher(PoseStamped, 'goal_pose', _qos(1, latched=True))
@@ -194,6 +188,8 @@ class Explorer(Node):
         self._monitor.timeout = settings.progress_timeout
         self._monitor.min_progress = settings.progress_min_distance
         self._monitor.tolerance = settings.goal_tolerance
+        self._blacklist.retries = settings.blacklist_retries
+        self._blacklist.radius = settings.plan.blacklist_radius
         self._replan_now = True
         return SetParametersResult(successful=True)
 
@@ -211,7 +207,7 @@ class Explorer(Node):
     def _on_map(self, msg: Any) -> None:
         try:
             self._grid = grid_from_occupancy(msg, 'map', self._settings.map_frame)
-            self._map_changed = True
+            self._map_changed, self._maps = True, self._maps + 1
         except GraphOptError as exc:
             self._warn('map', f'rejected: {exc}')
 
@@ -222,19 +218,18 @@ class Explorer(Node):
             self._warn('pose', f'rejected: {exc}')
 
     def _on_vertices(self, msg: Any) -> None:
-        try:
-            latest = latest_vertex_pose(conversions.vertices_from_multiarray(msg))
-        except GraphOptError as exc:
-            self._warn('vertices', f'rejected: {exc}')
-            return
-        if latest is not None:
-            self._graph_pose = latest[1:]
+        rows = conversions.vertices_from_multiarray
+        self._take_graph_pose('vertices', lambda: latest_vertex_pose(rows(msg)))
 
     def _on_graph_markers(self, msg: Any) -> None:
+        frame = self._settings.map_frame
+        self._take_graph_pose('markers', lambda: latest_marker_vertex(msg, map_frame=frame))
+
+    def _take_graph_pose(self, key: str, read: Any) -> None:
         try:
-            latest = latest_marker_vertex(msg, map_frame=self._settings.map_frame)
+            latest = read()
         except GraphOptError as exc:
-            self._warn('markers', f'rejected: {exc}')
+            self._warn(key, f'rejected: {exc}')
             return
         if latest is not None:
             self._graph_pose = latest[1:]
@@ -324,7 +319,7 @@ class Explorer(Node):
             self._plan(now, robot)
 
     def _blacklist_goal(self, goal: Sequence[float], why: str) -> None:
-        self._blacklist.append((float(goal[0]), float(goal[1])))
+        self._blacklist.add(goal, self._maps)
         self._monitor.clear()
         self.get_logger().warning(
             f'goal ({goal[0]:.2f}, {goal[1]:.2f}) blacklisted: {why} '
@@ -342,7 +337,7 @@ class Explorer(Node):
                 self._grid.geometry,
                 robot[:2],
                 settings.plan,
-                self._blacklist,
+                self._blacklist.points,
                 settings.weights,
             )
         except GridError as exc:
@@ -354,7 +349,10 @@ class Explorer(Node):
         self._last['candidates'] = len(plan.candidates)
         self._publish_frontiers(plan)
         if not plan.candidates:
-            if plan.at_robot:
+            retried = self._blacklist.release([f.goal for f in plan.blacklisted], self._maps)
+            if retried:
+                self.get_logger().info(f'{retried} blacklisted goals tried again: the map changed')
+            if plan.at_robot or retried:
                 self._replan_now = True
                 return
             unreachable = sum(1 for f in plan.frontiers if not f.reachable)
@@ -472,7 +470,7 @@ class Explorer(Node):
         path = chosen.path
         heading = math.atan2(path[-1, 1] - path[-2, 1], path[-1, 0] - path[-2, 0])
         self._send_goal(path, heading)
-        self._monitor.start(chosen.goal, self._now())
+        self._monitor.start(chosen.goal, self._now(), chosen.path)
         self._counts['goals'] += 1
         self._reason = (
             f'goal ({chosen.goal[0]:.2f}, {chosen.goal[1]:.2f}): frontier of {chosen.size:.2f} m '

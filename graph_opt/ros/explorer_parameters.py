@@ -113,6 +113,13 @@ EXPLORER_PARAMETERS: tuple[ParameterSpec, ...] = (
         limits=(0.0, 100.0),
     ),
     ParameterSpec(
+        'blacklist_retries',
+        1,
+        'When only blacklisted frontiers are left, a goal blacklisted on an older map is '
+        'tried again, at most this many times (0: never)',
+        limits=(0, 1000),
+    ),
+    ParameterSpec(
         'server_timeout',
         5.0,
         'Wait this long for utility_server to answer a batch, then decide by the baseline rule '
@@ -217,6 +224,7 @@ class ExplorerSettings:
     progress_timeout: float
     progress_min_distance: float
     goal_tolerance: float
+    blacklist_retries: int
     server_timeout: float
     pose_source: PoseSource
     map_frame: str
@@ -294,6 +302,7 @@ def explorer_settings(values: Mapping[str, ParameterValue]) -> ExplorerSettings:
         progress_timeout=_number(values, 'progress_timeout'),
         progress_min_distance=_number(values, 'progress_min_distance'),
         goal_tolerance=_number(values, 'goal_tolerance'),
+        blacklist_retries=int(_number(values, 'blacklist_retries')),
         server_timeout=_number(values, 'server_timeout'),
         pose_source=source,
         map_frame=frame,

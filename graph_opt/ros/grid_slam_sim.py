@@ -12,7 +12,8 @@ server's thinking time counts, times the scale, in the simulated time.
 Takes (as nav2's bt_navigator): ``goal_pose`` (geometry_msgs/PoseStamped, map frame); a new goal
 preempts the old. When the latest ``explore/path`` (nav_msgs/Path) ends within
 :data:`PATH_GOAL_TOLERANCE` of the goal the robot follows that path, from its waypoint nearest
-the robot; otherwise it plans one over the map it has built with
+the robot (also when the path arrives after the goal: the two topics keep no common order);
+otherwise it plans one over the map it has built with
 :func:`graph_opt.core.grid.planning.plan_path`, as nav2's planner would. It drives the path at
 ``--speed`` in the map frame (its SLAM estimate, as nav2 localised by slam_toolbox does); a step
 whose true position is not free in the true map slides along the wall (the step's move along
@@ -56,6 +57,7 @@ from graph_opt.core.grid.world import (
     GridMap,
     coverage,
     load_map,
+    moved_values,
     reachable_free,
 )
 from graph_opt.core.loop.grid_slam import GridSlam, SlamSettings
@@ -114,7 +116,9 @@ class GridSlamSim:
         self.state = 'idle'
         self.goals = 0
         self.path: np.ndarray | None = None
+        self.goal: np.ndarray | None = None
         self.waypoint = 0
+        self._on_explorer_path = False
         self.explorer_path: np.ndarray | None = None
         self.explorer_status: dict[str, Any] | None = None
         self.history: list[dict[str, float]] = []
@@ -135,9 +139,20 @@ class GridSlamSim:
                 'time': self.time,
                 'distance': self.distance,
                 'free_area': free_area,
-                'coverage': coverage(self._values, self.reachable),
+                'coverage': self.coverage(),
             }
         )
+
+    def coverage(self, aligned: bool = True) -> float:
+        """Share of the reachable true free cells that the map knows: the map moved onto the
+        true frame by the ATE's alignment (:meth:`GridSlam.map_alignment`), or, with
+        ``aligned=False``, as drawn in its own frame."""
+        if not aligned:
+            return coverage(self._values, self.reachable)
+        rotation, translation = self.slam.map_alignment()
+        world = self.world
+        moved = moved_values(self._values, world.resolution, world.origin, rotation, translation)
+        return coverage(moved, self.reachable)
 
     def estimate(self) -> np.ndarray:
         """The SLAM estimate of the robot's pose ``(x, y, theta)``."""
@@ -146,28 +161,45 @@ class GridSlamSim:
     def set_goal(self, goal: np.ndarray) -> None:
         """Drive to ``goal`` ``(x, y)``: along the explorer's path if it ends there, else plan."""
         self.goals += 1
-        here = self.estimate()[:2]
-        path = self.explorer_path
+        self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
+        if self._ends_at_goal(self.explorer_path):
+            assert self.explorer_path is not None
+            self._follow(self.explorer_path, explorer=True)
+            return
+        try:
+            here = self.estimate()[:2]
+            points = plan_path(self._values, self.geometry, here, goal, self.robot_radius)
+        except GraphOptError as exc:
+            self.state, self.path, self.last_error = 'failed', None, str(exc)
+            return
+        self._follow(points, explorer=False)
+
+    def take_path(self, points: np.ndarray) -> None:
+        """The explorer's latest ``explore/path``. It and ``goal_pose`` come on two topics, in
+        either order: a path that ends at the goal being driven replaces the robot's own plan
+        for it (or its failure to plan), as when it came first."""
+        self.explorer_path = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if (
-            path is not None
-            and path.shape[0]
-            and np.hypot(*(path[-1] - goal)) <= (PATH_GOAL_TOLERANCE)
+            self.goal is not None
+            and not self._on_explorer_path
+            and self.state in ('driving', 'failed')
+            and self._ends_at_goal(self.explorer_path)
         ):
-            points = path
-        else:
-            try:
-                points = plan_path(
-                    self._values, self.geometry, here, goal, robot_radius=self.robot_radius
-                )
-            except GraphOptError as exc:
-                self.state, self.path, self.last_error = 'failed', None, str(exc)
-                return
-        nearest = int(np.argmin(np.hypot(*(points - here).T)))
-        self.path, self.waypoint, self.state = (
-            np.asarray(points, dtype=np.float64),
-            nearest,
-            ('driving'),
+            self._follow(self.explorer_path, explorer=True)
+
+    def _ends_at_goal(self, path: np.ndarray | None) -> bool:
+        return (
+            path is not None
+            and self.goal is not None
+            and bool(path.shape[0])
+            and float(np.hypot(*(path[-1] - self.goal))) <= PATH_GOAL_TOLERANCE
         )
+
+    def _follow(self, points: np.ndarray, explorer: bool) -> None:
+        here = self.estimate()[:2]
+        nearest = int(np.argmin(np.hypot(*(points - here).T)))
+        self.path, self.waypoint = np.asarray(points, dtype=np.float64), nearest
+        self.state, self._on_explorer_path = 'driving', explorer
 
     def step(self, dt: float) -> bool:
         """Advance the simulation by ``dt`` seconds; whether a keyframe was added."""
@@ -218,8 +250,9 @@ class GridSlamSim:
 
     def status(self) -> dict[str, Any]:
         """The run so far: state, time [s], distance [m], goals, keyframes, loop closures,
-        coverage of the reachable free area, ATE and RPE [m], the explored-area history, the
-        true route and the explorer's last status."""
+        coverage of the reachable free area (the map aligned to the true frame as the ATE
+        aligns the keyframes, and as drawn in the map frame), ATE and RPE [m], the
+        explored-area history, the true route and the explorer's last status."""
         ate, rpe = self.slam.map_error()
         return {
             'state': self.state,
@@ -228,7 +261,8 @@ class GridSlamSim:
             'goals': self.goals,
             'keyframes': self.slam.keyframe_count,
             'loop_closures': len(self.slam.loop_closures),
-            'coverage': coverage(self._values, self.reachable),
+            'coverage': self.coverage(),
+            'coverage_map_frame': self.coverage(aligned=False),
             'reachable_area': float(self.reachable.sum()) * self.world.resolution**2,
             'ate_rmse': ate,
             'rpe_rmse': rpe,
@@ -296,7 +330,7 @@ class _Node:
 
     def _on_path(self, msg: Any) -> None:
         points = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
-        self.sim.explorer_path = np.array(points, dtype=np.float64).reshape(-1, 2)
+        self.sim.take_path(np.array(points, dtype=np.float64).reshape(-1, 2))
 
     def _on_explorer(self, msg: Any) -> None:
         try:

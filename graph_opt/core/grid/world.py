@@ -8,7 +8,9 @@
 * :class:`ScanGrid` integrates scans as slam_toolbox's mapper does (hit and pass-through counts
   per cell) and gives the ``nav_msgs/OccupancyGrid`` values: -1 unknown, 0 free, 100 occupied.
 * :func:`reachable_free` and :func:`coverage`: the true free space a robot can reach from its
-  start (:func:`scipy.ndimage.label`) and the share of it the built grid knows.
+  start (:func:`scipy.ndimage.label`) and the share of it the built grid knows;
+  :func:`moved_values` resamples a built grid by a rigid transform (a SLAM's map frame aligned
+  to the true one before it is compared).
 
 Cells are ``(row, col)`` with row 0 at the origin's ``y`` (the bottom of the PGM image), as in
 an OccupancyGrid's ``data``; a cell's centre is ``origin + (col + 0.5, row + 0.5) * resolution``.
@@ -446,6 +448,43 @@ def coverage(values: NDArray[np.int8], reachable: BoolGrid) -> float:
     if total == 0:
         return math.nan
     return float(np.count_nonzero(reachable & (values != UNKNOWN)) / total)
+
+
+def moved_values(
+    values: NDArray[np.int8],
+    resolution: float,
+    origin: tuple[float, float],
+    rotation: FloatArray,
+    translation: FloatArray,
+) -> NDArray[np.int8]:
+    """The grid ``values`` moved by the rigid transform ``x -> rotation @ x + translation``.
+
+    Cell ``q`` of the result (same shape, resolution and origin) holds the value of the cell of
+    ``values`` that contains ``rotation.T @ (centre(q) - translation)``; a point outside the grid
+    is unknown (-1). This is how a SLAM map, drawn in its own frame, is laid over the true map
+    once its frame is aligned to the true one (the ATE's alignment).
+
+    Examples
+    --------
+    A shift by one cell:
+
+    >>> grid = np.array([[0, 100, -1]], dtype=np.int8)
+    >>> moved_values(grid, 1.0, (0.0, 0.0), np.eye(2), np.array([1.0, 0.0])).tolist()
+    [[-1, 0, 100]]
+    """
+    rows, cols = values.shape
+    r, c = np.mgrid[0:rows, 0:cols].astype(np.float64)
+    x = origin[0] + (c + 0.5) * resolution - float(translation[0])
+    y = origin[1] + (r + 0.5) * resolution - float(translation[1])
+    rot = np.asarray(rotation, dtype=np.float64)
+    px = rot[0, 0] * x + rot[1, 0] * y
+    py = rot[0, 1] * x + rot[1, 1] * y
+    col = np.floor((px - origin[0]) / resolution).astype(np.int64)
+    row = np.floor((py - origin[1]) / resolution).astype(np.int64)
+    inside = (row >= 0) & (row < rows) & (col >= 0) & (col < cols)
+    out = np.full(values.shape, UNKNOWN, dtype=np.int8)
+    out[inside] = values[row[inside], col[inside]]
+    return out
 
 
 def pick_start(world: GridMap, radius: float) -> FloatArray:

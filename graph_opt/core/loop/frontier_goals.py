@@ -6,7 +6,10 @@ robot to the frontier's goal (:mod:`graph_opt.core.grid.planning`); these are th
 explorer sends to ``utility_server`` as one batch and among which
 :func:`~graph_opt.core.loop.goal_rule.choose_goal` picks. :class:`ProgressMonitor` is
 explore_lite's ``progress_timeout``: a goal to which the robot has not come closer by
-``min_progress`` for ``timeout`` seconds is given up (blacklisted).
+``min_progress`` for ``timeout`` seconds is given up (blacklisted); closer along the path it
+drives when it has one, as nav2's ``distance_remaining``. :class:`Blacklist` holds the goals
+given up, and gives each one back (at most ``retries`` times) when nothing else is left to
+explore and the map has changed since it was given up.
 """
 
 from __future__ import annotations
@@ -238,6 +241,95 @@ def goal_on_frontier(
     return bool((np.hypot(*(centres - goal).T) <= radius + 1e-9).any())
 
 
+class Blacklist:
+    """Goals given up, each retried at most ``retries`` times after the map has changed.
+
+    explore_lite keeps a goal it gave up for good. But a goal is given up for what the robot
+    met on the way (a planner that failed on the map of that moment, a door a drifting map
+    drew shut, a path that first leads away from the goal), and the map it failed on is
+    redrawn after every loop closure. So, when only blacklisted frontiers are left
+    (:meth:`release`), a goal given up on an older map than the current one goes back on
+    trial; given up again (:meth:`add` near it) it counts one more try.
+
+    Parameters
+    ----------
+    retries
+        >= 0: how often a goal may be given back (0: never, explore_lite's behaviour).
+    radius
+        [m] a goal within this of an entry is that entry (the explorer's ``blacklist_radius``).
+    """
+
+    def __init__(self, retries: int = 1, radius: float = 0.5) -> None:
+        self.retries = retries
+        self.radius = radius
+        #: ``[x, y, map_version, tries, active]`` per goal ever given up.
+        self._entries: list[list[float]] = []
+
+    def __len__(self) -> int:
+        """Goals blacklisted now."""
+        return sum(1 for e in self._entries if e[4])
+
+    @property
+    def points(self) -> list[tuple[float, float]]:
+        """``(x, y)`` of the goals blacklisted now."""
+        return [(e[0], e[1]) for e in self._entries if e[4]]
+
+    def _near(self, goal: Sequence[float]) -> list[float] | None:
+        for entry in self._entries:
+            if math.hypot(entry[0] - goal[0], entry[1] - goal[1]) <= self.radius:
+                return entry
+        return None
+
+    def add(self, goal: Sequence[float], map_version: int) -> None:
+        """Give up ``goal`` ``(x, y)`` on map ``map_version`` (a count of maps received)."""
+        entry = self._near(goal)
+        if entry is not None and not entry[4]:
+            entry[:3], entry[4] = [float(goal[0]), float(goal[1]), map_version], 1.0
+            return
+        self._entries.append([float(goal[0]), float(goal[1]), map_version, 0.0, 1.0])
+
+    def release(self, goals: Sequence[Sequence[float]], map_version: int) -> int:
+        """Give back the blacklisted goals within ``radius`` of ``goals`` that were given up
+        before ``map_version`` and have a try left; how many were given back."""
+        released = 0
+        for goal in goals:
+            for entry in self._entries:
+                if (
+                    entry[4]
+                    and entry[2] < map_version
+                    and entry[3] < self.retries
+                    and math.hypot(entry[0] - goal[0], entry[1] - goal[1]) <= self.radius
+                ):
+                    entry[3] += 1
+                    entry[4] = 0.0
+                    released += 1
+        return released
+
+
+def remaining_length(path: FloatArray, robot_xy: Sequence[float]) -> float:
+    """[m] from ``robot_xy`` to the end of ``path`` ``(M, 2)`` along it: to the path's nearest
+    segment, then along the path (nav2's ``distance_remaining``).
+
+    Examples
+    --------
+    >>> path = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0]])
+    >>> float(remaining_length(path, (1.0, 1.0)))
+    7.0
+    """
+    p = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    robot = np.asarray(robot_xy, dtype=np.float64).reshape(2)
+    if len(p) < 2:
+        return float(np.hypot(*(robot - p[-1])))
+    a, b = p[:-1], p[1:]
+    d = b - a
+    lengths = np.hypot(*d.T)
+    t = np.clip(((robot - a) * d).sum(axis=1) / np.maximum(lengths**2, 1e-18), 0.0, 1.0)
+    off = np.hypot(*(a + t[:, None] * d - robot).T)
+    after = np.concatenate((np.cumsum(lengths[::-1])[::-1][1:], [0.0]))
+    along = off + (1.0 - t) * lengths + after
+    return float(along[int(np.argmin(off))])
+
+
 class ProgressMonitor:
     """explore_lite's ``progress_timeout``: is the robot still getting closer to its goal?
 
@@ -245,7 +337,7 @@ class ProgressMonitor:
     ----------
     timeout
         [s] > 0: the goal is given up when the robot has not come ``min_progress`` closer to
-        it (straight-line distance) for this long.
+        it (along its path when it has one, else in a straight line) for this long.
     min_progress
         [m] >= 0: how much closer counts as progress.
     tolerance
@@ -262,12 +354,15 @@ class ProgressMonitor:
         self.min_progress = min_progress
         self.tolerance = tolerance
         self.goal: FloatArray | None = None
+        self.path: FloatArray | None = None
         self._best = math.inf
         self._since = 0.0
 
-    def start(self, goal: Sequence[float], now: float) -> None:
-        """A new goal at time ``now`` [s]."""
+    def start(self, goal: Sequence[float], now: float, path: FloatArray | None = None) -> None:
+        """A new goal at time ``now`` [s]; with ``path`` (``(M, 2)``, ending at the goal),
+        progress is measured along it (:func:`remaining_length`), else in a straight line."""
         self.goal = np.asarray(goal, dtype=np.float64).reshape(2)
+        self.path = None if path is None else np.asarray(path, dtype=np.float64).reshape(-1, 2)
         self._best = math.inf
         self._since = now
 
@@ -287,6 +382,8 @@ class ProgressMonitor:
         distance = float(np.hypot(*(np.asarray(robot_xy, dtype=np.float64) - self.goal)))
         if distance <= self.tolerance:
             return self.REACHED
+        if self.path is not None:
+            distance = remaining_length(self.path, robot_xy)
         if distance < self._best - self.min_progress or not math.isfinite(self._best):
             self._best = distance
             self._since = now

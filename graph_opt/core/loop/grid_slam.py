@@ -19,7 +19,8 @@
   carries the estimate's error as slam_toolbox's does;
 * the **map error** of the estimate against the true keyframes
   (:func:`~graph_opt.core.loop.map_error.absolute_trajectory_error`,
-  :func:`~graph_opt.core.loop.map_error.relative_pose_error`).
+  :func:`~graph_opt.core.loop.map_error.relative_pose_error`), and the rigid transform of the
+  map frame onto the true frame that the ATE aligns by (:meth:`GridSlam.map_alignment`).
 
 Poses are SE(2) rows ``(x, y, theta)`` in the map frame; the first keyframe's estimate is its
 true pose (the map frame is where the robot started, as slam_toolbox's is).
@@ -37,7 +38,11 @@ from graph_opt.core.graph.lie import homogeneous_inverse, se2_from_matrix, se2_t
 from graph_opt.core.graph.pose_graph import FloatArray, Group, PoseGraph
 from graph_opt.core.grid.world import GridMap, ScanGrid, beam_angles, cast_rays
 from graph_opt.core.loop.backend import draw_measurements, optimise
-from graph_opt.core.loop.map_error import absolute_trajectory_error, relative_pose_error
+from graph_opt.core.loop.map_error import (
+    absolute_trajectory_error,
+    relative_pose_error,
+    umeyama_alignment,
+)
 
 #: Cells a keyframe's estimate may move before :meth:`GridSlam.grid_values` places its scan
 #: again.
@@ -275,6 +280,19 @@ class GridSlam:
             np.array(self.ends, dtype=np.int64).reshape(-1, 2),
             np.array(self.information).reshape(-1, dof, dof),
         )
+
+    def map_alignment(self) -> tuple[FloatArray, FloatArray]:
+        """``(R, t)``: the rigid transform ``x -> R x + t`` that best aligns the keyframes'
+        estimated positions to their true ones
+        (:func:`~graph_opt.core.loop.map_error.umeyama_alignment`, the ATE's alignment).
+
+        The map frame is the first keyframe's estimate, which is true; but the estimate drifts
+        as a whole (a heading error of 0.02 rad moves a keyframe 50 m away by 1 m), and loop
+        closures make it consistent, not true. A map compared with the true one is first moved
+        by this transform, as the ATE moves the trajectory."""
+        truth = np.array([p[:2] for p in self.truth], dtype=np.float64)
+        estimate = se2_from_matrix(self.estimate).reshape(-1, 3)[:, :2]
+        return umeyama_alignment(estimate, truth)
 
     def map_error(self) -> tuple[float, float]:
         """ATE and RPE RMSE [m] of the keyframe estimate against the truth (NaN below 2)."""
