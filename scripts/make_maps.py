@@ -2,9 +2,13 @@
 
 Each plan is solid rock with free rectangles carved out (rooms, corridors, doors), so walls are
 what is left between them (at least 0.2 m thick). Deterministic: running it again writes the
-same bytes.
+same bytes. ``--generate NAME:SEED:WxH`` writes, instead, a plan drawn at random from a seed:
+two or three parallel corridors joined at both ends (loops), bands of rooms of random widths
+between and beside them, each room with a door to a corridor and some with a door to the next
+room (more loops).
 
     .venv/bin/python scripts/make_maps.py [--out graph_opt/data/maps]
+    .venv/bin/python scripts/make_maps.py --out out/maps --generate campus_a:7:48x30
 """
 
 from __future__ import annotations
@@ -89,15 +93,74 @@ def wing_56m() -> tuple[tuple[float, float], list[Rect]]:
     return (56.0, 20.0), rects
 
 
+def generated(seed: int, width: float, height: float) -> tuple[tuple[float, float], list[Rect]]:
+    """A ``width`` x ``height`` m plan drawn from ``seed`` (see the module's docstring)."""
+    rng = np.random.default_rng(seed)
+    margin, wall, corridor, outer = 0.5, 0.3, 2.0, 3.2
+    count = 2 if height < 26.0 else 3
+    inner = (height - 2 * margin - 2 * outer - count * corridor - 2 * count * wall) / (count - 1)
+    if inner < 4.0 or width < 20.0:
+        raise SystemExit(f'--generate: {width:g} x {height:g} m is too small a plan')
+    y = margin + outer + wall
+    corridors = []
+    for _ in range(count):
+        corridors.append((y, y + corridor))
+        y += corridor + 2 * wall + inner
+    x0, x1 = margin + 2.0 + wall, width - margin - 2.0 - wall
+    rects: list[Rect] = [(margin, corridors[0][0], margin + 2.0, corridors[-1][1])]
+    rects.append((width - margin - 2.0, corridors[0][0], width - margin, corridors[-1][1]))
+    rects += [(margin, a, width - margin, b) for a, b in corridors]
+    bands = [(margin, corridors[0][0] - wall, (corridors[0],))]
+    for (a0, a1), (b0, b1) in zip(corridors, corridors[1:], strict=False):
+        bands.append((a1 + wall, b0 - wall, ((a0, a1), (b0, b1))))
+    bands.append((corridors[-1][1] + wall, height - margin, (corridors[-1],)))
+    for k, (y0, y1, beside) in enumerate(bands):
+        left, right = (margin, width - margin) if k in (0, len(bands) - 1) else (x0, x1)
+        edges = [left]
+        while right - edges[-1] > 9.0 + wall:
+            room = float(rng.uniform(4.0, min(9.0, right - edges[-1] - wall - 4.0)))
+            edges.append(edges[-1] + room + wall)
+        edges.append(right + wall)
+        for i, (ra, rb) in enumerate(zip(edges, edges[1:], strict=False)):
+            rb -= wall
+            rects.append((ra, y0, rb, y1))
+            door = float(rng.uniform(1.0, 1.4))
+            dx = float(rng.uniform(ra + 0.5, rb - 0.5 - door))
+            c0, c1 = beside[int(rng.integers(len(beside)))]
+            if c1 <= y0:  # the corridor below the room
+                rects.append((dx, c1 - 0.1, dx + door, y0 + 0.1))
+            else:
+                rects.append((dx, y1 - 0.1, dx + door, c0 + 0.1))
+            if i + 2 < len(edges) and rng.uniform() < 0.3:  # a door to the next room
+                dy = float(rng.uniform(y0 + 0.5, y1 - 1.5))
+                rects.append((rb - 0.1, dy, rb + wall + 0.1, dy + 1.0))
+    return (width, height), rects
+
+
 PLANS = {'rooms_20m': rooms_20m, 'office_40m': office_40m, 'wing_56m': wing_56m}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--out', type=Path, default=Path('graph_opt/data/maps'))
+    parser.add_argument(
+        '--generate',
+        action='append',
+        default=[],
+        metavar='NAME:SEED:WxH',
+        help='write a random plan of W x H metres from SEED instead of the bundled ones',
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    for name, plan in PLANS.items():
+    plans = {}
+    for text in args.generate:
+        try:
+            name, seed, size_text = text.split(':')
+            w, h = (float(v) for v in size_text.split('x'))
+            plans[name] = lambda s=int(seed), w=w, h=h: generated(s, w, h)
+        except ValueError:
+            parser.error(f'--generate: {text!r} is not NAME:SEED:WxH (e.g. campus_a:7:48x30)')
+    for name, plan in (plans or PLANS).items():
         size, rects = plan()
         path = write_map(args.out / f'{name}.yaml', carve(size, rects), RESOLUTION)
         print(f'{path}: {size[0]:g} x {size[1]:g} m, {len(rects)} free rectangles')

@@ -2,7 +2,8 @@
 
 Thin over :func:`graph_opt.ros.explore_demo.run_explore_demo` (the grid SLAM simulator, the
 ``explorer`` and the real ``utility_server``, three processes per run): prints, per rule, the
-coverage of the free area reachable from the start, the distance, the simulated time, the
+coverage of the free area reachable from the start (the map aligned to the true frame as the ATE
+aligns the keyframes, and as drawn in its own frame), the distance, the simulated time, the
 decisions and the final map's ATE and RPE over the seeds, and when the map reached 50, 75, 90
 and 95 % of that area.
 """
@@ -123,12 +124,14 @@ def print_explore_report(payload: dict[str, object]) -> None:
         f'{payload["map"]}: start {payload["start"]}, reachable free area '
         f'{payload["reachable_area"]:.1f} m²'
     )
-    header = ('rule', 'coverage', 'distance m', 'time s', 'decisions', 'ATE m', 'RPE m')
+    header = ('rule', 'coverage', 'in map frame', 'distance m', 'time s', 'decisions', 'ATE m')
+    header += ('RPE m',)
     print('  '.join(f'{h:>14}' for h in header))
     for rule, r in rules.items():
         cells = [
             rule,
             f'{100 * r["coverage"]["mean"]:.1f}% (min {100 * r["coverage"]["min"]:.1f})',
+            f'{100 * r["coverage_map_frame"]["mean"]:.1f}%',
             _fmt(r['distance'], '.1f'),
             _fmt(r['time'], '.0f'),
             _fmt(r['decisions'], '.1f'),

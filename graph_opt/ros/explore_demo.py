@@ -114,6 +114,7 @@ class ExploreRun:
             'seed': self.seed,
             'ended': self.ended,
             'coverage': r['coverage'],
+            'coverage_map_frame': r.get('coverage_map_frame'),
             'distance': r['distance'],
             'time': r['time'],
             'decisions': self.decisions,
@@ -158,8 +159,9 @@ class ExploreReport:
     runs: dict[str, list[ExploreRun]]
 
     def as_json(self) -> dict[str, object]:
-        """``{"map", "start", "reachable_area", "rules": {rule: {"coverage", "distance",
-        "time", "decisions" (each mean, std, min, max over seeds), "map_error": {"ate_rmse",
+        """``{"map", "start", "reachable_area", "rules": {rule: {"coverage",
+        "coverage_map_frame", "distance", "time", "decisions" (each mean, std, min, max over
+        seeds), "map_error": {"ate_rmse",
         "rpe_rmse": {mean, std}}, "runs": [...]}}}``."""
         rules: dict[str, object] = {}
         area = math.nan
@@ -171,6 +173,7 @@ class ExploreReport:
             )
             rules[rule] = {
                 'coverage': _summary([r.result['coverage'] for r in runs]),
+                'coverage_map_frame': _summary([r.result.get('coverage_map_frame') for r in runs]),
                 'distance': _summary([r.result['distance'] for r in runs]),
                 'time': _summary([r.result['time'] for r in runs]),
                 'decisions': _summary([r.decisions for r in runs]),

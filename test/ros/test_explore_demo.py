@@ -64,9 +64,11 @@ def test_both_rules_cover_a_small_plan_over_dds(tmp_path: Path) -> None:
         assert math.isfinite(result['map_error']['ate_rmse']['mean'])
         assert math.isfinite(result['map_error']['rpe_rmse']['mean'])
         assert run['explorer']['rule'] == rule
-        # The explored area only grows, and the route stays in the plan's free space.
-        history = [s['coverage'] for s in run['history']]
-        assert history == sorted(history)
+        # The explored area grows (up to the map's moves onto the true frame as the ATE's
+        # alignment changes), and the route stays in the plan's free space.
+        history = np.array([s['coverage'] for s in run['history']])
+        assert (np.diff(history) >= -0.01).all() and history[-1] >= 0.95
+        assert 0.9 <= run['coverage_map_frame'] <= 1.0
         route = np.array(run['route'])
         assert (route > 0.2).all() and (route[:, 0] < 6.8).all() and (route[:, 1] < 3.8).all()
         assert set(run['pids']) == {'sim', 'explorer', 'server'}
