@@ -171,6 +171,7 @@ class GridSlamSim:
             points = plan_path(self._values, self.geometry, here, goal, self.robot_radius)
         except GraphOptError as exc:
             self.state, self.path, self.last_error = 'failed', None, str(exc)
+            self._on_explorer_path = False
             return
         self._follow(points, explorer=False)
 

@@ -16,10 +16,12 @@ from graph_opt.core.grid.frontiers import (
 )
 from graph_opt.core.grid.planning import GridError, GridGeometry, inflate, plan_from
 from graph_opt.core.loop.frontier_goals import (
+    Blacklist,
     PlanSettings,
     ProgressMonitor,
     goal_on_frontier,
     plan_candidates,
+    remaining_length,
 )
 
 
@@ -203,3 +205,39 @@ def test_the_known_window_gives_the_whole_grids_answer(yaw: float) -> None:
     finite = np.isfinite(whole.costs)
     np.testing.assert_allclose(field.costs[finite], whole.costs[finite], rtol=1e-12)
     assert field.start == whole.start
+
+
+def test_progress_along_the_path_not_the_straight_line() -> None:
+    # The path leaves the goal behind first (round a wall): straight-line distance grows.
+    path = np.array([[0.0, 0.0], [-3.0, 0.0], [-3.0, 4.0], [2.0, 4.0], [2.0, 0.5]])
+    assert remaining_length(path, (0.0, 0.0)) == pytest.approx(15.5)
+    assert remaining_length(path, (-3.0, 2.0)) == pytest.approx(10.5)
+    assert remaining_length(path, (-2.0, 0.3)) == pytest.approx(0.3 + 1.0 + 4.0 + 5.0 + 3.5)
+    monitor = ProgressMonitor(timeout=10.0, min_progress=0.1, tolerance=0.5)
+    monitor.start(path[-1], 0.0, path)
+    for t, x in enumerate(np.linspace(0.0, -3.0, 13)):
+        assert monitor.update((x, 0.0), 2.0 * t) == ProgressMonitor.PROGRESS
+    straight = ProgressMonitor(timeout=10.0, min_progress=0.1, tolerance=0.5)
+    straight.start(path[-1], 0.0)
+    states = [straight.update((x, 0.0), 2.0 * t) for t, x in enumerate(np.linspace(0, -3, 13))]
+    assert states[-1] == ProgressMonitor.STALLED
+
+
+def test_blacklisted_goals_come_back_once_the_map_changed() -> None:
+    blacklist = Blacklist(retries=1, radius=0.5)
+    blacklist.add((1.0, 1.0), map_version=3)
+    blacklist.add((5.0, 5.0), map_version=4)
+    assert len(blacklist) == 2 and blacklist.points == [(1.0, 1.0), (5.0, 5.0)]
+    # Not on the map it failed on, nor a goal that is not near one asked for.
+    assert blacklist.release([(1.2, 1.0)], map_version=3) == 0
+    assert blacklist.release([(3.0, 3.0)], map_version=9) == 0
+    assert blacklist.release([(1.2, 1.0)], map_version=4) == 1
+    assert blacklist.points == [(5.0, 5.0)]
+    # Given up again near where it was: no try left.
+    blacklist.add((0.9, 1.1), map_version=6)
+    assert len(blacklist) == 2
+    assert blacklist.release([(0.9, 1.1), (5.0, 5.0)], map_version=7) == 1
+    assert blacklist.points == [(0.9, 1.1)]
+    never = Blacklist(retries=0)
+    never.add((0.0, 0.0), 0)
+    assert never.release([(0.0, 0.0)], 5) == 0 and len(never) == 1

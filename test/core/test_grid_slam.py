@@ -9,7 +9,16 @@ import numpy as np
 import pytest
 
 from graph_opt.core.base.errors import GraphOptError
-from graph_opt.core.grid.world import FREE, GridMap, load_map, write_map
+from graph_opt.core.graph.lie import homogeneous_inverse, se2_to_matrix
+from graph_opt.core.grid.world import (
+    FREE,
+    GridMap,
+    coverage,
+    load_map,
+    moved_values,
+    reachable_free,
+    write_map,
+)
 from graph_opt.core.loop.grid_slam import GridSlam, SlamSettings, line_of_sight
 
 
@@ -140,3 +149,30 @@ def test_bad_settings_are_refused() -> None:
         SlamSettings(keyframe_spacing=0.0)
     with pytest.raises(GraphOptError, match='odometry_sigma'):
         SlamSettings(odometry_sigma=(0.1, float('nan')))
+
+
+def test_a_map_drawn_in_a_turned_frame_is_laid_back_on_the_truth(tmp_path: Path) -> None:
+    world = _corridor_loop(tmp_path)
+    start = np.array([1.0, 1.0, 0.0])
+    slam = GridSlam(world, start, SlamSettings(noise=False), seed=0)
+    _drive_round(slam)
+    reachable = reachable_free(world, start, 0.2)
+    exact = coverage(slam.grid_values(), reachable)
+    rotation, translation = slam.map_alignment()
+    np.testing.assert_allclose(rotation, np.eye(2), atol=1e-9)
+    np.testing.assert_allclose(translation, [0.0, 0.0], atol=1e-9)
+    # The whole estimate turned by 0.06 rad about the start: a heading drift that loop
+    # closures, all consistent with it, would not undo.
+    turn = se2_to_matrix(np.array([[1.0, 1.0, 0.06]]))[0] @ homogeneous_inverse(
+        se2_to_matrix(start[None])[0]
+    )
+    slam.estimate = turn @ slam.estimate
+    turned = slam.grid_values()
+    rotation, translation = slam.map_alignment()
+    np.testing.assert_allclose(rotation, turn[:2, :2].T, atol=1e-9)
+    moved = moved_values(turned, world.resolution, world.origin, rotation, translation)
+    # Turned, the map misses 7% of the truth (0.925); laid back, what it still misses is the
+    # cell at each wall that a turned grid draws a cell off (0.975).
+    assert coverage(turned, reachable) < exact - 0.05
+    assert coverage(moved, reachable) > coverage(turned, reachable) + 0.04
+    assert coverage(moved, reachable) >= exact - 0.03

@@ -93,3 +93,28 @@ def test_a_step_into_a_wall_slides_along_it(tmp_path: Path) -> None:
     assert sim.state == 'blocked'
     assert sim.true_pose[0] == pytest.approx(3.0, abs=0.06)
     assert 0.2 <= sim.true_pose[1] < 0.3
+
+
+def test_a_path_that_comes_after_its_goal_is_followed(tmp_path: Path) -> None:
+    sim = _sim(tmp_path)
+    sim.refresh_map()
+    # goal_pose first: the robot plans its own way (the latest path is an older goal's) ...
+    sim.take_path(np.array([[1.0, 1.0], [3.0, 1.0]]))
+    sim.set_goal(np.array([2.0, 3.0]))
+    assert sim.state == 'driving' and not np.allclose(sim.path[-1], [3.0, 1.0])
+    own = sim.path.copy()
+    # ... then explore/path for it: the robot drives that instead.
+    path = np.array([[1.0, 1.0], [2.0, 1.0], [2.0, 3.0]])
+    sim.take_path(path)
+    np.testing.assert_array_equal(sim.path, path)
+    assert not np.array_equal(own, path)
+    # A later path for another goal does not replace it.
+    sim.take_path(np.array([[1.0, 1.0], [1.0, 3.0]]))
+    np.testing.assert_array_equal(sim.path, path)
+    _run(sim, 7.0)
+    assert sim.state == 'arrived' and sim.distance == pytest.approx(3.0, abs=0.06)
+    # A goal the robot cannot plan to (beyond its map) is driven once its path comes.
+    sim.set_goal(np.array([5.0, 3.0]))
+    assert sim.state == 'failed'
+    sim.take_path(np.array([[2.0, 3.0], [5.0, 3.0]]))
+    assert sim.state == 'driving'
