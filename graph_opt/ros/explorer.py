@@ -323,7 +323,7 @@ class Explorer(Node):
         self._monitor.clear()
         self.get_logger().warning(
             f'goal ({goal[0]:.2f}, {goal[1]:.2f}) blacklisted: {why} '
-            f'({len(self._blacklist)} blacklisted)'
+            f'({self._blacklist.given_up} blacklisted)'
         )
 
     def _plan(self, now: float, robot: tuple[float, float, float]) -> None:
@@ -358,7 +358,7 @@ class Explorer(Node):
             unreachable = sum(1 for f in plan.frontiers if not f.reachable)
             self._finish(
                 f'no reachable frontier left ({len(plan.frontiers)} frontiers: {unreachable} '
-                f'unreachable, {len(plan.blacklisted)} blacklisted; {len(self._blacklist)} '
+                f'unreachable, {len(plan.blacklisted)} blacklisted; {self._blacklist.given_up} '
                 'goals blacklisted in all)'
             )
             return
@@ -521,7 +521,7 @@ class Explorer(Node):
             'decided_by': self._last['decided_by'],
             'server': self._server if self._settings.rule is GoalRule.GRAPH_OPT else 'unused',
             **self._counts,
-            'blacklisted': len(self._blacklist),
+            'blacklisted': self._blacklist.given_up,
             'frontiers': self._last['frontiers'],
             'candidates': self._last['candidates'],
             'goal': None if goal is None else [float(goal[0]), float(goal[1])],

@@ -238,6 +238,7 @@ def test_blacklisted_goals_come_back_once_the_map_changed() -> None:
     assert len(blacklist) == 2
     assert blacklist.release([(0.9, 1.1), (5.0, 5.0)], map_version=7) == 1
     assert blacklist.points == [(0.9, 1.1)]
+    assert blacklist.given_up == 3
     never = Blacklist(retries=0)
     never.add((0.0, 0.0), 0)
     assert never.release([(0.0, 0.0)], 5) == 0 and len(never) == 1

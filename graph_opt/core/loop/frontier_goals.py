@@ -264,6 +264,8 @@ class Blacklist:
         self.radius = radius
         #: ``[x, y, map_version, tries, active]`` per goal ever given up.
         self._entries: list[list[float]] = []
+        #: Blacklistings in all (a goal given up again counts again).
+        self.given_up = 0
 
     def __len__(self) -> int:
         """Goals blacklisted now."""
@@ -282,6 +284,7 @@ class Blacklist:
 
     def add(self, goal: Sequence[float], map_version: int) -> None:
         """Give up ``goal`` ``(x, y)`` on map ``map_version`` (a count of maps received)."""
+        self.given_up += 1
         entry = self._near(goal)
         if entry is not None and not entry[4]:
             entry[:3], entry[4] = [float(goal[0]), float(goal[1]), map_version], 1.0
