@@ -16,11 +16,15 @@ why it stopped:
 * a message that does not decompress (rosbag2's per-message compression) stops the reading;
 * decompression keeps to :class:`~graph_opt.replay.limits.ReadLimits` whatever the headers
   say: a chunk, message or file beyond them raises
-  :class:`~graph_opt.replay.limits.BagLimitError` naming the file and the chunk or message.
+  :class:`~graph_opt.replay.limits.BagLimitError` naming the file and the chunk or message;
+  a file-compressed ``NAME.mcap.zstd`` is streamed into a mapped temporary file (never held
+  whole in memory), and each of its records keeps to ``max_chunk_bytes``.
 """
 
 from __future__ import annotations
 
+import contextlib
+import mmap
 import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -28,6 +32,7 @@ from pathlib import Path
 
 from graph_opt.replay.limits import (
     DEFAULT_READ_LIMITS,
+    STEP,
     BagLimitError,
     OverBound,
     ReadLimits,
@@ -40,6 +45,9 @@ MCAP_MAGIC = b'\x89MCAP0\r\n'
 
 _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 _CHUNK_INDEX, _DATA_END = 0x08, 0x0F
+
+#: The bytes of a storage file as read: in memory, or mapped (a decompressed ``.mcap.zstd``).
+Buffer = bytes | mmap.mmap
 
 
 @dataclass(frozen=True)
@@ -72,30 +80,58 @@ class Salvage:
     records: int = 0
 
 
-def zstd_prefix(data: bytes, bound: int = DEFAULT_READ_LIMITS.max_total_bytes) -> bytes:
-    """What a zstd stream decompresses to up to where it breaks off (all of it when intact).
+def zstd_file_prefix(path: Path, bound: int = DEFAULT_READ_LIMITS.max_total_bytes) -> Buffer:
+    """What the zstd file ``path`` decompresses to, up to where it breaks off (all of it when
+    intact), mapped from an unnamed temporary file rather than held in memory.
 
     rosbag2's file compression (``compression_mode: file``) stores ``NAME.mcap.zstd``; a cut
-    file still decompresses to the start of its MCAP data.
+    file still decompresses to the start of its MCAP data. The output is streamed to the
+    temporary file and counted as it comes (at most 8 MiB per step), so a bomb is refused when
+    its output passes ``bound`` with no more than a step in memory, and what is read is mapped
+    (``mmap``): only the pages the reading touches are resident.
 
     Raises
     ------
     OverBound
         It decompresses to more than ``bound`` bytes.
+    OSError
+        The file cannot be read.
+    BagLimitError
+        The temporary file cannot be written or mapped (no room on disk or in the address
+        space), naming ``path``.
     """
+    import tempfile
+
     import zstandard
 
     decompressor = zstandard.ZstdDecompressor().decompressobj()
-    out = bytearray()
     step = 1 << 8  # zstd inflates at most ~32,768-fold: at most 8 MiB out per step
-    for start in range(0, len(data), step):
+    written = 0
+    with path.open('rb') as stored:
         try:
-            out += decompressor.decompress(data[start : start + step])
-        except zstandard.ZstdError:
-            break
-        if len(out) > bound:
-            raise OverBound(bound)
-    return bytes(out)
+            with tempfile.TemporaryFile() as out:
+                while block := stored.read(STEP):
+                    for start in range(0, len(block), step):
+                        try:
+                            piece = decompressor.decompress(block[start : start + step])
+                        except zstandard.ZstdError:
+                            break  # damaged or cut: what came before is the prefix
+                        written += len(piece)
+                        if written > bound:
+                            raise OverBound(bound)
+                        out.write(piece)
+                    else:
+                        continue
+                    break
+                if written == 0:
+                    return b''
+                out.flush()
+                return mmap.mmap(out.fileno(), 0, access=mmap.ACCESS_READ)
+        except OSError as exc:  # no room on disk or in the address space
+            raise BagLimitError(
+                f'{path}: decompressing it ({written} bytes so far) into a temporary file '
+                f'failed: {exc.strerror or exc}; refused'
+            ) from None
 
 
 def zstd_message(data: bytes, bound: int = DEFAULT_READ_LIMITS.max_chunk_bytes) -> bytes:
@@ -186,6 +222,8 @@ def _chunk_records(
     bound = size + 1
     try:
         if compression == '':
+            if len(stored) > size:  # more stored than recorded: not copied
+                raise _Damaged(f'{where}: {length} bytes stored uncompressed, {size} recorded')
             records = bytes(stored)
         elif compression == 'zstd':
             import zstandard
@@ -222,7 +260,7 @@ def _chunk_records(
     return records, whole, compression != ''
 
 
-def _summary_problem(data: bytes, start: int, chunk_offsets: set[int]) -> str | None:
+def _summary_problem(data: Buffer, start: int, chunk_offsets: set[int]) -> str | None:
     """What is wrong with the records after the data section (from byte ``start``), else
     ``None``: each must fit in the file, the last be the footer followed by the magic, the
     footer's ``summary_start`` be ``start`` (or 0) and its ``summary_crc`` (when set) match, and
@@ -230,7 +268,7 @@ def _summary_problem(data: bytes, start: int, chunk_offsets: set[int]) -> str | 
     chunks the summary names, which must be those checked."""
     at = start
     footer = len(data) - len(MCAP_MAGIC) - 29
-    if footer < start or not data.endswith(MCAP_MAGIC) or data[footer] != _FOOTER:
+    if footer < start or data[-len(MCAP_MAGIC) :] != MCAP_MAGIC or data[footer] != _FOOTER:
         return 'no footer and closing magic at the end of the file'
     while at < footer:
         if at + 9 > footer:
@@ -263,7 +301,7 @@ def salvage_mcap(
     ----------
     path
         The ``.mcap`` file, or a ``.mcap.zstd`` one (rosbag2's file compression: read as far as
-        it decompresses, :func:`zstd_prefix`).
+        it decompresses, :func:`zstd_file_prefix`).
     decompress_message
         Applied to each message's data and ``limits.max_chunk_bytes`` (rosbag2's per-message
         compression, ``compression_mode: message`` in ``metadata.yaml``, :func:`zstd_message`);
@@ -313,18 +351,39 @@ def salvage_mcap(
     >>> got.stop_reason.startswith('truncated')
     True
     """
-    data = path.read_bytes()
     salvage = Salvage()
+    data: Buffer
     if path.suffix == '.zstd':
         try:
-            data = zstd_prefix(data, limits.max_total_bytes)
+            data = zstd_file_prefix(path, limits.max_total_bytes)
         except OverBound:
             raise BagLimitError(
                 f'{path}: decompresses to more than max_total_bytes '
                 f'{limits.max_total_bytes}; refused'
             ) from None
         salvage.decompressed = len(data)
-    if not data.startswith(MCAP_MAGIC):
+    else:
+        data = path.read_bytes()
+    try:
+        return _read_records(path, data, salvage, decompress_message, limits)
+    finally:
+        if isinstance(data, mmap.mmap):
+            with contextlib.suppress(BufferError):  # a view still held: closed when collected
+                data.close()
+
+
+def _read_records(
+    path: Path,
+    data: Buffer,
+    salvage: Salvage,
+    decompress_message: Callable[[bytes, int], bytes] | None,
+    limits: ReadLimits,
+) -> Salvage:
+    """The records of ``data`` (the file ``path`` as read) into ``salvage``
+    (:func:`salvage_mcap`)."""
+    # A decompressed file's records are decompressed bytes: each keeps to max_chunk_bytes.
+    inflated = path.suffix == '.zstd'
+    if data[: len(MCAP_MAGIC)] != MCAP_MAGIC:
         raise ValueError('not an MCAP file (bad magic)')
     schemas: dict[int, tuple[str, str]] = {}
     chunk_offsets: set[int] = set()
@@ -359,6 +418,11 @@ def salvage_mcap(
                     'holds them in memory)'
                 )
             opcode, length = view.uint(1), view.uint(8)
+            if inflated and not in_chunk and length > limits.max_chunk_bytes:
+                raise _OverLimit(
+                    f'the record at byte {at} of the decompressed file: {length} bytes, more '
+                    f'than max_chunk_bytes {limits.max_chunk_bytes}'
+                )
             if view.offset + length > view.end:
                 if opcode == _CHUNK and not in_chunk:
                     body = _Fields(block, view.offset, view.end)
@@ -428,10 +492,11 @@ def salvage_mcap(
                 ) from None
         elif opcode == _DATA_END and not in_chunk:
             crc = body.uint(4)
-            if crc and zlib.crc32(bytes(block[:at])) != crc:
+            computed = zlib.crc32(block[:at])  # on the view: no copy of the data section
+            if crc and computed != crc:
                 raise _Damaged(
                     f'data section CRC mismatch (recorded 0x{crc:08x}, computed '
-                    f'0x{zlib.crc32(bytes(block[:at])):08x}): some record before byte {at} '
+                    f'0x{computed:08x}): some record before byte {at} '
                     'was changed'
                 )
             raise StopIteration(at)
