@@ -8,10 +8,19 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
+from graph_opt.commands.arguments import at_least
 from graph_opt.commands.common import COMMANDS, format_value, graph_options, load_graph, print_json
+from graph_opt.core.base.text import quoted
 
 if TYPE_CHECKING:
-    pass
+    from graph_opt.core.base.kiefer import Criterion
+
+#: Largest ``N = l (n - 1)`` (eigenvalues of ``Y_r``) for which A, E and Etilde are computed
+#: unless ``--max-unknowns`` says otherwise: their solves, selected inversion and eigensolvers
+#: cost minutes and GBs beyond it (a 100,000-vertex SE(2) chain, N = 299,997: 4.5 minutes and
+#: 0.96 GB; 380,000 vertices: 14.8 minutes and 3.3 GB with Etilde of Y not converged), while T
+#: and D stay ``O(n)`` on sparse graphs (17 s and 1.2 GB at 380,000 vertices).
+MAX_UNKNOWNS = 300_000
 
 
 def add_criteria_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -26,18 +35,90 @@ def add_criteria_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]
         help='how criteria of Y are computed: sparse (default), dense (accurate reference) or '
         "eigh (dense eigvalsh, the paper's way)",
     )
+    criteria.add_argument(
+        '--criteria',
+        type=criteria_list,
+        default=None,
+        help='comma-separated criteria to compute, e.g. T,D (default all five: Etilde,T,D,A,E)',
+    )
+    criteria.add_argument(
+        '--max-unknowns',
+        type=at_least(1),
+        default=MAX_UNKNOWNS,
+        help=f'largest N = l(n-1) for which A, E and Etilde are computed; a larger graph '
+        f'asking for them is refused before any work (default {MAX_UNKNOWNS}; T and D have '
+        'no such bound)',
+    )
     criteria.set_defaults(run=run_criteria)
+
+
+def criteria_list(text: str) -> tuple[Criterion, ...]:
+    """An argparse type: comma-separated criterion names, at least one, repeats dropped."""
+    from graph_opt.core.base.kiefer import Criterion
+
+    try:
+        found = [Criterion.parse(name) for name in text.split(',') if name.strip()]
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    if not found:
+        raise argparse.ArgumentTypeError(f'{quoted(text)} names no criterion')
+    return tuple(dict.fromkeys(found))
+
+
+def size_problem(
+    node_count: int, dof: int, which: tuple[Criterion, ...], max_unknowns: int
+) -> str | None:
+    """Why A, E or Etilde in ``which`` are not computed for ``node_count`` vertices of ``dof``
+    degrees of freedom under ``--max-unknowns`` (``None``: they are, or none is asked for).
+
+    Examples
+    --------
+    >>> from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion
+    >>> size_problem(380_000, 3, ALL_CRITERIA, MAX_UNKNOWNS).split(' for ')[0]
+    '380000 vertices (N = 1139997 unknowns) are over --max-unknowns 300000'
+    >>> size_problem(380_000, 3, (Criterion.T, Criterion.D), MAX_UNKNOWNS) is None
+    True
+    """
+    from graph_opt.core.base.kiefer import Criterion
+
+    costly = [c for c in which if c in (Criterion.ETILDE, Criterion.A, Criterion.E)]
+    unknowns = dof * max(node_count - 1, 0)
+    if not costly or unknowns <= max_unknowns:
+        return None
+    asked = ', '.join(c.value for c in costly)
+    cheap = ','.join(c.value for c in which if c not in costly) or 'T,D'
+    return (
+        f'{node_count} vertices (N = {unknowns} unknowns) are over --max-unknowns '
+        f'{max_unknowns} for {asked} (their solves and eigensolvers would take minutes and '
+        f'GBs); use --criteria {cheap} (O(n)), or raise --max-unknowns'
+    )
 
 
 def run_criteria(args: argparse.Namespace) -> int:
     """The ``criteria`` command."""
+    from graph_opt.core.base.errors import GraphOptError
     from graph_opt.core.base.kiefer import ALL_CRITERIA, Spectrum
     from graph_opt.core.criteria.analysis import analyse_graph
     from graph_opt.core.information.fim import Frame
     from graph_opt.core.linalg.gauged import Method
 
+    which = args.criteria or ALL_CRITERIA
     graph = load_graph(args.file, args)
-    report = analyse_graph(graph, Frame(args.frame), Spectrum(args.spectrum), Method(args.method))
+    problem = size_problem(graph.node_count, graph.dof, which, args.max_unknowns)
+    if problem is not None:
+        raise GraphOptError(f'{args.file}: {problem}')
+    try:
+        report = analyse_graph(
+            graph, Frame(args.frame), Spectrum(args.spectrum), Method(args.method), which
+        )
+    except MemoryError:
+        names = ','.join(c.value for c in which)
+        costly = size_problem(graph.node_count, graph.dof, which, 0)
+        advice = '; use --criteria T,D (O(n)) or a lower --max-unknowns' if costly else ''
+        raise GraphOptError(
+            f'{args.file}: out of memory computing {names} of {graph.node_count} vertices '
+            f'(N = {graph.dof * (graph.node_count - 1)} unknowns){advice}'
+        ) from None
     if args.json:
         print_json(report.as_json(), args)
         return 0
@@ -47,7 +128,7 @@ def run_criteria(args: argparse.Namespace) -> int:
     )
     heads = ('FIM Y', 'L_gamma', 'lower bound', 'upper bound')
     print(f'{"criterion":>9}  ' + '  '.join(f'{h:>14}' for h in heads))
-    for c in ALL_CRITERIA:
+    for c in which:
         lo, hi = report.bounds[c]
         print(
             f'{c.value:>9}  {format_value(report.fim[c]):>14}  '

@@ -30,6 +30,8 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from graph_opt.core.base.text import quoted
+
 FloatArray = NDArray[np.float64]
 
 #: Columns solved at once when forming the trace of an inverse.
@@ -58,7 +60,7 @@ class Criterion(enum.Enum):
             if criterion.value.lower() == key:
                 return criterion
         valid = ', '.join(c.value for c in cls)
-        raise ValueError(f'unknown criterion {name!r} (choose from {valid})')
+        raise ValueError(f'unknown criterion {quoted(name)} (choose from {valid})')
 
 
 _EXPONENTS = {

@@ -214,8 +214,9 @@ def analyse_graph(
     frame: Frame = Frame.LOCAL,
     spectrum: Spectrum = Spectrum.ANCHORED,
     method: Method = Method.SPARSE,
+    which: Iterable[Criterion] = ALL_CRITERIA,
 ) -> GraphReport:
-    """All criteria of ``Y`` and ``L_gamma`` and the bounds, timed.
+    """The criteria ``which`` (default all five) of ``Y`` and ``L_gamma`` and their bounds, timed.
 
     Notes
     -----
@@ -238,17 +239,18 @@ def analyse_graph(
     reported certified the p-mean order ``E <= A <= D <= T <= E~`` of ``Y`` and the bounds
     around each value are checked (:func:`order_notes`, :func:`bound_notes`).
     """
+    which = tuple(c for c in ALL_CRITERIA if c in set(which))
     start = time.perf_counter()
     y = fim_matrix(graph, frame)
     if method is Method.SPARSE:
-        fim = y.criteria(ALL_CRITERIA, spectrum)
+        fim = y.criteria(which, spectrum)
     else:
-        fim = y.dense_criteria(ALL_CRITERIA, spectrum, method)
+        fim = y.dense_criteria(which, spectrum, method)
     notes = list(y.notes())
     middle = time.perf_counter()
-    lap = laplacian_criteria(graph, frame, spectrum, notes=notes)
+    lap = laplacian_criteria(graph, frame, spectrum, which, notes=notes)
     end = time.perf_counter()
-    bounds = laplacian_bounds(graph, frame, spectrum)
+    bounds = laplacian_bounds(graph, frame, spectrum, which)
     notes.extend(order_notes('Y', fim))
     notes.extend(order_notes('L_gamma', lap))
     if not any(note.startswith(('A of Y', 'E of Y', 'D of Y', 'A and E of Y')) for note in notes):

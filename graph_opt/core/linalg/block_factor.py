@@ -33,6 +33,14 @@ from graph_opt.core.linalg.supernodal import supernodal_inverse_diagonal
 _SINGULAR_PIVOT = 1e-13
 
 
+#: Entries of a block ``M_r`` beyond which :class:`~graph_opt.core.linalg.gauged.BlockLaplacian`
+#: has it factored by ``qdldl`` (AMD) instead of SuperLU in the vertex graph's order: SuperLU
+#: reserves about 20 nnz(M_r) of address space before it starts (8.4 GB for a 380,000-vertex
+#: SE(2) chain, 1e7 entries, whose factor holds 5.7e6), qdldl what its symbolic analysis counts.
+#: Every bundled dataset's FIM is below it (garage's has 0.51e6 entries).
+SUPERLU_MAX_ENTRIES = 2_000_000
+
+
 def singular_by_pivots(pivots: FloatArray, diagonal: FloatArray, definite: bool) -> bool:
     """Whether a factored ``L D L^T`` leaves its matrix singular, from what the pivots vouch for.
 
@@ -155,7 +163,14 @@ class Factor:
             else:
                 if order is None and self.ordering is Ordering.NATURAL:
                     order = pattern_order(self.matrix, self.ordering)
-                lu = factorize(self.matrix, order, self.ordering)
+                try:
+                    lu = factorize(self.matrix, order, self.ordering)
+                except (MemoryError, SystemError):
+                    # SuperLU reserves about 20 nnz(M) of address space before it starts (8.4
+                    # GB for a 380,000-vertex SE(2) chain, whose factor holds 5.7e6 entries)
+                    # and fails under a limit (scipy's gstrf: SystemError); qdldl allocates
+                    # what its symbolic analysis counts.
+                    lu = QdldlLU(self.matrix)
         except (RuntimeError, ValueError):
             return
         pivots = lu.U.diagonal()

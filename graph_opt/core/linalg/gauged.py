@@ -28,6 +28,7 @@ import scipy.sparse as sp
 from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion, Spectrum, kiefer_mean
 from graph_opt.core.graph.graph_structure import is_connected
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray
+from graph_opt.core.linalg import block_factor
 from graph_opt.core.linalg.block_factor import Factor, block_diagonal, symmetric_sqrt_factors
 from graph_opt.core.linalg.checked_log_det import (
     D_CERTIFIED,
@@ -235,13 +236,12 @@ class BlockLaplacian(GaugedOperator):
     @cached_property
     def factor(self) -> Factor:
         """The factorization of ``M_r``, computed once, in an order chosen on the vertex graph
-        (:func:`~graph_opt.core.linalg.ordering.vertex_order`, shared by Laplacians of one
-        graph)."""
+        (:func:`~graph_opt.core.linalg.ordering.vertex_order`, shared by a graph's Laplacians)."""
         if self.ordering in (Ordering.COLAMD, Ordering.MMD):
             return Factor(self.reduced, ordering=self.ordering, definite=self.definite)
-        if self.block == 1 and self.ordering is not Ordering.NATURAL:
-            # qdldl orders (AMD), factors and solves a scalar matrix faster than SuperLU
-            # factors it in any order, even where the natural order has no fill.
+        large = self.reduced.nnz > block_factor.SUPERLU_MAX_ENTRIES  # qdldl: no over-reserving
+        if (self.block == 1 or large) and self.ordering is not Ordering.NATURAL:
+            # qdldl (AMD) factors and solves a scalar matrix faster than SuperLU in any order
             return Factor(
                 self.reduced_upper,
                 ordering=Ordering.AMD,
