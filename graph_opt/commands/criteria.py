@@ -17,9 +17,9 @@ if TYPE_CHECKING:
 
 #: Largest ``N = l (n - 1)`` (eigenvalues of ``Y_r``) for which A, E and Etilde are computed
 #: unless ``--max-unknowns`` says otherwise: their solves, selected inversion and eigensolvers
-#: cost minutes and GBs beyond it (a 100,000-vertex SE(2) chain, N = 299,997: 4.5 minutes and
-#: 0.96 GB; 380,000 vertices: 14.8 minutes and 3.3 GB with Etilde of Y not converged), while T
-#: and D stay ``O(n)`` on sparse graphs (17 s and 1.2 GB at 380,000 vertices).
+#: cost minutes and GBs beyond it (a 100,000-vertex SE(2) chain, N = 299,997: 4.9 minutes and
+#: 0.67 GB at load 7 on 2 cores; 380,000 vertices: 14.8 minutes and 3.3 GB, Etilde of Y not
+#: converged), while T and D stay ``O(n)`` on sparse graphs (13 s and 1.34 GB at 380,000).
 MAX_UNKNOWNS = 300_000
 
 

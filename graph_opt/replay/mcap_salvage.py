@@ -85,7 +85,8 @@ def zstd_file_prefix(path: Path, bound: int = DEFAULT_READ_LIMITS.max_total_byte
     intact), mapped from an unnamed temporary file rather than held in memory.
 
     rosbag2's file compression (``compression_mode: file``) stores ``NAME.mcap.zstd``; a cut
-    file still decompresses to the start of its MCAP data. The output is streamed to the
+    file still decompresses to the start of its MCAP data, and frames after the first (a
+    concatenated stream) are read as zstd reads them. The output is streamed to the
     temporary file and counted as it comes (at most 8 MiB per step), so a bomb is refused when
     its output passes ``bound`` with no more than a step in memory, and what is read is mapped
     (``mmap``): only the pages the reading touches are resident.
@@ -110,19 +111,26 @@ def zstd_file_prefix(path: Path, bound: int = DEFAULT_READ_LIMITS.max_total_byte
     with path.open('rb') as stored:
         try:
             with tempfile.TemporaryFile() as out:
-                while block := stored.read(STEP):
+                broken = False
+                while not broken and (block := stored.read(STEP)):
                     for start in range(0, len(block), step):
-                        try:
-                            piece = decompressor.decompress(block[start : start + step])
-                        except zstandard.ZstdError:
-                            break  # damaged or cut: what came before is the prefix
-                        written += len(piece)
-                        if written > bound:
-                            raise OverBound(bound)
-                        out.write(piece)
-                    else:
-                        continue
-                    break
+                        pending = block[start : start + step]
+                        while pending:
+                            try:
+                                piece = decompressor.decompress(pending)
+                            except zstandard.ZstdError:
+                                broken = True  # damaged or cut: what came before is the prefix
+                                break
+                            written += len(piece)
+                            if written > bound:
+                                raise OverBound(bound)
+                            out.write(piece)
+                            pending = b''
+                            if decompressor.eof:  # the next frame (a stream may hold several)
+                                pending = decompressor.unused_data
+                                decompressor = zstandard.ZstdDecompressor().decompressobj()
+                        if broken:
+                            break
                 if written == 0:
                     return b''
                 out.flush()

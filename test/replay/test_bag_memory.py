@@ -16,6 +16,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import zstandard
 from bag_helpers import BAGS
@@ -23,6 +24,7 @@ from bag_helpers import BAGS
 from graph_opt.replay.bag_reader import BagReader
 from graph_opt.replay.limits import BagLimitError, ReadLimits
 from graph_opt.replay.mcap_salvage import MCAP_MAGIC, salvage_mcap
+from graph_opt.replay.replay import replay
 
 BAG = 'mitb_growth'
 MiB = 1 << 20
@@ -143,3 +145,26 @@ def test_an_uncompressed_chunk_storing_more_than_it_records_is_not_copied(
     assert got.stop_reason == (
         f'unreadable: chunk 1 at byte 8: {8 * MiB} bytes stored uncompressed, 10 recorded'
     )
+
+
+def test_a_file_compressed_in_two_frames_replays_whole(tmp_path: Path) -> None:
+    (mcap,) = (BAGS / BAG).glob('*.mcap')
+    data = mcap.read_bytes()
+    half = len(data) // 2
+    compressor = zstandard.ZstdCompressor()
+    bag = file_compressed_bag(tmp_path / 'frames', b'')
+    (bag / 'file.mcap.zstd').write_bytes(
+        compressor.compress(data[:half]) + compressor.compress(data[half:])
+    )
+    metadata = bag / 'metadata.yaml'
+    metadata.write_text(
+        metadata.read_text().replace("compression_format: ''", 'compression_format: zstd')
+    )
+    assert len(salvage_mcap(bag / 'file.mcap.zstd').messages) == len(salvage_mcap(mcap).messages)
+    got, want = replay(bag), replay(BAGS / BAG)
+    assert got.messages_read == want.messages_read > 0
+    assert got.status_counts == want.status_counts
+    assert len(got.outputs) == len(want.outputs) > 0
+    for a, b in zip(got.outputs, want.outputs, strict=True):
+        assert a.scored.ids.tolist() == b.scored.ids.tolist()
+        np.testing.assert_allclose(a.scored.utilities, b.scored.utilities, rtol=1e-12)
