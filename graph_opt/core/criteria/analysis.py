@@ -285,8 +285,9 @@ def analyse_graph(
     frame: Frame = Frame.LOCAL,
     spectrum: Spectrum = Spectrum.ANCHORED,
     method: Method = Method.SPARSE,
+    which: Iterable[Criterion] = ALL_CRITERIA,
 ) -> GraphReport:
-    """All criteria of ``Y`` and ``L_gamma`` and the bounds, timed.
+    """The criteria ``which`` (default all five) of ``Y`` and ``L_gamma`` and their bounds, timed.
 
     Notes
     -----
@@ -309,21 +310,23 @@ def analyse_graph(
     reported certified the p-mean order ``E <= A <= D <= T <= E~`` of ``Y`` and the bounds
     around each value are checked (:func:`order_notes`, :func:`bound_notes`).
     """
+    which = tuple(c for c in ALL_CRITERIA if c in set(which))
     start = time.perf_counter()
     y = fim_matrix(graph, frame)
     if method is Method.SPARSE:
-        fim = y.criteria(ALL_CRITERIA, spectrum)
+        fim = y.criteria(which, spectrum)
     else:
-        fim = y.dense_criteria(ALL_CRITERIA, spectrum, method)
+        fim = y.dense_criteria(which, spectrum, method)
     notes = list(y.notes())
     middle = time.perf_counter()
     graph_notes: list[str] = []
     zero_marks: list[str] = []
     components = component_count(graph.node_count, graph.edges)
-    if components > 1:
+    zeros = [c for c in ZERO_WHEN_DISCONNECTED if c in which]
+    if components > 1 and zeros:
         both = ['Y', 'L_gamma']
-        graph_notes.append(disconnected_note(components, ZERO_WHEN_DISCONNECTED, both))
-        zero_marks.append(disconnected_mark(ZERO_WHEN_DISCONNECTED, both))
+        graph_notes.append(disconnected_note(components, zeros, both))
+        zero_marks.append(disconnected_mark(zeros, both))
     elif fim.get(Criterion.D) == 0.0 and graph.node_count > 1 and not y.definite:
         definite = positive_definite_blocks(y.blocks).astype(float)
         pieces = component_count(graph.node_count, graph.edges, definite)
@@ -334,10 +337,10 @@ def analyse_graph(
         )
         zero_marks.append('D, A and E of Y: 0: Y is singular (edge blocks not definite)')
     lap = laplacian_criteria(
-        graph, frame, spectrum, notes=notes, graph_notes=graph_notes, zero_marks=zero_marks
+        graph, frame, spectrum, which, notes=notes, graph_notes=graph_notes, zero_marks=zero_marks
     )
     end = time.perf_counter()
-    bounds = laplacian_bounds(graph, frame, spectrum)
+    bounds = laplacian_bounds(graph, frame, spectrum, which)
     notes.extend(order_notes('Y', fim))
     notes.extend(order_notes('L_gamma', lap))
     if not any(note.startswith(('A of Y', 'E of Y', 'D of Y', 'A and E of Y')) for note in notes):
