@@ -51,16 +51,22 @@ def unresolved_blocks_note(
     'A of Y: 1 edge blocks beyond what double precision resolves'
     >>> note.split('; ')[1]
     'root error bound up to 2.0e-03 relative, certified below 1e-06)'
+    >>> unresolved_blocks_note('D', np.array([np.inf]), np.ones(1, bool), 'weight')[-66:]
+    'not positive definite to working precision, certified below 1e-06)'
     """
     beyond = np.flatnonzero((errors > CERTIFIED_RESIDUAL) & considered)
     if beyond.size == 0:
         return ''
     worst = float(errors[beyond].max())
     shown = ', '.join(str(int(j)) for j in beyond[:5]) + (', ...' if beyond.size > 5 else '')
+    bound = (
+        f'up to {worst:.1e} relative'
+        if math.isfinite(worst)
+        else 'unbounded: a block not positive definite to working precision'
+    )
     return (
         f'{name}: {beyond.size} edge blocks beyond what double precision resolves (edges '
-        f'{shown}; {what} error bound up to {worst:.1e} relative, certified below '
-        f'{CERTIFIED_RESIDUAL:.0e})'
+        f'{shown}; {what} error bound {bound}, certified below {CERTIFIED_RESIDUAL:.0e})'
     )
 
 
