@@ -35,10 +35,10 @@ class Collected:
 
     group: Group | None = None
     vertex_ids: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    vertex_lines: list[int] = field(default_factory=list)
+    vertex_lines: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     poses: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     edge_ids: IntArray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
-    edge_lines: list[int] = field(default_factory=list)
+    edge_lines: IntArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     measurements: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     upper: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     fixed_ids: list[int] = field(default_factory=list)
@@ -261,7 +261,7 @@ def collect_fast(
             return None
         if first_over(values[:, :width], bounds.max_coordinate) is not None:
             return None
-        lines = (rows + 1).tolist()
+        lines = (rows + 1).astype(np.int64)
         if tag.is_edge:
             if first_over(values[:, width:], bounds.max_information) is not None:
                 return None

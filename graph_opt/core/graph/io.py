@@ -32,6 +32,7 @@ from graph_opt.core.base.limits import (
     information_problem,
 )
 from graph_opt.core.graph import lie
+from graph_opt.core.graph.g2o_bulk import collect_bulk
 from graph_opt.core.graph.g2o_fast import (
     TAGS,
     Collected,
@@ -45,6 +46,8 @@ from graph_opt.core.graph.pose_graph import (
     IntArray,
     PoseGraph,
     information_problems,
+    upper_information_problems,
+    vertex_indices,
 )
 from graph_opt.core.graph.pose_graph import repair_information as repair_information_matrices
 
@@ -165,8 +168,10 @@ def split_lines(text: str) -> list[str]:
 def _collect(text: str, source: str, bounds: Bounds) -> Collected:
     """The lines of ``text`` one by one: the reference reader, which names the bad line."""
     vertex_ids: list[int] = []
+    vertex_lines: list[int] = []
     poses: list[list[float]] = []
     edge_ids: list[tuple[int, int]] = []
+    edge_lines: list[int] = []
     values: list[list[float]] = []
     out = Collected()
     for number, raw in enumerate(split_lines(text.removeprefix('\ufeff')), start=1):
@@ -200,17 +205,19 @@ def _collect(text: str, source: str, bounds: Bounds) -> Collected:
             numbers = _parse_floats(tokens[3:], source, number)
             _check_bounds(numbers[:width], numbers[width:], bounds, source, number)
             edge_ids.append((i, k))
-            out.edge_lines.append(number)
+            edge_lines.append(number)
             values.append(numbers)
         else:
             vertex_ids.append(_parse_int(tokens[1], source, number, 'vertex id'))
-            out.vertex_lines.append(number)
+            vertex_lines.append(number)
             pose = _parse_floats(tokens[2:], source, number)
             _check_bounds(pose, [], bounds, source, number)
             poses.append(pose)
     if out.group is not None:
         width, dof = out.group.pose_width, out.group.dof
         out.vertex_ids = np.asarray(vertex_ids, dtype=np.int64).reshape(-1)
+        out.vertex_lines = np.asarray(vertex_lines, dtype=np.int64)
+        out.edge_lines = np.asarray(edge_lines, dtype=np.int64)
         out.poses = np.asarray(poses, dtype=np.float64).reshape(-1, width)
         out.edge_ids = np.asarray(edge_ids, dtype=np.int64).reshape(-1, 2)
         table = np.asarray(values, dtype=np.float64).reshape(-1, width + dof * (dof + 1) // 2)
@@ -239,10 +246,11 @@ def _check_bounds(
 
 def _information_from_upper(upper: FloatArray, dof: int) -> FloatArray:
     rows, cols = np.triu_indices(dof)
-    info = np.zeros((upper.shape[0], dof, dof))
-    info[:, rows, cols] = upper
-    info[:, cols, rows] = upper
-    return info
+    where = np.zeros((dof, dof), dtype=np.int64)
+    where[rows, cols] = where[cols, rows] = np.arange(rows.size)
+    return np.asarray(np.take(upper, where.ravel(), axis=1), dtype=np.float64).reshape(
+        -1, dof, dof
+    )
 
 
 def _to_matrix(group: Group, poses: FloatArray) -> FloatArray:
@@ -368,7 +376,10 @@ def parse_g2o_file(
 def _collect_bytes(
     data: bytes, source: str, bounds: Bounds, *, checked: bool = False
 ) -> Collected | None:
-    """The fast path on ASCII ``data`` after the line-length bound; ``None``: line by line."""
+    """The fast paths on ASCII ``data`` after the line-length bound; ``None``: line by line."""
+    got = collect_bulk(data, bounds)
+    if got is not None:
+        return got
     newlines = newline_positions(data)
     if not checked:
         _check_line_lengths(data, newlines, source)
@@ -387,9 +398,10 @@ def _first_bad_edge(got: Collected) -> int | None:
     edges = got.edge_ids
     bad = edges[:, 0] == edges[:, 1]
     if got.vertex_ids.size:
-        known = np.sort(got.vertex_ids)
-        index = np.minimum(np.searchsorted(known, edges), known.size - 1)
-        bad |= (known[index] != edges).any(axis=1)
+        ids = got.vertex_ids
+        if not (np.diff(ids) > 0).all():
+            ids = np.sort(ids)
+        bad |= ~vertex_indices(ids, edges)[1].all(axis=1)
     found = np.flatnonzero(bad)
     return int(found[0]) if found.size else None
 
@@ -406,16 +418,18 @@ def _assemble(got: Collected, source: str, repair_information: bool, bounds: Bou
     if repair_information and info.shape[0]:
         repair = repair_information_matrices(info)
         info = repair.information
-        repaired_lines = tuple(got.edge_lines[int(j)] for j in repair.repaired)
+        repaired_lines = tuple(int(got.edge_lines[int(j)]) for j in repair.repaired)
         smallest = repair.smallest_eigenvalue
-    problems = information_problems(info)
+        problems = information_problems(info)
+    else:
+        problems = upper_information_problems(got.upper, dof)
     if problems:
         j, reason = problems[0]
-        raise ParseError(source, got.edge_lines[j], reason)
+        raise ParseError(source, int(got.edge_lines[j]), reason)
     vertex_ids = got.vertex_ids
-    if (np.diff(np.sort(vertex_ids)) == 0).any():
+    if not (np.diff(vertex_ids) > 0).all() and (np.diff(np.sort(vertex_ids)) == 0).any():
         line_of_vertex: dict[int, int] = {}
-        for vid, number in zip(vertex_ids.tolist(), got.vertex_lines, strict=True):
+        for vid, number in zip(vertex_ids.tolist(), got.vertex_lines.tolist(), strict=True):
             if vid in line_of_vertex:
                 raise ParseError(
                     source, number, f'vertex {vid} already defined on line {line_of_vertex[vid]}'
@@ -424,7 +438,7 @@ def _assemble(got: Collected, source: str, repair_information: bool, bounds: Bou
     bad = _first_bad_edge(got)
     if bad is not None:
         i, k = (int(v) for v in got.edge_ids[bad])
-        number = got.edge_lines[bad]
+        number = int(got.edge_lines[bad])
         if i == k:
             raise ParseError(source, number, f'edge joins vertex {i} to itself')
         unknown = k if (vertex_ids == i).any() else i
@@ -434,7 +448,7 @@ def _assemble(got: Collected, source: str, repair_information: bool, bounds: Bou
         bad_rows = np.flatnonzero(np.linalg.norm(measurements[:, 3:7], axis=1) < 1e-12)
         if bad_rows.size:
             raise ParseError(
-                source, got.edge_lines[int(bad_rows[0])], 'measurement quaternion is zero'
+                source, int(got.edge_lines[int(bad_rows[0])]), 'measurement quaternion is zero'
             )
     edge_pairs: list[tuple[int, int]] = []
     if vertex_ids.size:
@@ -444,7 +458,8 @@ def _assemble(got: Collected, source: str, repair_information: bool, bounds: Bou
             assert poses is not None
             bad_rows = np.flatnonzero(np.linalg.norm(poses[:, 3:7], axis=1) < 1e-12)
             if bad_rows.size:
-                raise ParseError(source, got.vertex_lines[int(bad_rows[0])], 'quaternion is zero')
+                line = int(got.vertex_lines[int(bad_rows[0])])
+                raise ParseError(source, line, 'quaternion is zero')
     else:
         edge_pairs = [(int(i), int(k)) for i, k in got.edge_ids.tolist()]
         id_list = sorted({v for pair in edge_pairs for v in pair})
@@ -504,10 +519,12 @@ def read_g2o_file(
         raise ParseError(str(path), None, f'cannot read: {exc}') from None
     source = str(path)
     data = data.removeprefix(b'\xef\xbb\xbf')
-    # Bounded before a line is split or the bytes are decoded (a 200 MB line is refused here).
-    newlines = newline_positions(data)
-    _check_line_lengths(data, newlines, source)
-    got = collect_fast(data, bounds, newlines) if data.isascii() else None
+    got = collect_bulk(data, bounds)
+    if got is None:
+        # Bounded before a line is split or the bytes are decoded (a 200 MB line is refused).
+        newlines = newline_positions(data)
+        _check_line_lengths(data, newlines, source)
+        got = collect_fast(data, bounds, newlines) if data.isascii() else None
     if got is None:
         got = _collect(decode_text(data, source), source, bounds)
     return _assemble(got, source, repair_information, bounds)

@@ -91,6 +91,53 @@ def information_problems(information: FloatArray) -> list[tuple[int, str]]:
     return problems
 
 
+def upper_information_problems(upper: FloatArray, dof: int) -> list[tuple[int, str]]:
+    """:func:`information_problems` of symmetric matrices given by their upper triangles.
+
+    Parameters
+    ----------
+    upper
+        ``(m, l (l + 1) / 2)``: each matrix's upper triangle, row by row (as g2o writes it).
+    dof
+        ``l``.
+
+    Returns
+    -------
+    list of (index, reason)
+        What :func:`information_problems` returns for the full symmetric matrices: the
+        Gershgorin discs are computed on the rows of ``upper`` (scaled by each matrix's
+        largest entry, as there), and only the matrices they do not certify are built and
+        checked in full.
+
+    Examples
+    --------
+    >>> upper_information_problems(np.array([[1.0, 0, 0, 1, 0, 1], [1.0, 3, 0, 1, 0, 1]]), 3)
+    [(1, 'information is not positive semi-definite (eigenvalue -2)')]
+    """
+    rows, cols = np.triu_indices(dof)
+    where = np.zeros((dof, dof), dtype=np.int64)
+    where[rows, cols] = where[cols, rows] = np.arange(rows.size)
+    if upper.shape[0] == 0:
+        return []
+    magnitude = np.abs(upper.T)  # entries by rows: column reductions are fast
+    scale = magnitude.max(axis=0)
+    unit = magnitude / np.where(scale > 0.0, scale, 1.0)
+    lower = np.full(upper.shape[0], np.inf)
+    negative = np.zeros(upper.shape[0], dtype=bool)
+    for r in range(dof):
+        total = unit[where[r, 0]].copy()
+        for c in range(1, dof):
+            total += unit[where[r, c]]
+        np.minimum(lower, 2.0 * unit[where[r, r]] - total, out=lower)
+        # |diagonal| is used above: a matrix with a negative one is left to the full check
+        negative |= upper[:, where[r, r]] < 0.0
+    rest = np.flatnonzero(~(lower >= 0.0) | negative)
+    if not rest.size:
+        return []
+    full = upper[rest][:, where.ravel()].reshape(-1, dof, dof)
+    return [(int(rest[j]), reason) for j, reason in information_problems(full)]
+
+
 @dataclass(frozen=True)
 class _InformationChecks:
     finite: NDArray[np.bool_]
@@ -339,8 +386,9 @@ class PoseGraph:
                 f'expected {edge_arr.shape[0]} information matrices of {dof}x{dof} '
                 f'for {group.value}, got shape {info.shape}'
             )
-        order = np.argsort(ids_arr, kind='stable')
-        sorted_ids = ids_arr[order]
+        increasing = bool((np.diff(ids_arr) > 0).all())
+        order = None if increasing else np.argsort(ids_arr, kind='stable')
+        sorted_ids = ids_arr if order is None else ids_arr[order]
         dup = np.flatnonzero(np.diff(sorted_ids) == 0)
         if dup.size:
             raise GraphError(f'vertex id {int(sorted_ids[dup[0]])} appears more than once')
@@ -365,13 +413,10 @@ class PoseGraph:
                 bad = np.flatnonzero(norms < 1e-12)
                 if bad.size:
                     raise GraphError(f'vertex {int(ids_arr[bad[0]])}: quaternion is zero')
-            pose_arr = pose_arr[order]
+            pose_arr = pose_arr if order is None else pose_arr[order]
         if edge_arr.shape[0] and not sorted_ids.size:
             raise GraphError(f'edge 0 refers to unknown vertex {int(edge_arr[0, 0])}')
-        index = np.searchsorted(sorted_ids, edge_arr)
-        known = np.asarray(
-            sorted_ids[np.minimum(index, max(sorted_ids.size - 1, 0))] == edge_arr, dtype=bool
-        )
+        index, known = vertex_indices(sorted_ids, edge_arr)
         unknown = np.flatnonzero(~known.all(axis=1))
         if unknown.size:
             j = int(unknown[0])
@@ -389,7 +434,8 @@ class PoseGraph:
             j, reason = problems[0]
             pair = f'{int(edge_arr[j, 0])} -> {int(edge_arr[j, 1])}'
             raise GraphError(f'edge {j} ({pair}): {reason}')
-        info = 0.5 * info + 0.5 * np.swapaxes(info, 1, 2)
+        half = 0.5 * info
+        info = half + np.swapaxes(half, 1, 2)
         edges, info, reversed_info = merge_parallel_edges(index.astype(np.int64), info)
         overflow = np.flatnonzero(~np.isfinite(info).all(axis=(1, 2)))
         if overflow.size:
@@ -410,6 +456,28 @@ class PoseGraph:
             poses=None if self.poses is None else self.poses[:count],
             anchor=self.anchor if self.anchor < count else 0,
         )
+
+
+def vertex_indices(sorted_ids: IntArray, edge_ids: IntArray) -> tuple[IntArray, NDArray[np.bool_]]:
+    """Positions of ``edge_ids`` in the strictly increasing ``sorted_ids``, and which are there.
+
+    Ids ``a, a + 1, ..., a + n - 1`` (the usual numbering) are located by a subtraction, others
+    by binary search.
+
+    Examples
+    --------
+    >>> index, known = vertex_indices(np.array([3, 4, 5]), np.array([[3, 5], [5, 7]]))
+    >>> index.tolist(), known.tolist()
+    ([[0, 2], [2, 3]], [[True, True], [True, False]])
+    """
+    size = sorted_ids.size
+    if size and int(sorted_ids[-1]) - int(sorted_ids[0]) == size - 1:
+        index = edge_ids - sorted_ids[0]
+        known: NDArray[np.bool_] = (index >= 0) & (index < size)
+        return np.where(known, index, size), known
+    index = np.searchsorted(sorted_ids, edge_ids)
+    known = np.asarray(sorted_ids[np.minimum(index, max(size - 1, 0))] == edge_ids, dtype=bool)
+    return index, known
 
 
 def merge_parallel_edges(
