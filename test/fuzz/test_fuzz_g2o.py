@@ -31,6 +31,7 @@ from hypothesis import strategies as st
 
 from graph_opt.core.base.errors import ParseError
 from graph_opt.core.base.limits import DEFAULT_BOUNDS
+from graph_opt.core.graph.g2o_bulk import collect_bulk
 from graph_opt.core.graph.g2o_fast import collect_fast
 from graph_opt.core.graph.io import _collect, parse_g2o, read_g2o
 from graph_opt.core.graph.pose_graph import Group
@@ -274,21 +275,24 @@ def test_unmutated_files_parse(lines: list[list[str]]) -> None:
     text = '\n'.join(' '.join(line) for line in lines)
     graph = parse_g2o(text, SOURCE)
     assert_valid_graph(graph)
-    # a plain valid file is read by the fast path
+    # a plain valid file is read by both fast paths
     assert collect_fast(text.encode('ascii'), DEFAULT_BOUNDS) is not None
+    assert collect_bulk(text.encode('ascii'), DEFAULT_BOUNDS) is not None
     count('g2o_valid', 'ok')
 
 
 @pytest.mark.timeout(TIMEOUT)
+@pytest.mark.parametrize('path', ['g2o_fast', 'g2o_bulk'])
 @FUZZ
 @given(text=st.one_of(mutated_g2o(), g2o_like_text()))
-def test_fast_path_takes_only_what_the_line_reader_takes(text: str) -> None:
-    """The fast path returns the line reader's values exactly, or leaves the text to it."""
+def test_fast_path_takes_only_what_the_line_reader_takes(path: str, text: str) -> None:
+    """Each fast path returns the line reader's values exactly, or leaves the text to it."""
     if not text.isascii():
         return
-    fast = collect_fast(text.encode('ascii'), DEFAULT_BOUNDS)
+    collect = collect_fast if path == 'g2o_fast' else collect_bulk
+    fast = collect(text.encode('ascii'), DEFAULT_BOUNDS)
     if fast is None:
-        count('g2o_fast', 'line by line')
+        count(path, 'line by line')
         return
     slow = _collect(text, SOURCE, DEFAULT_BOUNDS)  # accepted by the fast path: valid lines
     assert fast.group is slow.group
@@ -297,7 +301,7 @@ def test_fast_path_takes_only_what_the_line_reader_takes(text: str) -> None:
         assert a.shape == b.shape and np.array_equal(a, b), name
     for name in ('vertex_lines', 'edge_lines', 'fixed_ids', 'fixed_lines'):
         assert list(getattr(fast, name)) == list(getattr(slow, name)), name
-    count('g2o_fast', 'fast')
+    count(path, 'fast')
 
 
 # --- raw bytes through read_g2o ----------------------------------------------------------
