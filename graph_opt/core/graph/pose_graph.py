@@ -119,7 +119,7 @@ def upper_information_problems(upper: FloatArray, dof: int) -> list[tuple[int, s
     where[rows, cols] = where[cols, rows] = np.arange(rows.size)
     if upper.shape[0] == 0:
         return []
-    magnitude = np.abs(upper.T)  # entries by rows: column reductions are fast
+    magnitude = np.abs(np.array(upper.T, order='C'))  # an entry per row: fast column sums
     scale = magnitude.max(axis=0)
     unit = magnitude / np.where(scale > 0.0, scale, 1.0)
     lower = np.full(upper.shape[0], np.inf)
@@ -360,7 +360,9 @@ class PoseGraph:
             Id of the vertex held fixed (the gauge anchor); ``None``: the lowest id.
         information_checked
             The caller has checked ``information`` with :func:`information_problems` and
-            found none (a reader that names the line of a bad one); it is not checked again.
+            found none (a reader that names the line of a bad one), and each matrix is
+            exactly symmetric (built from its upper triangle); it is neither checked nor
+            symmetrised again.
 
         Returns
         -------
@@ -434,8 +436,8 @@ class PoseGraph:
             j, reason = problems[0]
             pair = f'{int(edge_arr[j, 0])} -> {int(edge_arr[j, 1])}'
             raise GraphError(f'edge {j} ({pair}): {reason}')
-        half = 0.5 * info
-        info = half + np.swapaxes(half, 1, 2)
+        if not information_checked:
+            info = 0.5 * info + 0.5 * np.swapaxes(info, 1, 2)
         edges, info, reversed_info = merge_parallel_edges(index.astype(np.int64), info)
         overflow = np.flatnonzero(~np.isfinite(info).all(axis=(1, 2)))
         if overflow.size:
