@@ -100,7 +100,11 @@ def _se3(n: int) -> PoseGraph:
 
 @pytest.mark.parametrize(
     'make',
-    [lambda: random_walk_world(2000, seed=1), lambda: grid_world(20, 30, seed=2), lambda: _se3(300)],
+    [
+        lambda: random_walk_world(2000, seed=1),
+        lambda: grid_world(20, 30, seed=2),
+        lambda: _se3(300),
+    ],
     ids=['walk', 'grid', 'se3'],
 )
 def test_written_files_take_the_bulk_path_and_read_back_exactly(
@@ -133,7 +137,8 @@ UNUSUAL = {
     'a letter as separator': V + 'EDGE_SE2 0 1 1 0 0 10 0 0 10 0V100\n',
     'a tag spelled wrong': 'VRETEX_SE2 0 0 0 0\n' + E,
     'a lower-case tag': 'vertex_se2 0 0 0 0\n' + E,
-    'fields compensating': V + 'EDGE_SE2 0 1 1 0 0 10 0 0 10 0\nEDGE_SE2 0 1 1 0 0 10 0 0 10 0 100 2\n',
+    'fields compensating': V
+    + 'EDGE_SE2 0 1 1 0 0 10 0 0 10 0\nEDGE_SE2 0 1 1 0 0 10 0 0 10 0 100 2\n',
     'a tag inside a line': V + 'EDGE_SE2 0 1 EDGE_SE2 1 0 0 10 0 0 10 0 100\n',
     'a decimal id': V + E.replace('0 1', '0.0 1', 1),
     'an exponent id': 'VERTEX_SE2 1e2 0 0 0\n',
@@ -244,3 +249,12 @@ def test_fields_near_numbers_are_taken_only_as_the_line_reader_takes_them(
     if fast is None:
         return
     assert_same(fast, _collect(text, 's', DEFAULT_BOUNDS))
+
+
+def test_words_read_eight_bytes_at_any_offset() -> None:
+    from graph_opt.core.graph.g2o_bulk import _words
+
+    for data in (b'', b'abc', b'abcdefgh', b'VERTEX_SE2 0 1 2 3\nFIX 1'):
+        at = np.arange(len(data) + 1)
+        expected = [int.from_bytes(data[a : a + 8].ljust(8, b'\0'), 'little') for a in at]
+        assert _words(data, at).tolist() == expected

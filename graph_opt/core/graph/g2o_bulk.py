@@ -58,8 +58,8 @@ _NAMES = (*TAGS, 'FIX')
 _CHUNK = 1 << 20
 #: Ids are converted as float64, exact below this magnitude.
 _EXACT = 2**53
-#: ``10**k`` for ``k = 1..18``: an integer's digit count is one more than how many it reaches.
-_POWERS = 10 ** np.arange(1, 19, dtype=np.int64)
+#: ``10**k`` for ``k = 0..18``.
+_POWERS = 10 ** np.arange(19, dtype=np.int64)
 
 
 class _Column:
@@ -121,12 +121,12 @@ def _without_comments(data: bytes) -> bytes:
 
 def _words(data: bytes, at: IntArray) -> np.ndarray:
     """The 8 bytes of ``data`` from each offset ``at`` as a little-endian uint64 (zero-padded)."""
-    words = np.ndarray((max(len(data) - 7, 0),), dtype='<u8', buffer=data, strides=(1,))
-    inside = at < words.size
-    if inside.all():
-        return words[at]
     out = np.zeros(at.size, dtype=np.uint64)
-    out[inside] = words[at[inside]]
+    inside = at <= len(data) - 8
+    for shift in range(min(8, max(len(data) - 7, 0))):  # words ``shift`` bytes into every 8
+        words = np.frombuffer(data, dtype='<u8', count=(len(data) - shift) // 8, offset=shift)
+        rows = np.flatnonzero(inside & (at & 7 == shift))
+        out[rows] = words[at[rows] >> 3]
     for j in np.flatnonzero(~inside).tolist():
         out[j] = int.from_bytes(data[at[j] : at[j] + 8].ljust(8, b'\0'), 'little')
     return out
@@ -185,10 +185,12 @@ def _ids(values: FloatArray, lengths: IntArray) -> IntArray | None:
     ids = values.astype(np.int64)
     if not (ids == values).all():
         return None
-    digits = 1 + np.searchsorted(_POWERS, np.abs(ids), side='right')
-    if not (digits + (values < 0) == lengths).all():
+    digits = lengths - (values < 0)  # the digits of each id's field
+    if not ((digits >= 1) & (digits <= 16)).all():
         return None
-    return ids
+    size = np.abs(ids)  # d digits without a leading zero: 10**(d-1) <= |id| < 10**d, or 0
+    fits = (_POWERS[digits - 1] <= size) & (size < _POWERS[digits]) | (size == 0) & (digits == 1)
+    return ids if fits.all() else None
 
 
 def _fields(view: np.ndarray, data: bytes) -> tuple[IntArray, IntArray, IntArray, IntArray]:

@@ -506,6 +506,8 @@ def merge_parallel_edges(
     lo = np.minimum(edges[:, 0], edges[:, 1])
     hi = np.maximum(edges[:, 0], edges[:, 1])
     key = lo * (int(hi.max()) + 1) + hi
+    if (np.diff(np.sort(key)) != 0).all():  # no parallel edges (a sort, not an argsort)
+        return edges, information, None
     _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
     if first.size == edges.shape[0]:
         return edges, information, None
