@@ -8,7 +8,9 @@ times :func:`graph_opt.core.graph.io.read_g2o_file` on each (median of ``--repea
 whole read: bytes, decoding, parsing, validation, the :class:`PoseGraph`) against the unit of
 ``benchmarks/yardstick.py`` on the same graph: the fastest factorization + log det of its
 anchored ``L_r`` (D weights, eq. 41) a pip wheel offers, timed there as the raw library call
-(the method is named). Prints one line per graph with the load average before and after.
+(the method is named). The two are timed in alternation, ``--repeat`` rounds of every
+yardstick method once and one read, so that both see the same load; medians. Prints one line
+per graph with the load average before and after.
 Run from the repository root:
 
     .venv/bin/python benchmarks/g2o_reading.py [--dir /tmp/g2o_reading] [--repeat 5]
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -61,7 +64,7 @@ def _se3_grid(side: int) -> object:
 
 def main() -> None:
     from graphs import reduced_upper_d
-    from yardstick import measure, median_seconds
+    from yardstick import FULL, measure, median_seconds
 
     from graph_opt.core.base.blas import single_threaded_blas
     from graph_opt.core.graph.g2o_writer import write_g2o
@@ -93,16 +96,24 @@ def main() -> None:
             if not path.exists():
                 write_g2o(make(), path)  # type: ignore[arg-type]
             graph = read_g2o_file(path).graph
+            upper = reduced_upper_d(graph)
             before = _load()
-            row = measure(reduced_upper_d(graph), args.repeat, clock)
-            unit = row['unit_seconds']
-            read = median_seconds(lambda path=path: read_g2o_file(path), args.repeat, clock)
+            # rounds of (every yardstick method once, one read): both see the same load
+            units: dict[str, list[float]] = {}
+            reads = []
+            for _ in range(args.repeat):
+                for method, seconds in measure(upper, 1, clock)['seconds'].items():
+                    units.setdefault(method, []).append(seconds)
+                reads.append(median_seconds(lambda path=path: read_g2o_file(path), 1, clock))
+            medians = {method: statistics.median(times) for method, times in units.items()}
+            fastest = min(FULL, key=medians.__getitem__)
+            unit, read = medians[fastest], statistics.median(reads)
             size = path.stat().st_size / 1e6
             print(
                 f'{name}: n={graph.node_count} m={graph.edge_count} ({size:.1f} MB): '
                 f'read_g2o_file {read:.3f} s = {read / unit:.2f} factorizations + log det of '
-                f'L_r by {row["fastest"]} ({unit * 1e3:.1f} ms; raw qdldl '
-                f'{row["seconds"]["qdldl"] * 1e3:.1f} ms); load {before} -> {_load()}',
+                f'L_r by {fastest} ({unit * 1e3:.1f} ms; raw qdldl '
+                f'{medians["qdldl"] * 1e3:.1f} ms); load {before} -> {_load()}',
                 flush=True,
             )
 
