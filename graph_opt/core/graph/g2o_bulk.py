@@ -29,6 +29,7 @@ are blanked first; ``\\r\\n`` line ends are read as ``\\n``.
 from __future__ import annotations
 
 import io
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -99,12 +100,19 @@ def _column(text: bytes, count: int) -> FloatArray | None:
     return np.asarray(values, dtype=np.float64).reshape(-1)
 
 
-def _positions(view: np.ndarray, byte: int) -> IntArray:
-    """Offsets of ``byte`` in ``view``, scanned in chunks."""
-    parts = [
-        np.flatnonzero(view[lo : lo + _CHUNK] == byte) + lo for lo in range(0, view.size, _CHUNK)
-    ]
-    return np.concatenate(parts) if parts else np.zeros(0, dtype=np.int64)
+def _positions(view: np.ndarray, byte: int, count: int) -> tuple[IntArray, bool]:
+    """Offsets of the ``count`` bytes ``byte`` of ``view``, scanned in chunks into one array,
+    and whether two of them are adjacent."""
+    out = np.empty(count, dtype=np.int64)
+    filled, adjacent = 0, False
+    for lo in range(0, view.size, _CHUNK):
+        hits = np.flatnonzero(view[lo : lo + _CHUNK] == byte)
+        if hits.size:
+            np.add(hits, lo, out=out[filled : filled + hits.size])
+            adjacent = adjacent or bool((np.diff(hits) == 1).any())
+            adjacent = adjacent or filled > 0 and int(out[filled - 1]) == lo + int(hits[0]) - 1
+            filled += hits.size
+    return out, adjacent
 
 
 def _without_comments(data: bytes) -> bytes:
@@ -193,32 +201,59 @@ def _ids(values: FloatArray, lengths: IntArray) -> IntArray | None:
     return ids if fits.all() else None
 
 
-def _fields(view: np.ndarray, data: bytes) -> tuple[IntArray, IntArray, IntArray, IntArray]:
-    """The fields of ``view`` (runs of bytes other than ``\n``): their starts and lengths; the
-    ends of the lines of ``data`` (its ``\n`` and its end) and how many fields end before each.
-    """
-    separators = _positions(view, 10)
-    if not separators.size:
-        return (np.zeros(0, dtype=np.int64),) * 4
-    tail = int(separators[-1]) < view.size - 1  # a last field without a separator after it
-    starts = np.empty(separators.size + tail, dtype=np.int64)
-    lengths = np.empty_like(starts)
-    starts[0], lengths[0] = 0, separators[0]
-    np.add(separators[: starts.size - 1], 1, out=starts[1:])
-    np.subtract(separators[1:], starts[1 : separators.size], out=lengths[1 : separators.size])
-    if tail:
-        lengths[-1] = view.size - starts[-1]
+@dataclass(frozen=True)
+class _Fields:
+    """The fields of the mapped text (runs of bytes other than ``\n``), by their offsets."""
+
+    #: Offset just past each field (its separator, or the end of the text).
+    ends: IntArray
+    #: Offset of each field; ``None``: each starts just after the previous field's end.
+    starts: IntArray | None
+
+    @property
+    def size(self) -> int:
+        return int(self.ends.size)
+
+    def start(self, index: IntArray) -> IntArray:
+        if self.starts is not None:
+            return self.starts[index]
+        return np.where(index > 0, self.ends[np.maximum(index - 1, 0)] + 1, 0)
+
+    def length(self, index: IntArray) -> IntArray:
+        return self.ends[index] - self.start(index)
+
+    def first_bytes(self, view: np.ndarray) -> np.ndarray:
+        if self.starts is not None:
+            return view[self.starts]
+        out = np.empty(self.size, dtype=np.uint8)
+        out[0] = view[0]
+        out[1:] = view[1:][self.ends[:-1]]
+        return out
+
+    def holding(self, offsets: IntArray) -> IntArray:
+        """The field of each of ``offsets`` (each inside a field)."""
+        return np.searchsorted(self.ends, offsets)
+
+
+def _fields(view: np.ndarray, data: bytes, count: int) -> tuple[_Fields, IntArray, IntArray]:
+    """The fields of ``view``, which holds ``count`` ``\n``; the ends of the lines of ``data``
+    (its ``\n`` and its end) and how many fields end before each."""
+    separators, adjacent = _positions(view, 10, count)
     is_end = np.frombuffer(data, dtype=np.uint8)[separators] == 10
     ends = separators[is_end]
-    full = lengths > 0
-    if full.all():  # no empty field: field k ends at separator k
+    if not count or int(separators[-1]) < view.size - 1:  # a last field without a separator
+        separators = np.append(separators, view.size)
+    if separators[0] > 0 and not adjacent:  # every separator ends a field: field k, the k-th
+        fields = _Fields(separators, None)
         after = np.flatnonzero(is_end) + 1
     else:
-        starts, lengths = starts[full], lengths[full]
-        after = np.searchsorted(starts, ends)
+        starts = np.concatenate([[0], separators[:-1] + 1])
+        full = separators > starts
+        fields = _Fields(separators[full], starts[full])
+        after = np.searchsorted(fields.ends, ends, side='right')
     if not data.endswith(b'\n'):
-        ends, after = np.append(ends, view.size), np.append(after, starts.size)
-    return starts, lengths, ends, after
+        ends, after = np.append(ends, view.size), np.append(after, fields.size)
+    return fields, ends, after
 
 
 def collect_bulk(data: bytes, bounds: Bounds) -> Collected | None:
@@ -243,15 +278,15 @@ def collect_bulk(data: bytes, bounds: Bounds) -> Collected | None:
     if b'x' in marks:
         return None
     view = np.frombuffer(mapped, dtype=np.uint8)
-    starts, lengths, ends, after = _fields(view, data)
-    if not starts.size:
+    fields, ends, after = _fields(view, data, marks.count(b'\n'))
+    if not fields.size:
         return None
     if (np.diff(ends, prepend=-1) - 1 > MAX_LINE_BYTES).any():
         return None
     counts = np.diff(after, prepend=0)
     lines = np.flatnonzero(counts)
     first = after[lines] - counts[lines]
-    code = _heads(data, starts[first], lengths[first])
+    code = _heads(data, fields.start(first), fields.length(first))
     if (code < 0).any():
         return None
     tally = np.bincount(code, minlength=len(_NAMES)).tolist()
@@ -270,7 +305,7 @@ def collect_bulk(data: bytes, bounds: Bounds) -> Collected | None:
         if (have < 2).any() if name == 'FIX' else (have != TAGS[name].tokens).any():
             return None
     # every number whole: signs at the start of a field or after its e, one '.' before any e
-    lead = view[starts]
+    lead = fields.first_bytes(view)
     if (lead == ord('+')).any():
         return None
     signs = int(np.count_nonzero(lead == ord('-')))
@@ -286,23 +321,23 @@ def collect_bulk(data: bytes, bounds: Bounds) -> Collected | None:
                 at.append(mapped.find(b'e', at[-1] + 1))
             found = np.asarray(at, dtype=np.int64)
         else:
-            found = _positions(view, ord('e'))
+            found = _positions(view, ord('e'), exponents)[0]
         signed = _exponents(view, found)
         if signed is None:
             return None
         signs += signed
-        inside_e = np.searchsorted(starts, found, side='right') - 1
+        inside_e = fields.holding(found)
     if marks.count(b'-') + marks.count(b'+') != signs:
         return None
     # every field but the heads of FIX lines (all spaces) is one number of the column
     fix_first = first[code == _NAMES.index('FIX')]
-    column = _column(mapped, int(starts.size - fix_first.size))
+    column = _column(mapped, fields.size - int(fix_first.size))
     if column is None or not np.isfinite(column).all():
         return None
     negative = np.flatnonzero(lead == ord('-'))
     negative -= np.searchsorted(fix_first, negative)
     column[negative[column[negative] == 0.0]] = -0.0  # the converter drops a zero's sign
-    return _table(column, code, first, counts[lines], fix_first, lines, lengths, inside_e, bounds)
+    return _table(column, code, first, counts[lines], fix_first, lines, fields, inside_e, bounds)
 
 
 def _table(
@@ -312,7 +347,7 @@ def _table(
     counts: IntArray,
     fix_first: IntArray,
     lines: IntArray,
-    lengths: IntArray,
+    fields_of_text: _Fields,
     inside_e: IntArray,
     bounds: Bounds,
 ) -> Collected | None:
@@ -323,7 +358,7 @@ def _table(
     ``e`` (not ids).
     """
     out = Collected()
-    has_e = np.zeros(lengths.size, dtype=bool)
+    has_e = np.zeros(fields_of_text.size, dtype=bool)
     has_e[inside_e] = True
     for c, name in enumerate(_NAMES):
         rows = np.flatnonzero(code == c)
@@ -339,7 +374,7 @@ def _table(
         fields = first[rows][:, None] + np.arange(1, 1 + count)
         if has_e[fields].any():
             return None
-        ids = _ids(table[:, 1 : 1 + count], lengths[fields])
+        ids = _ids(table[:, 1 : 1 + count], fields_of_text.length(fields))
         if ids is None:
             return None
         values = table[:, 1 + count :]
@@ -362,7 +397,8 @@ def _table(
         fields = np.repeat(first[fix] + 1, per_line) + offsets
         if has_e[fields].any():
             return None
-        ids = _ids(column[fields - np.searchsorted(fix_first, fields)], lengths[fields])
+        at = column[fields - np.searchsorted(fix_first, fields)]
+        ids = _ids(at, fields_of_text.length(fields))
         if ids is None:
             return None
         out.fixed_ids = ids.tolist()

@@ -119,9 +119,10 @@ def upper_information_problems(upper: FloatArray, dof: int) -> list[tuple[int, s
     where[rows, cols] = where[cols, rows] = np.arange(rows.size)
     if upper.shape[0] == 0:
         return []
-    magnitude = np.abs(np.array(upper.T, order='C'))  # an entry per row: fast column sums
-    scale = magnitude.max(axis=0)
-    unit = magnitude / np.where(scale > 0.0, scale, 1.0)
+    unit = np.array(upper.T, order='C')  # an entry per row: fast sums over the columns
+    np.abs(unit, out=unit)
+    scale = unit.max(axis=0)
+    unit /= np.where(scale > 0.0, scale, 1.0)
     lower = np.full(upper.shape[0], np.inf)
     negative = np.zeros(upper.shape[0], dtype=bool)
     for r in range(dof):
