@@ -131,9 +131,10 @@ def _words(data: bytes, at: IntArray) -> np.ndarray:
     """The 8 bytes of ``data`` from each offset ``at`` as a little-endian uint64 (zero-padded)."""
     out = np.zeros(at.size, dtype=np.uint64)
     inside = at <= len(data) - 8
+    lane = np.where(inside, at & 7, 8)
     for shift in range(min(8, max(len(data) - 7, 0))):  # words ``shift`` bytes into every 8
         words = np.frombuffer(data, dtype='<u8', count=(len(data) - shift) // 8, offset=shift)
-        rows = np.flatnonzero(inside & (at & 7 == shift))
+        rows = np.flatnonzero(lane == shift)
         out[rows] = words[at[rows] >> 3]
     for j in np.flatnonzero(~inside).tolist():
         out[j] = int.from_bytes(data[at[j] : at[j] + 8].ljust(8, b'\0'), 'little')
@@ -286,7 +287,8 @@ def collect_bulk(data: bytes, bounds: Bounds) -> Collected | None:
     counts = np.diff(after, prepend=0)
     lines = np.flatnonzero(counts)
     first = after[lines] - counts[lines]
-    code = _heads(data, fields.start(first), fields.length(first))
+    head = fields.start(first)
+    code = _heads(data, head, fields.ends[first] - head)
     if (code < 0).any():
         return None
     tally = np.bincount(code, minlength=len(_NAMES)).tolist()
