@@ -129,13 +129,12 @@ def _without_comments(data: bytes) -> bytes:
 
 def _words(data: bytes, at: IntArray) -> np.ndarray:
     """The 8 bytes of ``data`` from each offset ``at`` as a little-endian uint64 (zero-padded)."""
+    words = np.ndarray((max(len(data) - 7, 0),), dtype='<u8', buffer=data, strides=(1,))
+    inside = at < words.size
+    if inside.all():
+        return words[at]
     out = np.zeros(at.size, dtype=np.uint64)
-    inside = at <= len(data) - 8
-    lane = np.where(inside, at & 7, 8)
-    for shift in range(min(8, max(len(data) - 7, 0))):  # words ``shift`` bytes into every 8
-        words = np.frombuffer(data, dtype='<u8', count=(len(data) - shift) // 8, offset=shift)
-        rows = np.flatnonzero(lane == shift)
-        out[rows] = words[at[rows] >> 3]
+    out[inside] = words[at[inside]]
     for j in np.flatnonzero(~inside).tolist():
         out[j] = int.from_bytes(data[at[j] : at[j] + 8].ljust(8, b'\0'), 'little')
     return out
@@ -189,6 +188,7 @@ def _ids(values: FloatArray, lengths: IntArray) -> IntArray | None:
     (``-?[1-9][0-9]*`` or ``0``), else ``None``."""
     if values.size == 0:
         return np.zeros(values.shape, dtype=np.int64)
+    values = np.ascontiguousarray(values)
     if not (np.abs(values) < _EXACT).all():
         return None
     ids = values.astype(np.int64)
@@ -315,7 +315,7 @@ def collect_bulk(data: bytes, bounds: Bounds) -> Collected | None:
     if ((marked[:-1] == 46) & (marked[1:] == 46)).any():
         return None
     inside_e = np.zeros(0, dtype=np.int64)
-    exponents = marks.count(b'e')
+    exponents = marks.count(b'e') if b'e' in marks else 0
     if exponents:
         if exponents <= 4096:
             at = [mapped.find(b'e')]
@@ -329,7 +329,7 @@ def collect_bulk(data: bytes, bounds: Bounds) -> Collected | None:
             return None
         signs += signed
         inside_e = fields.holding(found)
-    if marks.count(b'-') + marks.count(b'+') != signs:
+    if marks.count(b'-') + (marks.count(b'+') if b'+' in marks else 0) != signs:
         return None
     # every field but the heads of FIX lines (all spaces) is one number of the column
     fix_first = first[code == _NAMES.index('FIX')]

@@ -408,7 +408,9 @@ class PoseGraph:
                     f'expected poses of shape ({ids_arr.shape[0]}, {group.pose_width}), '
                     f'got {pose_arr.shape}'
                 )
-            bad = np.flatnonzero(~np.isfinite(pose_arr).all(axis=1))
+            bad = np.zeros(0, dtype=np.int64)
+            if not np.isfinite(pose_arr).all():
+                bad = np.flatnonzero(~np.isfinite(pose_arr).all(axis=1))
             if bad.size:
                 raise GraphError(f'vertex {int(ids_arr[bad[0]])}: pose is not finite')
             if group is Group.SE3:
@@ -440,7 +442,9 @@ class PoseGraph:
         if not information_checked:
             info = 0.5 * info + 0.5 * np.swapaxes(info, 1, 2)
         edges, info, reversed_info = merge_parallel_edges(index.astype(np.int64), info)
-        overflow = np.flatnonzero(~np.isfinite(info).all(axis=(1, 2)))
+        overflow = np.zeros(0, dtype=np.int64)
+        if not np.isfinite(info).all():
+            overflow = np.flatnonzero(~np.isfinite(info).all(axis=(1, 2)))
         if overflow.size:
             i, k = (int(v) for v in sorted_ids[edges[overflow[0]]])
             raise GraphError(f'merged information of the edges between {i} and {k} overflows')
