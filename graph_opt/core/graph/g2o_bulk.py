@@ -142,19 +142,20 @@ def _words(data: bytes, at: IntArray) -> np.ndarray:
 
 def _heads(data: bytes, at: IntArray, lengths: IntArray) -> IntArray:
     """Index in :data:`_NAMES` of the tag each field (offset ``at``, ``lengths``) spells, or -1."""
-    low, high = _words(data, at), _words(data, at + 8)
     code = np.full(at.size, -1, dtype=np.int64)
     for index, name in enumerate(_NAMES):
+        rows = np.flatnonzero(lengths == len(name))
+        if not rows.size:
+            continue
         key = name.encode('ascii').ljust(16, b'\0')
-        size = len(name)
-        match = lengths == size
-        for word, piece in ((low, key[:8]), (high, key[8:])):
-            used = min(max(size, 0), 8)
-            size -= 8
-            if used:
-                mask = np.uint64((1 << (8 * used)) - 1)
-                match &= (word & mask) == np.uint64(int.from_bytes(piece, 'little'))
-        code[match] = index
+        match = np.ones(rows.size, dtype=bool)
+        for offset in range(0, len(name), 8):
+            used = min(len(name) - offset, 8)
+            word = _words(data, at[rows] + offset)
+            if used < 8:
+                word &= np.uint64((1 << (8 * used)) - 1)
+            match &= word == np.uint64(int.from_bytes(key[offset : offset + 8], 'little'))
+        code[rows[match]] = index
     return code
 
 
