@@ -57,6 +57,8 @@ _TABLE = bytes(
 _NAMES = (*TAGS, 'FIX')
 #: Bytes scanned at once (bounds the temporaries of a scan).
 _CHUNK = 1 << 20
+#: Bytes handed to the Matrix Market reader per read.
+_READ = 1 << 20
 #: Ids are converted as float64, exact below this magnitude.
 _EXACT = 2**53
 #: ``10**k`` for ``k = 0..18``.
@@ -74,7 +76,9 @@ class _Column:
         if self._head:  # the first read: the header alone (a reader asks again for more)
             head, self._head = self._head, b''
             return head
-        return self._body.read(size)
+        # SciPy's reader asks for 1 KiB at a time and takes whatever a read returns: 1 MiB
+        # reads cost a thirtieth of the calls (12 ms of 75 on a 35 MB file)
+        return self._body.read(size if size < 0 else max(size, _READ))
 
 
 def _column(text: bytes, count: int) -> FloatArray | None:
@@ -219,7 +223,9 @@ class _Fields:
     def start(self, index: IntArray) -> IntArray:
         if self.starts is not None:
             return self.starts[index]
-        return np.where(index > 0, self.ends[np.maximum(index - 1, 0)] + 1, 0)
+        start = self.ends[index - 1] + 1  # index 0 wraps to the last end: set below
+        start[index == 0] = 0
+        return start
 
     def length(self, index: IntArray) -> IntArray:
         return self.ends[index] - self.start(index)
