@@ -96,7 +96,7 @@ def first_over(values: ArrayLike, bound: float) -> int | None:
     True
     """
     rows = np.asarray(values, dtype=np.float64)
-    if rows.size == 0 or not (np.abs(rows) > bound).any():
+    if rows.size == 0 or not ((rows > bound).any() or (rows < -bound).any()):
         return None
     over = np.flatnonzero((np.abs(rows.reshape(rows.shape[0], -1)) > bound).any(axis=1))
     return int(over[0]) if over.size else None

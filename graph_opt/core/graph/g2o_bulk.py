@@ -344,7 +344,8 @@ def collect_bulk(data: bytes, bounds: Bounds) -> Collected | None:
     if column is None or not np.isfinite(column).all():
         return None
     negative = np.flatnonzero(lead == ord('-'))
-    negative -= np.searchsorted(fix_first, negative)
+    if fix_first.size:
+        negative -= np.searchsorted(fix_first, negative)
     column[negative[column[negative] == 0.0]] = -0.0  # the converter drops a zero's sign
     return _table(column, code, first, counts[lines], fix_first, lines, fields, inside_e, bounds)
 
@@ -375,7 +376,9 @@ def _table(
             continue
         tag = TAGS[name]
         width, count = tag.tokens, 2 if tag.is_edge else 1
-        head = first[rows] - np.searchsorted(fix_first, first[rows])
+        head = first[rows]
+        if fix_first.size:
+            head = head - np.searchsorted(fix_first, head)
         if (np.diff(head) == width).all():
             table = column[head[0] : head[0] + rows.size * width].reshape(-1, width)
         else:
