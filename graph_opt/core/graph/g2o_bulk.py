@@ -21,9 +21,11 @@ vectorised passes over the bytes that every field is what the line-by-line reade
   :data:`~graph_opt.core.base.limits.MAX_LINE_BYTES`.
 
 When any check fails it returns ``None``: the block reader of
-:mod:`graph_opt.core.graph.g2o_fast` (uppercase ``E`` exponents, leading zeros in ids, a
-leading ``+``) and then the line-by-line reader run, which names the offending line. Comments
-are blanked first; ``\\r\\n`` line ends are read as ``\\n``.
+:mod:`graph_opt.core.graph.g2o_fast` runs (it takes upper-case ``E`` exponents, ids with
+leading zeros or ``-0`` and ids beyond ``2**53``), then the line-by-line reader, which names
+the offending line. Comments are blanked first; ``\\r\\n`` line ends are read as ``\\n``.
+The converter runs on one thread and is fed by SciPy's private cursor functions (SciPy is
+pinned); another SciPy without them gets the public :func:`scipy.io.mmread`.
 """
 
 from __future__ import annotations
