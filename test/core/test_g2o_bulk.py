@@ -258,3 +258,14 @@ def test_words_read_eight_bytes_at_any_offset() -> None:
         at = np.arange(len(data) + 1)
         expected = [int.from_bytes(data[a : a + 8].ljust(8, b'\0'), 'little') for a in at]
         assert _words(data, at).tolist() == expected
+
+
+def test_the_public_matrix_market_reader_gives_the_same_column() -> None:
+    """The public :func:`scipy.io.mmread` (the bulk path's fallback) reads the same column."""
+    from graph_opt.core.graph.g2o_bulk import _column
+
+    text = b'1.5\n-0.0\n\n   2\n1e-05\n7\n'
+    private, public = _column(text, 5), _column(text, 5, private=False)
+    assert private is not None and public is not None
+    assert np.array_equal(private, public) and private.tolist() == [1.5, 0.0, 2.0, 1e-05, 7.0]
+    assert _column(text, 6) is None and _column(text, 6, private=False) is None

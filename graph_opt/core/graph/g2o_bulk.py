@@ -83,24 +83,29 @@ class _Column:
         return self._body.read(size if size < 0 else max(size, _READ))
 
 
-def _column(text: bytes, count: int) -> FloatArray | None:
+def _column(text: bytes, count: int, *, private: bool = True) -> FloatArray | None:
     """The ``count`` numbers of ``text`` (one per line, blank lines skipped), or ``None``.
 
     SciPy's Matrix Market reader on one thread (on a shared 2-core machine a second thread
-    only contends: measured slower in wall and CPU time at load 5-8).
+    only contends: measured slower in wall and CPU time at load 2-8), through its private
+    cursor functions; ``private=False``, or a SciPy without them: :func:`scipy.io.mmread`,
+    on SciPy's own thread count.
     """
     head = b'%%%%MatrixMarket matrix array real general\n%d 1\n' % count
     stream = _Column(head, text)
     try:
-        try:
-            from scipy.io._fast_matrix_market import _get_read_cursor, _read_body_array
-        except ImportError:  # another SciPy: its public reader, on its own threads
+        if private:
+            try:
+                from scipy.io._fast_matrix_market import _get_read_cursor, _read_body_array
+            except ImportError:
+                private = False
+        if private:
+            cursor, _ = _get_read_cursor(stream, 1)
+            values = _read_body_array(cursor)
+        else:
             from scipy.io import mmread
 
             values = mmread(stream)
-        else:
-            cursor, _ = _get_read_cursor(stream, 1)
-            values = _read_body_array(cursor)
     except (ValueError, OverflowError, RuntimeError):
         return None
     return np.asarray(values, dtype=np.float64).reshape(-1)
