@@ -206,6 +206,7 @@ def measure(name: str, args: argparse.Namespace) -> dict[str, Any]:
 
     from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
     from graph_opt.core.information import edge_weights
+    from graph_opt.core.scoring.candidate_geometry import extension_batch
     from graph_opt.core.scoring.candidates import Utility, best_candidate
 
     graph, model, paths = setup(name, args.candidates)
@@ -231,6 +232,9 @@ def measure(name: str, args: argparse.Namespace) -> dict[str, Any]:
 
     peer_prepare = _median_seconds(lambda: PeerScorer(graph, model), args.repeat)
     peer = PeerScorer(graph, model)
+    geometry = _median_seconds(
+        lambda: extension_batch(graph, paths, model, peer.index), args.repeat
+    )
     peer_gains = peer.gains(paths)
     peer_batch = _median_seconds(lambda: peer.gains(paths), args.repeat)
 
@@ -259,6 +263,7 @@ def measure(name: str, args: argparse.Namespace) -> dict[str, Any]:
             'cold_batch': cold_batch,
             'peer_prepare': peer_prepare,
             'peer_batch': peer_batch,
+            'geometry': geometry,
             'rebuild_batch': statistics.median(rebuild_times) * len(paths),
         },
         'rebuild_candidates': count,
@@ -285,8 +290,8 @@ def table(rows: list[dict[str, Any]]) -> str:
         '| graph | n | unit: fastest factorization + log det | graph_opt prepared batch '
         '| strong peer batch | peer / graph_opt | graph_opt cold (prepare + batch) '
         '| peer prepare + batch | peer / graph_opt | rebuild peer batch '
-        '| D gains: peer, rebuild vs graph_opt | best equal | load |',
-        '|---|---|---|---|---|---|---|---|---|---|---|---|---|',
+        '| D gains: peer, rebuild vs graph_opt | best equal | batch geometry (both) | load |',
+        '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|',
     ]
     for r in rows:
         s, unit = r['seconds'], r['unit']['unit_seconds']
@@ -302,6 +307,7 @@ def table(rows: list[dict[str, Any]]) -> str:
             f'| {_u(s["rebuild_batch"], unit)} (of {r["rebuild_candidates"]}) '
             f'| {d["peer"]:.0e}, {d["rebuild"]:.0e} '
             f'| {r["best"]["graph_opt"] == r["best"]["peer"]} '
+            f'| {_u(s["geometry"], unit)} '
             f'| {r["load_after"][0]:.1f} |'
         )
     lines += [
