@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import g2o_cases
 import numpy as np
 import pytest
+from g2o_cases import SE3, E, V
 from graphs import DATA
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -24,13 +26,6 @@ from graph_opt.core.graph.pose_graph import (
     vertex_indices,
 )
 from graph_opt.core.information.synthetic import grid_world, random_walk_world
-
-V = 'VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n'
-E = 'EDGE_SE2 0 1 1 0 0 10 0 0 10 0 100\n'
-SE3 = (
-    'VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nVERTEX_SE3:QUAT 1 1 0 0 0 0 0 1\n'
-    'EDGE_SE3:QUAT 0 1 1 0 0 0 0 0 1 ' + ' '.join(['1', '0', '0', '0', '0', '0'] * 3 + ['1'] * 3)
-)
 
 
 def assert_same(fast: Collected, slow: Collected) -> None:
@@ -56,14 +51,7 @@ def test_bulk_path_reads_bundled_datasets_as_the_line_reader(path: Path) -> None
 
 
 PLAIN = {
-    'comments and blank lines': f'# head\n\n{V}\n# mid\n{E}# tail',
-    'trailing comments': 'VERTEX_SE2 0 0 0 0 # a\nVERTEX_SE2 1 1 0 0#b\n' + E,
-    'CRLF and tabs': (V + E).replace('\n', '\r\n').replace(' ', '\t'),
-    'interleaved, FIX': 'VERTEX_SE2 5 0 0 0\n' + E.replace('0 1', '5 9') + 'FIX 9 5\n'
-    'VERTEX_SE2 9 1 0 0\nFIX 9\n',
-    'edges only': E + E.replace('0 1', '1 2'),
-    'tag in a comment': V + '# EDGE_SE2 lines follow\n' + E,
-    'SE3': SE3,
+    **g2o_cases.PLAIN,
     'SE3 with FIX, no final line end': SE3.replace('\n', '\nFIX 1\n', 1),
     'leading space, blank line of spaces': ' ' + V + '  \n' + E,
     'trailing and double spaces, form feed': V.replace(' ', '  ') + E.replace('\n', ' \x0c\n'),

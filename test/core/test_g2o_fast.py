@@ -4,8 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import g2o_cases
 import numpy as np
 import pytest
+from g2o_cases import E, V
 from graphs import DATA
 
 from graph_opt.commands.entry_points import main
@@ -16,9 +18,6 @@ from graph_opt.core.graph.g2o_writer import format_g2o, write_g2o
 from graph_opt.core.graph.io import _collect, parse_g2o, parse_g2o_file, read_g2o_file
 from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.core.information.synthetic import chain_graph, grid_world, random_walk_world
-
-V = 'VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n'
-E = 'EDGE_SE2 0 1 1 0 0 10 0 0 10 0 100\n'
 
 
 def assert_same(fast: Collected, slow: Collected) -> None:
@@ -46,15 +45,7 @@ def test_fast_path_reads_bundled_datasets_as_the_line_reader(name: str) -> None:
 
 
 PLAIN = {
-    'comments and blank lines': f'# head\n\n{V}\n# mid\n{E}# tail',
-    'trailing comments': 'VERTEX_SE2 0 0 0 0 # a\nVERTEX_SE2 1 1 0 0#b\n' + E,
-    'CRLF and tabs': (V + E).replace('\n', '\r\n').replace(' ', '\t'),
-    'interleaved, FIX': 'VERTEX_SE2 5 0 0 0\n' + E.replace('0 1', '5 9') + 'FIX 9 5\n'
-    'VERTEX_SE2 9 1 0 0\nFIX 9\n',
-    'edges only': E + E.replace('0 1', '1 2'),
-    'tag in a comment': V + '# EDGE_SE2 lines follow\n' + E,
-    'SE3': 'VERTEX_SE3:QUAT 0 0 0 0 0 0 0 1\nVERTEX_SE3:QUAT 1 1 0 0 0 0 0 1\n'
-    'EDGE_SE3:QUAT 0 1 1 0 0 0 0 0 1 ' + ' '.join(['1', '0', '0', '0', '0', '0'] * 3 + ['1'] * 3),
+    **g2o_cases.PLAIN,
     'exponents, signs, leading zeros': 'VERTEX_SE2 -0 1e+00 -2.5E-3 .5\nVERTEX_SE2 007 5. 0 0\n',
 }
 
