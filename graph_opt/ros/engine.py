@@ -380,7 +380,9 @@ class UtilityEngine:
                 # is then known good, and the rejection is counted on the edges topic.
                 for row, reason in information_problems(edges.information)[:1]:
                     raise MessageError(topic, 'data', f'row {row}: {reason}')
-                self._edges = edges
+                # Symmetrised once here as PoseGraph.from_arrays would, so pairing skips both.
+                info = edges.information
+                self._edges = replace(edges, information=0.5 * info + 0.5 * info.swapaxes(1, 2))
                 self._edges_count += 1
                 result = self._pair(kind, topic, received)
                 return replace(
@@ -472,7 +474,9 @@ class UtilityEngine:
                 unpaired=True,
             )
         self._paired = (self._vertices_count, self._edges_count)
-        graph = conversions.graph_from_tables(self._vertices, self._edges, topic)
+        graph = conversions.graph_from_tables(
+            self._vertices, self._edges, topic, information_checked=True
+        )
         return self._set_graph(kind, topic, graph, received)
 
     def _set_graph(

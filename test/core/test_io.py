@@ -544,3 +544,36 @@ def test_repair_information_flag_of_the_reader(tmp_path: Path) -> None:
     clean = read_g2o_file(_write(tmp_path, LOOP_SE2, 'clean.g2o'), repair_information=True)
     assert clean.repaired_edges == 0 and clean.smallest_eigenvalue == 0.0
     np.testing.assert_array_equal(clean.graph.information, parse_g2o(LOOP_SE2).information)
+
+
+def test_information_problems_follow_the_documented_rule_matrix_by_matrix() -> None:
+    """The stacked check against the rule of :func:`information_problems` applied to each
+    matrix alone (scaled by its largest entry, symmetric to the tolerance, smallest eigenvalue
+    of the symmetric part at least ``-tol max(1 / scale, lambda_max)``)."""
+    from graph_opt.core.graph.pose_graph import PSD_TOLERANCE, information_problems
+
+    rng = np.random.default_rng(11)
+    for dof in (3, 6):
+        g = rng.standard_normal((300, dof, dof)) * np.exp(rng.uniform(-30, 30, (300, 1, 1)))
+        info = g @ np.swapaxes(g, 1, 2)
+        info[::7] -= np.abs(info[::7]).max(axis=(1, 2))[:, None, None] * np.eye(dof)
+        info[1::11, 0, 1] += 1e-3 * np.abs(info[1::11]).max(axis=(1, 2))  # not symmetric
+        info[2::13, 1, 1] = np.nan
+        info[3::17] = np.diag(rng.uniform(0.0, 1.0, dof))
+        info[4::19] = 1e307 * np.ones((dof, dof))  # PSD of rank one, near the float limit
+        want = []
+        for j, a in enumerate(info):
+            if not np.isfinite(a).all():
+                want.append((j, 'information is not finite'))
+                continue
+            scale = np.abs(a).max() or 1.0
+            unit = a / scale
+            if np.abs(unit - unit.T).max() > PSD_TOLERANCE:
+                want.append((j, 'information is not symmetric'))
+                continue
+            eig = np.linalg.eigvalsh(0.5 * (unit + unit.T))
+            if eig[0] < -PSD_TOLERANCE * max(1.0 / scale, eig[-1]):
+                want.append((j, 'not PSD'))
+        found = information_problems(info)
+        got = [(j, 'not PSD' if 'semi-definite' in r else r) for j, r in found]
+        assert got == want and got

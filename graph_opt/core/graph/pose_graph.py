@@ -150,23 +150,37 @@ class _InformationChecks:
 
 
 def _check_information(information: FloatArray) -> _InformationChecks:
-    finite: NDArray[np.bool_] = np.asarray(np.isfinite(information).all(axis=(1, 2)))
-    safe = np.where(finite[:, None, None], information, 0.0)
-    scale = np.abs(safe).max(axis=(1, 2))
+    # Entry-major (l*l, m): each step is one vectorised operation over all matrices, where
+    # reductions over the small trailing axes of (m, l, l) cost most of the time. The sums run
+    # over the columns in order, as numpy sums a short row, so the values are the same.
+    m, dof = information.shape[0], information.shape[-1]
+    flat = np.ascontiguousarray(information.reshape(m, dof * dof).T)
+    finite: NDArray[np.bool_] = np.asarray(np.isfinite(flat).all(axis=0))
+    safe = flat if finite.all() else np.where(finite, flat, 0.0)
+    scale = np.abs(safe).max(axis=0) if m else np.zeros(0)
     scale = np.where(scale > 0.0, scale, 1.0)
-    unit = safe / scale[:, None, None]
-    asym = np.abs(unit - np.swapaxes(unit, 1, 2)).max(axis=(1, 2))
+    unit = safe / scale
+    mirror = np.arange(dof * dof).reshape(dof, dof).T.ravel()
+    asym = np.zeros(m)
+    for r in range(dof):
+        for c in range(r + 1, dof):
+            np.maximum(asym, np.abs(unit[r * dof + c] - unit[c * dof + r]), out=asym)
     symmetric = finite & (asym <= PSD_TOLERANCE)
-    sym = 0.5 * (unit + np.swapaxes(unit, 1, 2))
+    sym = 0.5 * (unit + unit[mirror])
     # Gershgorin: a diagonal entry at least its row's off-diagonal sum in every row is PSD;
     # eigenvalues are computed only for the others (most information matrices are certified).
-    diagonal = np.diagonal(sym, axis1=1, axis2=2)
-    lower = (2.0 * diagonal - np.abs(sym).sum(axis=2)).min(axis=1)
+    magnitude = np.abs(sym)
+    lower = np.full(m, np.inf)
+    for r in range(dof):
+        total = magnitude[r * dof].copy()
+        for c in range(1, dof):
+            total += magnitude[r * dof + c]
+        np.minimum(lower, 2.0 * sym[r * dof + r] - total, out=lower)
     psd = lower >= 0.0
     low = lower.copy()
     rest = np.flatnonzero(~psd)
     if rest.size:
-        eig = np.linalg.eigvalsh(sym[rest])
+        eig = np.linalg.eigvalsh(sym[:, rest].T.reshape(-1, dof, dof))
         with np.errstate(over='ignore'):
             floor = np.maximum(1.0 / scale[rest], eig[:, -1])
         psd[rest] = eig[:, 0] >= -PSD_TOLERANCE * floor

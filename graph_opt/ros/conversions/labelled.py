@@ -187,9 +187,14 @@ def pairing_problem(vertices: VertexTable, edges: EdgeTable) -> str | None:
 
 
 def graph_from_tables(
-    vertices: VertexTable, edges: EdgeTable, topic: str = 'pose_graph/edges'
+    vertices: VertexTable,
+    edges: EdgeTable,
+    topic: str = 'pose_graph/edges',
+    information_checked: bool = False,
 ) -> PoseGraph:
-    """The pose graph of a paired vertices and edges message (see :func:`pairing_problem`).
+    """The pose graph of a paired vertices and edges message (see :func:`pairing_problem`);
+    ``information_checked``: the edges' information was checked with
+    :func:`~graph_opt.core.graph.pose_graph.information_problems` and symmetrised already.
 
     Raises
     ------
@@ -201,5 +206,11 @@ def graph_from_tables(
     if problem is not None:
         raise MessageError(topic, 'data', problem)
     return build_graph(
-        topic, vertices.group, vertices.ids, vertices.poses, edges.edge_ids, edges.information
+        topic,
+        vertices.group,
+        vertices.ids,
+        vertices.poses,
+        edges.edge_ids,
+        edges.information,
+        information_checked=information_checked,
     )

@@ -209,10 +209,14 @@ def build_graph(
     edge_ids: Any,
     information: Any,
     field_name: str = 'data',
+    information_checked: bool = False,
 ) -> PoseGraph:
-    """:meth:`PoseGraph.from_arrays`, its errors as :class:`MessageError` on ``field_name``."""
+    """:meth:`PoseGraph.from_arrays`, its errors as :class:`MessageError` on ``field_name``
+    (``information_checked``: as there, the caller checked and symmetrised ``information``)."""
     try:
-        return PoseGraph.from_arrays(group, ids, poses, edge_ids, information)
+        return PoseGraph.from_arrays(
+            group, ids, poses, edge_ids, information, information_checked=information_checked
+        )
     except GraphError as exc:
         raise MessageError(topic, field_name, str(exc)) from None
 
