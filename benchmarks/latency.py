@@ -4,7 +4,8 @@ Starts the installed ``utility_server`` (with ``config/utility_server.yaml``) as
 on a private ROS domain over loopback, publishes a batch of candidates from the latest vertex,
 then republishes the pose graph (``pose_graph/vertices`` + ``pose_graph/edges``) repeatedly and
 times each update from the moment it is published to the moment its ``candidate_utilities``
-message arrives. For comparison it also times the core's scoring alone, in this process. Run
+message arrives. For comparison it also times the core's scoring alone and the server engine's
+conversion of the last update's messages into its graph ("convert"), in this process. Run
 from the repository root:
 
     .venv/bin/python benchmarks/latency.py [GRAPH ...] [--candidates 20] [--repeat 20]
@@ -143,6 +144,7 @@ def measure(
         start = time.perf_counter()
         settings.score(graph, paths)
         scoring.append(time.perf_counter() - start)
+    conversion = conversion_seconds(settings, bench.types, *updates[-1])
     return {
         'graph': name,
         'nodes': graph.node_count,
@@ -161,7 +163,26 @@ def measure(
         'server_scoring_s': server_scoring,
         'server_scoring_median_s': statistics.median(server_scoring),
         'scoring_in_process_median_s': statistics.median(scoring),
+        'conversion_in_process_median_s': conversion,
     }
+
+
+def conversion_seconds(settings: Any, types: Any, vertices: Any, edges: Any) -> float:
+    """Median seconds of the server's engine turning a deserialized vertices and edges message
+    into its validated graph (the messages round-tripped through their serialization)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from graph_opt.ros.engine import InputKind, UtilityEngine
+
+    parsed = [deserialize_message(serialize_message(m), type(m)) for m in (vertices, edges)]
+    engine = UtilityEngine(settings, types)
+    times = []
+    for _ in range(7):
+        start = time.perf_counter()
+        engine.handle(InputKind.VERTICES, 'pose_graph/vertices', parsed[0])
+        engine.handle(InputKind.EDGES, 'pose_graph/edges', parsed[1])
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
 
 
 def compare_profiles(args: argparse.Namespace) -> None:
@@ -240,7 +261,7 @@ def main() -> None:
     args.json.write_text(json.dumps(report, indent=2) + '\n')
     print(
         f'{"graph":<12}{"nodes":>7}{"edges":>7}{"cand.":>6}{"median":>10}{"p90":>10}'
-        f'{"max":>10}{"received":>10}{"scoring":>10}'
+        f'{"max":>10}{"received":>10}{"scoring":>10}{"convert":>10}'
     )
     for r in results:
         print(
@@ -249,6 +270,7 @@ def main() -> None:
             f'{1e3 * r["latency_max_s"]:>8.1f}ms'
             f'{1e3 * r["graph_received_after_median_s"]:>8.1f}ms'
             f'{1e3 * r["server_scoring_median_s"]:>8.1f}ms'
+            f'{1e3 * r["conversion_in_process_median_s"]:>8.1f}ms'
         )
     print(f'wrote {args.json}')
 
