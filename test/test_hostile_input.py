@@ -132,6 +132,28 @@ def test_finite_but_huge_values_are_refused_naming_the_line(
         parse_g2o(text)
 
 
+@pytest.mark.parametrize('tiny', ['1e-101', '1e-200', '1e-310', '5e-324'])
+def test_information_too_small_to_invert_is_refused_naming_the_line(tiny: str) -> None:
+    # a positive diagonal entry whose inverse squared overflows: one line, not a LinAlgError
+    with pytest.raises(ParseError, match=r'<string>:3: information diagonal entry .* is below'):
+        parse_g2o(two_vertices(f'EDGE_SE2 0 1 1 0 0 100 0 0 100 0 {tiny}'))
+    with pytest.raises(GraphError, match='below MIN_INFORMATION_DIAGONAL'):
+        PoseGraph.from_arrays(
+            Group.SE2, [0, 1], [[0, 0, 0], [1, 0, 0]], [[0, 1]], [np.eye(3) * float(tiny)]
+        )
+
+
+def test_information_at_the_floor_or_zero_is_answered(tmp_path: Path) -> None:
+    chain = [f'VERTEX_SE2 {i} {i} 0 0' for i in range(4)]
+    chain += [f'EDGE_SE2 {i} {i + 1} 1 0 0 1e-100 0 0 1e-100 0 1e-100' for i in range(3)]
+    path = tmp_path / 'faint.g2o'
+    path.write_text('\n'.join(chain) + '\n')
+    assert main(['criteria', str(path), '--json']) == 0
+    for info in ('1e-100 0 0 1e-100 0 1e-100', '0 0 0 0 0 0'):
+        edge = f'EDGE_SE2 0 1 1 0 0 {info}'
+        assert parse_g2o(two_vertices(edge)).edge_count == 1
+
+
 def test_chained_poses_beyond_the_bound_are_refused() -> None:
     edges = '\n'.join(f'EDGE_SE2 {i} {i + 1} 6e6 0 0 1 0 0 1 0 1' for i in range(3)) + '\n'
     with pytest.raises(ParseError, match='chained from the edges: coordinate'):
@@ -248,6 +270,9 @@ def test_weights_spanning_beyond_trust_are_refused() -> None:
         (b'node_spacing: 1\n\xff\n', ':2: not UTF-8 text'),
         (b'odometry_information_se2: [1e50, 1, 1]\n', 'exceeds max_information'),
         (b'loop_closure_information_se2: [[1, 2], 3, 4]\n', 'got [1, 2] in it'),
+        (b'max_candidates: 1' + b'0' * 400 + b'\n', '401-digit integer is beyond the float'),
+        (b'max_candidates: 5\nmax_candidate: 6\n', "(unknown: 'max_candidate')"),
+        (b'odometry_information_se2: [1, 1, 1' + b'0' * 320 + b']\n', 'beyond the float range'),
     ],
 )
 def test_parameter_files_of_the_wrong_shape_are_one_line(

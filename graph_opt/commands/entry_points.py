@@ -105,7 +105,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             _flush_stdout()
             return code
         except GraphOptError as exc:
-            print(f'{command}: error: {one_line(str(exc))}', file=sys.stderr)
+            prefix = f'{command}: error: '
+            print(prefix + one_line(str(exc), 400 - len(prefix)), file=sys.stderr)
             return EXIT_INPUT_ERROR
     except BrokenPipeError:
         # The reader went away (`| head`, `| true`): stop quietly, as Python's documentation
@@ -114,7 +115,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_INPUT_ERROR
     except OSError as exc:
         if exc.errno not in _FULL:
-            raise
+            if exc.filename is None:
+                raise
+            # a path given on the command line that the system refuses (a name too long,
+            # a loop of links, ...): one line naming it, as for a file that cannot be read
+            prefix = f'{command}: error: '
+            print(prefix + one_line(f'{exc.filename}: {exc.strerror}', 400 - len(prefix)),
+                  file=sys.stderr)  # fmt: skip
+            return EXIT_INPUT_ERROR
         _discard_stdout()
         print(f'{command}: error: cannot write the output: {exc.strerror}', file=sys.stderr)
         return EXIT_INPUT_ERROR

@@ -107,8 +107,9 @@ def read_candidates(
         For an unreadable or non-UTF-8 file, a row of the wrong width, a field over 131,072
         characters (the csv module's limit), a coordinate that is not an ASCII decimal number,
         not finite or beyond ``bounds``, a candidate mixing 2-D and 3-D points, more candidates
-        or points than ``limits``, naming the file, the line and the candidate; for a file with
-        no candidates.
+        or points than ``limits``, a candidate of one point or of zero length (named at its
+        first row), naming the file, the line and the candidate; for a file with no
+        candidates.
     """
     import io
 
@@ -116,6 +117,7 @@ def read_candidates(
 
     limits = limits if limits is not None else Limits()
     points: dict[str, list[list[float]]] = {}
+    first_line: dict[str, int] = {}
     source = str(path)
     try:
         text = decode_text(path.read_bytes(), source)
@@ -131,7 +133,9 @@ def read_candidates(
         except csv.Error as exc:
             raise ParseError(source, reader.line_num, f'not CSV: {exc}') from None
         line = reader.line_num
-        cells = [cell.strip() for cell in row]
+        # ASCII spaces and tabs only: a no-break space or a line break inside a quoted cell
+        # is not part of an ASCII decimal number
+        cells = [cell.strip(' \t') for cell in row]
         if not cells or not any(cells) or cells[0].startswith('#'):
             continue
         header, first = first and _is_header(cells), False
@@ -157,6 +161,7 @@ def read_candidates(
                     source, line, f'{who}: more than max_candidates {limits.max_candidates}'
                 )
             rows = points[name] = []
+            first_line[name] = line
         elif len(rows[0]) != len(coordinates):
             raise ParseError(source, line, f'{who} mixes 2-D and 3-D points')
         most = limits.max_points_per_candidate
@@ -165,7 +170,17 @@ def read_candidates(
         rows.append(coordinates)
     if not points:
         raise ParseError(source, None, 'no candidates')
-    return list(points), [np.array(rows, dtype=np.float64) for rows in points.values()]
+    paths = [np.array(rows, dtype=np.float64) for rows in points.values()]
+    for name, path_points in zip(points, paths, strict=True):
+        # the node's checks of a candidate (at least two points, not all in one place)
+        who = f'candidate {quoted(name, 40)}'
+        if path_points.shape[0] < 2:
+            reason = f'a candidate needs at least two points, got {path_points.shape[0]}'
+            raise ParseError(source, first_line[name], f'{who}: {reason}')
+        if not (np.diff(path_points, axis=0) != 0.0).any():
+            reason = 'zero length (all its points coincide)'
+            raise ParseError(source, first_line[name], f'{who}: {reason}')
+    return list(points), paths
 
 
 def _shown(cells: list[str]) -> str:

@@ -7,11 +7,13 @@ Each check refuses with one :class:`~graph_opt.core.base.errors.BagError` line n
 
 from __future__ import annotations
 
+import sqlite3
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 from graph_opt.core.base.errors import BagError, ParseError
+from graph_opt.core.base.text import quoted
 from graph_opt.replay.limits import (
     DEFAULT_READ_LIMITS,
     STEP,
@@ -38,11 +40,76 @@ def check_metadata(path: Path) -> None:
         problem = str(exc)
     else:
         if isinstance(document, dict) and 'rosbag2_bagfile_information' in document:
+            listed = _listed_files(document)
+            twice = sorted({name for name in listed if listed.count(name) > 1})
+            if twice:
+                raise BagError(
+                    f'{metadata}: relative_file_paths lists {quoted(twice[0], 80)} '
+                    f'{listed.count(twice[0])} times (its messages would be replayed as many)'
+                )
             return
         problem = f'{metadata}: no rosbag2_bagfile_information'
     storage = sorted(p.name for p in path.iterdir() if p.suffix in ('.mcap', '.db3'))
     hint = f'; replay the storage file itself ({storage[0]})' if storage else ''
     raise BagError(f'{problem}{hint}')
+
+
+def _listed_files(document: dict[str, Any]) -> list[str]:
+    """The storage files ``metadata.yaml`` lists (``relative_file_paths``), as strings."""
+    info = document.get('rosbag2_bagfile_information')
+    paths = info.get('relative_file_paths') if isinstance(info, dict) else None
+    return [str(p) for p in paths] if isinstance(paths, list) else []
+
+
+def unlisted_storage(path: Path) -> list[str]:
+    """Notes naming each storage file (``.mcap``, ``.db3``, compressed or not) in the bag
+    directory ``path`` that its ``metadata.yaml`` does not list: rosbag2 reads only the
+    listed ones, so these messages are not replayed, and the note says so."""
+    metadata = path / 'metadata.yaml'
+    if not metadata.is_file():
+        return []
+    document = load_yaml(metadata)
+    if not isinstance(document, dict):
+        return []
+    listed = {Path(name).name for name in _listed_files(document)}
+    storage = sorted(
+        p.name
+        for p in path.iterdir()
+        if p.is_file() and any(p.name.endswith(s) for s in _STORAGE_SUFFIXES)
+    )
+    return [
+        f'{path / name}: a storage file metadata.yaml does not list: not replayed'
+        for name in storage
+        if name not in listed
+    ]
+
+
+_STORAGE_SUFFIXES = ('.mcap', '.db3', '.mcap.zstd', '.db3.zstd', '.mcap.lz4', '.db3.lz4')
+
+
+def sqlite3_orphans(path: Path) -> list[str]:
+    """Notes naming each sqlite3 storage of the bag ``path`` (a ``.db3`` or a directory) with
+    message rows whose ``topic_id`` names no row of ``topics``: rosbag2 (and rosbags) skip
+    them, so the note counts them. A storage that cannot be queried gives no note (reading it
+    says what is wrong)."""
+    files = [path] if path.is_file() else sorted(path.glob('*.db3')) if path.is_dir() else []
+    notes = []
+    for storage in files:
+        if storage.suffix != '.db3':
+            continue
+        try:
+            db = sqlite3.connect(f'file:{storage}?mode=ro', uri=True)
+            try:
+                (orphans,) = db.execute(
+                    'SELECT COUNT(*) FROM messages WHERE topic_id NOT IN (SELECT id FROM topics)'
+                ).fetchone()
+            finally:
+                db.close()
+        except sqlite3.Error:
+            continue
+        if orphans:
+            notes.append(f'{storage}: {orphans} messages of undefined topics (topic_id) not read')
+    return notes
 
 
 def check_definitions(path: Path, channels: Iterable[SalvagedChannel]) -> None:

@@ -25,7 +25,9 @@ from graph_opt.replay.bag_checks import (
     check_metadata,
     compression_mode,
     count_differences,
+    sqlite3_orphans,
     storage_differences,
+    unlisted_storage,
 )
 from graph_opt.replay.limits import DEFAULT_READ_LIMITS, BagLimitError, ReadLimits
 from graph_opt.replay.mcap_salvage import Salvage
@@ -257,6 +259,11 @@ class BagReader:
         )
         notes: list[str] = []
         check_metadata(self.path)
+        if not (self.path.is_dir() or self.path.is_file()):
+            raise BagError(f'{self.path}: not a bag directory or a storage file')
+        if self.path.is_dir():
+            notes.extend(unlisted_storage(self.path))
+        notes.extend(sqlite3_orphans(self.path))
         if self.path.is_dir() and _storage_of(self.path) == 'sqlite3':
             check_compressed_sqlite3(self.path, compression_mode(self.path), self.limits)
         self._check_mcap()

@@ -19,6 +19,7 @@ from numpy.typing import ArrayLike
 from graph_opt.core.base.errors import GraphError
 from graph_opt.core.base.kiefer import Criterion, Spectrum
 from graph_opt.core.base.limits import Bounds, information_problem
+from graph_opt.core.base.text import quoted
 from graph_opt.core.graph.pose_graph import FloatArray, Group, PoseGraph, information_problems
 from graph_opt.core.information.fim import Frame
 from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
@@ -144,6 +145,16 @@ def _shown(value: object) -> str:
     return text if len(text) <= 60 else text[:57] + '...'
 
 
+def _as_float(name: str, value: float | np.number) -> float:
+    """``float(value)``; an integer beyond the float range (over 308 digits) is a ValueError
+    naming the parameter (not an OverflowError)."""
+    try:
+        return float(value)
+    except OverflowError:
+        digits = len(str(abs(int(value))))
+        raise ValueError(f'{name}: {digits}-digit integer is beyond the float range') from None
+
+
 class _Values:
     """Typed reads of raw parameter values; a wrong type is a ValueError naming the parameter."""
 
@@ -157,7 +168,7 @@ class _Values:
         value = self.values[name]
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f'{name}: expected a number, got {_shown(value)}')
-        return float(value)
+        return _as_float(name, value)
 
     def integer(self, name: str) -> int:
         value = self.values[name]
@@ -194,7 +205,7 @@ class _Values:
         for v in value:
             if isinstance(v, bool | np.bool_) or not isinstance(v, int | float | np.number):
                 raise ValueError(f'{name}: expected a list of numbers, got {_shown(v)} in it')
-            numbers.append(float(v))
+            numbers.append(_as_float(name, v))
         return numbers
 
     def choice(self, name: str, parse: Callable[[str], E]) -> E:
@@ -370,8 +381,12 @@ def parameters_from_yaml(path: str | Path) -> dict[str, ParameterValue]:
         if all(isinstance(k, str) and k in PARAMETER_NAMES for k in document):
             values = document
         else:
+            unknown = sorted(quoted(str(k), 40) for k in document if k not in PARAMETER_NAMES)
             raise ParseError(
-                source, None, "no '/**' or 'utility_server' entry with ros__parameters"
+                source,
+                None,
+                "no '/**' or 'utility_server' entry with ros__parameters, nor a mapping of "
+                f'parameter names (unknown: {", ".join(unknown[:5])})',
             )
     assert isinstance(values, dict)
     unknown = sorted(str(k)[:60] for k in values if k not in PARAMETER_NAMES)

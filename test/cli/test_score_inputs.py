@@ -8,10 +8,12 @@ candidate, or the option), the offending text quoted to at most about 80 charact
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from graph_opt.commands.entry_points import main
@@ -64,6 +66,30 @@ def test_only_the_first_row_can_be_a_header(tmp_path: Path) -> None:
 def test_coordinates_are_ascii_decimal_numbers(tmp_path: Path, digit: str) -> None:
     text = refusal(tmp_path, f'1,0,0\n1,{digit},0\n')
     assert "c.csv:2: candidate '1': not an ASCII decimal number" in text, text
+
+
+@pytest.mark.parametrize('cell', ['\u00a05', '5\u2028', '"5\n"', '\u30005'])
+def test_only_ascii_spaces_surround_a_coordinate(tmp_path: Path, cell: str) -> None:
+    text = refusal(tmp_path, f'id,x,y\n0,0,0\n0,{cell},1\n')
+    assert re.search(r"c\.csv:[34]: candidate '0': not an ASCII decimal number", text), text
+    path = tmp_path / 'spaced.csv'
+    path.write_text('id,x,y\n0, 0 ,\t0\n0,  5\t,1\n')
+    np.testing.assert_allclose(read_candidates(path)[1][0], [[0.0, 0.0], [5.0, 1.0]])
+
+
+@pytest.mark.parametrize(
+    ('rows', 'reason'),
+    [
+        ('0,5,1\n1,3,0\n0,6,1\n', 'a candidate needs at least two points, got 1'),
+        ('0,5,1\n1,3,0\n1,3.0,0\n0,6,1\n1,3,0.0\n', 'zero length'),
+    ],
+    ids=['one point', 'zero length'],
+)
+def test_a_degenerate_candidate_is_refused_at_its_first_row(
+    tmp_path: Path, rows: str, reason: str
+) -> None:
+    text = refusal(tmp_path, 'id,x,y\n' + rows)
+    assert text.split('c.csv:', 1)[1].startswith(f"3: candidate '1': {reason}"), text
 
 
 def test_the_nodes_limits_apply_row_by_row(tmp_path: Path) -> None:

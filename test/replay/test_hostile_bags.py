@@ -493,3 +493,65 @@ def test_a_changed_byte_in_the_summary_is_read_around_or_one_line(tmp_path: Path
             assert '\n' not in str(exc)
             outcomes['refused'] += 1
     assert outcomes['read'] > 0
+
+
+# ------------------------------------------------------------ storage files metadata lists
+
+
+def test_a_storage_file_listed_twice_is_refused(tmp_path: Path) -> None:
+    bag = edited(tmp_path, '  - mitb_growth.mcap', '  - mitb_growth.mcap\n  - mitb_growth.mcap')
+    with pytest.raises(BagError, match=r"metadata\.yaml: relative_file_paths lists "
+                                        r"'mitb_growth\.mcap' 2 times"):  # fmt: skip
+        BagReader(bag).open()
+
+
+def test_a_storage_file_metadata_does_not_list_is_noted(
+    tmp_path: Path, plain: ReplayResult
+) -> None:
+    bag = tmp_path / 'extra'
+    shutil.copytree(BAGS / BAG, bag)
+    shutil.copy(bag / 'mitb_growth.mcap', bag / 'second.mcap')
+    got = replay(bag)
+    assert_same_replay(got, plain)
+    assert got.contents.notes == [
+        f'{bag / "second.mcap"}: a storage file metadata.yaml does not list: not replayed'
+    ]
+    assert plain.contents.notes == []
+
+
+def test_sqlite3_rows_of_undefined_topics_are_counted_in_a_note(
+    tmp_path: Path, plain: ReplayResult
+) -> None:
+    bag = copy_bag(BAGS / BAG, tmp_path / 'db', Storage.SQLITE3)
+    storage = next(bag.glob('*.db3'))
+    db = sqlite3.connect(storage)
+    db.execute('UPDATE messages SET topic_id = 99 WHERE id % 5 = 0')
+    orphans = db.execute('SELECT COUNT(*) FROM messages WHERE topic_id = 99').fetchone()[0]
+    db.commit()
+    db.close()
+    got = replay(bag)
+    assert orphans > 0 and got.messages_read == plain.messages_read - orphans
+    assert got.contents.notes == [
+        f'{storage}: {orphans} messages of undefined topics (topic_id) not read'
+    ]
+
+
+@pytest.mark.parametrize('path', ['/dev/null', '/dev/zero'])
+def test_a_device_is_not_a_bag(capsys: pytest.CaptureFixture[str], path: str) -> None:
+    line = one_error_line(capsys, ['replay', path])
+    assert line == f'graph_opt replay: error: {path}: not a bag directory or a storage file'
+
+
+@pytest.mark.parametrize(
+    'argv',
+    [['replay', '{long}'], ['replay', str(BAGS / BAG), '--out', '{long}.csv'],
+     ['experiment', str(BAGS.parent / 'graph_opt' / 'data' / 'MITb.g2o'), '--plot', '{long}']],
+    ids=['bag', 'out', 'plot'],
+)  # fmt: skip
+def test_a_file_name_too_long_is_one_line_of_400_characters(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], argv: list[str]
+) -> None:
+    long = str(tmp_path / ('b' * 1000))
+    line = one_error_line(capsys, [a.replace('{long}', long) for a in argv])
+    assert len(line) == 400 and line.startswith(f'graph_opt {argv[0]}: error: ')
+    assert ' ... ' in line and line.endswith(': File name too long')

@@ -27,6 +27,11 @@ IntArray = NDArray[np.int64]
 
 #: Relative tolerance of the symmetry and positive semi-definiteness checks.
 PSD_TOLERANCE = 1e-9
+#: Smallest positive diagonal entry an information matrix may have (0 is allowed: no
+#: information). Below it the covariance ``1 / d`` squared overflows float64 (``d < 1e-154``)
+#: in the edge weights and the criteria; no measurement is that uncertain (a standard deviation
+#: of 1e50 m or rad), so such an entry is refused rather than computed as infinity.
+MIN_INFORMATION_DIAGONAL = 1e-100
 
 
 class Group(enum.Enum):
@@ -87,6 +92,17 @@ def information_problems(information: FloatArray) -> list[tuple[int, str]]:
         problems.append(
             (int(index), f'information is not positive semi-definite (eigenvalue {smallest:.3g})')
         )
+    diagonal = np.diagonal(information, axis1=1, axis2=2)
+    tiny = (diagonal > 0.0) & (diagonal < MIN_INFORMATION_DIAGONAL)
+    for index in np.flatnonzero(checks.psd & tiny.any(axis=1)):
+        entry = float(diagonal[index][tiny[index]].min())
+        problems.append(
+            (
+                int(index),
+                f'information diagonal entry {entry:.3g} is below MIN_INFORMATION_DIAGONAL '
+                f'{MIN_INFORMATION_DIAGONAL:g} (write 0 for no information)',
+            )
+        )
     problems.sort()
     return problems
 
@@ -130,8 +146,10 @@ def upper_information_problems(upper: FloatArray, dof: int) -> list[tuple[int, s
         for c in range(1, dof):
             total += unit[where[r, c]]
         np.minimum(lower, 2.0 * unit[where[r, r]] - total, out=lower)
-        # |diagonal| is used above: a matrix with a negative one is left to the full check
-        negative |= upper[:, where[r, r]] < 0.0
+        # |diagonal| is used above: a matrix with a negative one is left to the full check,
+        # as is one with a diagonal entry too small (MIN_INFORMATION_DIAGONAL)
+        d = upper[:, where[r, r]]
+        negative |= (d < 0.0) | ((d > 0.0) & (d < MIN_INFORMATION_DIAGONAL))
     rest = np.flatnonzero(~(lower >= 0.0) | negative)
     if not rest.size:
         return []

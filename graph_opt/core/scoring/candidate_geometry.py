@@ -85,12 +85,14 @@ def _tree_of(positions: FloatArray) -> cKDTree:
     return cKDTree(positions, leafsize=32, compact_nodes=False, balanced_tree=False)
 
 
-def _path_points(path: ArrayLike, graph: PoseGraph) -> FloatArray:
+def _path_points(path: ArrayLike, graph: PoseGraph, index: int) -> FloatArray:
     points = np.asarray(path, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] not in (2, 3):
-        raise GraphError(f'a path must be rows of (x, y) or (x, y, z), not shape {points.shape}')
+        raise GraphError(
+            f'path {index}: must be rows of (x, y) or (x, y, z), not shape {points.shape}'
+        )
     if points.shape[0] < 2:
-        raise GraphError(f'a path needs at least two points, got {points.shape[0]}')
+        raise GraphError(f'path {index}: needs at least two points, got {points.shape[0]}')
     if graph.group is Group.SE2:
         return points[:, :2]
     if points.shape[1] == 3:
@@ -214,7 +216,7 @@ def extension_batch(
             empty.astype(bool),
             np.zeros(0),
         )
-    polylines = [_path_points(p, graph) for p in paths]
+    polylines = [_path_points(p, graph, i) for i, p in enumerate(paths)]
     sizes = np.array([p.shape[0] for p in polylines], dtype=np.int64)
     points = np.concatenate(polylines)
     finite = np.isfinite(points).all(axis=1)
@@ -232,7 +234,8 @@ def extension_batch(
     seg_start = points[:-1][keep]
     totals = np.bincount(seg_path, weights=seg_length, minlength=count).astype(np.float64)
     if not (totals > 0.0).all():
-        raise GraphError('a path has zero length (all its points coincide)')
+        i = int(np.flatnonzero(~(totals > 0.0))[0])
+        raise GraphError(f'path {i}: zero length (all its points coincide)')
     wanted = np.rint(totals / model.node_spacing)
     over = np.flatnonzero(wanted > bounds.max_new_vertices_per_candidate)
     if over.size:
