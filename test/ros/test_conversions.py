@@ -241,6 +241,14 @@ def test_bad_edges_messages_name_topic_and_field() -> None:
     assert 'edge 0 (4 -> 5): information is not positive semi-definite' in caught.value.reason
 
 
+@pytest.mark.parametrize(('row', 'column', 'value'), [(2, 1, 1e300), (1, 0, 2.5), (2, 0, 2.0**63)])
+def test_a_bad_edge_id_names_its_row(row: int, column: int, value: float) -> None:
+    _, edges = graph_tables(small_graph())
+    bad = multiarray('edges', edge_label(Group.SE2), _set(edges, row, column, value))
+    with pytest.raises(MessageError, match=rf'data: row {row}: vertex id .* is not an integer'):
+        cv.edges_from_multiarray(bad)
+
+
 def test_limits_raise_limit_errors_before_reading_data() -> None:
     vertices, edges = graph_tables(small_graph())
     with pytest.raises(LimitError, match='3 vertices exceed the limit of 2'):

@@ -96,7 +96,7 @@ def edges_from_explorb(
     ``-1e-8`` counts as repaired (``explorb_repaired_edges`` on diagnostics).
     """
     table = strided_table(msg, topic, EDGE_ROW, limits.max_edges, 'edge rows')
-    raw_ids = integer_ids(table[:, :2].reshape(-1), topic, 'data', 'vertex id').reshape(-1, 2)
+    raw_ids = integer_ids(table[:, :2], topic, 'data', 'vertex id')
     pairs = np.sort(raw_ids, axis=1)
     blocks = -table[:, 2:].reshape(-1, 6, 6)
     blocks = 0.5 * (blocks + np.swapaxes(blocks, 1, 2))

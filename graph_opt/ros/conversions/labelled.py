@@ -154,7 +154,7 @@ def edges_from_multiarray(
     table, group, _ = labelled_table(
         msg, topic, EDGES_LABEL, _group_of_edge_columns, limits.max_edges, 'edges'
     )
-    edge_ids = integer_ids(table[:, :2].reshape(-1), topic, 'data', 'vertex id').reshape(-1, 2)
+    edge_ids = integer_ids(table[:, :2], topic, 'data', 'vertex id')
     dof = group.dof
     return edge_table(group, edge_ids, table[:, 2:].reshape(-1, dof, dof), topic)
 

@@ -67,13 +67,19 @@ def check_limit(count: int, limit: int | None, topic: str, field_name: str, what
 
 
 def integer_ids(values: FloatArray, topic: str, field_name: str, what: str) -> IntArray:
-    """Float ids as int64; each must be an integer carried exactly by a double."""
-    bad = np.flatnonzero((values != np.rint(values)) | (np.abs(values) > MAX_EXACT_ID))
+    """Float ids as int64; each must be an integer carried exactly by a double.
+
+    ``values`` is a column of ids or rows of them (an edge's ``from, to``): a refusal names
+    the row of the first bad id.
+    """
+    wrong = (values != np.rint(values)) | (np.abs(values) > MAX_EXACT_ID)
+    bad = np.argwhere(wrong)
     if bad.size:
+        row = int(bad[0][0])
         raise MessageError(
             topic,
             field_name,
-            f'row {int(bad[0])}: {what} {float(values[bad[0]])!r} is not an integer',
+            f'row {row}: {what} {float(values[tuple(bad[0])])!r} is not an integer',
         )
     return values.astype(np.int64)
 
