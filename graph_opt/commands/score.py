@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from graph_opt.commands.arguments import positive_int, seed
-from graph_opt.core.base.errors import GraphOptError, ParseError
+from graph_opt.core.base.errors import GraphError, GraphOptError, ParseError
 from graph_opt.core.base.kiefer import Criterion, kiefer_matrix_norms
 from graph_opt.core.base.limits import DEFAULT_BOUNDS, Bounds, coordinate_problem
 from graph_opt.core.base.text import quoted
@@ -328,7 +328,10 @@ def run_score(args: argparse.Namespace) -> int:
             raise GraphOptError(f'--random {args.random}: over max_candidates {most}')
         paths = random_candidates(graph, args.random, args.seed)
         ids = [str(i) for i in range(len(paths))]
-    report = score_graph(graph, paths, ids, settings)
+    try:
+        report = score_graph(graph, paths, ids, settings)
+    except GraphError as exc:  # the graph's information beside the model's: name the graph
+        raise GraphError(f'{args.file}: {exc}') from None
     if args.json:
         print_json(report.as_json(), args)
         return 0

@@ -218,3 +218,16 @@ def test_random_candidates_keep_to_max_candidates(
     graph = write_row_graph(tmp_path / 'row.g2o')
     assert main(['score', str(graph), '--random', '101']) == 2
     assert capsys.readouterr().err.strip().endswith('--random 101: over max_candidates 100')
+
+
+def test_graph_information_beside_the_models_beyond_trust_names_the_graph(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    graph = write_row_graph(tmp_path / 'faint.g2o')
+    graph.write_text(
+        graph.read_text().replace('11.11 -3.0 0.0 6.25 0.0 250.0', '1e-30 0 0 1e-30 0 1e-30')
+    )
+    assert main(['score', str(graph), '--random', '2']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f'graph_opt score: error: {graph}: edge weights')
+    assert 'span a ratio' in err[0]
