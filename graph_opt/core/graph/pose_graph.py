@@ -77,7 +77,8 @@ def information_problems(information: FloatArray) -> list[tuple[int, str]]:
     A matrix ``A`` passes when ``|A - A^T| <= tol * max|A|`` entry-wise and its smallest
     eigenvalue is ``>= -tol * max(1, lambda_max)``, with ``tol =`` :data:`PSD_TOLERANCE`.
     Both are checked on ``A / max|A|``, so entries near the float64 limit (``1e308``) do not
-    overflow.
+    overflow. A PSD matrix with a positive diagonal entry below
+    :data:`MIN_INFORMATION_DIAGONAL` is refused too (its covariance would overflow).
     """
     problems: list[tuple[int, str]] = []
     if information.shape[0] == 0:
