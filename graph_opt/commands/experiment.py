@@ -143,6 +143,17 @@ def run_experiment_command(args: argparse.Namespace) -> int:
     graph = with_information(load_graph(args.file, args), information)
     if args.until_first_loop:
         graph = until_first_loop(graph)
+    from graph_opt.core.graph.graph_structure import component_count
+
+    pieces = component_count(graph.node_count, graph.edges)
+    if pieces > 1:
+        # Each step of a graph that stays in pieces would be rebuilt from scratch (O(n^2)), and
+        # its D, A and E are 0 on both sides: nothing to compare.
+        raise GraphOptError(
+            f'{args.file}: the graph is not connected (its edges leave {pieces} components), so '
+            'D, A and E of Y and L_gamma are 0 at its last steps; the growth experiment needs '
+            'a connected graph'
+        )
     result = run_experiment(
         graph,
         every=args.every,

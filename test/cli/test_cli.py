@@ -245,6 +245,18 @@ def test_criteria_of_a_disconnected_graph_say_why_they_are_zero(
     assert accuracy[0].endswith('; D, A and E of Y and L_gamma: 0: the graph is disconnected')
 
 
+def test_experiment_refuses_a_graph_that_stays_in_pieces(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Its last steps would be rebuilt from scratch each (quadratic) with D, A and E 0 on
+    both sides: one line, exit 2, before any step."""
+    path = tmp_path / 'two_parts.g2o'
+    path.write_text(TWO_PARTS, encoding='utf-8')
+    assert main(['experiment', str(path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'leave 2 components' in err[0] and 'two_parts.g2o' in err[0]
+
+
 def test_score_words_a_disconnected_graph_as_criteria_does(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
