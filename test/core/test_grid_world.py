@@ -59,6 +59,19 @@ def test_round_trip_keeps_cells_origin_and_orientation(tmp_path: Path) -> None:
     assert set(raw[len(b'P5\n80 50\n255\n') :][:80]) == {0}
 
 
+def test_round_trip_keeps_unknown_cells(tmp_path: Path) -> None:
+    # write_map draws unknown as map_saver's 205 grey; its YAML's free_thresh must keep that
+    # grey unknown when map_server's rule reads the file back (205 is free under 0.25).
+    occupied = _two_rooms()
+    free = ~occupied
+    free[:, 41:] = False  # the second room unknown
+    world = load_map(write_map(tmp_path / 'half.yaml', occupied, 0.1, free=free))
+    np.testing.assert_array_equal(world.occupied, occupied)
+    np.testing.assert_array_equal(world.free, free)
+    unknown = ~world.free & ~world.occupied
+    assert int(unknown.sum()) == int((~occupied[:, 41:]).sum()) > 0
+
+
 def test_map_server_thresholds_and_negate(tmp_path: Path) -> None:
     pixels = np.array([[0, 100, 205, 254]], dtype=np.uint8)
     (tmp_path / 'm.pgm').write_bytes(b'P5\n# made here\n4 1\n255\n' + pixels.tobytes())

@@ -249,6 +249,13 @@ def write_map(
 
     Occupied cells are 0 (black), free 254, unknown 205; ``free`` defaults to every cell that is
     not occupied. Returns the YAML's path.
+
+    Notes
+    -----
+    The YAML says ``free_thresh: 0.196``, as ROS 1's ``map_saver`` writes it, so that
+    :func:`load_map` (and map_server) read the file back as written: a 205 pixel has occupancy
+    ``50 / 255 = 0.19608``, unknown under 0.196. Under nav2 ``map_saver``'s default of 0.25 it
+    would read back as free.
     """
     path = Path(path)
     occupied = np.asarray(occupied, dtype=bool)
@@ -262,7 +269,7 @@ def write_map(
     path.write_text(
         f'image: {image.name}\nmode: trinary\nresolution: {resolution:g}\n'
         f'origin: [{origin[0]:g}, {origin[1]:g}, 0]\nnegate: 0\n'
-        'occupied_thresh: 0.65\nfree_thresh: 0.25\n'
+        'occupied_thresh: 0.65\nfree_thresh: 0.196\n'
     )
     return path
 
