@@ -5,10 +5,14 @@ what is left between them (at least 0.2 m thick). Deterministic: running it agai
 same bytes. ``--generate NAME:SEED:WxH`` writes, instead, a plan drawn at random from a seed:
 two or three parallel corridors joined at both ends (loops), bands of rooms of random widths
 between and beside them, each room with a door to a corridor and some with a door to the next
-room (more loops).
+room (more loops). ``--hand-drawn`` writes two plans at 0.05 m that use what the others do not
+of map_server's format (a negative origin, ``negate: 1``, other thresholds, unknown cells round
+the building, a PGM comment, a plain P2 image of maximum 100): ``ell_05``, an L of corridors with
+rooms behind 0.8 m doors and a maze of dead ends, and ``hall_05``, an open hall with pillars.
 
     .venv/bin/python scripts/make_maps.py [--out graph_opt/data/maps]
     .venv/bin/python scripts/make_maps.py --out out/maps --generate campus_a:7:48x30
+    .venv/bin/python scripts/make_maps.py --out out/maps --hand-drawn
 """
 
 from __future__ import annotations
@@ -137,6 +141,94 @@ def generated(seed: int, width: float, height: float) -> tuple[tuple[float, floa
     return (width, height), rects
 
 
+def _cells(value: float, resolution: float) -> int:
+    return int(round(value / resolution))
+
+
+def _free_and_inside(
+    size: tuple[float, float], outline: list[Rect], rects: list[Rect], resolution: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Free cells (``rects``) and the building's cells (``outline``), row 0 at the bottom."""
+    w, h = (_cells(v, resolution) for v in size)
+    free, inside = np.zeros((h, w), dtype=bool), np.zeros((h, w), dtype=bool)
+    for mask, boxes in ((inside, outline), (free, rects)):
+        for x0, y0, x1, y1 in boxes:
+            c0, c1 = _cells(x0, resolution), _cells(x1, resolution)
+            mask[_cells(y0, resolution) : _cells(y1, resolution), c0:c1] = True
+    return free, inside
+
+
+def ell_05(out: Path) -> Path:
+    """30 x 22 m at 0.05 m, an L of 1.6 m corridors: rooms behind 0.8 m doors, a maze.
+
+    Written with ``negate: 1`` (black free, white occupied), ``free_thresh`` 0.1,
+    ``occupied_thresh`` 0.9, origin (-15, -8.5), grey 128 (unknown) round the building.
+    """
+    rects: list[Rect] = [(1.0, 4.0, 29.0, 5.6), (4.0, 4.0, 5.6, 21.0)]  # the L
+    for i in range(4):  # south rooms
+        x0 = 6.0 + i * 5.8
+        rects += [(x0, 1.0, x0 + 5.5, 3.8), (x0 + 2.0, 3.7, x0 + 2.8, 4.1)]
+    for i in range(3):  # north rooms of the east leg
+        x0 = 9.8 + i * 6.4
+        rects += [(x0, 5.8, x0 + 6.0, 8.0), (x0 + 3.0, 5.5, x0 + 3.8, 5.9)]
+    for j in range(3):  # west rooms of the north leg
+        y0 = 6.0 + j * 5.0
+        rects += [(1.0, y0, 3.8, y0 + 4.7), (3.7, y0 + 2.0, 4.1, y0 + 2.8)]
+    rects += [(1.0, 1.0, 3.8, 3.8), (1.6, 3.7, 2.4, 4.1)]  # the corner room
+    rects += [  # the maze east of the north leg: 1 m passages, a loop and dead ends
+        (5.5, 9.0, 9.0, 10.0), (8.0, 9.0, 9.0, 20.0), (5.5, 12.0, 8.1, 13.0),
+        (6.0, 13.0, 7.0, 16.5), (5.5, 18.0, 8.1, 19.0), (8.0, 20.0, 9.0, 21.0),
+        (6.2, 20.0, 8.1, 21.0), (8.9, 15.0, 9.3, 15.8),
+    ]  # fmt: skip
+    outline = [(0.5, 0.5, 29.5, 8.5), (0.5, 0.5, 9.5, 21.5)]
+    free, inside = _free_and_inside((30.0, 22.0), outline, rects, 0.05)
+    pixels = np.full(free.shape, 128, dtype=np.uint8)
+    pixels[free], pixels[inside & ~free] = 0, 255
+    h, w = pixels.shape
+    header = f'P5\n# CREATOR: make_maps.py --hand-drawn\n{w} {h}\n255\n'
+    (out / 'ell_05.pgm').write_bytes(header.encode() + pixels[::-1].tobytes())
+    path = out / 'ell_05.yaml'
+    path.write_text(
+        'image: ell_05.pgm\nresolution: 0.050000\norigin: [-15.0, -8.5, 0.0]\nnegate: 1\n'
+        'occupied_thresh: 0.9\nfree_thresh: 0.1\nmode: trinary\n'
+    )
+    return path
+
+
+def hall_05(out: Path) -> Path:
+    """28 x 18 m at 0.05 m: an open hall with 12 round and 2 square pillars, three rooms.
+
+    Written as a plain (P2) PGM of maximum 100, dark grey walls, ROS 1 ``map_saver``'s 205
+    unknown round the building and its ``free_thresh`` 0.196, no ``mode``, origin (3.2, -40.75).
+    """
+    rects: list[Rect] = [(0.6, 0.6, 20.0, 17.4)]  # the hall
+    for j in range(3):  # rooms east of it, 0.8 m doors
+        y0 = 0.6 + j * 5.7
+        rects += [(20.3, y0, 27.4, y0 + 5.4), (19.9, y0 + 2.3, 20.4, y0 + 3.1)]
+    rects += [(23.0, 5.9, 23.8, 6.4)]  # the first two rooms joined
+    free, inside = _free_and_inside((28.0, 18.0), [(0.3, 0.3, 27.7, 17.7)], rects, 0.05)
+    row, col = np.mgrid[0 : free.shape[0], 0 : free.shape[1]]
+    for px in (4.0, 8.0, 12.0, 16.0):  # pillars 0.5 m across
+        for py in (4.5, 9.0, 13.5):
+            free &= np.hypot((col + 0.5) * 0.05 - px, (row + 0.5) * 0.05 - py) > 0.25
+    pillars = _free_and_inside(
+        (28.0, 18.0), [], [(10.0, 6.5, 10.6, 7.1), (6.0, 11.0, 6.8, 11.6)], 0.05
+    )
+    free &= ~pillars[0]
+    pixels = np.full(free.shape, 205, dtype=np.float64)
+    pixels[free], pixels[inside & ~free] = 254, 40
+    plain = np.round(pixels * 100 / 255).astype(int)[::-1]
+    h, w = plain.shape
+    body = '\n'.join(' '.join(str(v) for v in line) for line in plain)
+    (out / 'hall_05.pgm').write_text(f'P2\n{w} {h}\n100\n{body}\n')
+    path = out / 'hall_05.yaml'
+    path.write_text(
+        'image: hall_05.pgm\nresolution: 0.05\norigin: [3.2, -40.75, 0]\nnegate: 0\n'
+        'occupied_thresh: 0.65\nfree_thresh: 0.196\n'
+    )
+    return path
+
+
 PLANS = {'rooms_20m': rooms_20m, 'office_40m': office_40m, 'wing_56m': wing_56m}
 
 
@@ -150,8 +242,17 @@ def main() -> None:
         metavar='NAME:SEED:WxH',
         help='write a random plan of W x H metres from SEED instead of the bundled ones',
     )
+    parser.add_argument(
+        '--hand-drawn',
+        action='store_true',
+        help="write ell_05 and hall_05 (map_server's other options) instead of the bundled ones",
+    )
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.hand_drawn:
+        for write in (ell_05, hall_05):
+            print(f'{write(args.out)}: {write.__doc__.splitlines()[0]}')
+        return
     plans = {}
     for text in args.generate:
         try:
