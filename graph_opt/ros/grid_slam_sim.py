@@ -385,19 +385,32 @@ class _Node:
             write_result(result, status)
 
 
-def _wait_for_peers(node: Any, executor: Any, timeout: float) -> None:
-    """Hold the clock at 0 until an explorer (a publisher of ``goal_pose`` and a subscriber of
-    ``map``) and a graph consumer (a subscriber of ``pose_graph/vertices``) are up, or for
-    ``timeout`` wall seconds, so the processes' start-up is not simulated time."""
+def _peers_ready(ros: _Node) -> bool:
+    """An explorer (a publisher of ``goal_pose``, a subscriber of ``map``) is up, and a graph
+    consumer is matched to both graph publishers.
+
+    The graph consumer is counted by the publishers' matched subscriptions, not by the ROS
+    graph: the graph can list a subscriber before its DDS reader is matched, and the graph
+    published in that gap (volatile) is lost. The server then has no graph until the robot
+    moves, and the robot waits for the server's first answer.
+    """
+    node = ros.node
+    return bool(
+        node.count_publishers('goal_pose') > 0
+        and node.count_subscribers('map') > 0
+        and ros.vertices.get_subscription_count() > 0
+        and ros.edges.get_subscription_count() > 0
+    )
+
+
+def _wait_for_peers(ros: _Node, executor: Any, timeout: float) -> None:
+    """Hold the clock at 0 until :func:`_peers_ready`, or for ``timeout`` wall seconds, so the
+    processes' start-up is not simulated time."""
     import rclpy
 
     deadline = time.monotonic() + timeout
     while rclpy.ok() and time.monotonic() < deadline:
-        if (
-            node.count_publishers('goal_pose') > 0
-            and node.count_subscribers('map') > 0
-            and node.count_subscribers('pose_graph/vertices') > 0
-        ):
+        if _peers_ready(ros):
             return
         executor.spin_once(timeout_sec=0.1)
     print(f'no explorer and graph consumer within {timeout:g} s: the clock starts', flush=True)
@@ -475,7 +488,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sim.refresh_map()
         ros.publish_map()
         ros.publish_clock()
-        _wait_for_peers(node, executor, args.wait)
+        _wait_for_peers(ros, executor, args.wait)
         ros.publish_graph()  # again: a volatile subscriber that came up late missed the first
         began, steps = time.monotonic(), 0
         while rclpy.ok():

@@ -118,3 +118,24 @@ def test_a_path_that_comes_after_its_goal_is_followed(tmp_path: Path) -> None:
     assert sim.state == 'failed'
     sim.take_path(np.array([[2.0, 3.0], [5.0, 3.0]]))
     assert sim.state == 'driving'
+
+
+def test_the_clock_waits_for_a_matched_graph_consumer() -> None:
+    # The ROS graph can list the server's subscriber before its reader is matched; the graph
+    # published then is lost, so the clock starts only once both graph publishers are matched.
+    from types import SimpleNamespace
+
+    from graph_opt.ros.grid_slam_sim import _peers_ready
+
+    def publisher(matched: int) -> SimpleNamespace:
+        return SimpleNamespace(get_subscription_count=lambda: matched)
+
+    listed = SimpleNamespace(count_publishers=lambda topic: 1, count_subscribers=lambda topic: 1)
+    for vertices, edges, ready in ((0, 0, False), (1, 0, False), (0, 1, False), (1, 1, True)):
+        ros = SimpleNamespace(node=listed, vertices=publisher(vertices), edges=publisher(edges))
+        assert _peers_ready(ros) is ready  # type: ignore[arg-type]
+    no_explorer = SimpleNamespace(
+        count_publishers=lambda topic: 0, count_subscribers=lambda topic: 1
+    )
+    ros = SimpleNamespace(node=no_explorer, vertices=publisher(1), edges=publisher(1))
+    assert _peers_ready(ros) is False  # type: ignore[arg-type]
