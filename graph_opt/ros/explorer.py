@@ -365,6 +365,9 @@ class Explorer(Node):
         if settings.rule is GoalRule.BASELINE:
             self._decide(plan, None)
             return
+        if self._candidates_pub.get_subscription_count() == 0:  # a batch would be lost
+            self._decide(plan, None, 'no subscriber on candidate_paths')
+            return
         sec, nanosec = self._batch_stamp()
         paths = [c.path for c in plan.candidates]
         self._candidates_pub.publish(
@@ -434,11 +437,8 @@ class Explorer(Node):
             if values.get('final') == 'true' and values.get('code') != 'answered':
                 self._pending = None
                 self._server = 'answering'
-                self._decide(
-                    pending.plan,
-                    None,
-                    f'the batch was refused: {values.get("code")}: {status.message}',
-                )
+                why = f'the batch was refused: {values.get("code")}: {status.message}'
+                self._decide(pending.plan, None, why)
                 return
 
     def _decide(self, plan: CandidatePlan, utilities: Any, why: str = '') -> None:

@@ -370,3 +370,22 @@ def test_a_goal_nav2_aborts_is_blacklisted(
     report(GoalStatus.STATUS_ABORTED, 0.0)
     assert world.spin_until(lambda: np.linalg.norm(world.last_goal() - NORTH) < 0.6), process.log()
     assert 'blacklisted: nav2 aborted the goal' in process.log()
+
+
+def test_with_no_subscriber_on_candidate_paths_the_baseline_decides_at_once(
+    explorer: Callable[..., ServerProcess], world_of: Callable[[bool], World]
+) -> None:
+    # A batch published before any server's reader is matched is lost: the explorer decides by
+    # the baseline rule then, instead of waiting server_timeout for an answer that cannot come.
+    world = world_of(False)
+    batches = world.subscriptions.pop(3)
+    world.peer.node.destroy_subscription(batches)
+    process = explorer('-p', 'rule:=graph_opt', '-p', 'server_timeout:=600.0')
+    world.publish_map(two_door_room())
+    assert world.spin_until(lambda: world.publish_pose() or bool(world.goals), 20.0), process.log()
+    assert np.linalg.norm(world.last_goal() - EAST) < 0.6, world.last_goal()
+    assert world.spin_until(lambda: world.statuses and world.statuses[-1]['fallbacks'] >= 1)
+    status = world.statuses[-1]
+    assert status['decided_by'] == 'baseline'
+    assert status['batches'] == 0
+    assert status['fallback_reason'] == 'no subscriber on candidate_paths'
