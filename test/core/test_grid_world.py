@@ -89,6 +89,23 @@ def test_map_server_thresholds_and_negate(tmp_path: Path) -> None:
     assert world.free[0].tolist() == [True, False, False, False]
 
 
+def test_plain_pgm_of_another_maximum_and_a_negative_origin(tmp_path: Path) -> None:
+    # map_server scales a pixel by the image's maximum: 80 of 100 is shade 0.8, occupancy 0.2,
+    # unknown above free_thresh 0.196; 16 of 100 is occupancy 0.84, occupied.
+    (tmp_path / 'p.pgm').write_text('P2\n# plain\n3 2\n100\n100 80 16\n16 80 100\n')
+    (tmp_path / 'p.yaml').write_text(
+        'image: p.pgm\nresolution: 0.05\norigin: [-15.0, -8.5, 0.0]\nnegate: 0\n'
+        'occupied_thresh: 0.65\nfree_thresh: 0.196\n'
+    )
+    world = load_map(tmp_path / 'p.yaml')
+    # Row 0 is the image's last line.
+    assert world.free.tolist() == [[False, False, True], [True, False, False]]
+    assert world.occupied.tolist() == [[True, False, False], [False, False, True]]
+    assert world.origin == (pytest.approx(-15.0), pytest.approx(-8.5))
+    assert world.cell_of(np.array([-15.0 + 0.125, -8.5 + 0.025])).tolist() == [0, 2]
+    np.testing.assert_allclose(world.centre_of(np.array([1, 0])), [-14.975, -8.425])
+
+
 @pytest.mark.parametrize(
     ('text', 'field'),
     [
