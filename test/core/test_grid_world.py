@@ -59,6 +59,19 @@ def test_round_trip_keeps_cells_origin_and_orientation(tmp_path: Path) -> None:
     assert set(raw[len(b'P5\n80 50\n255\n') :][:80]) == {0}
 
 
+def test_round_trip_keeps_unknown_cells(tmp_path: Path) -> None:
+    # write_map draws unknown as map_saver's 205 grey; its YAML's free_thresh must keep that
+    # grey unknown when map_server's rule reads the file back (205 is free under 0.25).
+    occupied = _two_rooms()
+    free = ~occupied
+    free[:, 41:] = False  # the second room unknown
+    world = load_map(write_map(tmp_path / 'half.yaml', occupied, 0.1, free=free))
+    np.testing.assert_array_equal(world.occupied, occupied)
+    np.testing.assert_array_equal(world.free, free)
+    unknown = ~world.free & ~world.occupied
+    assert int(unknown.sum()) == int((~occupied[:, 41:]).sum()) > 0
+
+
 def test_map_server_thresholds_and_negate(tmp_path: Path) -> None:
     pixels = np.array([[0, 100, 205, 254]], dtype=np.uint8)
     (tmp_path / 'm.pgm').write_bytes(b'P5\n# made here\n4 1\n255\n' + pixels.tobytes())
@@ -74,6 +87,23 @@ def test_map_server_thresholds_and_negate(tmp_path: Path) -> None:
     world = load_map(tmp_path / 'b.yaml')  # p = v / 255: 0, 0.39, 0.80, 0.996
     assert world.occupied[0].tolist() == [False, False, True, True]
     assert world.free[0].tolist() == [True, False, False, False]
+
+
+def test_plain_pgm_of_another_maximum_and_a_negative_origin(tmp_path: Path) -> None:
+    # map_server scales a pixel by the image's maximum: 80 of 100 is shade 0.8, occupancy 0.2,
+    # unknown above free_thresh 0.196; 16 of 100 is occupancy 0.84, occupied.
+    (tmp_path / 'p.pgm').write_text('P2\n# plain\n3 2\n100\n100 80 16\n16 80 100\n')
+    (tmp_path / 'p.yaml').write_text(
+        'image: p.pgm\nresolution: 0.05\norigin: [-15.0, -8.5, 0.0]\nnegate: 0\n'
+        'occupied_thresh: 0.65\nfree_thresh: 0.196\n'
+    )
+    world = load_map(tmp_path / 'p.yaml')
+    # Row 0 is the image's last line.
+    assert world.free.tolist() == [[False, False, True], [True, False, False]]
+    assert world.occupied.tolist() == [[True, False, False], [False, False, True]]
+    assert world.origin == (pytest.approx(-15.0), pytest.approx(-8.5))
+    assert world.cell_of(np.array([-15.0 + 0.125, -8.5 + 0.025])).tolist() == [0, 2]
+    np.testing.assert_allclose(world.centre_of(np.array([1, 0])), [-14.975, -8.425])
 
 
 @pytest.mark.parametrize(
