@@ -188,3 +188,39 @@ def test_criteria_command_on_two_maps_joined_by_a_weak_edge(
         lo, hi = out['bounds'][c.value]
         assert lo <= fim[c] * (1 + 1e-12) and hi >= fim[c] * (1 - 1e-12)
     assert math.isclose(out['fim']['D'], fim[Criterion.D], rel_tol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ('scale', 'frame'),
+    [
+        (1e-13, Frame.LOCAL),
+        pytest.param(
+            1e-15,
+            Frame.ADJOINT,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="known: the growth's sparse path gives E of Y 20% off, unmarked",
+            ),
+        ),
+    ],
+)
+def test_growth_survives_a_factorization_that_cannot_resolve_the_bridges(
+    scale: float, frame: Frame
+) -> None:
+    """Bridges below what double precision resolves leave a structurally definite prefix
+    whose fresh factorization has a pivot that is not positive: the growth's log-det check
+    and rebuild take that as 'no factor' (the sum over pieces stands) instead of failing an
+    assertion, and the final step is right to 1e-6 or names the criterion."""
+    from graph_opt.core.growth.experiment import run_experiment
+
+    tree = cluster_tree(Group.SE2, clusters=3, cluster_size=6, chain=4, bridge_scale=scale)
+    result = run_experiment(tree.graph, every=3, frame=frame)
+    last = result.steps[-1]
+    assert last.nodes == tree.graph.node_count
+    fim, laplacian, _ = exact_reference(tree, frame)
+    notes = last.accuracy.notes
+    for c in Criterion:
+        for side, got, ref in (('Y', last.fim, fim), ('L_gamma', last.laplacian, laplacian)):
+            assert got is not None and got[c] != 0.0
+            named = any(n.startswith(f'{side}: ') and f'{c.value} ({side})' in n for n in notes)
+            assert abs(got[c] - ref[c]) <= TOLERANCE * ref[c] or named, (c, side, got[c], notes)

@@ -284,9 +284,12 @@ class GrowthState:
         return inverse.probe
 
     def _factor_error(self, fresh: BlockLaplacian) -> float:
-        """``||F - M_r||`` estimated for the fresh factorization ``F`` (unrefined solve)."""
+        """``||F - M_r||`` estimated for the fresh factorization ``F`` (unrefined solve);
+        ``inf`` when the factorization cannot vouch for ``M_r`` at all (a pivot not positive
+        in a structurally definite matrix: bridges below what double precision resolves)."""
         lu = fresh.factor.lu
-        assert lu is not None
+        if lu is None:
+            return math.inf
         return solve_backward_error(
             lambda y: np.asarray(lu.solve(y)), fresh.apply_reduced, fresh.size, seed=self.nodes
         )
@@ -299,9 +302,10 @@ class GrowthState:
             self.accuracy.rebuilt.append(f'{label}: {why}; too large to keep dense, sparse path')
             return
         fresh = self._rebuilt(criterion)
-        if fresh.degenerate:
+        if fresh.degenerate or fresh.factor.lu is None:
             inverse.lost = True
-            self.accuracy.rebuilt.append(f'{label}: {why}; singular, sparse path from here')
+            how = 'singular' if fresh.degenerate else 'not resolved by the factorization'
+            self.accuracy.rebuilt.append(f'{label}: {why}; {how}, sparse path from here')
             return
         inverse.reset(fresh.solve(np.eye(inverse.size)), fresh.reduced_log_det())
         error = self._probe(criterion, inverse)
