@@ -20,7 +20,7 @@ import pytest
 from graph_opt.commands.entry_points import main
 from graph_opt.core.base.kiefer import Criterion, Spectrum
 from graph_opt.core.criteria.analysis import GraphReport, analyse_graph
-from graph_opt.core.graph.pose_graph import Group
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.core.information.fim import Frame, fim_matrix
 from graph_opt.core.linalg import checked_log_det
 from graph_opt.core.linalg.pieces import bridge_edges, piece_decomposition
@@ -224,3 +224,32 @@ def test_growth_survives_a_factorization_that_cannot_resolve_the_bridges(
             assert got is not None and got[c] != 0.0
             named = any(n.startswith(f'{side}: ') and f'{c.value} ({side})' in n for n in notes)
             assert abs(got[c] - ref[c]) <= TOLERANCE * ref[c] or named, (c, side, got[c], notes)
+
+
+def test_growth_keeps_d_right_after_loops_within_a_weakly_bridged_piece() -> None:
+    """Loops closed inside a cluster that hangs off the anchor by a bridge of 1e-13: each
+    update's ``S`` cancels the bridge's covariance common to both ends, losing digits of the
+    kept log-determinant between the doubling checks. The updates' rounding bound makes the
+    growth check at once and adopt the better-known sum over pieces: D of every whole-cluster
+    step is right to 1e-6 (it printed 2.6e-4 off, certified)."""
+    from graph_opt.core.growth.experiment import run_experiment
+
+    tree = cluster_tree(
+        Group.SE2, clusters=3, cluster_size=8, chain=0, bridge_scale=1e-13, seed=41
+    )
+    result = run_experiment(tree.graph, every=1)
+    graph = tree.graph
+    for k in (2, 3):
+        m = 8 * k
+        step = next(s for s in result.steps if s.nodes == m)
+        keep = (graph.edges[:, 0] < m) & (graph.edges[:, 1] < m)
+        assert graph.poses is not None
+        part = PoseGraph.from_arrays(
+            graph.group, graph.ids[:m], graph.poses[:m], graph.edges[keep], graph.information[keep]
+        )
+        fim, laplacian, _ = exact_reference(
+            ClusterTree(part, tree.pieces[:k], tree.bridges[: k - 1]), Frame.LOCAL
+        )
+        assert step.fim is not None
+        for got, ref in ((step.fim, fim), (step.laplacian, laplacian)):
+            assert abs(got[Criterion.D] - ref[Criterion.D]) <= TOLERANCE * ref[Criterion.D], m

@@ -133,8 +133,9 @@ class GrowingInverse:
     unprobed: bool = True
     #: The last probe's backward error (:mod:`growth_checks`).
     probe: float = 0.0
-    #: How far ``log_det`` may be from ``log det M_r``, as the last log-determinant check left
-    #: it (:class:`~graph_opt.core.growth.growth_checks.LogDetCheck`; 0 before the first check).
+    #: How far ``log_det`` may be from ``log det M_r``: as the last log-determinant check left
+    #: it (:class:`~graph_opt.core.growth.growth_checks.LogDetCheck`; 0 before the first check)
+    #: plus each later edge update's rounding (:meth:`add_edge`).
     log_det_uncertainty: float = 0.0
     z: FloatArray = field(init=False, repr=False)
     #: ``Z`` is held implicitly by its spanning tree (no Woodbury update or rebuild yet).
@@ -274,11 +275,27 @@ class GrowingInverse:
         # Symmetric in exact arithmetic; its rounding asymmetry made Z drift (class Notes).
         gain = 0.5 * (gain + gain.T)
         self.log_det += float(logdet)
+        self.log_det_uncertainty += self._update_rounding(a, c, s, gain)
         self.unprobed = True
         ug = u @ gain
         for lo in range(0, n, _UPDATE_ROWS):
             hi = min(n, lo + _UPDATE_ROWS)
             self.z[lo:hi, :n] -= ug[lo:hi] @ u.T
+
+    def _update_rounding(self, a: int, c: int, s: FloatArray, gain: FloatArray) -> float:
+        """First-order bound on the rounding of one update's ``log det(I + Phi S)``.
+
+        ``S = Z_aa - Z_ac - Z_ca + Z_cc`` is formed from entries accurate to about ``eps``
+        relative to themselves; where they are far larger than ``S`` (an edge within a piece
+        that hangs off the anchor by a weak bridge: the bridge's covariance is common to
+        both ends and cancels) ``S`` loses ``log10(kappa)`` digits, ``kappa`` the entries'
+        size over ``S``'s, and the log-determinant moves by ``tr((I + Phi S)^-1 Phi dS)``,
+        at most ``b ||gain|| ||dS||`` with ``gain = (I + Phi S)^-1 Phi``.
+        """
+        rows = [self._rows(v) for v in (a, c) if v]
+        size = max((float(np.abs(self.z[r][:, q]).max()) for r in rows for q in rows), default=0.0)
+        error = 4.0 * np.finfo(float).eps * size * self.block
+        return self.block * float(np.linalg.norm(gain, 2)) * error
 
     def reset(self, inverse: FloatArray, log_det: float, uncertainty: float = 0.0) -> None:
         """Replace ``Z`` and the log-determinant by freshly computed ones (a rebuild)."""

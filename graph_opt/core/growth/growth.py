@@ -350,6 +350,12 @@ class GrowthState:
                 'inverse (its probe passed) kept'
             )
             inverse.log_det = factored
+        elif outcome.factored_trust < abs(inverse.log_det - factored):
+            # Within both trusts, but the kept value is the less known (updates that cancel):
+            # the factored one is known to its own trust, so it is adopted with that.
+            inverse.log_det = factored
+            inverse.log_det_uncertainty = outcome.factored_trust
+            return
         inverse.log_det_uncertainty = outcome.uncertainty
 
     def check(self, final: bool = False) -> None:
@@ -364,7 +370,11 @@ class GrowthState:
         only to more than :data:`~graph_opt.core.growth.growth_checks.D_CERTIFIED` relative.
         """
         start = time.perf_counter()
-        log_det_step = final or self.nodes >= self._next_log_det_check
+        # Also checked at once when the updates' rounding (kept in the uncertainty) may have
+        # carried the kept log-determinant beyond what D is certified to.
+        kept = self.inverses.get(Criterion.D)
+        drifted = kept is not None and kept.log_det_uncertainty > D_CERTIFIED * max(kept.size, 1)
+        log_det_step = final or drifted or self.nodes >= self._next_log_det_check
         if log_det_step:
             while self._next_log_det_check <= self.nodes:
                 self._next_log_det_check *= 2
