@@ -253,3 +253,36 @@ def test_growth_keeps_d_right_after_loops_within_a_weakly_bridged_piece() -> Non
         assert step.fim is not None
         for got, ref in ((step.fim, fim), (step.laplacian, laplacian)):
             assert abs(got[Criterion.D] - ref[Criterion.D]) <= TOLERANCE * ref[Criterion.D], m
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason='known: incremental A of expected L_gamma 4e-4 off the rebuild across 1e-6 bridges, '
+    'unmarked (no check of the Woodbury trace)',
+)
+def test_incremental_scores_across_weak_bridges_match_the_rebuild_or_are_named() -> None:
+    """Candidates on a cluster tree with bridges of 1e-6 (edge weights within the incremental
+    range): A of each expected ``L_gamma`` as the scorer's rebuild gives it (right to 1e-6
+    against the extended-precision reference), or a note names A of that path."""
+    from graph_opt.core.scoring.agreement import candidate_batch, typical_spacing
+    from graph_opt.core.scoring.candidates import CandidateScorer, Scoring, Utility
+    from graph_opt.ros.settings import settings_from_yaml
+
+    tree = cluster_tree(
+        Group.SE2, clusters=3, cluster_size=10, chain=10, bridge_scale=1e-6, seed=51
+    )
+    graph = tree.graph
+    model = settings_from_yaml(None).models[graph.group]
+    rng = np.random.default_rng(0)
+    paths = candidate_batch(graph, 20, 10 * typical_spacing(graph), rng).paths
+    got = {
+        s: CandidateScorer(graph, (Criterion.A,), model, scoring=s).evaluate(
+            paths, Utility.ABSOLUTE
+        )
+        for s in Scoring
+    }
+    fast, slow = got[Scoring.INCREMENTAL], got[Scoring.REBUILD]
+    for i in range(len(paths)):
+        a, ref = fast.utilities[i, 0], slow.utilities[i, 0]
+        named = any(n.startswith(f'path {i}: A ') for n in fast.notes)
+        assert abs(a - ref) <= TOLERANCE * ref or named, (i, a, ref, fast.notes)
