@@ -20,7 +20,7 @@ import pytest
 from graph_opt.commands.entry_points import main
 from graph_opt.core.base.kiefer import Criterion, Spectrum
 from graph_opt.core.criteria.analysis import GraphReport, analyse_graph
-from graph_opt.core.graph.pose_graph import Group
+from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.core.information.fim import Frame, fim_matrix
 from graph_opt.core.linalg import checked_log_det
 from graph_opt.core.linalg.pieces import bridge_edges, piece_decomposition
@@ -188,3 +188,101 @@ def test_criteria_command_on_two_maps_joined_by_a_weak_edge(
         lo, hi = out['bounds'][c.value]
         assert lo <= fim[c] * (1 + 1e-12) and hi >= fim[c] * (1 - 1e-12)
     assert math.isclose(out['fim']['D'], fim[Criterion.D], rel_tol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ('scale', 'frame'),
+    [
+        (1e-13, Frame.LOCAL),
+        pytest.param(
+            1e-15,
+            Frame.ADJOINT,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="known: the growth's sparse path gives E of Y 20% off, unmarked",
+            ),
+        ),
+    ],
+)
+def test_growth_survives_a_factorization_that_cannot_resolve_the_bridges(
+    scale: float, frame: Frame
+) -> None:
+    """Bridges below what double precision resolves leave a structurally definite prefix
+    whose fresh factorization has a pivot that is not positive: the growth's log-det check
+    and rebuild take that as 'no factor' (the sum over pieces stands) instead of failing an
+    assertion, and the final step is right to 1e-6 or names the criterion."""
+    from graph_opt.core.growth.experiment import run_experiment
+
+    tree = cluster_tree(Group.SE2, clusters=3, cluster_size=6, chain=4, bridge_scale=scale)
+    result = run_experiment(tree.graph, every=3, frame=frame)
+    last = result.steps[-1]
+    assert last.nodes == tree.graph.node_count
+    fim, laplacian, _ = exact_reference(tree, frame)
+    notes = last.accuracy.notes
+    for c in Criterion:
+        for side, got, ref in (('Y', last.fim, fim), ('L_gamma', last.laplacian, laplacian)):
+            assert got is not None and got[c] != 0.0
+            named = any(n.startswith(f'{side}: ') and f'{c.value} ({side})' in n for n in notes)
+            assert abs(got[c] - ref[c]) <= TOLERANCE * ref[c] or named, (c, side, got[c], notes)
+
+
+def test_growth_keeps_d_right_after_loops_within_a_weakly_bridged_piece() -> None:
+    """Loops closed inside a cluster that hangs off the anchor by a bridge of 1e-13: each
+    update's ``S`` cancels the bridge's covariance common to both ends, losing digits of the
+    kept log-determinant between the doubling checks. The updates' rounding bound makes the
+    growth check at once and adopt the better-known sum over pieces: D of every whole-cluster
+    step is right to 1e-6 (it printed 2.6e-4 off, certified)."""
+    from graph_opt.core.growth.experiment import run_experiment
+
+    tree = cluster_tree(
+        Group.SE2, clusters=3, cluster_size=8, chain=0, bridge_scale=1e-13, seed=41
+    )
+    result = run_experiment(tree.graph, every=1)
+    graph = tree.graph
+    for k in (2, 3):
+        m = 8 * k
+        step = next(s for s in result.steps if s.nodes == m)
+        keep = (graph.edges[:, 0] < m) & (graph.edges[:, 1] < m)
+        assert graph.poses is not None
+        part = PoseGraph.from_arrays(
+            graph.group, graph.ids[:m], graph.poses[:m], graph.edges[keep], graph.information[keep]
+        )
+        fim, laplacian, _ = exact_reference(
+            ClusterTree(part, tree.pieces[:k], tree.bridges[: k - 1]), Frame.LOCAL
+        )
+        assert step.fim is not None
+        for got, ref in ((step.fim, fim), (step.laplacian, laplacian)):
+            assert abs(got[Criterion.D] - ref[Criterion.D]) <= TOLERANCE * ref[Criterion.D], m
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason='known: incremental A of expected L_gamma 4e-4 off the rebuild across 1e-6 bridges, '
+    'unmarked (no check of the Woodbury trace)',
+)
+def test_incremental_scores_across_weak_bridges_match_the_rebuild_or_are_named() -> None:
+    """Candidates on a cluster tree with bridges of 1e-6 (edge weights within the incremental
+    range): A of each expected ``L_gamma`` as the scorer's rebuild gives it (right to 1e-6
+    against the extended-precision reference), or a note names A of that path."""
+    from graph_opt.core.scoring.agreement import candidate_batch, typical_spacing
+    from graph_opt.core.scoring.candidates import CandidateScorer, Scoring, Utility
+    from graph_opt.ros.settings import settings_from_yaml
+
+    tree = cluster_tree(
+        Group.SE2, clusters=3, cluster_size=10, chain=10, bridge_scale=1e-6, seed=51
+    )
+    graph = tree.graph
+    model = settings_from_yaml(None).models[graph.group]
+    rng = np.random.default_rng(0)
+    paths = candidate_batch(graph, 20, 10 * typical_spacing(graph), rng).paths
+    got = {
+        s: CandidateScorer(graph, (Criterion.A,), model, scoring=s).evaluate(
+            paths, Utility.ABSOLUTE
+        )
+        for s in Scoring
+    }
+    fast, slow = got[Scoring.INCREMENTAL], got[Scoring.REBUILD]
+    for i in range(len(paths)):
+        a, ref = fast.utilities[i, 0], slow.utilities[i, 0]
+        named = any(n.startswith(f'path {i}: A ') for n in fast.notes)
+        assert abs(a - ref) <= TOLERANCE * ref or named, (i, a, ref, fast.notes)

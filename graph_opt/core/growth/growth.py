@@ -284,9 +284,12 @@ class GrowthState:
         return inverse.probe
 
     def _factor_error(self, fresh: BlockLaplacian) -> float:
-        """``||F - M_r||`` estimated for the fresh factorization ``F`` (unrefined solve)."""
+        """``||F - M_r||`` estimated for the fresh factorization ``F`` (unrefined solve);
+        ``inf`` when the factorization cannot vouch for ``M_r`` at all (a pivot not positive
+        in a structurally definite matrix: bridges below what double precision resolves)."""
         lu = fresh.factor.lu
-        assert lu is not None
+        if lu is None:
+            return math.inf
         return solve_backward_error(
             lambda y: np.asarray(lu.solve(y)), fresh.apply_reduced, fresh.size, seed=self.nodes
         )
@@ -299,9 +302,10 @@ class GrowthState:
             self.accuracy.rebuilt.append(f'{label}: {why}; too large to keep dense, sparse path')
             return
         fresh = self._rebuilt(criterion)
-        if fresh.degenerate:
+        if fresh.degenerate or fresh.factor.lu is None:
             inverse.lost = True
-            self.accuracy.rebuilt.append(f'{label}: {why}; singular, sparse path from here')
+            how = 'singular' if fresh.degenerate else 'not resolved by the factorization'
+            self.accuracy.rebuilt.append(f'{label}: {why}; {how}, sparse path from here')
             return
         inverse.reset(fresh.solve(np.eye(inverse.size)), fresh.reduced_log_det())
         error = self._probe(criterion, inverse)
@@ -346,6 +350,12 @@ class GrowthState:
                 'inverse (its probe passed) kept'
             )
             inverse.log_det = factored
+        elif outcome.factored_trust < abs(inverse.log_det - factored):
+            # Within both trusts, but the kept value is the less known (updates that cancel):
+            # the factored one is known to its own trust, so it is adopted with that.
+            inverse.log_det = factored
+            inverse.log_det_uncertainty = outcome.factored_trust
+            return
         inverse.log_det_uncertainty = outcome.uncertainty
 
     def check(self, final: bool = False) -> None:
@@ -360,7 +370,11 @@ class GrowthState:
         only to more than :data:`~graph_opt.core.growth.growth_checks.D_CERTIFIED` relative.
         """
         start = time.perf_counter()
-        log_det_step = final or self.nodes >= self._next_log_det_check
+        # Also checked at once when the updates' rounding (kept in the uncertainty) may have
+        # carried the kept log-determinant beyond what D is certified to.
+        kept = self.inverses.get(Criterion.D)
+        drifted = kept is not None and kept.log_det_uncertainty > D_CERTIFIED * max(kept.size, 1)
+        log_det_step = final or drifted or self.nodes >= self._next_log_det_check
         if log_det_step:
             while self._next_log_det_check <= self.nodes:
                 self._next_log_det_check *= 2
