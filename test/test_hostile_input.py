@@ -385,11 +385,15 @@ def test_no_nan_printed_for_a_single_vertex(
 def test_no_nan_printed_by_experiment_on_vertices_without_edges(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], information: str
 ) -> None:
-    """Found by the command fuzzer: eq. 34's table printed nan for a graph with no edges."""
+    """Found by the command fuzzer: eq. 34's table printed nan for a graph with no edges. A
+    graph in pieces is now refused in one line (its D, A and E are 0 on both sides)."""
     graph = tmp_path / 'two.g2o'
     graph.write_text('VERTEX_SE2 0 0 0 0\nVERTEX_SE2 1 1 0 0\n')
-    assert main(['experiment', str(graph), '--information', information]) == 0
-    out = capsys.readouterr().out.lower()
+    assert main(['experiment', str(graph), '--information', information]) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and 'not connected' in err[0]
+    out = (captured.out + captured.err).lower()
     assert 'nan' not in out and 'inf' not in out.replace('information', '')
 
 
