@@ -34,7 +34,6 @@ from nav_msgs.msg import OccupancyGrid, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -71,6 +70,7 @@ from graph_opt.ros.explorer_parameters import (
     usage,
 )
 from graph_opt.ros.graph_inputs import qos
+from graph_opt.ros.spinning import spin_until_shutdown
 from graph_opt.ros.utility_server import descriptor
 
 #: [s] of the node clock (simulated under use_sim_time) between checks of progress and plans.
@@ -579,18 +579,7 @@ def main(args: list[str] | None = None) -> int:
         print(f'{NODE_NAME}: invalid parameters: {exc}', file=sys.stderr)
         rclpy.try_shutdown()
         return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # A signal that shuts the context down during a callback makes a publisher raise
-        # RCLError (publisher's context is invalid), or the executor its internal error.
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    spin_until_shutdown(node)
     return 0
 
 

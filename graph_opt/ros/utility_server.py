@@ -29,7 +29,6 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -62,6 +61,7 @@ from graph_opt.ros.reliability import (
     diagnostic_reports,
 )
 from graph_opt.ros.settings import ServerSettings, settings_from_parameters
+from graph_opt.ros.spinning import spin_until_shutdown
 
 NODE_NAME = 'utility_server'
 
@@ -573,19 +573,8 @@ def main(args: list[str] | None = None) -> int:
         return 2
     from graph_opt.core.base.blas import single_threaded_blas
 
-    try:
-        with single_threaded_blas():
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # A signal that shuts the context down while the executor builds its wait set makes
-        # rclpy raise its internal RCLError instead of ExternalShutdownException.
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with single_threaded_blas():
+        spin_until_shutdown(node)
     if node.scoring_in_progress:
         _flush_standard_streams()
         os._exit(0)
