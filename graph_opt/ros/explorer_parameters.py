@@ -19,6 +19,7 @@ from graph_opt.core.grid.planning import DEFAULT_OCCUPIED_THRESHOLD
 from graph_opt.core.loop.frontier_goals import PlanSettings
 from graph_opt.core.loop.goal_rule import GoalRule, RuleWeights
 from graph_opt.ros.parameters import ParameterSpec, ParameterValue, choices_text
+from graph_opt.ros.startup import parameter_lines
 
 
 class PoseSource(enum.Enum):
@@ -199,15 +200,7 @@ def usage(program: str = NODE_NAME) -> str:
         'topics (relative to the node namespace):',
     ]
     lines += [f'  {d:<4} {name:<34} {msgtype}' for name, msgtype, d in TOPICS]
-    lines += ['', 'parameters (name, default, meaning):']
-    for spec in EXPLORER_PARAMETERS:
-        notes = [spec.constraints] if spec.constraints else []
-        if spec.limits is not None:
-            notes.append(f'{spec.limits[0]:g} to {spec.limits[1]:g}')
-        if spec.read_only:
-            notes.append('read-only')
-        note = f' ({"; ".join(notes)})' if notes else ''
-        lines += [f'  {spec.name:<34} {spec.default!r}', f'      {spec.description}{note}']
+    lines += ['', 'parameters (name, default, meaning):', *parameter_lines(EXPLORER_PARAMETERS)]
     lines += ['', 'documentation: docs/explorer.md']
     return '\n'.join(lines)
 

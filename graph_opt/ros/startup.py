@@ -14,7 +14,7 @@ from pathlib import Path
 
 from graph_opt.core.base.errors import ParseError
 from graph_opt.ros.engine import INPUTS, OUTPUTS
-from graph_opt.ros.parameters import PARAMETERS
+from graph_opt.ros.parameters import PARAMETERS, ParameterSpec
 
 #: Topics the server publishes besides :data:`~graph_opt.ros.engine.OUTPUTS`.
 EXTRA_OUTPUTS = (
@@ -62,17 +62,24 @@ def usage(program: str = 'utility_server') -> str:
     for name, msgtype in EXTRA_OUTPUTS:
         lines.append(f'  out  {name:<34} {msgtype}')
     lines += ['', 'parameters (name, default, meaning; read-only ones only at start-up):']
-    for spec in PARAMETERS:
+    lines += parameter_lines(PARAMETERS)
+    lines += ['', f'documentation: {docs_path()}']
+    return '\n'.join(lines)
+
+
+def parameter_lines(specs: Iterable[ParameterSpec]) -> list[str]:
+    """Two lines per parameter for a node's ``--help``: name and default, then its meaning
+    with its constraints, limits and whether it is read-only."""
+    lines = []
+    for spec in specs:
         notes = [spec.constraints] if spec.constraints else []
         if spec.limits is not None:
             notes.append(f'{spec.limits[0]:g} to {spec.limits[1]:g}')
         if spec.read_only:
             notes.append('read-only')
         note = f' ({"; ".join(notes)})' if notes else ''
-        lines.append(f'  {spec.name:<34} {spec.default!r}')
-        lines.append(f'      {spec.description}{note}')
-    lines += ['', f'documentation: {docs_path()}']
-    return '\n'.join(lines)
+        lines += [f'  {spec.name:<34} {spec.default!r}', f'      {spec.description}{note}']
+    return lines
 
 
 def help_requested(args: Sequence[str]) -> bool:
