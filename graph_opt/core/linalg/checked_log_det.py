@@ -258,8 +258,10 @@ def tree_trace_bound(node_count: int, edges: IntArray, blocks: FloatArray) -> fl
     semi-definite terms), so ``M_r^-1 <= M_T,r^-1`` in Loewner order; on a tree the block of
     vertex ``i`` in ``M_T,r^-1`` is the sum of ``B_j^-1`` along its path to vertex 0, whose
     trace is ``d(i)`` on the shortest-path tree (Rayleigh monotonicity: an effective resistance
-    is at most that of any path). It costs one Dijkstra run, against a selected inversion for
-    the exact trace.
+    is at most that of any path). Parallel scalar edges are one edge of their summed weight
+    (the same ``M``); of parallel blocks the one of least ``r_j`` is kept. It costs one
+    Dijkstra run, against a selected inversion for the exact trace; the sum is widened by
+    ``4 n eps`` for its rounding.
 
     Examples
     --------
@@ -268,9 +270,9 @@ def tree_trace_bound(node_count: int, edges: IntArray, blocks: FloatArray) -> fl
     bound's validity.
 
     >>> path = np.array([[0, 1], [1, 2]])
-    >>> tree_trace_bound(3, path, np.ones((2, 1, 1)))
+    >>> round(tree_trace_bound(3, path, np.ones((2, 1, 1))), 12)
     3.0
-    >>> tree_trace_bound(3, np.vstack([path, [[0, 2]]]), np.ones((3, 1, 1)))
+    >>> round(tree_trace_bound(3, np.vstack([path, [[0, 2]]]), np.ones((3, 1, 1))), 12)
     2.0
     >>> tree_trace_bound(3, path[:1], np.ones((1, 1, 1)))
     inf
@@ -280,10 +282,17 @@ def tree_trace_bound(node_count: int, edges: IntArray, blocks: FloatArray) -> fl
 
     if node_count <= 1:
         return 0.0
+    loop = edges[:, 0] == edges[:, 1]
+    low = np.minimum(edges[:, 0], edges[:, 1])
+    high = np.maximum(edges[:, 0], edges[:, 1])
     if blocks.shape[-1] == 1:
+        # Parallel edges are one edge of the summed weight (the same M): csr sums them.
         weight = blocks[:, 0, 0]
-        with np.errstate(divide='ignore'):
-            resistance = np.where(weight > 0.0, 1.0 / np.where(weight > 0.0, weight, 1.0), np.inf)
+        keep = (weight > 0.0) & np.isfinite(weight) & ~loop
+        graph = csr_matrix(
+            (weight[keep], (low[keep], high[keep])), shape=(node_count, node_count)
+        )
+        graph.data = 1.0 / graph.data
     else:
         lam = np.linalg.eigvalsh(blocks)
         # eigvalsh is exact to eps * lambda_max: trust lambda_min to 1e-8 relative, with room
@@ -293,16 +302,20 @@ def tree_trace_bound(node_count: int, edges: IntArray, blocks: FloatArray) -> fl
                 safe, np.sum(1.0 / np.where(safe[:, None], lam, 1.0), axis=1), np.inf
             )
         resistance *= 1.0 + 1e-6
-    keep = np.isfinite(resistance) & (resistance > 0.0) & (edges[:, 0] != edges[:, 1])
-    low = np.minimum(edges[keep, 0], edges[keep, 1])
-    high = np.maximum(edges[keep, 0], edges[keep, 1])
-    r = resistance[keep]
-    order = np.lexsort((r, low * node_count + high))
-    _, first = np.unique((low * node_count + high)[order], return_index=True)
-    take = order[first]
-    graph = csr_matrix((r[take], (low[take], high[take])), shape=(node_count, node_count))
+        keep = np.isfinite(resistance) & (resistance > 0.0) & ~loop
+        r = resistance[keep]
+        order = np.lexsort((r, low[keep] * node_count + high[keep]))
+        _, first = np.unique((low[keep] * node_count + high[keep])[order], return_index=True)
+        take = order[first]
+        graph = csr_matrix(
+            (r[take], (low[keep][take], high[keep][take])), shape=(node_count, node_count)
+        )
     distance = dijkstra(graph, directed=False, indices=0)
-    return float(math.fsum(distance.tolist())) if np.all(np.isfinite(distance)) else math.inf
+    if not np.all(np.isfinite(distance)):
+        return math.inf
+    # Rounding of the resistances, the path sums and this sum: each under 2 n eps relative.
+    slack = 1.0 + 4.0 * node_count * float(np.finfo(float).eps)
+    return float(distance.sum()) * slack
 
 
 def piecewise_log_det(matrix: BlockLaplacian) -> Estimate | None:

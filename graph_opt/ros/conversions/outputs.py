@@ -8,6 +8,7 @@ messages serialize to the bytes a ROS 2 publisher sends.
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -407,8 +408,20 @@ def _table_message(types: OutputTypes, row_label: str, columns: Sequence[str], t
         _dimension(types, ','.join(columns), cols, cols),
     ]
     msg.layout.data_offset = 0
-    msg.data = table.reshape(-1)
+    set_float64_data(msg, table)
     return msg
+
+
+def set_float64_data(msg: Any, values: Any) -> None:
+    """Set a ``float64[]`` field ``msg.data`` to ``values`` (flattened), in the message's own
+    array type: an ``array.array('d')`` for rclpy, whose setter copies a numpy array element
+    by element (15 ms for city10000's 1.8 MB edges table, against 2 ms for its bytes), and
+    numpy for rosbags."""
+    flat = np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+    if isinstance(msg.data, array.array):
+        msg.data = array.array('d', flat.tobytes())
+    else:
+        msg.data = flat
 
 
 def graph_messages(types: OutputTypes, graph: PoseGraph) -> tuple[Any, Any]:
@@ -472,6 +485,6 @@ def explorb_graph_messages(types: OutputTypes, graph: PoseGraph) -> tuple[Any, A
         msg = types.float64_multi_array()
         msg.layout.dim = [_dimension(types, '', rows.size, rows.shape[1])]
         msg.layout.data_offset = 0
-        msg.data = np.ascontiguousarray(rows, dtype=np.float64).reshape(-1)
+        set_float64_data(msg, rows)
         messages.append(msg)
     return messages[0], messages[1]
