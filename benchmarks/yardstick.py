@@ -12,7 +12,18 @@ diagonal, medians of ``repeat`` runs.
 - ``cholmod supernodal``: the same with ``options['supernodal'] = 2`` (``L L^T``), ``log det``
   ``2 sum log diag(L)`` (``cholmod.diag``);
 - ``cholmod refactor``: ``numeric`` alone on a kept symbolic analysis (simplicial and
-  supernodal), the numeric-only refactorization of a graph whose pattern did not change.
+  supernodal), the numeric-only refactorization of a graph whose pattern did not change;
+- ``graph_opt factor``: graph_opt's own :class:`~graph_opt.core.linalg.ordering.QdldlLU`
+  (``qdldl`` with the unit lower factor, pivots, order and elimination tree kept as numpy,
+  what selected inversion and the partial inverse read);
+- ``cholmod simplicial, factor out`` and ``cholmod supernodal, factor out``: CHOLMOD's
+  factorization with the same things taken out (``getfactor`` as scipy CSC with its unit
+  diagonal, the pivots, the order from ``solve`` with ``sys=7``), what adopting CHOLMOD in
+  place of ``qdldl`` would cost graph_opt. ``getfactor`` moves the values out and leaves
+  CHOLMOD's factor symbolic, so the solves a prepare also needs (three on the D path) then
+  take a second numeric factorization or triangular solves outside CHOLMOD (scipy's: 4x
+  ``qdldl``'s on the walk); with the latter, graph_opt's prepare measured 3-36% slower on
+  the four graphs than on ``qdldl`` (``benchmarks/peers.py``, load 0.4-1.9).
 
 The log dets are checked equal (largest relative difference reported). The fastest full
 factorization (symbolic + numeric) is the unit of ``benchmarks/peers.py``; a refactorization
@@ -72,7 +83,9 @@ def cholmod_log_det(factor: Any, size: int, supernodal: bool) -> float:
 def methods(upper: sp.csc_matrix) -> dict[str, Callable[[], float]]:
     """Each method as a call returning ``log det``, on one matrix."""
     import qdldl
-    from cvxopt import cholmod
+    from cvxopt import cholmod, matrix
+
+    from graph_opt.core.linalg.ordering import QdldlLU
 
     size = upper.shape[0]
     lower = cvxopt_lower(upper)
@@ -88,6 +101,35 @@ def methods(upper: sp.csc_matrix) -> dict[str, Callable[[], float]]:
             return cholmod_log_det(factor, size, supernodal)
 
         return run
+
+    def factor_out(supernodal: bool) -> Callable[[], float]:
+        def run() -> float:
+            cholmod.options['supernodal'] = 2 if supernodal else 0
+            factor = cholmod.symbolic(lower)
+            cholmod.numeric(lower, factor)
+            order = matrix(np.arange(size, dtype=np.float64))
+            cholmod.solve(factor, order, sys=7)
+            colptr, rowind, values = cholmod.getfactor(factor).CCS
+            stored = sp.csc_matrix(
+                (
+                    np.asarray(values).ravel(),
+                    np.asarray(rowind).ravel(),
+                    np.asarray(colptr).ravel(),
+                ),
+                shape=(size, size),
+            )
+            diagonal = stored.data[stored.indptr[:-1]].copy()
+            if supernodal:
+                stored.data /= np.repeat(diagonal, np.diff(stored.indptr))
+                diagonal *= diagonal
+            else:
+                stored.data[stored.indptr[:-1]] = 1.0
+            return float(np.log(diagonal).sum())
+
+        return run
+
+    def graph_opt_factor() -> float:
+        return float(np.log(QdldlLU(upper, upper=True).pivots).sum())
 
     def refactor(supernodal: bool) -> Callable[[], float]:
         cholmod.options['supernodal'] = 2 if supernodal else 0
@@ -106,6 +148,9 @@ def methods(upper: sp.csc_matrix) -> dict[str, Callable[[], float]]:
         'cholmod supernodal': full(True),
         'cholmod refactor simplicial': refactor(False),
         'cholmod refactor supernodal': refactor(True),
+        'graph_opt factor': graph_opt_factor,
+        'cholmod simplicial, factor out': factor_out(False),
+        'cholmod supernodal, factor out': factor_out(True),
     }
 
 

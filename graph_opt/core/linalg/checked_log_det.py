@@ -289,9 +289,7 @@ def tree_trace_bound(node_count: int, edges: IntArray, blocks: FloatArray) -> fl
         # Parallel edges are one edge of the summed weight (the same M): csr sums them.
         weight = blocks[:, 0, 0]
         keep = (weight > 0.0) & np.isfinite(weight) & ~loop
-        graph = csr_matrix(
-            (weight[keep], (low[keep], high[keep])), shape=(node_count, node_count)
-        )
+        graph = csr_matrix((weight[keep], (low[keep], high[keep])), shape=(node_count, node_count))
         graph.data = 1.0 / graph.data
     else:
         lam = np.linalg.eigvalsh(blocks)
