@@ -107,7 +107,8 @@ def load_graph(
     if ``args.repair_information``.
 
     Repairs are warned about once on stderr and counted in ``args.repaired_edges`` (which
-    :func:`print_json` adds to the JSON).
+    :func:`print_json` adds to the JSON); so are quaternions normalised from a norm off 1
+    (:data:`~graph_opt.core.graph.io.QUATERNION_NORM_TOLERANCE`), warned about once.
     """
     from graph_opt.core.base.limits import DEFAULT_BOUNDS
     from graph_opt.core.graph.io import read_g2o_file
@@ -121,6 +122,14 @@ def load_graph(
             f'graph_opt: warning: {path}: the information of {read.repaired_edges} edges is '
             f'not positive semi-definite (smallest eigenvalue {read.smallest_eigenvalue:.3g}, '
             f'first on line {read.repaired_lines[0]}): projected onto the PSD cone',
+            file=sys.stderr,
+        )
+    if read.normalised_lines:
+        low, high = read.quaternion_norms
+        count = len(read.normalised_lines)
+        print(
+            f'graph_opt: warning: {path}: {count} quaternions are not of unit norm (norms '
+            f'{low:.6g} to {high:.6g}, first on line {read.normalised_lines[0]}): normalised',
             file=sys.stderr,
         )
     return read.graph

@@ -76,3 +76,45 @@ def test_criteria_reports_the_fixed_vertex_as_anchor(
     assert out['anchor'] == 4
     assert main(['criteria', str(path)]) == 0
     assert ' anchor=4 ' in capsys.readouterr().out
+
+
+def test_quaternions_off_unit_norm_are_normalised_with_one_warning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A vertex quaternion of norm 2 and an edge's of norm 0.5 are normalised (the graph is
+    the unit-quaternion one) and said so once, naming the first line; printed rounding of a
+    unit quaternion (1e-6) is not."""
+    from graph_opt.core.graph.io import read_g2o_file
+
+    lines = (DATA / 'tinyGrid3D.g2o').read_text(encoding='utf-8').splitlines()
+    vertex = next(k for k, line in enumerate(lines) if line.startswith('VERTEX'))
+    edge = next(k for k, line in enumerate(lines) if line.startswith('EDGE'))
+    scaled = list(lines)
+    fields = scaled[vertex].split()
+    fields[5:9] = [repr(2.0 * float(v)) for v in fields[5:9]]
+    scaled[vertex] = ' '.join(fields)
+    fields = scaled[edge].split()
+    fields[6:10] = [repr(0.5 * float(v)) for v in fields[6:10]]
+    scaled[edge] = ' '.join(fields)
+    rounded = list(lines)
+    fields = rounded[edge].split()
+    fields[6:10] = [f'{float(v) * (1 + 1e-6):.9f}' for v in fields[6:10]]
+    rounded[edge] = ' '.join(fields)
+    paths = {}
+    for name, text in (('scaled', scaled), ('rounded', rounded)):
+        paths[name] = tmp_path / f'{name}.g2o'
+        paths[name].write_text('\n'.join(text) + '\n', encoding='utf-8')
+    read = read_g2o_file(paths['scaled'])
+    assert read.normalised_lines == (vertex + 1, edge + 1)
+    assert read.quaternion_norms == pytest.approx((0.5, 2.0))
+    original = read_g2o(DATA / 'tinyGrid3D.g2o')
+    assert read.graph.poses is not None and original.poses is not None
+    np.testing.assert_allclose(read.graph.poses, original.poses, atol=1e-12)
+    assert main(['criteria', str(paths['scaled']), '--json']) == 0
+    warnings = capsys.readouterr().err.strip().splitlines()
+    assert len(warnings) == 1
+    assert f'{paths["scaled"]}: 2 quaternions are not of unit norm' in warnings[0]
+    assert f'first on line {vertex + 1}' in warnings[0] and warnings[0].endswith('normalised')
+    assert read_g2o_file(paths['rounded']).normalised_lines == ()
+    assert main(['criteria', str(paths['rounded']), '--json']) == 0
+    assert capsys.readouterr().err == ''

@@ -51,6 +51,11 @@ from graph_opt.core.graph.pose_graph import (
 )
 from graph_opt.core.graph.pose_graph import repair_information as repair_information_matrices
 
+#: A quaternion whose norm is off 1 by more than this was not written as a unit one: its
+#: normalisation is reported (:attr:`G2oFile.normalised_lines`). Nine printed digits leave
+#: 1e-9, six 1e-6.
+QUATERNION_NORM_TOLERANCE = 1e-4
+
 
 @dataclass(frozen=True)
 class G2oFile:
@@ -67,12 +72,20 @@ class G2oFile:
         (``repair_information=True``; empty otherwise).
     smallest_eigenvalue
         The most negative eigenvalue of the repaired information (``0.0`` when none was).
+    normalised_lines
+        Lines of the SE(3) vertices and edges whose quaternion's norm is off 1 by more than
+        :data:`QUATERNION_NORM_TOLERANCE` (printing rounds a unit quaternion's by far less);
+        they were normalised, as every quaternion is.
+    quaternion_norms
+        The smallest and largest of those norms (``(1.0, 1.0)`` when there were none).
     """
 
     graph: PoseGraph
     fixed_ids: tuple[int, ...] = ()
     repaired_lines: tuple[int, ...] = ()
     smallest_eigenvalue: float = 0.0
+    normalised_lines: tuple[int, ...] = ()
+    quaternion_norms: tuple[float, float] = (1.0, 1.0)
 
     @property
     def anchor_id(self) -> int:
@@ -444,22 +457,32 @@ def _assemble(got: Collected, source: str, repair_information: bool, bounds: Bou
         unknown = k if (vertex_ids == i).any() else i
         raise ParseError(source, number, f'edge refers to unknown vertex {unknown}')
     measurements = got.measurements
+    norms: list[FloatArray] = []
+    norm_lines: list[IntArray] = []
     if group is Group.SE3 and measurements.size:
-        bad_rows = np.flatnonzero(np.linalg.norm(measurements[:, 3:7], axis=1) < 1e-12)
+        norm = np.linalg.norm(measurements[:, 3:7], axis=1)
+        bad_rows = np.flatnonzero(norm < 1e-12)
         if bad_rows.size:
             raise ParseError(
                 source, int(got.edge_lines[int(bad_rows[0])]), 'measurement quaternion is zero'
             )
+        norms.append(norm)
+        norm_lines.append(np.asarray(got.edge_lines, dtype=np.int64))
     edge_pairs: list[tuple[int, int]] = []
     if vertex_ids.size:
         ids: IntArray = vertex_ids
         poses: FloatArray | None = got.poses
         if group is Group.SE3:
             assert poses is not None
-            bad_rows = np.flatnonzero(np.linalg.norm(poses[:, 3:7], axis=1) < 1e-12)
+            norm = np.linalg.norm(poses[:, 3:7], axis=1)
+            bad_rows = np.flatnonzero(norm < 1e-12)
             if bad_rows.size:
                 line = int(got.vertex_lines[int(bad_rows[0])])
                 raise ParseError(source, line, 'quaternion is zero')
+            norms.append(norm)
+            norm_lines.append(np.asarray(got.vertex_lines, dtype=np.int64))
+            poses = poses.copy()
+            poses[:, 3:7] /= norm[:, None]
     else:
         edge_pairs = [(int(i), int(k)) for i, k in got.edge_ids.tolist()]
         id_list = sorted({v for pair in edge_pairs for v in pair})
@@ -493,7 +516,15 @@ def _assemble(got: Collected, source: str, repair_information: bool, bounds: Bou
         )
     except GraphError as exc:
         raise ParseError(source, None, str(exc)) from None
-    return G2oFile(graph, fixed, repaired_lines, smallest)
+    normalised: tuple[int, ...] = ()
+    extremes = (1.0, 1.0)
+    if norms:
+        norm, lines = np.concatenate(norms), np.concatenate(norm_lines)
+        off = np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE
+        if off.any():
+            normalised = tuple(sorted(lines[off].tolist()))
+            extremes = (float(norm[off].min()), float(norm[off].max()))
+    return G2oFile(graph, fixed, repaired_lines, smallest, normalised, extremes)
 
 
 def read_g2o(path: str | Path) -> PoseGraph:
