@@ -18,8 +18,9 @@ thread, 100 random candidates as ``python -m graph_opt score --random 100`` draw
   kept; the median, the worst, how many of the 30 are below one unit, and the batch's cost in
   the first and last five updates (it must not grow with the accumulated growth);
 - **strong peer** (:mod:`strong_peer`): CHOLMOD simplicial, determinant lemma per candidate,
-  ``(L_r^-1)[U, U]`` from one dense forward solve over the elimination-tree reach; its batch
-  and its prepare + batch. Batch geometry (graph_opt's ``extension_batch``) is charged to both
+  ``(L_r^-1)[U, U]`` from one dense forward solve over the elimination-tree reach; its batch,
+  its prepare + batch in this process (warm, medians) and, as graph_opt cold, in fresh
+  processes (``peer cold``). Batch geometry (graph_opt's ``extension_batch``) is charged to both
   sides;
 - **rebuild peer**: each expected graph's ``L_r`` assembled and factored by the unit's method
   (``--rebuild-candidates`` of them on graphs above 20,000 vertices, times the batch size).
@@ -109,29 +110,41 @@ def scorer(graph: Any, model: Any) -> Any:
     return CandidateScorer(graph, [Criterion.D], model)
 
 
-def cold_child(name: str, candidates: int) -> None:
-    """One cold prepare + batch in this fresh process; prints its seconds as JSON."""
+def cold_child(name: str, candidates: int, side: str) -> None:
+    """One cold prepare + batch of ``side`` (``graph_opt`` or ``peer``) in this fresh process;
+    prints its seconds as JSON."""
+    from strong_peer import PeerScorer
+
     from graph_opt.core.base.blas import single_threaded_blas
     from graph_opt.core.scoring.candidates import Utility
 
     graph, model, paths = setup(name, candidates)
+    import cvxopt.cholmod  # noqa: F401 (the peer's module, imported before the clock starts)
+
     with single_threaded_blas():
         start = clock()
-        s = scorer(graph, model)
-        s.current()
-        prepared = clock()
-        s.score(paths, Utility.GAIN)
+        if side == 'peer':
+            peer = PeerScorer(graph, model)
+            prepared = clock()
+            peer.gains(paths)
+        else:
+            s = scorer(graph, model)
+            s.current()
+            prepared = clock()
+            s.score(paths, Utility.GAIN)
         done = clock()
     print(json.dumps({'prepare': prepared - start, 'batch': done - prepared}))
 
 
-def cold(name: str, candidates: int, runs: int, clock_name: str) -> tuple[float, float]:
-    """Medians of prepare and batch over ``runs`` fresh processes."""
+def cold(
+    name: str, candidates: int, runs: int, clock_name: str, side: str = 'graph_opt'
+) -> tuple[float, float]:
+    """Medians of prepare and batch of ``side`` over ``runs`` fresh processes."""
     out = []
     for _ in range(runs):
         done = subprocess.run(
             [
-                *(sys.executable, __file__, '--cold-child', name),
+                *(sys.executable, __file__, '--cold-child', name, '--cold-side', side),
                 *('--candidates', str(candidates), '--clock', clock_name),
             ],
             capture_output=True,
@@ -229,6 +242,7 @@ def measure(name: str, args: argparse.Namespace) -> dict[str, Any]:
     prepared = statistics.median(batch_times)
     extensions = s.extensions(paths)
     cold_prepare, cold_batch = cold(name, args.candidates, args.cold_runs, args.clock)
+    peer_cold = sum(cold(name, args.candidates, args.cold_runs, args.clock, 'peer'))
 
     peer_prepare = _median_seconds(lambda: PeerScorer(graph, model), args.repeat)
     peer = PeerScorer(graph, model)
@@ -263,6 +277,7 @@ def measure(name: str, args: argparse.Namespace) -> dict[str, Any]:
             'cold_batch': cold_batch,
             'peer_prepare': peer_prepare,
             'peer_batch': peer_batch,
+            'peer_cold': peer_cold,
             'geometry': geometry,
             'rebuild_batch': statistics.median(rebuild_times) * len(paths),
         },
@@ -289,9 +304,10 @@ def table(rows: list[dict[str, Any]]) -> str:
     lines = [
         '| graph | n | unit: fastest factorization + log det | graph_opt prepared batch '
         '| strong peer batch | peer / graph_opt | graph_opt cold (prepare + batch) '
-        '| peer prepare + batch | peer / graph_opt | rebuild peer batch '
+        '| peer prepare + batch | peer / graph_opt | peer cold (fresh process) | peer / graph_opt '
+        '| rebuild peer batch '
         '| D gains: peer, rebuild vs graph_opt | best equal | batch geometry (both) | load |',
-        '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|',
+        '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|',
     ]
     for r in rows:
         s, unit = r['seconds'], r['unit']['unit_seconds']
@@ -304,6 +320,7 @@ def table(rows: list[dict[str, Any]]) -> str:
             f'| {s["peer_batch"] / s["prepared_batch"]:.2f}x '
             f'| {_u(cold_total, unit)} | {_u(peer_total, unit)} '
             f'| {peer_total / cold_total:.2f}x '
+            f'| {_u(s["peer_cold"], unit)} | {s["peer_cold"] / cold_total:.2f}x '
             f'| {_u(s["rebuild_batch"], unit)} (of {r["rebuild_candidates"]}) '
             f'| {d["peer"]:.0e}, {d["rebuild"]:.0e} '
             f'| {r["best"]["graph_opt"] == r["best"]["peer"]} '
@@ -346,10 +363,11 @@ def main() -> None:
     parser.add_argument('--clock', choices=sorted(CLOCKS), default='cpu')
     parser.add_argument('--json', type=Path, default=Path('out/peers.json'))
     parser.add_argument('--cold-child', help=argparse.SUPPRESS)
+    parser.add_argument('--cold-side', default='graph_opt', help=argparse.SUPPRESS)
     args = parser.parse_args()
     _clock[0] = CLOCKS[args.clock]
     if args.cold_child:
-        cold_child(args.cold_child, args.candidates)
+        cold_child(args.cold_child, args.candidates, args.cold_side)
         return
     if args.quick:
         args.repeat, args.cold_runs, args.rebuild_candidates = 3, 1, 2
