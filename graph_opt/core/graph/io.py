@@ -481,8 +481,10 @@ def _assemble(got: Collected, source: str, repair_information: bool, bounds: Bou
                 raise ParseError(source, line, 'quaternion is zero')
             norms.append(norm)
             norm_lines.append(np.asarray(got.vertex_lines, dtype=np.int64))
-            poses = poses.copy()
-            poses[:, 3:7] /= norm[:, None]
+            off = np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE
+            if off.any():  # the others are normalised where used (lie), bit for bit as read
+                poses = poses.copy()
+                poses[off, 3:7] /= norm[off, None]
     else:
         edge_pairs = [(int(i), int(k)) for i, k in got.edge_ids.tolist()]
         id_list = sorted({v for pair in edge_pairs for v in pair})

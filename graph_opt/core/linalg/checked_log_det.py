@@ -258,10 +258,11 @@ def tree_trace_bound(node_count: int, edges: IntArray, blocks: FloatArray) -> fl
     semi-definite terms), so ``M_r^-1 <= M_T,r^-1`` in Loewner order; on a tree the block of
     vertex ``i`` in ``M_T,r^-1`` is the sum of ``B_j^-1`` along its path to vertex 0, whose
     trace is ``d(i)`` on the shortest-path tree (Rayleigh monotonicity: an effective resistance
-    is at most that of any path). Parallel scalar edges are one edge of their summed weight
-    (the same ``M``); of parallel blocks the one of least ``r_j`` is kept. It costs one
-    Dijkstra run, against a selected inversion for the exact trace; the sum is widened by
-    ``4 n eps`` for its rounding.
+    is at most that of any path). Parallel edges are one edge of conductance ``sum_j 1 / r_j``:
+    the same ``M`` for scalar ones, and for blocks ``tr((B_1 + B_2)^-1) <= 1 / (1 / r_1 + 1
+    / r_2)`` (A's criterion ``l / tr(B^-1)`` is concave and homogeneous, so superadditive). It
+    costs one Dijkstra run, against a selected inversion for the exact trace; the sum is
+    widened by ``4 n eps`` for its rounding.
 
     Examples
     --------
@@ -282,32 +283,19 @@ def tree_trace_bound(node_count: int, edges: IntArray, blocks: FloatArray) -> fl
 
     if node_count <= 1:
         return 0.0
-    loop = edges[:, 0] == edges[:, 1]
-    low = np.minimum(edges[:, 0], edges[:, 1])
-    high = np.maximum(edges[:, 0], edges[:, 1])
     if blocks.shape[-1] == 1:
-        # Parallel edges are one edge of the summed weight (the same M): csr sums them.
-        weight = blocks[:, 0, 0]
-        keep = (weight > 0.0) & np.isfinite(weight) & ~loop
-        graph = csr_matrix((weight[keep], (low[keep], high[keep])), shape=(node_count, node_count))
-        graph.data = 1.0 / graph.data
+        conductance = np.where(np.isfinite(blocks[:, 0, 0]), blocks[:, 0, 0], 0.0)
     else:
         lam = np.linalg.eigvalsh(blocks)
         # eigvalsh is exact to eps * lambda_max: trust lambda_min to 1e-8 relative, with room
         safe = lam[:, 0] > 1e-8 * np.maximum(lam[:, -1], 0.0)
-        with np.errstate(divide='ignore'):
-            resistance = np.where(
-                safe, np.sum(1.0 / np.where(safe[:, None], lam, 1.0), axis=1), np.inf
-            )
-        resistance *= 1.0 + 1e-6
-        keep = np.isfinite(resistance) & (resistance > 0.0) & ~loop
-        r = resistance[keep]
-        order = np.lexsort((r, low[keep] * node_count + high[keep]))
-        _, first = np.unique((low[keep] * node_count + high[keep])[order], return_index=True)
-        take = order[first]
-        graph = csr_matrix(
-            (r[take], (low[keep][take], high[keep][take])), shape=(node_count, node_count)
-        )
+        resistance = np.sum(1.0 / np.where(safe[:, None], lam, 1.0), axis=1) * (1.0 + 1e-6)
+        conductance = np.where(safe, 1.0 / resistance, 0.0)
+    keep = (conductance > 0.0) & (edges[:, 0] != edges[:, 1])
+    low, high = np.sort(edges[keep], axis=1).T
+    # Parallel edges are one edge of their summed conductance (csr sums them).
+    graph = csr_matrix((conductance[keep], (low, high)), shape=(node_count, node_count))
+    graph.data = 1.0 / graph.data
     distance = dijkstra(graph, directed=False, indices=0)
     if not np.all(np.isfinite(distance)):
         return math.inf
