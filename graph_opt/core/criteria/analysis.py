@@ -16,7 +16,7 @@ from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
 from graph_opt.core.information.fim import Frame, fim_matrix
 from graph_opt.core.information.laplacian import accurate_edge_weights, laplacian_matrix
 from graph_opt.core.linalg.block_factor import Factor
-from graph_opt.core.linalg.checked_log_det import positive_definite_blocks
+from graph_opt.core.linalg.checked_log_det import positive_definite_blocks, tree_trace_bound
 from graph_opt.core.linalg.gauged import BlockLaplacian, Method
 from graph_opt.core.linalg.gauged_operator import (
     CERTIFIED_RESIDUAL,
@@ -164,8 +164,9 @@ def laplacian_bounds(
     (Sylvester's law of inertia) shows ``lambda_max(L_max) < sigma`` (resp.
     ``lambda_min(L_min,r) > sigma``), with ``sigma`` the computed value moved to the safe
     side by 1e-12, else 1e-9, else 1e-6 of itself. When the proof fails the upper bound of E~
-    falls back to the Gershgorin bound of ``L_max`` and the lower bound of E to 0 (both always
-    hold); the other side of each comes from a Rayleigh quotient and holds by construction.
+    falls back to the Gershgorin bound of ``L_max`` and the lower bound of E to the tree bound
+    ``1 / tr(L_min,T,r^-1)`` of a shortest-path tree (both always hold; 0 for a disconnected
+    graph); the other side of each comes from a Rayleigh quotient and holds by construction.
     For the nonzero spectrum the lower bound of E is ``lambda_min(L_min,r)``, which is at most
     the smallest nonzero eigenvalue of ``L_min`` by Cauchy interlacing.
     """
@@ -232,15 +233,27 @@ def _proved_largest_bound(matrix: BlockLaplacian, spectrum: Spectrum, value: flo
 
 
 def _proved_smallest_bound(matrix: BlockLaplacian, value: float) -> float:
-    """``value (1 - margin)`` if ``lambda_min(M_r)`` is proved above it, else 0."""
+    """``value (1 - margin)`` if ``lambda_min(M_r)`` is proved above it, else the tree bound.
+
+    The tree bound ``1 / tr(M_T,r^-1) <= 1 / tr(M_r^-1) <= lambda_min(M_r)``
+    (:func:`~graph_opt.core.linalg.checked_log_det.tree_trace_bound`) holds for every
+    connected graph and needs no eigenvalue: it is the bound when the proof fails (a
+    factorization that cannot resolve weak bridges), and kept when it is the larger.
+    """
     size = matrix.reduced.shape[0]
-    if size == 0 or matrix.degenerate or not math.isfinite(value) or value <= 0.0:
-        return 0.0 if size else value
+    if size == 0:
+        return value
+    if not matrix.connected:
+        return 0.0
+    trace = tree_trace_bound(matrix.node_count, matrix.edges, matrix.blocks)
+    floor = (1.0 - 4.0 * float(np.finfo(float).eps)) / trace if math.isfinite(trace) else 0.0
+    if matrix.degenerate or not math.isfinite(value) or value <= 0.0:
+        return floor
     for margin in _PROOF_MARGINS:
         sigma = value * (1.0 - margin)
         if not Factor(sp.csc_matrix(matrix.reduced - sigma * sp.identity(size))).singular:
-            return sigma
-    return 0.0
+            return max(sigma, floor)
+    return floor
 
 
 @dataclass
