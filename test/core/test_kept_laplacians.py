@@ -80,6 +80,25 @@ def test_a_growing_graph_extends_the_kept_matrix_bit_for_bit(
     assert len(extended) == 12
 
 
+def test_a_kept_laplacian_is_definite_as_one_made_from_scratch() -> None:
+    """``definite`` is taken from the connectivity search (not repeated): the same answer as
+    a fresh :class:`BlockLaplacian`'s, connected or cut by a zero weight, grown or not."""
+    edges, weights = _growing_walk()
+    newest = edges.max(axis=1)
+    cut = weights.copy()
+    cut[(edges == 850).any(axis=1)] = 0.0  # vertex 850 hangs only on zero weights
+    for w in (weights, cut):
+        edge_weights.forget()
+        for count in (600, 700, 900):
+            m = int(np.searchsorted(newest, count))
+            kept = kept_laplacian(count, edges[:m], w[:m])
+            fresh = BlockLaplacian(
+                count, edges[:m], w[:m].reshape(-1, 1, 1), is_connected(count, edges[:m], w[:m])
+            )
+            assert kept.definite == fresh.definite
+            assert kept.definite == (w is weights or count < 850)
+
+
 def test_an_edge_between_old_vertices_is_assembled_from_scratch() -> None:
     edges, weights = _growing_walk()
     m = int(np.searchsorted(edges.max(axis=1), 500))

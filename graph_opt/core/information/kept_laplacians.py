@@ -166,6 +166,9 @@ def kept_laplacian(node_count: int, edges: IntArray, weights: FloatArray) -> Blo
     made.__dict__['reduced_upper'] = (
         upper if upper is not None else scalar_reduced_upper(node_count, edges, w)
     )
+    # Definite by structure (BlockLaplacian.definite) means connected by the edges of positive
+    # weight, which ``connected`` already says: not searched a second time.
+    made.__dict__['definite'] = connected
     promised = {id(x.pattern_donor) for x in kept if x.pattern_donor is not None}
     made.pattern_donor = next(
         (x for x in same_graph if id(x) not in promised and _can_donate(x)), None
