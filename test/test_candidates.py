@@ -183,6 +183,24 @@ def test_the_model_is_frozen_and_its_matrices_read_only() -> None:
         model.odometry_information[0, 0] = 5.0
 
 
+def test_the_model_norms_are_the_accurate_norms_kept_per_model() -> None:
+    from graph_opt.core.information.laplacian import accurate_norms
+    from graph_opt.core.scoring.candidate_model import model_norms
+
+    criteria = [Criterion.D, Criterion.A, Criterion.E]
+    stiff = np.diag([1.7, 2.6, 361.0])  # condition over 100: the extended-precision route
+    model = unit_model(odometry_information=stiff)
+    found = model_norms(model, criteria)
+    both = np.stack([stiff, model.loop_closure_information])
+    for c, expected in accurate_norms(criteria, both, both).items():
+        assert np.array_equal(found[c], expected)
+        with pytest.raises(ValueError):
+            found[c][0] = 1.0
+    assert model_norms(unit_model(odometry_information=stiff), criteria) is found
+    other = model_norms(unit_model(odometry_information=2.0 * stiff), criteria)
+    np.testing.assert_allclose(other[Criterion.D][0], 2.0 * found[Criterion.D][0], rtol=1e-15)
+
+
 @pytest.mark.parametrize('utility', list(Utility))
 def test_utilities_are_criteria_of_the_rebuilt_expected_graphs(utility: Utility) -> None:
     graph = row_graph(list(range(8)))

@@ -11,11 +11,14 @@ Where the vertices go and which edges are predicted is
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from graph_opt.core.base.errors import GraphError
+from graph_opt.core.base.kiefer import Criterion
 from graph_opt.core.graph.pose_graph import (
     FloatArray,
     Group,
@@ -24,6 +27,7 @@ from graph_opt.core.graph.pose_graph import (
     information_problems,
 )
 from graph_opt.core.information.fim import constant_information
+from graph_opt.core.information.laplacian import accurate_norms
 
 
 def _paper_information() -> FloatArray:
@@ -122,6 +126,36 @@ class ExpectedGraphModel:
     def group(self) -> Group:
         """The pose group the information matrices are for."""
         return Group.from_dof(int(self.odometry_information.shape[0]))
+
+
+def model_norms(
+    model: ExpectedGraphModel, criteria: Sequence[Criterion]
+) -> dict[Criterion, FloatArray]:
+    """Per criterion, ``||Phi||_p`` of the model's odometry and loop-closure matrices, ``(2,)``
+    (:func:`~graph_opt.core.information.laplacian.accurate_norms`, as the graph's edges).
+
+    The norms of the last :data:`_KEPT_MODELS` models are kept, by their matrices' bytes: a
+    node makes a scorer per graph update, with one model. The arrays are read-only.
+    """
+    both = np.stack([model.odometry_information, model.loop_closure_information])
+    key = (tuple(criteria), both.tobytes())
+    with _model_norms_lock:
+        found = _kept_model_norms.get(key)
+    if found is None:
+        found = accurate_norms(criteria, both, both)
+        for norms in found.values():
+            norms.setflags(write=False)
+        with _model_norms_lock:
+            _kept_model_norms[key] = found
+            while len(_kept_model_norms) > _KEPT_MODELS:
+                del _kept_model_norms[next(iter(_kept_model_norms))]
+    return found
+
+
+#: Models whose matrices' norms :func:`model_norms` keeps.
+_KEPT_MODELS = 8
+_kept_model_norms: dict[tuple[tuple[Criterion, ...], bytes], dict[Criterion, FloatArray]] = {}
+_model_norms_lock = threading.Lock()
 
 
 @dataclass(frozen=True, eq=False)

@@ -19,7 +19,6 @@ import enum
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -38,7 +37,12 @@ from graph_opt.core.scoring.candidate_geometry import (
     VertexIndex,
     extension_batch,
 )
-from graph_opt.core.scoring.candidate_model import ExpectedGraphModel, GraphExtension, extend_graph
+from graph_opt.core.scoring.candidate_model import (
+    ExpectedGraphModel,
+    GraphExtension,
+    extend_graph,
+    model_norms,
+)
 from graph_opt.core.scoring.grown_scorer import grown_scorer
 from graph_opt.core.scoring.incremental import BatchScorer, ExtensionScorer
 
@@ -414,12 +418,6 @@ class CandidateScorer:
         )
         return np.column_stack([values[c] for c in self.criteria])
 
-    @cached_property
-    def _model_norms(self) -> dict[Criterion, FloatArray]:
-        """Per criterion, the norms of the model's odometry and loop-closure matrices."""
-        both = np.stack([self.model.odometry_information, self.model.loop_closure_information])
-        return accurate_norms(self.criteria, both, both)
-
     def _cut_off(self, batch: ExtensionBatch, weights: dict[Criterion, FloatArray]) -> list[str]:
         """Notes on the candidates whose expected graph a criterion's weights leave in pieces
         (a new vertex joined to the rest only by edges of zero weight: singular expected
@@ -461,7 +459,7 @@ class CandidateScorer:
             # times a positive factor, and Kiefer norms are homogeneous of degree 1.
             return {
                 c: np.where(batch.is_loop, norms[1], norms[0]) * batch.scale
-                for c, norms in self._model_norms.items()
+                for c, norms in model_norms(self.model, self.criteria).items()
             }
         assert self.graph.poses is not None
         group, from_poses = self.graph.group, batch.from_poses(self.graph.poses)
