@@ -17,8 +17,10 @@ from graph_opt.core.graph.lie import quaternion_to_matrix
 from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.core.information.fim import Frame
 from graph_opt.core.scoring.candidate_geometry import (
+    VertexIndex,
     candidate_extension,
     expected_graph,
+    extension_batch,
     segment_headings,
 )
 from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
@@ -322,6 +324,29 @@ def test_the_batched_geometry_equals_one_path_at_a_time() -> None:
     counts = [candidate_extension(graph, p, model).loop_closure_count for p in paths]
     assert scores.loop_closures.tolist() == counts
     assert counts[0] > 0 and counts[1] == 0
+
+
+def test_paths_of_one_shape_are_placed_as_when_given_one_by_one() -> None:
+    """A batch of equal-length paths is converted at once: the same extensions bit for bit as
+    a ragged batch holding the same paths, whose edge information is the model's."""
+    graph = row_graph(list(range(25)))
+    model = unit_model(loop_closure_radius=1.5, loop_closure_min_id_gap=3)
+    paths = np.random.default_rng(4).uniform([-2, -1], [26, 1], size=(6, 4, 2))
+    index = VertexIndex.of(graph, model)
+    stacked = extension_batch(graph, paths, model, index)
+    ragged = extension_batch(graph, [*paths, [[24, 0], [26, 0], [27, 1]]], model, index)
+    edges, vertices = int(stacked.edge_offsets[-1]), int(stacked.vertex_offsets[-1])
+    for name in ('counts', 'path_lengths', 'loop_closures'):
+        np.testing.assert_array_equal(getattr(stacked, name), getattr(ragged, name)[:6])
+    np.testing.assert_array_equal(stacked.poses, ragged.poses[:vertices])
+    for name in ('edges', 'candidate', 'is_loop', 'scale', 'information'):
+        np.testing.assert_array_equal(getattr(stacked, name), getattr(ragged, name)[:edges])
+    assert stacked.is_loop.any() and not stacked.is_loop.all()
+    loop, odometry = model.loop_closure_information, model.odometry_information
+    expected = np.where(stacked.is_loop[:, None, None], loop, odometry)
+    np.testing.assert_array_equal(stacked.information, expected)
+    with pytest.raises(GraphError, match='path 1: needs at least two points'):
+        extension_batch(graph, [paths[0], paths[1][:1]], model, index)
 
 
 def test_a_fixed_anchor_is_kept_by_incremental_and_rebuilt_scoring() -> None:

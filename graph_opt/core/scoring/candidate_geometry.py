@@ -102,6 +102,30 @@ def _path_points(path: ArrayLike, graph: PoseGraph, index: int) -> FloatArray:
     return np.hstack([points, z])
 
 
+def _polylines(paths: Sequence[ArrayLike], graph: PoseGraph) -> tuple[FloatArray, IntArray]:
+    """Every path's points, one after the other, in the graph's width, and how many each has.
+
+    Paths of one shape (a planner's usual batch) are converted at once; any other batch path
+    by path (:func:`_path_points`, which names the path a bad one is).
+    """
+    width = 2 if graph.group is Group.SE2 else 3
+    try:
+        stacked = np.asarray(paths, dtype=np.float64)
+    except (ValueError, TypeError):
+        stacked = None  # ragged, or not numbers: path by path
+    if (
+        stacked is not None
+        and stacked.ndim == 3
+        and stacked.shape[1] >= 2
+        and stacked.shape[2] in (width, 3)
+    ):
+        count, size = stacked.shape[:2]
+        return stacked[:, :, :width].reshape(-1, width), np.full(count, size, dtype=np.int64)
+    polylines = [_path_points(p, graph, i) for i, p in enumerate(paths)]
+    sizes = np.array([p.shape[0] for p in polylines], dtype=np.int64)
+    return np.concatenate(polylines), sizes
+
+
 def _yaw_pose_rows(group: Group, positions: FloatArray, yaw: FloatArray) -> FloatArray:
     if group is Group.SE2:
         return np.column_stack([positions, yaw])
@@ -147,12 +171,22 @@ class ExtensionBatch:
     poses: FloatArray
     path_lengths: FloatArray
     edges: IntArray
-    information: FloatArray
     candidate: IntArray
     loop_closures: IntArray
     #: Per edge: whether it is a loop closure, and the factor on the model's matrix.
     is_loop: IntArray
     scale: FloatArray
+    #: The model whose matrices the edges' information is made of.
+    model: ExpectedGraphModel
+
+    @cached_property
+    def information(self) -> FloatArray:
+        """``(e, l, l)`` information of each edge: the model's loop-closure matrix, or its
+        odometry matrix times the edge's ``scale`` (made when asked: D and T in the local
+        frame need only the norms of the model's two matrices)."""
+        odometry = self.scale[:, None, None] * self.model.odometry_information
+        loop = self.model.loop_closure_information
+        return np.where(self.is_loop[:, None, None], loop, odometry)
 
     @cached_property
     def vertex_offsets(self) -> IntArray:
@@ -199,7 +233,6 @@ def extension_batch(
             f'the model is for {model.group.value} and the graph is {graph.group.value}'
         )
     n = graph.node_count
-    dof = graph.dof
     count = len(paths)
     if count == 0:
         empty = np.zeros(0, dtype=np.int64)
@@ -210,15 +243,13 @@ def extension_batch(
             np.zeros((0, graph.group.pose_width)),
             np.zeros(0),
             np.zeros((0, 2), dtype=np.int64),
-            np.zeros((0, dof, dof)),
             empty,
             empty,
             empty.astype(bool),
             np.zeros(0),
+            model,
         )
-    polylines = [_path_points(p, graph, i) for i, p in enumerate(paths)]
-    sizes = np.array([p.shape[0] for p in polylines], dtype=np.int64)
-    points = np.concatenate(polylines)
+    points, sizes = _polylines(paths, graph)
     finite = np.isfinite(points).all(axis=1)
     owner = np.repeat(np.arange(count), sizes)
     if not finite.all():
@@ -227,7 +258,7 @@ def extension_batch(
     if far is not None:
         raise GraphError(f'path {int(owner[far[0]])}: {far[1]}')
     steps = np.diff(points, axis=0)
-    lengths = np.linalg.norm(steps, axis=1)
+    lengths = _row_norms(steps)
     # Segments within one path, of non-zero length (repeated points are dropped).
     keep = (owner[1:] == owner[:-1]) & (lengths > 0.0)
     seg_path, seg_step, seg_length = owner[1:][keep], steps[keep], lengths[keep]
@@ -262,10 +293,9 @@ def extension_batch(
     odometry = np.column_stack([odometry_from, n + local])
     step = totals[vertex_path] / vertex_counts[vertex_path]
     first_points = points[np.concatenate([[0], np.cumsum(sizes)[:-1]])]
-    lead = np.linalg.norm(first_points - index.latest, axis=1)
+    lead = _row_norms(first_points - index.latest)
     step = step + np.where(local == 0, lead[vertex_path], 0.0)
     scale = model.node_spacing / step if model.odometry_scale_with_distance else np.ones(step.size)
-    odometry_info = scale[:, None, None] * model.odometry_information
 
     loop_vertex = np.zeros(0, dtype=np.int64)
     loop_old = np.zeros(0, dtype=np.int64)
@@ -290,7 +320,6 @@ def extension_batch(
         loop_vertex, loop_old = loop_vertex[order], loop_old[order]
     loop_path = vertex_path[loop_vertex]
     loop_edges = np.column_stack([n + local[loop_vertex], loop_old])
-    loop_info = np.broadcast_to(model.loop_closure_information, (loop_vertex.size, dof, dof))
 
     candidate = np.concatenate([vertex_path, loop_path])
     is_loop = np.concatenate([np.zeros(vertex_path.size, bool), np.ones(loop_path.size, bool)])
@@ -302,11 +331,11 @@ def extension_batch(
         _yaw_pose_rows(graph.group, positions, yaw),
         totals,
         np.vstack([odometry, loop_edges]).astype(np.int64)[order],
-        np.concatenate([odometry_info, loop_info])[order],
         candidate[order],
         np.bincount(loop_path, minlength=count),
         is_loop[order],
         np.concatenate([scale, np.ones(loop_path.size)])[order],
+        model,
     )
 
 
