@@ -60,6 +60,23 @@ def test_pendant_chains_are_the_general_determinant() -> None:
     assert chunked_log_dets(block, base, counts, new_edges, owner, weights)[0] == -np.inf
 
 
+def test_pendant_chains_beside_a_very_long_one_are_found_by_sorting() -> None:
+    """Many short extensions and one of 20,000 vertices: the distinct steps are sorted, not
+    tabled (P x k would be far larger than the steps), with the same answer."""
+    n = 50
+    pieces = [_chain(n, 2, 3) for _ in range(98)]
+    pieces += [_chain(n, 20_000, 5), np.array([[7, n], [n, n + 1], [n + 2, n + 1], [n + 1, n]])]
+    counts = np.array([int(e.max()) - n + 1 for e in pieces])
+    edges = np.vstack(pieces)
+    owner = np.concatenate([np.full(len(e), i) for i, e in enumerate(pieces)])
+    assert pendant_chains(n, counts, edges, owner).tolist() == [True] * 99 + [False]
+    short = np.flatnonzero(counts < 100)
+    mine = np.isin(owner, short)
+    renumber = np.searchsorted(short, owner[mine])
+    expected = [True] * 98 + [False]
+    assert pendant_chains(n, counts[short], edges[mine], renumber).tolist() == expected
+
+
 @pytest.mark.parametrize(
     'graph', [random_walk_world(3000, seed=4), grid_world(40, 40, seed=1)], ids=['walk', 'grid']
 )

@@ -79,11 +79,9 @@ def chunked_log_dets(
         with np.errstate(divide='ignore'):  # a zero weight: a singular L'_r, -inf
             sums = np.bincount(candidate, weights=np.log(weights), minlength=total)
         out[chain] = base.reduced_log_det() + sums[chain]
-    long = (
-        ~chain
-        & (counts > LONG_NEW_VERTICES)
-        & (half_bandwidths(base.node_count, counts, edges, candidate) <= MAX_HALF_BANDWIDTH)
-    )
+    long = ~chain & (counts > LONG_NEW_VERTICES)
+    if long.any():
+        long &= half_bandwidths(base.node_count, counts, edges, candidate) <= MAX_HALF_BANDWIDTH
     if long.any():
         members = np.flatnonzero(long)
         out[members] = long_log_dets(
@@ -93,15 +91,25 @@ def chunked_log_dets(
     order = rest[np.argsort(counts[rest], kind='stable')]
     start = 0
     while start < order.size:
-        stop = start + 1
-        while (
-            stop < order.size
-            and (stop + 1 - start) * int(counts[order[stop]]) ** 2 <= _STACK_ENTRIES
-        ):
-            stop += 1
+        # (members) x k^2 grows along the order: when the last fits, all the rest do
+        stop = order.size
+        if (stop - start) * int(counts[order[-1]]) ** 2 > _STACK_ENTRIES:
+            stop = start + 1
+            while (
+                stop < order.size
+                and (stop + 1 - start) * int(counts[order[stop]]) ** 2 <= _STACK_ENTRIES
+            ):
+                stop += 1
         members = order[start:stop]
+        whole = members.size == total and bool(np.all(members == np.arange(total)))
         out[members] = stacked_log_dets(
-            inverse_block, base, *batch_subset(members, counts, edges, candidate, weights)
+            inverse_block,
+            base,
+            *(
+                (counts, edges, candidate, weights)
+                if whole
+                else batch_subset(members, counts, edges, candidate, weights)
+            ),
         )
         start = stop
     return out
@@ -119,17 +127,23 @@ def pendant_chains(
     inverse entry is needed (an odometry chain without loop closures).
     """
     total = counts.size
-    new_end = edges >= node_count
-    inner = new_end.all(axis=1)
+    inner = (edges >= node_count).all(axis=1)
     per = np.bincount(candidate, minlength=total)
-    mixed = np.bincount(candidate[~inner], minlength=total)
+    mixed = per - np.bincount(candidate[inner], minlength=total)
     a, b = edges[inner, 0], edges[inner, 1]
     steps = np.abs(a - b) == 1
-    stepped = np.bincount(candidate[inner][steps], minlength=total)
-    tops = np.unique(
-        candidate[inner][steps] * (int(counts.max()) + node_count + 1) + np.maximum(a, b)[steps]
-    )
-    distinct = np.bincount(tops // (int(counts.max()) + node_count + 1), minlength=total)
+    owner = candidate[inner][steps]
+    stepped = np.bincount(owner, minlength=total)
+    # The distinct upper ends of each extension's steps: counted on a (P, width) table, or
+    # sorted when that table would be far larger than the steps (a few very long extensions).
+    top = np.maximum(a, b)[steps] - node_count
+    width = int(top.max()) + 1 if top.size else 1
+    keys = owner * width + top
+    if total * width <= max(1 << 16, 8 * keys.size):
+        seen = np.bincount(keys, minlength=total * width).reshape(total, width)
+        distinct = np.count_nonzero(seen, axis=1)
+    else:
+        distinct = np.bincount(np.unique(keys) // width, minlength=total)
     return (per == counts) & (mixed == 1) & (stepped == counts - 1) & (distinct == counts - 1)
 
 
