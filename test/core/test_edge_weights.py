@@ -141,3 +141,26 @@ def test_a_growing_graph_scores_as_from_scratch(computed: list[int]) -> None:
     edge_weights.forget()
     scratch = CandidateScorer(grown, criteria, model).evaluate(paths, Utility.GAIN).utilities
     np.testing.assert_array_equal(kept, scratch)
+
+
+@pytest.mark.parametrize('b', [3, 6])
+def test_one_block_on_every_edge_is_weighed_as_a_stack_of_them(b: int) -> None:
+    """A stack holding one block (a dataset's one information matrix) is weighed once: the
+    same bits as the stack weighed block by block, well or badly conditioned; a stack that
+    differs after its first blocks is weighed whole."""
+    rng = np.random.default_rng(b)
+    for condition in (10.0, 1e6):
+        q = np.linalg.qr(rng.standard_normal((b, b)))[0]
+        block = q @ np.diag(np.geomspace(1.0, condition, b)) @ q.T
+        stack = np.repeat(block[None], 300, axis=0)
+        found = accurate_norms(ALL_CRITERIA, stack, stack)
+        alone = laplacian._accurate_norms(ALL_CRITERIA, stack, stack, None)[0]
+        for c in ALL_CRITERIA:
+            assert found[c].tobytes() == alone[c].tobytes(), (condition, c)
+        late = stack.copy()
+        late[200] *= 2.0
+        found = accurate_norms([Criterion.D], late, late)[Criterion.D]
+        whole = laplacian._accurate_norms([Criterion.D], late, late, None)[0][Criterion.D]
+        assert np.array_equal(found, whole)
+        np.testing.assert_allclose(found[200], 2.0 * found[0], rtol=1e-14)
+        assert found[199] == found[0]

@@ -196,7 +196,30 @@ def accurate_norms(
     >>> [round(float(w[c][0]), 12) for c in (Criterion.D, Criterion.A, Criterion.E)]
     [2.0, 1.6, 1.0]
     """
+    m = source.shape[0]
+    if adjoints is None and in_frame is source and _all_equal(source):
+        # One information matrix on every edge (many datasets): its norms once, the same
+        # values bit for bit (a block's norm depends on that block alone), taken from a stack
+        # of two so that it is computed as a stack is.
+        found = _accurate_norms(criteria, source[:2], source[:2], None)[0]
+        return {c: np.full(m, values[0]) for c, values in found.items()}
     return _accurate_norms(criteria, source, in_frame, adjoints)[0]
+
+
+#: Leading blocks compared first by :func:`_all_equal` (a stack that differs there costs a
+#: few microseconds).
+_EQUAL_SAMPLE = 64
+
+
+def _all_equal(blocks: FloatArray) -> bool:
+    """Whether a stack of at least two float64 blocks holds one block, bit for bit."""
+    m = blocks.shape[0]
+    if m < 2 or blocks.dtype != np.float64:
+        return False
+    rows = np.ascontiguousarray(blocks).reshape(m, -1).view(np.uint64)
+    if not bool((rows[:_EQUAL_SAMPLE] == rows[0]).all()):
+        return False
+    return bool((rows == rows[0]).all())
 
 
 def _accurate_norms(
