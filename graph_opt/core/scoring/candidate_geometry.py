@@ -30,10 +30,12 @@ class VertexIndex:
 
     The old vertices that may close loops are those of ids at most the latest id minus
     ``loop_closure_min_id_gap`` (a prefix, vertices being sorted by id): ``tree`` holds the
-    first of them and ``tail`` the positions of the rest, searched by brute force. A graph
-    that grew from the last one indexed (its eligible positions start with the tree's, bit
-    for bit: a keyframe added and no pose moved) reuses that tree, at most :data:`MOST_TAIL`
-    vertices behind; any other graph gets a tree of its own.
+    first of them and ``tail`` the positions of the rest, searched by a small tree of their own
+    (:attr:`tail_tree`; a search the nearest-neighbour query cannot decide takes one tree of
+    both, :attr:`whole_tree`). A graph that grew from the last one indexed (its eligible
+    positions start with the tree's, bit for bit: a keyframe added and no pose moved) reuses
+    that tree, at most :data:`MOST_TAIL` vertices behind; any other graph gets a tree of its
+    own.
     """
 
     tree: cKDTree | None
@@ -65,6 +67,11 @@ class VertexIndex:
         return cls(tree, positions[-1], positions[tree.n : eligible])
 
     @cached_property
+    def tail_tree(self) -> cKDTree | None:
+        """A tree of ``tail`` (``None`` when it is empty)."""
+        return _tree_of(self.tail) if self.tail.shape[0] else None
+
+    @cached_property
     def whole_tree(self) -> cKDTree | None:
         """One tree of every eligible position (``tree``'s and ``tail``'s)."""
         if self.tree is None or self.tail.shape[0] == 0:
@@ -72,7 +79,7 @@ class VertexIndex:
         return _tree_of(np.concatenate([self.tree.data, self.tail]))
 
 
-#: Most eligible vertices a reused tree leaves to the brute-force tail (:class:`VertexIndex`).
+#: Most eligible vertices a reused tree leaves to the tail (:class:`VertexIndex`).
 MOST_TAIL = 64
 #: The tree of the last graph indexed, reused by the graphs grown from it.
 _kept_tree: list[cKDTree | None] = [None]
@@ -397,22 +404,25 @@ def _nearest_queried(
 ) -> tuple[IntArray, IntArray] | None:
     """The pairs ``(new vertex, old vertex)`` of :func:`_nearest` (the ``limit`` nearest old
     vertices within ``radius`` of each new one) from one k-nearest query of the index's tree
-    and the distances to its tail, or ``None`` when that cannot decide them: no limit (every
-    old vertex within the radius is wanted), a limit beyond 8, or a tie (to :data:`_TIE`)
-    between the ``limit``-th and the next nearest, or a distance within :data:`_TIE` of the
-    radius, where the order among equals is by old index and the radius inclusive.
+    and one of its tail's (:attr:`VertexIndex.tail_tree`), or ``None`` when that cannot
+    decide them: no limit (every old vertex within the radius is wanted), a limit beyond 8, or
+    a tie (to :data:`_TIE`) between the ``limit``-th and the next nearest, or a distance within
+    :data:`_TIE` of the radius, where the order among equals is by old index and the radius
+    inclusive.
     """
     tree = index.tree
     if tree is None or limit == 0 or limit > 8 or positions.shape[0] == 0:
         return None
-    distance, old = tree.query(positions, k=limit + 1, distance_upper_bound=radius * (1 + _TIE))
-    if index.tail.shape[0]:
-        gaps = positions[:, None, :] - index.tail[None, :, :]
-        to_tail = np.sqrt(np.einsum('ijk,ijk->ij', gaps, gaps))
-        to_tail[to_tail > radius * (1 + _TIE)] = np.inf
-        tail_ids = np.broadcast_to(tree.n + np.arange(index.tail.shape[0]), to_tail.shape)
-        distance = np.concatenate([distance, to_tail], axis=1)
-        old = np.concatenate([old, tail_ids], axis=1)
+    bound = radius * (1 + _TIE)
+    distance, old = tree.query(positions, k=limit + 1, distance_upper_bound=bound)
+    tail = index.tail_tree
+    if tail is not None:
+        # The tail's own nearest (its tree's), after the tree's: the limit + 1 nearest of both.
+        k = min(limit + 1, tail.n)
+        to_tail, at = tail.query(positions, k=k, distance_upper_bound=bound)
+        shape = (positions.shape[0], k)
+        distance = np.concatenate([distance, to_tail.reshape(shape)], axis=1)
+        old = np.concatenate([old, tree.n + at.reshape(shape)], axis=1)
         nearest = np.argsort(distance, axis=1, kind='stable')[:, : limit + 1]
         distance = np.take_along_axis(distance, nearest, axis=1)
         old = np.take_along_axis(old, nearest, axis=1)
