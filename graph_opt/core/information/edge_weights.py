@@ -83,6 +83,8 @@ def graph_edge_weights(
     best, reused = 0, {}
     with _lock:
         for kept_frame, previous, weights in _kept:
+            if previous.shape[0] <= best:
+                continue  # its whole stack cannot share more than the best found
             shared = shared_prefix(previous, key) if kept_frame is frame else 0
             if shared > best:
                 best, reused = shared, weights

@@ -155,9 +155,9 @@ class GrownScorer:
         graph (nothing to note: no eigensolver runs)."""
         n = self.node_count
         out: dict[Criterion, FloatArray] = {}
-        long = (counts > LONG_NEW_VERTICES) & (
-            half_bandwidths(n, counts, edges, candidate) <= MAX_HALF_BANDWIDTH
-        )
+        long = counts > LONG_NEW_VERTICES
+        if long.any():
+            long &= half_bandwidths(n, counts, edges, candidate) <= MAX_HALF_BANDWIDTH
         short = np.flatnonzero(~long)
         for c, g in self.grown.items():
             w = weights[c]
@@ -165,11 +165,16 @@ class GrownScorer:
                 out[c] = batched_traces(g, self.spectrum, counts, edges, candidate, w)
                 continue
             log_dets = np.empty(counts.size)
+            everyone = short.size == counts.size
             # Only node_count and reduced_log_det of the base are read on the short route.
             log_dets[short] = chunked_log_dets(
                 g.inverse_block,
                 g,  # type: ignore[arg-type]
-                *batch_subset(short, counts, edges, candidate, w),
+                *(
+                    (counts, edges, candidate, w)
+                    if everyone
+                    else batch_subset(short, counts, edges, candidate, w)
+                ),
             )
             if long.any():
                 members = np.flatnonzero(long)
