@@ -270,7 +270,7 @@ def extension_batch(
     keep = (owner[1:] == owner[:-1]) & (lengths > 0.0)
     seg_path, seg_step, seg_length = owner[1:][keep], steps[keep], lengths[keep]
     seg_start = points[:-1][keep]
-    totals = np.bincount(seg_path, weights=seg_length, minlength=count).astype(np.float64)
+    totals = np.bincount(seg_path, weights=seg_length, minlength=count)
     if not (totals > 0.0).all():
         i = int(np.flatnonzero(~(totals > 0.0))[0])
         raise GraphError(f'path {i}: zero length (all its points coincide)')
@@ -285,11 +285,12 @@ def extension_batch(
         )
     seg_count = np.bincount(seg_path, minlength=count)
     seg_first = np.concatenate([[0], np.cumsum(seg_count)[:-1]])
-    vertex_counts = np.maximum(1, np.rint(totals / model.node_spacing)).astype(np.int64)
+    vertex_counts = np.maximum(1, wanted).astype(np.int64)
     vertex_path = np.repeat(np.arange(count), vertex_counts)
     offsets = np.concatenate([[0], np.cumsum(vertex_counts)])
     local = np.arange(vertex_path.size) - offsets[vertex_path]
-    arc = totals[vertex_path] * (local + 1) / vertex_counts[vertex_path]
+    total_at, count_at = totals[vertex_path], vertex_counts[vertex_path]
+    arc = total_at * (local + 1) / count_at
     which, end = _segments_at(seg_length, seg_count, seg_first, vertex_path, arc)
     segment = seg_first[vertex_path] + which
     along = (arc - (end - seg_length[segment])) / seg_length[segment]
@@ -298,11 +299,12 @@ def extension_batch(
 
     odometry_from = np.where(local == 0, n - 1, n + local - 1)
     odometry = np.column_stack([odometry_from, n + local])
-    step = totals[vertex_path] / vertex_counts[vertex_path]
-    first_points = points[np.concatenate([[0], np.cumsum(sizes)[:-1]])]
-    lead = _row_norms(first_points - index.latest)
-    step = step + np.where(local == 0, lead[vertex_path], 0.0)
-    scale = model.node_spacing / step if model.odometry_scale_with_distance else np.ones(step.size)
+    scale = np.ones(vertex_path.size)
+    if model.odometry_scale_with_distance:
+        step = total_at / count_at
+        first_points = points[np.concatenate([[0], np.cumsum(sizes)[:-1]])]
+        step[offsets[:-1]] += _row_norms(first_points - index.latest)  # the lead-in
+        scale = model.node_spacing / step
 
     loop_vertex = np.zeros(0, dtype=np.int64)
     loop_old = np.zeros(0, dtype=np.int64)
@@ -321,10 +323,13 @@ def extension_batch(
             if limit and loop_vertex.size:
                 distance = _row_norms(whole.data[loop_old] - positions[loop_vertex])
                 loop_vertex, loop_old = _nearest(loop_vertex, loop_old, distance, limit)
+            order = np.lexsort((loop_old, loop_vertex))
+            loop_vertex, loop_old = loop_vertex[order], loop_old[order]
         else:
             loop_vertex, loop_old = found
-        order = np.lexsort((loop_old, loop_vertex))
-        loop_vertex, loop_old = loop_vertex[order], loop_old[order]
+            if limit > 1:  # the query's pairs come by new vertex, nearest first
+                order = np.lexsort((loop_old, loop_vertex))
+                loop_vertex, loop_old = loop_vertex[order], loop_old[order]
     loop_path = vertex_path[loop_vertex]
     loop_edges = np.column_stack([n + local[loop_vertex], loop_old])
 
