@@ -99,6 +99,29 @@ def test_a_kept_laplacian_is_definite_as_one_made_from_scratch() -> None:
             assert kept.definite == (w is weights or count < 850)
 
 
+def test_connectivity_on_the_assembled_matrix_is_the_edge_search() -> None:
+    """Positive weights: the search runs on ``L_r``'s upper triangle and the anchor's
+    neighbours; the same answer as the edge list's for graphs cut apart, held together only
+    by the anchor, with the anchor alone, or with a self-loop at it."""
+    edges, weights = _growing_walk()
+    keep = weights > 0.0
+    edges, weights = edges[keep], weights[keep]
+    at_300 = (edges == 300).any(axis=1)
+    cases = {
+        'whole': (edges, weights),
+        'vertex 300 cut off': (edges[~at_300], weights[~at_300]),
+        'anchor cut off': (edges[~(edges == 0).any(axis=1)], weights[~(edges == 0).any(axis=1)]),
+        'a star at the anchor': (np.array([[0, 1], [2, 0], [0, 3], [0, 0]]), np.ones(4)),
+        'a star and a pair': (np.array([[0, 1], [2, 0], [3, 4], [0, 0]]), np.ones(4)),
+    }
+    for name, (e, w) in cases.items():
+        n = 900 if len(e) > 10 else int(e.max()) + 1
+        edge_weights.forget()
+        found = kept_laplacian(n, e, w).connected
+        assert found == is_connected(n, e, w), name
+        assert found == (name in ('whole', 'a star at the anchor')), name
+
+
 def test_an_edge_between_old_vertices_is_assembled_from_scratch() -> None:
     edges, weights = _growing_walk()
     m = int(np.searchsorted(edges.max(axis=1), 500))

@@ -29,6 +29,7 @@ import threading
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from graph_opt.core.graph.graph_structure import is_connected
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray
@@ -156,16 +157,16 @@ def kept_laplacian(node_count: int, edges: IntArray, weights: FloatArray) -> Blo
         upper = extended_reduced_upper(grown, node_count, edges[m:], w[m:])
         if grown.connected:
             connected = connects_appended(grown.node_count, node_count, edges[m:], w[m:])
+    if upper is None:
+        upper = scalar_reduced_upper(node_count, edges, w)
     if connected is None:
-        connected = is_connected(node_count, edges, w)
+        connected = _connected_by(upper, node_count, edges, w)
     same_graph = [x for x in kept if _same_graph(x, node_count, edges)]
     own_edges = same_graph[0].edges if same_graph else edges.copy()
     made = BlockLaplacian(
         node_count, own_edges, w.reshape(-1, 1, 1).copy(), connected, label='L_gamma'
     )
-    made.__dict__['reduced_upper'] = (
-        upper if upper is not None else scalar_reduced_upper(node_count, edges, w)
-    )
+    made.__dict__['reduced_upper'] = upper
     # Definite by structure (BlockLaplacian.definite) means connected by the edges of positive
     # weight, which ``connected`` already says: not searched a second time.
     made.__dict__['definite'] = connected
@@ -178,6 +179,26 @@ def kept_laplacian(node_count: int, edges: IntArray, weights: FloatArray) -> Blo
             _kept.insert(0, made)
             _keep_latest_graphs()
     return made
+
+
+def _connected_by(
+    upper: sp.csc_matrix, node_count: int, edges: IntArray, weights: FloatArray
+) -> bool:
+    """:func:`~graph_opt.core.graph.graph_structure.is_connected` of the edges of positive
+    weight, searched on the assembled upper triangle of ``L_r`` when every weight is positive
+    (its stored entries are then the edges between non-anchor vertices): connected when every
+    component it leaves holds a neighbour of the anchor. Half the time of a search of the
+    edge list (which converts it to a sparse matrix first)."""
+    if node_count <= 1:
+        return True
+    if not bool(np.all(weights > 0.0)):
+        return is_connected(node_count, edges, weights)
+    count, labels = connected_components(upper, directed=False)
+    first, second = edges[:, 0], edges[:, 1]
+    reached = np.zeros(count, dtype=bool)
+    reached[labels[second[(first == 0) & (second != 0)] - 1]] = True
+    reached[labels[first[(second == 0) & (first != 0)] - 1]] = True
+    return bool(reached.all())
 
 
 def _can_donate(laplacian: BlockLaplacian) -> bool:
