@@ -270,7 +270,7 @@ def extension_batch(
     keep = (owner[1:] == owner[:-1]) & (lengths > 0.0)
     seg_path, seg_step, seg_length = owner[1:][keep], steps[keep], lengths[keep]
     seg_start = points[:-1][keep]
-    totals = np.bincount(seg_path, weights=seg_length, minlength=count)
+    totals = np.bincount(seg_path, weights=seg_length, minlength=count).astype(float, copy=False)
     if not (totals > 0.0).all():
         i = int(np.flatnonzero(~(totals > 0.0))[0])
         raise GraphError(f'path {i}: zero length (all its points coincide)')
