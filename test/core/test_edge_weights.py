@@ -70,6 +70,29 @@ def test_appended_edges_are_the_only_ones_computed(computed: list[int], frame: F
         np.testing.assert_array_equal(first[c], expected[:500])
 
 
+@pytest.mark.parametrize('frame', [Frame.LOCAL, Frame.ADJOINT])
+def test_appended_edges_repeating_the_last_block_take_its_weight(
+    computed: list[int], frame: Frame
+) -> None:
+    """One information matrix on every edge: the appended edges' weights are the last shared
+    edge's (nothing computed in the local frame, where the weights do not depend on poses), the
+    same bits as from scratch; an appended edge with another block is computed."""
+    walk = random_walk_world(600, seed=2)
+    one = np.broadcast_to(walk.information[0], walk.information.shape).copy()
+    graph = dataclasses.replace(walk, information=one)
+    graph_edge_weights(_first_edges(graph, 500), frame, ALL_CRITERIA)
+    grown = graph_edge_weights(graph, frame, ALL_CRITERIA)
+    assert computed[1:] == ([] if frame is Frame.LOCAL else [graph.edge_count - 500])
+    for c, expected in _scratch(graph, frame).items():
+        assert grown[c].tobytes() == expected.tobytes()
+    other = one.copy()
+    other[-1] *= 2.0
+    changed = dataclasses.replace(graph, information=other)
+    again = graph_edge_weights(changed, frame, [Criterion.D])
+    assert computed[-1] == 1
+    np.testing.assert_array_equal(again[Criterion.D], _scratch(changed, frame)[Criterion.D])
+
+
 def test_a_changed_edge_is_recomputed_from_there_on(computed: list[int]) -> None:
     graph = random_walk_world(300, seed=5)
     graph_edge_weights(graph, Frame.LOCAL, [Criterion.D])

@@ -73,8 +73,9 @@ def graph_edge_weights(
     of its ``from`` vertex (:func:`~graph_opt.core.information.laplacian.weight_sources`).
     The weights of the longest run of leading edges whose blocks and poses equal those of a
     graph seen in the same frame in one of the last :data:`_KEPT` calls are copied
-    from it; the others are computed. The result is the same array as computed from scratch,
-    bit for bit (the norm of a block depends on that block alone).
+    from it; the others are computed, unless each repeats the last copied one bit for bit (one
+    information matrix on every edge), whose weight they take. The result is the same array as
+    computed from scratch, bit for bit (the norm of a block depends on that block alone).
     """
     sources = weight_sources(graph, frame)
     source, rows = sources.source, sources.from_poses
@@ -94,7 +95,11 @@ def graph_edge_weights(
         out.update(sources.norms(fresh))
     grown = [c for c in criteria if c not in fresh]
     if grown:
-        found = sources.norms(grown, best)
+        if _repeat_the_last(key, best):
+            # A dataset's one information matrix on the new edges too: the last shared one's.
+            found = {c: np.full(m - best, reused[c][best - 1]) for c in grown}
+        else:
+            found = sources.norms(grown, best)
         for c in grown:
             out[c] = np.concatenate([reused[c][:best], found[c]])
     if m <= _MOST_EDGES:
@@ -102,6 +107,16 @@ def graph_edge_weights(
             _kept.insert(0, (frame, key.copy(), {c: w.copy() for c, w in out.items()}))
             del _kept[_KEPT:]
     return {c: out[c] for c in criteria}
+
+
+def _repeat_the_last(key: FloatArray, shared: int) -> bool:
+    """Whether every row of ``key`` after the first ``shared`` is bitwise the ``shared``-th
+    (a block and, outside the local frame, its pose: its weight is then that row's)."""
+    if shared == 0 or key.dtype != np.float64 or shared >= key.shape[0]:
+        return False
+    rows = np.ascontiguousarray(key[shared - 1 :]).reshape(key.shape[0] - shared + 1, -1)
+    bits = rows.view(np.uint64)
+    return bool((bits[1:] == bits[0]).all())
 
 
 def forget() -> None:
