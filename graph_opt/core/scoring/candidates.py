@@ -393,9 +393,10 @@ class CandidateScorer:
                 rows = range(values.shape[0])
                 values = np.array([self._rebuilt(batch, i, notes) for i in rows])
         values = np.array(values, dtype=np.float64)
-        for row in np.flatnonzero(~np.isfinite(values).all(axis=1)):
+        rebuilt = np.flatnonzero(~np.isfinite(values).all(axis=1))
+        for row in rebuilt:
             values[row] = self._rebuilt(batch, int(row), notes)
-        bad = np.flatnonzero(~np.isfinite(values).all(axis=1))
+        bad = rebuilt[~np.isfinite(values[rebuilt]).all(axis=1)]
         if bad.size:
             raise GraphError(f"path {int(bad[0])}: its expected graph's criteria are not finite")
         return values

@@ -389,11 +389,17 @@ class ExtensionScorer:
 
         Only for the criteria that need full columns (A, E, E~); D and T never do.
         """
+        wanting = [
+            base
+            for c, base in self.bases.items()
+            if c in COLUMN_CRITERIA and not base.degenerate
+        ]
+        if not wanting:
+            return
         old = edges[edges < self.node_count]
         rows = np.unique(old[old != 0]) - 1
-        for c, base in self.bases.items():
-            if c in COLUMN_CRITERIA and not base.degenerate:
-                base.cache_inverse_columns(rows)
+        for base in wanting:
+            base.cache_inverse_columns(rows)
 
     def extended(
         self,
@@ -465,7 +471,7 @@ class ExtensionScorer:
         """
         out: dict[Criterion, FloatArray] = {}
         total = counts.size
-        offsets = np.concatenate([[0], np.cumsum(np.bincount(candidate, minlength=total))])
+        offsets: IntArray | None = None
         for c, base in self.bases.items():
             w = weights[c]
             if not base.degenerate and c is Criterion.T:
@@ -476,6 +482,9 @@ class ExtensionScorer:
                 out[c] = d_of_log_dets(log_dets, base.node_count + counts, self.spectrum)
                 continue
             values = np.empty(total)
+            if offsets is None:
+                per = np.bincount(candidate, minlength=total)
+                offsets = np.concatenate([[0], np.cumsum(per)])
             for i in range(total):
                 part = slice(int(offsets[i]), int(offsets[i + 1]))
                 found: list[str] = []
