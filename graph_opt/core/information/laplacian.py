@@ -122,7 +122,9 @@ class WeightSources:
     def norms(self, criteria: Sequence[Criterion], start: int = 0) -> dict[Criterion, FloatArray]:
         """:func:`accurate_norms` of the edges from ``start`` on."""
         if self.from_poses is None:
-            return accurate_norms(criteria, self.source[start:], self.in_frame[start:])
+            source = self.source[start:]
+            same = self.in_frame is self.source  # the local frame: one stack
+            return accurate_norms(criteria, source, source if same else self.in_frame[start:])
         tail = WeightSources(
             self.source[start:],
             self.in_frame[start:],
