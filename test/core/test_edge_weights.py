@@ -187,3 +187,23 @@ def test_one_block_on_every_edge_is_weighed_as_a_stack_of_them(b: int) -> None:
         assert np.array_equal(found, whole)
         np.testing.assert_allclose(found[200], 2.0 * found[0], rtol=1e-14)
         assert found[199] == found[0]
+
+
+def test_a_graph_with_one_information_matrix_is_weighed_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    walk = random_walk_world(300, seed=6)
+    one = np.broadcast_to(walk.information[0], walk.information.shape).copy()
+    graph = dataclasses.replace(walk, information=one)
+    sizes: list[int] = []
+    weigh = laplacian._accurate_norms
+
+    def counting(*args: object) -> object:
+        sizes.append(len(args[1]))  # type: ignore[arg-type]
+        return weigh(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(laplacian, '_accurate_norms', counting)
+    found = graph_edge_weights(graph, Frame.LOCAL, ALL_CRITERIA)
+    assert sizes == [2]
+    for c, expected in weigh(ALL_CRITERIA, one, one, None)[0].items():  # the whole stack
+        assert found[c].tobytes() == expected.tobytes()
