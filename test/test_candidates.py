@@ -17,8 +17,10 @@ from graph_opt.core.graph.lie import quaternion_to_matrix
 from graph_opt.core.graph.pose_graph import Group, PoseGraph
 from graph_opt.core.information.fim import Frame
 from graph_opt.core.scoring.candidate_geometry import (
+    VertexIndex,
     candidate_extension,
     expected_graph,
+    extension_batch,
     segment_headings,
 )
 from graph_opt.core.scoring.candidate_model import ExpectedGraphModel
@@ -183,6 +185,24 @@ def test_the_model_is_frozen_and_its_matrices_read_only() -> None:
         model.odometry_information[0, 0] = 5.0
 
 
+def test_the_model_norms_are_the_accurate_norms_kept_per_model() -> None:
+    from graph_opt.core.information.laplacian import accurate_norms
+    from graph_opt.core.scoring.candidate_model import model_norms
+
+    criteria = [Criterion.D, Criterion.A, Criterion.E]
+    stiff = np.diag([1.7, 2.6, 361.0])  # condition over 100: the extended-precision route
+    model = unit_model(odometry_information=stiff)
+    found = model_norms(model, criteria)
+    both = np.stack([stiff, model.loop_closure_information])
+    for c, expected in accurate_norms(criteria, both, both).items():
+        assert np.array_equal(found[c], expected)
+        with pytest.raises(ValueError):
+            found[c][0] = 1.0
+    assert model_norms(unit_model(odometry_information=stiff), criteria) is found
+    other = model_norms(unit_model(odometry_information=2.0 * stiff), criteria)
+    np.testing.assert_allclose(other[Criterion.D][0], 2.0 * found[Criterion.D][0], rtol=1e-15)
+
+
 @pytest.mark.parametrize('utility', list(Utility))
 def test_utilities_are_criteria_of_the_rebuilt_expected_graphs(utility: Utility) -> None:
     graph = row_graph(list(range(8)))
@@ -304,6 +324,29 @@ def test_the_batched_geometry_equals_one_path_at_a_time() -> None:
     counts = [candidate_extension(graph, p, model).loop_closure_count for p in paths]
     assert scores.loop_closures.tolist() == counts
     assert counts[0] > 0 and counts[1] == 0
+
+
+def test_paths_of_one_shape_are_placed_as_when_given_one_by_one() -> None:
+    """A batch of equal-length paths is converted at once: the same extensions bit for bit as
+    a ragged batch holding the same paths, whose edge information is the model's."""
+    graph = row_graph(list(range(25)))
+    model = unit_model(loop_closure_radius=1.5, loop_closure_min_id_gap=3)
+    paths = np.random.default_rng(4).uniform([-2, -1], [26, 1], size=(6, 4, 2))
+    index = VertexIndex.of(graph, model)
+    stacked = extension_batch(graph, paths, model, index)
+    ragged = extension_batch(graph, [*paths, [[24, 0], [26, 0], [27, 1]]], model, index)
+    edges, vertices = int(stacked.edge_offsets[-1]), int(stacked.vertex_offsets[-1])
+    for name in ('counts', 'path_lengths', 'loop_closures'):
+        np.testing.assert_array_equal(getattr(stacked, name), getattr(ragged, name)[:6])
+    np.testing.assert_array_equal(stacked.poses, ragged.poses[:vertices])
+    for name in ('edges', 'candidate', 'is_loop', 'scale', 'information'):
+        np.testing.assert_array_equal(getattr(stacked, name), getattr(ragged, name)[:edges])
+    assert stacked.is_loop.any() and not stacked.is_loop.all()
+    loop, odometry = model.loop_closure_information, model.odometry_information
+    expected = np.where(stacked.is_loop[:, None, None], loop, odometry)
+    np.testing.assert_array_equal(stacked.information, expected)
+    with pytest.raises(GraphError, match='path 1: needs at least two points'):
+        extension_batch(graph, [paths[0], paths[1][:1]], model, index)
 
 
 def test_a_fixed_anchor_is_kept_by_incremental_and_rebuilt_scoring() -> None:

@@ -70,6 +70,29 @@ def test_appended_edges_are_the_only_ones_computed(computed: list[int], frame: F
         np.testing.assert_array_equal(first[c], expected[:500])
 
 
+@pytest.mark.parametrize('frame', [Frame.LOCAL, Frame.ADJOINT])
+def test_appended_edges_repeating_the_last_block_take_its_weight(
+    computed: list[int], frame: Frame
+) -> None:
+    """One information matrix on every edge: the appended edges' weights are the last shared
+    edge's (nothing computed in the local frame, where the weights do not depend on poses), the
+    same bits as from scratch; an appended edge with another block is computed."""
+    walk = random_walk_world(600, seed=2)
+    one = np.broadcast_to(walk.information[0], walk.information.shape).copy()
+    graph = dataclasses.replace(walk, information=one)
+    graph_edge_weights(_first_edges(graph, 500), frame, ALL_CRITERIA)
+    grown = graph_edge_weights(graph, frame, ALL_CRITERIA)
+    assert computed[1:] == ([] if frame is Frame.LOCAL else [graph.edge_count - 500])
+    for c, expected in _scratch(graph, frame).items():
+        assert grown[c].tobytes() == expected.tobytes()
+    other = one.copy()
+    other[-1] *= 2.0
+    changed = dataclasses.replace(graph, information=other)
+    again = graph_edge_weights(changed, frame, [Criterion.D])
+    assert computed[-1] == 1
+    np.testing.assert_array_equal(again[Criterion.D], _scratch(changed, frame)[Criterion.D])
+
+
 def test_a_changed_edge_is_recomputed_from_there_on(computed: list[int]) -> None:
     graph = random_walk_world(300, seed=5)
     graph_edge_weights(graph, Frame.LOCAL, [Criterion.D])
@@ -141,3 +164,46 @@ def test_a_growing_graph_scores_as_from_scratch(computed: list[int]) -> None:
     edge_weights.forget()
     scratch = CandidateScorer(grown, criteria, model).evaluate(paths, Utility.GAIN).utilities
     np.testing.assert_array_equal(kept, scratch)
+
+
+@pytest.mark.parametrize('b', [3, 6])
+def test_one_block_on_every_edge_is_weighed_as_a_stack_of_them(b: int) -> None:
+    """A stack holding one block (a dataset's one information matrix) is weighed once: the
+    same bits as the stack weighed block by block, well or badly conditioned; a stack that
+    differs after its first blocks is weighed whole."""
+    rng = np.random.default_rng(b)
+    for condition in (10.0, 1e6):
+        q = np.linalg.qr(rng.standard_normal((b, b)))[0]
+        block = q @ np.diag(np.geomspace(1.0, condition, b)) @ q.T
+        stack = np.repeat(block[None], 300, axis=0)
+        found = accurate_norms(ALL_CRITERIA, stack, stack)
+        alone = laplacian._accurate_norms(ALL_CRITERIA, stack, stack, None)[0]
+        for c in ALL_CRITERIA:
+            assert found[c].tobytes() == alone[c].tobytes(), (condition, c)
+        late = stack.copy()
+        late[200] *= 2.0
+        found = accurate_norms([Criterion.D], late, late)[Criterion.D]
+        whole = laplacian._accurate_norms([Criterion.D], late, late, None)[0][Criterion.D]
+        assert np.array_equal(found, whole)
+        np.testing.assert_allclose(found[200], 2.0 * found[0], rtol=1e-14)
+        assert found[199] == found[0]
+
+
+def test_a_graph_with_one_information_matrix_is_weighed_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    walk = random_walk_world(300, seed=6)
+    one = np.broadcast_to(walk.information[0], walk.information.shape).copy()
+    graph = dataclasses.replace(walk, information=one)
+    sizes: list[int] = []
+    weigh = laplacian._accurate_norms
+
+    def counting(*args: object) -> object:
+        sizes.append(len(args[1]))  # type: ignore[arg-type]
+        return weigh(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(laplacian, '_accurate_norms', counting)
+    found = graph_edge_weights(graph, Frame.LOCAL, ALL_CRITERIA)
+    assert sizes == [2]
+    for c, expected in weigh(ALL_CRITERIA, one, one, None)[0].items():  # the whole stack
+        assert found[c].tobytes() == expected.tobytes()

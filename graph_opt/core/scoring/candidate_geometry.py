@@ -30,10 +30,12 @@ class VertexIndex:
 
     The old vertices that may close loops are those of ids at most the latest id minus
     ``loop_closure_min_id_gap`` (a prefix, vertices being sorted by id): ``tree`` holds the
-    first of them and ``tail`` the positions of the rest, searched by brute force. A graph
-    that grew from the last one indexed (its eligible positions start with the tree's, bit
-    for bit: a keyframe added and no pose moved) reuses that tree, at most :data:`MOST_TAIL`
-    vertices behind; any other graph gets a tree of its own.
+    first of them and ``tail`` the positions of the rest, searched by a small tree of their own
+    (:attr:`tail_tree`; a search the nearest-neighbour query cannot decide takes one tree of
+    both, :attr:`whole_tree`). A graph that grew from the last one indexed (its eligible
+    positions start with the tree's, bit for bit: a keyframe added and no pose moved) reuses
+    that tree, at most :data:`MOST_TAIL` vertices behind; any other graph gets a tree of its
+    own.
     """
 
     tree: cKDTree | None
@@ -65,6 +67,11 @@ class VertexIndex:
         return cls(tree, positions[-1], positions[tree.n : eligible])
 
     @cached_property
+    def tail_tree(self) -> cKDTree | None:
+        """A tree of ``tail`` (``None`` when it is empty)."""
+        return _tree_of(self.tail) if self.tail.shape[0] else None
+
+    @cached_property
     def whole_tree(self) -> cKDTree | None:
         """One tree of every eligible position (``tree``'s and ``tail``'s)."""
         if self.tree is None or self.tail.shape[0] == 0:
@@ -72,7 +79,7 @@ class VertexIndex:
         return _tree_of(np.concatenate([self.tree.data, self.tail]))
 
 
-#: Most eligible vertices a reused tree leaves to the brute-force tail (:class:`VertexIndex`).
+#: Most eligible vertices a reused tree leaves to the tail (:class:`VertexIndex`).
 MOST_TAIL = 64
 #: The tree of the last graph indexed, reused by the graphs grown from it.
 _kept_tree: list[cKDTree | None] = [None]
@@ -100,6 +107,30 @@ def _path_points(path: ArrayLike, graph: PoseGraph, index: int) -> FloatArray:
     assert graph.poses is not None
     z = np.full((points.shape[0], 1), graph.poses[-1, 2])
     return np.hstack([points, z])
+
+
+def _polylines(paths: Sequence[ArrayLike], graph: PoseGraph) -> tuple[FloatArray, IntArray]:
+    """Every path's points, one after the other, in the graph's width, and how many each has.
+
+    Paths of one shape (a planner's usual batch) are converted at once; any other batch path
+    by path (:func:`_path_points`, which names the path a bad one is).
+    """
+    width = 2 if graph.group is Group.SE2 else 3
+    try:
+        stacked = np.asarray(paths, dtype=np.float64)
+    except (ValueError, TypeError):
+        stacked = None  # ragged, or not numbers: path by path
+    if (
+        stacked is not None
+        and stacked.ndim == 3
+        and stacked.shape[1] >= 2
+        and stacked.shape[2] in (width, 3)
+    ):
+        count, size = stacked.shape[:2]
+        return stacked[:, :, :width].reshape(-1, width), np.full(count, size, dtype=np.int64)
+    polylines = [_path_points(p, graph, i) for i, p in enumerate(paths)]
+    sizes = np.array([p.shape[0] for p in polylines], dtype=np.int64)
+    return np.concatenate(polylines), sizes
 
 
 def _yaw_pose_rows(group: Group, positions: FloatArray, yaw: FloatArray) -> FloatArray:
@@ -147,12 +178,22 @@ class ExtensionBatch:
     poses: FloatArray
     path_lengths: FloatArray
     edges: IntArray
-    information: FloatArray
     candidate: IntArray
     loop_closures: IntArray
     #: Per edge: whether it is a loop closure, and the factor on the model's matrix.
     is_loop: IntArray
     scale: FloatArray
+    #: The model whose matrices the edges' information is made of.
+    model: ExpectedGraphModel
+
+    @cached_property
+    def information(self) -> FloatArray:
+        """``(e, l, l)`` information of each edge: the model's loop-closure matrix, or its
+        odometry matrix times the edge's ``scale`` (made when asked: D and T in the local
+        frame need only the norms of the model's two matrices)."""
+        odometry = self.scale[:, None, None] * self.model.odometry_information
+        loop = self.model.loop_closure_information
+        return np.where(self.is_loop[:, None, None], loop, odometry)
 
     @cached_property
     def vertex_offsets(self) -> IntArray:
@@ -199,7 +240,6 @@ def extension_batch(
             f'the model is for {model.group.value} and the graph is {graph.group.value}'
         )
     n = graph.node_count
-    dof = graph.dof
     count = len(paths)
     if count == 0:
         empty = np.zeros(0, dtype=np.int64)
@@ -210,15 +250,13 @@ def extension_batch(
             np.zeros((0, graph.group.pose_width)),
             np.zeros(0),
             np.zeros((0, 2), dtype=np.int64),
-            np.zeros((0, dof, dof)),
             empty,
             empty,
             empty.astype(bool),
             np.zeros(0),
+            model,
         )
-    polylines = [_path_points(p, graph, i) for i, p in enumerate(paths)]
-    sizes = np.array([p.shape[0] for p in polylines], dtype=np.int64)
-    points = np.concatenate(polylines)
+    points, sizes = _polylines(paths, graph)
     finite = np.isfinite(points).all(axis=1)
     owner = np.repeat(np.arange(count), sizes)
     if not finite.all():
@@ -227,12 +265,12 @@ def extension_batch(
     if far is not None:
         raise GraphError(f'path {int(owner[far[0]])}: {far[1]}')
     steps = np.diff(points, axis=0)
-    lengths = np.linalg.norm(steps, axis=1)
+    lengths = _row_norms(steps)
     # Segments within one path, of non-zero length (repeated points are dropped).
     keep = (owner[1:] == owner[:-1]) & (lengths > 0.0)
     seg_path, seg_step, seg_length = owner[1:][keep], steps[keep], lengths[keep]
     seg_start = points[:-1][keep]
-    totals = np.bincount(seg_path, weights=seg_length, minlength=count).astype(np.float64)
+    totals = np.bincount(seg_path, weights=seg_length, minlength=count).astype(float, copy=False)
     if not (totals > 0.0).all():
         i = int(np.flatnonzero(~(totals > 0.0))[0])
         raise GraphError(f'path {i}: zero length (all its points coincide)')
@@ -247,11 +285,12 @@ def extension_batch(
         )
     seg_count = np.bincount(seg_path, minlength=count)
     seg_first = np.concatenate([[0], np.cumsum(seg_count)[:-1]])
-    vertex_counts = np.maximum(1, np.rint(totals / model.node_spacing)).astype(np.int64)
+    vertex_counts = np.maximum(1, wanted).astype(np.int64)
     vertex_path = np.repeat(np.arange(count), vertex_counts)
     offsets = np.concatenate([[0], np.cumsum(vertex_counts)])
     local = np.arange(vertex_path.size) - offsets[vertex_path]
-    arc = totals[vertex_path] * (local + 1) / vertex_counts[vertex_path]
+    total_at, count_at = totals[vertex_path], vertex_counts[vertex_path]
+    arc = total_at * (local + 1) / count_at
     which, end = _segments_at(seg_length, seg_count, seg_first, vertex_path, arc)
     segment = seg_first[vertex_path] + which
     along = (arc - (end - seg_length[segment])) / seg_length[segment]
@@ -260,12 +299,12 @@ def extension_batch(
 
     odometry_from = np.where(local == 0, n - 1, n + local - 1)
     odometry = np.column_stack([odometry_from, n + local])
-    step = totals[vertex_path] / vertex_counts[vertex_path]
-    first_points = points[np.concatenate([[0], np.cumsum(sizes)[:-1]])]
-    lead = np.linalg.norm(first_points - index.latest, axis=1)
-    step = step + np.where(local == 0, lead[vertex_path], 0.0)
-    scale = model.node_spacing / step if model.odometry_scale_with_distance else np.ones(step.size)
-    odometry_info = scale[:, None, None] * model.odometry_information
+    scale = np.ones(vertex_path.size)
+    if model.odometry_scale_with_distance:
+        step = total_at / count_at
+        first_points = points[np.concatenate([[0], np.cumsum(sizes)[:-1]])]
+        step[offsets[:-1]] += _row_norms(first_points - index.latest)  # the lead-in
+        scale = model.node_spacing / step
 
     loop_vertex = np.zeros(0, dtype=np.int64)
     loop_old = np.zeros(0, dtype=np.int64)
@@ -284,13 +323,15 @@ def extension_batch(
             if limit and loop_vertex.size:
                 distance = _row_norms(whole.data[loop_old] - positions[loop_vertex])
                 loop_vertex, loop_old = _nearest(loop_vertex, loop_old, distance, limit)
+            order = np.lexsort((loop_old, loop_vertex))
+            loop_vertex, loop_old = loop_vertex[order], loop_old[order]
         else:
             loop_vertex, loop_old = found
-        order = np.lexsort((loop_old, loop_vertex))
-        loop_vertex, loop_old = loop_vertex[order], loop_old[order]
+            if limit > 1:  # the query's pairs come by new vertex, nearest first
+                order = np.lexsort((loop_old, loop_vertex))
+                loop_vertex, loop_old = loop_vertex[order], loop_old[order]
     loop_path = vertex_path[loop_vertex]
     loop_edges = np.column_stack([n + local[loop_vertex], loop_old])
-    loop_info = np.broadcast_to(model.loop_closure_information, (loop_vertex.size, dof, dof))
 
     candidate = np.concatenate([vertex_path, loop_path])
     is_loop = np.concatenate([np.zeros(vertex_path.size, bool), np.ones(loop_path.size, bool)])
@@ -302,11 +343,11 @@ def extension_batch(
         _yaw_pose_rows(graph.group, positions, yaw),
         totals,
         np.vstack([odometry, loop_edges]).astype(np.int64)[order],
-        np.concatenate([odometry_info, loop_info])[order],
         candidate[order],
         np.bincount(loop_path, minlength=count),
         is_loop[order],
         np.concatenate([scale, np.ones(loop_path.size)])[order],
+        model,
     )
 
 
@@ -368,22 +409,25 @@ def _nearest_queried(
 ) -> tuple[IntArray, IntArray] | None:
     """The pairs ``(new vertex, old vertex)`` of :func:`_nearest` (the ``limit`` nearest old
     vertices within ``radius`` of each new one) from one k-nearest query of the index's tree
-    and the distances to its tail, or ``None`` when that cannot decide them: no limit (every
-    old vertex within the radius is wanted), a limit beyond 8, or a tie (to :data:`_TIE`)
-    between the ``limit``-th and the next nearest, or a distance within :data:`_TIE` of the
-    radius, where the order among equals is by old index and the radius inclusive.
+    and one of its tail's (:attr:`VertexIndex.tail_tree`), or ``None`` when that cannot
+    decide them: no limit (every old vertex within the radius is wanted), a limit beyond 8, or
+    a tie (to :data:`_TIE`) between the ``limit``-th and the next nearest, or a distance within
+    :data:`_TIE` of the radius, where the order among equals is by old index and the radius
+    inclusive.
     """
     tree = index.tree
     if tree is None or limit == 0 or limit > 8 or positions.shape[0] == 0:
         return None
-    distance, old = tree.query(positions, k=limit + 1, distance_upper_bound=radius * (1 + _TIE))
-    if index.tail.shape[0]:
-        gaps = positions[:, None, :] - index.tail[None, :, :]
-        to_tail = np.sqrt(np.einsum('ijk,ijk->ij', gaps, gaps))
-        to_tail[to_tail > radius * (1 + _TIE)] = np.inf
-        tail_ids = np.broadcast_to(tree.n + np.arange(index.tail.shape[0]), to_tail.shape)
-        distance = np.concatenate([distance, to_tail], axis=1)
-        old = np.concatenate([old, tail_ids], axis=1)
+    bound = radius * (1 + _TIE)
+    distance, old = tree.query(positions, k=limit + 1, distance_upper_bound=bound)
+    tail = index.tail_tree
+    if tail is not None:
+        # The tail's own nearest (its tree's), after the tree's: the limit + 1 nearest of both.
+        k = min(limit + 1, tail.n)
+        to_tail, at = tail.query(positions, k=k, distance_upper_bound=bound)
+        shape = (positions.shape[0], k)
+        distance = np.concatenate([distance, to_tail.reshape(shape)], axis=1)
+        old = np.concatenate([old, tree.n + at.reshape(shape)], axis=1)
         nearest = np.argsort(distance, axis=1, kind='stable')[:, : limit + 1]
         distance = np.take_along_axis(distance, nearest, axis=1)
         old = np.take_along_axis(old, nearest, axis=1)
