@@ -240,8 +240,10 @@ class BlockLaplacian(GaugedOperator):
         (:func:`~graph_opt.core.linalg.ordering.vertex_order`, shared by a graph's Laplacians)."""
         if self.ordering in (Ordering.COLAMD, Ordering.MMD):
             return Factor(self.reduced, ordering=self.ordering, definite=self.definite)
-        large = self.reduced.nnz > block_factor.SUPERLU_MAX_ENTRIES  # qdldl: no over-reserving
-        if (self.block == 1 or large) and self.ordering is not Ordering.NATURAL:
+        # qdldl for a scalar matrix, and for a block one too large for SuperLU's reserve (a
+        # scalar matrix's M_r is never assembled whole: reduced_upper builds its triangle).
+        qdldl = self.block == 1 or self.reduced.nnz > block_factor.SUPERLU_MAX_ENTRIES
+        if qdldl and self.ordering is not Ordering.NATURAL:
             # qdldl (AMD) factors and solves a scalar matrix faster than SuperLU in any order
             return Factor(
                 self.reduced_upper,
