@@ -255,15 +255,13 @@ def test_growth_keeps_d_right_after_loops_within_a_weakly_bridged_piece() -> Non
             assert abs(got[Criterion.D] - ref[Criterion.D]) <= TOLERANCE * ref[Criterion.D], m
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason='known: incremental A of expected L_gamma 4e-4 off the rebuild across 1e-6 bridges, '
-    'unmarked (no check of the Woodbury trace)',
-)
 def test_incremental_scores_across_weak_bridges_match_the_rebuild_or_are_named() -> None:
     """Candidates on a cluster tree with bridges of 1e-6 (edge weights within the incremental
-    range): A of each expected ``L_gamma`` as the scorer's rebuild gives it (right to 1e-6
-    against the extended-precision reference), or a note names A of that path."""
+    range): A and E of each expected ``L_gamma`` as the scorer's rebuild gives them (right to
+    1e-6 against the extended-precision reference), or a note names that criterion of that
+    path. Their low-rank updates cancel ``tr L_r^-1`` and the weak mode's solves (they were
+    4e-4 and 3e-4 off, unmarked): the update's error bound sends those candidates to the
+    rebuild, and the rebuild's count says it did."""
     from graph_opt.core.scoring.agreement import candidate_batch, typical_spacing
     from graph_opt.core.scoring.candidates import CandidateScorer, Scoring, Utility
     from graph_opt.ros.settings import settings_from_yaml
@@ -275,14 +273,35 @@ def test_incremental_scores_across_weak_bridges_match_the_rebuild_or_are_named()
     model = settings_from_yaml(None).models[graph.group]
     rng = np.random.default_rng(0)
     paths = candidate_batch(graph, 20, 10 * typical_spacing(graph), rng).paths
-    got = {
-        s: CandidateScorer(graph, (Criterion.A,), model, scoring=s).evaluate(
-            paths, Utility.ABSOLUTE
-        )
-        for s in Scoring
-    }
+    criteria = (Criterion.A, Criterion.E)
+    scorers = {s: CandidateScorer(graph, criteria, model, scoring=s) for s in Scoring}
+    got = {s: scorer.evaluate(paths, Utility.ABSOLUTE) for s, scorer in scorers.items()}
     fast, slow = got[Scoring.INCREMENTAL], got[Scoring.REBUILD]
     for i in range(len(paths)):
-        a, ref = fast.utilities[i, 0], slow.utilities[i, 0]
-        named = any(n.startswith(f'path {i}: A ') for n in fast.notes)
-        assert abs(a - ref) <= TOLERANCE * ref or named, (i, a, ref, fast.notes)
+        for j, c in enumerate(criteria):
+            value, ref = fast.utilities[i, j], slow.utilities[i, j]
+            named = any(n.startswith(f'path {i}: {c.value} ') for n in fast.notes)
+            assert abs(value - ref) <= TOLERANCE * ref or named, (i, c, value, ref, fast.notes)
+    assert scorers[Scoring.INCREMENTAL].rebuilt_criteria > 0
+
+
+def test_incremental_scores_of_ordinary_graphs_keep_their_updates() -> None:
+    """The same batch on the same graph with bridges of 1e-2: every update's error bound
+    holds, nothing is rebuilt, and A and E agree with the rebuild to 1e-9."""
+    from graph_opt.core.scoring.agreement import candidate_batch, typical_spacing
+    from graph_opt.core.scoring.candidates import CandidateScorer, Scoring, Utility
+    from graph_opt.ros.settings import settings_from_yaml
+
+    tree = cluster_tree(
+        Group.SE2, clusters=3, cluster_size=10, chain=10, bridge_scale=1e-2, seed=51
+    )
+    graph = tree.graph
+    model = settings_from_yaml(None).models[graph.group]
+    paths = candidate_batch(graph, 20, 10 * typical_spacing(graph), np.random.default_rng(0)).paths
+    criteria = (Criterion.A, Criterion.E)
+    fast = CandidateScorer(graph, criteria, model)
+    got = fast.evaluate(paths, Utility.ABSOLUTE).utilities
+    ref = CandidateScorer(graph, criteria, model, scoring=Scoring.REBUILD)
+    want = ref.evaluate(paths, Utility.ABSOLUTE).utilities
+    assert fast.rebuilt_criteria == 0
+    assert np.allclose(got, want, rtol=1e-9, atol=0.0)

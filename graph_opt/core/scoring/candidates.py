@@ -266,6 +266,11 @@ class CandidateScorer:
                     if components > 1:
                         self._graph_notes.append(_disconnected_note(c, components))
 
+    @property
+    def rebuilt_criteria(self) -> int:
+        """Candidates' criteria rebuilt as their update's error bound failed (right: no note)."""
+        return self._extensions.rebuilt if isinstance(self._extensions, ExtensionScorer) else 0
+
     def current(self) -> FloatArray:
         """Criteria of the current graph (0 for a single vertex), computed once."""
         if self._current is None:
@@ -354,14 +359,11 @@ class CandidateScorer:
 
         Notes
         -----
-        The low-rank updates (matrix determinant lemma, Woodbury) subtract quantities of the
-        size of the largest weight ``gamma_j``; their rounding error relative to the result
-        grows with the ratio ``r`` of the largest to the smallest positive weight of the
-        current and new edges (per criterion). For ``r <=`` :data:`INCREMENTAL_RANGE` the
-        result is taken as it is; beyond, the batch is rebuilt from scratch, candidate by
-        candidate (counted in :attr:`fallbacks`, and noted in ``notes``); beyond
-        :data:`TRUSTED_RANGE` neither is trusted and the batch is refused. A row that is not
-        finite for finite input is rebuilt; if it stays not finite, the batch is refused.
+        A and E of each low-rank update are taken within their error bound, else rebuilt
+        (:attr:`rebuilt_criteria`). Beyond a ratio of largest to smallest positive weight of
+        :data:`INCREMENTAL_RANGE` (per criterion) the batch is rebuilt (counted in
+        :attr:`fallbacks`, noted in ``notes``), beyond :data:`TRUSTED_RANGE` refused. A row
+        not finite for finite input is rebuilt; if it stays not finite, the batch is refused.
 
         Raises
         ------
@@ -473,9 +475,8 @@ class CandidateScorer:
 
 
 #: Ratio of the largest to the smallest positive edge weight beyond which an incremental batch
-#: is rebuilt instead (:meth:`CandidateScorer._checked`). The bundled datasets span at most
-#: 6.7e8 (garage, E), most below 1e4; MITb with expected odometry information 1e10 I (ratio
-#: 1e11) gives incremental A gains 0.5 % off the rebuild's.
+#: is rebuilt (:meth:`CandidateScorer._checked`; D and T have no per-update bound). Bundled
+#: datasets span at most 6.7e8 (garage, E), most below 1e4.
 INCREMENTAL_RANGE = 1e9
 #: Beyond this ratio neither the incremental nor the rebuilt criteria are trusted: refused.
 TRUSTED_RANGE = 1e12

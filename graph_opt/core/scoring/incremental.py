@@ -22,7 +22,13 @@ factorization) and ``Z_TT = X[T]``:
   warm-started from the current graph's eigenvectors.
 
 Results equal the rebuild from scratch (:class:`~graph_opt.core.linalg.gauged.BlockLaplacian` of
-the extended graph), which stays the reference.
+the extended graph), which stays the reference, to a bound each update checks: A's trace and E's
+solves subtract terms of the size of ``L_r^-1``'s from one another, and what is left is known only
+to the base's solve accuracy and ``W``'s rounding times the size of what cancelled
+(:mod:`~graph_opt.core.scoring.extension_pieces`, :attr:`BorderedLaplacian.update_errors`). A
+bridge of ``1e-6`` that a candidate's loop closure spans makes ``tr L_r^-1`` about ``1e5`` times
+``tr L'^-1_r``; beyond :data:`~graph_opt.core.linalg.gauged_operator.CERTIFIED_RESIDUAL` the
+scorer rebuilds that candidate's criterion (:meth:`ExtensionScorer.extended`).
 """
 
 from __future__ import annotations
@@ -40,16 +46,24 @@ import scipy.sparse as sp
 from graph_opt.core.base.kiefer import Criterion, Spectrum
 from graph_opt.core.graph.pose_graph import FloatArray, IntArray
 from graph_opt.core.linalg.gauged import BlockLaplacian
-from graph_opt.core.linalg.gauged_operator import GaugedOperator
+from graph_opt.core.linalg.gauged_operator import (
+    CERTIFIED_RESIDUAL,
+    GaugedOperator,
+    scaled_norm,
+)
 from graph_opt.core.scoring.batched_extensions import (
     batched_traces,
     chunked_log_dets,
     d_of_log_dets,
 )
+from graph_opt.core.scoring.extension_pieces import (
+    ExtensionPieces,
+    column_norms,
+    solve_accuracy,
+)
 
 #: Criteria whose incremental evaluation needs full inverse columns ``X = L_r^-1 E_T``.
 COLUMN_CRITERIA = frozenset({Criterion.A, Criterion.E, Criterion.ETILDE})
-
 
 @dataclass
 class BorderedLaplacian(GaugedOperator):
@@ -85,6 +99,11 @@ class BorderedLaplacian(GaugedOperator):
     eigenvectors: dict[tuple[Criterion, Spectrum], FloatArray] = field(
         default_factory=dict, init=False, repr=False
     )
+    #: Per criterion evaluated (A, E), a bound on its relative error from the update's
+    #: cancellation (:meth:`trace_of_inverse`, :meth:`smallest_eigenvalue`).
+    update_errors: dict[Criterion, float] = field(default_factory=dict, init=False, repr=False)
+    #: Whether solves bound their error into ``update_errors`` (E's certification, only).
+    _bounding: bool = field(default=False, init=False, repr=False)
 
     def __post_init__(self) -> None:
         b = self.base.block
@@ -103,8 +122,8 @@ class BorderedLaplacian(GaugedOperator):
         return self.base.block
 
     @cached_property
-    def _pieces(self) -> _Pieces | None:
-        return _Pieces.of(
+    def _pieces(self) -> ExtensionPieces | None:
+        return ExtensionPieces.of(
             self.base, self.new_count, self.edges, self._blocks, self.inverse_entries
         )
 
@@ -119,6 +138,20 @@ class BorderedLaplacian(GaugedOperator):
 
     def solve(self, rhs: FloatArray) -> FloatArray:
         """``L'_r^-1 rhs`` by block elimination of the new vertices (one base solve)."""
+        solved, error = self._solve(rhs, bound=self._bounding)
+        if self._bounding:
+            size = scaled_norm(solved)
+            self.update_errors[Criterion.E] = float(error) / size if size > 0.0 else math.inf
+        return solved
+
+    def _solve(self, rhs: FloatArray, bound: bool = False) -> tuple[FloatArray, FloatArray]:
+        """:meth:`solve`, and when ``bound`` a bound on each column's error (2-norm).
+
+        ``x_old = y - X W y_T`` with ``y = L_r^-1 r`` subtracts two vectors of the size of
+        ``L_r^-1 r``, each known to the base's :func:`solve_accuracy` ``eps_s`` relative:
+        ``||dx_old|| <= eps_s (||y|| + ||X W y_T||)``, and ``x_new = y_new - H x_old[T]``
+        carries it times ``||H||``.
+        """
         p = self._pieces
         assert p is not None
         n_old = self._old_size
@@ -128,9 +161,22 @@ class BorderedLaplacian(GaugedOperator):
         r = r_old.copy()
         r[p.touched] -= p.b @ y_new
         y = self.base.solve(r)
-        x_old = y - self._columns @ (p.w @ y[p.touched])
+        correction = self._columns @ (p.w @ y[p.touched])
+        x_old = y - correction
         x_new = y_new - p.h @ x_old[p.touched]
-        return np.concatenate([x_old, x_new])
+        error = np.zeros(np.shape(rhs)[1:])
+        if bound:
+            y_t, x_norm = y[p.touched], self._columns_norm
+            inputs = column_norms(y) + x_norm * column_norms(p.w @ y_t)
+            inputs = inputs * solve_accuracy(self.base)
+            core = p.core_error * x_norm * column_norms(y_t)
+            error = (inputs + core) * (1.0 + math.sqrt(float(np.vdot(p.h, p.h))))
+        return np.concatenate([x_old, x_new]), error
+
+    @cached_property
+    def _columns_norm(self) -> float:
+        """``||X||_F``."""
+        return float(column_norms(self._columns.reshape(-1)))
 
     def apply_reduced(self, v: FloatArray) -> FloatArray:
         """``L'_r v``."""
@@ -161,8 +207,8 @@ class BorderedLaplacian(GaugedOperator):
         return self.base.inverse_columns(p.touched)
 
     @cached_property
-    def _structure(self) -> _Pieces:
-        return _Pieces.structure(self.base, self.new_count, self.edges, self._blocks)
+    def _structure(self) -> ExtensionPieces:
+        return ExtensionPieces.structure(self.base, self.new_count, self.edges, self._blocks)
 
     def reduced_log_det(self) -> float:
         """``log det L_r + log det C + log det(I + G Z_TT)``."""
@@ -172,19 +218,85 @@ class BorderedLaplacian(GaugedOperator):
 
     def reduced_trace_of_inverse(self) -> float:
         """``tr L_r^-1 - tr(W X^T X) + tr C^-1 + tr(H M^-1_TT H^T)``."""
+        return self._trace_and_error[0]
+
+    @cached_property
+    def _trace_and_error(self) -> tuple[float, float]:
+        """:meth:`reduced_trace_of_inverse` and a bound on its absolute error.
+
+        ``tr L_r^-1``, ``X`` and ``Z_TT`` are each known to the base's :func:`solve_accuracy`
+        ``eps_s`` relative; the terms that cancel (``tr L_r^-1`` against ``tr(W X^T X)``,
+        ``Z_TT`` against ``Z_TT W Z_TT`` inside ``tr(H M^-1_TT H^T)``) leave an error up to
+        ``eps_s`` times the sum of their magnitudes (``||H||_F^2 ||.||_F`` for the latter),
+        however small the result. ``W``'s own error ``dW`` (:attr:`_core_error`) adds
+        ``|tr(dW X^T X)| <= ||dW|| ||X||_F^2`` and ``|tr(H Z_TT dW Z_TT H^T)| <= ||dW||
+        ||Z_TT||_F^2 ||H||_F^2``.
+        """
         p = self._pieces
         assert p is not None
         x = self._columns
+        base_trace = self.base.reduced_trace_of_inverse()
         # Columns of an inverse of tiny information (1e-300) overflow in X^T X: the trace is
         # then not finite, and the batch is rebuilt or refused for it (CandidateScorer).
         with np.errstate(over='ignore', invalid='ignore'):
-            old = self.base.reduced_trace_of_inverse() - float(np.sum(p.w * (x.T @ x)))
-        m_tt = p.z_tt - p.z_tt @ p.w @ p.z_tt
+            gram = x.T @ x
+            removed = float(np.sum(p.w * gram))
+            old = base_trace - removed
+        shrunk = p.z_tt @ p.w @ p.z_tt
+        m_tt = p.z_tt - shrunk
         assert p.c_factor is not None
         size = p.c.shape[0]
         trace_c_inverse = float(np.trace(sla.cho_solve(p.c_factor, np.eye(size))))
         new = trace_c_inverse + float(np.einsum('ij,jk,ik->', p.h, m_tt, p.h))
-        return old + new
+        h_norm = float(np.vdot(p.h, p.h))  # ||H||_F^2
+        z_norm = math.sqrt(float(np.vdot(p.z_tt, p.z_tt)))
+        shrunk_norm = math.sqrt(float(np.vdot(shrunk, shrunk)))
+        magnitude = abs(base_trace) + abs(removed) + trace_c_inverse
+        magnitude += h_norm * (z_norm + shrunk_norm)
+        core = float(np.trace(gram)) + z_norm**2 * h_norm
+        error = solve_accuracy(self.base) * magnitude + p.core_error * core
+        return old + new, error
+
+    def trace_of_inverse(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
+        """As :meth:`GaugedOperator.trace_of_inverse`, its update's error bound relative to
+        the value kept in :attr:`update_errors` (A)."""
+        if self.degenerate:
+            return math.inf
+        total, error = self._trace_and_error
+        if spectrum is Spectrum.NONZERO:
+            u = self._kernel_columns()
+            solved, errors = self._solve(u, bound=True)
+            total -= float(np.trace(u.T @ solved)) / self.node_count
+            # |u_j^T dx_j| <= ||u_j|| ||dx_j||, ||u_j|| = sqrt(N / b)
+            error += math.sqrt(self.size / self.block) * float(errors.sum()) / self.node_count
+        self.update_errors[Criterion.A] = error / abs(total) if total else math.inf
+        return total
+
+    def _certify_eigenpair(
+        self,
+        name: str,
+        value: float,
+        vector: FloatArray,
+        product: Callable[[FloatArray], FloatArray] | None = None,
+        record: bool = True,
+    ) -> bool:
+        """As :meth:`GaugedOperator._certify_eigenpair`; for E its solve at the eigenvector
+        (through the pseudo-inverse in the nonzero spectrum) also bounds the update's error
+        there, relative to the value kept in :attr:`update_errors`.
+
+        Notes
+        -----
+        The eigensolver runs on the computed solve ``S = L'^-1_r + Delta``; at its
+        eigenvector ``v`` (``S v ~ mu v``, ``mu = 1 / E``) some eigenvalue of ``L'^-1_r`` lies
+        within ``||S v - mu v|| + ||Delta v||`` of ``mu`` (residual bound). The first term is
+        certified as for any operator; the second is bounded by :meth:`_solve`, relative to
+        ``||S v||``.
+        """
+        self._bounding = name == 'E'
+        try:
+            return super()._certify_eigenpair(name, value, vector, product, record)
+        finally:
+            self._bounding = False
 
     def trace(self, spectrum: Spectrum = Spectrum.ANCHORED) -> float:
         """The current trace plus the new blocks' traces at their non-anchor endpoints."""
@@ -205,92 +317,6 @@ class BorderedLaplacian(GaugedOperator):
         row = first - offset
         fill = known[row * b : (row + 1) * b] if row >= 0 else np.zeros(b)
         return np.concatenate([known, np.tile(fill, self.new_count)])
-
-
-@dataclass(frozen=True, eq=False)
-class _Pieces:
-    """The small matrices of one extension (see the module notes), in reduced indices.
-
-    ``touched`` holds the reduced rows (``b`` per touched vertex) of ``T``; ``delta`` is the
-    ``t b x t b`` (block-diagonal) ``Delta``.
-    """
-
-    touched: IntArray
-    delta: FloatArray
-    b: FloatArray
-    c: FloatArray
-    c_factor: tuple[FloatArray, bool] | None = None
-    h: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
-    z_tt: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
-    w: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
-    log_det_c: float = 0.0
-    log_det_core: float = 0.0
-
-    @classmethod
-    def structure(
-        cls, base: BlockLaplacian, new_count: int, edges: IntArray, blocks: FloatArray
-    ) -> _Pieces:
-        """``T``, ``Delta``, ``B`` and ``C`` only (enough for products)."""
-        n, b = base.node_count, base.block
-        old_ends = edges[edges < n]
-        touched = np.unique(old_ends[old_ends != 0])
-        t = touched.size
-        local = np.where(
-            edges >= n, t + edges - n, np.searchsorted(touched, np.where(edges < n, edges, 0))
-        )
-        local = np.where(edges == 0, -1, local)
-        size = t + new_count
-        matrix = np.zeros((size + 1, size + 1, b, b))
-        first, second = local[:, 0], local[:, 1]
-        np.add.at(matrix, (first, first), blocks)
-        np.add.at(matrix, (second, second), blocks)
-        np.add.at(matrix, (first, second), -blocks)
-        np.add.at(matrix, (second, first), -blocks)
-        dense = matrix[:size, :size].transpose(0, 2, 1, 3).reshape(size * b, size * b)
-        split = t * b
-        rows = ((touched - 1)[:, None] * b + np.arange(b)).reshape(-1)
-        return cls(rows, dense[:split, :split], dense[:split, split:], dense[split:, split:])
-
-    @classmethod
-    def of(
-        cls,
-        base: BlockLaplacian,
-        new_count: int,
-        edges: IntArray,
-        blocks: FloatArray,
-        inverse_entries: Callable[[IntArray], FloatArray] | None = None,
-    ) -> _Pieces | None:
-        """All pieces, or ``None`` when the extended matrix is singular. ``Z_TT`` comes from
-        ``inverse_entries`` (default: the base's cached inverse columns)."""
-        if base.degenerate:
-            return None
-        s = cls.structure(base, new_count, edges, blocks)
-        try:
-            c_factor = sla.cho_factor(s.c, lower=True)
-        except np.linalg.LinAlgError:
-            return None
-        log_det_c = 2.0 * float(np.log(np.diag(c_factor[0])).sum())
-        h = sla.cho_solve(c_factor, s.b.T)
-        g = s.delta - s.b @ h
-        t = s.touched.size
-        z_tt = (inverse_entries or base.inverse_entries)(s.touched)
-        core = np.eye(t) + g @ z_tt
-        sign, log_det_core = np.linalg.slogdet(core) if t else (1.0, 0.0)
-        if sign <= 0 or not math.isfinite(log_det_core):
-            return None
-        w = np.linalg.solve(core, g) if t else np.zeros((0, 0))
-        return cls(
-            s.touched,
-            s.delta,
-            s.b,
-            s.c,
-            c_factor,
-            h,
-            z_tt,
-            0.5 * (w + w.T),
-            log_det_c,
-            float(log_det_core),
-        )
 
 
 class BatchScorer(Protocol):
@@ -349,6 +375,8 @@ class ExtensionScorer:
     weights: dict[Criterion, FloatArray]
     spectrum: Spectrum = Spectrum.ANCHORED
     bases: dict[Criterion, BlockLaplacian] = field(init=False)
+    #: Criteria of extensions rebuilt from scratch because their update's error bound failed.
+    rebuilt: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
         from graph_opt.core.information.kept_laplacians import kept_laplacian
@@ -407,9 +435,12 @@ class ExtensionScorer:
         ``weights[c]`` are the new edges' weights for criterion ``c``; only the criteria in
         ``weights`` are evaluated. When the current graph's Laplacian is degenerate
         (disconnected, which the extension may repair) or has a single vertex, the extended
-        graph is rebuilt from scratch instead. What keeps a value from being certified (an
-        eigensolver's, :meth:`~graph_opt.core.linalg.gauged_operator.GaugedOperator.notes`) is
-        appended to ``notes``.
+        graph is rebuilt from scratch instead, and so it is for a criterion whose update's
+        error bound (:attr:`BorderedLaplacian.update_errors`) passes
+        :data:`~graph_opt.core.linalg.gauged_operator.CERTIFIED_RESIDUAL` (counted in
+        :attr:`rebuilt`). What keeps a value from being certified (an eigensolver's,
+        :meth:`~graph_opt.core.linalg.gauged_operator.GaugedOperator.notes`) is appended to
+        ``notes``.
         """
         from graph_opt.core.information.laplacian import laplacian_of_edges
 
@@ -417,15 +448,21 @@ class ExtensionScorer:
         for c in weights:
             base = self.bases[c]
             operator: GaugedOperator
-            if base.degenerate or base.size == 0:
+            bordered = not (base.degenerate or base.size == 0)
+            if bordered:
+                operator = BorderedLaplacian(base, new_count, edges, weights[c])
+                out[c] = operator.criterion(c, self.spectrum)
+                error = operator.update_errors.get(c, 0.0)
+                # Not `<=`: a NaN bound (an overflowed trace) is no certificate either.
+                bordered = not error > CERTIFIED_RESIDUAL
+                self.rebuilt += 0 if bordered else 1
+            if not bordered:
                 operator = laplacian_of_edges(
                     self.node_count + new_count,
                     np.vstack([self.edges, edges]),
                     np.concatenate([self.weights[c], weights[c]]),
                 )
-            else:
-                operator = BorderedLaplacian(base, new_count, edges, weights[c])
-            out[c] = operator.criterion(c, self.spectrum)
+                out[c] = operator.criterion(c, self.spectrum)
             if notes is not None:
                 notes.extend(operator.notes())
         return out
