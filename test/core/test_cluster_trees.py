@@ -194,14 +194,7 @@ def test_criteria_command_on_two_maps_joined_by_a_weak_edge(
     ('scale', 'frame'),
     [
         (1e-13, Frame.LOCAL),
-        pytest.param(
-            1e-15,
-            Frame.ADJOINT,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known: the growth's sparse path gives E of Y 20% off, unmarked",
-            ),
-        ),
+        (1e-15, Frame.ADJOINT),
     ],
 )
 def test_growth_survives_a_factorization_that_cannot_resolve_the_bridges(
@@ -210,7 +203,11 @@ def test_growth_survives_a_factorization_that_cannot_resolve_the_bridges(
     """Bridges below what double precision resolves leave a structurally definite prefix
     whose fresh factorization has a pivot that is not positive: the growth's log-det check
     and rebuild take that as 'no factor' (the sum over pieces stands) instead of failing an
-    assertion, and the final step is right to 1e-6 or names the criterion."""
+    assertion, and the final step is right to 1e-6 or names the criterion. At 1e-15 in the
+    adjoint frame the last cluster's bridge adds a weaker mode while the last step's weakest
+    stays an exact eigenvector: the warm start's eigenvalue (E of Y and L_gamma 20 % off) is
+    not shown the largest by the kept inverse's Frobenius norm, and Lanczos from a start mixed
+    with a pseudo-random vector finds the largest."""
     from graph_opt.core.growth.experiment import run_experiment
 
     tree = cluster_tree(Group.SE2, clusters=3, cluster_size=6, chain=4, bridge_scale=scale)

@@ -354,6 +354,19 @@ class GrowingInverse:
         (:func:`~graph_opt.core.linalg.eigensolvers.extreme_eigenpair`: a solve costs more than a
         product with ``Z`` of that size, and Lanczos needs fewer). The vector has
         ``N`` entries (anchored) or ``N + b`` (non-zero spectrum: the unreduced ``M``).
+
+        Notes
+        -----
+        A residual puts ``mu`` near *an* eigenvalue of ``Z``, not the largest: a warm start
+        that is an eigenvector of the grown matrix stays one (a cluster hung on a weaker
+        bridge since the last step leaves the old weakest mode exact and adds a weaker one:
+        E of ``Y`` 20 % off). ``mu`` is the largest when ``2 mu^2 > ||Z||_F^2 = sum mu_i^2``
+        (no other eigenvalue of the PSD ``Z`` can then pass it; the pseudo-inverse's are
+        bounded by the same sum), an ``O(N^2)`` pass (after the ``O(N)`` sufficient test
+        ``2 mu > tr Z``). When that does not
+        hold, Lanczos runs from the warm start mixed with a fixed pseudo-random vector
+        (:func:`~graph_opt.core.linalg.eigensolvers.extreme_eigenpair`), which has a part along
+        every eigenvector, and the larger ``mu`` is kept.
         """
         n = self.size
         if solve is None and not self.materialize():
@@ -370,9 +383,22 @@ class GrowingInverse:
             value, vector = extreme_eigenpair(apply, start.shape[0], start, tried)
             return value, vector, not tried
 
+        def largest(
+            apply: Callable[[FloatArray], FloatArray], start: FloatArray
+        ) -> tuple[float, FloatArray, bool]:
+            found = top(apply, start)
+            if solve is not None or 2.0 * found[0] > self.trace():
+                return found  # mu holds more than half of tr Z: the largest (cheaper test)
+            if 2.0 * found[0] ** 2 > float(np.vdot(z, z)):
+                return found
+            # Lanczos from the warm start mixed with 10 % of a fixed pseudo-random vector.
+            tried: list[str] = []
+            value, vector = extreme_eigenpair(apply, start.shape[0], start, tried)
+            return (value, vector, not tried) if value > found[0] else found
+
         if spectrum is Spectrum.ANCHORED:
             start = self._extend(self._eigenvector, n)
-            lam, vector, converged = top(inverse, start)
+            lam, vector, converged = largest(inverse, start)
             self._eigenvector = vector
         else:
             b, nodes = self.block, self.nodes
@@ -391,7 +417,7 @@ class GrowingInverse:
             start = project(self._extend(self._pseudo_eigenvector, full))
             if np.linalg.norm(start) == 0.0:
                 start = project(np.linspace(1.0, 2.0, full))
-            lam, vector, converged = top(pseudo_inverse, start)
+            lam, vector, converged = largest(pseudo_inverse, start)
             self._pseudo_eigenvector = vector
         if not converged:
             notes.append(
