@@ -389,7 +389,7 @@ class GrowingInverse:
             found = top(apply, start)
             if solve is not None or 2.0 * found[0] > self.trace():
                 return found  # mu holds more than half of tr Z: the largest (cheaper test)
-            if 2.0 * found[0] ** 2 > float(np.vdot(z, z)):
+            if 2.0 * found[0] ** 2 > float(np.einsum('ij,ij->', z, z)):  # no copy of the view
                 return found
             # Lanczos from the warm start mixed with 10 % of a fixed pseudo-random vector.
             tried: list[str] = []

@@ -40,10 +40,24 @@ def solve_accuracy(base: BlockLaplacian) -> float:
     return max(base.probe_change, UNIT_ROUNDOFF)
 
 
+#: Entries above which :func:`squares` sums by ``einsum`` rather than a BLAS ``dot``.
+_THREADED_DOT = 8192
+
+
+def squares(a: FloatArray) -> float:
+    """``||a||_F^2``: a BLAS ``dot`` for small arrays (one call), a single-threaded
+    ``einsum`` for large ones (a threaded ``dot`` waits for its threads: milliseconds under
+    load)."""
+    flat = a.reshape(-1)
+    if flat.size <= _THREADED_DOT:
+        return float(np.dot(flat, flat))
+    return float(np.einsum('i,i->', flat, flat))
+
+
 def column_norms(a: FloatArray) -> FloatArray:
     """2-norm of a vector, or of each column of a matrix, without overflow in the squares."""
     if a.ndim == 1:
-        norm = math.sqrt(float(np.vdot(a, a)))
+        norm = math.sqrt(squares(a))
         return np.asarray(norm if math.isfinite(norm) else scaled_norm(a))
     scale = np.max(np.abs(a), axis=0) if a.size else np.zeros(a.shape[1:])
     safe = np.where(scale > 0.0, scale, 1.0)
@@ -69,7 +83,7 @@ class ExtensionPieces:
     w: FloatArray = field(default_factory=lambda: np.zeros((0, 0)))
     log_det_c: float = 0.0
     log_det_core: float = 0.0
-    #: ``||I + G Z_TT||_1``.
+    #: ``||I + G Z_TT||_1`` (for ``t > 1``; 0 otherwise).
     core_norm: float = 0.0
 
     @cached_property
@@ -82,11 +96,11 @@ class ExtensionPieces:
         a weak bridge, so the core's condition can pass ``1e6``; ``W`` then multiplies the
         large ``X^T X`` (A) or ``y_T`` (E), and its rounding error with it.
         """
-        if self.touched.size == 0:
-            return 0.0
+        if self.touched.size <= 1:  # a 1 x 1 core has condition 1
+            return UNIT_ROUNDOFF * math.sqrt(squares(self.w))
         inverse = np.eye(self.touched.size) - self.w @ self.z_tt
         condition = self.core_norm * float(np.abs(inverse).sum(axis=0).max())
-        return UNIT_ROUNDOFF * condition * math.sqrt(float(np.vdot(self.w, self.w)))
+        return UNIT_ROUNDOFF * condition * math.sqrt(squares(self.w))
 
     @classmethod
     def structure(
@@ -152,5 +166,5 @@ class ExtensionPieces:
             0.5 * (w + w.T),
             log_det_c,
             float(log_det_core),
-            float(np.abs(core).sum(axis=0).max()) if t else 0.0,
+            float(np.abs(core).sum(axis=0).max()) if t > 1 else 0.0,  # read by core_error
         )

@@ -60,6 +60,7 @@ from graph_opt.core.scoring.extension_pieces import (
     ExtensionPieces,
     column_norms,
     solve_accuracy,
+    squares,
 )
 
 #: Criteria whose incremental evaluation needs full inverse columns ``X = L_r^-1 E_T``.
@@ -170,7 +171,7 @@ class BorderedLaplacian(GaugedOperator):
             inputs = column_norms(y) + x_norm * column_norms(p.w @ y_t)
             inputs = inputs * solve_accuracy(self.base)
             core = p.core_error * x_norm * column_norms(y_t)
-            error = (inputs + core) * (1.0 + math.sqrt(float(np.vdot(p.h, p.h))))
+            error = (inputs + core) * (1.0 + math.sqrt(squares(p.h)))
         return np.concatenate([x_old, x_new]), error
 
     @cached_property
@@ -248,9 +249,8 @@ class BorderedLaplacian(GaugedOperator):
         size = p.c.shape[0]
         trace_c_inverse = float(np.trace(sla.cho_solve(p.c_factor, np.eye(size))))
         new = trace_c_inverse + float(np.einsum('ij,jk,ik->', p.h, m_tt, p.h))
-        h_norm = float(np.vdot(p.h, p.h))  # ||H||_F^2
-        z_norm = math.sqrt(float(np.vdot(p.z_tt, p.z_tt)))
-        shrunk_norm = math.sqrt(float(np.vdot(shrunk, shrunk)))
+        h_norm = squares(p.h)  # ||H||_F^2
+        z_norm, shrunk_norm = math.sqrt(squares(p.z_tt)), math.sqrt(squares(shrunk))
         magnitude = abs(base_trace) + abs(removed) + trace_c_inverse
         magnitude += h_norm * (z_norm + shrunk_norm)
         core = float(np.trace(gram)) + z_norm**2 * h_norm
