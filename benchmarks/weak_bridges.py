@@ -14,7 +14,8 @@ a chain hanging off them, an extended-precision reference) beyond the tests' cas
   step against the exact reference, right to 1e-6 or named in a note.
 * ``datasets``: per bundled dataset, 100 random candidates (``score --random 100``), A and E:
   the largest update error bound, the criteria rebuilt, and the microseconds per candidate of
-  one bordered A and E (``BorderedLaplacian.criterion``, best of 5).
+  one bordered A and E (``BorderedLaplacian.criterion``, best of 5, CPU time, BLAS on one
+  thread).
 
 Run from the repository root:
 
@@ -29,6 +30,7 @@ import argparse
 import itertools
 import os
 import sys
+import time
 import timeit
 from pathlib import Path
 
@@ -121,6 +123,7 @@ def growth(scales: list[float]) -> None:
 def datasets(names: list[str]) -> None:
     """The ``datasets`` figures (module notes)."""
     from graph_opt.commands.score import random_candidates
+    from graph_opt.core.base.blas import single_threaded_blas
     from graph_opt.core.scoring import incremental
     from graph_opt.core.scoring.agreement import dataset_model, typical_spacing
     from graph_opt.core.scoring.candidates import CandidateScorer, Utility
@@ -144,15 +147,19 @@ def datasets(names: list[str]) -> None:
             scorer = CandidateScorer(graph, [c], model)
             scorer.evaluate(paths, Utility.GAIN)
             incremental.BorderedLaplacian.criterion = criterion  # type: ignore[method-assign]
-            bound = max(m.update_errors.get(c, 0.0) for m in made)
+            # getattr: the same figures of a checkout from before the update bounds
+            bound = max(getattr(m, 'update_errors', {}).get(c, 0.0) for m in made)
             parts = [(m.base, m.new_count, m.edges, m.weights) for m in made]
 
             def run(parts: list = parts, c: Criterion = c) -> None:  # type: ignore[type-arg]
                 for p in parts:
                     incremental.BorderedLaplacian(*p).criterion(c, Spectrum.ANCHORED)
 
-            seconds = min(timeit.repeat(run, number=1, repeat=5)) / len(parts)
-            row.append(f'{c.value}: bound up to {bound:.1e}, {scorer.rebuilt_criteria} rebuilt, '
+            with single_threaded_blas():
+                times = timeit.repeat(run, number=1, repeat=5, timer=time.process_time)
+            seconds = min(times) / len(parts)
+            rebuilt = getattr(scorer, 'rebuilt_criteria', 0)
+            row.append(f'{c.value}: bound up to {bound:.1e}, {rebuilt} rebuilt, '
                        f'{1e6 * seconds:.0f} us per candidate')
         print(' | '.join(row) + f' | load {os.getloadavg()[0]:.1f}')
 

@@ -66,6 +66,7 @@ from graph_opt.core.scoring.extension_pieces import (
 #: Criteria whose incremental evaluation needs full inverse columns ``X = L_r^-1 E_T``.
 COLUMN_CRITERIA = frozenset({Criterion.A, Criterion.E, Criterion.ETILDE})
 
+
 @dataclass
 class BorderedLaplacian(GaugedOperator):
     """The reduced block Laplacian of ``base``'s graph extended by new vertices and edges.
@@ -101,7 +102,7 @@ class BorderedLaplacian(GaugedOperator):
         default_factory=dict, init=False, repr=False
     )
     #: Per criterion evaluated (A, E), a bound on its relative error from the update's
-    #: cancellation (:meth:`trace_of_inverse`, :meth:`smallest_eigenvalue`).
+    #: cancellation (:meth:`trace_of_inverse`, :meth:`_certify_eigenpair`).
     update_errors: dict[Criterion, float] = field(default_factory=dict, init=False, repr=False)
     #: Whether solves bound their error into ``update_errors`` (E's certification, only).
     _bounding: bool = field(default=False, init=False, repr=False)
@@ -149,9 +150,10 @@ class BorderedLaplacian(GaugedOperator):
         """:meth:`solve`, and when ``bound`` a bound on each column's error (2-norm).
 
         ``x_old = y - X W y_T`` with ``y = L_r^-1 r`` subtracts two vectors of the size of
-        ``L_r^-1 r``, each known to the base's :func:`solve_accuracy` ``eps_s`` relative:
-        ``||dx_old|| <= eps_s (||y|| + ||X W y_T||)``, and ``x_new = y_new - H x_old[T]``
-        carries it times ``||H||``.
+        ``L_r^-1 r``, ``y`` and ``X`` each known to the base's :func:`solve_accuracy` ``eps_s``
+        relative and ``W`` to :attr:`ExtensionPieces.core_error`:
+        ``||dx_old|| <= eps_s (||y|| + ||X||_F ||W y_T||) + ||dW|| ||X||_F ||y_T||``, and
+        ``x_new = y_new - H x_old[T]`` carries it times ``1 + ||H||_F``.
         """
         p = self._pieces
         assert p is not None
@@ -229,7 +231,8 @@ class BorderedLaplacian(GaugedOperator):
         ``eps_s`` relative; the terms that cancel (``tr L_r^-1`` against ``tr(W X^T X)``,
         ``Z_TT`` against ``Z_TT W Z_TT`` inside ``tr(H M^-1_TT H^T)``) leave an error up to
         ``eps_s`` times the sum of their magnitudes (``||H||_F^2 ||.||_F`` for the latter),
-        however small the result. ``W``'s own error ``dW`` (:attr:`_core_error`) adds
+        however small the result. ``W``'s own error ``dW`` (:attr:`ExtensionPieces.core_error`)
+        adds
         ``|tr(dW X^T X)| <= ||dW|| ||X||_F^2`` and ``|tr(H Z_TT dW Z_TT H^T)| <= ||dW||
         ||Z_TT||_F^2 ||H||_F^2``.
         """
