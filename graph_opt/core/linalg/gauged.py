@@ -240,8 +240,7 @@ class BlockLaplacian(GaugedOperator):
         (:func:`~graph_opt.core.linalg.ordering.vertex_order`, shared by a graph's Laplacians)."""
         if self.ordering in (Ordering.COLAMD, Ordering.MMD):
             return Factor(self.reduced, ordering=self.ordering, definite=self.definite)
-        # qdldl for a scalar matrix, and for a block one too large for SuperLU's reserve (a
-        # scalar matrix's M_r is never assembled whole: reduced_upper builds its triangle).
+        # qdldl: a scalar M_r (its triangle built alone), or one too large for SuperLU
         qdldl = self.block == 1 or self.reduced.nnz > block_factor.SUPERLU_MAX_ENTRIES
         if qdldl and self.ordering is not Ordering.NATURAL:
             # qdldl (AMD) factors and solves a scalar matrix faster than SuperLU in any order
