@@ -240,9 +240,8 @@ class BlockLaplacian(GaugedOperator):
         (:func:`~graph_opt.core.linalg.ordering.vertex_order`, shared by a graph's Laplacians)."""
         if self.ordering in (Ordering.COLAMD, Ordering.MMD):
             return Factor(self.reduced, ordering=self.ordering, definite=self.definite)
-        # qdldl: a scalar M_r (its triangle built alone), or one too large for SuperLU
-        qdldl = self.block == 1 or self.reduced.nnz > block_factor.SUPERLU_MAX_ENTRIES
-        if qdldl and self.ordering is not Ordering.NATURAL:
+        scalar_or_large = self.block == 1 or self.reduced.nnz > block_factor.SUPERLU_MAX_ENTRIES
+        if scalar_or_large and self.ordering is not Ordering.NATURAL:
             # qdldl (AMD) factors and solves a scalar matrix faster than SuperLU in any order
             return Factor(
                 self.reduced_upper,
