@@ -32,11 +32,11 @@ TOLERANCE = 1e-6
 
 
 def marked(notes: list[str], criterion: Criterion, matrix: str) -> bool:
-    """Whether a note's head (``'A and E of Y: ...'``) names ``criterion`` and ``matrix``."""
+    """Whether a note's head (``'D, A and E of Y: ...'``) names ``criterion`` and ``matrix``."""
     for note in notes:
         head = note.split(':', 1)[0]
         names, _, of = head.partition(' of ')
-        if of == matrix and criterion.value in names.split(' and '):
+        if of == matrix and criterion.value in names.replace(' and ', ', ').split(', '):
             return True
     return False
 
@@ -286,3 +286,24 @@ def test_incremental_scores_across_weak_bridges_match_the_rebuild_or_are_named()
         a, ref = fast.utilities[i, 0], slow.utilities[i, 0]
         named = any(n.startswith(f'path {i}: A ') for n in fast.notes)
         assert abs(a - ref) <= TOLERANCE * ref or named, (i, a, ref, fast.notes)
+
+
+def test_the_dense_method_names_what_its_singular_values_cannot_resolve() -> None:
+    """``--method dense`` squares singular values of the square root, each known to
+    ``eps sqrt(lambda_max / lambda)`` of itself: 50 m from the origin in the adjoint frame the
+    lever arms raise ``lambda_max`` to 1e10 beside bridges of 1e-13, and A and E of ``Y`` came
+    out 1.6e-5 and 2.1e-5 off, certified. Right to 1e-6 or named."""
+    from graph_opt.core.linalg.gauged import Method
+
+    tree = cluster_tree(
+        Group.SE3,
+        clusters=4,
+        cluster_size=6,
+        chain=6,
+        bridge_scale=1e-13,
+        spread=9.0,
+        offset=50.0,
+        seed=11,
+    )
+    report = analyse_graph(tree.graph, Frame.ADJOINT, method=Method.DENSE)
+    assert check(tree, Frame.ADJOINT, report) == []

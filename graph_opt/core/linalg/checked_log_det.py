@@ -24,7 +24,9 @@ from graph_opt.core.linalg.block_factor import Factor
 from graph_opt.core.linalg.eigensolvers import extreme_eigenpair
 from graph_opt.core.linalg.gauged_operator import (
     CERTIFIED_RESIDUAL,
+    dense_relative_errors,
     joined_names,
+    singular_value_notes,
     unresolved_blocks_note,
 )
 from graph_opt.core.linalg.pieces import block_log_dets, piece_decomposition, piece_members
@@ -118,16 +120,6 @@ def positive_definite_blocks(blocks: FloatArray) -> np.ndarray:
     return found
 
 
-def dense_relative_errors(lam: FloatArray) -> FloatArray:
-    """Bounds on the relative errors of eigenvalues ``lam`` (ascending) found as squared
-    singular values of a square root: ``2 p eps sqrt(lambda_max / lambda)``, ``p = 4 sqrt(N)``
-    (the SVD's absolute error ``p eps sigma_max``; infinite for a zero eigenvalue)."""
-    eps = float(np.finfo(float).eps)
-    factor = 8.0 * math.sqrt(lam.size) * eps
-    with np.errstate(divide='ignore'):
-        return np.asarray(factor * np.sqrt(lam[-1] / np.maximum(lam, 0.0)))
-
-
 def square_root_errors(matrix: BlockLaplacian) -> FloatArray:
     """Per edge, a bound ``d_j`` on the relative error of the block that double precision
     stands for: ``(1 - d_j) B_j <= B'_j <= (1 + d_j) B_j`` in Loewner order, computed once.
@@ -160,16 +152,19 @@ def square_root_error(matrix: BlockLaplacian) -> float:
     return float(finite.max()) if finite.size else 0.0
 
 
-def square_root_notes(matrix: BlockLaplacian, which: tuple[Criterion, ...]) -> list[str]:
-    """A note naming D, A and E (those in ``which``) of ``matrix`` and the edge blocks whose
-    :func:`square_root_errors` pass 1e-6, for the dense methods (``[]``: none)."""
+def square_root_notes(
+    matrix: BlockLaplacian, which: tuple[Criterion, ...], lam: FloatArray
+) -> list[str]:
+    """Notes naming D, A and E (those in ``which``) of ``matrix`` for the dense methods: the
+    edge blocks whose :func:`square_root_errors` pass 1e-6; those its eigenvalues ``lam`` (if
+    any) leave unresolved (``singular_value_notes``)."""
     names = [c.value for c in (Criterion.D, Criterion.A, Criterion.E) if c in which]
     if not names:
         return []
     errors = square_root_errors(matrix)
     name = f'{joined_names(names)} of {matrix.label}'
     note = unresolved_blocks_note(name, errors, np.isfinite(errors), 'block')
-    return [note] if note else []
+    return ([note] if note else []) + singular_value_notes(lam, which, matrix.label)
 
 
 def log_det_estimate(matrix: BlockLaplacian) -> Estimate:

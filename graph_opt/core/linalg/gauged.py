@@ -593,8 +593,8 @@ class BlockLaplacian(GaugedOperator):
         spectrum: Spectrum = Spectrum.ANCHORED,
         method: Method = Method.DENSE,
     ) -> dict[Criterion, float]:
-        """Criteria from all eigenvalues by :meth:`eigenvalues`; D, A and E noted when edge
-        blocks are beyond what double precision resolves (:func:`square_root_notes`)."""
+        """Criteria from all eigenvalues by :meth:`eigenvalues`, with :func:`square_root_notes`."""
         lam, which = self.eigenvalues(spectrum, method), tuple(which)
-        self.accuracy_notes.extend(square_root_notes(self, which))
+        svd = lam if method is Method.DENSE and self.connected else lam[:0]
+        self.accuracy_notes.extend(square_root_notes(self, which, svd))
         return {c: kiefer_mean(lam, c) for c in which}

@@ -70,6 +70,57 @@ def unresolved_blocks_note(
     )
 
 
+def dense_relative_errors(lam: FloatArray) -> FloatArray:
+    """Bounds on the relative errors of eigenvalues ``lam`` (ascending) found as squared
+    singular values of a square root: ``2 p eps sqrt(lambda_max / lambda)``, ``p = 4 sqrt(N)``
+    (the SVD's absolute error ``p eps sigma_max``; infinite for a zero eigenvalue)."""
+    eps = float(np.finfo(float).eps)
+    factor = 8.0 * math.sqrt(lam.size) * eps
+    with np.errstate(divide='ignore'):
+        return np.asarray(factor * np.sqrt(lam[-1] / np.maximum(lam, 0.0)))
+
+
+def singular_value_notes(lam: FloatArray, which: Iterable[Criterion], label: str) -> list[str]:
+    """A note naming D, A and E (those in ``which``) of the matrix ``label`` whose value from
+    eigenvalues ``lam`` (ascending, squared singular values of a square root, all positive)
+    is not known to :data:`CERTIFIED_RESIDUAL` by :func:`dense_relative_errors` (``[]``: all
+    are, or ``lam`` is empty).
+
+    Notes
+    -----
+    To first order D's relative error is the mean of the eigenvalues' (the log-determinant's
+    error per eigenvalue), A's their mean weighted by ``1 / lambda`` (``tr M_r^-1``), E's the
+    smallest eigenvalue's. A bridge of 1e-13 beside lever arms that raise ``lambda_max`` to
+    1e10 leaves A and E known to about 1e-5 only.
+
+    Examples
+    --------
+    >>> lam = np.array([1e-14, 1.0, 1e10])
+    >>> singular_value_notes(lam, ALL_CRITERIA, 'Y')[0].split(':')[0]
+    'D, A and E of Y'
+    >>> singular_value_notes(np.array([1.0, 2.0]), ALL_CRITERIA, 'Y')
+    []
+    """
+    if lam.size == 0:
+        return []
+    errors = dense_relative_errors(lam)
+    bounds = {
+        Criterion.D: float(np.mean(errors)),
+        Criterion.A: float(np.sum(errors / lam) / np.sum(1.0 / lam)),
+        Criterion.E: float(errors[0]),
+    }
+    wanted = set(which)
+    beyond = [c for c, bound in bounds.items() if c in wanted and not bound <= CERTIFIED_RESIDUAL]
+    if not beyond:
+        return []
+    worst = max(bounds[c] for c in beyond)
+    return [
+        f'{joined_names([c.value for c in beyond])} of {label}: eigenvalues from the dense '
+        f'square root known to {worst:.1e} relative only (its singular values to '
+        f'p eps sigma_max; certified below {CERTIFIED_RESIDUAL:.0e})'
+    ]
+
+
 def scaled_norm(vector: FloatArray) -> float:
     """``||vector||``, computed on ``vector / max|vector|`` so that entries near 1e300 (solves
     with tiny information) do not overflow in the squares; ``inf`` when one is not finite.
