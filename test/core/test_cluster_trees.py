@@ -194,14 +194,7 @@ def test_criteria_command_on_two_maps_joined_by_a_weak_edge(
     ('scale', 'frame'),
     [
         (1e-13, Frame.LOCAL),
-        pytest.param(
-            1e-15,
-            Frame.ADJOINT,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known: the growth's sparse path gives E of Y 20% off, unmarked",
-            ),
-        ),
+        (1e-15, Frame.ADJOINT),
     ],
 )
 def test_growth_survives_a_factorization_that_cannot_resolve_the_bridges(
@@ -307,3 +300,24 @@ def test_the_dense_method_names_what_its_singular_values_cannot_resolve() -> Non
     )
     report = analyse_graph(tree.graph, Frame.ADJOINT, method=Method.DENSE)
     assert check(tree, Frame.ADJOINT, report) == []
+
+
+@pytest.mark.parametrize('seed', [2, 883633])
+def test_growth_e_follows_clusters_hung_on_other_branches(seed: int) -> None:
+    """Clusters hung by bridges of 2e-5 on branches apart from the one that held the smallest
+    eigenvector: the warm-started power iteration on the kept inverse took the old vector,
+    an eigenvector of the grown ``Z`` too, for the top (E of ``Y`` and ``L_gamma`` 8% to 32%
+    off, certified, in the local frame). The last step's E right to 1e-6 or named."""
+    from graph_opt.core.growth.experiment import run_experiment
+
+    tree = cluster_tree(
+        Group.SE2, clusters=8, cluster_size=9, chain=4, bridge_scale=2e-5, seed=seed
+    )
+    last = run_experiment(tree.graph, every=1).steps[-1]
+    fim, laplacian, _ = exact_reference(tree, Frame.LOCAL)
+    notes = last.accuracy.notes
+    for side, got, ref in (('Y', last.fim, fim), ('L_gamma', last.laplacian, laplacian)):
+        assert got is not None
+        named = any(n.startswith(f'{side}: ') and f'E ({side})' in n for n in notes)
+        error = abs(got[Criterion.E] - ref[Criterion.E]) / ref[Criterion.E]
+        assert error <= TOLERANCE or named, (side, got[Criterion.E], ref[Criterion.E], notes)

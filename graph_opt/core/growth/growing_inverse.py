@@ -406,7 +406,10 @@ class GrowingInverse:
         if vector is not None:
             count = min(size, vector.shape[0])
             out[:count] = vector[:count]
-            out[count:] = vector[count - 1] if count else 1.0
+            # new entries at the old vector's root-mean-square, not its last entry: a cluster
+            # hung by a weak bridge on another branch makes the grown Z's top eigenvector live
+            # where the old one is ~0, and power iteration keeps a start with no part there
+            out[count:] = float(np.sqrt(np.mean(vector[:count] ** 2))) if count else 1.0
         return out
 
     def criterion(self, criterion: Criterion, spectrum: Spectrum, notes: list[str]) -> float:
