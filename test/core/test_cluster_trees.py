@@ -321,3 +321,36 @@ def test_growth_e_follows_clusters_hung_on_other_branches(seed: int) -> None:
         named = any(n.startswith(f'{side}: ') and f'E ({side})' in n for n in notes)
         error = abs(got[Criterion.E] - ref[Criterion.E]) / ref[Criterion.E]
         assert error <= TOLERANCE or named, (side, got[Criterion.E], ref[Criterion.E], notes)
+
+
+def test_growth_notes_from_the_rebuilt_matrix_name_y() -> None:
+    """Two real maps (MITb's and CSAIL's first 80 vertices, CSAIL's 300 m away) joined by two
+    edges of 1e-9 x eq. 47, the adjoint frame: once the kept inverse is given up, the sparse
+    rebuild's solves stop short and A and E of ``Y`` are 6e-5 off; the step's notes must name
+    them as ``criteria`` does (they named a matrix ``M``)."""
+    from graph_opt.core.graph.io import read_g2o
+    from graph_opt.core.growth.experiment import run_experiment
+    from graph_opt.core.information.fim import constant_information
+
+    data = Path(__file__).parents[2] / 'graph_opt' / 'data'
+    parts = []
+    for k, name in enumerate(('MITb', 'CSAIL')):
+        g = read_g2o(data / f'{name}.g2o')
+        keep = (g.edges[:, 0] < 80) & (g.edges[:, 1] < 80)
+        assert g.poses is not None
+        poses = g.poses[:80].copy()
+        poses[:, 0] += 300.0 * k
+        parts.append((poses, g.edges[keep] + 80 * k, g.information[keep]))
+    weak = np.array([1.9 * constant_information(Group.SE2), 1.7 * constant_information(Group.SE2)])
+    graph = PoseGraph.from_arrays(
+        Group.SE2,
+        np.arange(160),
+        np.vstack([p for p, _, _ in parts]),
+        np.vstack([e for _, e, _ in parts] + [np.array([[74, 100], [50, 145]])]),
+        np.concatenate([i for _, _, i in parts] + [1e-9 * weak]),
+    )
+    last = run_experiment(graph, every=20, frame=Frame.ADJOINT).steps[-1]
+    assert last.nodes == 160 and not last.accuracy.certified
+    inner = [n.removeprefix('Y: ') for n in last.accuracy.notes if n.startswith('Y: ')]
+    for c in (Criterion.A, Criterion.E):
+        assert marked(inner, c, 'Y'), last.accuracy.notes

@@ -255,14 +255,15 @@ class GrowthState:
         return self._prefix
 
     def _rebuilt(self, criterion: Criterion) -> BlockLaplacian:
-        """The matrix so far built from scratch: the reference path, used once ``Z`` is lost."""
+        """The matrix so far built from scratch: the reference path, used once ``Z`` is lost
+        (labelled ``Y`` or ``L_gamma``, as its notes name it)."""
         m = self.edge_count
         blocks = self.blocks[criterion][:m]
         informative = np.linalg.eigvalsh(blocks)[:, -1] > 0.0
         edges = self.edges[:m]
-        return BlockLaplacian(
-            self.nodes, edges, blocks, is_connected(self.nodes, edges[informative])
-        )
+        connected = is_connected(self.nodes, edges[informative])
+        label = 'Y' if self.block > 1 else 'L_gamma'
+        return BlockLaplacian(self.nodes, edges, blocks, connected, label=label)
 
     def _norm_bound(self, criterion: Criterion) -> float:
         blocks = self.blocks[criterion]
