@@ -32,11 +32,11 @@ TOLERANCE = 1e-6
 
 
 def marked(notes: list[str], criterion: Criterion, matrix: str) -> bool:
-    """Whether a note's head (``'A and E of Y: ...'``) names ``criterion`` and ``matrix``."""
+    """Whether a note's head (``'D, A and E of Y: ...'``) names ``criterion`` and ``matrix``."""
     for note in notes:
         head = note.split(':', 1)[0]
         names, _, of = head.partition(' of ')
-        if of == matrix and criterion.value in names.split(' and '):
+        if of == matrix and criterion.value in names.replace(' and ', ', ').split(', '):
             return True
     return False
 
@@ -302,3 +302,78 @@ def test_incremental_scores_of_ordinary_graphs_keep_their_updates() -> None:
     want = ref.evaluate(paths, Utility.ABSOLUTE).utilities
     assert fast.rebuilt_criteria == 0
     assert np.allclose(got, want, rtol=1e-9, atol=0.0)
+
+
+def test_the_dense_method_names_what_its_singular_values_cannot_resolve() -> None:
+    """``--method dense`` squares singular values of the square root, each known to
+    ``eps sqrt(lambda_max / lambda)`` of itself: 50 m from the origin in the adjoint frame the
+    lever arms raise ``lambda_max`` to 1e10 beside bridges of 1e-13, and A and E of ``Y`` came
+    out 1.6e-5 and 2.1e-5 off, certified. Right to 1e-6 or named."""
+    from graph_opt.core.linalg.gauged import Method
+
+    tree = cluster_tree(
+        Group.SE3,
+        clusters=4,
+        cluster_size=6,
+        chain=6,
+        bridge_scale=1e-13,
+        spread=9.0,
+        offset=50.0,
+        seed=11,
+    )
+    report = analyse_graph(tree.graph, Frame.ADJOINT, method=Method.DENSE)
+    assert check(tree, Frame.ADJOINT, report) == []
+
+
+@pytest.mark.parametrize('seed', [2, 883633])
+def test_growth_e_follows_clusters_hung_on_other_branches(seed: int) -> None:
+    """Clusters hung by bridges of 2e-5 on branches apart from the one that held the smallest
+    eigenvector: the warm-started power iteration on the kept inverse took the old vector,
+    an eigenvector of the grown ``Z`` too, for the top (E of ``Y`` and ``L_gamma`` 8% to 32%
+    off, certified, in the local frame). The last step's E right to 1e-6 or named."""
+    from graph_opt.core.growth.experiment import run_experiment
+
+    tree = cluster_tree(
+        Group.SE2, clusters=8, cluster_size=9, chain=4, bridge_scale=2e-5, seed=seed
+    )
+    last = run_experiment(tree.graph, every=1).steps[-1]
+    fim, laplacian, _ = exact_reference(tree, Frame.LOCAL)
+    notes = last.accuracy.notes
+    for side, got, ref in (('Y', last.fim, fim), ('L_gamma', last.laplacian, laplacian)):
+        assert got is not None
+        named = any(n.startswith(f'{side}: ') and f'E ({side})' in n for n in notes)
+        error = abs(got[Criterion.E] - ref[Criterion.E]) / ref[Criterion.E]
+        assert error <= TOLERANCE or named, (side, got[Criterion.E], ref[Criterion.E], notes)
+
+
+def test_growth_notes_from_the_rebuilt_matrix_name_y() -> None:
+    """Two real maps (MITb's and CSAIL's first 80 vertices, CSAIL's 300 m away) joined by two
+    edges of 1e-9 x eq. 47, the adjoint frame: once the kept inverse is given up, the sparse
+    rebuild's solves stop short and A and E of ``Y`` are 6e-5 off; the step's notes must name
+    them as ``criteria`` does (they named a matrix ``M``)."""
+    from graph_opt.core.graph.io import read_g2o
+    from graph_opt.core.growth.experiment import run_experiment
+    from graph_opt.core.information.fim import constant_information
+
+    data = Path(__file__).parents[2] / 'graph_opt' / 'data'
+    parts = []
+    for k, name in enumerate(('MITb', 'CSAIL')):
+        g = read_g2o(data / f'{name}.g2o')
+        keep = (g.edges[:, 0] < 80) & (g.edges[:, 1] < 80)
+        assert g.poses is not None
+        poses = g.poses[:80].copy()
+        poses[:, 0] += 300.0 * k
+        parts.append((poses, g.edges[keep] + 80 * k, g.information[keep]))
+    weak = np.array([1.9 * constant_information(Group.SE2), 1.7 * constant_information(Group.SE2)])
+    graph = PoseGraph.from_arrays(
+        Group.SE2,
+        np.arange(160),
+        np.vstack([p for p, _, _ in parts]),
+        np.vstack([e for _, e, _ in parts] + [np.array([[74, 100], [50, 145]])]),
+        np.concatenate([i for _, _, i in parts] + [1e-9 * weak]),
+    )
+    last = run_experiment(graph, every=20, frame=Frame.ADJOINT).steps[-1]
+    assert last.nodes == 160 and not last.accuracy.certified
+    inner = [n.removeprefix('Y: ') for n in last.accuracy.notes if n.startswith('Y: ')]
+    for c in (Criterion.A, Criterion.E):
+        assert marked(inner, c, 'Y'), last.accuracy.notes

@@ -421,9 +421,7 @@ class ExtensionScorer:
         Only for the criteria that need full columns (A, E, E~); D and T never do.
         """
         wanting = [
-            base
-            for c, base in self.bases.items()
-            if c in COLUMN_CRITERIA and not base.degenerate
+            base for c, base in self.bases.items() if c in COLUMN_CRITERIA and not base.degenerate
         ]
         if not wanting:
             return
