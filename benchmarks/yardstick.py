@@ -20,10 +20,8 @@ diagonal, medians of ``repeat`` runs.
   factorization with the same things taken out (``getfactor`` as scipy CSC with its unit
   diagonal, the pivots, the order from ``solve`` with ``sys=7``), what adopting CHOLMOD in
   place of ``qdldl`` would cost graph_opt. ``getfactor`` moves the values out and leaves
-  CHOLMOD's factor symbolic, so the solves a prepare also needs (three on the D path) then
-  take a second numeric factorization or triangular solves outside CHOLMOD (scipy's: 4x
-  ``qdldl``'s on the walk); with the latter, graph_opt's prepare measured 3-36% slower on
-  the four graphs than on ``qdldl`` (``benchmarks/peers.py``, load 0.4-1.9).
+  CHOLMOD's factor symbolic, so the solves a prepare also needs (three on the D path) would
+  then take a second numeric factorization or triangular solves outside CHOLMOD.
 
 The log dets are checked equal (largest relative difference reported). The fastest full
 factorization (symbolic + numeric) is the unit of ``benchmarks/peers.py``; a refactorization
