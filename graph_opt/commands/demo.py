@@ -14,9 +14,9 @@ import sys
 from pathlib import Path
 
 from graph_opt.commands.arguments import positive_float
+from graph_opt.commands.common import load_graph
 from graph_opt.commands.simulate import add_loop_options, print_report, scoring_from_settings
 from graph_opt.core.base.errors import GraphOptError
-from graph_opt.core.graph.io import read_g2o
 from graph_opt.paper import DATA_DIR
 
 #: The dataset of ``demo`` when none is given (bundled, 808 places).
@@ -93,7 +93,7 @@ def run_demo_command(args: argparse.Namespace) -> int:
     from graph_opt.ros.demo import run_demo
     from graph_opt.ros.settings import settings_from_yaml
 
-    graph = read_g2o(args.file)
+    graph = load_graph(args.file)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: demo needs vertex poses')
     result = run_demo(

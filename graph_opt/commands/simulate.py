@@ -21,9 +21,9 @@ from graph_opt.commands.arguments import (
     positive_int,
     seed,
 )
+from graph_opt.commands.common import load_graph
 from graph_opt.core.base.errors import GraphOptError
 from graph_opt.core.base.kiefer import ALL_CRITERIA, Criterion
-from graph_opt.core.graph.io import read_g2o
 from graph_opt.core.graph.pose_graph import PoseGraph
 from graph_opt.core.loop.exploration import (
     DEFAULT_FRONTIERS,
@@ -286,7 +286,7 @@ def run_simulate(args: argparse.Namespace) -> int:
     explore_task = Task(args.task) is Task.EXPLORE
     if args.noise and not explore_task:
         raise GraphOptError('--noise needs --task explore')
-    graph = read_g2o(args.file)
+    graph = load_graph(args.file)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: simulate needs vertex poses')
     if explore_task:
