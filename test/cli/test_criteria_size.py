@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from command_line import one_error_line
 
 from graph_opt.commands.entry_points import main
 from graph_opt.core.graph.g2o_writer import write_g2o
@@ -39,14 +40,6 @@ print(json.dumps({{'code': code, 'peak_kb': int(status['VmHWM'].split()[0])}}), 
 
 def chain_file(tmp_path: Path, n: int) -> Path:
     return write_g2o(chain_graph(n), tmp_path / f'chain_{n}.g2o')
-
-
-def one_error_line(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    assert 'Traceback' not in err[0]
-    return err[0]
 
 
 def test_costly_criteria_beyond_max_unknowns_are_refused_naming_the_option(

@@ -8,11 +8,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import command_line
 import numpy as np
 import pytest
 from bag_helpers import BAGS, recorded_messages
 
-from graph_opt.commands.entry_points import main
 from graph_opt.core.base.errors import BagError
 from graph_opt.replay.bag_writer import BagRecorder
 from graph_opt.replay.replay import ReplayFault, replay
@@ -23,11 +23,7 @@ MULTI_CHUNK = 'm3500_slam_toolbox_pose_graph'
 
 
 def one_error_line(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    assert err[0].startswith('graph_opt replay: error: ')
-    return err[0]
+    return command_line.one_error_line(capsys, argv, 'graph_opt replay: error: ')
 
 
 def copy_of(name: str, tmp_path: Path) -> Path:

@@ -26,10 +26,10 @@ import numpy as np
 import pytest
 import zstandard
 from bag_helpers import BAGS, copy_bag, recorded_messages
+from command_line import one_error_line
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from graph_opt.commands.entry_points import main
 from graph_opt.core.base.errors import BagError, ParseError
 from graph_opt.replay.bag_reader import BagReader
 from graph_opt.replay.bag_writer import Storage
@@ -60,14 +60,6 @@ def assert_same_replay(got: ReplayResult, want: ReplayResult) -> None:
         assert a.timestamp_ns == b.timestamp_ns
         assert a.scored.ids.tolist() == b.scored.ids.tolist()
         np.testing.assert_allclose(a.scored.utilities, b.scored.utilities, rtol=1e-12)
-
-
-def one_error_line(capsys: pytest.CaptureFixture[str], argv: list[str]) -> str:
-    assert main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    assert 'Traceback' not in err[0]
-    return err[0]
 
 
 # ----------------------------------------------------------------------- QoS differences
