@@ -457,7 +457,9 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """The simulator process; 0 after SIGINT or SIGTERM, 2 after a :class:`GraphOptError`."""
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
+
+    from graph_opt.ros.spinning import stopped_quietly
 
     args = _parser().parse_args(argv)
     try:
@@ -484,45 +486,40 @@ def main(argv: Sequence[str] | None = None) -> int:
     next_map = next_status = 0.0
     changed = True
     try:
-        ros.publish_graph()
-        sim.refresh_map()
-        ros.publish_map()
-        ros.publish_clock()
-        _wait_for_peers(ros, executor, args.wait)
-        ros.publish_graph()  # again: a volatile subscriber that came up late missed the first
-        began, steps = time.monotonic(), 0
-        while rclpy.ok():
-            # Steps owed at this wall time; a loaded machine slows the clock rather than
-            # bursting (at most MAX_CATCH_UP steps between looks at the subscriptions).
-            owed = int((time.monotonic() - began) * args.time_scale / args.step) - steps
-            if owed <= 0:
-                wait = (steps + 1) * args.step / args.time_scale - (time.monotonic() - began)
-                executor.spin_once(timeout_sec=max(0.0, wait))
-                continue
-            if owed > MAX_CATCH_UP:
-                began += (owed - MAX_CATCH_UP) * args.step / args.time_scale
-                owed = MAX_CATCH_UP
-            for _ in range(owed):
-                steps += 1
-                if sim.step(args.step):
-                    ros.publish_graph()
-                    changed = True
+        with stopped_quietly():
+            ros.publish_graph()
+            sim.refresh_map()
+            ros.publish_map()
             ros.publish_clock()
-            ros.publish_pose()
-            if sim.time >= next_map and changed:
-                sim.refresh_map()
-                ros.publish_map()
-                next_map, changed = sim.time + args.map_period, False
-            if sim.time >= next_status:
-                ros.publish_status(args.result)
-                next_status = sim.time + STATUS_PERIOD
-            executor.spin_once(timeout_sec=0.0)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        # SIGTERM shuts the context down under a spinning executor, which then fails to wait.
-        if rclpy.ok():
-            raise
+            _wait_for_peers(ros, executor, args.wait)
+            ros.publish_graph()  # again: a volatile subscriber that came up late missed the first
+            began, steps = time.monotonic(), 0
+            while rclpy.ok():
+                # Steps owed at this wall time; a loaded machine slows the clock rather than
+                # bursting (at most MAX_CATCH_UP steps between looks at the subscriptions).
+                owed = int((time.monotonic() - began) * args.time_scale / args.step) - steps
+                if owed <= 0:
+                    wait = (steps + 1) * args.step / args.time_scale - (time.monotonic() - began)
+                    executor.spin_once(timeout_sec=max(0.0, wait))
+                    continue
+                if owed > MAX_CATCH_UP:
+                    began += (owed - MAX_CATCH_UP) * args.step / args.time_scale
+                    owed = MAX_CATCH_UP
+                for _ in range(owed):
+                    steps += 1
+                    if sim.step(args.step):
+                        ros.publish_graph()
+                        changed = True
+                ros.publish_clock()
+                ros.publish_pose()
+                if sim.time >= next_map and changed:
+                    sim.refresh_map()
+                    ros.publish_map()
+                    next_map, changed = sim.time + args.map_period, False
+                if sim.time >= next_status:
+                    ros.publish_status(args.result)
+                    next_status = sim.time + STATUS_PERIOD
+                executor.spin_once(timeout_sec=0.0)
     finally:
         if args.result is not None:
             sim.refresh_map()
