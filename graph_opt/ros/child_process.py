@@ -7,6 +7,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from graph_opt.core.base.errors import GraphOptError
@@ -50,6 +51,25 @@ class ChildProcess:
         raise GraphOptError(
             f'{self.name} (pid {self.pid}) exited with code {code}: {last} (log: {self.log_path})'
         )
+
+    def wait_for_output(self, text: str, timeout: float) -> None:
+        """Return once the process's log holds ``text``.
+
+        Raises
+        ------
+        GraphOptError
+            As :meth:`check` if the process ends first; naming the process, ``text`` and its
+            log after ``timeout`` seconds.
+        """
+        deadline = time.monotonic() + timeout
+        while text not in self.log_path.read_text(errors='replace'):
+            self.check()
+            if time.monotonic() > deadline:
+                raise GraphOptError(
+                    f'{self.name} (pid {self.pid}) printed no {text.strip()!r} within '
+                    f'{timeout:g} s (log: {self.log_path})'
+                )
+            time.sleep(0.05)
 
     def stop(self) -> int | None:
         """SIGTERM by PID, SIGKILL after :data:`STOP_TIMEOUT`; the exit code."""

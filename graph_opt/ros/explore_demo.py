@@ -42,6 +42,8 @@ from graph_opt.ros.demo import server_executable
 RULES = ('graph_opt', 'baseline')
 #: Seconds between looks at the simulator's result file.
 POLL_PERIOD = 0.5
+#: Longest wait for utility_server's ``ready:`` line before the explorer starts [wall s].
+SERVER_READY_TIMEOUT = 60.0
 #: The explorer's wait for utility_server's answer before its baseline fallback [wall s]: long,
 #: so that the demo measures the rule rather than the server's latency on a loaded machine.
 SERVER_TIMEOUT = 30.0
@@ -234,11 +236,12 @@ def run_one(
     began = time.monotonic()
     ended = 'wall timeout'
     try:
-        children.append(
-            ChildProcess(
-                'utility_server', [str(server_executable()), *sim_time], logs / 'server.log'
-            )
+        server = ChildProcess(
+            'utility_server', [str(server_executable()), *sim_time], logs / 'server.log'
         )
+        children.append(server)
+        # The graph_opt rule's runs ask the server: the explorer starts once it listens.
+        server.wait_for_output('ready: ', SERVER_READY_TIMEOUT)
         explorer = [str(explorer_executable()), *sim_time, '-p', f'rule:={rule}']
         explorer += ['-p', 'pose_source:=pose', '-p', f'server_timeout:={SERVER_TIMEOUT!r}']
         for parameter in explorer_parameters:
