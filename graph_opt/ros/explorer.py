@@ -123,6 +123,8 @@ class Explorer(Node):
         self._pending: _Pending | None = None
         self._probe: tuple[int, int] | None = None
         self._server = 'unknown'
+        self._started_wall = time.monotonic()
+        self._server_matched = False  # a reader on candidate_paths was matched once
         s = self._settings
         self._monitor = ProgressMonitor(
             s.progress_timeout, s.progress_min_distance, s.goal_tolerance
@@ -328,9 +330,11 @@ class Explorer(Node):
 
     def _plan(self, now: float, robot: tuple[float, float, float]) -> None:
         assert self._grid is not None
+        settings = self._settings
+        if self._awaiting_discovery():
+            return
         self._replan_now = False
         self._last_plan = now
-        settings = self._settings
         try:
             plan = plan_candidates(
                 self._grid.data,
@@ -368,6 +372,7 @@ class Explorer(Node):
         if self._candidates_pub.get_subscription_count() == 0:  # a batch would be lost
             self._decide(plan, None, 'no subscriber on candidate_paths')
             return
+        self._server_matched = True
         sec, nanosec = self._batch_stamp()
         paths = [c.path for c in plan.candidates]
         self._candidates_pub.publish(
@@ -381,6 +386,21 @@ class Explorer(Node):
             self._decide(plan, None, f'no answer within {settings.server_timeout:g} s')
         else:
             self._pending = _Pending(sec, nanosec, time.monotonic(), plan)
+
+    def _awaiting_discovery(self) -> bool:
+        """Until a reader on ``candidate_paths`` is first matched, at most ``server_timeout``
+        wall seconds from start, the graph_opt rule waits for DDS discovery rather than send a
+        batch nobody receives."""
+        if (
+            self._settings.rule is not GoalRule.GRAPH_OPT
+            or self._server_matched
+            or self._candidates_pub.get_subscription_count() > 0
+            or time.monotonic() - self._started_wall >= self._settings.server_timeout
+        ):
+            return False
+        self._state = 'waiting'
+        self._reason = 'waiting for a subscriber on candidate_paths (utility_server)'
+        return True
 
     def _batch_stamp(self) -> tuple[int, int]:
         ns = self.get_clock().now().nanoseconds

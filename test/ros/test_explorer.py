@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import re
 import sys
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -372,17 +373,31 @@ def test_a_goal_nav2_aborts_is_blacklisted(
     assert 'blacklisted: nav2 aborted the goal' in process.log()
 
 
-def test_with_no_subscriber_on_candidate_paths_the_baseline_decides_at_once(
+def test_with_no_subscriber_on_candidate_paths_the_baseline_decides_after_discovery_wait(
     explorer: Callable[..., ServerProcess], world_of: Callable[[bool], World]
 ) -> None:
-    # A batch published before any server's reader is matched is lost: the explorer decides by
-    # the baseline rule then, instead of waiting server_timeout for an answer that cannot come.
+    # A batch published before any server's reader is matched is lost: the explorer waits for
+    # DDS discovery at most server_timeout from start, then decides by the baseline rule
+    # instead of waiting again for an answer that cannot come.
     world = world_of(False)
     batches = world.subscriptions.pop(3)
     world.peer.node.destroy_subscription(batches)
-    process = explorer('-p', 'rule:=graph_opt', '-p', 'server_timeout:=600.0')
+    started = time.monotonic()
+    process = explorer('-p', 'rule:=graph_opt', '-p', 'server_timeout:=4.0')
     world.publish_map(two_door_room())
+
+    def waiting_for_server() -> bool:
+        world.publish_pose()
+        return any(
+            'subscriber on candidate_paths' in str(d.status[0].message)
+            for d in world.diagnostics
+            if d.status
+        )
+
+    assert world.spin_until(waiting_for_server, 20.0), process.log()
+    assert not world.goals
     assert world.spin_until(lambda: world.publish_pose() or bool(world.goals), 20.0), process.log()
+    assert time.monotonic() - started >= 4.0
     assert np.linalg.norm(world.last_goal() - EAST) < 0.6, world.last_goal()
     assert world.spin_until(lambda: world.statuses and world.statuses[-1]['fallbacks'] >= 1)
     status = world.statuses[-1]
