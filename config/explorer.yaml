@@ -41,8 +41,8 @@ explorer:
     # When only blacklisted frontiers are left, a goal blacklisted on an older map is tried
     # again, at most this many times (0: never)
     blacklist_retries: 1
-    # Wait this long for utility_server to answer a batch, then decide by the baseline rule
-    # (graph_opt rule) [s]
+    # Wait this long for utility_server to answer a batch (and, from start, to be
+    # discovered), then decide by the baseline rule (graph_opt rule) [s]
     server_timeout: 5.0
     # Where the robot's position comes from (one of: graph, pose)
     pose_source: 'graph'

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import sys
 import time
 from collections.abc import Sequence
@@ -26,7 +25,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import rclpy
 from action_msgs.msg import GoalStatus, GoalStatusArray
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
@@ -575,30 +573,11 @@ class Explorer(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the explorer until Ctrl-C or shutdown; 2 on invalid parameters."""
-    argv = list(sys.argv if args is None else args)
-    if startup.help_requested(argv):
-        try:
-            print(usage(os.path.basename(argv[0]) if argv else NODE_NAME), flush=True)
-        except BrokenPipeError:  # `explorer --help | head`: the reader has had enough
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-    try:
-        startup.check_params_files(argv)
-    except GraphOptError as exc:
-        print(f'{NODE_NAME}: --params-file {exc}', file=sys.stderr)
-        return 2
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # rcl refuses the command line: one line, not a trace
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f'{NODE_NAME}: invalid arguments: {first}', file=sys.stderr)
-        return 2
-    try:
-        node = Explorer()
-    except (ValueError, ParameterException, GraphOptError) as exc:
-        print(f'{NODE_NAME}: invalid parameters: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
+    node = startup.started_node(
+        args, NODE_NAME, usage, Explorer, (ValueError, ParameterException, GraphOptError)
+    )
+    if isinstance(node, int):
+        return node
     spin_until_shutdown(node)
     return 0
 

@@ -123,8 +123,8 @@ EXPLORER_PARAMETERS: tuple[ParameterSpec, ...] = (
     ParameterSpec(
         'server_timeout',
         5.0,
-        'Wait this long for utility_server to answer a batch, then decide by the baseline rule '
-        '(graph_opt rule) [s]',
+        'Wait this long for utility_server to answer a batch (and, from start, to be '
+        'discovered), then decide by the baseline rule (graph_opt rule) [s]',
         limits=(0.01, 3600.0),
     ),
     ParameterSpec(

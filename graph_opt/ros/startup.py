@@ -1,18 +1,21 @@
-"""What ``utility_server`` checks before and while it starts: ``--help``, the parameters files
-named on its command line, and parameters given for it that it does not have.
+"""What ``utility_server`` and ``explorer`` check before and while they start: ``--help``, the
+parameters files named on the command line, and parameters given that the node does not have.
 
-Pure Python (no rclpy): :func:`graph_opt.ros.utility_server.main` calls :func:`help_requested`
-and :func:`check_params_files` before ``rclpy.init``, so ``-h`` prints :func:`usage` and a
-missing or unparsable ``--params-file`` is one line on stderr and exit code 2 (not an
-``RCLError`` traceback), and the node warns by name about :func:`unknown_parameters`.
+Imported without rclpy: :func:`started_node` (each node's ``main``) calls :func:`help_requested`
+and :func:`check_params_files` before ``rclpy.init`` (imported there), so ``-h`` prints the
+node's usage and a missing or unparsable ``--params-file`` is one line on stderr and exit code 2
+(not an ``RCLError`` traceback), and the node warns by name about :func:`unknown_parameters`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+import os
+import sys
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import TypeVar
 
-from graph_opt.core.base.errors import ParseError
+from graph_opt.core.base.errors import GraphOptError, ParseError
 from graph_opt.ros.engine import INPUTS, OUTPUTS
 from graph_opt.ros.parameters import PARAMETERS, ParameterSpec
 
@@ -21,6 +24,8 @@ EXTRA_OUTPUTS = (
     ('candidate_utilities/status', 'diagnostic_msgs/msg/DiagnosticArray'),
     ('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray'),
 )
+
+NodeT = TypeVar('NodeT')
 
 #: Parameters every rclpy node has, or declares when asked (never unknown).
 _NODE_PARAMETERS = ('use_sim_time', 'start_type_description_service')
@@ -169,3 +174,42 @@ def unknown_parameters(given: Iterable[str], declared: Iterable[str]) -> list[st
     return sorted(
         name for name in given if name not in known and not name.startswith('qos_overrides.')
     )
+
+
+def started_node(
+    args: list[str] | None,
+    name: str,
+    usage_of: Callable[[str], str],
+    make: Callable[[], NodeT],
+    invalid: tuple[type[BaseException], ...],
+) -> NodeT | int:
+    """The node ``make`` builds once the command line ``args`` (default ``sys.argv``) passed,
+    or the exit status for ``main`` to return: 0 after printing ``usage_of(program)`` for
+    ``-h``; 2 after one line on stderr naming ``name`` for an invalid ``--params-file``,
+    arguments rcl refuses, or parameters ``make`` refuses with one of ``invalid``."""
+    argv = list(sys.argv if args is None else args)
+    if help_requested(argv):
+        try:
+            print(usage_of(os.path.basename(argv[0]) if argv else name), flush=True)
+        except BrokenPipeError:  # `<node> --help | head`: the reader has had enough
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    try:
+        check_params_files(argv)
+    except GraphOptError as exc:
+        print(f'{name}: --params-file {exc}', file=sys.stderr)
+        return 2
+    import rclpy
+
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:  # rcl refuses the command line (RCLError): one line, not a trace
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f'{name}: invalid arguments: {first}', file=sys.stderr)
+        return 2
+    try:
+        return make()
+    except invalid as exc:
+        print(f'{name}: invalid parameters: {exc}', file=sys.stderr)
+        rclpy.try_shutdown()
+        return 2

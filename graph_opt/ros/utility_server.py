@@ -88,8 +88,8 @@ WORKER_JOIN_TIMEOUT = 0.2
 #: The longest burst of candidate batches sent back to back that is received whole: the depth
 #: of the candidate subscriptions, so that no batch is replaced in DDS's history before the
 #: executor takes it (each is then answered or refused, see ``max_pending_batches``), and of
-#: ``candidate_utilities/status`` (a burst's replies all reach a planner of that depth). What
-#: DDS may hold for the candidate topics is bounded by ``BURST_LIMIT * max_message_bytes``.
+#: ``candidate_utilities/status`` (a burst's replies all reach a planner of that depth). DDS
+#: holds up to this many untaken samples per candidate topic, of whatever size was sent.
 BURST_LIMIT = 256
 #: Depth of ``candidate_utilities`` (answers published back to back all reach a planner).
 ANSWER_DEPTH = 100
@@ -547,30 +547,11 @@ def main(args: list[str] | None = None) -> int:
     shutdown, the process ends here (``os._exit(0)`` after flushing its output), so that the
     abandoned scoring thread cannot delay or disturb the interpreter's exit.
     """
-    argv = list(sys.argv if args is None else args)
-    if startup.help_requested(argv):
-        try:
-            print(startup.usage(os.path.basename(argv[0]) if argv else NODE_NAME), flush=True)
-        except BrokenPipeError:  # `utility_server --help | head`: the reader has had enough
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
-    try:
-        startup.check_params_files(argv)
-    except GraphOptError as exc:
-        print(f'{NODE_NAME}: --params-file {exc}', file=sys.stderr)
-        return 2
-    try:
-        rclpy.init(args=args)
-    except Exception as exc:  # rcl refuses the command line (RCLError): one line, not a trace
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f'{NODE_NAME}: invalid arguments: {first}', file=sys.stderr)
-        return 2
-    try:
-        node = UtilityServer()
-    except (ValueError, ParameterException) as exc:
-        print(f'{NODE_NAME}: invalid parameters: {exc}', file=sys.stderr)
-        rclpy.try_shutdown()
-        return 2
+    node = startup.started_node(
+        args, NODE_NAME, startup.usage, UtilityServer, (ValueError, ParameterException)
+    )
+    if isinstance(node, int):
+        return node
     from graph_opt.core.base.blas import single_threaded_blas
 
     with single_threaded_blas():
