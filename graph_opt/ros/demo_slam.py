@@ -246,7 +246,9 @@ def slam_main(argv: Sequence[str] | None = None) -> int:
     stderr).
     """
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import SingleThreadedExecutor
+
+    from graph_opt.ros.spinning import stopped_quietly
 
     parser = argparse.ArgumentParser(
         prog='graph_opt.ros.demo_slam',
@@ -279,12 +281,11 @@ def slam_main(argv: Sequence[str] | None = None) -> int:
         executor.spin_once(timeout_sec=0.05)
 
     try:
-        while rclpy.ok():
-            spin_once()
-            while slam.commands:
-                slam.handle(slam.commands.popleft(), spin_once)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        with stopped_quietly():
+            while rclpy.ok():
+                spin_once()
+                while slam.commands:
+                    slam.handle(slam.commands.popleft(), spin_once)
     except GraphOptError as exc:
         print(f'graph_opt demo (SLAM simulator): error: {exc}', file=sys.stderr, flush=True)
         return 2
