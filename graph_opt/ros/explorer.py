@@ -118,6 +118,7 @@ class Explorer(Node):
         self._graph_pose: tuple[float, float, float] | None = None
         self._state = 'waiting'
         self._reason = 'waiting for map and pose'
+        self._published: tuple[str, str] | None = None  # state and reason last on explore/status
         self._pending: _Pending | None = None
         self._probe: tuple[int, int] | None = None
         self._server = 'unknown'
@@ -282,6 +283,11 @@ class Explorer(Node):
     # ------------------------------------------------------------------ the loop
 
     def _tick(self) -> None:
+        self._step()
+        if (self._state, self._reason) != self._published:
+            self._publish_status()
+
+    def _step(self) -> None:
         if self._state in ('paused', 'done') or self._pending is not None:
             return
         robot = self._robot()
@@ -548,6 +554,7 @@ class Explorer(Node):
         }
 
     def _publish_status(self) -> None:
+        self._published = (self._state, self._reason)
         self._status_pub.publish(String(data=json.dumps(self._summary())))
 
     def _publish_diagnostics(self) -> None:

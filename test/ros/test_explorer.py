@@ -396,6 +396,14 @@ def test_with_no_subscriber_on_candidate_paths_the_baseline_decides_after_discov
 
     assert world.spin_until(waiting_for_server, 20.0), process.log()
     assert not world.goals
+    # explore/status follows each change of state or reason, the wait included.
+    assert world.spin_until(
+        lambda: any(
+            s['state'] == 'waiting' and 'subscriber on candidate_paths' in s['reason']
+            for s in world.statuses
+        ),
+        5.0,
+    ), world.statuses
     assert world.spin_until(lambda: world.publish_pose() or bool(world.goals), 20.0), process.log()
     assert time.monotonic() - started >= 4.0
     assert np.linalg.norm(world.last_goal() - EAST) < 0.6, world.last_goal()
