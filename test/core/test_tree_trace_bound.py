@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from graphs import random_spd
 
-from graph_opt.core.linalg.checked_log_det import tree_trace_bound
+from graph_opt.core.linalg.resistance_bounds import tree_trace_bound
 
 
 def _reduced(node_count: int, edges: np.ndarray, blocks: np.ndarray) -> np.ndarray:

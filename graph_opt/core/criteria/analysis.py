@@ -16,13 +16,14 @@ from graph_opt.core.graph.pose_graph import FloatArray, PoseGraph
 from graph_opt.core.information.fim import Frame, fim_matrix
 from graph_opt.core.information.laplacian import accurate_edge_weights, laplacian_matrix
 from graph_opt.core.linalg.block_factor import Factor
-from graph_opt.core.linalg.checked_log_det import positive_definite_blocks, tree_trace_bound
+from graph_opt.core.linalg.checked_log_det import positive_definite_blocks
 from graph_opt.core.linalg.gauged import BlockLaplacian, Method
 from graph_opt.core.linalg.gauged_operator import (
     CERTIFIED_RESIDUAL,
     joined_names,
     unresolved_blocks_note,
 )
+from graph_opt.core.linalg.resistance_bounds import tree_trace_bound
 
 Values = dict[Criterion, float]
 
@@ -236,7 +237,7 @@ def _proved_smallest_bound(matrix: BlockLaplacian, value: float) -> float:
     """``value (1 - margin)`` if ``lambda_min(M_r)`` is proved above it, else the tree bound.
 
     The tree bound ``1 / tr(M_T,r^-1) <= 1 / tr(M_r^-1) <= lambda_min(M_r)``
-    (:func:`~graph_opt.core.linalg.checked_log_det.tree_trace_bound`) holds for every
+    (:func:`~graph_opt.core.linalg.resistance_bounds.tree_trace_bound`) holds for every
     connected graph and needs no eigenvalue: it is the bound when the proof fails (a
     factorization that cannot resolve weak bridges), and kept when it is the larger.
     """

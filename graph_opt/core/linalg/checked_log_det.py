@@ -30,6 +30,7 @@ from graph_opt.core.linalg.gauged_operator import (
     unresolved_blocks_note,
 )
 from graph_opt.core.linalg.pieces import block_log_dets, piece_decomposition, piece_members
+from graph_opt.core.linalg.resistance_bounds import tree_trace_bound
 
 
 class BlockLaplacian(Protocol):
@@ -152,6 +153,50 @@ def square_root_error(matrix: BlockLaplacian) -> float:
     return float(finite.max()) if finite.size else 0.0
 
 
+def loewner_log_det_bound(errors: FloatArray, block: int, size: int) -> float:
+    """A bound on ``|log det M_r - log det M'_r|`` when each edge block of ``M'`` is within
+    ``errors[j] = d_j`` of ``M``'s in Loewner order, ``(1 - d_j) B_j <= B'_j <= (1 + d_j) B_j``
+    (``b = block``, ``N = size``; infinite when some ``d_j >= 1``).
+
+    Notes
+    -----
+    With ``e_j = d_j / (1 - d_j)``, ``-sum_j e_j T'_j <= M_r - M'_r <= sum_j e_j T'_j`` for the
+    edges' terms ``T'_j`` of ``M'_r``. Each ``T'_j <= M'_r`` has rank at most ``b``, so
+    ``K = M'^-1/2 (sum_j e_j T'_j) M'^-1/2`` has ``tr K <= b sum_j e_j`` and ``K <= e_max I``;
+    by concavity of ``log det`` the difference is at most ``tr K (-log(1 - e_max) / e_max)``.
+    It is also at most ``-N log(1 - d_max)``, each eigenvalue being within ``d_max`` of itself;
+    the smaller is returned. One poorly resolved block thus costs about ``b d_j``, not ``N d_j``.
+
+    Examples
+    --------
+    One SE(2) block (``b = 3``) known to 1e-6 among 1,000 unknowns: about ``3e-6``, where
+    every eigenvalue's own bound sums to ``1e-3``.
+
+    >>> f'{loewner_log_det_bound(np.array([1e-6, 0.0]), 3, 1000):.3g}'
+    '3e-06'
+    """
+    d = np.asarray(errors, dtype=float)
+    if not d.size or float(d.max()) == 0.0:
+        return 0.0
+    d_max = float(d.max())
+    if d_max >= 1.0:
+        return math.inf
+    whole = -size * math.log1p(-d_max)
+    if d_max >= 0.5:
+        return whole
+    e = d / (1.0 - d)
+    e_max = float(e.max())
+    return min(whole, block * math.fsum(e.tolist()) * (-math.log1p(-e_max) / e_max))
+
+
+def square_root_log_det_error(matrix: BlockLaplacian) -> float:
+    """:func:`loewner_log_det_bound` of the matrix the dense square root stands for (its
+    blocks within :func:`square_root_errors` of ``M``'s; the blocks that are not positive
+    definite left out, as there)."""
+    errors = square_root_errors(matrix)
+    return loewner_log_det_bound(errors[np.isfinite(errors)], matrix.block, matrix.size)
+
+
 def square_root_notes(
     matrix: BlockLaplacian, which: tuple[Criterion, ...], lam: FloatArray
 ) -> list[str]:
@@ -174,7 +219,7 @@ def log_det_estimate(matrix: BlockLaplacian) -> Estimate:
     the factorization's pivots (:func:`factored_uncertainty`), the sum over pieces and
     bridges (:func:`piecewise_log_det`), the dense square root (``N`` up to
     :data:`DENSE_FALLBACK_SIZE`, :func:`dense_relative_errors` and the blocks'
-    :func:`square_root_error`). Otherwise the one with the
+    :func:`square_root_log_det_error`). Otherwise the one with the
     smallest bound; NaN with an infinite bound when none had a value.
     """
     if matrix.size == 0:
@@ -193,9 +238,9 @@ def log_det_estimate(matrix: BlockLaplacian) -> Estimate:
             return best
     if matrix.size <= DENSE_FALLBACK_SIZE:
         lam = matrix.eigenvalues(Spectrum.ANCHORED)
-        drift = square_root_error(matrix)
-        if lam.size and lam[0] > 0.0 and drift < 1.0:
-            error = float(dense_relative_errors(lam).sum()) - lam.size * math.log1p(-drift)
+        drift = square_root_log_det_error(matrix)
+        if lam.size and lam[0] > 0.0 and math.isfinite(drift):
+            error = float(dense_relative_errors(lam).sum()) + drift
             if error < best[1]:
                 best = (float(math.fsum(np.log(lam))), error, 'dense square root')
     return best
@@ -229,74 +274,6 @@ def factored_uncertainty(matrix: BlockLaplacian) -> float:
     if not math.isfinite(trace):
         return math.inf
     return backward * trace + rounding
-
-
-def tree_trace_bound(node_count: int, edges: IntArray, blocks: FloatArray) -> float:
-    """An upper bound on ``tr(M_r^-1)`` from the shortest-path tree of the edges' resistances.
-
-    Parameters
-    ----------
-    node_count, edges, blocks
-        The block Laplacian ``M = sum_j E_j (x) B_j`` (``B_j`` positive semi-definite), reduced
-        at vertex 0.
-
-    Returns
-    -------
-    float
-        ``sum_i d(i)``, ``d`` the shortest-path distances from vertex 0 under edge lengths
-        ``r_j = tr(B_j^-1)`` (edges whose block is not safely definite are left out);
-        ``inf`` when those edges do not connect every vertex to vertex 0.
-
-    Notes
-    -----
-    The edges of any spanning tree ``T`` give ``M_T <= M`` (the others add positive
-    semi-definite terms), so ``M_r^-1 <= M_T,r^-1`` in Loewner order; on a tree the block of
-    vertex ``i`` in ``M_T,r^-1`` is the sum of ``B_j^-1`` along its path to vertex 0, whose
-    trace is ``d(i)`` on the shortest-path tree (Rayleigh monotonicity: an effective resistance
-    is at most that of any path). Parallel edges are one edge of conductance ``sum_j 1 / r_j``:
-    the same ``M`` for scalar ones, and for blocks ``tr((B_1 + B_2)^-1) <= 1 / (1 / r_1 + 1
-    / r_2)`` (A's criterion ``l / tr(B^-1)`` is concave and homogeneous, so superadditive). It
-    costs one Dijkstra run, against a selected inversion for the exact trace; the sum is
-    widened by ``4 n eps`` for its rounding.
-
-    Examples
-    --------
-    A path 0 - 1 - 2 of unit scalar weights: ``L_r^-1 = [[1, 1], [1, 2]]`` has trace 3, which
-    the tree (the graph itself) gives exactly; a third edge 0 - 2 lowers the trace, not the
-    bound's validity.
-
-    >>> path = np.array([[0, 1], [1, 2]])
-    >>> round(tree_trace_bound(3, path, np.ones((2, 1, 1))), 12)
-    3.0
-    >>> round(tree_trace_bound(3, np.vstack([path, [[0, 2]]]), np.ones((3, 1, 1))), 12)
-    2.0
-    >>> tree_trace_bound(3, path[:1], np.ones((1, 1, 1)))
-    inf
-    """
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import dijkstra
-
-    if node_count <= 1:
-        return 0.0
-    if blocks.shape[-1] == 1:
-        conductance = np.where(np.isfinite(blocks[:, 0, 0]), blocks[:, 0, 0], 0.0)
-    else:
-        lam = np.linalg.eigvalsh(blocks)
-        # eigvalsh is exact to eps * lambda_max: trust lambda_min to 1e-8 relative, with room
-        safe = lam[:, 0] > 1e-8 * np.maximum(lam[:, -1], 0.0)
-        resistance = np.sum(1.0 / np.where(safe[:, None], lam, 1.0), axis=1) * (1.0 + 1e-6)
-        conductance = np.where(safe, 1.0 / resistance, 0.0)
-    keep = (conductance > 0.0) & (edges[:, 0] != edges[:, 1])
-    low, high = np.sort(edges[keep], axis=1).T
-    # Parallel edges are one edge of their summed conductance (csr sums them).
-    graph = csr_matrix((conductance[keep], (low, high)), shape=(node_count, node_count))
-    graph.data = 1.0 / graph.data
-    distance = dijkstra(graph, directed=False, indices=0)
-    if not np.all(np.isfinite(distance)):
-        return math.inf
-    # Rounding of the resistances, the path sums and this sum: each under 2 n eps relative.
-    slack = 1.0 + 4.0 * node_count * float(np.finfo(float).eps)
-    return float(distance.sum()) * slack
 
 
 def piecewise_log_det(matrix: BlockLaplacian) -> Estimate | None:
