@@ -50,6 +50,10 @@ def run_agreement(args: argparse.Namespace) -> int:
     graph = load_graph(args.file, args)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: agreement needs vertex poses')
+    if graph.edge_count == 0:
+        raise GraphOptError(
+            f'{args.file}: agreement needs edges (their median information is the model)'
+        )
     result = ranking_agreement(
         graph,
         batches=args.batches,

@@ -62,7 +62,9 @@ def run_paper_table(args: argparse.Namespace) -> int:
     accuracy: list[str] = []
     for dataset in args.datasets:
         if dataset not in PAPER_TABLE:
-            raise GraphOptError(f'no published row for {dataset!r} (have {sorted(PAPER_TABLE)})')
+            raise GraphOptError(
+                f'no published row for {dataset!r} (have: {", ".join(sorted(PAPER_TABLE))})'
+            )
         every = args.every.get(dataset, 1) if isinstance(args.every, dict) else args.every
         result = reproduce(dataset, every, frame, spectrum, progress(None, dataset))
         lines += markdown_rows(dataset, result, label + (f', every {every}' if every > 1 else ''))

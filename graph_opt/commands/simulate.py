@@ -289,6 +289,10 @@ def run_simulate(args: argparse.Namespace) -> int:
     graph = load_graph(args.file)
     if graph.poses is None:
         raise GraphOptError(f'{args.file}: simulate needs vertex poses')
+    if graph.node_count < 2:
+        raise GraphOptError(
+            f'{args.file}: simulate needs at least 2 vertices, got {graph.node_count}'
+        )
     if explore_task:
         if args.decisions is not None:
             raise GraphOptError(

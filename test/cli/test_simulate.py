@@ -208,3 +208,22 @@ def test_simulate_runs_as_a_module(tmp_path: Path) -> None:
         timeout=300,
     )
     assert set(json.loads(done.stdout)['strategies']) == STRATEGIES
+
+
+def test_a_graph_too_small_is_refused_naming_its_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from command_line import one_error_line
+
+    single = tmp_path / 'single.g2o'
+    single.write_text('VERTEX_SE2 0 0 0 0\n')
+    line = one_error_line(capsys, ['simulate', str(single)], 'graph_opt simulate: error: ')
+    assert f'{single}: simulate needs at least 2 vertices, got 1' in line
+    line = one_error_line(capsys, ['agreement', str(single)], 'graph_opt agreement: error: ')
+    assert f'{single}: agreement needs edges' in line
+    # experiment evaluates no step: no time reduction is made of its set-up times.
+    assert main(['experiment', str(single)]) == 0
+    row = capsys.readouterr().out.splitlines()[1].split(' | ')
+    assert row[:3] == ['single', '1', '0'] and row[11] == '-'
+    assert main(['paper-table', 'NOSUCH']) == 2
+    assert '(have: CSAIL, INTEL, MITb, garage)' in capsys.readouterr().err

@@ -128,9 +128,12 @@ class ExperimentResult:
         return [s for s in self.steps if not s.accuracy.certified]
 
     def time_reduction_pct(self) -> float:
-        """``100 (1 - t(L_gamma) / t(Y))``."""
+        """``100 (1 - t(L_gamma) / t(Y))``; NaN when no step was evaluated (the times are then
+        set-up alone) or ``Y`` was not timed."""
         fim = self.seconds.get('fim', 0.0)
-        return 100.0 * (1.0 - self.seconds['laplacian'] / fim) if fim > 0 else math.nan
+        if fim <= 0 or not self.steps:
+            return math.nan
+        return 100.0 * (1.0 - self.seconds['laplacian'] / fim)
 
     def as_json(self) -> dict[str, object]:
         """The ``experiment`` command's JSON contract."""
