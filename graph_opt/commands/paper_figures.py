@@ -21,10 +21,13 @@ def paper_figures(
     names: list[str] | None = None,
     progress: Callable[[str], Progress | None] | None = None,
 ) -> list[Path]:
-    """All (or the ``names``) figures into ``directory``; ``every[dataset]`` thins steps."""
+    """All (or the ``names``) figures into ``directory``; ``every[dataset]`` thins steps.
+
+    A time panel's name (``fig2b``, ``fig4b``) selects its figure, which writes both.
+    """
     written: list[Path] = []
     for spec in FIGURES:
-        if names and spec.name not in names:
+        if names and spec.name not in names and spec.time_panel not in names:
             continue
         bar = progress(spec.name) if progress is not None else None
         result = figure_experiment(spec, every.get(spec.dataset, 1), bar)
@@ -67,7 +70,13 @@ def add_paper_figures_parser(sub: argparse._SubParsersAction[argparse.ArgumentPa
         metavar='NAME=K,...',
         help='evaluate every K-th step of a dataset (default garage=20, others every step)',
     )
+    names = [name for spec in FIGURES for name in (spec.name, spec.time_panel) if name]
     parser.add_argument(
-        '--figures', nargs='*', default=None, help='only these (fig2a fig3a ... fig4a)'
+        '--figures',
+        nargs='*',
+        default=None,
+        choices=names,
+        metavar='NAME',
+        help=f'only these ({", ".join(names)}; a time panel draws its figure too)',
     )
     parser.set_defaults(run=run_paper_figures)

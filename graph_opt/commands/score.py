@@ -294,12 +294,18 @@ def _settings(args: argparse.Namespace) -> ServerSettings:
     changes: dict[str, object] = {}
     try:
         if args.criteria is not None:
-            criteria = [Criterion.parse(name) for name in args.criteria.split(',') if name]
+            try:
+                criteria = [Criterion.parse(name) for name in args.criteria.split(',') if name]
+            except ValueError as exc:
+                raise ValueError(f'--criteria: {exc}') from None
             if not criteria:
                 raise ValueError('--criteria names no criterion')
             changes['criteria'] = tuple(dict.fromkeys(criteria))
         if args.utility is not None:
-            changes['utility'] = Utility.parse(args.utility)
+            try:
+                changes['utility'] = Utility.parse(args.utility)
+            except ValueError as exc:
+                raise ValueError(f'--utility: {exc}') from None
     except ValueError as exc:
         raise GraphOptError(str(exc)) from None
     return dataclasses.replace(settings, **changes)  # type: ignore[arg-type]

@@ -292,3 +292,33 @@ def test_a_connected_graph_with_a_zero_weight_edge_says_which_criteria_are_zero(
     notes = out['notes']
     assert isinstance(notes, list) and len(notes) == 2
     assert 'leave 2 components' in notes[1]
+
+
+def test_paper_figures_refuses_an_unknown_figure_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--figures fig9`` is one line naming the option and the choices, exit 2, no file."""
+    out = tmp_path / 'figs'
+    assert main(['paper-figures', str(out), '--figures', 'fig3c', 'fig9']) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "argument --figures: invalid choice: 'fig9'" in err and 'fig4a' in err, err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_paper_figures_time_panel_names_select_their_figure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--figures fig2b`` draws Fig. 2 (fig2a and its time panel fig2b), as fig2a does."""
+    from graph_opt.commands import paper_figures as command
+
+    ran: list[str] = []
+    monkeypatch.setattr(command, 'figure_experiment', lambda spec, every, bar: spec.name)
+
+    def plot(spec: object, result: str, directory: Path) -> list[Path]:
+        ran.append(result)
+        return []
+
+    monkeypatch.setattr(command, 'plot_figure', plot)
+    assert main(['paper-figures', str(tmp_path), '--figures', 'fig2b', 'fig3c']) == 0
+    assert ran == ['fig2a', 'fig3c']

@@ -144,3 +144,22 @@ def test_a_disconnected_graph_is_scored_with_a_note(
     assert main(['score', str(cut), '--random', '3', '--criteria', 'D']) == 0
     assert f'note: {note}' in capsys.readouterr().out.splitlines()
     assert run_json(capsys, 'score', str(whole), '--random', '3')['notes'] == []
+
+
+@pytest.mark.parametrize(
+    ('option', 'value', 'message'),
+    [
+        ('--criteria', 'D,X', "--criteria: unknown criterion 'X'"),
+        ('--criteria', ',', '--criteria names no criterion'),
+        ('--utility', 'best', "--utility: unknown utility 'best'"),
+    ],
+)
+def test_a_bad_criteria_or_utility_option_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], option: str, value: str, message: str
+) -> None:
+    """A refused ``--criteria`` or ``--utility`` value is one line naming the option, exit 2."""
+    graph_file = tmp_path / 'row.g2o'
+    write_row_graph(graph_file, 5)
+    assert main(['score', str(graph_file), '--random', '2', option, value]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
