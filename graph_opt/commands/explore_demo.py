@@ -19,6 +19,27 @@ from graph_opt.commands.arguments import at_least, positive_float
 #: The simulated robot's radius [m] (the simulator's and the explorer's default).
 ROBOT_RADIUS = 0.2
 
+
+def explorer_parameter(text: str) -> str:
+    """An argparse type: ``NAME:=VALUE`` naming one of the explorer's parameters.
+
+    The explorer would ignore a name it does not declare (with a warning in its own log only),
+    so such a name is refused here, before any run. Its value is checked by the explorer.
+    """
+    from graph_opt.core.base.text import quoted
+    from graph_opt.ros.explorer_parameters import EXPLORER_PARAMETER_NAMES
+    from graph_opt.ros.startup import unknown_parameters
+
+    name, sep, _ = text.partition(':=')
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f'{quoted(text)} is not NAME:=VALUE')
+    if unknown_parameters([name.strip()], EXPLORER_PARAMETER_NAMES):
+        raise argparse.ArgumentTypeError(
+            f'unknown explorer parameter {quoted(name.strip())} (explorer --help lists them)'
+        )
+    return text
+
+
 DESCRIPTION = """\
 Explore a floor plan (map_server YAML + PGM) over DDS: a simulated robot with a 2-D lidar,
 nav2-like path following and a slam_toolbox-like SLAM (keyframes every 0.5 m, noisy odometry,
@@ -85,6 +106,7 @@ def add_explore_demo_parser(sub: argparse._SubParsersAction[argparse.ArgumentPar
     parser.add_argument(
         '--explorer-param',
         action='append',
+        type=explorer_parameter,
         default=[],
         metavar='NAME:=VALUE',
         help='a parameter for the explorer (repeatable)',
@@ -92,7 +114,7 @@ def add_explore_demo_parser(sub: argparse._SubParsersAction[argparse.ArgumentPar
     parser.add_argument('--no-noise', action='store_true', help='exact odometry and loop closures')
     parser.add_argument(
         '--odometry-sigma',
-        type=float,
+        type=positive_float,
         nargs=2,
         metavar=('XY', 'THETA'),
         default=None,

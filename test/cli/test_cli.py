@@ -322,3 +322,25 @@ def test_paper_figures_time_panel_names_select_their_figure(
     monkeypatch.setattr(command, 'plot_figure', plot)
     assert main(['paper-figures', str(tmp_path), '--figures', 'fig2b', 'fig3c']) == 0
     assert ran == ['fig2a', 'fig3c']
+
+
+@pytest.mark.parametrize(
+    ('words', 'said'),
+    [
+        (
+            ['--explorer-param', 'nosuch:=3'],
+            "argument --explorer-param: unknown explorer parameter 'nosuch'",
+        ),
+        (['--explorer-param', 'bogus'], "argument --explorer-param: 'bogus' is not NAME:=VALUE"),
+        (['--odometry-sigma', '-1', '0.001'], "argument --odometry-sigma: '-1' is not a positive"),
+    ],
+)
+def test_explore_demo_refuses_bad_options_before_any_run(
+    capsys: pytest.CaptureFixture[str], words: list[str], said: str
+) -> None:
+    """An explorer parameter the explorer does not declare (which it would ignore) or a
+    non-positive odometry noise is one line naming the option, exit 2, before any process."""
+    map_yaml = Path(graph_opt.__file__).parent / 'data' / 'maps' / 'rooms_20m.yaml'
+    assert main(['explore-demo', '--map', str(map_yaml), *words]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and said in err, err
