@@ -120,6 +120,10 @@ def test_plain_pgm_of_another_maximum_and_a_negative_origin(tmp_path: Path) -> N
         ('image: bad.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n', 'not a PGM'),
         ('image: short.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n', 'the header says 4'),
         ('[1, 2]\n', 'mapping'),
+        (
+            'image: m.pgm\nmode: trinary\nresol',  # cut short
+            "map.yaml:3: not YAML: could not find expected ':'",
+        ),
     ],
 )
 def test_refusals_name_the_file_and_field(tmp_path: Path, text: str, field: str) -> None:

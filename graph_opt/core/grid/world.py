@@ -198,7 +198,10 @@ def load_map(path: Path | str) -> GridMap:
     except OSError as exc:
         raise MapError(f'{path}: cannot read: {exc.strerror}') from None
     except yaml.YAMLError as exc:
-        raise MapError(f'{path}: not YAML: {str(exc).splitlines()[0]}') from None
+        mark = getattr(exc, 'problem_mark', None)
+        where = f'{path}' if mark is None else f'{path}:{int(mark.line) + 1}'
+        problem = getattr(exc, 'problem', None) or (str(exc).splitlines() or ['?'])[0]
+        raise MapError(f'{where}: not YAML: {str(problem)[:200]}') from None
     if not isinstance(data, dict):
         raise MapError(f'{path}: a map YAML must be a mapping of fields')
     image = _field(data, 'image', path)
