@@ -103,7 +103,7 @@ def run_replay(args: argparse.Namespace) -> int:
             print(f'skipped {topic}', file=sys.stderr)
         return 0
 
-    from graph_opt.replay.replay import ReplayFault, print_summary, replay
+    from graph_opt.replay.replay import ReplayFault, output_bag_path, print_summary, replay
 
     output_directory(args.plot, '--plot')
     output_file(args.out, '--out')
@@ -127,7 +127,9 @@ def run_replay(args: argparse.Namespace) -> int:
     else:
         for note in result.contents.notes:
             print(f'note: {note}', file=sys.stderr)
-        print(f'wrote {len(result.outputs)} scorings to {args.out}', file=sys.stderr)
+        written = output_bag_path(args.out)
+        where = f'the bag {written}/' if written != args.out else str(args.out)
+        print(f'wrote {len(result.outputs)} scorings to {where}', file=sys.stderr)
     return 0
 
 

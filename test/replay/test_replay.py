@@ -161,6 +161,18 @@ def test_output_bag_has_the_node_topics_and_reads_back(tmp_path: Path) -> None:
         np.testing.assert_array_equal(table.utilities, output.scored.utilities)
 
 
+def test_the_command_names_the_bag_directory_it_wrote(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--out OUT.mcap`` writes the bag directory ``OUT/``: the closing line names it."""
+    out = tmp_path / 'garage_out.mcap'
+    assert main(['replay', str(BAGS / 'garage_growth'), '--out', str(out), '--no-progress']) == 0
+    last = capsys.readouterr().err.strip().splitlines()[-1]
+    bag = tmp_path / 'garage_out'
+    assert last.startswith('wrote ') and last.endswith(f' scorings to the bag {bag}/'), last
+    assert (bag / 'garage_out.mcap').exists() and not out.exists()
+
+
 def test_summary_table_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = BAGS / 'mitb_slam_toolbox_markers'
     assert main(['replay', str(bag), '--plot', str(tmp_path), '--no-progress']) == 0
