@@ -142,8 +142,10 @@ def print_explore_report(payload: dict[str, object]) -> None:
     """The report's table: per rule, coverage, distance, time, decisions, ATE, RPE."""
     rules = payload['rules']
     assert isinstance(rules, dict)
+    start = payload['start']
+    assert isinstance(start, list)
     print(
-        f'{payload["map"]}: start {payload["start"]}, reachable free area '
+        f'{payload["map"]}: start {start[0]:.2f} {start[1]:.2f}, reachable free area '
         f'{payload["reachable_area"]:.1f} m²'
     )
     header = ('rule', 'coverage', 'in map frame', 'distance m', 'time s', 'decisions', 'ATE m')

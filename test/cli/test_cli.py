@@ -344,3 +344,22 @@ def test_explore_demo_refuses_bad_options_before_any_run(
     assert main(['explore-demo', '--map', str(map_yaml), *words]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and said in err, err
+
+
+def test_explore_demo_report_prints_the_start_as_the_progress_line_does(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The report's first line gives the start to the centimetre, not a list's float repr."""
+    from graph_opt.commands.explore_demo import print_explore_report
+
+    summary = {'mean': 1.0, 'std': 0.0, 'min': 1.0, 'max': 1.0}
+    error = {'mean': 0.01, 'std': 0.0}
+    run = {'milestones': {'0.5': {'distance': 1.0, 'time': 2.0}, '0.95': None}, 'ended': 'done'}
+    rule = dict.fromkeys(('coverage', 'coverage_map_frame', 'distance', 'time', 'decisions'))
+    rule = {name: summary for name in rule}
+    rule.update(map_error={'ate_rmse': error, 'rpe_rmse': error}, runs=[run])
+    payload = {'map': 'm.yaml', 'start': [3.1500000000000004, 0.1 + 0.2], 'reachable_area': 9.0}
+    print_explore_report({**payload, 'rules': {'baseline': rule}})
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == 'm.yaml: start 3.15 0.30, reachable free area 9.0 m²'
+    assert lines[-1].strip() == 'baseline: 50%: 1 m / 2 s, 95%: -; ended: done'
