@@ -101,6 +101,12 @@ def run_replay(args: argparse.Namespace) -> int:
         )
         for topic in played.skipped:
             print(f'skipped {topic}', file=sys.stderr)
+        if played.unsubscribed:
+            print(
+                f'note: no subscriber on {", ".join(played.unsubscribed)} within '
+                f'--wait-for-subscribers {args.wait_for_subscribers:g} s: played anyway',
+                file=sys.stderr,
+            )
         return 0
 
     from graph_opt.replay.replay import ReplayFault, output_bag_path, print_summary, replay

@@ -30,6 +30,8 @@ class PlaybackReport:
     topics: list[str] = field(default_factory=list)
     #: ``topic (msgtype)`` of the topics whose message type is not importable.
     skipped: list[str] = field(default_factory=list)
+    #: Topics still without a subscriber when ``wait_for_subscribers`` ran out (played anyway).
+    unsubscribed: list[str] = field(default_factory=list)
 
 
 def message_class(msgtype: str) -> Any | None:
@@ -159,6 +161,10 @@ def play_bag(
             p.get_subscription_count() > 0 for p in by_topic.values()
         ):
             time.sleep(0.02)
+        if wait_for_subscribers > 0.0:
+            report.unsubscribed = sorted(
+                '/' + topic for topic, p in by_topic.items() if p.get_subscription_count() == 0
+            )
         start_wall: float | None = None
         start_bag = 0
         for connection_id, _, _, timestamp, rawdata in messages:

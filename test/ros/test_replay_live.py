@@ -84,3 +84,24 @@ def test_live_server_fed_by_replay_publish_equals_offline_replay(
         assert table.stamp == output.scored.batch.stamp
         np.testing.assert_allclose(table.utilities, output.scored.utilities, rtol=1e-12, atol=0)
     peer.node.destroy_subscription(subscription)
+
+
+def test_publish_says_which_topics_had_no_subscriber_after_the_wait() -> None:
+    """``--wait-for-subscribers`` that runs out is one note naming the unsubscribed topics;
+    the bag is still played (exit 0)."""
+    from ros_harness import domain_id
+
+    done = subprocess.run(
+        [str(REPLAY_EXECUTABLE), str(BAG), '--publish', '--rate', '50']
+        + ['--wait-for-subscribers', '0.5', '--no-progress'],
+        env=ros_environment(domain_id(DOMAIN_OFFSET + 1)),
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    topics = '/candidate_paths, /pose_graph/edges, /pose_graph/vertices'
+    note = f'note: no subscriber on {topics} within --wait-for-subscribers 0.5 s: played anyway'
+    assert note in done.stderr.splitlines(), done.stderr
+    assert 'published 43 messages on 3 topics' in done.stderr
