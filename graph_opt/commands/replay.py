@@ -58,13 +58,13 @@ def add_replay_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
     parser.add_argument(
         '--rate',
         type=positive_float,
-        default=1.0,
-        help='--publish: speed factor (2: twice as fast)',
+        default=None,
+        help='--publish: speed factor (2: twice as fast; default 1)',
     )
     parser.add_argument(
         '--wait-for-subscribers',
         type=non_negative_float,
-        default=0.0,
+        default=None,
         metavar='SEC',
         help='--publish: wait up to SEC for every topic to have a subscriber before playing',
     )
@@ -91,8 +91,8 @@ def run_replay(args: argparse.Namespace) -> int:
         with BagReader(args.bag, remap, inputs_only=False) as reader:
             played = play_bag(
                 reader,
-                rate=args.rate,
-                wait_for_subscribers=args.wait_for_subscribers,
+                rate=1.0 if args.rate is None else args.rate,
+                wait_for_subscribers=args.wait_for_subscribers or 0.0,
                 progress=not args.no_progress,
             )
         print(
@@ -109,6 +109,8 @@ def run_replay(args: argparse.Namespace) -> int:
             )
         return 0
 
+    if args.rate is not None or args.wait_for_subscribers is not None:
+        raise GraphOptError('--rate and --wait-for-subscribers apply to --publish only')
     from graph_opt.replay.replay import ReplayFault, output_bag_path, print_summary, replay
 
     output_directory(args.plot, '--plot')

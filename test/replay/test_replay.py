@@ -173,6 +173,18 @@ def test_the_command_names_the_bag_directory_it_wrote(
     assert (bag / 'garage_out.mcap').exists() and not out.exists()
 
 
+@pytest.mark.parametrize('option', [['--rate', '2'], ['--wait-for-subscribers', '3']])
+def test_playback_options_without_publish_are_refused(
+    capsys: pytest.CaptureFixture[str], option: list[str]
+) -> None:
+    """``--rate`` or ``--wait-for-subscribers`` offline would do nothing: one line, exit 2."""
+    assert main(['replay', str(BAGS / 'garage_growth'), *option, '--no-progress']) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.splitlines() == [
+        'graph_opt replay: error: --rate and --wait-for-subscribers apply to --publish only'
+    ], err
+
+
 def test_summary_table_and_plots(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bag = BAGS / 'mitb_slam_toolbox_markers'
     assert main(['replay', str(bag), '--plot', str(tmp_path), '--no-progress']) == 0
