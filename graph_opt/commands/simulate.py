@@ -238,6 +238,15 @@ def run_explore(args: argparse.Namespace, graph: PoseGraph) -> int:
         raise GraphOptError(f'--final-criteria: {error}') from None
     if not final:
         raise GraphOptError('--final-criteria names no criterion')
+    from graph_opt.core.graph.graph_structure import component_count
+
+    pieces = component_count(graph.node_count, graph.edges)
+    if pieces > 1:
+        # Exploration would end, without a word, once the start's piece is mapped.
+        raise GraphOptError(
+            f'{args.file}: the world is not connected (its roads leave {pieces} components), '
+            'so --task explore cannot reach every place; it needs a connected world'
+        )
     strategies = list(Strategy) if args.strategy == ALL else [Strategy(args.strategy)]
     seeds = list(range(args.seed, args.seed + args.seeds)) if args.noise else []
     report = explore(

@@ -208,3 +208,19 @@ def test_simulate_runs_as_a_module(tmp_path: Path) -> None:
         timeout=300,
     )
     assert set(json.loads(done.stdout)['strategies']) == STRATEGIES
+
+
+def test_explore_refuses_a_world_it_cannot_cover(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A world whose roads leave it in pieces cannot be explored to full coverage: one line
+    naming the file, exit 2 (it ended quietly at the start's piece); revisit still runs."""
+    lines = write_world(tmp_path).read_text().splitlines()
+    cut = tmp_path / 'pieces.g2o'
+    # keep the 32 vertices and the odometry edges of the first 10 places only
+    cut.write_text('\n'.join(lines[:32] + lines[32:41]) + '\n')
+    assert main(['simulate', str(cut)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1, err
+    assert f'{cut}: the world is not connected (its roads leave 23 components)' in err, err
+    assert main(['simulate', str(cut), '--task', 'revisit', '--decisions', '2']) == 0
