@@ -58,13 +58,13 @@ def add_replay_parser(sub: argparse._SubParsersAction[argparse.ArgumentParser]) 
     parser.add_argument(
         '--rate',
         type=positive_float,
-        default=1.0,
-        help='--publish: speed factor (2: twice as fast)',
+        default=None,
+        help='--publish: speed factor (2: twice as fast; default 1)',
     )
     parser.add_argument(
         '--wait-for-subscribers',
         type=non_negative_float,
-        default=0.0,
+        default=None,
         metavar='SEC',
         help='--publish: wait up to SEC for every topic to have a subscriber before playing',
     )
@@ -91,8 +91,8 @@ def run_replay(args: argparse.Namespace) -> int:
         with BagReader(args.bag, remap, inputs_only=False) as reader:
             played = play_bag(
                 reader,
-                rate=args.rate,
-                wait_for_subscribers=args.wait_for_subscribers,
+                rate=1.0 if args.rate is None else args.rate,
+                wait_for_subscribers=args.wait_for_subscribers or 0.0,
                 progress=not args.no_progress,
             )
         print(
@@ -101,9 +101,17 @@ def run_replay(args: argparse.Namespace) -> int:
         )
         for topic in played.skipped:
             print(f'skipped {topic}', file=sys.stderr)
+        if played.unsubscribed:
+            print(
+                f'note: no subscriber on {", ".join(played.unsubscribed)} within '
+                f'--wait-for-subscribers {args.wait_for_subscribers:g} s: played anyway',
+                file=sys.stderr,
+            )
         return 0
 
-    from graph_opt.replay.replay import ReplayFault, print_summary, replay
+    if args.rate is not None or args.wait_for_subscribers is not None:
+        raise GraphOptError('--rate and --wait-for-subscribers apply to --publish only')
+    from graph_opt.replay.replay import ReplayFault, output_bag_path, print_summary, replay
 
     output_directory(args.plot, '--plot')
     output_file(args.out, '--out')
@@ -127,7 +135,9 @@ def run_replay(args: argparse.Namespace) -> int:
     else:
         for note in result.contents.notes:
             print(f'note: {note}', file=sys.stderr)
-        print(f'wrote {len(result.outputs)} scorings to {args.out}', file=sys.stderr)
+        written = output_bag_path(args.out)
+        where = f'the bag {written}/' if written != args.out else str(args.out)
+        print(f'wrote {len(result.outputs)} scorings to {where}', file=sys.stderr)
     return 0
 
 

@@ -292,3 +292,74 @@ def test_a_connected_graph_with_a_zero_weight_edge_says_which_criteria_are_zero(
     notes = out['notes']
     assert isinstance(notes, list) and len(notes) == 2
     assert 'leave 2 components' in notes[1]
+
+
+def test_paper_figures_refuses_an_unknown_figure_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--figures fig9`` is one line naming the option and the choices, exit 2, no file."""
+    out = tmp_path / 'figs'
+    assert main(['paper-figures', str(out), '--figures', 'fig3c', 'fig9']) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "argument --figures: invalid choice: 'fig9'" in err and 'fig4a' in err, err
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_paper_figures_time_panel_names_select_their_figure(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``--figures fig2b`` draws Fig. 2 (fig2a and its time panel fig2b), as fig2a does."""
+    from graph_opt.commands import paper_figures as command
+
+    ran: list[str] = []
+    monkeypatch.setattr(command, 'figure_experiment', lambda spec, every, bar: spec.name)
+
+    def plot(spec: object, result: str, directory: Path) -> list[Path]:
+        ran.append(result)
+        return []
+
+    monkeypatch.setattr(command, 'plot_figure', plot)
+    assert main(['paper-figures', str(tmp_path), '--figures', 'fig2b', 'fig3c']) == 0
+    assert ran == ['fig2a', 'fig3c']
+
+
+@pytest.mark.parametrize(
+    ('words', 'said'),
+    [
+        (
+            ['--explorer-param', 'nosuch:=3'],
+            "argument --explorer-param: unknown explorer parameter 'nosuch'",
+        ),
+        (['--explorer-param', 'bogus'], "argument --explorer-param: 'bogus' is not NAME:=VALUE"),
+        (['--odometry-sigma', '-1', '0.001'], "argument --odometry-sigma: '-1' is not a positive"),
+    ],
+)
+def test_explore_demo_refuses_bad_options_before_any_run(
+    capsys: pytest.CaptureFixture[str], words: list[str], said: str
+) -> None:
+    """An explorer parameter the explorer does not declare (which it would ignore) or a
+    non-positive odometry noise is one line naming the option, exit 2, before any process."""
+    map_yaml = Path(graph_opt.__file__).parent / 'data' / 'maps' / 'rooms_20m.yaml'
+    assert main(['explore-demo', '--map', str(map_yaml), *words]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and said in err, err
+
+
+def test_explore_demo_report_prints_the_start_as_the_progress_line_does(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """The report's first line gives the start to the centimetre, not a list's float repr."""
+    from graph_opt.commands.explore_demo import print_explore_report
+
+    summary = {'mean': 1.0, 'std': 0.0, 'min': 1.0, 'max': 1.0}
+    error = {'mean': 0.01, 'std': 0.0}
+    run = {'milestones': {'0.5': {'distance': 1.0, 'time': 2.0}, '0.95': None}, 'ended': 'done'}
+    rule = dict.fromkeys(('coverage', 'coverage_map_frame', 'distance', 'time', 'decisions'))
+    rule = {name: summary for name in rule}
+    rule.update(map_error={'ate_rmse': error, 'rpe_rmse': error}, runs=[run])
+    payload = {'map': 'm.yaml', 'start': [3.1500000000000004, 0.1 + 0.2], 'reachable_area': 9.0}
+    print_explore_report({**payload, 'rules': {'baseline': rule}})
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == 'm.yaml: start 3.15 0.30, reachable free area 9.0 m²'
+    assert lines[-1].strip() == 'baseline: 50%: 1 m / 2 s, 95%: -; ended: done'
