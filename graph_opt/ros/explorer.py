@@ -162,6 +162,8 @@ class Explorer(Node):
         )
         self._status_pub = self.create_publisher(String, 'explore/status', _qos(1, latched=True))
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._status_said = ('', '')
+        self._publish_status()  # waiting for map and pose
         self.create_timer(TICK, self._tick)
         self.create_timer(
             SERVER_CHECK, self._check_server, clock=Clock(clock_type=ClockType.STEADY_TIME)
@@ -286,12 +288,11 @@ class Explorer(Node):
             return
         robot = self._robot()
         if self._grid is None or robot is None:
-            self._state = 'waiting'
-            self._reason = 'waiting for ' + ' and '.join(
-                n for n, v in (('map', self._grid), ('pose', robot)) if v is None
-            )
+            missing = [n for n, v in (('map', self._grid), ('pose', robot)) if v is None]
+            self._set_state('waiting', 'waiting for ' + ' and '.join(missing))
             return
-        self._state = 'exploring'
+        if self._state == 'waiting':
+            self._state, self._reason = 'exploring', 'map and pose received'
         now = self._now()
         status = self._monitor.update(robot[:2], now)
         goal = self._monitor.goal
@@ -396,8 +397,7 @@ class Explorer(Node):
             or time.monotonic() - self._started_wall >= self._settings.server_timeout
         ):
             return False
-        self._state = 'waiting'
-        self._reason = 'waiting for a subscriber on candidate_paths (utility_server)'
+        self._set_state('waiting', 'waiting for a subscriber on candidate_paths (utility_server)')
         return True
 
     def _batch_stamp(self) -> tuple[int, int]:
@@ -497,6 +497,12 @@ class Explorer(Node):
         self.get_logger().info(self._reason)
         self._publish_status()
 
+    def _set_state(self, state: str, reason: str) -> None:
+        """Enter ``state`` for ``reason``; ``explore/status`` says so unless it last said so."""
+        self._state, self._reason = state, reason
+        if (state, reason) != self._status_said:
+            self._publish_status()
+
     def _finish(self, why: str) -> None:
         self._state, self._reason = 'done', why
         self._monitor.clear()
@@ -548,6 +554,7 @@ class Explorer(Node):
         }
 
     def _publish_status(self) -> None:
+        self._status_said = (self._state, self._reason)
         self._status_pub.publish(String(data=json.dumps(self._summary())))
 
     def _publish_diagnostics(self) -> None:

@@ -384,6 +384,14 @@ def test_with_no_subscriber_on_candidate_paths_the_baseline_decides_after_discov
     world.peer.node.destroy_subscription(batches)
     started = time.monotonic()
     process = explorer('-p', 'rule:=graph_opt', '-p', 'server_timeout:=4.0')
+
+    def said(reason: str) -> Callable[[], bool]:
+        return lambda: any(
+            s['state'] == 'waiting' and s['reason'] == reason for s in world.statuses
+        )
+
+    # explore/status (latched) says what the explorer waits for, before anything arrives too.
+    assert world.spin_until(said('waiting for map and pose'), 10.0), world.statuses
     world.publish_map(two_door_room())
 
     def waiting_for_server() -> bool:
@@ -396,6 +404,9 @@ def test_with_no_subscriber_on_candidate_paths_the_baseline_decides_after_discov
 
     assert world.spin_until(waiting_for_server, 20.0), process.log()
     assert not world.goals
+    waiting = 'waiting for a subscriber on candidate_paths (utility_server)'
+    assert world.spin_until(said(waiting), 5.0), world.statuses
+    assert world.statuses[-1]['decisions'] == 0, world.statuses[-1]
     assert world.spin_until(lambda: world.publish_pose() or bool(world.goals), 20.0), process.log()
     assert time.monotonic() - started >= 4.0
     assert np.linalg.norm(world.last_goal() - EAST) < 0.6, world.last_goal()
