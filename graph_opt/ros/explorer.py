@@ -482,7 +482,10 @@ class Explorer(Node):
             return
         chosen = plan.candidates[choice.index]
         goal = self._monitor.goal
+        rule = choice.rule.value
+        why = f'frontier of {chosen.size:.2f} m at {chosen.distance:.2f} m, by the {rule} rule'
         if goal is not None and float(np.hypot(*(chosen.goal - goal))) <= settings.goal_tolerance:
+            self._reason = f'goal ({goal[0]:.2f}, {goal[1]:.2f}) kept: {why}'
             self._publish_status()
             return
         path = chosen.path
@@ -490,10 +493,7 @@ class Explorer(Node):
         self._send_goal(path, heading)
         self._monitor.start(chosen.goal, self._now(), chosen.path)
         self._counts['goals'] += 1
-        self._reason = (
-            f'goal ({chosen.goal[0]:.2f}, {chosen.goal[1]:.2f}): frontier of {chosen.size:.2f} m '
-            f'at {chosen.distance:.2f} m, by the {choice.rule.value} rule'
-        )
+        self._reason = f'goal ({chosen.goal[0]:.2f}, {chosen.goal[1]:.2f}): {why}'
         self.get_logger().info(self._reason)
         self._publish_status()
 

@@ -223,6 +223,9 @@ def test_graph_opt_rule_uses_the_answer_then_pauses_resumes_and_stops(
     assert world.spin_until(lambda: world.statuses and world.statuses[-1]['goals'] >= 1)
     status = world.statuses[-1]
     assert status['decided_by'] == 'graph_opt' and status['fallbacks'] == 0, status
+    # A replan that keeps the goal says so, and by which rule (not the first decision's words).
+    assert world.spin_until(lambda: 'kept' in world.statuses[-1]['reason']), world.statuses[-1]
+    assert world.statuses[-1]['reason'].endswith('by the graph_opt rule'), world.statuses[-1]
 
     world.resume_pub.publish(world.Bool(data=False))
     assert world.spin_until(lambda: world.statuses[-1]['state'] == 'paused'), world.statuses[-1]
