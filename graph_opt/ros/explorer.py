@@ -151,6 +151,7 @@ class Explorer(Node):
         self.create_subscription(Bool, 'explore/resume', self._on_resume, 10)
         self._goal_sent = -math.inf
         if s.navigation_status_topic:
+            startup.check_topic_name('navigation_status_topic', s.navigation_status_topic)
             self.create_subscription(
                 GoalStatusArray, s.navigation_status_topic, self._on_navigation_status, _qos(10)
             )

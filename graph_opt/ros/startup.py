@@ -176,6 +176,19 @@ def unknown_parameters(given: Iterable[str], declared: Iterable[str]) -> list[st
     )
 
 
+def check_topic_name(parameter: str, topic: str) -> None:
+    """Raise ``ValueError`` naming ``parameter`` when ``topic`` is not a valid ROS topic name
+    (rclpy would raise a multi-line ``InvalidTopicNameException`` creating its endpoint)."""
+    from rclpy.exceptions import InvalidTopicNameException
+    from rclpy.validate_topic_name import validate_topic_name
+
+    try:
+        validate_topic_name(topic)
+    except InvalidTopicNameException as exc:
+        why = str(exc).strip().splitlines()[0].removeprefix('Invalid topic name: ').rstrip(':')
+        raise ValueError(f'{parameter}: {topic!r} is not a valid topic name: {why}') from None
+
+
 def started_node(
     args: list[str] | None,
     name: str,

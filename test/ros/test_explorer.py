@@ -418,3 +418,23 @@ def test_with_no_subscriber_on_candidate_paths_the_baseline_decides_after_discov
     assert status['decided_by'] == 'baseline'
     assert status['batches'] == 0
     assert status['fallback_reason'] == 'no subscriber on candidate_paths'
+
+
+def test_an_invalid_navigation_status_topic_is_one_line_and_exit_2(
+    module_domain: int, tmp_path: Path
+) -> None:
+    import subprocess
+
+    params = tmp_path / 'explorer.yaml'
+    params.write_text(
+        "explorer:\n  ros__parameters:\n    navigation_status_topic: 'nav 2/status'\n"
+    )
+    done = subprocess.run(
+        [str(EXPLORER), '--ros-args', '--params-file', str(params)],
+        env=ros_environment(module_domain), capture_output=True, text=True, timeout=30,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'Traceback' not in done.stderr, done.stderr
+    expected = "explorer: invalid parameters: navigation_status_topic: 'nav 2/status' is not"
+    assert lines[0].startswith(expected), lines
