@@ -292,8 +292,8 @@ class Explorer(Node):
             missing = [n for n, v in (('map', self._grid), ('pose', robot)) if v is None]
             self._set_state('waiting', 'waiting for ' + ' and '.join(missing))
             return
-        if self._state == 'waiting':
-            self._state, self._reason = 'exploring', 'map and pose received'
+        if self._state == 'waiting' and not self._awaiting_discovery():
+            self._set_state('exploring', 'map and pose received')
         now = self._now()
         status = self._monitor.update(robot[:2], now)
         goal = self._monitor.goal
