@@ -165,11 +165,10 @@ class Explorer(Node):
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._status_said = ('', '')
         self._publish_status()  # waiting for map and pose
-        self.create_timer(TICK, self._tick)
-        self.create_timer(
-            SERVER_CHECK, self._check_server, clock=Clock(clock_type=ClockType.STEADY_TIME)
-        )
-        self.create_timer(self._settings.diagnostics_period, self._publish_diagnostics)
+        self.create_timer(TICK, self._tick)  # node clock: /clock under use_sim_time
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # works before /clock does
+        self.create_timer(SERVER_CHECK, self._check_server, clock=steady)
+        self.create_timer(s.diagnostics_period, self._publish_diagnostics, clock=steady)
         self.get_logger().info(
             f'ready: rule {self._settings.rule.value}, pose from '
             f'{self._settings.pose_source.value}, map frame {self._settings.map_frame!r}'
@@ -409,6 +408,10 @@ class Explorer(Node):
         return self._last_stamp
 
     def _check_server(self) -> None:
+        clockless = self._state == 'waiting' and self.get_clock().now().nanoseconds == 0
+        if clockless and time.monotonic() - self._started_wall >= 1.0:  # DDS brings /clock
+            self._set_state('waiting', 'waiting for /clock (use_sim_time; the node clock is at 0)')
+            self._warn('clock', f'{self._reason}: nothing is planned until /clock runs', 30.0)
         pending = self._pending
         if pending is None:
             return

@@ -438,3 +438,41 @@ def test_an_invalid_navigation_status_topic_is_one_line_and_exit_2(
     assert len(lines) == 1 and 'Traceback' not in done.stderr, done.stderr
     expected = "explorer: invalid parameters: navigation_status_topic: 'nav 2/status' is not"
     assert lines[0].startswith(expected), lines
+
+
+def test_under_use_sim_time_it_says_it_waits_for_clock_then_explores(
+    explorer: Callable[..., ServerProcess], world_of: Callable[[bool], World]
+) -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rosgraph_msgs.msg import Clock
+
+    world = world_of(False)
+    clock = world.peer.node.create_publisher(Clock, '/clock', 10)
+    world.publishers.append(clock)
+    process = explorer('-p', 'use_sim_time:=true', '-p', 'rule:=baseline')
+    world.publish_map(two_door_room())
+    reason = 'waiting for /clock (use_sim_time; the node clock is at 0)'
+
+    def told() -> bool:
+        world.publish_pose()
+        return any(s['reason'] == reason for s in world.statuses) and any(
+            s.level == DiagnosticStatus.WARN and reason in s.message
+            for d in world.diagnostics
+            for s in d.status
+        )
+
+    assert world.spin_until(told, 10.0), (world.statuses, process.log())
+    assert not world.goals and 'nothing is planned until /clock runs' in process.log()
+    now = [50.0]
+
+    def tick() -> bool:
+        now[0] += 0.05
+        message = Clock()
+        message.clock.sec, message.clock.nanosec = int(now[0]), int(now[0] % 1 * 1e9)
+        clock.publish(message)
+        world.publish_pose()
+        return bool(world.goals)
+
+    assert world.spin_until(tick, 15.0), process.log()
+    assert np.linalg.norm(world.last_goal() - EAST) < 0.6, world.last_goal()
+    assert world.spin_until(lambda: world.statuses[-1]['state'] == 'exploring')
