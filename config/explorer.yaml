@@ -1,6 +1,7 @@
 # Every parameter of `explorer` at its default (docs/explorer.md explains them).
 #   .venv/bin/explorer --ros-args --params-file config/explorer.yaml
-explorer:
+# '/**' matches the node in any namespace (-r __ns:=/robot1) and under any name.
+/**:
   ros__parameters:
     # How the goal is picked: graph_opt (utility with distance and size) or baseline
     # (explore_lite's potential_scale * distance - gain_scale * size) (one of: baseline,

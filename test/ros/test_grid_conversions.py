@@ -139,7 +139,8 @@ def test_latest_vertex_from_a_labelled_message(store: Any) -> None:
 
 def test_parameters_table_matches_the_config_file_and_validates() -> None:
     config = yaml.safe_load((REPO / 'config' / 'explorer.yaml').read_text())
-    assert config['explorer']['ros__parameters'] == default_values()
+    # '/**': the file applies in a namespace too (a key 'explorer' matches only /explorer).
+    assert config['/**']['ros__parameters'] == default_values()
     settings = explorer_settings(default_values())
     assert settings.weights.potential_scale == 3.0 and settings.weights.gain_scale == 1.0
     assert settings.pose_source is PoseSource.GRAPH
