@@ -369,6 +369,7 @@ class Explorer(Node):
             self._decide(plan, None)
             return
         if self._candidates_pub.get_subscription_count() == 0:  # a batch would be lost
+            self._server = 'unknown'  # none matched now (not 'answering': it has gone)
             self._decide(plan, None, 'no subscriber on candidate_paths')
             return
         self._server_matched = True

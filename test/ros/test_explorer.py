@@ -238,6 +238,17 @@ def test_graph_opt_rule_uses_the_answer_then_pauses_resumes_and_stops(
     ), process.log()
     assert np.linalg.norm(world.last_goal() - NORTH) < 0.6
 
+    # The server goes (its reader on candidate_paths with it): the baseline decides at once,
+    # and explore/status no longer calls the server answering.
+    world.peer.node.destroy_subscription(world.subscriptions.pop(3))
+    world.resume_pub.publish(world.Bool(data=False))
+    assert world.spin_until(lambda: world.statuses[-1]['state'] == 'paused')
+    world.resume_pub.publish(world.Bool(data=True))
+    assert world.spin_until(
+        lambda: world.statuses[-1]['fallback_reason'] == 'no subscriber on candidate_paths'
+    ), world.statuses[-1]
+    assert world.statuses[-1]['server'] == 'unknown', world.statuses[-1]
+
     world.publish_map(closed_room())
     assert world.spin_until(lambda: world.statuses[-1]['state'] == 'done', 20.0), process.log()
     assert 'no reachable frontier' in world.statuses[-1]['reason']
