@@ -118,7 +118,6 @@ class Explorer(Node):
         self._graph_pose: tuple[float, float, float] | None = None
         self._state = 'waiting'
         self._reason = 'waiting for map and pose'
-        self._published: tuple[str, str] | None = None  # state and reason last on explore/status
         self._pending: _Pending | None = None
         self._probe: tuple[int, int] | None = None
         self._server = 'unknown'
@@ -152,6 +151,7 @@ class Explorer(Node):
         self.create_subscription(Bool, 'explore/resume', self._on_resume, 10)
         self._goal_sent = -math.inf
         if s.navigation_status_topic:
+            startup.check_topic_name('navigation_status_topic', s.navigation_status_topic)
             self.create_subscription(
                 GoalStatusArray, s.navigation_status_topic, self._on_navigation_status, _qos(10)
             )
@@ -163,11 +163,12 @@ class Explorer(Node):
         )
         self._status_pub = self.create_publisher(String, 'explore/status', _qos(1, latched=True))
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_timer(TICK, self._tick)
-        self.create_timer(
-            SERVER_CHECK, self._check_server, clock=Clock(clock_type=ClockType.STEADY_TIME)
-        )
-        self.create_timer(self._settings.diagnostics_period, self._publish_diagnostics)
+        self._status_said = ('', '')
+        self._publish_status()  # waiting for map and pose
+        self.create_timer(TICK, self._tick)  # node clock: /clock under use_sim_time
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # works before /clock does
+        self.create_timer(SERVER_CHECK, self._check_server, clock=steady)
+        self.create_timer(s.diagnostics_period, self._publish_diagnostics, clock=steady)
         self.get_logger().info(
             f'ready: rule {self._settings.rule.value}, pose from '
             f'{self._settings.pose_source.value}, map frame {self._settings.map_frame!r}'
@@ -283,21 +284,15 @@ class Explorer(Node):
     # ------------------------------------------------------------------ the loop
 
     def _tick(self) -> None:
-        self._step()
-        if (self._state, self._reason) != self._published:
-            self._publish_status()
-
-    def _step(self) -> None:
         if self._state in ('paused', 'done') or self._pending is not None:
             return
         robot = self._robot()
         if self._grid is None or robot is None:
-            self._state = 'waiting'
-            self._reason = 'waiting for ' + ' and '.join(
-                n for n, v in (('map', self._grid), ('pose', robot)) if v is None
-            )
+            missing = [n for n, v in (('map', self._grid), ('pose', robot)) if v is None]
+            self._set_state('waiting', 'waiting for ' + ' and '.join(missing))
             return
-        self._state = 'exploring'
+        if self._state == 'waiting' and not self._awaiting_discovery():
+            self._set_state('exploring', 'map and pose received')
         now = self._now()
         status = self._monitor.update(robot[:2], now)
         goal = self._monitor.goal
@@ -374,6 +369,7 @@ class Explorer(Node):
             self._decide(plan, None)
             return
         if self._candidates_pub.get_subscription_count() == 0:  # a batch would be lost
+            self._server = 'unknown'  # none matched now (not 'answering': it has gone)
             self._decide(plan, None, 'no subscriber on candidate_paths')
             return
         self._server_matched = True
@@ -402,8 +398,7 @@ class Explorer(Node):
             or time.monotonic() - self._started_wall >= self._settings.server_timeout
         ):
             return False
-        self._state = 'waiting'
-        self._reason = 'waiting for a subscriber on candidate_paths (utility_server)'
+        self._set_state('waiting', 'waiting for a subscriber on candidate_paths (utility_server)')
         return True
 
     def _batch_stamp(self) -> tuple[int, int]:
@@ -414,6 +409,10 @@ class Explorer(Node):
         return self._last_stamp
 
     def _check_server(self) -> None:
+        clockless = self._state == 'waiting' and self.get_clock().now().nanoseconds == 0
+        if clockless and time.monotonic() - self._started_wall >= 1.0:  # DDS brings /clock
+            self._set_state('waiting', 'waiting for /clock (use_sim_time; the node clock is at 0)')
+            self._warn('clock', f'{self._reason}: nothing is planned until /clock runs', 30.0)
         pending = self._pending
         if pending is None:
             return
@@ -488,7 +487,10 @@ class Explorer(Node):
             return
         chosen = plan.candidates[choice.index]
         goal = self._monitor.goal
+        rule = choice.rule.value
+        why = f'frontier of {chosen.size:.2f} m at {chosen.distance:.2f} m, by the {rule} rule'
         if goal is not None and float(np.hypot(*(chosen.goal - goal))) <= settings.goal_tolerance:
+            self._reason = f'goal ({goal[0]:.2f}, {goal[1]:.2f}) kept: {why}'
             self._publish_status()
             return
         path = chosen.path
@@ -496,12 +498,15 @@ class Explorer(Node):
         self._send_goal(path, heading)
         self._monitor.start(chosen.goal, self._now(), chosen.path)
         self._counts['goals'] += 1
-        self._reason = (
-            f'goal ({chosen.goal[0]:.2f}, {chosen.goal[1]:.2f}): frontier of {chosen.size:.2f} m '
-            f'at {chosen.distance:.2f} m, by the {choice.rule.value} rule'
-        )
+        self._reason = f'goal ({chosen.goal[0]:.2f}, {chosen.goal[1]:.2f}): {why}'
         self.get_logger().info(self._reason)
         self._publish_status()
+
+    def _set_state(self, state: str, reason: str) -> None:
+        """Enter ``state`` for ``reason``; ``explore/status`` says so unless it last said so."""
+        self._state, self._reason = state, reason
+        if (state, reason) != self._status_said:
+            self._publish_status()
 
     def _finish(self, why: str) -> None:
         self._state, self._reason = 'done', why
@@ -554,7 +559,7 @@ class Explorer(Node):
         }
 
     def _publish_status(self) -> None:
-        self._published = (self._state, self._reason)
+        self._status_said = (self._state, self._reason)
         self._status_pub.publish(String(data=json.dumps(self._summary())))
 
     def _publish_diagnostics(self) -> None:

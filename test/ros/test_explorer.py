@@ -223,6 +223,9 @@ def test_graph_opt_rule_uses_the_answer_then_pauses_resumes_and_stops(
     assert world.spin_until(lambda: world.statuses and world.statuses[-1]['goals'] >= 1)
     status = world.statuses[-1]
     assert status['decided_by'] == 'graph_opt' and status['fallbacks'] == 0, status
+    # A replan that keeps the goal says so, and by which rule (not the first decision's words).
+    assert world.spin_until(lambda: 'kept' in world.statuses[-1]['reason']), world.statuses[-1]
+    assert world.statuses[-1]['reason'].endswith('by the graph_opt rule'), world.statuses[-1]
 
     world.resume_pub.publish(world.Bool(data=False))
     assert world.spin_until(lambda: world.statuses[-1]['state'] == 'paused'), world.statuses[-1]
@@ -234,6 +237,17 @@ def test_graph_opt_rule_uses_the_answer_then_pauses_resumes_and_stops(
         lambda: len(world.goals) > goals_paused and world.statuses[-1]['state'] == 'exploring'
     ), process.log()
     assert np.linalg.norm(world.last_goal() - NORTH) < 0.6
+
+    # The server goes (its reader on candidate_paths with it): the baseline decides at once,
+    # and explore/status no longer calls the server answering.
+    world.peer.node.destroy_subscription(world.subscriptions.pop(3))
+    world.resume_pub.publish(world.Bool(data=False))
+    assert world.spin_until(lambda: world.statuses[-1]['state'] == 'paused')
+    world.resume_pub.publish(world.Bool(data=True))
+    assert world.spin_until(
+        lambda: world.statuses[-1]['fallback_reason'] == 'no subscriber on candidate_paths'
+    ), world.statuses[-1]
+    assert world.statuses[-1]['server'] == 'unknown', world.statuses[-1]
 
     world.publish_map(closed_room())
     assert world.spin_until(lambda: world.statuses[-1]['state'] == 'done', 20.0), process.log()
@@ -384,6 +398,14 @@ def test_with_no_subscriber_on_candidate_paths_the_baseline_decides_after_discov
     world.peer.node.destroy_subscription(batches)
     started = time.monotonic()
     process = explorer('-p', 'rule:=graph_opt', '-p', 'server_timeout:=4.0')
+
+    def said(reason: str) -> Callable[[], bool]:
+        return lambda: any(
+            s['state'] == 'waiting' and s['reason'] == reason for s in world.statuses
+        )
+
+    # explore/status (latched) says what the explorer waits for, before anything arrives too.
+    assert world.spin_until(said('waiting for map and pose'), 10.0), world.statuses
     world.publish_map(two_door_room())
 
     def waiting_for_server() -> bool:
@@ -396,14 +418,9 @@ def test_with_no_subscriber_on_candidate_paths_the_baseline_decides_after_discov
 
     assert world.spin_until(waiting_for_server, 20.0), process.log()
     assert not world.goals
-    # explore/status follows each change of state or reason, the wait included.
-    assert world.spin_until(
-        lambda: any(
-            s['state'] == 'waiting' and 'subscriber on candidate_paths' in s['reason']
-            for s in world.statuses
-        ),
-        5.0,
-    ), world.statuses
+    waiting = 'waiting for a subscriber on candidate_paths (utility_server)'
+    assert world.spin_until(said(waiting), 5.0), world.statuses
+    assert world.statuses[-1]['decisions'] == 0, world.statuses[-1]
     assert world.spin_until(lambda: world.publish_pose() or bool(world.goals), 20.0), process.log()
     assert time.monotonic() - started >= 4.0
     assert np.linalg.norm(world.last_goal() - EAST) < 0.6, world.last_goal()
@@ -412,3 +429,61 @@ def test_with_no_subscriber_on_candidate_paths_the_baseline_decides_after_discov
     assert status['decided_by'] == 'baseline'
     assert status['batches'] == 0
     assert status['fallback_reason'] == 'no subscriber on candidate_paths'
+
+
+def test_an_invalid_navigation_status_topic_is_one_line_and_exit_2(
+    module_domain: int, tmp_path: Path
+) -> None:
+    import subprocess
+
+    params = tmp_path / 'explorer.yaml'
+    params.write_text(
+        "explorer:\n  ros__parameters:\n    navigation_status_topic: 'nav 2/status'\n"
+    )
+    done = subprocess.run(
+        [str(EXPLORER), '--ros-args', '--params-file', str(params)],
+        env=ros_environment(module_domain), capture_output=True, text=True, timeout=30,
+    )  # fmt: skip
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'Traceback' not in done.stderr, done.stderr
+    expected = "explorer: invalid parameters: navigation_status_topic: 'nav 2/status' is not"
+    assert lines[0].startswith(expected), lines
+
+
+def test_under_use_sim_time_it_says_it_waits_for_clock_then_explores(
+    explorer: Callable[..., ServerProcess], world_of: Callable[[bool], World]
+) -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+    from rosgraph_msgs.msg import Clock
+
+    world = world_of(False)
+    clock = world.peer.node.create_publisher(Clock, '/clock', 10)
+    world.publishers.append(clock)
+    process = explorer('-p', 'use_sim_time:=true', '-p', 'rule:=baseline')
+    world.publish_map(two_door_room())
+    reason = 'waiting for /clock (use_sim_time; the node clock is at 0)'
+
+    def told() -> bool:
+        world.publish_pose()
+        return any(s['reason'] == reason for s in world.statuses) and any(
+            s.level == DiagnosticStatus.WARN and reason in s.message
+            for d in world.diagnostics
+            for s in d.status
+        )
+
+    assert world.spin_until(told, 10.0), (world.statuses, process.log())
+    assert not world.goals and 'nothing is planned until /clock runs' in process.log()
+    now = [50.0]
+
+    def tick() -> bool:
+        now[0] += 0.05
+        message = Clock()
+        message.clock.sec, message.clock.nanosec = int(now[0]), int(now[0] % 1 * 1e9)
+        clock.publish(message)
+        world.publish_pose()
+        return bool(world.goals)
+
+    assert world.spin_until(tick, 15.0), process.log()
+    assert np.linalg.norm(world.last_goal() - EAST) < 0.6, world.last_goal()
+    assert world.spin_until(lambda: world.statuses[-1]['state'] == 'exploring')
