@@ -5,17 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from graphs import dense_block_laplacian
 
 from graph_opt.core.linalg.checked_log_det import loewner_log_det_bound
 
 
 def _reduced(node_count: int, edges: np.ndarray, blocks: np.ndarray) -> np.ndarray:
     b = blocks.shape[-1]
-    m = np.zeros((node_count * b, node_count * b))
-    for (u, v), block in zip(edges, blocks, strict=True):
-        for p, q, sign in ((u, u, 1.0), (v, v, 1.0), (u, v, -1.0), (v, u, -1.0)):
-            m[p * b : (p + 1) * b, q * b : (q + 1) * b] += sign * block
-    return m[b:, b:]
+    return dense_block_laplacian(node_count, edges, blocks)[b:, b:]
 
 
 def _log_det(m: np.ndarray) -> float:

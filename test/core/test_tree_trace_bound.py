@@ -4,18 +4,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from graphs import random_spd
+from graphs import dense_block_laplacian, random_spd
 
 from graph_opt.core.linalg.resistance_bounds import tree_trace_bound
 
 
 def _reduced(node_count: int, edges: np.ndarray, blocks: np.ndarray) -> np.ndarray:
     b = blocks.shape[-1]
-    full = np.zeros((node_count * b, node_count * b))
-    for (i, k), block in zip(edges, blocks, strict=True):
-        for u, v, sign in ((i, i, 1), (k, k, 1), (i, k, -1), (k, i, -1)):
-            full[u * b : (u + 1) * b, v * b : (v + 1) * b] += sign * block
-    return full[b:, b:]
+    return dense_block_laplacian(node_count, edges, blocks)[b:, b:]
 
 
 @pytest.mark.parametrize('b', [1, 3])
