@@ -60,8 +60,12 @@ def scores(frames: list[Frame]) -> None:
     criteria = (Criterion.A, Criterion.E)
     checked = wrong = rebuilt = ranged = refused = 0
     for group, scale, seed, (clusters, size, chain), frame, spectrum in itertools.product(
-        (Group.SE2, Group.SE3), (1e-4, 1e-6, 1e-8, 1e-10, 1e-12), (61, 62, 63), SIZES,
-        frames, list(Spectrum),
+        (Group.SE2, Group.SE3),
+        (1e-4, 1e-6, 1e-8, 1e-10, 1e-12),
+        (61, 62, 63),
+        SIZES,
+        frames,
+        list(Spectrum),
     ):
         tree = cluster_tree(group, clusters, size, chain, bridge_scale=scale, seed=seed)
         graph = tree.graph
@@ -84,11 +88,15 @@ def scores(frames: list[Frame]) -> None:
             error = abs(got.utilities[i, j] - want[i, j]) / abs(want[i, j])
             if not error <= TOLERANCE and not named:
                 wrong += 1
-                print(f'{group.value} {scale:g} seed {seed} {frame.value} {spectrum.value} '
-                      f'path {i} {c.value}: {error:.1e} off the rebuild, unmarked')
-    print(f'scores, frames {[f.value for f in frames]}: {checked} values checked, {wrong} '
-          f'violations; {rebuilt} criteria rebuilt by the update bound, {ranged} batches by '
-          f'the weight range, {refused} refused; load {os.getloadavg()[0]:.1f}')
+                print(
+                    f'{group.value} {scale:g} seed {seed} {frame.value} {spectrum.value} '
+                    f'path {i} {c.value}: {error:.1e} off the rebuild, unmarked'
+                )
+    print(
+        f'scores, frames {[f.value for f in frames]}: {checked} values checked, {wrong} '
+        f'violations; {rebuilt} criteria rebuilt by the update bound, {ranged} batches by '
+        f'the weight range, {refused} refused; load {os.getloadavg()[0]:.1f}'
+    )
 
 
 def growth(scales: list[float]) -> None:
@@ -108,16 +116,21 @@ def growth(scales: list[float]) -> None:
                 assert got is not None
                 checked += 1
                 named = any(
-                    n.startswith(f'{side}: ') and (f'{c.value} ({side})' in n or f'{c.value} of'
-                                                   in n) for n in notes
+                    n.startswith(f'{side}: ')
+                    and (f'{c.value} ({side})' in n or f'{c.value} of' in n)
+                    for n in notes
                 )
                 error = abs(got[c] - ref[c]) / abs(ref[c])
                 if not error <= TOLERANCE and not named:
                     wrong += 1
-                    print(f'{group.value} {scale:g} seed {seed} {frame.value} {c.value} of '
-                          f'{side}: {error:.1e} off the reference, unmarked')
-    print(f'growth, bridges {scales}: {checked} values checked, {wrong} violations; load '
-          f'{os.getloadavg()[0]:.1f}')
+                    print(
+                        f'{group.value} {scale:g} seed {seed} {frame.value} {c.value} of '
+                        f'{side}: {error:.1e} off the reference, unmarked'
+                    )
+    print(
+        f'growth, bridges {scales}: {checked} values checked, {wrong} violations; load '
+        f'{os.getloadavg()[0]:.1f}'
+    )
 
 
 def datasets(names: list[str]) -> None:
@@ -159,8 +172,10 @@ def datasets(names: list[str]) -> None:
                 times = timeit.repeat(run, number=1, repeat=5, timer=time.process_time)
             seconds = min(times) / len(parts)
             rebuilt = getattr(scorer, 'rebuilt_criteria', 0)
-            row.append(f'{c.value}: bound up to {bound:.1e}, {rebuilt} rebuilt, '
-                       f'{1e6 * seconds:.0f} us per candidate')
+            row.append(
+                f'{c.value}: bound up to {bound:.1e}, {rebuilt} rebuilt, '
+                f'{1e6 * seconds:.0f} us per candidate'
+            )
         print(' | '.join(row) + f' | load {os.getloadavg()[0]:.1f}')
 
 
