@@ -4,7 +4,8 @@
 small, fully decomposes) each evaluated prefix graph from scratch. Every dataset is grown with
 recorded and with constant information (eq. 47), in the local and the adjoint frame, and
 evaluated at six steps including the last: each criterion of ``Y`` and of ``L_gamma`` must be
-within 1e-8 of the reference, or the step must say it is not certified. With constant
+within 1e-8 of the reference (1e-6, the certificate, where the reference's own notes say it does
+not resolve that criterion of ``Y``), or the step must say it is not certified. With constant
 information in the local frame, eq. 34 makes every criterion of ``L_gamma`` equal to ``Y``'s:
 to 1e-9 at every evaluated step.
 
@@ -23,6 +24,7 @@ where the growth and the sparse reference disagree beyond 1e-8 and ``N`` is at m
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -33,8 +35,9 @@ from graph_opt.core.criteria.analysis import fim_criteria, laplacian_criteria
 from graph_opt.core.graph.io import read_g2o
 from graph_opt.core.graph.pose_graph import PoseGraph
 from graph_opt.core.growth.experiment import ExperimentResult, run_experiment
-from graph_opt.core.information.fim import Frame, Information, with_information
+from graph_opt.core.information.fim import Frame, Information, fim_matrix, with_information
 from graph_opt.core.linalg.gauged import Method
+from graph_opt.core.linalg.gauged_operator import CERTIFIED_RESIDUAL
 
 DATASETS = [
     'tinyGrid3D',
@@ -68,13 +71,18 @@ EQ34_RELATIVE = 1e-9
 
 def _reference(
     prefix: PoseGraph, frame: Frame, dense_limit: int = DENSE_LIMIT
-) -> tuple[dict[Criterion, float], ...]:
-    method = Method.DENSE if prefix.dof * (prefix.node_count - 1) <= dense_limit else None
-    if method is None:
-        fim = fim_criteria(prefix, frame, Spectrum.ANCHORED)
+) -> tuple[dict[Criterion, float], dict[Criterion, float], set[Criterion]]:
+    """``Y``'s and ``L_gamma``'s criteria of ``prefix``, and those of ``Y`` its notes say it
+    does not resolve to the certificate (an edge block beyond double precision, solves or
+    singular values short of it)."""
+    y = fim_matrix(prefix, frame)
+    if prefix.dof * (prefix.node_count - 1) <= dense_limit:
+        fim = y.dense_criteria(ALL_CRITERIA, Spectrum.ANCHORED, Method.DENSE)
     else:
-        fim = fim_criteria(prefix, frame, Spectrum.ANCHORED, method)
-    return fim, laplacian_criteria(prefix, frame, Spectrum.ANCHORED)
+        fim = y.criteria(ALL_CRITERIA, Spectrum.ANCHORED)
+    heads = [re.split(r'[ ,]+', note.split(':')[0]) for note in y.accuracy_notes]
+    unresolved = {c for c in ALL_CRITERIA if any(c.value in head for head in heads)}
+    return fim, laplacian_criteria(prefix, frame, Spectrum.ANCHORED), unresolved
 
 
 def _relative(actual: float, expected: float) -> float:
@@ -96,7 +104,7 @@ def _cross_check(
         if not step.accuracy.certified:
             continue
         prefix = graph.induced_by_first(step.nodes)
-        fim, lap = _reference(prefix, frame, dense_limit)
+        fim, lap, unresolved = _reference(prefix, frame, dense_limit)
         arbiter: dict[Criterion, float] | None = None
         for c in ALL_CRITERIA:
             what = f'n={step.nodes} {c.value}'
@@ -108,7 +116,11 @@ def _cross_check(
                 if arbiter is None:
                     arbiter = fim_criteria(prefix, frame, Spectrum.ANCHORED, Method.DENSE)
                 off = _relative(step.fim[c], arbiter[c])
-            assert off <= RELATIVE, f'Y {what}: {step.fim[c]} {fim[c]}'
+            # Where the reference itself is not certified (INTEL's edge 160 in the adjoint
+            # frame: 8.8e-6 of its block beyond double precision), the two agree to what the
+            # growth's certificate vouches for.
+            tolerance = CERTIFIED_RESIDUAL if c in unresolved else RELATIVE
+            assert off <= tolerance, f'Y {what}: {step.fim[c]} {fim[c]}'
             assert _relative(step.laplacian[c], lap[c]) <= RELATIVE, f'L {what}'
     if information is Information.CONSTANT and frame is Frame.LOCAL:
         worst = result.max_relative_error()
