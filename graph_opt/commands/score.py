@@ -294,20 +294,16 @@ def _settings(args: argparse.Namespace) -> ServerSettings:
     changes: dict[str, object] = {}
     try:
         if args.criteria is not None:
-            try:
-                criteria = [Criterion.parse(name) for name in args.criteria.split(',') if name]
-            except ValueError as exc:
-                raise ValueError(f'--criteria: {exc}') from None
+            option = '--criteria'
+            criteria = [Criterion.parse(name) for name in args.criteria.split(',') if name]
             if not criteria:
-                raise ValueError('--criteria names no criterion')
+                raise GraphOptError('--criteria names no criterion')
             changes['criteria'] = tuple(dict.fromkeys(criteria))
         if args.utility is not None:
-            try:
-                changes['utility'] = Utility.parse(args.utility)
-            except ValueError as exc:
-                raise ValueError(f'--utility: {exc}') from None
+            option = '--utility'
+            changes['utility'] = Utility.parse(args.utility)
     except ValueError as exc:
-        raise GraphOptError(str(exc)) from None
+        raise GraphOptError(f'{option}: {exc}') from None
     return dataclasses.replace(settings, **changes)  # type: ignore[arg-type]
 
 
